@@ -43,6 +43,7 @@ __all__ = [
     "rigid_inverse_kinematics",
     "rigid_forward_kinematics",
     "joint_positions",
+    "body_polylines",
     "mu_tip_pose",
     "check_jacobian_invertible",
     "wrap_angle",
@@ -327,6 +328,34 @@ def constraint_bias(rig: Rig, q, qdot):
     """Jdot_c qdot, the velocity-product part of the constraint acceleration (eq. 11), (3,)."""
     ak = arm_kinematics(rig, q, qdot)
     return ak.a1 - ak.a2
+
+
+def body_polylines(rig: Rig, q, n_link_points: int = 41):
+    """World-frame polylines of the five bodies at q, for drawing (m).
+
+    Each flexible body gives rotor root -> link root -> deflected link points
+    -> link tip -> outboard joint (the stator is straight along the tip frame);
+    the payload gives joint 3 -> joint 4. Returns a list of five (k, 2) arrays
+    in body order B1, B2, B3, B4, B5.
+    """
+    q = np.asarray(q, dtype=float)
+    cs = chain_state(rig, q)
+    xi = np.linspace(0.0, 1.0, n_link_points)
+    out = []
+    flex_slot = {0: 0, 1: 1, 3: 2, 4: 3}
+    for b in range(5):
+        p, R = cs.p[b], cs.R[b]
+        if b == PAYLOAD:
+            pts = np.array([[0.0, 0.0], [rig.payload_length, 0.0]])
+        else:
+            bas = rig.bases[flex_slot[b]]
+            x = xi * bas.length
+            v = bas.values(x) @ cs.Q[b] if rig.N else np.zeros_like(x)
+            link = np.column_stack([rig.rotor_length[b] + x, v])
+            d, _, _ = tip_frame_vectors(rig, cs.Q, rig.stator_length)
+            pts = np.vstack([[0.0, 0.0], link, d[b]])
+        out.append(p + pts @ R.T)
+    return out
 
 
 def joint_positions(rig: Rig, q):
