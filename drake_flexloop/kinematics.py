@@ -234,7 +234,8 @@ class ArmKinematics(NamedTuple):
 def arm_kinematics(rig: Rig, q, qdot=None, chain: ChainState | None = None) -> ArmKinematics:
     """F_1 (forward from joint 1) and F_2 (backward from joint 6), eq. (6).
 
-    ``rho`` locates the payload mass centre; ``phi = beta_3 - pi``.
+    ``rho`` locates the payload mass centre; ``phi = beta_3 - pi`` wrapped to
+    (-pi, pi].
     """
     cs = chain if chain is not None else chain_state(rig, q, qdot)
     N = rig.N
@@ -245,7 +246,7 @@ def arm_kinematics(rig: Rig, q, qdot=None, chain: ChainState | None = None) -> A
     W1, JW1, aW1 = _world_vector(rig, cs.R, rig.A, off1, zq, cs.beta_dot, cs.Qdot, None)
     pos1 = cs.p[2] + W1[PAYLOAD]
     J1 = np.concatenate([cs.J_p[2] + JW1[PAYLOAD], rig.A[PAYLOAD][None, :]], axis=0)
-    rho1 = np.concatenate([pos1, [cs.beta[PAYLOAD] - np.pi]])
+    rho1 = np.concatenate([pos1, wrap_angle(cs.beta[PAYLOAD:PAYLOAD + 1] - np.pi)])
     # --- arm 2: j6 - R(b5') d5 - R(b4') d4 - R(b3') (L_P - x_P, 0), angles backwards
     beta_b = rig.A_back @ cs.q_pad
     bdot_b = None if cs.qdot_pad is None else rig.A_back @ cs.qdot_pad
@@ -262,7 +263,7 @@ def arm_kinematics(rig: Rig, q, qdot=None, chain: ChainState | None = None) -> A
     idx = [PAYLOAD, 3, 4]
     pos2 = rig.joint6_position - Wb[idx].sum(axis=0)
     J2 = np.concatenate([-JWb[idx].sum(axis=0), rig.A_back[PAYLOAD][None, :]], axis=0)
-    rho2 = np.concatenate([pos2, [beta_b[PAYLOAD] - np.pi]])
+    rho2 = np.concatenate([pos2, wrap_angle(beta_b[PAYLOAD:PAYLOAD + 1] - np.pi)])
     a1 = a2 = None
     if cs.a_p is not None:
         a1 = np.concatenate([cs.a_p[2] + aW1[PAYLOAD], np.zeros(1)])
@@ -376,7 +377,10 @@ SINGULAR_SIN_TOL = 1e-4
 
 
 def _check_pose(rho):
-    rho = np.asarray(rho, dtype=float)
+    try:
+        rho = np.asarray(rho, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"rho must be [x, y, phi] numbers (m, m, rad), got {rho!r}") from exc
     if rho.shape != (3,):
         raise ValueError(f"rho must be [x, y, phi] (3 values, m, m, rad), got shape {rho.shape}")
     if not np.all(np.isfinite(rho)):

@@ -55,7 +55,7 @@ LINK_NAMES = ("B1", "B2", "B4", "B5")
 PAYLOAD = 2
 
 
-@dataclass(frozen=True, eq=False)
+@dataclass(frozen=True, eq=False, repr=False)
 class Rig:
     """The rig's geometry, mass data and shape functions as flat arrays.
 
@@ -101,6 +101,9 @@ class Rig:
     A_back: np.ndarray  # (5, n_pad): beta_b of B3, B4, B5 reached backwards from joint 6 (rows 2-4)
     keep: np.ndarray  # padded index of each true coordinate, (n,)
     E: np.ndarray  # (5, N, n_pad): E[b] maps q_b into the padded vector
+
+    def __repr__(self) -> str:
+        return f"Rig(basis={self.basis_name!r}, modes_per_link={self.N})"
 
     @property
     def n(self) -> int:
