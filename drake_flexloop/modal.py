@@ -62,7 +62,11 @@ def null_space_from_svd(rig: Rig, J_c):
     Nb = Vt[3:].T  # (n, n - 3)
     z_idx = np.r_[0:3, 6:rig.n]
     T = Nb[z_idx]
-    return np.linalg.solve(T.T, Nb.T).T  # Nb T^-1
+    R = np.linalg.solve(T.T, Nb.T).T  # Nb T^-1
+    # The z rows are the identity by construction; set them exactly so that
+    # K_zz = R^T K R has the exact block form of eq. (20).
+    R[z_idx] = np.eye(rig.n - 3)
+    return R
 
 
 @dataclass(frozen=True, eq=False)
