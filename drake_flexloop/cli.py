@@ -1,0 +1,363 @@
+"""Command line interface: ``drake-flexloop <command> [options]``.
+
+Commands (one ``cmd_<name>`` function each, thin over the library):
+
+``modes``
+    Modal analysis of the closed loop, eq. (22), at one payload pose: the
+    frequencies against Table 3 of the paper, the nodal qualities J_alpha of
+    eq. (55), the Lemma 2 residual of eq. (34); with ``--json`` one JSON
+    object on stdout, otherwise a table and Figs. 4-7 as PNG files.
+``convergence``
+    The frequencies for several numbers of modes per link: writes
+    ``convergence.md`` (table, Table 3, commentary) and ``convergence.png``
+    into ``--out`` (the repository keeps them in ``docs/``).
+
+Adding a command: write ``_add_<name>_parser(subparsers)`` that registers
+its options (reuse :func:`add_model_options` for ``--model``,
+``--modes-per-link`` and ``--basis``) and sets ``func=cmd_<name>``, call it
+from :func:`build_parser`, and make ``cmd_<name>(args) -> int`` raise
+:class:`CliError` for bad input.
+
+Exit status: 0 on success; 2 for bad input (an unreadable or malformed model
+file, an unknown basis, an unreachable or singular payload pose), reported as
+one line on stderr without a traceback, and for usage errors (argparse).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from .kinematics import SingularConfigurationError, UnreachablePoseError
+from .params import DEFAULT_RIG_PATH, RigParams, load_rig
+
+__all__ = ["CliError", "main", "build_parser", "add_model_options", "cmd_modes", "cmd_convergence"]
+
+PROG = "drake-flexloop"
+
+#: Figure files of ``modes`` (without --json), by the paper's figure number.
+MODES_FIGURES = {
+    4: "fig4_mode_shapes.png",
+    5: "fig5_nodal_quality_vs_payload.png",
+    6: "fig6_nodal_quality_vs_y.png",
+    7: "fig7_frequencies_vs_y.png",
+}
+#: Payload scale range of Fig. 5 and payload y range of Figs. 6-7 (the paper's).
+EPS_P_RANGE = (0.1, 100.0)
+Y_RANGE = (0.9, 0.3)  # m, swept from 0.9 down to 0.3
+#: Rows of the ``modes`` table printed without --json.
+TABLE_ROWS = 8
+#: Modes per link of the convergence table and of its (denser) figure.
+CONVERGENCE_TABLE_N = (2, 10, 20, 40)
+CONVERGENCE_FIGURE_N = (2, 3, 4, 5, 6, 8, 10, 12, 14, 17, 20, 24, 28, 34, 40)
+
+
+class CliError(Exception):
+    """Bad input to a command; :func:`main` prints it on one line and exits with 2."""
+
+
+# ---------------------------------------------------------------------------
+# Shared helpers
+# ---------------------------------------------------------------------------
+
+
+def _positive_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
+    return value
+
+
+def _at_least_two(text: str) -> int:
+    value = _positive_int(text)
+    if value < 2:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {value}")
+    return value
+
+
+def add_model_options(parser: argparse.ArgumentParser) -> None:
+    """Register ``--model``, ``--modes-per-link`` and ``--basis`` on a subcommand."""
+    parser.add_argument(
+        "--model", metavar="PATH", type=Path, default=None,
+        help="rig parameter file (default: models/testbed.yaml of the package)",
+    )
+    parser.add_argument(
+        "--modes-per-link", metavar="N", type=_positive_int, default=None,
+        help="assumed modes per link (default: flexibility.analysis_modes_per_link of the model, 10)",
+    )
+    parser.add_argument(
+        "--basis", metavar="NAME", default=None,
+        help="assumed-mode basis (default: flexibility.basis of the model, clamped_free)",
+    )
+
+
+def _display_path(path: Path) -> str:
+    """``path`` relative to the working directory when inside it, else as is."""
+    try:
+        return os.path.relpath(path) if Path(path).resolve().is_relative_to(Path.cwd()) else str(path)
+    except ValueError:  # another drive on Windows
+        return str(path)
+
+
+def _load_params(args: argparse.Namespace) -> tuple[RigParams, str]:
+    """The model of ``--model`` (or the default) and its name for messages."""
+    path = DEFAULT_RIG_PATH if args.model is None else args.model
+    try:
+        params = load_rig(path)
+    except OSError as err:
+        raise CliError(f"cannot read model file {_display_path(path)}: {err.strerror or err}") from None
+    except ValueError as err:
+        raise CliError(str(err)) from None
+    return params, _display_path(path)
+
+
+def _build_rig(params: RigParams, modes_per_link: int, basis: str):
+    from .rig import build_rig
+
+    try:
+        return build_rig(params, modes_per_link=modes_per_link, basis=basis)
+    except ValueError as err:  # unknown basis, bad N
+        raise CliError(str(err)) from None
+
+
+class _StderrProgress:
+    """A counter line on stderr: rewritten in place on a terminal, else a few checkpoints."""
+
+    def __init__(self, label: str, stream=None):
+        self.label = label
+        self.stream = sys.stderr if stream is None else stream
+        self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+
+    def __call__(self, done: int, total: int) -> None:
+        if self.tty:
+            end = "\n" if done == total else ""
+            self.stream.write(f"\r{self.label}: {done}/{total}{end}")
+        elif done == total or done in {total // 4, total // 2, (3 * total) // 4} - {0}:
+            self.stream.write(f"{self.label}: {done}/{total}\n")
+        self.stream.flush()
+
+
+# ---------------------------------------------------------------------------
+# modes
+# ---------------------------------------------------------------------------
+
+
+def _add_modes_parser(sub) -> None:
+    p = sub.add_parser(
+        "modes",
+        help="modal analysis at one pose: frequencies vs Table 3, J_alpha, Figs. 4-7",
+        description=(
+            "Closed-loop modal analysis, eq. (22) of Damaren (IJRR 2000), at one payload pose. "
+            "Prints the frequencies against Table 3 and the nodal qualities J_alpha (eq. 55); "
+            "without --json also writes Figs. 4-7 as PNG files into --out."
+        ),
+    )
+    add_model_options(p)
+    p.add_argument(
+        "--rho", nargs=3, type=float, metavar=("X", "Y", "PHI"), default=None,
+        help="payload pose [x, y, phi] in m, m, rad (default: the model's reference_pose, -0.3 0.8 0)",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout and nothing else")
+    p.add_argument(
+        "--out", metavar="DIR", type=Path, default=Path("build/modes"),
+        help="directory for the figures (default: build/modes); ignored with --json",
+    )
+    p.add_argument(
+        "--sweep-points", metavar="K", type=_at_least_two, default=31,
+        help="points of the eps_P sweep (Fig. 5) and of the y sweep (Figs. 6-7) (default: 31)",
+    )
+    p.set_defaults(func=cmd_modes)
+
+
+def _modes_report(ma, model: str) -> dict[str, Any]:
+    """The JSON-ready summary of one modal analysis (the ``modes --json`` output)."""
+    from .figures import PAPER_TABLE3_EXPERIMENT_HZ, PAPER_TABLE3_HZ
+
+    f = np.asarray(ma.frequencies_hz, dtype=float)
+    k = min(len(f), len(PAPER_TABLE3_HZ))
+    table3 = np.asarray(PAPER_TABLE3_HZ[:k])
+    return {
+        "model": model,
+        "basis": ma.rig.basis_name,
+        "modes_per_link": ma.rig.N,
+        "n_elastic_modes": ma.rig.n_e,
+        "rho": [float(v) for v in ma.rho],
+        "frequencies_hz": f.tolist(),
+        "nodal_quality": np.asarray(ma.nodal_quality, dtype=float).tolist(),
+        "lemma2_residual": float(ma.lemma2_residual),
+        "paper_table3_hz": list(PAPER_TABLE3_HZ),
+        "paper_table3_experiment_hz": list(PAPER_TABLE3_EXPERIMENT_HZ),
+        "relative_error_vs_table3": ((f[:k] - table3) / table3).tolist(),
+    }
+
+
+def _modes_table(report: dict[str, Any], rows: int = TABLE_ROWS) -> str:
+    """Plain-text table of a :func:`_modes_report`."""
+    out = [
+        f"{PROG} modes: {report['model']}, basis {report['basis']}, "
+        f"{report['modes_per_link']} modes per link ({report['n_elastic_modes']} elastic modes)",
+        "rho = [{:g}, {:g}, {:g}] (m, m, rad); Lemma 2 residual (eq. 34) = {:.4f}".format(
+            *report["rho"], report["lemma2_residual"]
+        ),
+        "",
+        f"{'mode':>4}  {'freq (Hz)':>10}  {'Table 3 (Hz)':>12}  {'rel. diff':>9}  {'J_alpha (eq. 55)':>16}",
+    ]
+    f, J = report["frequencies_hz"], report["nodal_quality"]
+    t3, rel = report["paper_table3_hz"], report["relative_error_vs_table3"]
+    n = min(rows, len(f))
+    for a in range(n):
+        ref = f"{t3[a]:12.1f}" if a < len(rel) else f"{'-':>12}"
+        diff = f"{100 * rel[a]:+8.1f}%" if a < len(rel) else f"{'-':>9}"
+        out.append(f"{a + 1:4d}  {f[a]:10.3f}  {ref}  {diff}  {J[a]:16.4f}")
+    if len(f) > n:
+        out.append(f"(modes {n + 1}-{len(f)} not shown; --json lists all)")
+    return "\n".join(out)
+
+
+def _modes_figures(ma, params: RigParams, args: argparse.Namespace) -> list[Path]:
+    """Write Figs. 4-7 into ``args.out``; returns the paths."""
+    from . import figures
+
+    rho, N, basis = ma.rho, ma.rig.N, ma.rig.basis_name
+    k = args.sweep_points
+    written = []
+    fig = figures.mode_shapes_figure(ma, n_modes=min(6, ma.rig.n_e))
+    written.append(figures.save(fig, args.out / MODES_FIGURES[4]))
+
+    eps = np.logspace(np.log10(EPS_P_RANGE[0]), np.log10(EPS_P_RANGE[1]), k)
+    data5 = figures.nodal_quality_vs_payload_scale(
+        params, eps, N, rho=rho, basis=basis, progress=_StderrProgress("Fig. 5 sweep, eps_P")
+    )
+    written.append(figures.save(figures.nodal_quality_vs_payload_scale_figure(data5), args.out / MODES_FIGURES[5]))
+
+    ys = np.linspace(Y_RANGE[0], Y_RANGE[1], k)
+    data67 = figures.sweep_y(
+        params, ys, x=float(rho[0]), phi=float(rho[2]), modes_per_link=N, basis=basis,
+        progress=_StderrProgress("Figs. 6-7 sweep, y"),
+    )
+    for y, reason in data67["skipped"]:
+        print(f"{PROG} modes: skipped y = {y:g} m in Figs. 6-7: {reason}", file=sys.stderr)
+    written.append(figures.save(figures.nodal_quality_vs_y_figure(data67), args.out / MODES_FIGURES[6]))
+    written.append(figures.save(figures.frequencies_vs_y_figure(data67), args.out / MODES_FIGURES[7]))
+    return written
+
+
+def cmd_modes(args: argparse.Namespace) -> int:
+    """``modes``: modal analysis at ``--rho``; JSON on stdout, or a table and Figs. 4-7."""
+    from .modal import modal_analysis
+
+    params, model = _load_params(args)
+    N = params.flexibility.analysis_modes_per_link if args.modes_per_link is None else args.modes_per_link
+    basis = params.flexibility.basis if args.basis is None else args.basis
+    rig = _build_rig(params, N, basis)
+    rho = rig.reference_pose if args.rho is None else np.asarray(args.rho, dtype=float)
+    try:
+        ma = modal_analysis(rig, rho)
+    except (UnreachablePoseError, SingularConfigurationError) as err:
+        raise CliError("--rho {:g} {:g} {:g}: {}".format(*rho, err)) from None
+    report = _modes_report(ma, model)
+    if args.json:
+        print(json.dumps(report, indent=2))
+        return 0
+    print(_modes_table(report))
+    print()
+    for path in _modes_figures(ma, params, args):
+        print(f"wrote {path}")
+    return 0
+
+
+# ---------------------------------------------------------------------------
+# convergence
+# ---------------------------------------------------------------------------
+
+
+def _add_convergence_parser(sub) -> None:
+    p = sub.add_parser(
+        "convergence",
+        help="frequencies vs modes per link: writes convergence.md and convergence.png",
+        description=(
+            "Runs eq. (22) at the reference pose for several numbers of modes per link and writes "
+            "a Markdown table (with Table 3 of the paper) and a figure into --out."
+        ),
+    )
+    p.add_argument("--model", metavar="PATH", type=Path, default=None,
+                   help="rig parameter file (default: models/testbed.yaml of the package)")
+    p.add_argument("--basis", metavar="NAME", default=None,
+                   help="assumed-mode basis (default: flexibility.basis of the model)")
+    p.add_argument("--out", metavar="DIR", type=Path, default=Path("docs"),
+                   help="output directory (default: docs)")
+    p.add_argument("--table-modes", metavar="N", nargs="+", type=_positive_int, default=list(CONVERGENCE_TABLE_N),
+                   help="modes per link of the table columns (default: 2 10 20 40)")
+    p.add_argument("--figure-modes", metavar="N", nargs="+", type=_positive_int,
+                   default=list(CONVERGENCE_FIGURE_N),
+                   help="modes per link of the figure (default: 2 ... 40); the table's are added")
+    p.add_argument("--n-modes", metavar="K", type=_positive_int, default=8,
+                   help="number of frequencies, lowest first (default: 8)")
+    p.set_defaults(func=cmd_convergence)
+
+
+def cmd_convergence(args: argparse.Namespace) -> int:
+    """``convergence``: write ``convergence.md`` and ``convergence.png`` into ``--out``."""
+    from . import figures
+    from .beam import available_bases
+
+    params, model = _load_params(args)
+    basis = params.flexibility.basis if args.basis is None else args.basis
+    if basis not in available_bases():
+        raise CliError(f"unknown basis {basis!r}; valid values of basis: {', '.join(available_bases())}")
+    Ns = sorted(set(args.table_modes) | set(args.figure_modes) | {10})
+    data = figures.frequency_convergence(
+        params, Ns, n_modes=args.n_modes, basis=basis, progress=_StderrProgress("convergence, N")
+    )
+    fig_path = figures.save(figures.frequency_convergence_figure(data), args.out / "convergence.png")
+    text = figures.convergence_markdown(data, args.table_modes, figure_file=fig_path.name, source=model)
+    md_path = args.out / "convergence.md"
+    md_path.write_text(text, encoding="utf-8")
+    print(f"wrote {md_path}")
+    print(f"wrote {fig_path}")
+    return 0
+
+
+# ---------------------------------------------------------------------------
+# entry point
+# ---------------------------------------------------------------------------
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``drake-flexloop`` argument parser with every subcommand."""
+    parser = argparse.ArgumentParser(
+        prog=PROG,
+        description="The two-arm flexible closed-loop rig of Damaren (IJRR 2000), with Drake.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    _add_modes_parser(sub)
+    _add_convergence_parser(sub)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``drake-flexloop`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status.
+
+    Bad input gives status 2 and one line ``drake-flexloop <command>: error:
+    <message>`` on stderr. Usage errors raise ``SystemExit(2)`` from argparse.
+    """
+    args = build_parser().parse_args(argv)
+    try:
+        return args.func(args)
+    except CliError as err:
+        print(f"{PROG} {args.command}: error: {err}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
