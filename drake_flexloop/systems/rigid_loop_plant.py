@@ -1,0 +1,291 @@
+"""RigidLoopPlant: the rigid closed loop as a continuous MultibodyPlant plus loop closure.
+
+The rigid part of eq. (2) under constraint (1). A continuous-time
+``MultibodyPlant`` holds the tree cut at joint 6: B1, B2 (arm 1), the payload
+B3, B4, B5 (arm 2) and a stub body B6 on the far side of joint 6, joined by
+six revolute joints about z. Each of B1, B2, B4, B5 is lumped rigid (rotor +
+uniform link + stator); the payload is its own body. The motor rotor
+inertias of Table 2 are the actuators' reflected inertias
+(``set_default_rotor_inertia`` with gear ratio 1), so they act on the
+*relative* joint rates, as MODEL.md 3 says.
+
+A continuous MultibodyPlant refuses constraints, so :class:`LoopClosure`, a
+scalar-convertible Python system, computes the closure force
+``J_c^T lambda`` by Lilly-Orin (eqs. 10-12) with Baumgarte stabilisation and
+feeds it to the plant's ``applied_generalized_force`` port. The constraint is
+eq. (1) itself: B6's frame at joint 6 must stay at the ground pose
+(position of joint 6, orientation beta_6 = 0). B6 is welded to the ground by
+that constraint, so its (small) inertia never moves and does not change the
+closed-loop motion; it only keeps the cut tree's mass matrix regular.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.math import RigidTransform
+from pydrake.math import inv as drake_inv
+from pydrake.multibody.plant import MultibodyPlant
+from pydrake.multibody.tree import (
+    FixedOffsetFrame,
+    JacobianWrtVariable,
+    RevoluteJoint,
+    RotationalInertia,
+    SpatialInertia,
+)
+from pydrake.systems.framework import BasicVector_, Diagram, DiagramBuilder, LeafSystem_
+from pydrake.systems.primitives import MatrixGain
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from ..params import effective_b5_stator
+from ..rig import Rig
+
+__all__ = [
+    "lumped_body_inertias",
+    "build_rigid_multibody_plant",
+    "LoopClosure_",
+    "LoopClosure",
+    "RigidLoopPlant",
+    "DEFAULT_BAUMGARTE_RATE",
+]
+
+#: Baumgarte rate alpha (1/s): closure error obeys gddot + 2 alpha gdot + alpha^2 g = 0.
+DEFAULT_BAUMGARTE_RATE = 50.0
+
+#: Mass (kg) and centroidal inertia (kg m^2) of the stub body B6 beyond joint 6.
+_B6_MASS = 0.1
+_B6_INERTIA = 1e-4
+
+
+def lumped_body_inertias(rig: Rig):
+    """Rigid mass properties of B1..B5 lumped from rotor + link + stator.
+
+    Returns a list of five ``(mass, first_moment, second_moment)`` tuples in kg,
+    kg m and kg m^2, moments about each body's inboard joint along its axis
+    (the convention of Tables 1-2). The link is a uniform rod of its mass.
+    """
+    p = rig.params
+    out = []
+    B = p.bodies
+    for name, body in (("B1", B.B1), ("B2", B.B2), ("B3", None), ("B4", B.B4), ("B5", B.B5)):
+        if body is None:
+            seg = p.payload
+            out.append((seg.mass, seg.first_moment, seg.second_moment))
+            continue
+        r, L = body.rotor, body.link
+        s = effective_b5_stator(p) if name == "B5" else body.stator
+        a = r.length + L.length  # the stator's inboard end
+        m = r.mass + L.mass + s.mass
+        c = r.first_moment + L.mass * (r.length + 0.5 * L.length) + s.first_moment + s.mass * a
+        J = (
+            r.second_moment
+            + L.mass * (r.length**2 + r.length * L.length + L.length**2 / 3.0)
+            + s.second_moment
+            + 2.0 * a * s.first_moment
+            + s.mass * a**2
+        )
+        out.append((m, c, J))
+    return out
+
+
+def build_rigid_multibody_plant(rig: Rig) -> MultibodyPlant:
+    """A finalized continuous MultibodyPlant of the rigid rig cut at joint 6.
+
+    Bodies ``B1 B2 B3 B4 B5 B6``, joints ``joint1`` ... ``joint6`` (revolute,
+    axis +z) and actuators ``motor1`` ... ``motor6`` in joint order, so the
+    plant's positions are theta_1..theta_6. No gravity (the rig lies on a
+    table). Body frames have their origin at the inboard joint with x along
+    the body axis.
+    """
+    plant = MultibodyPlant(time_step=0.0)
+    plant.mutable_gravity_field().set_gravity_vector([0.0, 0.0, 0.0])
+    mi = plant.AddModelInstance("rig")
+    bodies = []
+    for k, (m, c, J) in enumerate(lumped_body_inertias(rig)):
+        x_cm = c / m
+        J_cm = J - m * x_cm**2
+        # planar body: only Izz matters; Ixx = Iyy = Izz keeps the 3D inertia valid
+        I = RotationalInertia(J_cm, J_cm, J_cm)
+        bodies.append(plant.AddRigidBody(f"B{k + 1}", mi, SpatialInertia.MakeFromCentralInertia(m, [x_cm, 0.0, 0.0], I)))
+    b6 = plant.AddRigidBody(
+        "B6", mi, SpatialInertia.MakeFromCentralInertia(_B6_MASS, [0.0, 0.0, 0.0], RotationalInertia(*(3 * [_B6_INERTIA])))
+    )
+    bodies.append(b6)
+    j1 = rig.joint1_position
+    parent = plant.AddFrame(FixedOffsetFrame("joint1_on_ground", plant.world_frame(), RigidTransform([j1[0], j1[1], 0.0])))
+    for k in range(6):
+        if k > 0:
+            parent = plant.AddFrame(
+                FixedOffsetFrame(
+                    f"joint{k + 1}_on_B{k}", bodies[k - 1].body_frame(), RigidTransform([rig.body_length[k - 1], 0.0, 0.0])
+                )
+            )
+        joint = plant.AddJoint(RevoluteJoint(f"joint{k + 1}", parent, bodies[k].body_frame(), [0.0, 0.0, 1.0]))
+        act = plant.AddJointActuator(f"motor{k + 1}", joint)
+        act.set_default_gear_ratio(1.0)
+        act.set_default_rotor_inertia(float(rig.motor_inertia[k]))
+    plant.Finalize()
+    return plant
+
+
+def _solve(A, B):
+    """A^-1 B for float or AutoDiffXd (object) matrices."""
+    if A.dtype == object or np.asarray(B).dtype == object:
+        return drake_inv(A) @ B
+    return np.linalg.solve(A, B)
+
+
+@TemplateSystem.define("LoopClosure_", T_list=[float, AutoDiffXd])
+def LoopClosure_(T):
+    """Loop-closure force J_c^T lambda for the cut rigid tree (Lilly-Orin, eqs. 10-12)."""
+
+    class Impl(LeafSystem_[T]):
+        """Loop-closure generalized force of the rigid rig, by Lilly-Orin with Baumgarte.
+
+        Inputs ``state`` (12: theta, thetadot of the cut tree) and ``tau`` (6,
+        N m). Outputs ``generalized_force`` (6, N m) = J_c^T lambda with
+        ``lambda = -(J_c M^-1 J_c^T)^-1 (J_c M^-1 (tau - C v) + Jdot_c v
+        + 2 alpha gdot + alpha^2 g)``, where ``g`` is the pose of B6 at joint 6
+        relative to the ground ([x, y, angle], eq. 1), ``closure_error`` (3:
+        g in m, m, rad) and ``rho`` (3: payload mass-centre pose [x, y, phi]).
+        Holds its own MultibodyPlant_[T] and a context of it.
+        """
+
+        def _construct(self, plant, rig, baumgarte_rate=DEFAULT_BAUMGARTE_RATE, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            if baumgarte_rate < 0:
+                raise ValueError(f"baumgarte_rate must be >= 0 (1/s), got {baumgarte_rate}")
+            self._plant_float = plant
+            self._rig = rig
+            self._alpha = float(baumgarte_rate)
+            self._plant = plant if T == float else plant.ToScalarType[T]()
+            self._plant_context = self._plant.CreateDefaultContext()
+            self._B6 = self._plant.GetBodyByName("B6").body_frame()
+            self._B3 = self._plant.GetBodyByName("B3").body_frame()
+            self._world = self._plant.world_frame()
+            self._j6 = np.array(rig.joint6_position, dtype=float)
+            self._x_P = float(rig.payload_com)
+            self._state_port = self.DeclareVectorInputPort("state", 12)
+            self._tau_port = self.DeclareVectorInputPort("tau", 6)
+            self.DeclareVectorOutputPort("generalized_force", 6, self.CalcGeneralizedForce)
+            self.DeclareVectorOutputPort(
+                "closure_error", 3, self.CalcClosureError, prerequisites_of_calc={self._state_port.ticket()}
+            )
+            self.DeclareVectorOutputPort("rho", 3, self.CalcRho, prerequisites_of_calc={self._state_port.ticket()})
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._plant_float, other._rig, other._alpha, converter=converter)
+
+        def _set_state(self, context):
+            x = self._state_port.Eval(context)
+            self._plant.SetPositionsAndVelocities(self._plant_context, x)
+            return x
+
+        def _closure_pose(self):
+            X = self._plant.CalcRelativeTransform(self._plant_context, self._world, self._B6)
+            p = X.translation()
+            Rm = X.rotation().matrix()
+            ang = np.arctan2(Rm[1, 0], Rm[0, 0]) if T == float else _atan2(Rm[1, 0], Rm[0, 0])
+            return np.array([p[0] - self._j6[0], p[1] - self._j6[1], ang])
+
+        def CalcClosureError(self, context, output: BasicVector_[T]):
+            self._set_state(context)
+            output.SetFromVector(self._closure_pose())
+
+        def CalcRho(self, context, output: BasicVector_[T]):
+            self._set_state(context)
+            X = self._plant.CalcRelativeTransform(self._plant_context, self._world, self._B3)
+            Rm = X.rotation().matrix()
+            p = X.translation() + Rm[:, 0] * self._x_P
+            ang = np.arctan2(Rm[1, 0], Rm[0, 0]) if T == float else _atan2(Rm[1, 0], Rm[0, 0])
+            output.SetFromVector(np.array([p[0], p[1], _wrap(ang - np.pi)]))
+
+        def CalcGeneralizedForce(self, context, output: BasicVector_[T]):
+            x = self._set_state(context)
+            v = x[6:]
+            tau = self._tau_port.Eval(context)
+            plant, pc = self._plant, self._plant_context
+            M = plant.CalcMassMatrix(pc)
+            Cv = plant.CalcBiasTerm(pc)
+            Js = plant.CalcJacobianSpatialVelocity(pc, JacobianWrtVariable.kV, self._B6, [0.0, 0.0, 0.0], self._world, self._world)
+            J = Js[[2, 3, 4]]  # rows: omega_z, v_x, v_y
+            A = plant.CalcBiasSpatialAcceleration(pc, JacobianWrtVariable.kV, self._B6, [0.0, 0.0, 0.0], self._world, self._world)
+            a_rot = A.rotational()
+            a_tr = A.translational()
+            Jdv = np.array([a_rot[2], a_tr[0], a_tr[1]])
+            g = self._closure_pose()
+            g = np.array([g[2], g[0], g[1]])  # same row order as J
+            gdot = J @ v
+            Minv = _inverse(M)
+            vdot_op = Minv @ (tau - Cv)
+            rhs = J @ vdot_op + Jdv + 2.0 * self._alpha * gdot + self._alpha**2 * g
+            MJt = Minv @ J.T
+            lam = -_solve(J @ MJt, rhs)
+            output.SetFromVector(J.T @ lam)
+
+    return Impl
+
+
+def _atan2(y, x):
+    from pydrake.math import atan2
+
+    return atan2(y, x)
+
+
+def _wrap(a):
+    v = a if isinstance(a, float) else a.value()
+    k = np.ceil((v - np.pi) / (2 * np.pi))
+    return a - 2 * np.pi * k
+
+
+def _inverse(M):
+    if M.dtype == object:
+        return drake_inv(M)
+    return np.linalg.inv(M)
+
+
+LoopClosure = LoopClosure_[None]
+
+
+class RigidLoopPlant(Diagram):
+    """The rigid closed loop: continuous MultibodyPlant (tree cut at joint 6) + LoopClosure.
+
+    Input port ``tau`` (6, N m, joint torques of motors 1..6). Output ports
+    ``theta_rigid`` (6, rad), ``theta_dot_rigid`` (6, rad/s), ``rho`` (3,
+    payload [x, y, phi]), ``state`` (12) and ``closure_error`` (3; m, m, rad:
+    pose of B6 at joint 6 minus the ground's).
+
+    Attributes ``plant`` (the MultibodyPlant) and ``loop_closure``.
+    """
+
+    def __init__(self, rig: Rig, *, baumgarte_rate: float = DEFAULT_BAUMGARTE_RATE):
+        Diagram.__init__(self)
+        builder = DiagramBuilder()
+        plant = builder.AddSystem(build_rigid_multibody_plant(rig))
+        plant.set_name("rigid_multibody_plant")
+        closure = builder.AddSystem(LoopClosure(plant, rig, baumgarte_rate))
+        closure.set_name("loop_closure")
+        builder.Connect(plant.get_state_output_port(), closure.GetInputPort("state"))
+        builder.Connect(closure.GetOutputPort("generalized_force"), plant.get_applied_generalized_force_input_port())
+        builder.ExportInput(plant.get_actuation_input_port(), "tau")
+        builder.ConnectInput("tau", closure.GetInputPort("tau"))
+        sel_q = builder.AddSystem(MatrixGain(np.hstack([np.eye(6), np.zeros((6, 6))])))
+        sel_v = builder.AddSystem(MatrixGain(np.hstack([np.zeros((6, 6)), np.eye(6)])))
+        builder.Connect(plant.get_state_output_port(), sel_q.get_input_port())
+        builder.Connect(plant.get_state_output_port(), sel_v.get_input_port())
+        builder.ExportOutput(sel_q.get_output_port(), "theta_rigid")
+        builder.ExportOutput(sel_v.get_output_port(), "theta_dot_rigid")
+        builder.ExportOutput(closure.GetOutputPort("rho"), "rho")
+        builder.ExportOutput(plant.get_state_output_port(), "state")
+        builder.ExportOutput(closure.GetOutputPort("closure_error"), "closure_error")
+        builder.BuildInto(self)
+        self.plant = plant
+        self.loop_closure = closure
+        self.rig = rig
+
+    def set_configuration(self, root_context, theta, theta_dot=None):
+        """Set the plant's joint angles (rad) and rates (rad/s) in the root diagram's context."""
+        pc = self.plant.GetMyMutableContextFromRoot(root_context)
+        self.plant.SetPositions(pc, np.asarray(theta, dtype=float))
+        if theta_dot is not None:
+            self.plant.SetVelocities(pc, np.asarray(theta_dot, dtype=float))
