@@ -628,7 +628,10 @@ def _convergence_prose(doubling, below: np.ndarray, rel10: np.ndarray, k6: int) 
     rate = " (doubling N halves the change: the last column is close to 2)" if doubling else ""
     if np.all(below > 0):
         worst = int(np.argmax(below))
-        where = f"the converged values lie below Table 3 (by {100 * below[worst]:.1f} % for mode {worst + 1}, the most)."
+        where = (
+            f"the converged values lie below Table 3 (by {100 * below[worst]:.1f} % for mode"
+            f" {worst + 1}, the most)."
+        )
     else:
         bad = ", ".join(str(k + 1) for k in np.flatnonzero(below <= 0))
         where = f"the converged values of modes {bad} do not lie below Table 3."

@@ -87,6 +87,23 @@ def test_unreachable_rho_exits_2_naming_rho(capsys):
     assert "Traceback" not in err
 
 
+def test_singular_rho_exits_2(capsys, rig_params):
+    """A pose that stretches arm 1 straight (J_1theta singular) gives exit status 2 and one line."""
+    from drake_flexloop.rig import build_rig
+
+    rig = build_rig(rig_params, modes_per_link=1)
+    # phi = 0 puts joint 3 at (x + x_P, y): with x = -x_P it sits straight
+    # above joint 1, 1e-10 m inside arm 1's reach L1 + L2.
+    x = -float(rig.payload_com)
+    y = float(rig.body_length[0] + rig.body_length[1]) - 1e-10
+    status = main(["modes", "--json", "--modes-per-link", "1", "--rho", repr(x), repr(y), "0"])
+    out, err = capsys.readouterr()
+    assert status == 2
+    assert out == ""
+    assert "--rho" in err and "straight or folded" in err
+    assert len(err.strip().splitlines()) == 1
+
+
 def test_malformed_model_exits_2_naming_the_field(capsys, tmp_path):
     """A model file with a negative EI gives exit status 2 and a message naming the field."""
     text = DEFAULT_RIG_PATH.read_text(encoding="utf-8").replace("EI: 39.3", "EI: -39.3", 1)
