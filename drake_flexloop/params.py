@@ -28,6 +28,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
+import types
 import typing
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -54,6 +55,7 @@ __all__ = [
     "RigParams",
     "load_rig",
     "load_rig_from_string",
+    "build_dataclass",
     "validate_rig",
     "effective_b5_stator",
     "scale_payload",
@@ -376,6 +378,12 @@ def _build(schema: Any, data: Any, path: str) -> Any:
         for f in dataclasses.fields(schema):
             sub = _join(path, f.name)
             if f.name not in data:
+                if f.default is not dataclasses.MISSING:
+                    kwargs[f.name] = f.default
+                    continue
+                if f.default_factory is not dataclasses.MISSING:
+                    kwargs[f.name] = f.default_factory()
+                    continue
                 raise ValueError(f"{sub}: missing key (expected {_type_name(hints[f.name])})")
             value = _build(hints[f.name], data[f.name], sub)
             rule = f.metadata.get("rule")
@@ -389,6 +397,18 @@ def _build(schema: Any, data: Any, path: str) -> Any:
         return schema(**kwargs)
 
     origin = typing.get_origin(schema)
+    if origin in (typing.Union, types.UnionType):
+        args = [a for a in typing.get_args(schema) if a is not type(None)]
+        if data is None and len(args) < len(typing.get_args(schema)):
+            return None
+        if len(args) == 1:
+            return _build(args[0], data, path)
+        raise TypeError(f"params.py: no loader for union type {schema!r} at {path}")
+    if origin is tuple and typing.get_args(schema)[-1:] == (Ellipsis,):
+        item = typing.get_args(schema)[0]
+        if not isinstance(data, (list, tuple)):
+            raise _wrong_type(path, data, f"a list of {_type_name(item)}s")
+        return tuple(_build(item, d, f"{path}[{i}]") for i, d in enumerate(data))
     if origin is tuple:
         args = typing.get_args(schema)
         expected = f"a list of {len(args)} {_type_name(args[0])}s"
@@ -426,6 +446,17 @@ def _build(schema: Any, data: Any, path: str) -> Any:
             raise _wrong_type(path, data, "a string")
         return data
     raise TypeError(f"params.py: no loader for field type {schema!r} at {path}")
+
+
+def build_dataclass(schema: Any, data: Any, path: str = "") -> Any:
+    """Build the dataclass ``schema`` from plain YAML data with the strict rules of this module.
+
+    Unknown keys, wrong types and (for fields without a default) missing keys
+    raise ``ValueError`` naming the dotted field path. Fields with defaults may
+    be omitted; ``X | None`` fields accept null; ``tuple[float, ...]`` takes a
+    list of any length. Range rules in field metadata (``_rule``) are checked.
+    """
+    return _build(schema, data, path)
 
 
 def _as_data(obj: Any) -> Any:
