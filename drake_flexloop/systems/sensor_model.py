@@ -1,0 +1,382 @@
+"""SensorModel and IdealSensors: the rig's encoders and strain gauges (Section 6).
+
+The paper's sensors (Section 6; MODEL.md 5): an encoder on each of the six
+joints, whose rates come from simple differencing, and three strain gauges
+on each of links 4 and 5.
+
+Strain convention
+-----------------
+A gauge at distance ``x_g`` from the root of link ``k`` reads
+
+    eps_g = h v_k''(x_g) = h psi''(x_g) . q_ek,
+
+with ``h = sensors.gauge_distance_from_neutral_axis``. The sign is +v'':
+the gauge sits on the face of the link at -h along the link's transverse
+axis (the side away from positive deflection), where bending that curves
+the link towards +v stretches the surface. The other face reads -h v''
+(the form quoted in :meth:`drake_flexloop.beam.ShapeBasis.curvatures`);
+the estimator (:mod:`drake_flexloop.systems.mu_tip_estimator`) divides by
+the same +h, so the choice only has to be the same in both places.
+
+Strain channels are ordered as the three gauges of link 4 (in the order of
+``sensors.gauge_positions_link4``) then the three of link 5.
+
+Randomness
+----------
+The strain noise of sample ``k`` (taken at ``t_k = k T``) is
+``strain_noise_std * w_k`` with ``w_k`` six standard normal numbers drawn
+from a counter-based generator (numpy's Philox with key ``seed`` and
+counter ``k``), where ``seed`` is a numeric parameter held in the context.
+So the noise is a pure function of the context (its seed and time): the
+same seed gives bit-identical logs in any process, whatever else was built
+before, and resetting or cloning a context needs no generator state.
+Drake's ``RandomSource`` was not used because pydrake 1.58 does not bind
+``set_fixed_seed``: its default-context seed comes from a process-wide
+instance counter, so reproducing a run would need every caller to call
+``SetRandomContext`` on the whole diagram, which also resets every other
+system's state to its default.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from ..params import Sensors
+from ..rig import Rig
+
+__all__ = [
+    "N_GAUGES",
+    "gauge_strain_matrix",
+    "SensorModel_",
+    "SensorModel",
+    "IdealSensors_",
+    "IdealSensors",
+    "add_sensor_model",
+    "add_ideal_sensors",
+]
+
+#: Strain channels: three gauges on link 4, then three on link 5.
+N_GAUGES = 6
+
+# Philox counter word that carries the sample index. Philox increments the
+# lowest word as it draws, so putting k in word 1 keeps the streams of
+# different samples disjoint (a draw of 6 normals uses a few words of word 0).
+_SAMPLE_COUNTER_WORD = 1
+# Seeds are held in a double-valued numeric parameter: integers below 2^53
+# are exact there.
+_MAX_SEED = 2**53
+
+
+def _check_seed(seed) -> int:
+    if isinstance(seed, bool) or not isinstance(seed, (int, np.integer)) or not 0 <= seed < _MAX_SEED:
+        raise ValueError(f"seed = {seed!r} is out of range; valid: an integer in [0, 2^53)")
+    return int(seed)
+
+
+def gauge_strain_matrix(rig: Rig, sensors: Sensors | None = None) -> np.ndarray:
+    """The matrix S (6, 4N) with gauge strains eps = S q_e (eps = h v''(x_g)).
+
+    Rows: gauges of link 4 then link 5; columns: q_e in link order B1, B2,
+    B4, B5. Row g of link k holds ``h psi''(x_g)`` in that link's N columns.
+
+    Parameters
+    ----------
+    rig : Rig
+    sensors : Sensors, optional
+        Gauge positions (m from each link's root) and ``h`` (m); default
+        ``rig.params.sensors``.
+    """
+    sensors = rig.params.sensors if sensors is None else sensors
+    N = rig.N
+    h = float(sensors.gauge_distance_from_neutral_axis)
+    S = np.zeros((N_GAUGES, 4 * N))
+    for row, slot, positions in ((0, 2, sensors.gauge_positions_link4), (3, 3, sensors.gauge_positions_link5)):
+        S[row:row + 3, slot * N:(slot + 1) * N] = h * rig.bases[slot].curvatures(np.asarray(positions, dtype=float))
+    return S
+
+
+def _is_float(T) -> bool:
+    return T is float
+
+
+@TemplateSystem.define("SensorModel_", T_list=[float, AutoDiffXd])
+def SensorModel_(T):
+    """Sampled, quantised and noisy encoders and strain gauges (Section 6)."""
+
+    class Impl(LeafSystem_[T]):
+        """Encoders and strain gauges sampled every ``sample_period`` with hold.
+
+        Inputs ``theta`` (6, rad, the true joint angles) and ``q_e`` (4N, the
+        elastic coordinates, link order B1, B2, B4, B5). Outputs, held
+        between samples:
+
+        * ``theta`` (6, rad): encoder readings ``round(theta / delta) delta``
+          with ``delta = 2 pi / encoder_counts_per_rev`` (round half to even);
+        * ``theta_dot`` (6, rad/s): ``(theta_k - theta_{k-1}) / T``;
+        * ``strain`` (6): ``S q_e + strain_noise_std w_k`` (S of
+          :func:`gauge_strain_matrix`, w_k standard normal, see the module
+          docstring; no noise with ``noise=False``);
+        * ``strain_rate`` (6, 1/s): ``(strain_k - strain_{k-1}) / T``.
+
+        Sampling: an initialization event takes sample 0 at the start time
+        t_0 and stores it as both the current and the previous sample, so
+        the rates are zero until the first periodic sample at t_0 + T (the
+        periodic update has offset T, period T: samples at k T). Without an
+        initialization (a bare context) the samples are zero. Discrete state
+        ``[theta_k, strain_k, theta_{k-1}, strain_{k-1}]`` (24). Numeric
+        parameter ``seed`` (1), default from the constructor; see
+        :meth:`set_seed`.
+
+        AutoDiffXd: quantisation shifts each angle by a constant
+        (``k delta - theta``), so gradients pass through unchanged, and the
+        noise is a constant added to the value; the seed parameter's
+        derivatives are ignored.
+
+        Parameters
+        ----------
+        rig : Rig
+            Geometry and shape functions (N = ``rig.N`` modes per link).
+        sensors : Sensors, optional
+            Default ``rig.params.sensors``.
+        noise : bool
+            False keeps quantisation and sampling and drops the strain noise.
+        seed : int
+            Default seed of the strain noise, an integer in [0, 2^53).
+        """
+
+        def _construct(self, rig: Rig, sensors: Sensors | None = None, noise: bool = True, seed: int = 0, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            sensors = rig.params.sensors if sensors is None else sensors
+            counts = sensors.encoder_counts_per_rev
+            if isinstance(counts, bool) or not isinstance(counts, (int, np.integer)) or counts <= 0:
+                raise ValueError(f"sensors.encoder_counts_per_rev = {counts!r} is out of range; valid: an integer > 0")
+            period = float(sensors.sample_period)
+            if not (math.isfinite(period) and period > 0.0):
+                raise ValueError(f"sensors.sample_period = {sensors.sample_period!r} is out of range; valid: (0, inf)")
+            std = float(sensors.strain_noise_std)
+            if not (math.isfinite(std) and std >= 0.0):
+                raise ValueError(f"sensors.strain_noise_std = {std!r} is out of range; valid: [0, inf)")
+            self._rig = rig
+            self._sensors = sensors
+            self._noise = bool(noise)
+            self._default_seed = _check_seed(seed)
+            self._delta = 2.0 * math.pi / int(counts)
+            self._period = period
+            self._std = std if self._noise else 0.0
+            self._S = gauge_strain_matrix(rig, sensors)
+            self._float = _is_float(T)
+
+            self._theta_port = self.DeclareVectorInputPort("theta", 6)
+            self._q_e_port = self.DeclareVectorInputPort("q_e", rig.n_e)
+            self.DeclareDiscreteState(4 * N_GAUGES)
+            self._seed_index = self.DeclareNumericParameter(BasicVector_[T]([float(self._default_seed)]))
+            self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+            self.DeclarePeriodicDiscreteUpdateEvent(period, period, self._update)
+            xd = {self.xd_ticket()}
+            self.DeclareVectorOutputPort("theta", 6, self.CalcTheta, prerequisites_of_calc=xd)
+            self.DeclareVectorOutputPort("theta_dot", 6, self.CalcThetaDot, prerequisites_of_calc=xd)
+            self.DeclareVectorOutputPort("strain", N_GAUGES, self.CalcStrain, prerequisites_of_calc=xd)
+            self.DeclareVectorOutputPort("strain_rate", N_GAUGES, self.CalcStrainRate, prerequisites_of_calc=xd)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(
+                self, other._rig, other._sensors, noise=other._noise, seed=other._default_seed, converter=converter
+            )
+
+        # -- properties -----------------------------------------------------
+
+        @property
+        def quantisation_step(self) -> float:
+            """Encoder resolution delta = 2 pi / counts per revolution, rad."""
+            return self._delta
+
+        @property
+        def sample_period(self) -> float:
+            """Sample period T, s."""
+            return self._period
+
+        @property
+        def noise_std(self) -> float:
+            """Standard deviation of the strain noise per sample (0 if noise is off)."""
+            return self._std
+
+        @property
+        def strain_matrix(self) -> np.ndarray:
+            """S (6, 4N): noise-free strains S q_e (a copy)."""
+            return self._S.copy()
+
+        def set_seed(self, context, seed: int) -> None:
+            """Set the strain-noise seed held in ``context`` (an integer in [0, 2^53))."""
+            seed = _check_seed(seed)
+            context.get_mutable_numeric_parameter(self._seed_index).SetAtIndex(0, T(float(seed)))
+
+        def get_seed(self, context) -> int:
+            """The strain-noise seed held in ``context``."""
+            value = context.get_numeric_parameter(self._seed_index).GetAtIndex(0)
+            return int(value if self._float else value.value())
+
+        # -- sampling -------------------------------------------------------
+
+        def _standard_normal(self, context) -> np.ndarray:
+            """w_k (6,): standard normals of the sample at the context's time."""
+            k = round(float(context.get_time() if self._float else context.get_time().value()) / self._period)
+            counter = [0, 0, 0, 0]
+            counter[_SAMPLE_COUNTER_WORD] = k % 2**64
+            bits = np.random.Philox(key=self.get_seed(context), counter=counter)
+            return np.random.Generator(bits).standard_normal(N_GAUGES)
+
+        def _sample(self, context) -> np.ndarray:
+            """[quantised theta, strain] (12,) from the inputs at this time."""
+            theta = self._theta_port.Eval(context)
+            q_e = self._q_e_port.Eval(context)
+            delta = self._delta
+            if self._float:
+                theta_meas = np.round(theta / delta) * delta
+            else:
+                values = np.array([a.value() for a in theta])
+                theta_meas = theta + (np.round(values / delta) * delta - values)
+            strain = self._S @ q_e
+            if self._std > 0.0:
+                strain = strain + self._std * self._standard_normal(context)
+            return np.concatenate([theta_meas, strain])
+
+        def _initialize(self, context, discrete_state):
+            sample = self._sample(context)
+            discrete_state.set_value(np.concatenate([sample, sample]))
+
+        def _update(self, context, discrete_state):
+            previous = context.get_discrete_state_vector().value()[: 2 * N_GAUGES]
+            discrete_state.set_value(np.concatenate([self._sample(context), previous]))
+
+        # -- outputs --------------------------------------------------------
+
+        def CalcTheta(self, context, output):
+            output.SetFromVector(context.get_discrete_state_vector().value()[0:6])
+
+        def CalcThetaDot(self, context, output):
+            x = context.get_discrete_state_vector().value()
+            output.SetFromVector((x[0:6] - x[12:18]) / self._period)
+
+        def CalcStrain(self, context, output):
+            output.SetFromVector(context.get_discrete_state_vector().value()[6:12])
+
+        def CalcStrainRate(self, context, output):
+            x = context.get_discrete_state_vector().value()
+            output.SetFromVector((x[6:12] - x[18:24]) / self._period)
+
+    return Impl
+
+
+SensorModel = SensorModel_[None]
+
+
+@TemplateSystem.define("IdealSensors_", T_list=[float, AutoDiffXd])
+def IdealSensors_(T):
+    """Exact sensors: the outputs of :class:`SensorModel` without its imperfections."""
+
+    class Impl(LeafSystem_[T]):
+        """Exact joint angles, rates, gauge strains and strain rates (no state).
+
+        Inputs ``theta`` (6, rad), ``theta_dot`` (6, rad/s), ``q_e`` (4N) and
+        ``q_e_dot`` (4N). Outputs, the same names as :class:`SensorModel`'s:
+        ``theta`` and ``theta_dot`` passed through, ``strain = S q_e`` and
+        ``strain_rate = S q_e_dot`` (6 each; S of :func:`gauge_strain_matrix`).
+        No quantisation, noise or sampling: the sensor option for
+        linearisation and for checking what the imperfections cost. Each
+        output depends only on its own input (direct feedthrough).
+        """
+
+        def _construct(self, rig: Rig, sensors: Sensors | None = None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            sensors = rig.params.sensors if sensors is None else sensors
+            self._rig = rig
+            self._sensors = sensors
+            self._S = gauge_strain_matrix(rig, sensors)
+            self._theta_port = self.DeclareVectorInputPort("theta", 6)
+            self._theta_dot_port = self.DeclareVectorInputPort("theta_dot", 6)
+            self._q_e_port = self.DeclareVectorInputPort("q_e", rig.n_e)
+            self._q_e_dot_port = self.DeclareVectorInputPort("q_e_dot", rig.n_e)
+            self.DeclareVectorOutputPort(
+                "theta", 6, self.CalcTheta, prerequisites_of_calc={self._theta_port.ticket()}
+            )
+            self.DeclareVectorOutputPort(
+                "theta_dot", 6, self.CalcThetaDot, prerequisites_of_calc={self._theta_dot_port.ticket()}
+            )
+            self.DeclareVectorOutputPort(
+                "strain", N_GAUGES, self.CalcStrain, prerequisites_of_calc={self._q_e_port.ticket()}
+            )
+            self.DeclareVectorOutputPort(
+                "strain_rate", N_GAUGES, self.CalcStrainRate, prerequisites_of_calc={self._q_e_dot_port.ticket()}
+            )
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._rig, other._sensors, converter=converter)
+
+        @property
+        def strain_matrix(self) -> np.ndarray:
+            """S (6, 4N): strains S q_e (a copy)."""
+            return self._S.copy()
+
+        def CalcTheta(self, context, output):
+            output.SetFromVector(self._theta_port.Eval(context))
+
+        def CalcThetaDot(self, context, output):
+            output.SetFromVector(self._theta_dot_port.Eval(context))
+
+        def CalcStrain(self, context, output):
+            output.SetFromVector(self._S @ self._q_e_port.Eval(context))
+
+        def CalcStrainRate(self, context, output):
+            output.SetFromVector(self._S @ self._q_e_dot_port.Eval(context))
+
+    return Impl
+
+
+IdealSensors = IdealSensors_[None]
+
+
+def add_sensor_model(
+    builder: DiagramBuilder,
+    rig: Rig,
+    sensors: Sensors | None = None,
+    *,
+    seed: int = 0,
+    noise: bool = True,
+    name: str = "sensors",
+) -> SensorModel:
+    """Add a :class:`SensorModel` (float) to ``builder``; its ports are left unconnected.
+
+    The seed becomes the default of the system's ``seed`` parameter, so every
+    context of the built diagram starts with it (no ``SetRandomContext``
+    needed). Connect the plant's ``theta`` and ``q_e`` to the inputs.
+
+    Parameters
+    ----------
+    builder : DiagramBuilder
+    rig : Rig
+    sensors : Sensors, optional
+        Default ``rig.params.sensors``.
+    seed : int
+        Strain-noise seed, an integer in [0, 2^53).
+    noise : bool
+        False: quantisation and sampling only (``--no-noise``).
+    name : str
+        System name in the diagram.
+    """
+    system = builder.AddSystem(SensorModel(rig, sensors, noise=noise, seed=seed))
+    system.set_name(name)
+    return system
+
+
+def add_ideal_sensors(
+    builder: DiagramBuilder, rig: Rig, sensors: Sensors | None = None, *, name: str = "sensors"
+) -> IdealSensors:
+    """Add :class:`IdealSensors` (float) to ``builder`` (``sensors: ideal``); ports unconnected."""
+    system = builder.AddSystem(IdealSensors(rig, sensors))
+    system.set_name(name)
+    return system
