@@ -26,6 +26,7 @@ from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
+from pydrake.math import inv as drake_inv
 
 from .kinematics import (
     _world_vector,
@@ -199,21 +200,28 @@ def forward_dynamics_lilly_orin(rig: Rig, q, qdot, tau, *, baumgarte_rate: float
     closure error obeys ``gddot + 2 a gdot + a^2 g = 0`` (Baumgarte), so a
     numerically drifting loop is pulled back closed; with 0 it obeys
     ``J_c qddot + Jdot_c qdot = 0`` exactly (eq. 11). ``damping`` is an
-    optional (N_e, N_e) matrix D adding ``-D qdot_e``. Float arrays.
+    optional (N_e, N_e) matrix D adding ``-D qdot_e``. Float or AutoDiffXd
+    (object) arrays.
     """
     tau = _check_tau(tau)
     if baumgarte_rate < 0:
         raise ValueError(f"baumgarte_rate must be >= 0 (1/s), got {baumgarte_rate}")
     terms = open_chain_terms(rig, q, qdot)
     Qf = _generalized_force(rig, terms, q, qdot, tau, damping)
-    cho = scipy.linalg.cho_factor(terms.M)
-    qdd_op = scipy.linalg.cho_solve(cho, Qf)
-    Minv_JcT = scipy.linalg.cho_solve(cho, terms.J_c.T)
+    if terms.M.dtype == object:  # AutoDiffXd: no LAPACK
+        Minv = drake_inv(terms.M)
+        qdd_op = Minv @ Qf
+        Minv_JcT = Minv @ terms.J_c.T
+    else:
+        cho = scipy.linalg.cho_factor(terms.M)
+        qdd_op = scipy.linalg.cho_solve(cho, Qf)
+        Minv_JcT = scipy.linalg.cho_solve(cho, terms.J_c.T)
     gdot = terms.J_c @ np.asarray(qdot)
     rhodd_op = terms.J_c @ qdd_op + terms.Jc_dot_qdot
     if baumgarte_rate:
         rhodd_op = rhodd_op + 2.0 * baumgarte_rate * gdot + baumgarte_rate**2 * terms.g
-    lam = -np.linalg.solve(terms.J_c @ Minv_JcT, rhodd_op)
+    Lam_inv = terms.J_c @ Minv_JcT
+    lam = -(drake_inv(Lam_inv) @ rhodd_op if Lam_inv.dtype == object else np.linalg.solve(Lam_inv, rhodd_op))
     qdd = qdd_op + Minv_JcT @ lam
     return ConstrainedAccel(qdd, lam, terms.g, gdot)
 

@@ -43,10 +43,12 @@ __all__ = [
     "rigid_inverse_kinematics",
     "rigid_forward_kinematics",
     "joint_positions",
+    "close_loop",
     "body_polylines",
     "mu_tip_pose",
     "check_jacobian_invertible",
     "wrap_angle",
+    "arm2_pose_from_tips",
 ]
 
 _S = np.array([[0.0, -1.0], [1.0, 0.0]])
@@ -359,6 +361,38 @@ def body_polylines(rig: Rig, q, n_link_points: int = 41):
     return out
 
 
+def close_loop(rig: Rig, q, qdot=None, *, tol: float = 1e-13, max_iter: int = 20):
+    """Re-solve arm 2's joints so that the loop closes: F_2(theta_2, q_2e) = F_1(theta_1, q_1e).
+
+    Newton iterations on theta_2 with J_2theta (eq. 6); theta_1 and q_e are
+    kept. If ``qdot`` is given, thetadot_2 is set so that J_c qdot = 0:
+    thetadot_2 = J_2theta^-1 (J_1theta thetadot_1 + J_1e qdot_1e - J_2e qdot_2e).
+    Returns ``(q, qdot)`` (qdot None if not given).
+
+    Raises SingularConfigurationError if J_2theta is singular, ValueError if
+    the iteration does not converge (the deformation is too large to close).
+    """
+    q = np.array(q, dtype=float)
+    for _ in range(max_iter):
+        ak = arm_kinematics(rig, q)
+        g = ak.rho1 - ak.rho2
+        g[2] = wrap_angle(g[2])
+        if np.max(np.abs(g)) < tol:
+            break
+        J2t = ak.J2[:, rig.keep][:, 3:6]
+        check_jacobian_invertible(J2t, "J_2theta")
+        q[3:6] += np.linalg.solve(J2t, g)
+    else:
+        raise ValueError(f"close_loop: closure residual {np.max(np.abs(g)):.3e} after {max_iter} iterations")
+    if qdot is None:
+        return q, None
+    qdot = np.array(qdot, dtype=float)
+    Jc = constraint_jacobian(rig, q)
+    rest = Jc @ qdot - Jc[:, 3:6] @ qdot[3:6]
+    qdot[3:6] = np.linalg.solve(-Jc[:, 3:6], rest)
+    return q, qdot
+
+
 def joint_positions(rig: Rig, q):
     """Positions of joints 1..6 reached through the chain from joint 1, (6, 2) in m.
 
@@ -482,3 +516,103 @@ def check_jacobian_invertible(J, name: str, tol: float = 1e-8):
         raise SingularConfigurationError(
             f"{name} is singular at this configuration (singular values {s.tolist()})"
         )
+
+
+def arm2_pose_from_tips(rig: Rig, theta2, v_tip, vp_tip):
+    """F_2 from the tip deflections and slopes of links 4 and 5, with Jacobians.
+
+    ``F_2(theta_2, q_2e)`` (eq. 6) depends on a link's deflection only through
+    its tip deflection ``v(l)`` and slope ``v'(l)``, because the stator is
+    clamped to the link tip (MODEL.md 4). Walking backwards from joint 6
+    (``beta_6 = 0``)::
+
+        beta_5 = -theta_6 - v_5',  beta_4 = beta_5 - theta_5 - v_4',
+        beta_3 = beta_4 - theta_4,
+        d_b = (l_r + l_L + l_s cos v_b', v_b + l_s sin v_b')   (b = 4, 5),
+        (x, y) = j_6 - R(beta_5) d_5 - R(beta_4) d_4 - R(beta_3) (L_P - x_P, 0),
+        phi = beta_3 - pi  (wrapped to (-pi, pi]).
+
+    Any deflection profile (a cubic fit, assumed modes) gives the same pose
+    as long as it has these tip values. Plain arithmetic, no ``np.linalg``:
+    it also runs on numpy object arrays of AutoDiffXd.
+
+    Parameters
+    ----------
+    rig : Rig
+    theta2 : array_like, (3,)
+        Joint angles theta_4, theta_5, theta_6, rad.
+    v_tip : array_like, (2,)
+        Tip deflections v_4(l_4), v_5(l_5), m.
+    vp_tip : array_like, (2,)
+        Tip slopes v_4'(l_4), v_5'(l_5), rad.
+
+    Returns
+    -------
+    rho : (3,) payload pose [x, y, phi] (m, m, rad).
+    J_theta : (3, 3) d rho / d theta_2 (J_2theta of eq. 6 at these tips).
+    J_tip : (3, 4) d rho / d (v_4(l), v_5(l), v_4'(l), v_5'(l)), columns in
+        that order (m/m, m/rad).
+    """
+    import math  # scalar trig on Python floats (imported here to leave the module head as it was)
+
+    theta2 = np.asarray(theta2)
+    v_tip = np.asarray(v_tip)
+    vp_tip = np.asarray(vp_tip)
+    for name, a, n in (("theta2", theta2, 3), ("v_tip", v_tip, 2), ("vp_tip", vp_tip, 2)):
+        if a.shape != (n,):
+            raise ValueError(f"{name} must have shape ({n},), got {a.shape}")
+    autodiff = object in (theta2.dtype, v_tip.dtype, vp_tip.dtype)
+    if autodiff:
+        cos, sin, dtype = np.cos, np.sin, object  # np.cos calls AutoDiffXd.cos()
+        th4, th5, th6 = theta2
+        v4, v5 = v_tip
+        vp4, vp5 = vp_tip
+    else:
+        cos, sin, dtype = math.cos, math.sin, float
+        # Python floats: scalar arithmetic on them is several times faster
+        # than on numpy scalars, and this runs at every integrator stage.
+        th4, th5, th6 = theta2.tolist()
+        v4, v5 = v_tip.tolist()
+        vp4, vp5 = vp_tip.tolist()
+    X4, X5 = float(rig.tip_x[3]), float(rig.tip_x[4])
+    s4, s5 = float(rig.stator_length[3]), float(rig.stator_length[4])
+    d3 = rig.payload_length - rig.payload_com
+    j6x, j6y = float(rig.joint6_position[0]), float(rig.joint6_position[1])
+
+    b5 = -th6 - vp5
+    b4 = b5 - th5 - vp4
+    b3 = b4 - th4
+    c3, n3 = cos(b3), sin(b3)
+    c4, n4 = cos(b4), sin(b4)
+    c5, n5 = cos(b5), sin(b5)
+    cv4, sv4 = cos(vp4), sin(vp4)
+    cv5, sv5 = cos(vp5), sin(vp5)
+    # Body-frame vectors d_b and their world images W_b = R(beta_b) d_b.
+    d4x, d4y = X4 + s4 * cv4, v4 + s4 * sv4
+    d5x, d5y = X5 + s5 * cv5, v5 + s5 * sv5
+    W3x, W3y = d3 * c3, d3 * n3
+    W4x, W4y = c4 * d4x - n4 * d4y, n4 * d4x + c4 * d4y
+    W5x, W5y = c5 * d5x - n5 * d5y, n5 * d5x + c5 * d5y
+    # Sums from the payload outwards: U_j = W_3 + ... + W_j.
+    U4x, U4y = W3x + W4x, W3y + W4y
+    U5x, U5y = U4x + W5x, U4y + W5y
+
+    phi = b3 - math.pi
+    phi_val = float(phi.value()) if autodiff and hasattr(phi, "value") else float(phi)
+    phi = phi - 2.0 * math.pi * math.ceil((phi_val - math.pi) / (2.0 * math.pi))
+
+    # One (3, 8) block [rho | J_theta | J_tip], returned as views.
+    # J_theta: theta_j lowers every beta_b with b <= j by 1, and
+    # d(R d)/d beta = S R d, so column j of the position rows is +S U_j; phi
+    # falls by 1 per joint. J_tip: v_b moves joint b's end along
+    # R(beta_b) (0, 1); v_b' turns beta_b and all inboard bodies (like
+    # theta_b) and swings the stator about the tip, by l_s R(beta_b + v_b') (0, 1).
+    a4x, a4y = -s4 * sin(b4 + vp4), s4 * cos(b4 + vp4)
+    a5x, a5y = -s5 * sin(b5 + vp5), s5 * cos(b5 + vp5)
+    out = np.array(
+        [[j6x - U5x, -W3y, -U4y, -U5y, n4, n5, -U4y - a4x, -U5y - a5x],
+         [j6y - U5y, W3x, U4x, U5x, -c4, -c5, U4x - a4y, U5x - a5y],
+         [phi, -1.0, -1.0, -1.0, 0.0, 0.0, -1.0, -1.0]],
+        dtype=dtype,
+    )
+    return out[:, 0], out[:, 1:4], out[:, 4:8]
