@@ -1,0 +1,279 @@
+"""MuTipEstimator: payload pose and mu-tip output from encoders and gauges.
+
+Section 6 of the paper: the three strain gauges on each of links 4 and 5
+fit the deflection profile ``v(x) = q1 x^2 + q2 x^3`` by least squares;
+arm 2's forward kinematics with those deflections gives the payload pose
+``rho = F_2(theta_2, q_2e)``; the controller's output is the mu-tip pose of
+eq. (9),
+
+    rho_mu = mu rho + (1 - mu) [C1 F_1(theta_1, 0) + C2 F_2(theta_2, 0)],
+
+with its rate from eq. (8) under the paper's approximation
+``J_itheta(theta_i, q_ie) ~ J_itheta(theta_i, 0)``,
+
+    rho_mu_dot = mu rho_dot
+                 + (1 - mu) [C1 J_1theta(theta_1, 0) theta_1_dot
+                             + C2 J_2theta(theta_2, 0) theta_2_dot],
+
+where ``rho_dot = J_2theta(theta_2, tips) theta_2_dot + (d rho / d tips)
+tips_dot`` is the exact rate of the fitted ``rho``. Since the F_i(theta_i,
+0) are rigid maps, ``rho_mu_dot`` is the exact time derivative of
+``rho_mu`` along the measured signals.
+
+Gauge fit: with ``h`` the gauge distance from the neutral axis and the
+strain convention ``eps = h v''`` of :mod:`~drake_flexloop.systems.sensor_model`,
+``v''(x_g) = 2 q1 + 6 q2 x_g = eps_g / h`` for the three gauges of a link,
+solved by least squares; then ``v(l) = q1 l^2 + q2 l^3`` and ``v'(l) = 2 q1
+l + 3 q2 l^2`` at the link length l. All of it is one constant matrix
+(:func:`tip_deflection_map`), applied alike to strains and strain rates.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem_, ValueProducer
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from ..kinematics import arm2_pose_from_tips
+from ..params import Sensors
+from ..rig import Rig
+from .sensor_model import N_GAUGES
+
+__all__ = [
+    "tip_deflection_map",
+    "rigid_arm1_pose",
+    "MuTipEstimator_",
+    "MuTipEstimator",
+]
+
+
+def _check_fraction(name: str, value, low_closed: bool) -> float:
+    """``value`` as a float in [0, 1] (``low_closed``) or (0, 1), else ValueError naming it."""
+    valid = "[0, 1]" if low_closed else "(0, 1)"
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} = {value!r} has the wrong type; expected a number in {valid}")
+    x = float(value)
+    inside = (0.0 <= x <= 1.0) if low_closed else (0.0 < x < 1.0)
+    if not (math.isfinite(x) and inside):
+        raise ValueError(f"{name} = {value!r} is out of range; valid: {valid}")
+    return x
+
+
+def tip_deflection_map(rig: Rig, sensors: Sensors | None = None) -> np.ndarray:
+    """The matrix T (4, 6) with [v_4(l), v_5(l), v_4'(l), v_5'(l)] = T eps.
+
+    ``eps`` = the six gauge strains (link 4 then link 5). Per link, the
+    least-squares fit of ``v''(x_g) = 2 q1 + 6 q2 x_g = eps_g / h`` gives
+    ``(q1, q2) = A^+ eps / h`` with ``A = [2, 6 x_g]`` (3, 2); the tip rows
+    are ``[l^2, l^3] A^+ / h`` (m) and ``[2 l, 3 l^2] A^+ / h`` (rad).
+
+    Raises
+    ------
+    ValueError
+        If a link's gauges cannot determine both coefficients (fewer than
+        two distinct positions), or ``h`` is not positive.
+    """
+    sensors = rig.params.sensors if sensors is None else sensors
+    h = float(sensors.gauge_distance_from_neutral_axis)
+    if not (math.isfinite(h) and h > 0.0):
+        raise ValueError(f"sensors.gauge_distance_from_neutral_axis = {h!r} is out of range; valid: (0, inf)")
+    T = np.zeros((4, N_GAUGES))
+    for k, (name, slot) in enumerate((("gauge_positions_link4", 2), ("gauge_positions_link5", 3))):
+        x = np.asarray(getattr(sensors, name), dtype=float)
+        A = np.column_stack([np.full(x.shape, 2.0), 6.0 * x])
+        if x.shape != (3,) or np.linalg.matrix_rank(A) < 2:
+            raise ValueError(
+                f"sensors.{name} = {x.tolist()!r} cannot fit v = q1 x^2 + q2 x^3;"
+                " valid: three positions, at least two distinct"
+            )
+        l = rig.bases[slot].length
+        A_pinv = np.linalg.pinv(A) / h  # (2, 3): (q1, q2) from strains
+        T[k, 3 * k:3 * k + 3] = np.array([l**2, l**3]) @ A_pinv
+        T[2 + k, 3 * k:3 * k + 3] = np.array([2.0 * l, 3.0 * l**2]) @ A_pinv
+    return T
+
+
+def rigid_arm1_pose(rig: Rig, theta1):
+    """F_1(theta_1, 0) and J_1theta(theta_1, 0): rigid arm 1, (3,) and (3, 3).
+
+    ``beta_1 = theta_1``, ``beta_2 = beta_1 + theta_2``, ``beta_3 = beta_2 +
+    theta_3``; ``(x, y) = j_1 + L_1 e(beta_1) + L_2 e(beta_2) + x_P e(beta_3)``
+    with the rigid body lengths L and ``e(b) = (cos b, sin b)``; ``phi =
+    beta_3 - pi`` wrapped to (-pi, pi]. Floats or AutoDiffXd object arrays.
+    """
+    theta1 = np.asarray(theta1)
+    if theta1.shape != (3,):
+        raise ValueError(f"theta1 must have shape (3,), got {theta1.shape}")
+    if theta1.dtype == object:
+        cos, sin, dtype = np.cos, np.sin, object
+        t1, t2, t3 = theta1
+    else:
+        cos, sin, dtype = math.cos, math.sin, float
+        t1, t2, t3 = theta1.tolist()  # Python floats: fast scalar arithmetic
+    L1, L2 = float(rig.body_length[0]), float(rig.body_length[1])
+    xP = float(rig.payload_com)
+    j1x, j1y = float(rig.joint1_position[0]), float(rig.joint1_position[1])
+    b1 = t1
+    b2 = b1 + t2
+    b3 = b2 + t3
+    W1x, W1y = L1 * cos(b1), L1 * sin(b1)
+    W2x, W2y = L2 * cos(b2), L2 * sin(b2)
+    W3x, W3y = xP * cos(b3), xP * sin(b3)
+    U2x, U2y = W2x + W3x, W2y + W3y  # joint 2 to the mass centre
+    U1x, U1y = W1x + U2x, W1y + U2y  # joint 1 to the mass centre
+    phi = b3 - math.pi
+    phi_val = float(phi.value()) if dtype is object and hasattr(phi, "value") else float(phi)
+    phi = phi - 2.0 * math.pi * math.ceil((phi_val - math.pi) / (2.0 * math.pi))
+    # One (3, 4) block [rho | J_1theta]: column j of J is S times the vector
+    # from joint j to the mass centre; phi rises by 1 per joint.
+    out = np.array(
+        [[j1x + U1x, -U1y, -U2y, -W3y],
+         [j1y + U1y, U1x, U2x, W3x],
+         [phi, 1.0, 1.0, 1.0]],
+        dtype=dtype,
+    )
+    return out[:, 0], out[:, 1:4]
+
+
+@TemplateSystem.define("MuTipEstimator_", T_list=[float, AutoDiffXd])
+def MuTipEstimator_(T):
+    """Payload pose and mu-tip output of eqs. (8)-(9) from the sensors."""
+
+    class Impl(LeafSystem_[T]):
+        """rho, rho_dot, rho_mu and rho_mu_dot from encoders and gauges (no state).
+
+        Inputs ``theta`` (6, rad), ``theta_dot`` (6, rad/s), ``strain`` (6)
+        and ``strain_rate`` (6, 1/s), as :class:`SensorModel` or
+        :class:`IdealSensors` output them. Outputs ``rho`` (3: payload
+        [x, y, phi], m, m, rad), ``rho_dot`` (3), ``rho_mu`` (3) and
+        ``rho_mu_dot`` (3), see the module docstring. ``rho`` and ``rho_mu``
+        depend on ``theta`` and ``strain`` only; the rates on all four
+        inputs. The poses and Jacobians are computed once per input change
+        in a cache entry shared by the four outputs.
+
+        Parameters
+        ----------
+        rig : Rig
+            Geometry (body lengths, link lengths, joint positions).
+        mu : float
+            Weight of the payload pose in eq. (9), in [0, 1].
+        C1 : float
+            Load share of arm 1, in (0, 1); C2 = 1 - C1.
+        sensors : Sensors, optional
+            Gauge positions and h; default ``rig.params.sensors``.
+
+        Raises
+        ------
+        ValueError
+            If ``mu`` or ``C1`` is outside its range (the message names it).
+        """
+
+        def _construct(self, rig: Rig, mu: float, C1: float, sensors: Sensors | None = None, converter=None):
+            LeafSystem_[T].__init__(self, converter)
+            self._mu = _check_fraction("mu", mu, low_closed=True)
+            self._C1 = _check_fraction("C1", C1, low_closed=False)
+            self._C2 = 1.0 - self._C1
+            sensors = rig.params.sensors if sensors is None else sensors
+            self._rig = rig
+            self._sensors = sensors
+            self._T_tip = tip_deflection_map(rig, sensors)
+            self._zeros2 = np.zeros(2)
+            # eq. (9) weights: rho_mu = mu rho + w1 F_1(theta_1, 0) + w2 F_2(theta_2, 0)
+            self._w1 = (1.0 - self._mu) * self._C1
+            self._w2 = (1.0 - self._mu) * self._C2
+
+            self._theta_port = self.DeclareVectorInputPort("theta", 6)
+            self._theta_dot_port = self.DeclareVectorInputPort("theta_dot", 6)
+            self._strain_port = self.DeclareVectorInputPort("strain", N_GAUGES)
+            self._strain_rate_port = self.DeclareVectorInputPort("strain_rate", N_GAUGES)
+
+            pose_prereqs = {self._theta_port.ticket(), self._strain_port.ticket()}
+            self._pose_cache = self.DeclareCacheEntry(
+                "poses and Jacobians",
+                ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcPoses),
+                prerequisites_of_calc=pose_prereqs,
+            )
+            rate_prereqs = {
+                self._pose_cache.ticket(),
+                self._theta_dot_port.ticket(),
+                self._strain_rate_port.ticket(),
+            }
+            self._rate_cache = self.DeclareCacheEntry(
+                "rates",
+                ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcRates),
+                prerequisites_of_calc=rate_prereqs,
+            )
+            pose = {self._pose_cache.ticket()}
+            rate = {self._rate_cache.ticket()}
+            self.DeclareVectorOutputPort("rho", 3, self.CalcRho, prerequisites_of_calc=pose)
+            self.DeclareVectorOutputPort("rho_dot", 3, self.CalcRhoDot, prerequisites_of_calc=rate)
+            self.DeclareVectorOutputPort("rho_mu", 3, self.CalcRhoMu, prerequisites_of_calc=pose)
+            self.DeclareVectorOutputPort("rho_mu_dot", 3, self.CalcRhoMuDot, prerequisites_of_calc=rate)
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(self, other._rig, other._mu, other._C1, other._sensors, converter=converter)
+
+        @property
+        def mu(self) -> float:
+            """mu of eq. (9)."""
+            return self._mu
+
+        @property
+        def C1(self) -> float:
+            """Load share C1 of arm 1 (C2 = 1 - C1)."""
+            return self._C1
+
+        @property
+        def tip_map(self) -> np.ndarray:
+            """T (4, 6): [v_4(l), v_5(l), v_4'(l), v_5'(l)] = T strain (a copy)."""
+            return self._T_tip.copy()
+
+        # -- cache entries --------------------------------------------------
+
+        def _CalcPoses(self, context, value):
+            """(rho, rho_mu, J_2theta, J_2tip, J_1theta(., 0), J_2theta(., 0))."""
+            rig = self._rig
+            theta = self._theta_port.Eval(context)
+            tips = self._T_tip @ self._strain_port.Eval(context)
+            theta2 = theta[3:6]
+            rho, J_2theta, J_2tip = arm2_pose_from_tips(rig, theta2, tips[0:2], tips[2:4])
+            F1, J_1theta_0 = rigid_arm1_pose(rig, theta[0:3])
+            F2, J_2theta_0, _ = arm2_pose_from_tips(rig, theta2, self._zeros2, self._zeros2)
+            rho_mu = self._mu * rho + self._w1 * F1 + self._w2 * F2  # eq. (9)
+            value.set_value((rho, rho_mu, J_2theta, J_2tip, J_1theta_0, J_2theta_0))
+
+        def _CalcRates(self, context, value):
+            """(rho_dot, rho_mu_dot)."""
+            _, _, J_2theta, J_2tip, J_1theta_0, J_2theta_0 = self._pose_cache.Eval(context)
+            theta_dot = self._theta_dot_port.Eval(context)
+            tips_dot = self._T_tip @ self._strain_rate_port.Eval(context)
+            theta1_dot, theta2_dot = theta_dot[0:3], theta_dot[3:6]
+            rho_dot = J_2theta @ theta2_dot + J_2tip @ tips_dot
+            # eq. (8) with J_itheta(theta_i, q_ie) ~ J_itheta(theta_i, 0)
+            rho_mu_dot = (
+                self._mu * rho_dot + self._w1 * (J_1theta_0 @ theta1_dot) + self._w2 * (J_2theta_0 @ theta2_dot)
+            )
+            value.set_value((rho_dot, rho_mu_dot))
+
+        # -- outputs --------------------------------------------------------
+
+        def CalcRho(self, context, output):
+            output.SetFromVector(self._pose_cache.Eval(context)[0])
+
+        def CalcRhoMu(self, context, output):
+            output.SetFromVector(self._pose_cache.Eval(context)[1])
+
+        def CalcRhoDot(self, context, output):
+            output.SetFromVector(self._rate_cache.Eval(context)[0])
+
+        def CalcRhoMuDot(self, context, output):
+            output.SetFromVector(self._rate_cache.Eval(context)[1])
+
+    return Impl
+
+
+MuTipEstimator = MuTipEstimator_[None]
