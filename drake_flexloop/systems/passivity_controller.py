@@ -1,0 +1,339 @@
+"""PassivityController: the paper's control law (54) as a stateless Drake system.
+
+Eq. (54) combines the load sharing (28), the feedforward (48) and the
+strictly passive feedback (53)::
+
+    tau_hat = M_rhorho (rhoddot_d - Lambda rhotildedot_mu)
+              + C_rho(rho, rhodot) (rhodot_d - Lambda rhotilde_mu)
+              - K_d (rhotildedot_mu + Lambda rhotilde_mu)
+    tau     = [C1 J_1theta(theta_1)  C2 J_2theta(theta_2)]^T tau_hat          (28)
+
+with ``rhotilde_mu = rho_mu - rho_d`` (the paper's approximation
+``rho_mu,d = rho_d``; the phi component is wrapped to (-pi, pi]) and
+``rhotildedot_mu = rho_mu_dot - rhodot_d``. ``J_itheta`` are the rigid arm
+Jacobians at the *measured* joint angles (zero deflection).
+
+Two feedforwards:
+
+* ``"paper"``: ``M_rhorho = M_P`` (constant), ``C_rho = O``, as in the
+  experiments of Section 6;
+* ``"full"``: ``M_rhorho(rho)`` of eq. (39) and ``C_rho(rho, rhodot)`` of
+  eq. (45) of the rigid rig (arms, stators, rotors, payload and motor
+  inertias), evaluated at the rigid inverse kinematics of the input ``rho``
+  (:mod:`drake_flexloop.task_space`). On a rigid rig with ``mu``-tip equal
+  to the payload this makes the tracking error dynamics exactly
+  ``M_rhorho s' + (C_rho + K_d) s = 0``.
+
+Scalar types: float and AutoDiffXd, for both feedforwards (the task-space
+model's closed form runs on AutoDiffXd; its inverse kinematics carries exact
+first derivatives by a Newton step, see :mod:`drake_flexloop.task_space`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.autodiffutils import AutoDiffXd
+from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.scalar_conversion import TemplateSystem
+
+from ..gains import gains_from_eq56
+from ..kinematics import wrap_angle
+from ..params import ControllerParams
+from ..rig import Rig, build_rig
+from ..task_space import task_space_model
+
+__all__ = [
+    "PassivityController_",
+    "PassivityController",
+    "FEEDFORWARDS",
+    "passivity_controller_from_params",
+]
+
+#: Valid values of the ``feedforward`` parameter.
+FEEDFORWARDS = ("paper", "full")
+
+#: Input ports in declaration order, with sizes.
+_INPUTS = (
+    ("rho_mu", 3),  # m, m, rad: mu-tip pose of eq. (9)
+    ("rho_mu_dot", 3),  # m/s, m/s, rad/s
+    ("rho", 3),  # m, m, rad: payload pose (full feedforward only)
+    ("rho_dot", 3),  # m/s, m/s, rad/s (full feedforward only)
+    ("theta", 6),  # rad: measured joint angles
+    ("rho_d", 3),  # m, m, rad
+    ("rhodot_d", 3),  # m/s, m/s, rad/s
+    ("rhoddot_d", 3),  # m/s^2, m/s^2, rad/s^2
+)
+
+
+def _check_unit(name: str, value, low_closed: bool, valid: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    value = float(value)
+    ok = (0.0 <= value <= 1.0) if low_closed else (0.0 < value < 1.0)
+    if not ok:
+        raise ValueError(f"{name} = {value!r} is out of range; valid: {valid}")
+    return value
+
+
+def _check_spd(name: str, value) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a (3, 3) matrix of numbers, got {value!r}") from exc
+    if arr.shape != (3, 3) or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be a finite (3, 3) matrix, got shape {arr.shape}")
+    if np.max(np.abs(arr - arr.T)) > 1e-12 * max(1.0, np.max(np.abs(arr))):
+        raise ValueError(f"{name} must be symmetric (eqs. 53 and the filtered error ask {name} = {name}^T > 0)")
+    if np.min(np.linalg.eigvalsh(arr)) <= 0.0:
+        raise ValueError(f"{name} must be positive definite; valid: {name} = {name}^T > 0")
+    return 0.5 * (arr + arr.T)
+
+
+def _check_M_P(value) -> np.ndarray:
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"M_P must be 3 positive numbers (kg, kg, kg m^2), got {value!r}") from exc
+    if arr.shape != (3,) or not np.all(np.isfinite(arr)) or np.any(arr <= 0.0):
+        raise ValueError(
+            f"M_P = {value!r} is out of range; valid: 3 finite numbers > 0 (diag{{m_P, m_P, J_P}},"
+            " kg, kg, kg m^2)"
+        )
+    return arr
+
+
+@TemplateSystem.define("PassivityController_", T_list=[float, AutoDiffXd])
+def PassivityController_(T):
+    """The passivity-based controller of eq. (54), for scalar type T."""
+
+    class Impl(LeafSystem_[T]):
+        """Stateless controller of eq. (54) with load sharing (28).
+
+        Input ports: ``rho_mu`` (3), ``rho_mu_dot`` (3), ``rho`` (3),
+        ``rho_dot`` (3), ``theta`` (6), ``rho_d`` (3), ``rhodot_d`` (3),
+        ``rhoddot_d`` (3) in m, rad and their rates. ``rho`` and ``rho_dot``
+        are read only by the ``"full"`` feedforward (with ``"paper"`` they
+        may stay unconnected).
+
+        Output ports: ``tau`` (6, N m, joints 1..6) and ``tau_hat`` (3: N, N,
+        N m), both direct feedthrough.
+
+        Parameters
+        ----------
+        rig : Rig
+            The rig whose rigid arm Jacobians J_itheta(theta_i, 0) split the
+            torques (28).
+        C1 : float
+            Load share of arm 1, in (0, 1); C2 = 1 - C1.
+        mu : float
+            The mu of the mu-tip (9), in [0, 1]. The controller does not use
+            it (``rho_mu`` arrives as an input); stored for reporting.
+        M_P : array_like (3,)
+            diag{m_P, m_P, J_P}, kg, kg, kg m^2: the "paper" feedforward's
+            mass matrix and the gain rule's (56).
+        Lambda, K_d : array_like (3, 3), optional
+            Symmetric positive-definite gains, 1/s and N s/m (N m s/rad for
+            phi). Give both, or give ``Omega_c`` and ``zeta`` instead.
+        Omega_c, zeta : float, optional
+            Bandwidth (rad/s, > 0) and damping ratio (>= 1) for
+            :func:`drake_flexloop.gains.gains_from_eq56`.
+        feedforward : {"paper", "full"}
+            ``"paper"``: M_rhorho = M_P, C_rho = O; ``"full"``: eqs. (39), (45).
+        rig0 : Rig, optional
+            The rigid rig (N = 0) of the ``"full"`` feedforward; default:
+            built from ``rig.params``.
+        """
+
+        def _construct(
+            self,
+            rig: Rig,
+            *,
+            C1: float,
+            mu: float,
+            M_P,
+            Lambda=None,
+            K_d=None,
+            Omega_c: float | None = None,
+            zeta: float | None = None,
+            feedforward: str = "paper",
+            rig0: Rig | None = None,
+            converter=None,
+        ):
+            LeafSystem_[T].__init__(self, converter)
+            if not isinstance(rig, Rig):
+                raise ValueError(f"rig must be a drake_flexloop.rig.Rig, got {type(rig).__name__}")
+            if feedforward not in FEEDFORWARDS:
+                raise ValueError(
+                    f"feedforward = {feedforward!r} is not a valid choice; valid: {', '.join(map(repr, FEEDFORWARDS))}"
+                )
+            self._C1 = _check_unit("C1", C1, False, "(0, 1) (load share of arm 1, C2 = 1 - C1)")
+            self._mu = _check_unit("mu", mu, True, "[0, 1]")
+            self._M_P = _check_M_P(M_P)
+            by_gains = Lambda is not None or K_d is not None
+            by_rule = Omega_c is not None or zeta is not None
+            if by_gains == by_rule or (by_gains and (Lambda is None or K_d is None)) or (
+                by_rule and (Omega_c is None or zeta is None)
+            ):
+                raise ValueError(
+                    "give the gains either as Lambda and K_d (both) or as Omega_c and zeta (both, eq. 56)"
+                )
+            if by_rule:
+                Lambda, K_d = gains_from_eq56(self._M_P, Omega_c, zeta)
+            self._Lambda = _check_spd("Lambda", Lambda)
+            self._K_d = _check_spd("K_d", K_d)
+            self._Omega_c = None if Omega_c is None else float(Omega_c)
+            self._zeta = None if zeta is None else float(zeta)
+            self._feedforward = feedforward
+            self._rig = rig
+            self._jac_model = task_space_model(rig)
+            self._rig0 = None
+            self._model0 = None
+            if feedforward == "full":
+                self._rig0 = rig0 if rig0 is not None else build_rig(rig.params, modes_per_link=0)
+                if not isinstance(self._rig0, Rig):
+                    raise ValueError(f"rig0 must be a drake_flexloop.rig.Rig, got {type(self._rig0).__name__}")
+                self._model0 = task_space_model(self._rig0)
+            self._M_P_mat = np.diag(self._M_P)
+
+            ports = {name: self.DeclareVectorInputPort(name, size) for name, size in _INPUTS}
+            self._rho_mu_port = ports["rho_mu"]
+            self._rho_mu_dot_port = ports["rho_mu_dot"]
+            self._rho_port = ports["rho"]
+            self._rho_dot_port = ports["rho_dot"]
+            self._theta_port = ports["theta"]
+            self._rho_d_port = ports["rho_d"]
+            self._rhodot_d_port = ports["rhodot_d"]
+            self._rhoddot_d_port = ports["rhoddot_d"]
+            used = ["rho_mu", "rho_mu_dot", "rho_d", "rhodot_d", "rhoddot_d"]
+            if feedforward == "full":
+                used += ["rho", "rho_dot"]
+            tau_hat_deps = {ports[n].ticket() for n in used}
+            self._tau_hat_port = self.DeclareVectorOutputPort(
+                "tau_hat", 3, self.CalcTauHat, prerequisites_of_calc=tau_hat_deps
+            )
+            self._tau_port = self.DeclareVectorOutputPort(
+                "tau", 6, self.CalcTorque, prerequisites_of_calc=tau_hat_deps | {ports["theta"].ticket()}
+            )
+
+        def _construct_copy(self, other, converter=None):
+            Impl._construct(
+                self,
+                other._rig,
+                C1=other._C1,
+                mu=other._mu,
+                M_P=other._M_P,
+                Lambda=other._Lambda,
+                K_d=other._K_d,
+                feedforward=other._feedforward,
+                rig0=other._rig0,
+                converter=converter,
+            )
+            self._Omega_c = other._Omega_c
+            self._zeta = other._zeta
+
+        # ---- parameters, for reporting --------------------------------------
+
+        @property
+        def C1(self) -> float:
+            """Load share of arm 1."""
+            return self._C1
+
+        @property
+        def C2(self) -> float:
+            """Load share of arm 2, 1 - C1."""
+            return 1.0 - self._C1
+
+        @property
+        def mu(self) -> float:
+            """mu of the mu-tip (9) this controller is meant for (not used in the law)."""
+            return self._mu
+
+        @property
+        def M_P(self) -> np.ndarray:
+            """diag{m_P, m_P, J_P}, (3,)."""
+            return self._M_P.copy()
+
+        @property
+        def Lambda(self) -> np.ndarray:
+            """Lambda, (3, 3), 1/s."""
+            return self._Lambda.copy()
+
+        @property
+        def K_d(self) -> np.ndarray:
+            """K_d, (3, 3)."""
+            return self._K_d.copy()
+
+        @property
+        def feedforward(self) -> str:
+            """'paper' or 'full'."""
+            return self._feedforward
+
+        # ---- the law ----------------------------------------------------------
+
+        def tau_hat_of(self, rho_mu, rho_mu_dot, rho, rho_dot, rho_d, rhodot_d, rhoddot_d):
+            """tau_hat of eq. (54) from its signals (arrays (3,) of T); rho, rho_dot unused for 'paper'."""
+            e = rho_mu - rho_d
+            e[2] = wrap_angle(e[2:3])[0]
+            edot = rho_mu_dot - rhodot_d
+            Lam = self._Lambda
+            if self._feedforward == "paper":
+                ff = self._M_P_mat @ (rhoddot_d - Lam @ edot)
+            else:
+                M, C = self._model0.mass_and_coriolis(rho, rho_dot)
+                ff = M @ (rhoddot_d - Lam @ edot) + C @ (rhodot_d - Lam @ e)
+            return ff - self._K_d @ (edot + Lam @ e)
+
+        def torques_of(self, theta, tau_hat):
+            """tau = [C1 J_1theta(theta_1), C2 J_2theta(theta_2)]^T tau_hat of eq. (28), (6,)."""
+            J = self._jac_model.rigid_arm_jacobians(theta)
+            return np.concatenate([self._C1 * (J[0].T @ tau_hat), (1.0 - self._C1) * (J[1].T @ tau_hat)])
+
+        def CalcTauHat(self, context, output: BasicVector_[T]):
+            full = self._feedforward == "full"
+            tau_hat = self.tau_hat_of(
+                self._rho_mu_port.Eval(context),
+                self._rho_mu_dot_port.Eval(context),
+                self._rho_port.Eval(context) if full else None,
+                self._rho_dot_port.Eval(context) if full else None,
+                self._rho_d_port.Eval(context),
+                self._rhodot_d_port.Eval(context),
+                self._rhoddot_d_port.Eval(context),
+            )
+            output.SetFromVector(tau_hat)
+
+        def CalcTorque(self, context, output: BasicVector_[T]):
+            tau_hat = self._tau_hat_port.Eval(context)
+            output.SetFromVector(self.torques_of(self._theta_port.Eval(context), tau_hat))
+
+    return Impl
+
+
+PassivityController = PassivityController_[None]
+
+
+def passivity_controller_from_params(
+    rig: Rig,
+    controller: ControllerParams,
+    *,
+    mu: float,
+    feedforward: str = "paper",
+    rig0: Rig | None = None,
+    C1: float | None = None,
+):
+    """A float :class:`PassivityController` from the model file's ``controller`` block.
+
+    Gains by eq. (56) with ``controller.Omega_c`` and ``controller.zeta``
+    (the feasible one, not ``zeta_paper``); ``C1`` defaults to
+    ``controller.C1``. ``mu`` is the manoeuvre's (``controller.mu_line`` or
+    ``controller.mu_circle``).
+    """
+    return PassivityController(
+        rig,
+        C1=controller.C1 if C1 is None else C1,
+        mu=mu,
+        M_P=controller.M_P,
+        Omega_c=controller.Omega_c,
+        zeta=controller.zeta,
+        feedforward=feedforward,
+        rig0=rig0,
+    )
