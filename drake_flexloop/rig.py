@@ -221,9 +221,11 @@ def build_rig(
         stator_mass[b] = stator.mass
         stator_com[b] = stator.first_moment / stator.mass
         stator_icm[b] = stator.second_moment - stator.first_moment**2 / stator.mass
-        bas = beam.make_basis(basis_name, link.length, N)
-        bases.append(bas)
         rho = link.mass / link.length
+        # The tip-body data is used only by bases that need it ("loaded").
+        tip = beam.TipBody(stator.mass, stator.first_moment, stator.second_moment)
+        bas = beam.make_basis(basis_name, link.length, N, tip=tip, mass_per_length=rho, EI=link.EI)
+        bases.append(bas)
         u0, ux, upsi, w = _virtual_link_points(bas, rho, rotor.length, P)
         link_u0[b], link_ux[b], link_upsi[b], link_w[b] = u0, ux, upsi, w
         psi_tip[b] = bas.tip_values()
