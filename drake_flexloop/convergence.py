@@ -499,7 +499,7 @@ def format_report(
     if confirmations:
         add(f"* The other fast bases at their highest count agree with them to (max over the first {nm} "
             "modes, relative) " + "; ".join(confirmations) + ".")
-    if ref_seq is not None:
+    if ref_seq is not None and np.any(ref_seq.counts >= 8):
         add(f"* `{study.reference_basis}` itself settles: beyond N = 8 its frequencies change by less than "
             f"{np.nanmax(np.abs(study.relative_errors(study.reference_basis)[ref_seq.counts >= 8])):.0e} "
             "(rounding).")
