@@ -11,6 +11,12 @@ Commands (one ``cmd_<name>`` function each, thin over the library):
     The frequencies for several numbers of modes per link: writes
     ``convergence.md`` (table, Table 3, commentary) and ``convergence.png``
     into ``--out`` (the repository keeps them in ``docs/``).
+``bases``
+    Compares the assumed-mode bases (issue #6): the first eight frequencies
+    for 1..``--max-modes-per-link`` functions per link and each basis,
+    against converged values, with a recommendation; writes
+    ``basis_convergence.md`` and ``basis_convergence.png`` into ``--out``
+    (:mod:`drake_flexloop.convergence`).
 
 Adding a command: write ``_add_<name>_parser(subparsers)`` that registers
 its options (reuse :func:`add_model_options` for ``--model``,
@@ -38,7 +44,7 @@ import numpy as np
 from .kinematics import SingularConfigurationError, UnreachablePoseError
 from .params import DEFAULT_RIG_PATH, RigParams, load_rig
 
-__all__ = ["CliError", "main", "build_parser", "add_model_options", "cmd_modes", "cmd_convergence"]
+__all__ = ["CliError", "main", "build_parser", "add_model_options", "cmd_modes", "cmd_convergence", "cmd_bases"]
 
 PROG = "drake-flexloop"
 
@@ -329,6 +335,54 @@ def cmd_convergence(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------------
+# bases
+# ---------------------------------------------------------------------------
+
+
+def _add_bases_parser(sub) -> None:
+    p = sub.add_parser(
+        "bases",
+        help="compare the assumed-mode bases: writes basis_convergence.md and basis_convergence.png",
+        description=(
+            "Runs eq. (22) at the reference pose for each assumed-mode basis and 1..N functions per link, "
+            "gets converged values (Richardson extrapolation of clamped_free, confirmed by the best basis "
+            "at a high count) and writes a Markdown report with a recommendation and a figure into --out."
+        ),
+    )
+    p.add_argument("--model", metavar="PATH", type=Path, default=None,
+                   help="rig parameter file (default: models/testbed.yaml of the package)")
+    p.add_argument("--bases", metavar="NAME", nargs="+", default=None,
+                   help="bases to compare (default: every registered basis)")
+    p.add_argument("--max-modes-per-link", metavar="N", type=_positive_int, default=40,
+                   help="largest number of functions per link (default: 40)")
+    p.add_argument("--out", metavar="DIR", type=Path, default=Path("docs"),
+                   help="output directory (default: docs)")
+    p.set_defaults(func=cmd_bases)
+
+
+def cmd_bases(args: argparse.Namespace) -> int:
+    """``bases``: write ``basis_convergence.md`` and ``basis_convergence.png`` into ``--out``."""
+    from .convergence import convergence_study, format_report, plot_convergence
+
+    params, _ = _load_params(args)
+    try:
+        study = convergence_study(
+            params, bases=args.bases, counts=range(1, args.max_modes_per_link + 1),
+            progress=lambda msg: print(f"{PROG} bases: {msg}", file=sys.stderr, flush=True),
+        )
+    except ValueError as err:  # unknown basis
+        raise CliError(str(err)) from None
+    args.out.mkdir(parents=True, exist_ok=True)
+    fig_path = args.out / "basis_convergence.png"
+    plot_convergence(study).savefig(fig_path, dpi=110)
+    md_path = args.out / "basis_convergence.md"
+    md_path.write_text(format_report(study, figure=fig_path.name, command=f"{PROG} bases"), encoding="utf-8")
+    print(f"wrote {md_path}")
+    print(f"wrote {fig_path}")
+    return 0
+
+
+# ---------------------------------------------------------------------------
 # entry point
 # ---------------------------------------------------------------------------
 
@@ -342,6 +396,7 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_modes_parser(sub)
     _add_convergence_parser(sub)
+    _add_bases_parser(sub)
     return parser
 
 

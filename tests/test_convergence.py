@@ -92,3 +92,17 @@ def test_unknown_basis_is_rejected(rig_params):
     """An unknown basis name raises ValueError naming 'basis' before any work is done."""
     with pytest.raises(ValueError, match="basis"):
         convergence_study(rig_params, bases=["chebyshev"], counts=[1])
+
+
+def test_cli_bases_writes_report_and_figure(capsys, tmp_path):
+    """drake-flexloop bases writes basis_convergence.md and .png into --out; an unknown basis exits 2."""
+    from drake_flexloop.cli import main
+
+    status = main(["bases", "--out", str(tmp_path), "--bases", "legendre", "craig_bampton",
+                   "--max-modes-per-link", "4"])
+    assert status == 0
+    text = (tmp_path / "basis_convergence.md").read_text(encoding="utf-8")
+    assert "drake-flexloop bases" in text and "| `legendre` | 2 |" in text
+    assert (tmp_path / "basis_convergence.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert main(["bases", "--out", str(tmp_path), "--bases", "chebyshev", "--max-modes-per-link", "1"]) == 2
+    assert "valid values of basis" in capsys.readouterr().err
