@@ -305,3 +305,204 @@ class FastDynamics:
             self.rig, q, qdot, tau, baumgarte_rate=self.alpha, damping=self.damping
         )
         return out.qddot, out.lam, out.g, out.gdot
+
+
+@_njit
+def _rigid_jac_kernel(theta, body_length, s_len, xP, LP, j1, j6):
+    """Arm Jacobians at q_e = 0: J_1theta, J_1tip, J_2theta, J_2tip (see rigid_arm_jacobians)."""
+    J1t = np.zeros((3, 3))
+    J1tip = np.zeros((3, 4))
+    J2t = np.zeros((3, 3))
+    J2tip = np.zeros((3, 4))
+    # ---- arm 1, forward from joint 1
+    b0 = theta[0]
+    b1 = b0 + theta[1]
+    b2 = b1 + theta[2]
+    betas = (b0, b1)
+    p = np.zeros((3, 2))  # joints 1, 2, 3
+    p[0, 0] = j1[0]
+    p[0, 1] = j1[1]
+    for k in range(2):
+        c = np.cos(betas[k])
+        s = np.sin(betas[k])
+        p[k + 1, 0] = p[k, 0] + c * body_length[k]
+        p[k + 1, 1] = p[k, 1] + s * body_length[k]
+    c2 = np.cos(b2)
+    s2 = np.sin(b2)
+    F0 = p[2, 0] + c2 * xP
+    F1 = p[2, 1] + s2 * xP
+    for k in range(3):
+        J1t[0, k] = -(F1 - p[k, 1])
+        J1t[1, k] = F0 - p[k, 0]
+        J1t[2, k] = 1.0
+    for k in range(2):
+        c = np.cos(betas[k])
+        s = np.sin(betas[k])
+        # tip deflection v_k moves everything outboard along the body's y axis
+        J1tip[0, k] = -s
+        J1tip[1, k] = c
+        # tip slope rotates the tip frame and all outboard bodies about the link tip
+        tx = p[k + 1, 0] - c * s_len[k]
+        ty = p[k + 1, 1] - s * s_len[k]
+        J1tip[0, 2 + k] = -(F1 - ty)
+        J1tip[1, 2 + k] = F0 - tx
+        J1tip[2, 2 + k] = 1.0
+    # ---- arm 2, backward from joint 6: beta5' = -theta6, beta4' = beta5' - theta5, beta3' = beta4' - theta4
+    g5 = -theta[5]
+    g4 = g5 - theta[4]
+    g3 = g4 - theta[3]
+    c5 = np.cos(g5)
+    s5 = np.sin(g5)
+    c4 = np.cos(g4)
+    s4 = np.sin(g4)
+    c3 = np.cos(g3)
+    s3 = np.sin(g3)
+    q5x = j6[0] - c5 * body_length[4]  # joint 5
+    q5y = j6[1] - s5 * body_length[4]
+    q4x = q5x - c4 * body_length[3]  # joint 4
+    q4y = q5y - s4 * body_length[3]
+    G0 = q4x - c3 * (LP - xP)
+    G1 = q4y - s3 * (LP - xP)
+    # d/dtheta_{4,5,6}: rotation by -1 about joints 4, 5, 6 of what lies towards the payload
+    piv = ((q4x, q4y), (q5x, q5y), (j6[0], j6[1]))
+    for k in range(3):
+        J2t[0, k] = (G1 - piv[k][1])
+        J2t[1, k] = -(G0 - piv[k][0])
+        J2t[2, k] = -1.0
+    # tips of links 4 (B4, body 3) and 5 (B5, body 4): columns v4, v5, v4', v5'
+    cs = ((c4, s4), (c5, s5))
+    outer = ((q5x, q5y), (j6[0], j6[1]))  # outboard joint of B4 and B5
+    for k in range(2):
+        c = cs[k][0]
+        s = cs[k][1]
+        J2tip[0, k] = s
+        J2tip[1, k] = -c
+        tx = outer[k][0] - c * s_len[3 + k]
+        ty = outer[k][1] - s * s_len[3 + k]
+        J2tip[0, 2 + k] = (G1 - ty)
+        J2tip[1, 2 + k] = -(G0 - tx)
+        J2tip[2, 2 + k] = -1.0
+    return J1t, J1tip, J2t, J2tip
+
+
+def rigid_arm_jacobians(rig: Rig, theta):
+    """J_1theta, J_1e, J_2theta, J_2e of eq. (6) at (theta, q_e = 0), fast (float).
+
+    Each link enters F_i only through its tip deflection v(l) and slope
+    v'(l), so ``J_ie = J_i,tip Psi_i`` with Psi_i the tip values and slopes of
+    the shape functions. Equals :func:`drake_flexloop.kinematics.arm_jacobians`
+    at q_e = 0 (tested).
+    """
+    theta = np.ascontiguousarray(theta, dtype=float)
+    J1t, J1tip, J2t, J2tip = _rigid_jac_kernel(
+        theta, rig.body_length, rig.stator_length, float(rig.payload_com), float(rig.payload_length),
+        np.asarray(rig.joint1_position, dtype=float), np.asarray(rig.joint6_position, dtype=float),
+    )
+    Psi1, Psi2 = _tip_maps(rig)
+    return J1t, J1tip @ Psi1, J2t, J2tip @ Psi2
+
+
+def _tip_maps(rig: Rig):
+    """(4, 2N) maps from q_1e and q_2e to [v_a(l), v_b(l), v_a'(l), v_b'(l)] of each arm's links."""
+    cache = rig.__dict__.setdefault("_fast_tip_maps", None)
+    if cache is not None:
+        return cache
+    N = rig.N
+    maps = []
+    for a, b in ((0, 1), (3, 4)):
+        P = np.zeros((4, 2 * N))
+        P[0, :N] = rig.psi_tip[a]
+        P[1, N:] = rig.psi_tip[b]
+        P[2, :N] = rig.dpsi_tip[a]
+        P[3, N:] = rig.dpsi_tip[b]
+        maps.append(P)
+    object.__setattr__(rig, "_fast_tip_maps", tuple(maps))
+    return rig._fast_tip_maps
+
+
+@_njit
+def _inv3(A):
+    """Inverse of a 3x3 matrix by cofactors."""
+    a, b, c = A[0, 0], A[0, 1], A[0, 2]
+    d, e, f = A[1, 0], A[1, 1], A[1, 2]
+    g, h, i = A[2, 0], A[2, 1], A[2, 2]
+    co0 = e * i - f * h
+    co1 = f * g - d * i
+    co2 = d * h - e * g
+    det = a * co0 + b * co1 + c * co2
+    out = np.empty((3, 3))
+    out[0, 0] = co0 / det
+    out[1, 0] = co1 / det
+    out[2, 0] = co2 / det
+    out[0, 1] = (c * h - b * i) / det
+    out[1, 1] = (a * i - c * g) / det
+    out[2, 1] = (b * g - a * h) / det
+    out[0, 2] = (b * f - c * e) / det
+    out[1, 2] = (c * d - a * f) / det
+    out[2, 2] = (a * e - b * d) / det
+    return out
+
+
+@_njit
+def _flex_modes_kernel(theta, body_length, s_len, xP, LP, j1, j6, Psi1, Psi2):
+    """Jacobian products used by FlexibleModes at (theta, q_e = 0).
+
+    Returns (G, H): G (N_e, 6) maps tau to the generalised force on q_e,
+    -J_ie^T J_itheta^-T tau_i; H (6, N_e) maps q_e to the joint-angle
+    correction J_itheta^-1 J_ie q_ie.
+    """
+    J1t, J1tip, J2t, J2tip = _rigid_jac_kernel(theta, body_length, s_len, xP, LP, j1, j6)
+    J1e = J1tip @ Psi1
+    J2e = J2tip @ Psi2
+    A1 = _inv3(J1t)
+    A2 = _inv3(J2t)
+    n1 = J1e.shape[1]
+    n2 = J2e.shape[1]
+    G = np.zeros((n1 + n2, 6))
+    H = np.zeros((6, n1 + n2))
+    G[:n1, 0:3] = -(J1e.T @ A1.T)
+    G[n1:, 3:6] = -(J2e.T @ A2.T)
+    H[0:3, :n1] = A1 @ J1e
+    H[3:6, n1:] = A2 @ J2e
+    return G, H
+
+
+def flexible_modes_maps(rig: Rig, theta):
+    """(G, H) of eq. (46) at the rigid configuration theta (float, compiled).
+
+    ``G tau`` is the generalised force on q_e, ``-J_ie^T J_itheta^-T tau_i``;
+    ``H q_e`` is the joint-angle correction ``J_itheta^-1 J_ie q_ie``.
+    """
+    Psi1, Psi2 = _tip_maps(rig)
+    return _flex_modes_kernel(
+        np.ascontiguousarray(theta, dtype=float), rig.body_length, rig.stator_length,
+        float(rig.payload_com), float(rig.payload_length),
+        np.asarray(rig.joint1_position, dtype=float), np.asarray(rig.joint6_position, dtype=float),
+        np.ascontiguousarray(Psi1), np.ascontiguousarray(Psi2),
+    )
+
+
+@_njit
+def _closure_force_kernel(M, Cv, J, Jdv, g, v, tau, alpha):
+    n = M.shape[0]
+    rhs = np.empty((n, 4))
+    rhs[:, 0] = tau - Cv
+    rhs[:, 1:] = J.T
+    X = np.linalg.solve(M, rhs)
+    vdot_op = np.ascontiguousarray(X[:, 0])
+    MJt = np.ascontiguousarray(X[:, 1:])
+    r = J @ vdot_op + Jdv + 2.0 * alpha * (J @ v) + alpha * alpha * g
+    lam = -(_inv3(J @ MJt) @ r)
+    return J.T @ lam
+
+
+def closure_force(M, Cv, J, Jdv, g, v, tau, alpha: float):
+    """Lilly-Orin loop-closure generalised force J^T lambda (eqs. 10-12) with Baumgarte rate alpha.
+
+    ``lambda = -(J M^-1 J^T)^-1 (J M^-1 (tau - C v) + Jdot v + 2 alpha J v + alpha^2 g)``
+    for a 3-row constraint Jacobian J (float, compiled).
+    """
+    return _closure_force_kernel(
+        np.ascontiguousarray(M), np.ascontiguousarray(Cv), np.ascontiguousarray(J), np.ascontiguousarray(Jdv),
+        np.ascontiguousarray(g), np.ascontiguousarray(v), np.ascontiguousarray(tau), float(alpha),
+    )

@@ -60,7 +60,6 @@ class IntegratorConfig:
             accuracy=self.accuracy,
             use_error_control=self.use_error_control,
             target_realtime_rate=0.0,
-            publish_every_time_step=False,
         )
 
 
@@ -124,6 +123,8 @@ class Scenario:
     modes_per_link: int = 2  # shape functions per link (0: rigid rig)
     basis: str | None = None  # assumed-mode basis; null: the model file's flexibility.basis
     mass_matrix: Literal["reference", "current"] = "reference"  # where Mhat_ee of (40) is evaluated (design plant)
+    forward_dynamics: Literal["lilly_orin", "null_space"] = "lilly_orin"  # truth plant: eqs. (10-12) or (13-18)
+    baumgarte_rate: float = 50.0  # 1/s, loop-closure stabilisation (Lilly-Orin)
     modal_damping_ratio: float | None = None  # structural damping ratio; null: the model file's
     duration: float = 4.0  # s
     integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
@@ -150,6 +151,7 @@ def validate_scenario(sc: Scenario) -> Scenario:
     _range(sc.duration > 0, "duration", sc.duration, "(0, inf) s")
     _range(sc.modes_per_link >= 0, "modes_per_link", sc.modes_per_link, "integers >= 0")
     _range(sc.log_period > 0, "log_period", sc.log_period, "(0, inf) s")
+    _range(sc.baumgarte_rate >= 0, "baumgarte_rate", sc.baumgarte_rate, "[0, inf) 1/s")
     if sc.modal_damping_ratio is not None:
         _range(sc.modal_damping_ratio >= 0, "modal_damping_ratio", sc.modal_damping_ratio, "[0, inf)")
     it = sc.integrator

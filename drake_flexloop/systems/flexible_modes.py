@@ -16,6 +16,7 @@ from pydrake.math import inv as drake_inv
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from ..fast_dynamics import flexible_modes_maps
 from ..kinematics import arm_kinematics
 from ..modal import modal_analysis
 from ..rig import Rig
@@ -84,6 +85,7 @@ def FlexibleModes_(T):
             self._Mh_inv = np.linalg.inv(Mh)
             self._Minv_K = self._Mh_inv @ rig.K_ee
             self._Minv_D = self._Mh_inv @ D
+            self._memo = None  # (theta bytes, (G, H)): a pure-function cache of the last configuration
             self._tau_port = self.DeclareVectorInputPort("tau", 6)
             self._theta_port = self.DeclareVectorInputPort("theta_rigid", 6)
             self._theta_dot_port = self.DeclareVectorInputPort("theta_dot_rigid", 6)
@@ -111,6 +113,15 @@ def FlexibleModes_(T):
         def _x(self, context):
             return context.get_continuous_state_vector().CopyToVector()
 
+        def _maps(self, theta):
+            """(G, H) at theta: G tau = force on q_e, H q_e = joint correction (float, memoised)."""
+            key = theta.tobytes()
+            if self._memo is not None and self._memo[0] == key:
+                return self._memo[1]
+            maps = flexible_modes_maps(self._rig, theta)
+            self._memo = (key, maps)
+            return maps
+
         def _jacobians(self, theta):
             rig = self._rig
             q = np.zeros(rig.n, dtype=theta.dtype)
@@ -122,6 +133,8 @@ def FlexibleModes_(T):
             return J1[:, sl["theta1"]], J1[:, sl["q1e"]], J2[:, sl["theta2"]], J2[:, sl["q2e"]]
 
         def _joint_correction(self, theta, qe):
+            if T == float:
+                return self._maps(theta)[1] @ qe
             J1t, J1e, J2t, J2e = self._jacobians(theta)
             N2 = 2 * self._rig.N
             return np.concatenate([_solve(J1t, J1e @ qe[:N2]), _solve(J2t, J2e @ qe[N2:])])
@@ -153,9 +166,12 @@ def FlexibleModes_(T):
             qe, qed = x[:n_e], x[n_e:]
             tau = self._tau_port.Eval(context)
             theta = self._theta_port.Eval(context)
-            J1t, J1e, J2t, J2e = self._jacobians(theta)
             # generalised force on q_ie: -J_ie^T J_itheta^-T tau_i
-            f = -np.concatenate([J1e.T @ _solve(J1t.T, tau[:3]), J2e.T @ _solve(J2t.T, tau[3:])])
+            if T == float:
+                f = self._maps(theta)[0] @ tau
+            else:
+                J1t, J1e, J2t, J2e = self._jacobians(theta)
+                f = -np.concatenate([J1e.T @ _solve(J1t.T, tau[:3]), J2e.T @ _solve(J2t.T, tau[3:])])
             if self._mass_matrix == "current":
                 rho = arm_kinematics(self._rig, np.r_[theta, np.zeros(n_e)]).rho1
                 Mh, D = _mhat_and_modal_damping(self._rig, rho, self._zeta)

@@ -37,6 +37,7 @@ from pydrake.systems.framework import BasicVector_, Diagram, DiagramBuilder, Lea
 from pydrake.systems.primitives import MatrixGain
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from ..fast_dynamics import closure_force
 from ..params import effective_b5_stator
 from ..rig import Rig
 
@@ -215,11 +216,15 @@ def LoopClosure_(T):
             Jdv = np.array([a_rot[2], a_tr[0], a_tr[1]])
             g = self._closure_pose()
             g = np.array([g[2], g[0], g[1]])  # same row order as J
+            if T == float:
+                output.SetFromVector(closure_force(M, Cv, J, Jdv, g, v, tau, self._alpha))
+                return
             gdot = J @ v
-            Minv = _inverse(M)
-            vdot_op = Minv @ (tau - Cv)
+            if True:
+                Minv = _inverse(M)
+                vdot_op = Minv @ (tau - Cv)
+                MJt = Minv @ J.T
             rhs = J @ vdot_op + Jdv + 2.0 * self._alpha * gdot + self._alpha**2 * g
-            MJt = Minv @ J.T
             lam = -_solve(J @ MJt, rhs)
             output.SetFromVector(J.T @ lam)
 
