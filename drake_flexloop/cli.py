@@ -17,6 +17,16 @@ Commands (one ``cmd_<name>`` function each, thin over the library):
     against converged values, with a recommendation; writes
     ``basis_convergence.md`` and ``basis_convergence.png`` into ``--out``
     (:mod:`drake_flexloop.convergence`).
+``simulate``
+    Runs a scenario of ``diagrams/`` (a name or a YAML path) with Drake,
+    the paper's closed loop or an open-loop torque pulse, with flags that
+    override the file (``--plant``, ``--sensors``, ``--no-noise``,
+    ``--feedforward``, ``--modes-per-link``, ``--basis``, ``--duration``).
+    Writes the logs (``<name>.npz``), ``summary.json`` and the figures after
+    the paper's Figs. 8-12 (:mod:`drake_flexloop.sim_figures`) into
+    ``--out`` (default ``build/<name>``); with ``--json`` prints the summary
+    and the files written as one JSON object on stdout. Progress goes to
+    stderr.
 
 Adding a command: write ``_add_<name>_parser(subparsers)`` that registers
 its options (reuse :func:`add_model_options` for ``--model``,
@@ -25,8 +35,10 @@ from :func:`build_parser`, and make ``cmd_<name>(args) -> int`` raise
 :class:`CliError` for bad input.
 
 Exit status: 0 on success; 2 for bad input (an unreadable or malformed model
-file, an unknown basis, an unreachable or singular payload pose), reported as
-one line on stderr without a traceback, and for usage errors (argparse).
+or scenario file, an unknown basis, an unreachable or singular payload pose
+or trajectory, infeasible gains), reported as one line on stderr without a
+traceback, and for usage errors (argparse; ``simulate`` reports those on one
+line too).
 """
 
 from __future__ import annotations
@@ -44,7 +56,17 @@ import numpy as np
 from .kinematics import SingularConfigurationError, UnreachablePoseError
 from .params import DEFAULT_RIG_PATH, RigParams, load_rig
 
-__all__ = ["CliError", "main", "build_parser", "add_model_options", "cmd_modes", "cmd_convergence", "cmd_bases"]
+__all__ = [
+    "CliError",
+    "main",
+    "build_parser",
+    "add_model_options",
+    "cmd_modes",
+    "cmd_convergence",
+    "cmd_bases",
+    "cmd_simulate",
+    "SIMULATE_FIGURES",
+]
 
 PROG = "drake-flexloop"
 
@@ -63,6 +85,13 @@ TABLE_ROWS = 8
 #: Modes per link of the convergence table and of its (denser) figure.
 CONVERGENCE_TABLE_N = (2, 10, 20, 40)
 CONVERGENCE_FIGURE_N = (2, 3, 4, 5, 6, 8, 10, 12, 14, 17, 20, 24, 28, 34, 40)
+#: Figure files of ``simulate``, by manoeuvre (the paper's figure numbers for
+#: line and circle; Figs. 8, 10 and 11 differ only in C1, so one file name).
+SIMULATE_FIGURES = {
+    "line": {"tracking": "fig8_tracking.png", "joint_angles": "fig9_joint_angles.png"},
+    "circle": {"circle": "fig12_circle.png"},
+    "torque_pulse": {"torque_pulse": "torque_pulse_response.png"},
+}
 
 
 class CliError(Exception):
@@ -105,6 +134,12 @@ def add_model_options(parser: argparse.ArgumentParser) -> None:
         "--basis", metavar="NAME", default=None,
         help="assumed-mode basis (default: flexibility.basis of the model, clamped_free)",
     )
+
+
+def _one_line(message: str) -> str:
+    """A multi-line message (e.g. a YAML parser's, with a source excerpt and a caret) on one line."""
+    parts = [line.strip() for line in message.splitlines()]
+    return " ".join(p for p in parts if p and set(p) != {"^"})
 
 
 def _display_path(path: Path) -> str:
@@ -383,6 +418,205 @@ def cmd_bases(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------------
+# simulate
+# ---------------------------------------------------------------------------
+
+
+def _non_negative_int(text: str) -> int:
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
+    return value
+
+
+def _positive_float(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
+    if not (np.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
+    return value
+
+
+def _one_line_usage_errors(parser: argparse.ArgumentParser, command: str) -> None:
+    """Make ``parser`` report usage errors as one stderr line (still ``SystemExit(2)``)."""
+
+    def error(message: str):
+        parser.exit(2, f"{PROG} {command}: error: {message} (see {PROG} {command} --help)\n")
+
+    parser.error = error
+
+
+def _add_simulate_parser(sub) -> None:
+    p = sub.add_parser(
+        "simulate",
+        help="simulate a scenario of diagrams/: logs, summary and Figs. 8-12",
+        description=(
+            "Simulates a scenario (a name in diagrams/ or a YAML path) with Drake: the passivity-based "
+            "closed loop of eq. (54) on the line or circle of Section 6, or an open-loop torque pulse. "
+            "Flags override the scenario file. Writes <name>.npz (t, every logged signal, the summary as "
+            "JSON), summary.json and the figures after the paper's Figs. 8-12 into --out; progress on stderr."
+        ),
+    )
+    p.add_argument("scenario", metavar="SCENARIO",
+                   help="scenario name in diagrams/ (e.g. x_translation_c050, circle) or a YAML file path")
+    p.add_argument("--out", metavar="DIR", type=Path, default=None,
+                   help="output directory (default: build/<scenario name>)")
+    p.add_argument("--json", action="store_true",
+                   help="print the summary and the files written as one JSON object on stdout, nothing else")
+    p.add_argument("--no-noise", action="store_true",
+                   help="sensor noise off (the sampling and quantisation of --sensors sampled stay)")
+    p.add_argument("--sensors", choices=("ideal", "sampled"), default=None,
+                   help="ideal: true states; sampled: encoders and strain gauges at the sample period")
+    p.add_argument("--feedforward", choices=("paper", "full"), default=None,
+                   help="paper: M_rhorho = M_P, C_rho = 0; full: rigid eqs. (39) and (45)")
+    p.add_argument("--plant", choices=("design", "truth"), default=None,
+                   help="design: rigid loop plus eq. (46); truth: the full flexible loop")
+    p.add_argument("--modes-per-link", metavar="N", type=_non_negative_int, default=None,
+                   help="assumed modes per link (0: rigid rig; default: the scenario's)")
+    p.add_argument("--basis", metavar="NAME", default=None,
+                   help="assumed-mode basis (default: the scenario's, else the model file's)")
+    p.add_argument("--duration", metavar="T", type=_positive_float, default=None,
+                   help="simulated time in s (default: the scenario's); later sample_times are dropped")
+    p.add_argument("--no-figures", action="store_true", help="write the logs and summary only")
+    _one_line_usage_errors(p, "simulate")
+    p.set_defaults(func=cmd_simulate)
+
+
+def _json_ready(value: Any) -> Any:
+    """``value`` with numpy scalars and arrays as Python numbers and lists; non-finite floats as None."""
+    if isinstance(value, dict):
+        return {str(k): _json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_ready(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return _json_ready(value.tolist())
+    if isinstance(value, np.generic):
+        value = value.item()
+    if isinstance(value, float) and not np.isfinite(value):
+        return None
+    return value
+
+
+def _load_simulate_scenario(args: argparse.Namespace):
+    """The scenario of ``args.scenario`` with the command-line overrides applied."""
+    from .diagrams import apply_overrides
+    from .scenario import load_scenario
+
+    try:
+        sc = load_scenario(args.scenario)
+    except OSError as err:
+        raise CliError(f"cannot read scenario file {args.scenario}: {err.strerror or err}") from None
+    except ValueError as err:  # missing file, malformed YAML, unknown key, out-of-range field
+        raise CliError(str(err)) from None
+    try:
+        return apply_overrides(
+            sc, plant=args.plant, sensors=args.sensors, noise=False if args.no_noise else None,
+            feedforward=args.feedforward, modes_per_link=args.modes_per_link, basis=args.basis,
+            duration=args.duration,
+        )
+    except ValueError as err:
+        raise CliError(str(err)) from None
+
+
+def _write_simulation_logs(result, sc, out: Path) -> list[Path]:
+    """``<name>.npz`` (t, every signal, summary and scenario as JSON strings) in ``out``."""
+    import dataclasses
+
+    out.mkdir(parents=True, exist_ok=True)
+    arrays = {"t": np.asarray(result.t)}
+    for name, value in result.signals.items():
+        if name in ("t", "summary", "scenario"):
+            raise RuntimeError(f"logged signal name {name!r} clashes with an NPZ entry")
+        arrays[name] = np.asarray(value)
+    arrays["summary"] = np.array(json.dumps(_json_ready(result.summary)))
+    arrays["scenario"] = np.array(json.dumps(_json_ready(dataclasses.asdict(sc))))
+    npz = out / f"{sc.name}.npz"
+    np.savez_compressed(npz, **arrays)
+    return [npz]
+
+
+def _write_simulation_figures(result, sc, out: Path) -> list[Path]:
+    """The figures of the scenario's manoeuvre (:data:`SIMULATE_FIGURES`) in ``out``."""
+    from . import sim_figures
+    from .figures import save
+
+    draw = {
+        "tracking": sim_figures.tracking_figure,
+        "joint_angles": sim_figures.joint_angles_figure,
+        "circle": sim_figures.circle_figure,
+        "torque_pulse": sim_figures.torque_pulse_figure,
+    }
+    return [save(draw[kind](result), out / name) for kind, name in SIMULATE_FIGURES[sc.manoeuvre].items()]
+
+
+def _simulation_text(summary: dict[str, Any]) -> str:
+    """A few human-readable lines of a run's summary (``simulate`` without --json)."""
+    lines = [
+        f"{PROG} simulate: {summary['scenario']}, {summary['plant']} plant, {summary['sensors']} sensors"
+        f"{'' if summary['noise'] else ' (no noise)'}, {summary['modes_per_link']} modes per link",
+    ]
+    if "rms_error_m" in summary:
+        lines.append(
+            "payload error: x-y rms {:.4g} m, max {:.4g} m; phi rms {:.4g} rad, max {:.4g} rad".format(
+                summary["rms_error_m"], summary["max_error_m"],
+                summary["rms_error_phi_rad"], summary["max_error_phi_rad"],
+            )
+        )
+    lines.append(
+        "max tip deflection {:.4g} m; max closure error {:.3g} m".format(
+            summary["max_tip_deflection_m"], summary["closure_error_max_m"]
+        )
+    )
+    lines.append(
+        "{:g} s simulated in {:.3g} s wall ({:.3g} x real time)".format(
+            summary["sim_time_s"], summary["wall_time_s"], summary["realtime_factor"]
+        )
+    )
+    return "\n".join(lines)
+
+
+def cmd_simulate(args: argparse.Namespace) -> int:
+    """``simulate``: run a scenario; write logs, ``summary.json`` and figures into ``--out``."""
+    import contextlib
+
+    from .diagrams import build_scenario, run_scenario
+    from .kinematics import SingularConfigurationError, UnreachablePoseError
+
+    sc = _load_simulate_scenario(args)
+    out = Path("build") / sc.name if args.out is None else args.out
+    # With --json, stdout carries the JSON object only: anything the library prints goes to stderr.
+    quiet = contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext()
+    with quiet:
+        try:
+            built = build_scenario(sc)  # unknown basis, unreachable trajectory, infeasible gains
+        except ValueError as err:
+            raise CliError(f"{args.scenario}: {err}") from None
+        try:
+            result = run_scenario(sc, progress=True, built=built)
+        except (UnreachablePoseError, SingularConfigurationError) as err:  # initial_pose
+            raise CliError(f"{args.scenario}: {err}") from None
+        written = _write_simulation_logs(result, sc, out)
+        if not args.no_figures:
+            written += _write_simulation_figures(result, sc, out)
+    summary_path = out / "summary.json"
+    written.append(summary_path)
+    report = _json_ready(dict(result.summary, outputs=[_display_path(p) for p in written]))
+    summary_path.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+    if args.json:
+        print(json.dumps(report, indent=2, allow_nan=False))
+        return 0
+    print(_simulation_text(result.summary))
+    for path in written:
+        print(f"wrote {_display_path(path)}")
+    return 0
+
+
+# ---------------------------------------------------------------------------
 # entry point
 # ---------------------------------------------------------------------------
 
@@ -397,6 +631,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_modes_parser(sub)
     _add_convergence_parser(sub)
     _add_bases_parser(sub)
+    _add_simulate_parser(sub)
     return parser
 
 
@@ -410,7 +645,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     try:
         return args.func(args)
     except CliError as err:
-        print(f"{PROG} {args.command}: error: {err}", file=sys.stderr)
+        print(f"{PROG} {args.command}: error: {_one_line(str(err))}", file=sys.stderr)
         return 2
 
 
