@@ -21,7 +21,8 @@ Commands (one ``cmd_<name>`` function each, thin over the library):
     Runs a scenario of ``diagrams/`` (a name or a YAML path) with Drake,
     the paper's closed loop or an open-loop torque pulse, with flags that
     override the file (``--plant``, ``--sensors``, ``--no-noise``,
-    ``--feedforward``, ``--modes-per-link``, ``--basis``, ``--duration``).
+    ``--feedforward``, ``--modes-per-link``, ``--basis``, ``--C1``, ``--mu``,
+    ``--duration``).
     Writes the logs (``<name>.npz``), ``summary.json`` and the figures after
     the paper's Figs. 8-12 (:mod:`drake_flexloop.sim_figures`) into
     ``--out`` (default ``build/<name>``); with ``--json`` prints the summary
@@ -480,6 +481,10 @@ def _add_simulate_parser(sub) -> None:
                    help="assumed modes per link (0: rigid rig; default: the scenario's)")
     p.add_argument("--basis", metavar="NAME", default=None,
                    help="assumed-mode basis (default: the scenario's, else the model file's)")
+    p.add_argument("--C1", metavar="C1", type=float, default=None,
+                   help="load share of arm 1 in (0, 1), C2 = 1 - C1 (default: the scenario's)")
+    p.add_argument("--mu", metavar="MU", type=float, default=None,
+                   help="mu-tip parameter in [0, 1], eq. (7) (default: the scenario's)")
     p.add_argument("--duration", metavar="T", type=_positive_float, default=None,
                    help="simulated time in s (default: the scenario's); later sample_times are dropped")
     p.add_argument("--no-figures", action="store_true", help="write the logs and summary only")
@@ -517,7 +522,7 @@ def _load_simulate_scenario(args: argparse.Namespace):
         return apply_overrides(
             sc, plant=args.plant, sensors=args.sensors, noise=False if args.no_noise else None,
             feedforward=args.feedforward, modes_per_link=args.modes_per_link, basis=args.basis,
-            duration=args.duration,
+            C1=args.C1, mu=args.mu, duration=args.duration,
         )
     except ValueError as err:
         raise CliError(str(err)) from None

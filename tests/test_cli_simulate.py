@@ -109,6 +109,23 @@ def test_flags_override_the_scenario(capsys, tmp_path):
     assert "samples" not in report  # the file's first sample time, 0.5 s, is after the end
 
 
+def test_C1_and_mu_flags_override_the_controller(capsys, tmp_path):
+    """--C1 0.25 --mu 0.5 set the load share and the mu-tip parameter of the run."""
+    status, out, _ = simulate(capsys, "x_translation_c050", "--json", "--no-figures", "--duration", "0.1",
+                              "--C1", "0.25", "--mu", "0.5", "--out", str(tmp_path))
+    assert status == 0
+    report = json.loads(out)
+    assert (report["C1"], report["mu"]) == (0.25, 0.5)
+
+
+def test_C1_flag_out_of_range_exits_2_naming_the_field(capsys, tmp_path):
+    """--C1 1.5 is outside (0, 1): exit 2 naming controller.C1, nothing written."""
+    status, out, err = simulate(capsys, "x_translation_c050", "--C1", "1.5", "--out", str(tmp_path / "o"))
+    assert status == 2 and out == ""
+    assert_one_line_error(err, "controller.C1", "1.5")
+    assert not (tmp_path / "o").exists()
+
+
 def test_no_noise_keeps_the_sampled_sensors(capsys, tmp_path):
     """--no-noise turns the noise off and leaves the sampled sensors of the file."""
     status, out, _ = simulate(capsys, "x_translation_c050", "--json", "--no-figures", "--duration", "0.2",
@@ -127,6 +144,20 @@ def test_figures_are_written_by_default(capsys, tmp_path):
         assert (tmp_path / name).read_bytes()[:8] == PNG_MAGIC, name
         assert name in out
     assert "payload error" in out and "summary.json" in out
+
+
+def test_torque_pulse_writes_its_figure_and_no_tracking_errors(capsys, tmp_path):
+    """An open-loop torque pulse writes torque_pulse_response.png; its summary has no tracking errors."""
+    path = tmp_path / "pulse.yaml"
+    path.write_text("name: pulse\nmanoeuvre: torque_pulse\n"
+                    "torque_pulse: {joint: 1, torque: 0.5, t_on: 0.0, t_off: 0.05}\nduration: 0.1\n")
+    status, out, _ = simulate(capsys, str(path), "--json", "--out", str(tmp_path / "o"))
+    assert status == 0
+    report = json.loads(out)
+    assert "rms_error_m" not in report and report["feedforward"] is None
+    assert report["max_tip_deflection_m"] > 0
+    (name,) = SIMULATE_FIGURES["torque_pulse"].values()
+    assert (tmp_path / "o" / name).read_bytes()[:8] == PNG_MAGIC
 
 
 def test_default_out_is_build_slash_name(capsys, tmp_path, monkeypatch):
