@@ -157,12 +157,14 @@ def desired_joint_angles(result: SimulationResult, manoeuvre: Manoeuvre | None =
 
 
 def _title(result: SimulationResult, what: str) -> str:
+    """Two title lines: what and which run; the controller settings."""
     sc = result.scenario
-    parts = [what, f"{sc.name}", f"{sc.plant} plant"]
+    noise = "" if sc.noise or sc.sensors == "ideal" else ", no noise"
+    lines = [f"{what}: {sc.name}", f"{sc.plant} plant, {sc.sensors} sensors{noise}, {sc.modes_per_link} modes per link"]
     if "rho_d" in result.signals:
         c = sc.controller
-        parts.append(f"C1 = {c.C1:g}, C2 = {1.0 - c.C1:g}, mu = {c.mu:g}, {c.feedforward} feedforward")
-    return ", ".join(parts)
+        lines[1] += f"; C1 = {c.C1:g}, C2 = {1.0 - c.C1:g}, mu = {c.mu:g}, {c.feedforward} feedforward"
+    return "\n".join(lines)
 
 
 def _pose_axes(axes, result: SimulationResult, *, desired: bool = True) -> None:
@@ -182,7 +184,7 @@ def _tip_axes(axes, result: SimulationResult, static=None) -> None:
     for ax, link, col in zip(axes, (4, 5), (TIP_COLUMNS["B4"], TIP_COLUMNS["B5"])):
         if static is not None:
             ax.plot(static[0], _M_TO_MM * static[link - 3], label="desired (static, eq. 47)", gid="desired",
-                    **_DESIRED)
+                    **dict(_DESIRED, linewidth=0.9))
         ax.plot(t, _M_TO_MM * tips[:, col], label="simulated", gid="simulated", **_SIMULATED)
         ax.set_ylabel(f"link {link} tip v(l) (mm)")
         ax.grid(True, alpha=0.3)
@@ -303,7 +305,7 @@ def circle_figure(result: SimulationResult, *, max_points: int | None = DEFAULT_
     for ax in pose_axes + tip_axes:
         ax.set_xlabel("time (s)")
     tip_axes[0].legend(loc="best", fontsize="small")
-    fig.suptitle(_title(result, "Circle: payload tracking and tip deflections"), fontsize="medium")
+    fig.suptitle(_title(result, "Payload tracking and tip deflections"), fontsize="medium")
     return fig
 
 
@@ -339,8 +341,8 @@ def torque_pulse_figure(result: SimulationResult) -> Figure:
     for ax in axes:
         ax.axvspan(tp.t_on, t_end, color="0.9", zorder=0)
     fig.suptitle(
-        f"Torque pulse: {tp.torque:g} N m on joint {tp.joint} for t in [{tp.t_on:g}, {tp.t_off:g}) s, "
-        f"{result.scenario.name}, {result.scenario.plant} plant",
+        _title(result, "Open-loop torque pulse")
+        + f"; {tp.torque:g} N m on joint {tp.joint} for t in [{tp.t_on:g}, {tp.t_off:g}) s",
         fontsize="medium",
     )
     return fig
@@ -405,5 +407,5 @@ def tracking_comparison_figure(
     axes[0].legend(loc="best", fontsize="small")
     axes[3].legend(loc="best", fontsize="small")
     sc = first.scenario
-    fig.suptitle(f"Payload tracking and tip deflections: {', '.join(results)} ({sc.manoeuvre})", fontsize="medium")
+    fig.suptitle(f"Payload tracking and tip deflections, {sc.manoeuvre}:\n{', '.join(results)}", fontsize="medium")
     return fig
