@@ -35,7 +35,9 @@ its options (reuse :func:`add_model_options` for ``--model``,
 from :func:`build_parser`, and make ``cmd_<name>(args) -> int`` raise
 :class:`CliError` for bad input.
 
-Exit status: 0 on success; 2 for bad input (an unreadable or malformed model
+Exit status: 0 on success; 1 when a simulation stops with an error (an
+integrator failure or a non-finite state: in practice a diverging run); 2
+for bad input (an unreadable or malformed model
 or scenario file, an unknown basis, an unreachable or singular payload pose
 or trajectory, infeasible gains), reported as one line on stderr without a
 traceback, and for usage errors (argparse; ``simulate`` reports those on one
@@ -59,6 +61,7 @@ from .params import DEFAULT_RIG_PATH, RigParams, load_rig
 
 __all__ = [
     "CliError",
+    "SimulationFailed",
     "main",
     "build_parser",
     "add_model_options",
@@ -97,6 +100,14 @@ SIMULATE_FIGURES = {
 
 class CliError(Exception):
     """Bad input to a command; :func:`main` prints it on one line and exits with 2."""
+
+    exit_status = 2
+
+
+class SimulationFailed(CliError):
+    """A simulation that stopped with an error (a diverging run); exit status 1."""
+
+    exit_status = 1
 
 
 # ---------------------------------------------------------------------------
@@ -605,6 +616,13 @@ def cmd_simulate(args: argparse.Namespace) -> int:
             result = run_scenario(sc, progress=True, built=built)
         except (UnreachablePoseError, SingularConfigurationError) as err:  # initial_pose
             raise CliError(f"{args.scenario}: {err}") from None
+        except (RuntimeError, ArithmeticError, np.linalg.LinAlgError) as err:
+            # Drake's integrator errors, non-finite states: almost always a diverging run.
+            sys.stderr.write("\n")
+            raise SimulationFailed(
+                f"{args.scenario}: the simulation failed ({type(err).__name__}: {err}); "
+                "a diverging run usually ends so: try a shorter --duration to see the growth"
+            ) from None
         written = _write_simulation_logs(result, sc, out)
         if not args.no_figures:
             written += _write_simulation_figures(result, sc, out)
@@ -644,14 +662,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``drake-flexloop`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status.
 
     Bad input gives status 2 and one line ``drake-flexloop <command>: error:
-    <message>`` on stderr. Usage errors raise ``SystemExit(2)`` from argparse.
+    <message>`` on stderr; a failed simulation gives status 1 and such a
+    line. Usage errors raise ``SystemExit(2)`` from argparse.
     """
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
     except CliError as err:
         print(f"{PROG} {args.command}: error: {_one_line(str(err))}", file=sys.stderr)
-        return 2
+        return err.exit_status
 
 
 if __name__ == "__main__":

@@ -227,6 +227,19 @@ def test_unknown_basis_exits_2(capsys, tmp_path):
     assert_one_line_error(err, "no_such_basis")
 
 
+def test_failed_simulation_exits_1_on_one_line(capsys, tmp_path, monkeypatch):
+    """An integrator error (as a diverging run ends) gives exit 1 and one line, nothing on stdout."""
+    import drake_flexloop.diagrams
+
+    def diverge(*args, **kwargs):
+        raise RuntimeError("Error control wants to select step smaller than minimum allowed")
+
+    monkeypatch.setattr(drake_flexloop.diagrams, "run_scenario", diverge)
+    status, out, err = simulate(capsys, "x_translation_c050", "--json", "--out", str(tmp_path / "o"))
+    assert status == 1 and out == ""
+    assert_one_line_error(err, "simulation failed", "RuntimeError", "minimum allowed")
+
+
 @pytest.mark.parametrize(
     "args, needle",
     [
