@@ -159,11 +159,12 @@ def desired_joint_angles(result: SimulationResult, manoeuvre: Manoeuvre | None =
 def _title(result: SimulationResult, what: str) -> str:
     """Two title lines: what and which run; the controller settings."""
     sc = result.scenario
-    noise = "" if sc.noise or sc.sensors == "ideal" else ", no noise"
-    lines = [f"{what}: {sc.name}", f"{sc.plant} plant, {sc.sensors} sensors{noise}, {sc.modes_per_link} modes per link"]
-    if "rho_d" in result.signals:
+    lines = [f"{what}: {sc.name}", f"{sc.plant} plant, {sc.modes_per_link} modes per link"]
+    if "rho_d" in result.signals:  # closed loop: the sensors and the controller matter
         c = sc.controller
-        lines[1] += f"; C1 = {c.C1:g}, C2 = {1.0 - c.C1:g}, mu = {c.mu:g}, {c.feedforward} feedforward"
+        noise = "" if sc.noise or sc.sensors == "ideal" else ", no noise"
+        lines[1] += (f", {sc.sensors} sensors{noise}; C1 = {c.C1:g}, C2 = {1.0 - c.C1:g}, mu = {c.mu:g},"
+                     f" {c.feedforward} feedforward")
     return "\n".join(lines)
 
 
