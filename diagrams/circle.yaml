@@ -16,8 +16,19 @@ controller:
 sensors: sampled
 noise: true
 seed: 1
-modes_per_link: 2
+modes_per_link: 2   # the paper's simulation model has 2 shape functions per link
+# The links' shape functions span x^2, x^3 (docs/basis_convergence.md): the
+# first six closed-loop frequencies are then within 0.05 % of converged, and
+# the strain-gauge fit v = q1 x^2 + q2 x^3 (Section 6) reads the links'
+# deflection exactly. With the paper's 2 clamped-free modes the fit misreads
+# mode 2's tip slope, and at mu = 0.8 that measurement spillover destabilises
+# modes 5-6 (about 28 Hz); see docs/design.md.
+basis: legendre
 duration: 12.0      # s: 5 T = 10 s of manoeuvre, then 2 s of settling
-integrator: {scheme: runge_kutta3, accuracy: 1.0e-5, max_step_size: 0.01}
+# One RK3 step per 1 ms sensor sample: the held torque is constant over each
+# step, and omega_max h = 0.64 for the fastest mode at 2 modes per link, well
+# inside RK3's stability limit sqrt(3). Encoder quantisation makes runs differ
+# at the 1 mm level whatever the tolerance (benchmarks/bench_l1_line.py).
+integrator: {scheme: runge_kutta3, accuracy: 1.0e-3, max_step_size: 1.0e-3, use_error_control: false}
 log_period: 0.005
 sample_times: [2.0, 4.0, 6.0, 8.0, 10.0, 12.0]

@@ -2,14 +2,15 @@
 
 The closed loop of the paper's experiments::
 
-    TrajectorySource --rho_d, rhodot_d, rhoddot_d--> PassivityController --tau--> plant
+    TrajectorySource --rho_d, rhodot_d, rhoddot_d--> PassivityController --tau--> [hold] --> plant
     plant --theta, q_e (theta_dot, q_e_dot)--> SensorModel | IdealSensors
           --theta, theta_dot, strain, strain_rate--> MuTipEstimator
           --rho_mu, rho_mu_dot, rho, rho_dot--> PassivityController
 
 with the plant either the design plant (rigid MultibodyPlant loop plus
 eq. 46) or the truth plant (full flexible loop), and the open-loop torque
-pulse of benchmark S1. :func:`run_scenario` simulates with the scenario's
+pulse of benchmark S1. With sampled sensors the controller is digital: a
+ZeroOrderHold at the sensor period holds the torque between samples. :func:`run_scenario` simulates with the scenario's
 integrator, logs every signal a figure needs, and returns the data with a
 summary of the tracking errors.
 """
@@ -24,9 +25,10 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, ZeroOrderHold
 
 from .kinematics import wrap_angle
+from .modal import modal_analysis
 from .params import load_rig, with_modes_per_link
 from .rig import Rig, build_rig
 from .scenario import Scenario, resolve_model_path
@@ -38,7 +40,7 @@ from .systems.sensor_model import add_ideal_sensors, add_sensor_model
 from .systems.trajectory_source import TrajectorySource
 from .trajectories import circle_trajectory, line_trajectory
 
-__all__ = ["BuiltScenario", "SimulationResult", "build_scenario", "run_scenario", "apply_overrides"]
+__all__ = ["BuiltScenario", "SimulationResult", "build_scenario", "run_scenario", "apply_overrides", "check_fixed_step"]
 
 
 @dataclass
@@ -55,6 +57,7 @@ class BuiltScenario:
     source: object | None
     torque_source: object | None
     manoeuvre: object | None
+    hold: object | None = None
     loggers: dict = field(default_factory=dict)
     build_time_s: float = 0.0
 
@@ -125,6 +128,31 @@ def _manoeuvre(sc: Scenario, rig: Rig):
     return None
 
 
+#: Stability limit |omega h| of explicit schemes on the imaginary axis (undamped modes).
+_IMAG_AXIS_LIMIT = {"runge_kutta3": 3**0.5, "runge_kutta5": 3.3, "bogacki_shampine3": 3**0.5}
+
+
+def check_fixed_step(sc: Scenario, rig: Rig) -> None:
+    """Raise if a fixed-step explicit integrator would be unstable on the fastest elastic mode.
+
+    Without error control, an explicit Runge-Kutta step h is stable for an
+    undamped mode of frequency omega only while omega h stays inside the
+    scheme's imaginary-axis limit (sqrt(3) for third order). The fastest mode
+    comes from eq. (22) at the reference pose.
+    """
+    it = sc.integrator
+    if it.use_error_control or it.scheme not in _IMAG_AXIS_LIMIT or rig.N == 0:
+        return
+    omega_max = float(modal_analysis(rig).omega.max())
+    limit = _IMAG_AXIS_LIMIT[it.scheme]
+    if omega_max * it.max_step_size >= limit:
+        raise ValueError(
+            f"integrator.max_step_size = {it.max_step_size} s is unstable for {it.scheme} without error control: "
+            f"the fastest elastic mode ({omega_max / (2 * np.pi):.1f} Hz at {rig.N} modes per link) needs "
+            f"max_step_size < {limit / omega_max:.3g} s; valid: (0, {limit / omega_max:.3g}) s, or use_error_control: true"
+        )
+
+
 def build_scenario(sc: Scenario, *, rig: Rig | None = None) -> BuiltScenario:
     """Build the Diagram of a scenario (no simulation).
 
@@ -133,6 +161,7 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None) -> BuiltScenario:
     """
     t0 = time.perf_counter()
     rig = _rig_for(sc) if rig is None else rig
+    check_fixed_step(sc, rig)
     zeta = rig.params.flexibility.modal_damping_ratio
     b = DiagramBuilder()
     if sc.plant == "design":
@@ -141,7 +170,7 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None) -> BuiltScenario:
         plant = b.AddNamedSystem("plant", FlexibleLoopPlant(rig, sc.forward_dynamics, sc.baumgarte_rate, zeta))
     loggers = {}
     period = sc.log_period
-    controller = estimator = sensors = source = torque_source = manoeuvre = None
+    controller = estimator = sensors = source = torque_source = manoeuvre = built_hold = None
     if sc.manoeuvre == "torque_pulse":
         tp = sc.torque_pulse
         tau0 = np.zeros(6)
@@ -177,9 +206,19 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None) -> BuiltScenario:
         b.Connect(sensors.GetOutputPort("theta"), controller.GetInputPort("theta"))
         for name in ("rho_d", "rhodot_d", "rhoddot_d"):
             b.Connect(source.GetOutputPort(name), controller.GetInputPort(name))
-        b.Connect(controller.GetOutputPort("tau"), plant.GetInputPort("tau"))
+        if sc.sensors == "sampled":
+            # A digital controller: the torque is held between sensor samples
+            # (Drake's ZeroOrderHold). Holds sample the controller output computed
+            # from the previous sensor sample: one sample period of delay.
+            hold = b.AddNamedSystem("torque_hold", ZeroOrderHold(rig.params.sensors.sample_period, 6))
+            built_hold = hold
+            b.Connect(controller.GetOutputPort("tau"), hold.get_input_port())
+            tau_port = hold.get_output_port()
+        else:
+            tau_port = controller.GetOutputPort("tau")
+        b.Connect(tau_port, plant.GetInputPort("tau"))
         loggers["rho_d"] = LogVectorOutput(source.GetOutputPort("rho_d"), b, period)
-        loggers["tau"] = LogVectorOutput(controller.GetOutputPort("tau"), b, period)
+        loggers["tau"] = LogVectorOutput(tau_port, b, period)
         loggers["tau_hat"] = LogVectorOutput(controller.GetOutputPort("tau_hat"), b, period)
         loggers["rho_mu"] = LogVectorOutput(estimator.GetOutputPort("rho_mu"), b, period)
         loggers["rho_est"] = LogVectorOutput(estimator.GetOutputPort("rho"), b, period)
@@ -189,7 +228,7 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None) -> BuiltScenario:
     diagram = b.Build()
     diagram.set_name(sc.name)
     return BuiltScenario(sc, rig, diagram, plant, controller, estimator, sensors, source, torque_source,
-                         manoeuvre, loggers, time.perf_counter() - t0)
+                         manoeuvre, built_hold, loggers, time.perf_counter() - t0)
 
 
 def _initial_pose(sc: Scenario, built: BuiltScenario):
@@ -252,6 +291,10 @@ def run_scenario(sc: Scenario, *, progress: bool = False, built: BuiltScenario |
     if prog is not None:
         sim.set_monitor(prog)
     sim.Initialize()
+    if built.hold is not None:
+        # start the held torque at the controller's initial output, not at zero
+        tau0 = built.controller.GetOutputPort("tau").Eval(built.controller.GetMyContextFromRoot(ctx))
+        built.hold.GetMyMutableContextFromRoot(ctx).SetDiscreteState(tau0)
     # Stop at every discontinuity of the input (torque pulse) and at the sample times.
     stops = {sc.duration}
     if sc.sample_times:

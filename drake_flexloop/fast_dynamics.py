@@ -506,3 +506,66 @@ def closure_force(M, Cv, J, Jdv, g, v, tau, alpha: float):
         np.ascontiguousarray(M), np.ascontiguousarray(Cv), np.ascontiguousarray(J), np.ascontiguousarray(Jdv),
         np.ascontiguousarray(g), np.ascontiguousarray(v), np.ascontiguousarray(tau), float(alpha),
     )
+
+
+@_njit
+def _pose_kernel(q, N, tip_x, s_len, psi_tip, dpsi_tip, xP, LP, j1, j6):
+    """Payload pose through both arms (F_1, F_2) for the flexible rig, and their difference."""
+    theta = q[:6]
+    v = np.zeros(5)
+    vp = np.zeros(5)
+    slot = (0, 1, -1, 2, 3)
+    for b in range(5):
+        k = slot[b]
+        if k < 0:
+            continue
+        for i in range(N):
+            v[b] += q[6 + k * N + i] * psi_tip[b, i]
+            vp[b] += q[6 + k * N + i] * dpsi_tip[b, i]
+    # arm 1 forward
+    beta = 0.0
+    px = j1[0]
+    py = j1[1]
+    for b in range(2):
+        beta += theta[b]
+        c = np.cos(beta)
+        s = np.sin(beta)
+        r0 = tip_x[b] + s_len[b] * np.cos(vp[b])
+        r1 = v[b] + s_len[b] * np.sin(vp[b])
+        px += c * r0 - s * r1
+        py += s * r0 + c * r1
+        beta += vp[b]
+    beta += theta[2]
+    rho1 = np.empty(3)
+    rho1[0] = px + np.cos(beta) * xP
+    rho1[1] = py + np.sin(beta) * xP
+    rho1[2] = beta - np.pi
+    # arm 2 backward from joint 6
+    g = -theta[5] - vp[4]
+    qx = j6[0]
+    qy = j6[1]
+    for b in (4, 3):
+        c = np.cos(g)
+        s = np.sin(g)
+        r0 = tip_x[b] + s_len[b] * np.cos(vp[b])
+        r1 = v[b] + s_len[b] * np.sin(vp[b])
+        qx -= c * r0 - s * r1
+        qy -= s * r0 + c * r1
+        g = g - theta[b] - (vp[b - 1] if b == 4 else 0.0)
+    rho2 = np.empty(3)
+    rho2[0] = qx - np.cos(g) * (LP - xP)
+    rho2[1] = qy - np.sin(g) * (LP - xP)
+    rho2[2] = g - np.pi
+    for r in (rho1, rho2):
+        r[2] = r[2] - 2.0 * np.pi * np.ceil((r[2] - np.pi) / (2.0 * np.pi))
+    return rho1, rho2
+
+
+def payload_poses(rig: Rig, q):
+    """(F_1, F_2): payload pose [x, y, phi] through each arm at q (float, compiled)."""
+    return _pose_kernel(
+        np.ascontiguousarray(q, dtype=float), int(rig.N), rig.tip_x, rig.stator_length,
+        np.ascontiguousarray(rig.psi_tip), np.ascontiguousarray(rig.dpsi_tip),
+        float(rig.payload_com), float(rig.payload_length),
+        np.asarray(rig.joint1_position, dtype=float), np.asarray(rig.joint6_position, dtype=float),
+    )

@@ -22,6 +22,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+import pydrake.math as _dm
 
 from .rig import PAYLOAD, Rig
 
@@ -72,10 +73,26 @@ def wrap_angle(a):
     return a - 2 * np.pi * np.ceil((a - np.pi) / (2 * np.pi))
 
 
+def _cos(x):
+    """cos for float arrays and for object arrays mixing floats and AutoDiffXd."""
+    x = np.asarray(x)
+    if x.dtype != object:
+        return np.cos(x)
+    return np.array([_dm.cos(v) for v in x.ravel()], dtype=object).reshape(x.shape)
+
+
+def _sin(x):
+    """sin for float arrays and for object arrays mixing floats and AutoDiffXd."""
+    x = np.asarray(x)
+    if x.dtype != object:
+        return np.sin(x)
+    return np.array([_dm.sin(v) for v in x.ravel()], dtype=object).reshape(x.shape)
+
+
 def _rot(beta):
     """Rotation matrices R(beta) of shape (..., 2, 2) for any scalar type."""
-    c = np.cos(beta)
-    s = np.sin(beta)
+    c = _cos(beta)
+    s = _sin(beta)
     R = np.empty(np.shape(beta) + (2, 2), dtype=object if np.asarray(c).dtype == object else float)
     R[..., 0, 0] = c
     R[..., 0, 1] = -s
@@ -114,8 +131,8 @@ def tip_frame_vectors(rig: Rig, Q, s, Qdot=None):
     """
     v = (Q * rig.psi_tip).sum(axis=-1)
     vp = (Q * rig.dpsi_tip).sum(axis=-1)
-    cv = np.cos(vp)
-    sv = np.sin(vp)
+    cv = _cos(vp)
+    sv = _sin(vp)
     r = np.stack([rig.tip_x + s * cv, v + s * sv], axis=-1)
     r_q = np.stack(
         [-(s * sv)[:, None] * rig.dpsi_tip, rig.psi_tip + (s * cv)[:, None] * rig.dpsi_tip],

@@ -16,7 +16,7 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from .. import dynamics as dyn
-from ..fast_dynamics import FastDynamics
+from ..fast_dynamics import FastDynamics, payload_poses
 from ..kinematics import arm_kinematics, close_loop, closure_residual, rigid_inverse_kinematics
 from ..modal import modal_analysis
 from ..rig import Rig
@@ -95,10 +95,21 @@ def FlexibleLoopPlant_(T):
             return context.get_continuous_state_vector().CopyToVector()
 
         def CalcRho(self, context, output: BasicVector_[T]):
-            output.SetFromVector(arm_kinematics(self._rig, self._x(context)[: self._n]).rho1)
+            q = self._x(context)[: self._n]
+            if T == float:
+                output.SetFromVector(payload_poses(self._rig, q)[0])
+            else:
+                output.SetFromVector(arm_kinematics(self._rig, q).rho1)
 
         def CalcClosureError(self, context, output: BasicVector_[T]):
-            output.SetFromVector(closure_residual(self._rig, self._x(context)[: self._n]))
+            q = self._x(context)[: self._n]
+            if T == float:
+                r1, r2 = payload_poses(self._rig, q)
+                g = r1 - r2
+                g[2] -= 2 * np.pi * np.ceil((g[2] - np.pi) / (2 * np.pi))
+                output.SetFromVector(g)
+            else:
+                output.SetFromVector(closure_residual(self._rig, q))
 
         def CalcEnergy(self, context, output: BasicVector_[T]):
             x = self._x(context)
