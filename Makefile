@@ -19,7 +19,10 @@ $(STAMP): pyproject.toml
 	$(VENV)/bin/python -m pip install -e '.[test]'
 	touch $@
 
+# The main job: the paper's x-translation (C1 = 0.5) with its figures, then
+# the modal analysis (Table 3, Figs. 4-7).
 run: $(STAMP)
+	$(VENV)/bin/drake-flexloop simulate x_translation_c050 --out build/x_translation_c050
 	$(VENV)/bin/drake-flexloop modes --out build/modes
 
 test: $(STAMP)
