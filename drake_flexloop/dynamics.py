@@ -219,7 +219,7 @@ def forward_dynamics_lilly_orin(rig: Rig, q, qdot, tau, *, baumgarte_rate: float
     gdot = terms.J_c @ np.asarray(qdot)
     rhodd_op = terms.J_c @ qdd_op + terms.Jc_dot_qdot
     if baumgarte_rate:
-        rhodd_op = rhodd_op + 2.0 * baumgarte_rate * gdot + baumgarte_rate**2 * terms.g
+        rhodd_op = rhodd_op + 2.0 * baumgarte_rate * gdot + (baumgarte_rate * baumgarte_rate) * terms.g
     Lam_inv = terms.J_c @ Minv_JcT
     lam = -(drake_inv(Lam_inv) @ rhodd_op if Lam_inv.dtype == object else np.linalg.solve(Lam_inv, rhodd_op))
     qdd = qdd_op + Minv_JcT @ lam

@@ -141,7 +141,7 @@ def tip_frame_vectors(rig: Rig, Q, s, Qdot=None):
     r_qq = None
     if Qdot is not None:
         vpd = (Qdot * rig.dpsi_tip).sum(axis=-1)
-        r_qq = -(s * vpd**2)[:, None] * np.stack([cv, sv], axis=-1)
+        r_qq = -(s * vpd * vpd)[:, None] * np.stack([cv, sv], axis=-1)
     return r, r_q, r_qq
 
 
@@ -192,7 +192,7 @@ def _world_vector(rig, R, A_rows, r, r_q, beta_dot=None, Qdot=None, r_qq=None):
     a = None
     if beta_dot is not None:
         bd = beta_dot.reshape(beta_dot.shape[:1] + (1,) * extra + (1,))
-        a = -W * bd**2
+        a = -W * (bd * bd)
         if rig.N:
             Qd = Qdot.reshape(Qdot.shape[:1] + (1,) * extra + (rig.N,))
             Rr_q_qd = (Rr_q * Qd[..., None, :]).sum(axis=-1)
