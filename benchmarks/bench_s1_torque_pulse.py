@@ -6,7 +6,9 @@ Reports rho at 0.5, 1.0, 1.5, 2.0 s, the loop-closure violation, the tip
 deflections of the four links, the wall time (median of 3; the diagram build
 apart) and the real-time factor, on the truth plant at 2 and 10 modes per
 link and on the design plant; the accuracy evidence is a run at half the
-integrator tolerance and one at 1e-12 with runge_kutta5 (the reference).
+integrator tolerance and, at 2 modes per link, one at 1e-12 with
+runge_kutta5 (the reference; at 10 modes per link the half-tolerance run
+stands in for it, since explicit steps must stay below ~20 us there).
 
 Run: .venv/bin/python benchmarks/bench_s1_torque_pulse.py  (or make bench)
 Writes build/bench/s1.json.
@@ -38,14 +40,16 @@ def main():
         sc = apply_overrides(base, plant=plant, modes_per_link=N)
         print(f"S1 {plant} plant, N = {N} ...", file=sys.stderr, flush=True)
         walls, builds = [], []
-        for _ in range(3):
+        # 10 modes per link reach ~10 kHz: explicit steps of ~20 us, so one run
+        for _ in range(3 if N <= 2 else 1):
             built = build_scenario(sc)
             builds.append(built.build_time_s)
             res = run_scenario(sc, built=built)
             walls.append(res.summary["wall_time_s"])
         half = dataclasses.replace(sc, integrator=dataclasses.replace(sc.integrator, accuracy=sc.integrator.accuracy / 2))
         ref = dataclasses.replace(sc, integrator=IntegratorConfig(scheme="runge_kutta5", accuracy=1e-12, max_step_size=0.01))
-        r_half, r_ref = run_scenario(half), run_scenario(ref)
+        r_half = run_scenario(half)
+        r_ref = run_scenario(ref) if N <= 2 else r_half  # the 1e-12 reference only where it is affordable
         rho, rho_half, rho_ref = _samples(res), _samples(r_half), _samples(r_ref)
         idx = [int(np.argmin(np.abs(res.t - t))) for t in res.summary["samples"]["t"]]
         wall = statistics.median(walls)
