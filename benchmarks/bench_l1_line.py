@@ -7,7 +7,8 @@ error of rho (RMS and maximum, mm and mrad), the largest link-tip deflection,
 the wall time (median of 3 runs; building the diagram is timed apart) and the
 real-time factor, for the design plant with the 1 ms sensor model and with
 ideal sensors, and for the truth plant; and the accuracy evidence: each run
-repeated at a 10x tighter integrator accuracy, with the difference in rho.
+repeated at half the fixed step (or a 10x tighter accuracy with error
+control), with the largest difference in the payload x-y path.
 
 Run: .venv/bin/python benchmarks/bench_l1_line.py  (or make bench)
 Writes build/bench/l1.json.
@@ -44,7 +45,12 @@ def main():
         sc = apply_overrides(base, plant=plant, sensors=sensors)
         print(f"L1 {plant} plant, {sensors} sensors ...", file=sys.stderr, flush=True)
         res, wall, build = _run(sc)
-        tight = dataclasses.replace(sc, integrator=dataclasses.replace(sc.integrator, accuracy=sc.integrator.accuracy / 10))
+        it = sc.integrator
+        if it.use_error_control:
+            tight_it = dataclasses.replace(it, accuracy=it.accuracy / 10)
+        else:  # fixed steps: the accuracy evidence is a run at half the step
+            tight_it = dataclasses.replace(it, max_step_size=it.max_step_size / 2)
+        tight = dataclasses.replace(sc, integrator=tight_it)
         res_t = run_scenario(tight)
         dev = float(np.abs(res["rho"][:, :2] - res_t["rho"][:, :2]).max())
         s = res.summary
@@ -60,7 +66,7 @@ def main():
             "us_per_derivative_evaluation": 1e6 * wall / s["num_derivative_evaluations"],
             "accuracy_check_max_xy_difference_m": dev,
         })
-    hdr = f"{'plant':7s}{'sensors':9s}{'rms mm':>8s}{'max mm':>8s}{'rms mrad':>10s}{'max mrad':>10s}{'tip mm':>8s}{'wall s':>8s}{'RTF':>7s}{'target':>8s}{'dxy(acc/10) m':>15s}"
+    hdr = f"{'plant':7s}{'sensors':9s}{'rms mm':>8s}{'max mm':>8s}{'rms mrad':>10s}{'max mrad':>10s}{'tip mm':>8s}{'wall s':>8s}{'RTF':>7s}{'target':>8s}{'dxy(h/2) m':>15s}"
     print(hdr)
     for r in rows:
         print(f"{r['plant']:7s}{r['sensors']:9s}{r['rms_error_mm']:8.2f}{r['max_error_mm']:8.2f}{r['rms_error_phi_mrad']:10.2f}"
