@@ -29,6 +29,15 @@ Commands (one ``cmd_<name>`` function each, thin over the library):
     and the files written as one JSON object on stdout. Progress goes to
     stderr.
 
+``passivity``
+    Linearises the analysis diagram tau_hat -> rhodot_mu of the truth (default)
+    or design plant with Drake at ``--rho``, reduces it to a minimal
+    realisation and runs the positive-real tests of
+    :mod:`drake_flexloop.passivity` (residue, KYP LMI, frequency sweep,
+    passivity index), the comparison with eq. (29) and the closed-loop
+    eigenvalues (:mod:`drake_flexloop.passivity_report`); ``--json`` prints
+    one JSON object, otherwise a table and figures into ``--out``.
+
 Adding a command: write ``_add_<name>_parser(subparsers)`` that registers
 its options (reuse :func:`add_model_options` for ``--model``,
 ``--modes-per-link`` and ``--basis``) and sets ``func=cmd_<name>``, call it
@@ -69,6 +78,7 @@ __all__ = [
     "cmd_convergence",
     "cmd_bases",
     "cmd_simulate",
+    "cmd_passivity",
     "SIMULATE_FIGURES",
 ]
 
@@ -640,6 +650,105 @@ def cmd_simulate(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------------
+# passivity
+# ---------------------------------------------------------------------------
+
+
+def _add_passivity_parser(sub) -> None:
+    p = sub.add_parser(
+        "passivity",
+        help="linearise tau_hat -> rhodot_mu with Drake: positive-real tests, passivity index, closed loop",
+        description=(
+            "Positive-realness of G(s) of eq. (29) from Drake's linearisation of the truth or design plant "
+            "with the load sharing (28) and the mu-tip rate (7): residue test, KYP LMI, frequency sweep and "
+            "passivity index, the comparison with the modal formula, and the closed loop of eq. (54)."
+        ),
+    )
+    add_model_options(p)
+    p.add_argument("--plant", choices=("truth", "design"), default="truth", help="plant to linearise (default: truth)")
+    p.add_argument(
+        "--rho", nargs=3, type=float, metavar=("X", "Y", "PHI"), default=None,
+        help="payload pose [x, y, phi] in m, m, rad (default: the model's reference_pose, -0.3 0.8 0)",
+    )
+    p.add_argument("--mu", type=float, default=None, help="mu of the mu-tip (7), in [0, 1] (default: controller.mu_line, 0.8)")
+    p.add_argument("--C1", type=float, default=None, help="load share of arm 1, in (0, 1) (default: controller.C1, 0.5)")
+    p.add_argument("--zeta-s", type=float, default=0.0, help="modal damping ratio added to the flexible modes, >= 0 (default 0)")
+    p.add_argument("--json", action="store_true", help="print one JSON object on stdout and nothing else")
+    p.add_argument(
+        "--out", metavar="DIR", type=Path, default=Path("build/passivity"),
+        help="directory for the figures (default: build/passivity); ignored with --json",
+    )
+    p.set_defaults(func=cmd_passivity)
+
+
+def cmd_passivity(args: argparse.Namespace) -> int:
+    """``passivity``: the report of :func:`drake_flexloop.passivity_report.passivity_report`."""
+    from .passivity_report import REPORT_FIGURES, closed_loop_figure, hermitian_part_figure, passivity_report
+    from .passivity_report import residue_asymmetry_figure, save
+
+    params, model = _load_params(args)
+    mu = params.controller.mu_line if args.mu is None else args.mu
+    C1 = params.controller.C1 if args.C1 is None else args.C1
+    if not (np.isfinite(mu) and 0.0 <= mu <= 1.0):
+        raise CliError(f"--mu {mu:g} is out of range; valid: [0, 1]")
+    if not (np.isfinite(C1) and 0.0 < C1 < 1.0):
+        raise CliError(f"--C1 {C1:g} is out of range; valid: (0, 1) (C2 = 1 - C1 must be > 0 too)")
+    if not (np.isfinite(args.zeta_s) and args.zeta_s >= 0.0):
+        raise CliError(f"--zeta-s {args.zeta_s:g} is out of range; valid: >= 0")
+    N = params.flexibility.analysis_modes_per_link if args.modes_per_link is None else args.modes_per_link
+    basis = params.flexibility.basis if args.basis is None else args.basis
+    rig = _build_rig(params, N, basis)
+    rho = rig.reference_pose if args.rho is None else np.asarray(args.rho, dtype=float)
+    try:
+        report = passivity_report(rig, args.plant, rho=rho, mu=mu, C1=C1, zeta_s=args.zeta_s, keep=not args.json)
+    except (UnreachablePoseError, SingularConfigurationError) as err:
+        raise CliError("--rho {:g} {:g} {:g}: {}".format(*rho, err)) from None
+    report = {"model": model, **report}
+    if args.json:
+        print(json.dumps(_json_ready(report), indent=2))
+        return 0
+    print(_passivity_table(report))
+    figs = {"hermitian": hermitian_part_figure, "residues": residue_asymmetry_figure, "closed_loop": closed_loop_figure}
+    print()
+    for key, make in figs.items():
+        path = save(make(report), args.out / REPORT_FIGURES[key])
+        print(f"wrote {_display_path(path)}")
+    return 0
+
+
+def _passivity_table(r: dict[str, Any]) -> str:
+    """Plain-text summary of a passivity report."""
+    nu = "-inf" if r["passivity_index_is_minus_infinity"] else f"{r['passivity_index']:.6g}"
+    wf = "-" if r["worst_frequency_hz"] is None else f"{r['worst_frequency_hz']:.4g} Hz"
+    t = r["tests"]
+    rows = [
+        f"{PROG} passivity: {r['model']}, {r['plant']} plant, basis {r['basis']}, {r['modes_per_link']} modes per link",
+        "rho = [{:g}, {:g}, {:g}], mu = {:g}, C1 = {:g}, zeta_s = {:g}".format(*r["rho"], r["mu"], r["C1"], r["zeta_s"]),
+        f"states: {r['states']['linearized']} linearised, {r['states']['minimal']} minimal; "
+        f"Linearize {r['timing_s']['linearize']:.3f} s, total {r['timing_s']['total']:.2f} s",
+        "",
+        f"{'test':<18} {'positive real':>13}  evidence",
+        f"{'residue (a)':<18} {str(r['verdicts']['residue']):>13}  worst asymmetry {t['residue']['worst_asymmetry_rel']:.3g}"
+        f" at {t['residue']['worst_frequency_hz'] or 0:.4g} Hz, min eig {t['residue']['worst_min_eig_rel']:.3g}",
+        f"{'KYP LMI (b)':<18} {str(r['verdicts']['kyp_lmi']):>13}  {t['kyp_lmi']['status']}, nu_max "
+        f"{t['kyp_lmi']['nu_max'] if t['kyp_lmi']['nu_max'] is not None else '-'}; {t['kyp_lmi']['note']}",
+        f"{'sweep (c)':<18} {str(r['verdicts']['frequency_sweep']):>13}  min eig {t['frequency_sweep']['min_eig']:.4g}"
+        f" at {t['frequency_sweep']['min_frequency_hz']:.4g} Hz ({t['frequency_sweep']['n_points']} points)",
+        f"{'index (d)':<18} {str(r['verdicts']['passivity_index']):>13}  nu = {nu} at {wf}",
+        "",
+        f"verdicts agree: {r['verdicts_agree']}; Linearize vs eq. (29): max rel. err {r['linearize_vs_modal_max_rel_err']:.2e}",
+    ]
+    if "closed_loop" in r:
+        cl = r["closed_loop"]
+        rows.append(
+            f"closed loop (eq. 54): continuous {cl['continuous']['verdict']} (max Re {cl['continuous']['max_real_eig']:.4g} 1/s); "
+            f"1 ms sampled {cl['sampled']['verdict']} (max |z| {cl['sampled']['max_modulus']:.6f}); "
+            f"exact mu-tip {cl['continuous_exact_mu_tip']['verdict']} (max Re {cl['continuous_exact_mu_tip']['max_real_eig']:.4g})"
+        )
+    return "\n".join(rows)
+
+
+# ---------------------------------------------------------------------------
 # entry point
 # ---------------------------------------------------------------------------
 
@@ -655,6 +764,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_convergence_parser(sub)
     _add_bases_parser(sub)
     _add_simulate_parser(sub)
+    _add_passivity_parser(sub)
     return parser
 
 

@@ -278,7 +278,8 @@ class ClosedLoopResult:
 
     def as_dict(self, n_eig: int = 12) -> dict:
         lam = self.eigenvalues
-        key = (np.log(np.abs(lam)) / self.sample_period) if self.sampled else lam.real
+        with np.errstate(divide="ignore"):  # |z| = 0 (the delay states) -> -inf, sorted last
+            key = (np.log(np.abs(lam)) / self.sample_period) if self.sampled else lam.real
         order = np.argsort(-key)
         return {
             "plant": self.plant, "mu": self.mu, "C1": self.C1, "zeta_s": self.zeta_s,
