@@ -38,6 +38,12 @@ Commands (one ``cmd_<name>`` function each, thin over the library):
     eigenvalues (:mod:`drake_flexloop.passivity_report`); ``--json`` prints
     one JSON object, otherwise a table and figures into ``--out``.
 
+``animate``
+    Simulates a scenario (flags ``--plant``, ``--duration``) and writes a
+    standalone HTML animation of the rig (:mod:`drake_flexloop.animation`)
+    to ``--out`` (default ``build/<name>/animation.html``); ``--exaggerate K``
+    scales the drawn deformation.
+
 Adding a command: write ``_add_<name>_parser(subparsers)`` that registers
 its options (reuse :func:`add_model_options` for ``--model``,
 ``--modes-per-link`` and ``--basis``) and sets ``func=cmd_<name>``, call it
@@ -78,6 +84,7 @@ __all__ = [
     "cmd_convergence",
     "cmd_bases",
     "cmd_simulate",
+    "cmd_animate",
     "cmd_passivity",
     "SIMULATE_FIGURES",
 ]
@@ -749,6 +756,71 @@ def _passivity_table(r: dict[str, Any]) -> str:
 
 
 # ---------------------------------------------------------------------------
+# animate
+# ---------------------------------------------------------------------------
+
+
+def _add_animate_parser(sub) -> None:
+    from .animation import DEFAULT_EXAGGERATION, DEFAULT_FPS
+
+    p = sub.add_parser(
+        "animate",
+        help="simulate a scenario and write a standalone HTML animation of the rig",
+        description=(
+            "Simulates a scenario of diagrams/ (a name or a YAML path) and writes one HTML file that "
+            "animates the run with Drake's Meshcat recording: base, rotors, stators, the links deformed "
+            "by q_e, the payload and the desired payload pose. The file needs no network to display; "
+            "Meshcat's server listens on localhost only and is shut down before the command exits."
+        ),
+    )
+    p.add_argument("scenario", metavar="SCENARIO",
+                   help="scenario name in diagrams/ (e.g. x_translation_c050, circle) or a YAML file path")
+    p.add_argument("--plant", choices=("design", "truth"), default=None,
+                   help="design: rigid loop plus eq. (46); truth: the full flexible loop (default: the scenario's)")
+    p.add_argument("--out", metavar="FILE.html", type=Path, default=None,
+                   help="output file (default: build/<scenario name>/animation.html)")
+    p.add_argument("--exaggerate", metavar="K", type=_positive_float, default=DEFAULT_EXAGGERATION,
+                   help="factor on the drawn deformation about each joint-to-joint chord "
+                        f"(default: {DEFAULT_EXAGGERATION:g}; 1 draws the true shape)")
+    p.add_argument("--duration", metavar="T", type=_positive_float, default=None,
+                   help="simulated time in s (default: the scenario's)")
+    p.add_argument("--fps", metavar="F", type=_positive_float, default=DEFAULT_FPS,
+                   help=f"frames per second of the recording (default: {DEFAULT_FPS:g})")
+    _one_line_usage_errors(p, "animate")
+    p.set_defaults(func=cmd_animate)
+
+
+def cmd_animate(args: argparse.Namespace) -> int:
+    """``animate``: simulate a scenario and write its HTML animation to ``--out``."""
+    from .animation import write_animation
+    from .diagrams import apply_overrides, build_scenario, run_scenario
+    from .scenario import load_scenario
+
+    try:
+        sc = load_scenario(args.scenario)
+        sc = apply_overrides(sc, plant=args.plant, duration=args.duration)
+    except OSError as err:
+        raise CliError(f"cannot read scenario file {args.scenario}: {err.strerror or err}") from None
+    except ValueError as err:  # missing file, malformed YAML, unknown key, out-of-range field
+        raise CliError(str(err)) from None
+    out = Path("build") / sc.name / "animation.html" if args.out is None else args.out
+    try:
+        built = build_scenario(sc)  # unknown basis, unreachable trajectory, infeasible gains
+        result = run_scenario(sc, progress=True, built=built)
+    except ValueError as err:  # includes unreachable or singular initial poses
+        raise CliError(f"{args.scenario}: {err}") from None
+    except (RuntimeError, ArithmeticError) as err:  # Drake's integrator errors: a diverging run
+        sys.stderr.write("\n")
+        raise SimulationFailed(f"{args.scenario}: the simulation failed ({type(err).__name__}: {err})") from None
+    path = write_animation(result, out, exaggerate=args.exaggerate, fps=args.fps)
+    s = result.summary
+    print(f"{PROG} animate: {sc.name}, {sc.plant} plant, {s['sim_time_s']:g} s, "
+          f"max tip deflection {1000 * s['max_tip_deflection_m']:.2f} mm drawn x{args.exaggerate:g}")
+    print(f"wrote {_display_path(path)}")
+    return 0
+
+
+# ---------------------------------------------------------------------------
 # entry point
 # ---------------------------------------------------------------------------
 
@@ -764,6 +836,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_convergence_parser(sub)
     _add_bases_parser(sub)
     _add_simulate_parser(sub)
+    _add_animate_parser(sub)
     _add_passivity_parser(sub)
     return parser
 
