@@ -58,6 +58,7 @@ __all__ = [
     "build_analysis_diagram",
     "linearize_analysis",
     "compare_with_modal",
+    "eq29_state_space",
     "check_pose",
     "check_zeta_s",
     "add_plant",
@@ -100,14 +101,21 @@ def quiet_autodiff_pow():
         yield
 
 
-def add_plant(builder: DiagramBuilder, rig: Rig, plant: str, *, baumgarte_rate: float | None = None):
-    """Add the truth or design plant (no damping: zeta_s is added to the linearised model)."""
+def add_plant(builder: DiagramBuilder, rig: Rig, plant: str, *, baumgarte_rate: float | None = None,
+              damping_ratio: float = 0.0):
+    """Add the truth or design plant.
+
+    ``damping_ratio`` is the plant's own modal damping (modes at the rig's
+    reference pose); the analysis keeps it 0 and adds ``zeta_s`` to the
+    linearised model instead, at the pose analysed (a cross-check in the
+    tests compares the two at the reference pose).
+    """
     if plant not in PLANTS:
         raise ValueError(f"plant = {plant!r} is not a valid choice; valid: {', '.join(PLANTS)}")
     kw = {} if baumgarte_rate is None else {"baumgarte_rate": baumgarte_rate}
     if plant == "truth":
-        return builder.AddNamedSystem("plant", FlexibleLoopPlant(rig, "lilly_orin", **kw))
-    return builder.AddNamedSystem("plant", DesignPlant(rig, **kw))
+        return builder.AddNamedSystem("plant", FlexibleLoopPlant(rig, "lilly_orin", damping_ratio=damping_ratio, **kw))
+    return builder.AddNamedSystem("plant", DesignPlant(rig, damping_ratio=damping_ratio, **kw))
 
 
 def set_rest_pose(plant_system, plant: str, root_context, rho):
@@ -133,7 +141,7 @@ class AnalysisDiagram:
 
 
 def build_analysis_diagram(rig: Rig, plant: str = "truth", *, mu: float, C1: float, rho=None,
-                           baumgarte_rate: float | None = None) -> AnalysisDiagram:
+                           baumgarte_rate: float | None = None, plant_damping_ratio: float = 0.0) -> AnalysisDiagram:
     """The analysis diagram (module docstring) at rest at payload pose ``rho``.
 
     Parameters
@@ -146,6 +154,8 @@ def build_analysis_diagram(rig: Rig, plant: str = "truth", *, mu: float, C1: flo
         In (0, 1), eq. (28).
     rho : array_like (3,), optional
         Payload pose [x, y, phi] (m, m, rad); default the reference pose.
+    plant_damping_ratio : float
+        The plant's own modal damping (see :func:`add_plant`); default 0.
 
     Raises
     ------
@@ -156,10 +166,8 @@ def build_analysis_diagram(rig: Rig, plant: str = "truth", *, mu: float, C1: flo
     mu = check_mu(mu)
     C1 = check_C1(C1)
     rho = check_pose(rig, rho)
-    if plant == "design" and rig.N < 1:
-        pass  # DesignPlant handles N = 0 (a rigid rig)
     b = DiagramBuilder()
-    p = add_plant(b, rig, plant, baumgarte_rate=baumgarte_rate)
+    p = add_plant(b, rig, plant, baumgarte_rate=baumgarte_rate, damping_ratio=plant_damping_ratio)
     ls = b.AddNamedSystem("load_sharing", LoadSharing(rig, C1))
     mt = b.AddNamedSystem("mu_tip_rate", MuTipRate(rig, mu, C1))
     b.Connect(ls.GetOutputPort("tau"), p.GetInputPort("tau"))
@@ -236,6 +244,32 @@ def linearize_analysis(rig: Rig, plant: str = "truth", *, mu: float, C1: float, 
         rig=rig, plant=plant, rho=ad.rho, mu=ad.mu, C1=ad.C1, zeta_s=zeta_s, full=full, minimal=minimal,
         model=model, timing={"build": t1 - t0, "linearize": t2 - t1, "minimal_realization": t3 - t2},
     )
+
+
+def eq29_state_space(ma: ModalAnalysis, C1: float, mu: float) -> StateSpace:
+    """A realisation of G(s) of eq. (29) from the modal analysis (no Drake): the modal route.
+
+    States ``[etadot_r (3), (eta_alpha, etadot_alpha) per mode]``: the rigid
+    part ``xdot = tau_hat``, ``y = J_1theta M_zz,rr^-1 J_1theta^T x`` (the 1/s
+    term) and per mode ``etaddot = -omega^2 eta + b^T tau_hat``, ``y = c
+    etadot`` (``s / (s^2 + omega^2) c b^T``).
+    """
+    C1, mu = check_C1(C1), check_mu(mu)
+    b, c = ma.b_modes(C1), ma.c_modes(C1, mu)
+    n_m = len(ma.omega)
+    n = 3 + 2 * n_m
+    A = np.zeros((n, n))
+    B = np.zeros((n, 3))
+    C = np.zeros((3, n))
+    B[:3] = np.eye(3)
+    C[:, :3] = ma.rigid_residue
+    for a, w in enumerate(ma.omega):
+        i = 3 + 2 * a
+        A[i, i + 1] = 1.0
+        A[i + 1, i] = -w**2
+        B[i + 1] = b[:, a]
+        C[:, i + 1] = c[:, a]
+    return StateSpace(A, B, C, np.zeros((3, 3)))
 
 
 def _split_blocks(real: ModalRealization, axis_rtol: float = 1e-6):

@@ -169,13 +169,22 @@ def _sub(real: ModalRealization, blocks, D=None) -> ModalRealization:
     return ModalRealization(tuple(blocks), real.D if D is None else D)
 
 
+def _block_gain(b: ModeBlock) -> float:
+    """Size of a block's transfer function numerator: max(||residue||, ||C_k|| ||B_k||).
+
+    The second covers a defective block, whose residue at the cluster
+    centre can vanish (1/(s+1)^2) while the block is not small.
+    """
+    return float(max(np.linalg.norm(b.residue(), 2), np.linalg.norm(b.C, 2) * np.linalg.norm(b.B, 2)))
+
+
 def gain_scale(real: ModalRealization) -> float:
     """A size of G: max of ||D|| and ||residue|| / |pole| over the blocks (1/omega_min for s = 0)."""
     freqs = [abs(b.center) for b in real.blocks if abs(b.center) > _rigid_tol(b)]
     w_min = min(freqs) if freqs else 1.0
     vals = [np.linalg.norm(real.D, 2)]
     for b in real.blocks:
-        r = np.linalg.norm(b.residue(), 2)
+        r = _block_gain(b)
         vals.append(r / max(abs(b.center), w_min if abs(b.center) <= _rigid_tol(b) else abs(b.center)))
     return float(max(max(vals), 1e-300))
 
@@ -188,7 +197,7 @@ def rounding_scale(real: ModalRealization, w) -> np.ndarray:
     this size rather than of ``||G(jw)||``; the frequency tests compare with it.
     """
     w = np.atleast_1d(np.asarray(w, dtype=float))
-    rmax = max([np.linalg.norm(b.residue(), 2) for b in real.blocks] + [0.0])
+    rmax = max([_block_gain(b) for b in real.blocks] + [0.0])
     acc = np.zeros_like(w)
     for b in real.blocks:
         for p in b.poles:
