@@ -59,7 +59,10 @@ __all__ = [
     "workspace_figure",
     "nu_vs_C1_figure",
     "write_maps",
+    "closed_loop_case",
+    "closed_loop_study",
     "MAP_FILES",
+    "main",
 ]
 
 #: The damping ratios of the nu-against-mu map (the issue's).
@@ -325,6 +328,53 @@ def nu_vs_C1_figure(data: dict):
     return fig
 
 
+# ---------------------------------------------------------------------------
+# Closed-loop study
+# ---------------------------------------------------------------------------
+
+
+def closed_loop_case(params: RigParams, modes_per_link: int, *, plant: str, zeta_s: float, sampled: bool,
+                     estimator: str, mu: float = 0.8, C1: float = 0.5, rho=None) -> dict:
+    """Closed-loop eigenvalues at mu and the largest stable mu for one (plant, zeta_s, sampling, estimator)."""
+    from .closed_loop import closed_loop, largest_stable_mu, linearize_plant
+
+    rig = build_rig(params, modes_per_link=modes_per_link)
+    lp = linearize_plant(rig, plant, rho=rho)
+    at = closed_loop(lp, mu=mu, C1=C1, zeta_s=zeta_s, sampled=sampled, estimator=estimator)
+    lsm = largest_stable_mu(lp, C1=C1, zeta_s=zeta_s, sampled=sampled, estimator=estimator)
+    return {"plant": plant, "zeta_s": zeta_s, "sampled": sampled, "estimator": estimator, "mu": mu, "C1": C1,
+            "at_mu": at.as_dict(n_eig=8), "largest_stable_mu": lsm["mu_max"], "monotone": lsm["monotone"],
+            "grid": lsm["grid"], "grid_stable": lsm["stable"], "grid_max_real": lsm["max_real"]}
+
+
+def _call_case(kwargs):
+    return closed_loop_case(**kwargs)
+
+
+def closed_loop_study(params=None, *, modes_per_link: int = 10, zetas=(0.0, 0.01), mu: float = 0.8, C1: float = 0.5,
+                      workers: int = 1, progress=None) -> dict:
+    """:func:`closed_loop_case` for both plants, each zeta_s, continuous and 1 ms sampled, both estimators."""
+    params = _params(params)
+    tasks = [dict(params=params, modes_per_link=modes_per_link, plant=p, zeta_s=z, sampled=smp, estimator=e,
+                  mu=mu, C1=C1)
+             for p in ("design", "truth") for z in zetas for smp in (False, True) for e in ("gauges", "exact")]
+    results = [None] * len(tasks)
+    if workers <= 1:
+        for i, t in enumerate(tasks):
+            results[i] = closed_loop_case(**t)
+            if progress:
+                progress(i + 1, len(tasks))
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+            futs = {ex.submit(_call_case, t): i for i, t in enumerate(tasks)}
+            for k, f in enumerate(as_completed(futs), 1):
+                results[futs[f]] = f.result()
+                if progress:
+                    progress(k, len(tasks))
+    return {"kind": "closed_loop", "modes_per_link": modes_per_link, "mu": mu, "C1": C1, "cases": results}
+
+
 def write_maps(out: Path, *, params=None, modes_per_link: int = 10, workers: int = 2, progress_factory=None,
                which=("mu", "payload", "workspace", "C1")) -> dict:
     """Run the maps in ``which`` and write ``<name>.json`` and ``<name>.png`` into ``out``; returns the paths."""
@@ -340,6 +390,15 @@ def write_maps(out: Path, *, params=None, modes_per_link: int = 10, workers: int
     }
     written = {}
     for key in which:
+        if key == "closed_loop":
+            prog = progress_factory(key) if progress_factory else None
+            t0 = time.perf_counter()
+            data = closed_loop_study(params, modes_per_link=modes_per_link, workers=workers, progress=prog)
+            data["wall_time_s"] = time.perf_counter() - t0
+            jp = out / "closed_loop.json"
+            jp.write_text(json.dumps(data, indent=1), encoding="utf-8")
+            written[key] = {"json": jp, "wall_time_s": data["wall_time_s"]}
+            continue
         fn, fig_fn = runs[key]
         prog = progress_factory(key) if progress_factory else None
         t0 = time.perf_counter()
@@ -350,3 +409,39 @@ def write_maps(out: Path, *, params=None, modes_per_link: int = 10, workers: int
         pp = save(fig_fn(data), out / f"{MAP_FILES[key]}.png")
         written[key] = {"json": jp, "png": pp, "wall_time_s": data["wall_time_s"]}
     return written
+
+
+def main(argv=None) -> int:
+    """``python -m drake_flexloop.passivity_maps [--out DIR] [--modes-per-link N] [--workers K] [--only ...]``:
+    regenerate the maps (JSON and PNG) and the closed-loop study (JSON), with progress on stderr."""
+    import argparse
+    import sys
+
+    ap = argparse.ArgumentParser(prog="python -m drake_flexloop.passivity_maps", description=main.__doc__)
+    ap.add_argument("--out", type=Path, default=Path("docs/passivity"))
+    ap.add_argument("--modes-per-link", type=int, default=10)
+    ap.add_argument("--workers", type=int, default=max(1, (multiprocessing.cpu_count() or 1)))
+    ap.add_argument("--only", nargs="+", default=["mu", "payload", "workspace", "C1", "closed_loop"],
+                    choices=["mu", "payload", "workspace", "C1", "closed_loop"])
+    a = ap.parse_args(argv)
+
+    def factory(name):
+        t0 = time.perf_counter()
+
+        def report(done, total):
+            sys.stderr.write(f"\r{name}: {done}/{total} points, {time.perf_counter() - t0:6.1f} s")
+            if done == total:
+                sys.stderr.write("\n")
+            sys.stderr.flush()
+
+        return report
+
+    written = write_maps(a.out, modes_per_link=a.modes_per_link, workers=a.workers, progress_factory=factory,
+                         which=a.only)
+    for key, w in written.items():
+        print(f"{key}: {', '.join(str(v) for k, v in w.items() if k != 'wall_time_s')} ({w['wall_time_s']:.1f} s)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
