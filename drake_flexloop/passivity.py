@@ -179,7 +179,11 @@ def _block_gain(b: ModeBlock) -> float:
 
 
 def gain_scale(real: ModalRealization) -> float:
-    """A size of G: max of ||D|| and ||residue|| / |pole| over the blocks (1/omega_min for s = 0)."""
+    """A size of G: max of ||D|| and (block gain) / |pole| over the blocks (|pole| -> omega_min for s = 0).
+
+    The block gain is :func:`_block_gain`; this is about the peak of
+    ``||G(jw)||`` away from resonances, the scale of the LMI's tolerance on nu.
+    """
     freqs = [abs(b.center) for b in real.blocks if abs(b.center) > _rigid_tol(b)]
     w_min = min(freqs) if freqs else 1.0
     vals = [np.linalg.norm(real.D, 2)]
@@ -437,23 +441,29 @@ def frequency_sweep(sys, w=None, *, frequency_rtol: float = FREQUENCY_RTOL, refi
 # ---------------------------------------------------------------------------
 
 
-def hamiltonian_imaginary_eigenvalues(sys, nu: float, *, rtol: float = 1e-7) -> np.ndarray:
-    """Frequencies (rad/s, >= 0) where ``G(jw) + G^H(jw) - 2 nu I`` is singular, from the Hamiltonian.
+def hamiltonian_imaginary_eigenvalues(sys, nu: float, *, margin: float | None = None) -> np.ndarray:
+    """Frequencies (rad/s, > 0) where ``G(jw) + G^H(jw) - 2 nu I`` is singular, from the Hamiltonian.
 
-    For the part of G off the imaginary axis (stable, ``R = D + D^T - 2 nu I > 0``),
+    For the part of G off the imaginary axis (stable, ``R = D + D^T - 2 nu I > 0``)
     these are the imaginary eigenvalues of::
 
         [[A - B R^-1 C, -B R^-1 B^T], [C^T R^-1 C, -(A - B R^-1 C)^T]]
 
-    (zeros of ``G(s) + G^T(-s) - 2 nu I``). None means ``G - nu I`` has a
-    Hermitian part of one sign on the whole axis: positive, since it tends
-    to R > 0 as w -> infinity.
+    (zeros of ``G(s) + G^T(-s) - 2 nu I``). For nu near 0, R^-1 is large and
+    the computed real parts of those eigenvalues carry large rounding, so an
+    eigenvalue is only a candidate (``|Re| <= 0.1 |lambda|``), accepted if
+    ``lambda_min(G + G^H) - 2 nu`` at its frequency is below ``margin``
+    (default ``1e-6`` of the gain scale): zero at a crossing, at least
+    ``2 (nu_index - nu)`` if nu is below the index. None found means
+    ``G - nu I`` has a Hermitian part of one sign on the whole axis:
+    positive, since it tends to R > 0 as w -> infinity.
     """
     real = as_modal(sys)
     axis, stable, rhp = _split(real)
     if rhp:
         raise ValueError("the Hamiltonian test needs G without poles in Re s > 0")
-    off = _sub(real, stable).state_space()
+    offr = _sub(real, stable)
+    off = offr.state_space()
     m = off.n_inputs
     R = off.D + off.D.T - 2.0 * nu * np.eye(m)
     if np.linalg.eigvalsh(R)[0] <= 0:
@@ -463,9 +473,13 @@ def hamiltonian_imaginary_eigenvalues(sys, nu: float, *, rtol: float = 1e-7) -> 
     Ah = A - B @ Ri @ C
     Ham = np.block([[Ah, -B @ Ri @ B.T], [C.T @ Ri @ C, -Ah.T]])
     lam = np.linalg.eigvals(Ham)
-    scale = max(np.linalg.norm(Ham, 2), 1e-300)
-    on = lam[np.abs(lam.real) <= rtol * np.maximum(np.abs(lam), scale * 1e-9)]
-    return np.unique(np.round(np.abs(on.imag), 9))
+    cand = lam[(lam.imag > 0) & (np.abs(lam.real) <= 0.1 * np.abs(lam))]
+    if not len(cand):
+        return np.zeros(0)
+    w = np.unique(cand.imag)
+    vals, _, _ = _hermitian_min(offr, w, nu)
+    margin = 1e-6 * gain_scale(real) if margin is None else margin
+    return w[vals <= margin]
 
 
 # ---------------------------------------------------------------------------
@@ -825,12 +839,17 @@ def passivity_index(sys, *, confirm: bool = True, solver: str = "clarabel", herm
     delta = delta_rel * max(abs(nu), gain_scale(real))
     ham = None
     if stable and wmin is not None:
-        below = hamiltonian_imaginary_eigenvalues(real, nu - delta)
-        above = hamiltonian_imaginary_eigenvalues(real, nu + delta)
-        ham = {"delta": float(delta), "n_imaginary_below": int(len(below)), "n_imaginary_above": int(len(above)),
-               "crossings_above_hz": (above / (2 * np.pi)).tolist()}
+        below = hamiltonian_imaginary_eigenvalues(real, nu - delta, margin=delta)
+        # just above nu the test needs D + D^T - 2 (nu + delta) I > 0; when nu is within delta of
+        # lambda_min(D + D^T) / 2 that fails, and G - (nu + delta) I is not PR at w -> infinity anyway
+        above = (hamiltonian_imaginary_eigenvalues(real, nu + delta, margin=delta) if nu + delta < 0.5 * dmin
+                 else None)
+        ham = {"delta": float(delta), "n_imaginary_below": int(len(below)),
+               "n_imaginary_above": None if above is None else int(len(above)),
+               "crossings_above_hz": None if above is None else (above / (2 * np.pi)).tolist()}
     ok_lmi = lmi.status == "feasible" and gap is not None and abs(gap) <= delta
-    ok_ham = ham is None or (ham["n_imaginary_below"] == 0 and ham["n_imaginary_above"] > 0)
+    ok_ham = ham is None or (ham["n_imaginary_below"] == 0 and (ham["n_imaginary_above"] is None
+                                                                 or ham["n_imaginary_above"] > 0))
     confirmed = (ok_lmi or lmi.status == "skipped") and ok_ham
     return PassivityIndexResult(float(nu), fhz, why, lmi, gap, ham, bool(confirmed), tol)
 

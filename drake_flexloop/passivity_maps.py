@@ -88,14 +88,21 @@ def map_point(params: RigParams, modes_per_link: int, *, rho, mu: float, C1: flo
                    frequency_hz=[None] * len(zetas), confirmed=[None] * len(zetas))
         return out
     rt = residue_test(lin.minimal)
-    nus, freqs, conf = [], [], []
+    nus, freqs, conf, errors = [], [], [], []
     for z in zetas:
-        model = add_modal_damping(lin.minimal, z) if z > 0 else lin.minimal
-        ix = passivity_index(as_modal(model), confirm=True)
+        try:
+            model = add_modal_damping(lin.minimal, z) if z > 0 else lin.minimal
+            ix = passivity_index(as_modal(model), confirm=True)
+        except (ValueError, RuntimeError, np.linalg.LinAlgError) as err:  # recorded, the map goes on
+            nus.append(None)
+            freqs.append(None)
+            conf.append(None)
+            errors.append(f"zeta_s = {z:g}: {err}")
+            continue
         nus.append(None if not np.isfinite(ix.nu) else float(ix.nu))
         freqs.append(ix.frequency_hz)
         conf.append(ix.confirmed)
-    out.update(ok=True, error=None, asymmetry=rt.worst_asymmetry_rel, asymmetry_frequency_hz=rt.worst_frequency_hz,
+    out.update(ok=True, error="; ".join(errors) or None, asymmetry=rt.worst_asymmetry_rel, asymmetry_frequency_hz=rt.worst_frequency_hz,
                min_eig=rt.worst_min_eig_rel, nu=nus, frequency_hz=freqs, confirmed=conf,
                first_frequency_hz=min((b.frequency / (2 * np.pi) for b in lin.minimal.blocks if b.is_pair), default=None))
     return out
