@@ -326,23 +326,34 @@ def modal_decomposition(sys: StateSpace, *, cluster_atol: float | None = None, c
     T, Z = scipy.linalg.schur(A, output="real")
     W, Winv, Trem = Z, Z.T, T
     blocks = []
-    for idx, (members, center) in enumerate(clusters):
+    clusters = list(clusters)
+    idx = 0
+    while idx < len(clusters):
+        members, center = clusters[idx]
         k = len(members)
         if idx == len(clusters) - 1:
             E, F, Ak = W, Winv, Trem
         else:
-            folded = np.where(members.imag < 0, np.conj(members), members)
+            # each eigenvalue of the (recomputed) Schur form goes to its nearest cluster
+            rest = [np.where(m.imag < 0, np.conj(m), m) for m, _ in clusters[idx:]]
 
-            def in_cluster(re, im, folded=folded):
+            def in_cluster(re, im, rest=rest):
                 z = complex(re, abs(im))
-                return bool(np.min(np.abs(folded - z)) <= atol + cluster_rtol * abs(z))
+                return int(np.argmin([np.min(np.abs(f - z)) for f in rest])) == 0
 
             Ts, Zs, sdim = scipy.linalg.schur(Trem, output="real", sort=in_cluster)
             if sdim != k:
-                raise RuntimeError(
-                    f"modal_decomposition: cluster at {center:.6g} has {k} poles but the reordered Schur form "
-                    f"selected {sdim}; the clusters are not separated (adjust cluster_atol/cluster_rtol)"
-                )
+                # rounding moved a pole across to a neighbouring cluster: merge the two and retry
+                c0 = rest[0]
+                j = 1 + int(np.argmin([np.min(np.abs(c0[:, None] - f[None, :])) for f in rest[1:]]))
+                merged = np.concatenate([members, clusters[idx + j][0]])
+                fm = np.where(merged.imag < 0, np.conj(merged), merged)
+                c = complex(np.mean(fm))
+                if abs(c.imag) <= atol + cluster_rtol * abs(c):
+                    c = complex(c.real, 0.0)
+                del clusters[idx + j]
+                clusters[idx] = (merged, c)
+                continue
             T11, T12, T22 = Ts[:k, :k], Ts[:k, k:], Ts[k:, k:]
             X = scipy.linalg.solve_sylvester(T11, -T22, -T12)  # T11 X - X T22 = -T12
             E = W @ Zs[:, :k]
@@ -360,6 +371,7 @@ def modal_decomposition(sys: StateSpace, *, cluster_atol: float | None = None, c
         blocks.append(ModeBlock(A=Ak, B=F @ B, C=C @ E, E=tb[:, None] * E, F=F / tb[None, :],
                                 center=complex(center), scale=scale,
                                 b_scale=float(np.linalg.norm(F, 2)) * nB, c_scale=nC))
+        idx += 1
     return ModalRealization(tuple(blocks), sys.D)
 
 

@@ -288,8 +288,8 @@ class ResidueTestResult:
     axis_poles: list  # (frequency rad/s, simple, asymmetry_rel, min_eig_rel) per axis block
     all_simple: bool
     worst_frequency_hz: float | None  # of the axis residue with the largest asymmetry
-    worst_asymmetry_rel: float  # ||R - R^H||_2 / max_k ||R_k||_2 of that residue
-    worst_min_eig_rel: float  # smallest eigenvalue of (R + R^H)/2 over the axis residues, / max ||R_k||
+    worst_asymmetry_rel: float  # ||R - R^H||_2 / max_k ||R_k||_2 (all blocks k) of that residue
+    worst_min_eig_rel: float  # smallest eigenvalue of (R + R^H)/2 over the axis residues, / max_k ||R_k||
     D_sym_min_eig: float  # lambda_min(D + D^T)
     lossless: bool  # every pole on the axis: the test is then exactly Newcomb's
     off_axis_min: float | None  # min_w lambda_min(G_off + G_off^H + D + D^T) if not lossless
@@ -314,7 +314,7 @@ class ResidueTestResult:
 
 
 def residue_test(sys, *, hermitian_rtol: float = HERMITIAN_RTOL, simple_tol: float = 1e-9,
-                 frequency_rtol: float = FREQUENCY_RTOL) -> ResidueTestResult:
+                 frequency_rtol: float = FREQUENCY_RTOL, residue_scale: float | None = None) -> ResidueTestResult:
     """(a) The residue test (module docstring).
 
     Parameters
@@ -324,7 +324,11 @@ def residue_test(sys, *, hermitian_rtol: float = HERMITIAN_RTOL, simple_tol: flo
     hermitian_rtol : float
         A residue R is Hermitian PSD if ``||R - R^H|| <= hermitian_rtol Rmax``
         and ``lambda_min((R + R^H) / 2) >= -hermitian_rtol Rmax`` with Rmax
-        the largest axis residue's norm.
+        the largest residue's norm over all the blocks (the rounding of the
+        realisation is absolute at that scale: with zeta_s > 0 the only axis
+        residue is the rigid one, which a heavy payload makes small).
+    residue_scale : float, optional
+        Rmax, if given (for a subsystem of a larger system).
     simple_tol : float
         A pole is first order if the block's nilpotent part is below this
         (relative to ||A||: see :meth:`ModeBlock.nilpotency`).
@@ -334,7 +338,8 @@ def residue_test(sys, *, hermitian_rtol: float = HERMITIAN_RTOL, simple_tol: flo
     axis, stable, rhp = _split(real)
     res = [b.residue() for b in axis]
     # residue at +jw of a pair block; a real cluster at 0 has a real residue
-    rmax = max([np.linalg.norm(r, 2) for r in res] + [1e-300])
+    rmax = residue_scale if residue_scale is not None else max(
+        [np.linalg.norm(b.residue(), 2) for b in real.blocks] + [1e-300])
     rows = []
     worst_asym, worst_f, worst_eig = 0.0, None, np.inf
     for b, r in zip(axis, res):
@@ -669,13 +674,14 @@ def kyp_test(sys, *, solver: str = "clarabel", nu_test: float = 0.0, lmi_rtol: f
     x = prog.NewContinuousVariables(n_x, "p_axis") if n_x else np.zeros(0, dtype=object)
     if n_ax:
         # P_ax B_ax = C_ax^T, block by block. The equations carry the rounding of
-        # the residues (~1e-10 of the largest): a block whose least-squares residual
-        # is below hermitian_rtol of the largest right-hand side has it projected
-        # out (exactly inconsistent equalities would stall the solver); the check
-        # of the assembled P against the full LMI below sees the true C.
-        c_scale = max([np.linalg.norm(C[:, o:o + d]) for o, d, _ in ax_basis] + [1e-300])
+        # the residues (~1e-10 of the largest): for a block whose residue is Hermitian
+        # to hermitian_rtol of the largest residue (the residue test's criterion) the
+        # least-squares residual is projected out (exactly inconsistent equalities
+        # would stall the solver); the check of the assembled P against the full LMI
+        # below sees the true C.
+        rscale = max([np.linalg.norm(b.residue(), 2) for b in real.blocks] + [1e-300])
         k = 0
-        for o, d, Sb in ax_basis:
+        for (o, d, Sb), blk in zip(ax_basis, axis):
             Bk, Ck = B[o:o + d], C[:, o:o + d]
             if not Sb:  # P_ax = 0 on this block: feasible only if C_k = 0
                 if np.any(Ck):
@@ -686,7 +692,8 @@ def kyp_test(sys, *, solver: str = "clarabel", nu_test: float = 0.0, lmi_rtol: f
             Aeq = np.column_stack([(Si @ Bk).ravel() for Si in Sb])
             rhs = Ck.T.ravel()
             x_ls = np.linalg.lstsq(Aeq, rhs, rcond=None)[0]
-            if np.linalg.norm(Aeq @ x_ls - rhs) <= hermitian_rtol * c_scale:
+            Rk = blk.residue()
+            if np.linalg.norm(Rk - Rk.conj().T, 2) <= hermitian_rtol * rscale:
                 rhs = Aeq @ x_ls
             prog.AddLinearEqualityConstraint(Aeq, rhs, x[k:k + len(Sb)])
             prog.AddLinearMatrixInequalityConstraint([np.zeros((d, d))] + Sb, x[k:k + len(Sb)])
@@ -808,7 +815,8 @@ def passivity_index(sys, *, confirm: bool = True, solver: str = "clarabel", herm
     axis, stable, rhp = _split(real)
     if rhp:
         return PassivityIndexResult(-np.inf, None, "a pole in Re s > 0", None, None, None, True, 0.0)
-    rt = residue_test(_sub(real, axis, D=np.zeros_like(real.D)), hermitian_rtol=hermitian_rtol)
+    rscale = max([np.linalg.norm(b.residue(), 2) for b in real.blocks] + [1e-300])
+    rt = residue_test(_sub(real, axis, D=np.zeros_like(real.D)), hermitian_rtol=hermitian_rtol, residue_scale=rscale)
     if not (rt.all_simple and rt.worst_asymmetry_rel <= hermitian_rtol and rt.worst_min_eig_rel >= -hermitian_rtol):
         why = ("an imaginary-axis pole is not simple" if not rt.all_simple else
                f"the residue at {rt.worst_frequency_hz:.6g} Hz is not Hermitian PSD (asymmetry "
