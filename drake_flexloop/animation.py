@@ -392,11 +392,12 @@ def write_animation(result, path: str | os.PathLike[str], **options) -> Path:
 def rig_figure(rig: Rig, rho=None, *, exaggerate: float = 1.0, q=None):
     """A labelled top view of the rig at payload pose rho (default: the reference pose of Table 3).
 
-    Draws the base, the six joints with their angles' numbering, each body's
-    rotor, link and stator, the payload with its mass centre and the pose
-    rho = [x, y, phi], and the frame F0. ``q`` (col{theta, q_e}) overrides
-    the rigid configuration of rho (to show a deformed rig, with
-    ``exaggerate``). Returns a :class:`matplotlib.figure.Figure`.
+    Draws the base B0, the six joints (joint n turns by theta_n), each
+    flexible body's rotor, link and stator (labelled on B2), the payload B3
+    with its mass centre and the pose rho = [x, y, phi], and the frame F0.
+    ``q`` (col{theta, q_e}) overrides the rigid configuration of rho, to show
+    a deformed rig (with ``exaggerate``, as :func:`exaggerated_polylines`).
+    Returns a :class:`matplotlib.figure.Figure`.
     """
     from matplotlib.figure import Figure
 
@@ -406,13 +407,21 @@ def rig_figure(rig: Rig, rho=None, *, exaggerate: float = 1.0, q=None):
         q[:6] = rigid_inverse_kinematics(rig, rho)
     polys = exaggerated_polylines(rig, q, exaggerate, 41)
     p = chain_state(rig, q).p
-    fig = Figure(figsize=(7.2, 6.4))
+    centre = p.mean(axis=0)
+
+    def outward(pt, dist):
+        d = np.asarray(pt) - centre
+        return np.asarray(pt) + dist * d / np.hypot(*d)
+
+    def hexc(rgb):
+        return "#%02x%02x%02x" % tuple(rgb)
+
+    fig = Figure(figsize=(7.4, 6.6))
     ax = fig.add_subplot()
-    hexc = lambda rgb: "#%02x%02x%02x" % rgb  # noqa: E731
     j1, j6 = rig.joint1_position, rig.joint6_position
     ax.plot([j6[0] - 0.04, j1[0] + 0.04], [j6[1], j1[1]], color=hexc(_BASE_RGB), lw=9, solid_capstyle="butt",
             zorder=1)
-    ax.text(0.5 * (j1[0] + j6[0]), j1[1] - 0.055, f"base B0 ({np.hypot(*(j1 - j6)):.3f} m)", ha="center",
+    ax.text(0.5 * (j1[0] + j6[0]), j1[1] - 0.05, f"base B0, {np.hypot(*(j1 - j6)):.3f} m", ha="center",
             va="top", fontsize=9)
     for b, pts in enumerate(polys):
         name = BODY_NAMES[b]
@@ -424,46 +433,45 @@ def rig_figure(rig: Rig, rho=None, *, exaggerate: float = 1.0, q=None):
         ax.plot(pts[:2, 0], pts[:2, 1], color=hexc(_ROTOR_RGB), lw=7, solid_capstyle="butt", zorder=3)
         ax.plot(pts[-2:, 0], pts[-2:, 1], color=hexc(_STATOR_RGB), lw=8, solid_capstyle="butt", zorder=3)
         mid = pts[len(pts) // 2]
-        d = pts[-1] - pts[0]
-        nrm = np.array([-d[1], d[0]]) / np.hypot(*d)
-        side = 1.0 if b < PAYLOAD else -1.0
-        if b in (1, 4):
-            side = -side
-        ax.annotate(f"{name}", mid, mid + 0.07 * side * nrm, ha="center", va="center", fontsize=10,
-                    color=colour, fontweight="bold")
-    # rotor / link / stator callouts on B1
-    b1 = polys[0]
-    for label, pt, off in (("rotor", 0.5 * (b1[0] + b1[1]), (0.09, -0.03)),
-                           ("flexible link", b1[len(b1) // 3], (0.13, 0.0)),
-                           ("stator", 0.5 * (b1[-2] + b1[-1]), (0.11, 0.02))):
-        ax.annotate(label, pt, pt + np.asarray(off), fontsize=8, color="0.25", ha="left", va="center",
+        ax.text(*outward(mid, -0.07), name, ha="center", va="center", fontsize=11, color=colour,
+                fontweight="bold")
+    # the parts of one flexible body, called out on B2 (joint 2 -> joint 3)
+    b2 = polys[1]
+    for label, pt, text_at in (
+        ("rotor", 0.5 * (b2[0] + b2[1]), 0.5 * (b2[0] + b2[1]) + np.array([0.07, 0.09])),
+        ("flexible link: v(x) from q_e", b2[len(b2) // 2], outward(b2[len(b2) // 2], 0.14)),
+        ("stator", 0.5 * (b2[-2] + b2[-1]), outward(0.5 * (b2[-2] + b2[-1]), 0.14)),
+    ):
+        ax.annotate(label, pt, text_at, fontsize=8, color="0.25", ha="left", va="center",
                     arrowprops={"arrowstyle": "-", "color": "0.5", "lw": 0.7})
     for j in range(6):
         ax.plot(*p[j], "o", ms=10, mfc="white", mec="black", mew=1.5, zorder=5)
-        ax.annotate(f"joint {j + 1}\n$\\theta_{j + 1}$", p[j], p[j] + _joint_label_offset(j), fontsize=8,
-                    ha="center", va="center")
+        ax.text(*outward(p[j], 0.085), f"joint {j + 1}\n$\\theta_{j + 1}$", fontsize=8, ha="center", va="center")
     # payload mass centre and pose
     beta3 = rho[2] + math.pi
     e3 = np.array([math.cos(beta3), math.sin(beta3)])
     com = p[2] + rig.payload_com * e3
     ax.plot(*com, "+", ms=14, mew=2, color="black", zorder=6)
-    ax.annotate(f"payload B3, mass centre\n$\\rho$ = [{rho[0]:g} m, {rho[1]:g} m, {rho[2]:g} rad]",
-                com, com + np.array([0.0, 0.13]), ha="center", fontsize=9,
+    ax.annotate(f"payload B3: mass centre at\n$\\rho$ = [{rho[0]:g} m, {rho[1]:g} m, {rho[2]:g} rad]",
+                com, com + np.array([0.0, -0.2]), ha="center", va="center", fontsize=9,
                 arrowprops={"arrowstyle": "->", "color": "black", "lw": 0.8})
     # frame F0 at joint 1
-    for vec, lab in (((0.12, 0.0), "x"), ((0.0, 0.12), "y")):
-        ax.annotate("", j1 + np.asarray(vec), j1, arrowprops={"arrowstyle": "->", "color": "tab:red", "lw": 1.4})
-        ax.text(*(j1 + 1.15 * np.asarray(vec)), lab, color="tab:red", fontsize=9, ha="center", va="center")
-    ax.text(j1[0] + 0.02, j1[1] - 0.02, "$F_0$", color="tab:red", fontsize=9, va="top")
+    f0 = j1 + np.array([0.2, -0.2])  # drawn beside joint 1, where its origin is
+    for vec, lab in (((0.1, 0.0), "x"), ((0.0, 0.1), "y")):
+        tip = f0 + np.asarray(vec)
+        ax.annotate("", tip, f0, arrowprops={"arrowstyle": "->", "color": "tab:red", "lw": 1.4})
+        ax.text(*(tip + 0.025 * np.sign(vec)), lab, color="tab:red", fontsize=9, ha="center", va="center")
+    ax.text(f0[0] - 0.02, f0[1], "axes of $F_0$\n(origin at joint 1)", color="tab:red", fontsize=8, ha="right",
+            va="center")
+    lo, hi = np.vstack(polys).min(axis=0), np.vstack(polys).max(axis=0)
+    ax.set_xlim(lo[0] - 0.2, hi[0] + 0.45)
+    ax.set_ylim(lo[1] - 0.25, hi[1] + 0.15)
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.grid(True, lw=0.3)
-    ax.set_title(f"The rig at rho = [{rho[0]:g}, {rho[1]:g}, {rho[2]:g}] (arm 1 blue, arm 2 purple)", fontsize=10)
+    ax.set_title(f"The rig at rho = [{rho[0]:g}, {rho[1]:g}, {rho[2]:g}]: arm 1 (B1, B2) blue, arm 2 (B4, B5) "
+                 "purple;\nrotors dark grey, stators light grey, payload orange", fontsize=9)
     fig.tight_layout()
     return fig
-
-
-def _joint_label_offset(j: int) -> np.ndarray:
-    return np.array([(0.0, -0.075), (0.09, 0.0), (0.0, 0.08), (0.0, 0.08), (-0.09, 0.0), (0.0, -0.075)][j])
 
