@@ -50,7 +50,9 @@ def main_figures():
     for name in SCENARIOS:
         run("simulate", name, "--out", str(OUT / name))
         # keep only the figures the guide shows (the logs are large; the numbers are quoted in the guide)
-        keep = {"fig8_tracking.png", "fig12_circle.png"} | ({"fig9_joint_angles.png"} if name == SCENARIOS[0] else set())
+        keep = {"fig8_tracking.png", "fig12_circle.png"}
+        if name == SCENARIOS[0]:
+            keep.add("fig9_joint_angles.png")
         for f in (OUT / name).iterdir():
             if f.name not in keep:
                 f.unlink()

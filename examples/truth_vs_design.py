@@ -39,9 +39,9 @@ def main(argv=None):
     for plant in ("design", "truth"):
         results[plant] = run_scenario(apply_overrides(sc, plant=plant, duration=duration))
         s = results[plant].summary
-        print(f"{plant:>6} plant: x-y error rms {1000 * s['rms_error_m']:6.2f} mm, max {1000 * s['max_error_m']:6.2f} mm; "
-              f"phi rms {s['rms_error_phi_rad']:.4f} rad; max tip deflection {1000 * s['max_tip_deflection_m']:.2f} mm; "
-              f"{s['wall_time_s']:.1f} s wall")
+        print(f"{plant:>6} plant: x-y error rms {1000 * s['rms_error_m']:6.2f} mm, "
+              f"max {1000 * s['max_error_m']:6.2f} mm; phi rms {s['rms_error_phi_rad']:.4f} rad; "
+              f"max tip deflection {1000 * s['max_tip_deflection_m']:.2f} mm; {s['wall_time_s']:.1f} s wall")
 
     # Both runs are logged at the same period; compare the payload paths sample by sample.
     d, t = results["design"], results["truth"]
