@@ -223,7 +223,13 @@ def default_grid(real: ModalRealization, points_per_decade: int = 200, local_poi
 
     Around each pole of frequency w_k and damping ratio z_k the grid adds
     ``w_k (1 + t max(z_k, 1e-4))`` for ``t`` in [-8, 8] (not t = 0 for a pole
-    on the axis: the sweep must not hit it).
+    on the axis: the sweep must not hit it). Below the modes, the off-axis
+    part's Hermitian part is ``H(w) = M0 + M0^T + w S1 - w^2 P2 + ...`` with
+    ``G(jw) = M0 + jw M1 + (jw)^2 M2 + ...``, ``M_k = -C A^-(k+1) B``
+    (``M0 = D - C A^-1 B``), ``S1 = j (M1 - M1^T)`` and ``P2 = M2 + M2^T``; when
+    M0 + M0^T is singular its low-frequency dip sits near ``w* = ||S1|| /
+    ||P2||``, which moves towards 0 as a nearly nodal G becomes nodal: two
+    decades around w* are added.
     """
     freqs = [abs(b.center) for b in real.blocks if abs(b.center) > _rigid_tol(b)]
     if not freqs:
@@ -231,6 +237,17 @@ def default_grid(real: ModalRealization, points_per_decade: int = 200, local_poi
     lo, hi = min(freqs) / 100.0, max(freqs) * 100.0
     k = max(int(points_per_decade * np.log10(hi / lo)), 10)
     grid = [np.logspace(np.log10(lo), np.log10(hi), k)]
+    st = [b for b in real.blocks if _classify(b) == "stable"]
+    if st:
+        off = _sub(real, st).state_space()
+        X1 = np.linalg.solve(off.A, off.B)
+        X2 = np.linalg.solve(off.A, X1)
+        X3 = np.linalg.solve(off.A, X2)
+        M1, M2 = -off.C @ X2, -off.C @ X3
+        S1, P2 = np.linalg.norm(M1 - M1.T, 2), np.linalg.norm(M2 + M2.T, 2)
+        if S1 > 0 and P2 > 0:
+            ws = S1 / P2
+            grid.append(np.logspace(np.log10(ws) - 2, np.log10(ws) + 2, 4 * points_per_decade // 2))
     t = np.linspace(-8.0, 8.0, 2 * local_points + 1)
     t = t[t != 0.0]
     for b in real.blocks:
@@ -248,6 +265,27 @@ def default_grid(real: ModalRealization, points_per_decade: int = 200, local_poi
         if _classify(b) == "axis" and abs(b.center) > _rigid_tol(b):
             g = g[np.abs(g - abs(b.center)) > 1e-9 * abs(b.center)]
     return g
+
+
+def _grid_values(real: ModalRealization, w, max_extra_decades: int = 8, points_per_decade: int = 100):
+    """lambda_min(G + G^H) on ``w``, the grid extended a decade at a time below its first point while the
+    minimum sits there.
+
+    Below the first mode the Hermitian part of a nearly nodal G dips like
+    ``-w |K - K^T| + w^2 (...)`` with K the modes' static residue sum: the dip
+    moves to w ~ |K - K^T| towards 0 as the asymmetry vanishes (Lemma 3), below
+    any fixed grid.
+    """
+    w = np.asarray(w, dtype=float)
+    vals, vec, norms = _hermitian_min(real, w)
+    for _ in range(max_extra_decades):
+        if int(np.argmin(vals)) != 0:
+            break
+        lo = np.logspace(np.log10(w[0]) - 1, np.log10(w[0]), points_per_decade + 1)[:-1]
+        v2, e2, n2 = _hermitian_min(real, lo)
+        w, vals, vec, norms = (np.concatenate([lo, w]), np.concatenate([v2, vals]),
+                               np.concatenate([e2, vec]), np.concatenate([n2, norms]))
+    return w, vals, vec, norms
 
 
 def _refine_minima(real: ModalRealization, w, vals, n_candidates: int = 6, shift: float = 0.0):
@@ -360,8 +398,7 @@ def residue_test(sys, *, hermitian_rtol: float = HERMITIAN_RTOL, simple_tol: flo
     ok_off = dmin >= -dtol
     if stable and not rhp:
         off = _sub(real, stable)
-        w = default_grid(off)
-        vals, _, norms = _hermitian_min(off, w)
+        w, vals, _, norms = _grid_values(off, default_grid(off))
         wb, vb = _refine_minima(off, w, vals)
         tol_b = frequency_rtol * float(rounding_scale(off, [wb])[0])
         if dmin < vb:  # the minimum is at w -> infinity
@@ -429,7 +466,7 @@ def frequency_sweep(sys, w=None, *, frequency_rtol: float = FREQUENCY_RTOL, refi
         if abs(b.center) > _rigid_tol(b):
             w = w[np.abs(w - abs(b.center)) > 1e-9 * abs(b.center)]
     w = w[w > 0]
-    vals, _, norms = _hermitian_min(real, w)
+    w, vals, _, norms = _grid_values(real, w)
     rel = vals / (2 * np.maximum(norms, 1e-300))
     if refine:
         wb, vb = _refine_minima(real, w, vals)
@@ -827,8 +864,7 @@ def passivity_index(sys, *, confirm: bool = True, solver: str = "clarabel", herm
     off = _sub(real, stable)
     dmin = float(np.linalg.eigvalsh(real.D + real.D.T)[0])
     if stable:
-        w = default_grid(off)
-        vals, _, _ = _hermitian_min(off, w)
+        w, vals, _, _ = _grid_values(off, default_grid(off))
         wb, vb = _refine_minima(off, w, vals)
     else:
         wb, vb = None, np.inf

@@ -88,7 +88,7 @@ def map_point(params: RigParams, modes_per_link: int, *, rho, mu: float, C1: flo
                    frequency_hz=[None] * len(zetas), confirmed=[None] * len(zetas))
         return out
     rt = residue_test(lin.minimal)
-    nus, freqs, conf, errors = [], [], [], []
+    nus, freqs, conf, errors, tols, prs = [], [], [], [], [], []
     for z in zetas:
         try:
             model = add_modal_damping(lin.minimal, z) if z > 0 else lin.minimal
@@ -97,13 +97,18 @@ def map_point(params: RigParams, modes_per_link: int, *, rho, mu: float, C1: flo
             nus.append(None)
             freqs.append(None)
             conf.append(None)
+            tols.append(None)
+            prs.append(None)
             errors.append(f"zeta_s = {z:g}: {err}")
             continue
         nus.append(None if not np.isfinite(ix.nu) else float(ix.nu))
         freqs.append(ix.frequency_hz)
         conf.append(ix.confirmed)
+        tols.append(float(ix.tolerance))
+        prs.append(ix.positive_real)
     out.update(ok=True, error="; ".join(errors) or None, asymmetry=rt.worst_asymmetry_rel, asymmetry_frequency_hz=rt.worst_frequency_hz,
-               min_eig=rt.worst_min_eig_rel, nu=nus, frequency_hz=freqs, confirmed=conf,
+               min_eig=rt.worst_min_eig_rel, nu=nus, frequency_hz=freqs, confirmed=conf, tolerance=tols,
+               positive_real=prs,
                first_frequency_hz=min((b.frequency / (2 * np.pi) for b in lin.minimal.blocks if b.is_pair), default=None))
     return out
 
@@ -232,8 +237,13 @@ def payload_only_coupling(ma: ModalAnalysis) -> ModalAnalysis:
 
 
 def _nu(pt, k=0):
+    """nu of a point, NaN if -inf or failed, and 0 if positive real to rounding (|nu| below its tolerance)."""
     v = pt["nu"][k] if pt["ok"] else None
-    return np.nan if v is None else v
+    if v is None:
+        return np.nan
+    if pt.get("positive_real") and pt["positive_real"][k]:
+        return 0.0
+    return v
 
 
 def nu_vs_mu_figure(data: dict):
@@ -273,7 +283,7 @@ def nu_vs_payload_figure(data: dict):
         pos = nu >= 0
         if np.any(pos):
             a1.plot(eps[pos], np.full(pos.sum(), np.nanmin(np.where(nu < 0, -nu, np.nan))), "v", color="C2",
-                    label="nu = 0 (positive real to rounding)")
+                    label="nu >= 0 to rounding (positive real)")
     a1.set_xlabel("payload scale eps_P")
     a1.set_ylabel("-nu (m/(N s))")
     a1.set_title(f"mu = {data['mu']:g}: the shortage vanishes as eps_P grows (Lemma 3)", fontsize=9)
