@@ -60,6 +60,7 @@ def own_listening_sockets():
 
 
 LOOPBACK = {"0100007F", "00000000000000000000000001000000"}  # 127.0.0.1 and ::1 as /proc prints them
+needs_proc = pytest.mark.skipif(not os.path.exists("/proc/net/tcp"), reason="reads sockets from Linux's /proc")
 
 
 @pytest.fixture(scope="module")
@@ -149,6 +150,7 @@ def test_page_carries_the_caption(page):
     assert "deformation x20 " in page
 
 
+@needs_proc
 def test_meshcat_listens_on_loopback_only():
     """The server that the animation starts binds to 127.0.0.1 or ::1, never to every interface."""
     before = own_listening_sockets()
@@ -164,6 +166,7 @@ def test_meshcat_listens_on_loopback_only():
     assert own_listening_sockets() == before
 
 
+@needs_proc
 def test_animation_shuts_its_server_down(short_run):
     """After animation_html returns, this process listens on no port it did not listen on before."""
     before = own_listening_sockets()
@@ -185,6 +188,7 @@ def test_rig_figure_draws_the_reference_pose(rig2):
 # ---------------------------------------------------------------------------
 
 
+@needs_proc
 def test_cli_animate_writes_the_page(tmp_path, capsys):
     """``animate x_translation_c050 --duration 0.2 --out FILE`` writes a standalone page and says so."""
     out = tmp_path / "sub" / "x.html"
