@@ -336,10 +336,12 @@ def modal_decomposition(sys: StateSpace, *, cluster_atol: float | None = None, c
         else:
             # each eigenvalue of the (recomputed) Schur form goes to its nearest cluster
             rest = [np.where(m.imag < 0, np.conj(m), m) for m, _ in clusters[idx:]]
+            all_f = np.concatenate(rest)
+            own = np.zeros(len(all_f), dtype=bool)
+            own[: len(rest[0])] = True
 
-            def in_cluster(re, im, rest=rest):
-                z = complex(re, abs(im))
-                return int(np.argmin([np.min(np.abs(f - z)) for f in rest])) == 0
+            def in_cluster(re, im, all_f=all_f, own=own):
+                return bool(own[int(np.argmin(np.abs(all_f - complex(re, abs(im)))))])
 
             Ts, Zs, sdim = scipy.linalg.schur(Trem, output="real", sort=in_cluster)
             if sdim != k:

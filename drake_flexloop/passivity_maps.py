@@ -290,8 +290,8 @@ def nu_vs_payload_figure(data: dict):
     a1.legend(fontsize=8)
     asym = np.array([p["asymmetry"] if p["ok"] else np.nan for p in data["points"]])
     a2.loglog(eps, asym, "s-", ms=3, color="C4", label="computed")
-    ref = asym[0] * eps[0] / eps
-    a2.loglog(eps, ref, "k--", lw=0.7, label="1 / eps_P")
+    ref = asym[-1] * eps[-1] / eps
+    a2.loglog(eps, ref, "k--", lw=0.7, label="slope 1 / eps_P")
     a2.set_xlabel("payload scale eps_P")
     a2.set_ylabel("worst residue asymmetry (zeta_s = 0)")
     a2.legend(fontsize=8)
