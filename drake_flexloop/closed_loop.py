@@ -42,7 +42,7 @@ import scipy.linalg
 from pydrake.systems.framework import DiagramBuilder, InputPortSelection, OutputPortSelection
 from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, Linearize, Multiplexer
 
-from .analysis_diagram import PLANTS, add_plant, check_pose, check_zeta_s, quiet_autodiff_pow, set_rest_pose
+from .analysis_diagram import add_plant, check_pose, check_zeta_s, quiet_autodiff_pow, set_rest_pose
 from .lti import StateSpace, add_modal_damping, modal_decomposition
 from .params import ControllerParams
 from .rig import Rig

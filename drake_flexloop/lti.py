@@ -291,7 +291,8 @@ def _clusters(lam, atol, rtol):
     return result
 
 
-def modal_decomposition(sys: StateSpace, *, cluster_atol: float | None = None, cluster_rtol: float = 1e-6) -> ModalRealization:
+def modal_decomposition(sys: StateSpace, *, cluster_atol: float | None = None,
+                        cluster_rtol: float = 1e-6) -> ModalRealization:
     """Block-diagonalise ``sys`` by clusters of poles (see the module docstring).
 
     Parameters

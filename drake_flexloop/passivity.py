@@ -631,10 +631,11 @@ def _farkas_certificate(real: ModalRealization, nu_test: float, w: float, u: np.
     adj_rel = float(np.linalg.norm(adj, 2) / scale)
     # <Z, L0> = 2 nu |u|^2 - u^H (G + G^H) u; its rounding is ~ eps (||C|| ||x|| ||u|| + ||D|| |u|^2)
     nu_ = np.linalg.norm(u)
-    inner_scale = 2 * np.linalg.norm(C, 2) * np.linalg.norm(x) * nu_ + (np.linalg.norm(D + D.T, 2) + 2 * abs(nu_test)) * nu_**2
+    inner_scale = (2 * np.linalg.norm(C, 2) * np.linalg.norm(x) * nu_
+                   + (np.linalg.norm(D + D.T, 2) + 2 * abs(nu_test)) * nu_**2)
     valid = inner0 > 1e-8 * inner_scale and adj_rel <= 1e-8
-    return {"frequency_hz": float(w / (2 * np.pi)), "inner_product": inner0, "inner_product_rel": float(inner0 / max(inner_scale, 1e-300)),
-            "adjoint_rel": adj_rel, "valid": bool(valid)}
+    return {"frequency_hz": float(w / (2 * np.pi)), "inner_product": inner0,
+            "inner_product_rel": float(inner0 / max(inner_scale, 1e-300)), "adjoint_rel": adj_rel, "valid": bool(valid)}
 
 
 def kyp_test(sys, *, solver: str = "clarabel", nu_test: float = 0.0, lmi_rtol: float = LMI_RTOL,

@@ -106,10 +106,10 @@ def map_point(params: RigParams, modes_per_link: int, *, rho, mu: float, C1: flo
         conf.append(ix.confirmed)
         tols.append(float(ix.tolerance))
         prs.append(ix.positive_real)
-    out.update(ok=True, error="; ".join(errors) or None, asymmetry=rt.worst_asymmetry_rel, asymmetry_frequency_hz=rt.worst_frequency_hz,
-               min_eig=rt.worst_min_eig_rel, nu=nus, frequency_hz=freqs, confirmed=conf, tolerance=tols,
-               positive_real=prs,
-               first_frequency_hz=min((b.frequency / (2 * np.pi) for b in lin.minimal.blocks if b.is_pair), default=None))
+    f1 = min((b.frequency / (2 * np.pi) for b in lin.minimal.blocks if b.is_pair), default=None)
+    out.update(ok=True, error="; ".join(errors) or None, asymmetry=rt.worst_asymmetry_rel,
+               asymmetry_frequency_hz=rt.worst_frequency_hz, min_eig=rt.worst_min_eig_rel, nu=nus, frequency_hz=freqs,
+               confirmed=conf, tolerance=tols, positive_real=prs, first_frequency_hz=f1)
     return out
 
 

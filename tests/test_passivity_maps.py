@@ -1,7 +1,6 @@
 """Tests of drake_flexloop.passivity_maps: map points, parallel runs, figures and the closed-loop case."""
 
 import numpy as np
-import pytest
 
 from drake_flexloop.passivity_maps import (
     closed_loop_case,

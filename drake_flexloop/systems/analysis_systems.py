@@ -24,7 +24,8 @@ import math
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from ..kinematics import arm_kinematics
@@ -221,15 +222,23 @@ def MuTipExact_(T):
             ports = [self.DeclareVectorInputPort(name, k)
                      for name, k in (("theta", 6), ("theta_dot", 6), ("q_e", n_e), ("q_e_dot", n_e))]
             self._ports = ports
-            pos = {ports[0].ticket(), ports[2].ticket()}
-            allp = {p.ticket() for p in ports}
-            self.DeclareVectorOutputPort("rho", 3, lambda c, o: o.SetFromVector(self._signals(c)[0]), prerequisites_of_calc=pos)
-            self.DeclareVectorOutputPort("rho_dot", 3, lambda c, o: o.SetFromVector(self._signals(c)[1]), prerequisites_of_calc=allp)
-            self.DeclareVectorOutputPort("rho_mu", 3, lambda c, o: o.SetFromVector(self._signals(c)[2]), prerequisites_of_calc=pos)
-            self.DeclareVectorOutputPort("rho_mu_dot", 3, lambda c, o: o.SetFromVector(self._signals(c)[3]), prerequisites_of_calc=allp)
+            # one cache entry computes the four signals once per input change
+            self._cache = self.DeclareCacheEntry(
+                "mu-tip signals",
+                ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcSignals),
+                prerequisites_of_calc={p.ticket() for p in ports},
+            )
+            deps = {self._cache.ticket()}
+            for i, name in enumerate(("rho", "rho_dot", "rho_mu", "rho_mu_dot")):
+                self.DeclareVectorOutputPort(
+                    name, 3, lambda c, o, i=i: o.SetFromVector(self._cache.Eval(c)[i]), prerequisites_of_calc=deps
+                )
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._rig, other._mu, other._C1, converter=converter)
+
+        def _CalcSignals(self, context, value):
+            value.set_value(self._signals(context))
 
         def _signals(self, context):
             rig = self._rig
