@@ -40,7 +40,9 @@ def test_parallel_equals_serial(rig_params):
     calls = []
     par = run_points(tasks, workers=2, progress=lambda d, t: calls.append((d, t)))
     ser = run_points(tasks, workers=1)
-    assert [p["nu"] for p in par] == [p["nu"] for p in ser]
+    # spawned workers may order floating-point sums differently (BLAS threads):
+    # the same points to the last few digits, not bit for bit
+    np.testing.assert_allclose([p["nu"] for p in par], [p["nu"] for p in ser], rtol=1e-9, atol=1e-15)
     assert calls[-1] == (2, 2)
 
 
