@@ -1149,8 +1149,9 @@ class _CombinationBasis(ShapeBasis):
 
     _coef: FloatArray
 
+    @abc.abstractmethod
     def _raw(self, x: FloatArray, order: int) -> FloatArray:
-        raise NotImplementedError
+        """The raw functions' order-th derivatives at x, (len(x), n_raw)."""
 
     def _orthogonalise(self) -> None:
         """C by Gram-Schmidt of the raw functions in the stiffness inner product, in order.
