@@ -60,6 +60,24 @@ def _point(Jp, ap, c, s, bd, Arow, col0, N, r0, r1, rq, rqq0, rqq1, u0, Qd_b, J,
 
 
 @_njit
+def _add_point_mass(Mp, fp, m, J, a):
+    """Mp += m J^T J and fp -= m J^T a for one translating mass point."""
+    npad = Mp.shape[0]
+    for k in range(npad):
+        fp[k] -= m * (J[0, k] * a[0] + J[1, k] * a[1])
+        for l in range(npad):
+            Mp[k, l] += m * (J[0, k] * J[0, l] + J[1, k] * J[1, l])
+
+
+@_njit
+def _tip_rq(rq, x, sv, cv, psi, dpsi, N):
+    """d r / d q_b of a point at distance x along a tip frame rotated by v' (cos cv, sin sv)."""
+    for i in range(N):
+        rq[0, i] = -x * sv * dpsi[i]
+        rq[1, i] = psi[i] + x * cv * dpsi[i]
+
+
+@_njit
 def _kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
             lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
             Kee, Dee, Im, j1, j6, xP, LP, q, qd, tau, alpha):
@@ -110,10 +128,7 @@ def _kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
         rq[:, :] = 0.0
         _point(Jp, ap, c, s, bd, Arow, col0, N, rotor_com[b], 0.0, rq, 0.0, 0.0, 1.0, Qd[b], J, a)
         m = rotor_m[b]
-        for k in range(npad):
-            fp[k] -= m * (J[0, k] * a[0] + J[1, k] * a[1])
-            for l in range(npad):
-                Mp[k, l] += m * (J[0, k] * J[0, l] + J[1, k] * J[1, l])
+        _add_point_mass(Mp, fp, m, J, a)
         # link virtual mass points
         for p in range(P):
             w = lw[b, p]
@@ -125,32 +140,21 @@ def _kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                 rq[0, i] = 0.0
                 rq[1, i] = lupsi[b, p, i]
             _point(Jp, ap, c, s, bd, Arow, col0, N, lux[b, p], defl, rq, 0.0, 0.0, lu0[b, p], Qd[b], J, a)
-            for k in range(npad):
-                fp[k] -= w * (J[0, k] * a[0] + J[1, k] * a[1])
-                for l in range(npad):
-                    Mp[k, l] += w * (J[0, k] * J[0, l] + J[1, k] * J[1, l])
+            _add_point_mass(Mp, fp, w, J, a)
         # stator mass centre on the tip frame axis
         if st_m[b] > 0.0:
             x = st_com[b]
-            for i in range(N):
-                rq[0, i] = -x * sv * dpsi_tip[b, i]
-                rq[1, i] = psi_tip[b, i] + x * cv * dpsi_tip[b, i]
+            _tip_rq(rq, x, sv, cv, psi_tip[b], dpsi_tip[b], N)
             _point(Jp, ap, c, s, bd, Arow, col0, N, tip_x[b] + x * cv, v + x * sv, rq,
                    -x * vpd * vpd * cv, -x * vpd * vpd * sv, 1.0, Qd[b], J, a)
-            m = st_m[b]
-            for k in range(npad):
-                fp[k] -= m * (J[0, k] * a[0] + J[1, k] * a[1])
-                for l in range(npad):
-                    Mp[k, l] += m * (J[0, k] * J[0, l] + J[1, k] * J[1, l])
+            _add_point_mass(Mp, fp, st_m[b], J, a)
         # rotational inertia: rotor at beta_b, stator at the tip-frame angle
         for k in range(npad):
             for l in range(npad):
                 Mp[k, l] += rotor_J[b] * A[b, k] * A[b, l] + st_J[b] * A_tip[b, k] * A_tip[b, l]
         # advance to the outboard joint: p_{b+1} = p_b + R d_b
         x = s_len[b]
-        for i in range(N):
-            rq[0, i] = -x * sv * dpsi_tip[b, i]
-            rq[1, i] = psi_tip[b, i] + x * cv * dpsi_tip[b, i]
+        _tip_rq(rq, x, sv, cv, psi_tip[b], dpsi_tip[b], N)
         _point(Jp, ap, c, s, bd, Arow, col0, N, tip_x[b] + x * cv, v + x * sv, rq,
                -x * vpd * vpd * cv, -x * vpd * vpd * sv, 1.0, Qd[b], J, a)
         Jp[:, :] = J
@@ -194,9 +198,7 @@ def _kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
             cv = np.cos(vp)
             sv = np.sin(vp)
             x = s_len[b]
-            for i in range(N):
-                rq[0, i] = -x * sv * dpsi_tip[b, i]
-                rq[1, i] = psi_tip[b, i] + x * cv * dpsi_tip[b, i]
+            _tip_rq(rq, x, sv, cv, psi_tip[b], dpsi_tip[b], N)
             r0 = tip_x[b] + x * cv
             r1 = v + x * sv
             rqq0 = -x * vpd * vpd * cv

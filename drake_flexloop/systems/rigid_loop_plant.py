@@ -219,11 +219,11 @@ def LoopClosure_(T):
             if T == float:
                 output.SetFromVector(closure_force(M, Cv, J, Jdv, g, v, tau, self._alpha))
                 return
+            # AutoDiffXd: the same algebra with Drake's inverse
             gdot = J @ v
-            if True:
-                Minv = _inverse(M)
-                vdot_op = Minv @ (tau - Cv)
-                MJt = Minv @ J.T
+            Minv = _inverse(M)
+            vdot_op = Minv @ (tau - Cv)
+            MJt = Minv @ J.T
             rhs = J @ vdot_op + Jdv + 2.0 * self._alpha * gdot + self._alpha**2 * g
             lam = -_solve(J @ MJt, rhs)
             output.SetFromVector(J.T @ lam)
