@@ -79,28 +79,11 @@ class SimulationResult:
 def apply_overrides(sc: Scenario, *, plant=None, sensors=None, noise=None, feedforward=None,
                     modes_per_link=None, basis=None, C1=None, mu=None, duration=None) -> Scenario:
     """A copy of the scenario with command-line overrides applied (None keeps a field)."""
-    changes = {}
-    if plant is not None:
-        changes["plant"] = plant
-    if sensors is not None:
-        changes["sensors"] = sensors
-    if noise is not None:
-        changes["noise"] = noise
-    if modes_per_link is not None:
-        changes["modes_per_link"] = modes_per_link
-    if basis is not None:
-        changes["basis"] = basis
-    if duration is not None:
-        changes["duration"] = duration
-        if sc.sample_times is not None:
-            changes["sample_times"] = tuple(t for t in sc.sample_times if t <= duration)
-    ctrl = {}
-    if feedforward is not None:
-        ctrl["feedforward"] = feedforward
-    if C1 is not None:
-        ctrl["C1"] = C1
-    if mu is not None:
-        ctrl["mu"] = mu
+    top = dict(plant=plant, sensors=sensors, noise=noise, modes_per_link=modes_per_link, basis=basis, duration=duration)
+    changes = {k: v for k, v in top.items() if v is not None}
+    if duration is not None and sc.sample_times is not None:
+        changes["sample_times"] = tuple(t for t in sc.sample_times if t <= duration)
+    ctrl = {k: v for k, v in dict(feedforward=feedforward, C1=C1, mu=mu).items() if v is not None}
     if ctrl:
         changes["controller"] = dataclasses.replace(sc.controller, **ctrl)
     from .scenario import replace
