@@ -1,6 +1,6 @@
 """Convergence of the first eight closed-loop frequencies with the shape functions per link (issue #6).
 
-Runs :func:`drake_flexloop.convergence.convergence_study` for every
+Runs :func:`drake_flexloop.analysis.basis_convergence.convergence_study` for every
 registered basis at 1..40 functions per link, prints progress on stderr and
 writes ``docs/basis_convergence.md`` (tables, converged values, the
 recommendation) and ``docs/basis_convergence.png`` (the figure). Run from
@@ -15,7 +15,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-from drake_flexloop.convergence import convergence_study, format_report, plot_convergence  # noqa: E402
+from drake_flexloop.analysis.basis_convergence import convergence_study, format_report, plot_convergence  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DOC = REPO_ROOT / "docs" / "basis_convergence.md"

@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_flexloop.diagrams import apply_overrides, build_scenario, run_scenario
-from drake_flexloop.scenario import load_scenario
+from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
+from drake_flexloop.experiments.scenario import load_scenario
 
 TARGET_RTF = {"ideal": 10.0, "sampled": 1.0}
 

@@ -30,10 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_flexloop.figures import PAPER_TABLE3_HZ
-from drake_flexloop.modal import modal_analysis
-from drake_flexloop.params import load_rig
-from drake_flexloop.rig import build_rig
+from drake_flexloop.plots.modal_figures import PAPER_TABLE3_HZ
+from drake_flexloop.model.modal import modal_analysis
+from drake_flexloop.model.params import load_rig
+from drake_flexloop.model.rig import build_rig
 
 MODES_PER_LINK = (2, 10, 40)
 RUNS = 20  # timed runs per N (median reported)

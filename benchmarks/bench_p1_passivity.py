@@ -1,12 +1,12 @@
 """Benchmark P1 (BENCHMARKS.md): linearise with Drake and decide positive-realness.
 
 At the reference pose, mu = 0.8, C1 = 0.5: Drake's ``Linearize`` of the
-analysis diagram tau_hat -> rho_mu_dot (:mod:`drake_flexloop.analysis_diagram`),
+analysis diagram tau_hat -> rho_mu_dot (:mod:`drake_flexloop.analysis.analysis_diagram`),
 its minimal realisation, and the positive-real verdict (the residue test,
 the primary one), for the design plant (the benchmark's) and the truth
 plant, at 2 and 10 modes per link. The diagram build is timed apart; each
 stage is the median of RUNS runs after one warm-up. Also timed: all four
-tests of :func:`drake_flexloop.passivity.positive_real_tests` (residue, KYP
+tests of :func:`drake_flexloop.analysis.positive_real.positive_real_tests` (residue, KYP
 LMI, frequency sweep, index).
 
 Accuracy evidence: the agreement of Drake's poles and residues with the
@@ -29,10 +29,10 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_flexloop.analysis_diagram import build_analysis_diagram, compare_with_modal, linearize_analysis
-from drake_flexloop.params import load_rig
-from drake_flexloop.passivity import positive_real_tests, residue_test
-from drake_flexloop.rig import build_rig
+from drake_flexloop.analysis.analysis_diagram import build_analysis_diagram, compare_with_modal, linearize_analysis
+from drake_flexloop.model.params import load_rig
+from drake_flexloop.analysis.positive_real import positive_real_tests, residue_test
+from drake_flexloop.model.rig import build_rig
 
 ROOT = Path(__file__).resolve().parent.parent
 OUT = ROOT / "build" / "bench" / "p1.json"

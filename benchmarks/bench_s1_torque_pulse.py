@@ -22,8 +22,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_flexloop.diagrams import apply_overrides, build_scenario, run_scenario
-from drake_flexloop.scenario import IntegratorConfig, load_scenario
+from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
+from drake_flexloop.experiments.scenario import IntegratorConfig, load_scenario
 
 TARGET_WALL_S = 0.2  # at 2 modes per link, truth plant
 TARGET_POSE_ERR_M = 1e-6

@@ -3,7 +3,7 @@
 # deceleration half-circle: 5 T in all. T is not given in the paper (a choice).
 name: circle
 description: "circle, C1 = 0.5, mu = 0.92, T = 2 s"
-model: models/testbed.yaml
+model: ../models/testbed.yaml
 plant: design
 manoeuvre: circle
 circle: {center: [-0.3, 0.75], radius: 0.15, period: 2.0}
@@ -11,7 +11,7 @@ controller:
   C1: 0.5
   mu: 0.92
   Omega_c: 2.3      # rad/s
-  zeta: 1.0         # nearest feasible value of eq. (56) (MODEL.md 6)
+  zeta: 1.0         # nearest feasible value of eq. (56) (docs/model.md section 6)
   feedforward: paper
 sensors: sampled
 noise: true

@@ -4,7 +4,7 @@
 # The switch at 0.5 s is a discontinuity: the run stops there and restarts.
 name: s1_torque_pulse
 description: "S1: +1 N m on joint 1 for 0.5 s, free loop, 2 s"
-model: models/testbed.yaml
+model: ../models/testbed.yaml
 plant: truth
 manoeuvre: torque_pulse
 torque_pulse: {joint: 1, torque: 1.0, t_on: 0.0, t_off: 0.5}

@@ -3,7 +3,7 @@
 # then settles until 4 s. C1 = 0.5, mu = 0.8 (the paper's values).
 name: x_translation_c050
 description: "x-translation, C1 = 0.5, mu = 0.8, gains of eq. (56) at Omega_c = 2.3 rad/s, zeta = 1"
-model: models/testbed.yaml
+model: ../models/testbed.yaml
 plant: design
 manoeuvre: line
 line: {start: [-0.6, 0.8, 0.0], end: [0.0, 0.8, 0.0], duration: 2.0}
@@ -11,7 +11,7 @@ controller:
   C1: 0.5
   mu: 0.8
   Omega_c: 2.3      # rad/s
-  zeta: 1.0         # the paper's 0.4 has no real solution of eq. (56); nearest feasible (MODEL.md 6)
+  zeta: 1.0         # the paper's 0.4 has no real solution of eq. (56); nearest feasible (docs/model.md section 6)
   feedforward: paper
 sensors: sampled
 noise: true

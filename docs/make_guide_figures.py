@@ -4,7 +4,7 @@ Every figure is drawn by the package through its command line, exactly as a
 user would get it:
 
 * ``guide/rig_reference_pose.png``: the labelled rig at the reference pose
-  (:func:`drake_flexloop.animation.rig_figure`);
+  (:func:`drake_flexloop.plots.animation.rig_figure`);
 * ``guide/table3.json``: ``drake-flexloop modes --json`` at 10 modes per link;
 * ``guide/fig4..fig7``: ``drake-flexloop modes --out docs/guide``;
 * ``guide/<scenario>/fig8_tracking.png`` (and ``fig9_joint_angles.png`` for C1 = 0.5),
@@ -20,11 +20,11 @@ import json
 import sys
 from pathlib import Path
 
-from drake_flexloop.animation import rig_figure
+from drake_flexloop.plots.animation import rig_figure
 from drake_flexloop.cli import main
-from drake_flexloop.figures import save
-from drake_flexloop.params import load_rig
-from drake_flexloop.rig import build_rig
+from drake_flexloop.plots.modal_figures import save
+from drake_flexloop.model.params import load_rig
+from drake_flexloop.model.rig import build_rig
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "guide"

@@ -16,7 +16,7 @@ Commands (one ``cmd_<name>`` function each, thin over the library):
     for 1..``--max-modes-per-link`` functions per link and each basis,
     against converged values, with a recommendation; writes
     ``basis_convergence.md`` and ``basis_convergence.png`` into ``--out``
-    (:mod:`drake_flexloop.convergence`).
+    (:mod:`drake_flexloop.analysis.basis_convergence`).
 ``simulate``
     Runs a scenario of ``diagrams/`` (a name or a YAML path) with Drake,
     the paper's closed loop or an open-loop torque pulse, with flags that
@@ -24,7 +24,7 @@ Commands (one ``cmd_<name>`` function each, thin over the library):
     ``--feedforward``, ``--modes-per-link``, ``--basis``, ``--C1``, ``--mu``,
     ``--duration``).
     Writes the logs (``<name>.npz``), ``summary.json`` and the figures after
-    the paper's Figs. 8-12 (:mod:`drake_flexloop.sim_figures`) into
+    the paper's Figs. 8-12 (:mod:`drake_flexloop.plots.simulation_figures`) into
     ``--out`` (default ``build/<name>``); with ``--json`` prints the summary
     and the files written as one JSON object on stdout. Progress goes to
     stderr.
@@ -33,14 +33,14 @@ Commands (one ``cmd_<name>`` function each, thin over the library):
     Linearises the analysis diagram tau_hat -> rhodot_mu of the truth (default)
     or design plant with Drake at ``--rho``, reduces it to a minimal
     realisation and runs the positive-real tests of
-    :mod:`drake_flexloop.passivity` (residue, KYP LMI, frequency sweep,
+    :mod:`drake_flexloop.analysis.positive_real` (residue, KYP LMI, frequency sweep,
     passivity index), the comparison with eq. (29) and the closed-loop
-    eigenvalues (:mod:`drake_flexloop.passivity_report`); ``--json`` prints
+    eigenvalues (:mod:`drake_flexloop.analysis.passivity_report`); ``--json`` prints
     one JSON object, otherwise a table and figures into ``--out``.
 
 ``animate``
     Simulates a scenario (flags ``--plant``, ``--duration``) and writes a
-    standalone HTML animation of the rig (:mod:`drake_flexloop.animation`)
+    standalone HTML animation of the rig (:mod:`drake_flexloop.plots.animation`)
     to ``--out`` (default ``build/<name>/animation.html``); ``--exaggerate K``
     scales the drawn deformation.
 
@@ -71,8 +71,8 @@ from typing import Any
 
 import numpy as np
 
-from .kinematics import SingularConfigurationError, UnreachablePoseError
-from .params import DEFAULT_RIG_PATH, RigParams, load_rig
+from drake_flexloop.model.kinematics import SingularConfigurationError, UnreachablePoseError
+from drake_flexloop.model.params import DEFAULT_RIG_PATH, RigParams, load_rig
 
 __all__ = [
     "CliError",
@@ -192,7 +192,7 @@ def _load_params(args: argparse.Namespace) -> tuple[RigParams, str]:
 
 
 def _build_rig(params: RigParams, modes_per_link: int, basis: str):
-    from .rig import build_rig
+    from drake_flexloop.model.rig import build_rig
 
     try:
         return build_rig(params, modes_per_link=modes_per_link, basis=basis)
@@ -251,7 +251,7 @@ def _add_modes_parser(sub) -> None:
 
 def _modes_report(ma, model: str) -> dict[str, Any]:
     """The JSON-ready summary of one modal analysis (the ``modes --json`` output)."""
-    from .figures import PAPER_TABLE3_EXPERIMENT_HZ, PAPER_TABLE3_HZ
+    from drake_flexloop.plots.modal_figures import PAPER_TABLE3_EXPERIMENT_HZ, PAPER_TABLE3_HZ
 
     f = np.asarray(ma.frequencies_hz, dtype=float)
     k = min(len(f), len(PAPER_TABLE3_HZ))
@@ -296,7 +296,7 @@ def _modes_table(report: dict[str, Any], rows: int = TABLE_ROWS) -> str:
 
 def _modes_figures(ma, params: RigParams, args: argparse.Namespace) -> list[Path]:
     """Write Figs. 4-7 into ``args.out``; returns the paths."""
-    from . import figures
+    from drake_flexloop.plots import modal_figures as figures
 
     rho, N, basis = ma.rho, ma.rig.N, ma.rig.basis_name
     k = args.sweep_points
@@ -324,7 +324,7 @@ def _modes_figures(ma, params: RigParams, args: argparse.Namespace) -> list[Path
 
 def cmd_modes(args: argparse.Namespace) -> int:
     """``modes``: modal analysis at ``--rho``; JSON on stdout, or a table and Figs. 4-7."""
-    from .modal import modal_analysis
+    from drake_flexloop.model.modal import modal_analysis
 
     params, model = _load_params(args)
     N = params.flexibility.analysis_modes_per_link if args.modes_per_link is None else args.modes_per_link
@@ -378,8 +378,8 @@ def _add_convergence_parser(sub) -> None:
 
 def cmd_convergence(args: argparse.Namespace) -> int:
     """``convergence``: write ``convergence.md`` and ``convergence.png`` into ``--out``."""
-    from . import figures
-    from .beam import available_bases
+    from drake_flexloop.plots import modal_figures as figures
+    from drake_flexloop.model.bases import available_bases
 
     params, model = _load_params(args)
     basis = params.flexibility.basis if args.basis is None else args.basis
@@ -426,7 +426,7 @@ def _add_bases_parser(sub) -> None:
 
 def cmd_bases(args: argparse.Namespace) -> int:
     """``bases``: write ``basis_convergence.md`` and ``basis_convergence.png`` into ``--out``."""
-    from .convergence import convergence_study, format_report, plot_convergence
+    from drake_flexloop.analysis.basis_convergence import convergence_study, format_report, plot_convergence
 
     params, _ = _load_params(args)
     try:
@@ -537,8 +537,8 @@ def _json_ready(value: Any) -> Any:
 
 def _load_simulate_scenario(args: argparse.Namespace):
     """The scenario of ``args.scenario`` with the command-line overrides applied."""
-    from .diagrams import apply_overrides
-    from .scenario import load_scenario
+    from drake_flexloop.experiments.simulation import apply_overrides
+    from drake_flexloop.experiments.scenario import load_scenario
 
     try:
         sc = load_scenario(args.scenario)
@@ -575,8 +575,8 @@ def _write_simulation_logs(result, sc, out: Path) -> list[Path]:
 
 def _write_simulation_figures(result, sc, out: Path) -> list[Path]:
     """The figures of the scenario's manoeuvre (:data:`SIMULATE_FIGURES`) in ``out``."""
-    from . import sim_figures
-    from .figures import save
+    from drake_flexloop.plots import simulation_figures as sim_figures
+    from drake_flexloop.plots.modal_figures import save
 
     draw = {
         "tracking": sim_figures.tracking_figure,
@@ -617,8 +617,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     """``simulate``: run a scenario; write logs, ``summary.json`` and figures into ``--out``."""
     import contextlib
 
-    from .diagrams import build_scenario, run_scenario
-    from .kinematics import SingularConfigurationError, UnreachablePoseError
+    from drake_flexloop.experiments.simulation import build_scenario, run_scenario
+    from drake_flexloop.model.kinematics import SingularConfigurationError, UnreachablePoseError
 
     sc = _load_simulate_scenario(args)
     out = Path("build") / sc.name if args.out is None else args.out
@@ -689,9 +689,9 @@ def _add_passivity_parser(sub) -> None:
 
 
 def cmd_passivity(args: argparse.Namespace) -> int:
-    """``passivity``: the report of :func:`drake_flexloop.passivity_report.passivity_report`."""
-    from .passivity_report import REPORT_FIGURES, closed_loop_figure, hermitian_part_figure, passivity_report
-    from .passivity_report import residue_asymmetry_figure, save
+    """``passivity``: the report of :func:`drake_flexloop.analysis.passivity_report.passivity_report`."""
+    from drake_flexloop.analysis.passivity_report import REPORT_FIGURES, closed_loop_figure, hermitian_part_figure, passivity_report
+    from drake_flexloop.analysis.passivity_report import residue_asymmetry_figure, save
 
     params, model = _load_params(args)
     mu = params.controller.mu_line if args.mu is None else args.mu
@@ -761,7 +761,7 @@ def _passivity_table(r: dict[str, Any]) -> str:
 
 
 def _add_animate_parser(sub) -> None:
-    from .animation import DEFAULT_EXAGGERATION, DEFAULT_FPS
+    from drake_flexloop.plots.animation import DEFAULT_EXAGGERATION, DEFAULT_FPS
 
     p = sub.add_parser(
         "animate",
@@ -792,9 +792,9 @@ def _add_animate_parser(sub) -> None:
 
 def cmd_animate(args: argparse.Namespace) -> int:
     """``animate``: simulate a scenario and write its HTML animation to ``--out``."""
-    from .animation import write_animation
-    from .diagrams import apply_overrides, build_scenario, run_scenario
-    from .scenario import load_scenario
+    from drake_flexloop.plots.animation import write_animation
+    from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
+    from drake_flexloop.experiments.scenario import load_scenario
 
     try:
         sc = load_scenario(args.scenario)

@@ -17,10 +17,10 @@ import argparse
 import os
 from pathlib import Path
 
-from drake_flexloop.diagrams import apply_overrides, build_scenario, run_scenario
-from drake_flexloop.figures import save
-from drake_flexloop.scenario import load_scenario
-from drake_flexloop.sim_figures import tracking_figure
+from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
+from drake_flexloop.plots.modal_figures import save
+from drake_flexloop.experiments.scenario import load_scenario
+from drake_flexloop.plots.simulation_figures import tracking_figure
 
 
 def main(argv=None):

@@ -19,10 +19,10 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from drake_flexloop.figures import mode_shape_data, save
-from drake_flexloop.modal import modal_analysis
-from drake_flexloop.params import load_rig
-from drake_flexloop.rig import BODY_NAMES, build_rig
+from drake_flexloop.plots.modal_figures import mode_shape_data, save
+from drake_flexloop.model.modal import modal_analysis
+from drake_flexloop.model.params import load_rig
+from drake_flexloop.model.rig import BODY_NAMES, build_rig
 
 
 def main(argv=None):

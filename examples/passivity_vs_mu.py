@@ -28,11 +28,11 @@ from pathlib import Path
 import numpy as np
 from matplotlib.figure import Figure
 
-from drake_flexloop.analysis_diagram import linearize_analysis
-from drake_flexloop.figures import save
-from drake_flexloop.params import load_rig
-from drake_flexloop.passivity import passivity_index
-from drake_flexloop.rig import build_rig
+from drake_flexloop.analysis.analysis_diagram import linearize_analysis
+from drake_flexloop.plots.modal_figures import save
+from drake_flexloop.model.params import load_rig
+from drake_flexloop.analysis.positive_real import passivity_index
+from drake_flexloop.model.rig import build_rig
 
 
 def main(argv=None):

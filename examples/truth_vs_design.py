@@ -20,10 +20,10 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_flexloop.diagrams import apply_overrides, run_scenario
-from drake_flexloop.figures import save
-from drake_flexloop.scenario import load_scenario
-from drake_flexloop.sim_figures import tracking_comparison_figure
+from drake_flexloop.experiments.simulation import apply_overrides, run_scenario
+from drake_flexloop.plots.modal_figures import save
+from drake_flexloop.experiments.scenario import load_scenario
+from drake_flexloop.plots.simulation_figures import tracking_comparison_figure
 
 
 def main(argv=None):

@@ -1,4 +1,4 @@
-"""Drake systems of the two-arm rig, one concept per module (DESIGN.md).
+"""Drake systems of the two-arm rig, one concept per module (docs/design.md).
 
 Each module holds one LeafSystem (or a small family) and is imported by
 name, for example ``from drake_flexloop.systems.sensor_model import

@@ -28,9 +28,9 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from ..kinematics import arm_kinematics
-from ..rig import Rig
-from ..task_space import task_space_model
+from drake_flexloop.model.kinematics import arm_kinematics
+from drake_flexloop.model.rig import Rig
+from drake_flexloop.model.task_space import task_space_model
 
 __all__ = ["MuTipRate_", "MuTipRate", "MuTipExact_", "MuTipExact", "LoadSharing_", "LoadSharing", "check_mu", "check_C1"]
 

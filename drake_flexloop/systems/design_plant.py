@@ -12,10 +12,10 @@ import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, Multiplexer
 
-from ..kinematics import rigid_inverse_kinematics
-from ..rig import Rig
-from .flexible_modes import FlexibleModes
-from .rigid_loop_plant import DEFAULT_BAUMGARTE_RATE, RigidLoopPlant
+from drake_flexloop.model.kinematics import rigid_inverse_kinematics
+from drake_flexloop.model.rig import Rig
+from drake_flexloop.systems.flexible_modes import FlexibleModes
+from drake_flexloop.systems.rigid_loop_plant import DEFAULT_BAUMGARTE_RATE, RigidLoopPlant
 
 __all__ = ["DesignPlant", "PLANT_OUTPUTS"]
 

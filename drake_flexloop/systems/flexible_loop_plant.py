@@ -4,8 +4,8 @@ Eq. (2) of the cut chain under constraint (1) (in the form of eq. 14), as one
 continuous-time system whose state is ``[theta, q_e, thetadot, qdot_e]``.
 Accelerations by Lilly-Orin (10-12) with Baumgarte stabilisation (the
 default), or by the null-space form (13-18). Float evaluations use the
-compiled kernel of :mod:`drake_flexloop.fast_dynamics`; AutoDiffXd (for
-``Linearize``) uses the numpy reference of :mod:`drake_flexloop.dynamics`.
+compiled kernel of :mod:`drake_flexloop.model.dynamics_kernel`; AutoDiffXd (for
+``Linearize``) uses the numpy reference of :mod:`drake_flexloop.model.dynamics`.
 """
 
 from __future__ import annotations
@@ -15,12 +15,12 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from .. import dynamics as dyn
-from ..fast_dynamics import FastDynamics, payload_poses
-from ..kinematics import arm_kinematics, close_loop, closure_residual, rigid_inverse_kinematics
-from ..modal import modal_analysis
-from ..rig import Rig
-from .rigid_loop_plant import DEFAULT_BAUMGARTE_RATE
+from drake_flexloop.model import dynamics as dyn
+from drake_flexloop.model.dynamics_kernel import FastDynamics, payload_poses
+from drake_flexloop.model.kinematics import arm_kinematics, close_loop, closure_residual, rigid_inverse_kinematics
+from drake_flexloop.model.modal import modal_analysis
+from drake_flexloop.model.rig import Rig
+from drake_flexloop.systems.rigid_loop_plant import DEFAULT_BAUMGARTE_RATE
 
 __all__ = ["FlexibleLoopPlant_", "FlexibleLoopPlant", "FORWARD_DYNAMICS", "modal_damping_matrix"]
 
@@ -137,7 +137,7 @@ def FlexibleLoopPlant_(T):
 
             ``theta_1`` comes from the rigid IK of rho; with deformed links, arm 2's
             joints are re-solved so that F_1 = F_2 (and the rates so that
-            J_c qdot = 0), see :func:`drake_flexloop.kinematics.close_loop`.
+            J_c qdot = 0), see :func:`drake_flexloop.model.kinematics.close_loop`.
             """
             rig = self._rig
             q = np.zeros(rig.n)

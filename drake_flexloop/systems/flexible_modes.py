@@ -16,10 +16,10 @@ from pydrake.math import inv as drake_inv
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from ..fast_dynamics import flexible_modes_maps
-from ..kinematics import arm_kinematics
-from ..modal import modal_analysis
-from ..rig import Rig
+from drake_flexloop.model.dynamics_kernel import flexible_modes_maps
+from drake_flexloop.model.kinematics import arm_kinematics
+from drake_flexloop.model.modal import modal_analysis
+from drake_flexloop.model.rig import Rig
 
 __all__ = ["FlexibleModes_", "FlexibleModes", "MASS_MATRIX_OPTIONS"]
 

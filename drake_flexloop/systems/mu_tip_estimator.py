@@ -38,10 +38,10 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from ..kinematics import arm2_pose_from_tips
-from ..params import Sensors
-from ..rig import Rig
-from .sensor_model import N_GAUGES
+from drake_flexloop.model.kinematics import arm2_pose_from_tips
+from drake_flexloop.model.params import Sensors
+from drake_flexloop.model.rig import Rig
+from drake_flexloop.systems.sensor_model import N_GAUGES
 
 __all__ = [
     "tip_deflection_map",

@@ -20,13 +20,13 @@ Two feedforwards:
 * ``"full"``: ``M_rhorho(rho)`` of eq. (39) and ``C_rho(rho, rhodot)`` of
   eq. (45) of the rigid rig (arms, stators, rotors, payload and motor
   inertias), evaluated at the rigid inverse kinematics of the input ``rho``
-  (:mod:`drake_flexloop.task_space`). On a rigid rig with ``mu``-tip equal
+  (:mod:`drake_flexloop.model.task_space`). On a rigid rig with ``mu``-tip equal
   to the payload this makes the tracking error dynamics exactly
   ``M_rhorho s' + (C_rho + K_d) s = 0``.
 
 Scalar types: float and AutoDiffXd, for both feedforwards (the task-space
 model's closed form runs on AutoDiffXd; its inverse kinematics carries exact
-first derivatives by a Newton step, see :mod:`drake_flexloop.task_space`).
+first derivatives by a Newton step, see :mod:`drake_flexloop.model.task_space`).
 """
 
 from __future__ import annotations
@@ -36,11 +36,11 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from ..gains import gains_from_eq56
-from ..kinematics import wrap_angle
-from ..params import ControllerParams
-from ..rig import Rig, build_rig
-from ..task_space import task_space_model
+from drake_flexloop.control.gains import gains_from_eq56
+from drake_flexloop.model.kinematics import wrap_angle
+from drake_flexloop.model.params import ControllerParams
+from drake_flexloop.model.rig import Rig, build_rig
+from drake_flexloop.model.task_space import task_space_model
 
 __all__ = [
     "PassivityController_",
@@ -136,7 +136,7 @@ def PassivityController_(T):
             phi). Give both, or give ``Omega_c`` and ``zeta`` instead.
         Omega_c, zeta : float, optional
             Bandwidth (rad/s, > 0) and damping ratio (>= 1) for
-            :func:`drake_flexloop.gains.gains_from_eq56`.
+            :func:`drake_flexloop.control.gains.gains_from_eq56`.
         feedforward : {"paper", "full"}
             ``"paper"``: M_rhorho = M_P, C_rho = O; ``"full"``: eqs. (39), (45).
         rig0 : Rig, optional
@@ -161,7 +161,7 @@ def PassivityController_(T):
         ):
             LeafSystem_[T].__init__(self, converter)
             if not isinstance(rig, Rig):
-                raise ValueError(f"rig must be a drake_flexloop.rig.Rig, got {type(rig).__name__}")
+                raise ValueError(f"rig must be a drake_flexloop.model.rig.Rig, got {type(rig).__name__}")
             if feedforward not in FEEDFORWARDS:
                 raise ValueError(
                     f"feedforward = {feedforward!r} is not a valid choice; valid: {', '.join(map(repr, FEEDFORWARDS))}"
@@ -191,7 +191,7 @@ def PassivityController_(T):
             if feedforward == "full":
                 self._rig0 = rig0 if rig0 is not None else build_rig(rig.params, modes_per_link=0)
                 if not isinstance(self._rig0, Rig):
-                    raise ValueError(f"rig0 must be a drake_flexloop.rig.Rig, got {type(self._rig0).__name__}")
+                    raise ValueError(f"rig0 must be a drake_flexloop.model.rig.Rig, got {type(self._rig0).__name__}")
                 self._model0 = task_space_model(self._rig0)
             self._M_P_mat = np.diag(self._M_P)
 

@@ -7,7 +7,7 @@ six revolute joints about z. Each of B1, B2, B4, B5 is lumped rigid (rotor +
 uniform link + stator); the payload is its own body. The motor rotor
 inertias of Table 2 are the actuators' reflected inertias
 (``set_default_rotor_inertia`` with gear ratio 1), so they act on the
-*relative* joint rates, as MODEL.md 3 says.
+*relative* joint rates, as docs/model.md section 3 says.
 
 A continuous MultibodyPlant refuses constraints, so :class:`LoopClosure`, a
 scalar-convertible Python system, computes the closure force
@@ -37,9 +37,9 @@ from pydrake.systems.framework import BasicVector_, Diagram, DiagramBuilder, Lea
 from pydrake.systems.primitives import MatrixGain
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from ..fast_dynamics import closure_force
-from ..params import effective_b5_stator
-from ..rig import Rig
+from drake_flexloop.model.dynamics_kernel import closure_force
+from drake_flexloop.model.params import effective_b5_stator
+from drake_flexloop.model.rig import Rig
 
 __all__ = [
     "lumped_body_inertias",

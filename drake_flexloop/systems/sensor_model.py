@@ -1,6 +1,6 @@
 """SensorModel and IdealSensors: the rig's encoders and strain gauges (Section 6).
 
-The paper's sensors (Section 6; MODEL.md 5): an encoder on each of the six
+The paper's sensors (Section 6; docs/model.md section 5): an encoder on each of the six
 joints, whose rates come from simple differencing, and three strain gauges
 on each of links 4 and 5.
 
@@ -14,7 +14,7 @@ with ``h = sensors.gauge_distance_from_neutral_axis``. The sign is +v'':
 the gauge sits on the face of the link at -h along the link's transverse
 axis (the side away from positive deflection), where bending that curves
 the link towards +v stretches the surface. The other face reads -h v''
-(the form quoted in :meth:`drake_flexloop.beam.ShapeBasis.curvatures`);
+(the form quoted in :meth:`drake_flexloop.model.bases.ShapeBasis.curvatures`);
 the estimator (:mod:`drake_flexloop.systems.mu_tip_estimator`) divides by
 the same +h, so the choice only has to be the same in both places.
 
@@ -46,8 +46,8 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from ..params import Sensors
-from ..rig import Rig
+from drake_flexloop.model.params import Sensors
+from drake_flexloop.model.rig import Rig
 
 __all__ = [
     "N_GAUGES",

@@ -2,7 +2,7 @@
 
 A Diagram with no inputs and three outputs, ``rho_d``, ``rhodot_d`` and
 ``rhoddot_d`` (3 each: m, m, rad and their first and second time
-derivatives), for a manoeuvre of :mod:`drake_flexloop.trajectories`.
+derivatives), for a manoeuvre of :mod:`drake_flexloop.control.trajectories`.
 
 Inside, Drake's C++ ``TrajectorySource`` plays a ``PiecewisePolynomial``
 with ``output_derivative_order=2`` (value, first and second derivative
@@ -37,7 +37,7 @@ from pydrake.systems.primitives import Demultiplexer
 from pydrake.systems.primitives import TrajectorySource as DrakeTrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
-from ..trajectories import Manoeuvre
+from drake_flexloop.control.trajectories import Manoeuvre
 
 __all__ = ["TrajectorySource", "quintic_hermite", "knot_times", "DEFAULT_KNOT_SPACING"]
 
@@ -100,8 +100,8 @@ class TrajectorySource(Diagram):
     Parameters
     ----------
     manoeuvre : Manoeuvre
-        From :func:`drake_flexloop.trajectories.line_trajectory` or
-        :func:`~drake_flexloop.trajectories.circle_trajectory`.
+        From :func:`drake_flexloop.control.trajectories.line_trajectory` or
+        :func:`~drake_flexloop.control.trajectories.circle_trajectory`.
     knot_spacing : float
         Largest knot spacing of the quintic Hermite fit, s (default 10 ms).
     """
@@ -109,7 +109,7 @@ class TrajectorySource(Diagram):
     def __init__(self, manoeuvre: Manoeuvre, *, knot_spacing: float = DEFAULT_KNOT_SPACING):
         Diagram.__init__(self)
         if not isinstance(manoeuvre, Manoeuvre):
-            raise ValueError(f"manoeuvre must be a drake_flexloop.trajectories.Manoeuvre, got {type(manoeuvre).__name__}")
+            raise ValueError(f"manoeuvre must be a drake_flexloop.control.trajectories.Manoeuvre, got {type(manoeuvre).__name__}")
         self._manoeuvre = manoeuvre
         breaks = knot_times(manoeuvre, knot_spacing)
         self._trajectory = quintic_hermite(breaks, *manoeuvre.eval(breaks))

@@ -1,0 +1,3 @@
+"""Experiments: the scenario schema of ``diagrams/*.yaml``, building and
+running a scenario's Drake diagram, and the design-against-truth comparison.
+"""

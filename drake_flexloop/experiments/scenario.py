@@ -1,0 +1,244 @@
+"""Scenario files (``diagrams/*.yaml``): the schema of an experiment and its loader.
+
+A scenario names the manoeuvre, the controller settings (C1, mu, gains,
+feedforward), the plant fidelity, the sensors, the noise seed, the modes per
+link, the integrator and its accuracy, the duration and the sample times.
+Every field has a unit comment; fields with defaults may be omitted. Loading
+is strict (unknown keys, wrong types and out-of-range values raise
+``ValueError`` naming the dotted field), with the loader of
+:mod:`drake_flexloop.model.params`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Literal
+
+from pydrake.common.yaml import yaml_load_data
+from pydrake.systems.analysis import SimulatorConfig
+
+from drake_flexloop.model.params import build_dataclass
+from drake_flexloop.resources import data_dir, default_rig_path
+
+__all__ = [
+    "IntegratorConfig",
+    "ControllerConfig",
+    "LineConfig",
+    "CircleConfig",
+    "TorquePulseConfig",
+    "Scenario",
+    "load_scenario",
+    "load_scenario_from_string",
+    "validate_scenario",
+    "resolve_model_path",
+    "find_scenario_file",
+    "shipped_scenarios",
+]
+
+IntegrationScheme = Literal[
+    "runge_kutta2", "runge_kutta3", "runge_kutta5", "bogacki_shampine3", "radau1", "radau3",
+    "implicit_euler", "explicit_euler", "semi_explicit_euler", "velocity_implicit_euler",
+]
+
+
+@dataclass
+class IntegratorConfig:
+    """Integrator settings, turned into Drake's ``SimulatorConfig``."""
+
+    scheme: IntegrationScheme = "runge_kutta3"  # Drake integration scheme name
+    accuracy: float = 1.0e-5  # error-control accuracy (relative, Drake's convention)
+    max_step_size: float = 0.01  # s
+    use_error_control: bool = True
+
+    def simulator_config(self) -> SimulatorConfig:
+        """The equivalent Drake ``SimulatorConfig``."""
+        return SimulatorConfig(
+            integration_scheme=self.scheme,
+            max_step_size=self.max_step_size,
+            accuracy=self.accuracy,
+            use_error_control=self.use_error_control,
+            target_realtime_rate=0.0,
+        )
+
+
+@dataclass
+class ControllerConfig:
+    """The passivity-based controller of eq. (54)."""
+
+    C1: float = 0.5  # load-sharing parameter in (0, 1); C2 = 1 - C1
+    mu: float = 0.8  # mu-tip parameter in [0, 1] (eq. 7)
+    Omega_c: float = 2.3  # rad/s, eq. (56)
+    zeta: float = 1.0  # eq. (56); must be >= 1 (docs/model.md section 6); the paper's 0.4 is infeasible
+    feedforward: Literal["paper", "full"] = "paper"  # paper: M_rhorho = M_P, C_rho = 0; full: eqs. (39), (45)
+    M_P: tuple[float, float, float] | None = None  # kg, kg, kg m^2; null: the model file's controller.M_P
+
+
+@dataclass
+class LineConfig:
+    """The straight-line manoeuvre (docs/model.md section 7)."""
+
+    start: tuple[float, float, float] = (-0.6, 0.8, 0.0)  # m, m, rad
+    end: tuple[float, float, float] = (0.0, 0.8, 0.0)  # m, m, rad
+    duration: float = 2.0  # s
+
+
+@dataclass
+class CircleConfig:
+    """The circle manoeuvre (docs/model.md section 7): acceleration half-circle, 3 circles, deceleration half-circle."""
+
+    center: tuple[float, float] = (-0.3, 0.75)  # m
+    radius: float = 0.15  # m
+    period: float = 2.0  # s, T (a choice: the paper does not give it)
+
+
+@dataclass
+class TorquePulseConfig:
+    """An open-loop joint-torque pulse (benchmark S1): tau_joint = torque on [t_on, t_off)."""
+
+    joint: int = 1  # 1..6
+    torque: float = 1.0  # N m about +z
+    t_on: float = 0.0  # s
+    t_off: float = 0.5  # s
+
+
+@dataclass
+class Scenario:
+    """One experiment: what to simulate, with what, for how long."""
+
+    name: str  # short identifier, used for output file names
+    description: str = ""
+    model: str | None = None  # rig file; a relative path is relative to the scenario file; null: the paper's rig
+    plant: Literal["design", "truth"] = "design"  # design: rigid MBP loop + eq. (46); truth: full flexible loop
+    manoeuvre: Literal["line", "circle", "torque_pulse"] = "line"
+    line: LineConfig = field(default_factory=LineConfig)
+    circle: CircleConfig = field(default_factory=CircleConfig)
+    torque_pulse: TorquePulseConfig = field(default_factory=TorquePulseConfig)
+    initial_pose: tuple[float, float, float] | None = None  # m, m, rad; null: the manoeuvre's start
+    controller: ControllerConfig = field(default_factory=ControllerConfig)
+    sensors: Literal["sampled", "ideal"] = "sampled"  # sampled: encoders + strain gauges at sample_period
+    noise: bool = True  # sensor noise on (sampling stays when off)
+    seed: int = 0  # noise seed
+    modes_per_link: int = 2  # shape functions per link (0: rigid rig)
+    basis: str | None = None  # assumed-mode basis; null: the model file's flexibility.basis
+    mass_matrix: Literal["reference", "current"] = "reference"  # where Mhat_ee of (40) is evaluated (design plant)
+    forward_dynamics: Literal["lilly_orin", "null_space"] = "lilly_orin"  # truth plant: eqs. (10-12) or (13-18)
+    baumgarte_rate: float = 50.0  # 1/s, loop-closure stabilisation (Lilly-Orin)
+    modal_damping_ratio: float | None = None  # structural damping ratio; null: the model file's
+    duration: float = 4.0  # s
+    integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
+    log_period: float = 0.005  # s, sampling of the logged signals
+    sample_times: tuple[float, ...] | None = None  # s, times reported in the JSON "samples" block
+
+
+def _range(cond: bool, path: str, value, valid: str):
+    if not cond:
+        raise ValueError(f"{path} = {value!r} is out of range; valid: {valid}")
+
+
+def validate_scenario(sc: Scenario) -> Scenario:
+    """Check ranges across the scenario; raise ValueError naming the field."""
+    c = sc.controller
+    _range(0.0 < c.C1 < 1.0, "controller.C1", c.C1, "(0, 1)")
+    _range(0.0 <= c.mu <= 1.0, "controller.mu", c.mu, "[0, 1]")
+    _range(c.Omega_c > 0, "controller.Omega_c", c.Omega_c, "(0, inf) rad/s")
+    _range(c.zeta >= 1.0, "controller.zeta", c.zeta,
+           "[1, inf): with diagonal K_d and Lambda, eq. (56) has no real positive solution for zeta < 1 (docs/model.md section 6)")
+    if c.M_P is not None:
+        for i, m in enumerate(c.M_P):
+            _range(m > 0, f"controller.M_P[{i}]", m, "(0, inf)")
+    _range(sc.duration > 0, "duration", sc.duration, "(0, inf) s")
+    _range(sc.modes_per_link >= 0, "modes_per_link", sc.modes_per_link, "integers >= 0")
+    _range(sc.log_period > 0, "log_period", sc.log_period, "(0, inf) s")
+    _range(sc.baumgarte_rate >= 0, "baumgarte_rate", sc.baumgarte_rate, "[0, inf) 1/s")
+    if sc.modal_damping_ratio is not None:
+        _range(sc.modal_damping_ratio >= 0, "modal_damping_ratio", sc.modal_damping_ratio, "[0, inf)")
+    it = sc.integrator
+    _range(it.accuracy > 0, "integrator.accuracy", it.accuracy, "(0, inf)")
+    _range(it.max_step_size > 0, "integrator.max_step_size", it.max_step_size, "(0, inf) s")
+    ln = sc.line
+    _range(ln.duration > 0, "line.duration", ln.duration, "(0, inf) s")
+    ci = sc.circle
+    _range(ci.radius > 0, "circle.radius", ci.radius, "(0, inf) m")
+    _range(ci.period > 0, "circle.period", ci.period, "(0, inf) s")
+    tp = sc.torque_pulse
+    _range(1 <= tp.joint <= 6, "torque_pulse.joint", tp.joint, "1..6")
+    _range(0 <= tp.t_on < tp.t_off, "torque_pulse.t_off", tp.t_off, f"(t_on = {tp.t_on}, inf) s")
+    if sc.sample_times is not None:
+        for i, t in enumerate(sc.sample_times):
+            _range(0 <= t <= sc.duration, f"sample_times[{i}]", t, f"[0, duration = {sc.duration}] s")
+    return sc
+
+
+def _resolve_model(sc: Scenario, base_dir: Path) -> Scenario:
+    """``sc`` with ``model`` made absolute against ``base_dir``; ValueError if it names no file."""
+    if sc.model is None:
+        return sc
+    p = Path(sc.model).expanduser()
+    if not p.is_absolute():
+        p = (base_dir / p).resolve()
+    if not p.is_file():
+        what = "is a directory" if p.is_dir() else "does not exist"
+        raise ValueError(f"model = {sc.model!r}: the rig file {str(p)!r} {what}; valid: a path to a rig YAML file "
+                         "(relative paths are relative to the scenario file), or null for the paper's rig")
+    return dataclasses.replace(sc, model=str(p))
+
+
+def load_scenario_from_string(text: str, *, source: str = "<string>", base_dir=None) -> Scenario:
+    """Parse and validate a scenario from YAML text.
+
+    A relative ``model:`` path resolves against ``base_dir`` (the scenario
+    file's folder; default the working directory).
+    """
+    try:
+        data = yaml_load_data(text)
+    except Exception as exc:  # the YAML parser's own message says where
+        raise ValueError(f"{source}: malformed YAML: {exc}") from exc
+    try:
+        sc = build_dataclass(Scenario, data)
+        sc = validate_scenario(sc)
+        return _resolve_model(sc, Path.cwd() if base_dir is None else Path(base_dir))
+    except ValueError as exc:
+        raise ValueError(f"{source}: {exc}") from exc
+
+
+def find_scenario_file(path) -> Path:
+    """The scenario file of ``path``: a file path, else a name in the shipped ``diagrams/``.
+
+    ``x_translation_c050`` and ``x_translation_c050.yaml`` both find the
+    shipped file when no such file exists in the working directory.
+    """
+    p = Path(path).expanduser()
+    if p.is_file():
+        return p
+    shipped = data_dir("diagrams")
+    name = p.name if p.suffix == ".yaml" else f"{p.name}.yaml"
+    if p.parent == Path(".") and (shipped / name).is_file():
+        return shipped / name
+    if p.is_dir():
+        raise ValueError(f"scenario {str(path)!r} is a directory; valid: a scenario YAML file or a name in "
+                         f"diagrams/ ({', '.join(shipped_scenarios())})")
+    raise ValueError(f"scenario {str(path)!r} does not exist; valid: a scenario YAML file or a name in "
+                     f"diagrams/ ({', '.join(shipped_scenarios())})")
+
+
+def shipped_scenarios() -> list[str]:
+    """Names of the scenarios shipped in ``diagrams/``."""
+    return sorted(f.stem for f in data_dir("diagrams").glob("*.yaml"))
+
+
+def load_scenario(path) -> Scenario:
+    """Load a scenario file (a path, or a name of the shipped ``diagrams/``)."""
+    p = find_scenario_file(path)
+    return load_scenario_from_string(p.read_text(), source=str(path), base_dir=p.resolve().parent)
+
+
+def resolve_model_path(sc: Scenario) -> Path:
+    """The rig file of a scenario: its ``model`` (absolute after loading), else the paper's rig."""
+    return default_rig_path() if sc.model is None else Path(sc.model)
+
+
+def replace(sc: Scenario, **changes) -> Scenario:
+    """A validated copy of ``sc`` with top-level fields changed."""
+    return validate_scenario(dataclasses.replace(sc, **changes))

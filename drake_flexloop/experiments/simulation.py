@@ -1,0 +1,364 @@
+"""Build and run the Drake Diagram of a scenario (``diagrams/*.yaml``).
+
+The closed loop of the paper's experiments::
+
+    TrajectorySource --rho_d, rhodot_d, rhoddot_d--> PassivityController --tau--> [hold] --> plant
+    plant --theta, q_e (theta_dot, q_e_dot)--> SensorModel | IdealSensors
+          --theta, theta_dot, strain, strain_rate--> MuTipEstimator
+          --rho_mu, rho_mu_dot, rho, rho_dot--> PassivityController
+
+with the plant either the design plant (rigid MultibodyPlant loop plus
+eq. 46) or the truth plant (full flexible loop), and the open-loop torque
+pulse of benchmark S1. With sampled sensors the controller is digital: a
+ZeroOrderHold at the sensor period holds the torque between samples. :func:`run_scenario` simulates with the scenario's
+integrator, logs every signal a figure needs, and returns the data with a
+summary of the tracking errors.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
+from pydrake.systems.framework import DiagramBuilder, EventStatus
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, ZeroOrderHold
+
+from drake_flexloop.model.kinematics import wrap_angle
+from drake_flexloop.model.modal import modal_analysis
+from drake_flexloop.model.params import load_rig, with_modes_per_link
+from drake_flexloop.model.rig import Rig, build_rig
+from drake_flexloop.experiments.scenario import Scenario, resolve_model_path
+from drake_flexloop.systems.design_plant import DesignPlant
+from drake_flexloop.systems.flexible_loop_plant import FlexibleLoopPlant
+from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
+from drake_flexloop.systems.passivity_controller import PassivityController
+from drake_flexloop.systems.sensor_model import add_ideal_sensors, add_sensor_model
+from drake_flexloop.systems.trajectory_source import TrajectorySource
+from drake_flexloop.control.trajectories import circle_trajectory, line_trajectory
+
+__all__ = ["BuiltScenario", "SimulationResult", "build_scenario", "run_scenario", "apply_overrides", "check_fixed_step"]
+
+
+@dataclass
+class BuiltScenario:
+    """A scenario's Diagram and handles to its parts."""
+
+    scenario: Scenario
+    rig: Rig
+    diagram: object
+    plant: object
+    controller: object | None
+    estimator: object | None
+    sensors: object | None
+    source: object | None
+    torque_source: object | None
+    manoeuvre: object | None
+    hold: object | None = None
+    loggers: dict = field(default_factory=dict)
+    build_time_s: float = 0.0
+
+
+@dataclass
+class SimulationResult:
+    """Logged signals of one run (rows are samples at ``t``) and its summary."""
+
+    scenario: Scenario
+    rig: Rig
+    t: np.ndarray  # (k,) s
+    signals: dict  # name -> (k, m) array
+    summary: dict
+
+    def __getitem__(self, name):
+        return self.signals[name]
+
+
+def apply_overrides(sc: Scenario, *, plant=None, sensors=None, noise=None, feedforward=None,
+                    modes_per_link=None, basis=None, C1=None, mu=None, duration=None) -> Scenario:
+    """A copy of the scenario with command-line overrides applied (None keeps a field)."""
+    top = dict(plant=plant, sensors=sensors, noise=noise, modes_per_link=modes_per_link, basis=basis, duration=duration)
+    changes = {k: v for k, v in top.items() if v is not None}
+    if duration is not None and sc.sample_times is not None:
+        changes["sample_times"] = tuple(t for t in sc.sample_times if t <= duration)
+    ctrl = {k: v for k, v in dict(feedforward=feedforward, C1=C1, mu=mu).items() if v is not None}
+    if ctrl:
+        changes["controller"] = dataclasses.replace(sc.controller, **ctrl)
+    from drake_flexloop.experiments.scenario import replace
+
+    return replace(sc, **changes)
+
+
+def _rig_for(sc: Scenario) -> Rig:
+    params = load_rig(resolve_model_path(sc))
+    params = with_modes_per_link(params, sc.modes_per_link)
+    if sc.modal_damping_ratio is not None:
+        params = dataclasses.replace(
+            params, flexibility=dataclasses.replace(params.flexibility, modal_damping_ratio=sc.modal_damping_ratio)
+        )
+    return build_rig(params, modes_per_link=sc.modes_per_link, basis=sc.basis)
+
+
+def _manoeuvre(sc: Scenario, rig: Rig):
+    if sc.manoeuvre == "line":
+        ln = sc.line
+        return line_trajectory(rig, ln.start, ln.end, ln.duration)
+    if sc.manoeuvre == "circle":
+        ci = sc.circle
+        return circle_trajectory(rig, ci.center, ci.radius, ci.period)
+    return None
+
+
+#: Stability limit |omega h| of explicit schemes on the imaginary axis (undamped modes).
+_IMAG_AXIS_LIMIT = {"runge_kutta3": 3**0.5, "runge_kutta5": 3.3, "bogacki_shampine3": 3**0.5}
+
+
+def check_fixed_step(sc: Scenario, rig: Rig) -> None:
+    """Raise if a fixed-step explicit integrator would be unstable on the fastest elastic mode.
+
+    Without error control, an explicit Runge-Kutta step h is stable for an
+    undamped mode of frequency omega only while omega h stays inside the
+    scheme's imaginary-axis limit (sqrt(3) for third order). The fastest mode
+    comes from eq. (22) at the reference pose.
+    """
+    it = sc.integrator
+    if it.use_error_control or it.scheme not in _IMAG_AXIS_LIMIT or rig.N == 0:
+        return
+    omega_max = float(modal_analysis(rig).omega.max())
+    limit = _IMAG_AXIS_LIMIT[it.scheme]
+    if omega_max * it.max_step_size >= limit:
+        raise ValueError(
+            f"integrator.max_step_size = {it.max_step_size} s is unstable for {it.scheme} without error control: "
+            f"the fastest elastic mode ({omega_max / (2 * np.pi):.1f} Hz at {rig.N} modes per link) needs "
+            f"max_step_size < {limit / omega_max:.3g} s; valid: (0, {limit / omega_max:.3g}) s, or use_error_control: true"
+        )
+
+
+def build_scenario(sc: Scenario, *, rig: Rig | None = None) -> BuiltScenario:
+    """Build the Diagram of a scenario (no simulation).
+
+    Raises ValueError (or UnreachablePoseError) for an unreachable
+    trajectory, infeasible gains or out-of-range parameters.
+    """
+    t0 = time.perf_counter()
+    rig = _rig_for(sc) if rig is None else rig
+    check_fixed_step(sc, rig)
+    zeta = rig.params.flexibility.modal_damping_ratio
+    b = DiagramBuilder()
+    if sc.plant == "design":
+        plant = b.AddNamedSystem("plant", DesignPlant(rig, mass_matrix=sc.mass_matrix, damping_ratio=zeta))
+    else:
+        plant = b.AddNamedSystem("plant", FlexibleLoopPlant(rig, sc.forward_dynamics, sc.baumgarte_rate, zeta))
+    loggers = {}
+    period = sc.log_period
+    controller = estimator = sensors = source = torque_source = manoeuvre = built_hold = None
+    if sc.manoeuvre == "torque_pulse":
+        tp = sc.torque_pulse
+        tau0 = np.zeros(6)
+        if tp.t_on == 0.0:
+            tau0[tp.joint - 1] = tp.torque
+        torque_source = b.AddNamedSystem("torque_profile", ConstantVectorSource(tau0))
+        b.Connect(torque_source.get_output_port(), plant.GetInputPort("tau"))
+        loggers["tau"] = LogVectorOutput(torque_source.get_output_port(), b, period)
+    else:
+        manoeuvre = _manoeuvre(sc, rig)
+        source = b.AddNamedSystem("trajectory", TrajectorySource(manoeuvre))
+        c = sc.controller
+        M_P = c.M_P if c.M_P is not None else rig.params.controller.M_P
+        rig0 = build_rig(rig.params, modes_per_link=0) if c.feedforward == "full" else None
+        controller = b.AddNamedSystem(
+            "controller",
+            PassivityController(rig, C1=c.C1, mu=c.mu, M_P=M_P, Omega_c=c.Omega_c, zeta=c.zeta,
+                                feedforward=c.feedforward, rig0=rig0),
+        )
+        estimator = b.AddNamedSystem("estimator", MuTipEstimator(rig, c.mu, c.C1, rig.params.sensors))
+        if sc.sensors == "ideal":
+            sensors = add_ideal_sensors(b, rig, rig.params.sensors)
+            for name in ("theta", "theta_dot", "q_e", "q_e_dot"):
+                b.Connect(plant.GetOutputPort(name), sensors.GetInputPort(name))
+        else:
+            sensors = add_sensor_model(b, rig, rig.params.sensors, seed=sc.seed, noise=sc.noise)
+            for name in ("theta", "q_e"):
+                b.Connect(plant.GetOutputPort(name), sensors.GetInputPort(name))
+        for name in ("theta", "theta_dot", "strain", "strain_rate"):
+            b.Connect(sensors.GetOutputPort(name), estimator.GetInputPort(name))
+        for name in ("rho_mu", "rho_mu_dot", "rho", "rho_dot"):
+            b.Connect(estimator.GetOutputPort(name), controller.GetInputPort(name))
+        b.Connect(sensors.GetOutputPort("theta"), controller.GetInputPort("theta"))
+        for name in ("rho_d", "rhodot_d", "rhoddot_d"):
+            b.Connect(source.GetOutputPort(name), controller.GetInputPort(name))
+        if sc.sensors == "sampled":
+            # A digital controller: the torque is held between sensor samples
+            # (Drake's ZeroOrderHold). Holds sample the controller output computed
+            # from the previous sensor sample: one sample period of delay.
+            hold = b.AddNamedSystem("torque_hold", ZeroOrderHold(rig.params.sensors.sample_period, 6))
+            built_hold = hold
+            b.Connect(controller.GetOutputPort("tau"), hold.get_input_port())
+            tau_port = hold.get_output_port()
+        else:
+            tau_port = controller.GetOutputPort("tau")
+        b.Connect(tau_port, plant.GetInputPort("tau"))
+        loggers["rho_d"] = LogVectorOutput(source.GetOutputPort("rho_d"), b, period)
+        loggers["tau"] = LogVectorOutput(tau_port, b, period)
+        loggers["tau_hat"] = LogVectorOutput(controller.GetOutputPort("tau_hat"), b, period)
+        loggers["rho_mu"] = LogVectorOutput(estimator.GetOutputPort("rho_mu"), b, period)
+        loggers["rho_est"] = LogVectorOutput(estimator.GetOutputPort("rho"), b, period)
+        loggers["theta_meas"] = LogVectorOutput(sensors.GetOutputPort("theta"), b, period)
+    for name in ("rho", "theta", "q_e", "closure_error"):
+        loggers[name] = LogVectorOutput(plant.GetOutputPort(name), b, period)
+    diagram = b.Build()
+    diagram.set_name(sc.name)
+    return BuiltScenario(sc, rig, diagram, plant, controller, estimator, sensors, source, torque_source,
+                         manoeuvre, built_hold, loggers, time.perf_counter() - t0)
+
+
+def _initial_pose(sc: Scenario, built: BuiltScenario):
+    if sc.initial_pose is not None:
+        return np.asarray(sc.initial_pose, dtype=float)
+    if built.manoeuvre is not None:
+        return built.manoeuvre.eval(0.0)[0]
+    return built.rig.reference_pose
+
+
+class _Progress:
+    """Prints simulated time as a percentage on stderr, about every 5 %."""
+
+    def __init__(self, duration: float, label: str, stream=None):
+        self.duration = duration
+        self.label = label
+        self.stream = stream if stream is not None else sys.stderr
+        self.next = 0.0
+        self.t0 = time.perf_counter()
+
+    def __call__(self, context):
+        t = context.get_time()
+        if t >= self.next:
+            frac = min(1.0, t / self.duration)
+            wall = time.perf_counter() - self.t0
+            self.stream.write(f"\r{self.label}: t = {t:6.3f} / {self.duration:g} s  [{100 * frac:5.1f} %]  wall {wall:6.1f} s")
+            self.stream.flush()
+            self.next += 0.05 * self.duration
+        return EventStatus.Succeeded()
+
+    def done(self):
+        self.stream.write("\n")
+        self.stream.flush()
+
+
+def run_scenario(sc: Scenario, *, progress: bool = False, built: BuiltScenario | None = None) -> SimulationResult:
+    """Simulate a scenario and return its logs and summary.
+
+    The summary has ``rms_error_m`` / ``max_error_m`` (Euclidean x-y error of
+    the payload mass centre against rho_d), ``rms_error_phi_rad`` /
+    ``max_error_phi_rad``, ``max_tip_deflection_m`` (largest |v(l)| of any
+    link), ``closure_error_max_m``, ``wall_time_s``, ``sim_time_s``,
+    ``realtime_factor`` and ``build_time_s``; and, if the scenario lists
+    ``sample_times``, ``samples`` with ``t`` and ``rho`` ([x, y, phi] per
+    time). A torque pulse is integrated up to its switch times and restarted
+    there, never stepped across.
+    """
+    built = build_scenario(sc) if built is None else built
+    rig = built.rig
+    sim = Simulator(built.diagram)
+    ApplySimulatorConfig(sc.integrator.simulator_config(), sim)
+    ctx = sim.get_mutable_context()
+    pc = built.plant.GetMyMutableContextFromRoot(ctx)
+    rho0 = _initial_pose(sc, built)
+    if sc.plant == "design":
+        built.plant.set_initial_pose(ctx, rho0)
+    else:
+        built.plant.set_initial_pose(pc, rho0)
+    prog = _Progress(sc.duration, sc.name) if progress else None
+    if prog is not None:
+        sim.set_monitor(prog)
+    sim.Initialize()
+    if built.hold is not None:
+        # start the held torque at the controller's initial output, not at zero
+        tau0 = built.controller.GetOutputPort("tau").Eval(built.controller.GetMyContextFromRoot(ctx))
+        built.hold.GetMyMutableContextFromRoot(ctx).SetDiscreteState(tau0)
+    # Stop at every discontinuity of the input (torque pulse) and at the sample times.
+    stops = {sc.duration}
+    if sc.sample_times:
+        stops.update(t for t in sc.sample_times if t > 0)
+    if built.torque_source is not None:
+        tp = sc.torque_pulse
+        stops.update(t for t in (tp.t_on, tp.t_off) if 0 < t < sc.duration)
+    samples = {}
+    if sc.sample_times and 0.0 in sc.sample_times:
+        samples[0.0] = built.plant.GetOutputPort("rho").Eval(pc).copy()
+    t_wall = time.perf_counter()
+    for t_stop in sorted(stops):
+        sim.AdvanceTo(t_stop)
+        if built.torque_source is not None:
+            tp = sc.torque_pulse
+            tau = np.zeros(6)
+            if tp.t_on <= t_stop < tp.t_off:
+                tau[tp.joint - 1] = tp.torque
+            tsc = built.torque_source.GetMyMutableContextFromRoot(ctx)
+            built.torque_source.get_mutable_source_value(tsc).set_value(tau)
+        if sc.sample_times and t_stop in sc.sample_times:
+            samples[t_stop] = built.plant.GetOutputPort("rho").Eval(pc).copy()
+    wall = time.perf_counter() - t_wall
+    if prog is not None:
+        prog.done()
+    signals = {}
+    t = None
+    for name, lg in built.loggers.items():
+        log = lg.FindLog(ctx)
+        if t is None:
+            t = log.sample_times().copy()
+        signals[name] = log.data().T.copy()
+    signals = {k: v[: len(t)] for k, v in signals.items()}
+    signals["tip_deflection"] = _tip_deflections(rig, signals["q_e"])
+    summary = _summary(sc, signals, wall, built.build_time_s)
+    summary["num_derivative_evaluations"] = int(sim.get_integrator().get_num_derivative_evaluations())
+    summary["num_steps"] = int(sim.get_integrator().get_num_steps_taken())
+    if sc.sample_times:
+        ts = sorted(samples)
+        summary["samples"] = {"t": ts, "rho": [samples[k].tolist() for k in ts]}
+    return SimulationResult(sc, rig, t, signals, summary)
+
+
+def _tip_deflections(rig: Rig, q_e):
+    """v(l) of links B1, B2, B4, B5 from logged q_e, (k, 4) in m."""
+    N = rig.N
+    if N == 0:
+        return np.zeros((q_e.shape[0], 4))
+    tips = np.stack([bas.tip_values() for bas in rig.bases])  # (4, N)
+    return np.einsum("kln,ln->kl", q_e.reshape(-1, 4, N), tips)
+
+
+def _summary(sc: Scenario, s: dict, wall: float, build_time: float) -> dict:
+    out = {
+        "scenario": sc.name,
+        "plant": sc.plant,
+        "feedforward": sc.controller.feedforward if sc.manoeuvre != "torque_pulse" else None,
+        "sensors": sc.sensors,
+        "noise": sc.noise,
+        "modes_per_link": sc.modes_per_link,
+        "C1": sc.controller.C1,
+        "mu": sc.controller.mu,
+    }
+    if "rho_d" in s:
+        err = s["rho"] - s["rho_d"]
+        exy = np.hypot(err[:, 0], err[:, 1])
+        ephi = np.abs(wrap_angle(err[:, 2]))
+        out.update(
+            rms_error_m=float(np.sqrt(np.mean(exy**2))),
+            max_error_m=float(exy.max()),
+            rms_error_phi_rad=float(np.sqrt(np.mean(ephi**2))),
+            max_error_phi_rad=float(ephi.max()),
+            final_error_m=float(exy[-1]),
+            final_error_phi_rad=float(ephi[-1]),
+        )
+    out.update(
+        max_tip_deflection_m=float(np.abs(s["tip_deflection"]).max()) if s["tip_deflection"].size else 0.0,
+        closure_error_max_m=float(np.abs(s["closure_error"][:, :2]).max()),
+        wall_time_s=float(wall),
+        sim_time_s=float(sc.duration),
+        realtime_factor=float(sc.duration / wall) if wall > 0 else float("inf"),
+        build_time_s=float(build_time),
+    )
+    return out

@@ -1,0 +1,573 @@
+"""Compiled constrained forward dynamics of the full flexible loop (float only).
+
+The same model as :mod:`drake_flexloop.model.dynamics` (eq. 2 of the cut chain,
+constraint (14), Lilly-Orin eqs. 10-12 with Baumgarte stabilisation), written
+as one numba-compiled kernel over the flat arrays of :class:`~drake_flexloop.model.rig.Rig`,
+so that a derivative evaluation of the truth plant costs microseconds instead
+of the ~0.4 ms of the vectorised numpy version. The numpy version stays the
+reference (and the AutoDiffXd path); the test suite checks that both agree to
+round-off. Without numba installed, :func:`lilly_orin` falls back to numpy.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drake_flexloop.model import dynamics
+from drake_flexloop.model.rig import Rig
+
+try:  # numba is an optional accelerator
+    import numba
+
+    _njit = numba.njit(cache=True, fastmath=False)
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised only without numba
+    HAVE_NUMBA = False
+
+    def _njit(f):
+        return f
+
+
+__all__ = ["HAVE_NUMBA", "FastDynamics"]
+
+
+@_njit
+def _point(Jp, ap, c, s, bd, Arow, col0, N, r0, r1, rq, rqq0, rqq1, u0, Qd_b, J, a):
+    """World-frame Jacobian J (2, npad) and bias a (2,) of a body point.
+
+    Body-frame position r = (r0, r1) with dr/dq_b = rq (2, N) and second-order
+    term rqq; the point moves as u0 * (inboard joint) + R(beta) r.
+    """
+    npad = Arow.shape[0]
+    W0 = c * r0 - s * r1
+    W1 = s * r0 + c * r1
+    # S W = (-W1, W0)
+    for k in range(npad):
+        J[0, k] = u0 * Jp[0, k] - W1 * Arow[k]
+        J[1, k] = u0 * Jp[1, k] + W0 * Arow[k]
+    t0 = 0.0
+    t1 = 0.0
+    for i in range(N):
+        g0 = c * rq[0, i] - s * rq[1, i]
+        g1 = s * rq[0, i] + c * rq[1, i]
+        J[0, col0 + i] += g0
+        J[1, col0 + i] += g1
+        t0 += g0 * Qd_b[i]
+        t1 += g1 * Qd_b[i]
+    bd2 = bd * bd
+    a[0] = u0 * ap[0] - W0 * bd2 + 2.0 * bd * (-t1) + (c * rqq0 - s * rqq1)
+    a[1] = u0 * ap[1] - W1 * bd2 + 2.0 * bd * t0 + (s * rqq0 + c * rqq1)
+
+
+@_njit
+def _add_point_mass(Mp, fp, m, J, a):
+    """Mp += m J^T J and fp -= m J^T a for one translating mass point."""
+    npad = Mp.shape[0]
+    for k in range(npad):
+        fp[k] -= m * (J[0, k] * a[0] + J[1, k] * a[1])
+        for l in range(npad):
+            Mp[k, l] += m * (J[0, k] * J[0, l] + J[1, k] * J[1, l])
+
+
+@_njit
+def _tip_rq(rq, x, sv, cv, psi, dpsi, N):
+    """d r / d q_b of a point at distance x along a tip frame rotated by v' (cos cv, sin sv)."""
+    for i in range(N):
+        rq[0, i] = -x * sv * dpsi[i]
+        rq[1, i] = psi[i] + x * cv * dpsi[i]
+
+
+@_njit
+def _kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
+            lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
+            Kee, Dee, Im, j1, j6, xP, LP, q, qd, tau, alpha):
+    n = q.shape[0]
+    npad = 6 + 5 * N
+    qp = np.zeros(npad)
+    qdp = np.zeros(npad)
+    for k in range(n):
+        qp[keep[k]] = q[k]
+        qdp[keep[k]] = qd[k]
+    Q = np.zeros((5, N))
+    Qd = np.zeros((5, N))
+    for b in range(5):
+        for i in range(N):
+            Q[b, i] = qp[6 + b * N + i]
+            Qd[b, i] = qdp[6 + b * N + i]
+    beta = A @ qp
+    bdot = A @ qdp
+    Mp = np.zeros((npad, npad))
+    fp = np.zeros(npad)
+    Jp = np.zeros((2, npad))
+    ap = np.zeros(2)
+    J = np.zeros((2, npad))
+    a = np.zeros(2)
+    rq = np.zeros((2, N))
+    P = lw.shape[1]
+    J3 = np.zeros((2, npad))  # inboard joint of the payload (joint 3)
+    a3 = np.zeros(2)
+    for b in range(5):
+        c = np.cos(beta[b])
+        s = np.sin(beta[b])
+        bd = bdot[b]
+        col0 = 6 + b * N
+        Arow = A[b]
+        v = 0.0
+        vp = 0.0
+        vpd = 0.0
+        for i in range(N):
+            v += Q[b, i] * psi_tip[b, i]
+            vp += Q[b, i] * dpsi_tip[b, i]
+            vpd += Qd[b, i] * dpsi_tip[b, i]
+        cv = np.cos(vp)
+        sv = np.sin(vp)
+        if b == 2:
+            J3[:, :] = Jp
+            a3[:] = ap
+        # rotor mass centre (rigid in the body frame)
+        rq[:, :] = 0.0
+        _point(Jp, ap, c, s, bd, Arow, col0, N, rotor_com[b], 0.0, rq, 0.0, 0.0, 1.0, Qd[b], J, a)
+        m = rotor_m[b]
+        _add_point_mass(Mp, fp, m, J, a)
+        # link virtual mass points
+        for p in range(P):
+            w = lw[b, p]
+            if w == 0.0:
+                continue
+            defl = 0.0
+            for i in range(N):
+                defl += lupsi[b, p, i] * Q[b, i]
+                rq[0, i] = 0.0
+                rq[1, i] = lupsi[b, p, i]
+            _point(Jp, ap, c, s, bd, Arow, col0, N, lux[b, p], defl, rq, 0.0, 0.0, lu0[b, p], Qd[b], J, a)
+            _add_point_mass(Mp, fp, w, J, a)
+        # stator mass centre on the tip frame axis
+        if st_m[b] > 0.0:
+            x = st_com[b]
+            _tip_rq(rq, x, sv, cv, psi_tip[b], dpsi_tip[b], N)
+            _point(Jp, ap, c, s, bd, Arow, col0, N, tip_x[b] + x * cv, v + x * sv, rq,
+                   -x * vpd * vpd * cv, -x * vpd * vpd * sv, 1.0, Qd[b], J, a)
+            _add_point_mass(Mp, fp, st_m[b], J, a)
+        # rotational inertia: rotor at beta_b, stator at the tip-frame angle
+        for k in range(npad):
+            for l in range(npad):
+                Mp[k, l] += rotor_J[b] * A[b, k] * A[b, l] + st_J[b] * A_tip[b, k] * A_tip[b, l]
+        # advance to the outboard joint: p_{b+1} = p_b + R d_b
+        x = s_len[b]
+        _tip_rq(rq, x, sv, cv, psi_tip[b], dpsi_tip[b], N)
+        _point(Jp, ap, c, s, bd, Arow, col0, N, tip_x[b] + x * cv, v + x * sv, rq,
+               -x * vpd * vpd * cv, -x * vpd * vpd * sv, 1.0, Qd[b], J, a)
+        Jp[:, :] = J
+        ap[:] = a
+    # ---- arm 1: payload mass centre = joint 3 + R(beta_3) (x_P, 0)
+    c = np.cos(beta[2])
+    s = np.sin(beta[2])
+    J1 = np.zeros((3, npad))
+    a1 = np.zeros(3)
+    rq[:, :] = 0.0
+    _point(J3, a3, c, s, bdot[2], A[2], 6 + 2 * N, N, xP, 0.0, rq, 0.0, 0.0, 1.0, Qd[2], J, a)
+    J1[0:2, :] = J
+    J1[2, :] = A[2]
+    a1[0:2] = a
+    # ---- arm 2 backwards from joint 6
+    J2 = np.zeros((3, npad))
+    a2 = np.zeros(3)
+    zeroJ = np.zeros((2, npad))
+    zero2 = np.zeros(2)
+    pos2 = j6.copy()
+    beta_b = A_back @ qp
+    bdot_b = A_back @ qdp
+    for b in (2, 3, 4):
+        c = np.cos(beta_b[b])
+        s = np.sin(beta_b[b])
+        col0 = 6 + b * N
+        if b == 2:
+            rq[:, :] = 0.0
+            r0 = LP - xP
+            r1 = 0.0
+            rqq0 = 0.0
+            rqq1 = 0.0
+        else:
+            v = 0.0
+            vp = 0.0
+            vpd = 0.0
+            for i in range(N):
+                v += Q[b, i] * psi_tip[b, i]
+                vp += Q[b, i] * dpsi_tip[b, i]
+                vpd += Qd[b, i] * dpsi_tip[b, i]
+            cv = np.cos(vp)
+            sv = np.sin(vp)
+            x = s_len[b]
+            _tip_rq(rq, x, sv, cv, psi_tip[b], dpsi_tip[b], N)
+            r0 = tip_x[b] + x * cv
+            r1 = v + x * sv
+            rqq0 = -x * vpd * vpd * cv
+            rqq1 = -x * vpd * vpd * sv
+        _point(zeroJ, zero2, c, s, bdot_b[b], A_back[b], col0, N, r0, r1, rq, rqq0, rqq1, 0.0, Qd[b], J, a)
+        J2[0:2, :] -= J
+        a2[0:2] -= a
+        pos2[0] -= c * r0 - s * r1
+        pos2[1] -= s * r0 + c * r1
+    J2[2, :] = A_back[2]
+    # ---- reduce to the true coordinates
+    M = np.empty((n, n))
+    f = np.empty(n)
+    Jc = np.empty((3, n))
+    for k in range(n):
+        f[k] = fp[keep[k]]
+        for l in range(n):
+            M[k, l] = Mp[keep[k], keep[l]]
+        for r in range(3):
+            Jc[r, k] = J1[r, keep[k]] - J2[r, keep[k]]
+    for k in range(6):
+        M[k, k] += Im[k]
+        f[k] += tau[k]
+    if N > 0:
+        qe = q[6:]
+        qed = qd[6:]
+        f[6:] -= Kee @ qe + Dee @ qed
+    # closure residual g = F_1 - F_2 (angle wrapped) and its rate; the payload
+    # mass centre through arm 1 is joint 3 + R(beta_3) (x_P, 0)
+    g = np.zeros(3)
+    p = j1.copy()
+    for b in range(2):
+        c = np.cos(beta[b])
+        s = np.sin(beta[b])
+        v = 0.0
+        vp = 0.0
+        for i in range(N):
+            v += Q[b, i] * psi_tip[b, i]
+            vp += Q[b, i] * dpsi_tip[b, i]
+        r0 = tip_x[b] + s_len[b] * np.cos(vp)
+        r1 = v + s_len[b] * np.sin(vp)
+        p[0] += c * r0 - s * r1
+        p[1] += s * r0 + c * r1
+    c = np.cos(beta[2])
+    s = np.sin(beta[2])
+    g[0] = p[0] + c * xP - pos2[0]
+    g[1] = p[1] + s * xP - pos2[1]
+    dphi = beta[2] - beta_b[2]
+    g[2] = dphi - 2.0 * np.pi * np.ceil((dphi - np.pi) / (2.0 * np.pi))
+    gdot = Jc @ qd
+    Jdqd = a1 - a2
+    # ---- Lilly-Orin (10-12)
+    L = np.linalg.cholesky(M)
+    # solve M X = [f, Jc^T]
+    rhs = np.empty((n, 4))
+    rhs[:, 0] = f
+    rhs[:, 1:] = Jc.T
+    Y = np.linalg.solve(L, rhs)
+    X = np.linalg.solve(L.T, Y)
+    qdd_op = X[:, 0]
+    MinvJt = np.ascontiguousarray(X[:, 1:])
+    rhodd = Jc @ qdd_op + Jdqd + 2.0 * alpha * gdot + alpha * alpha * g
+    lam = -np.linalg.solve(Jc @ MinvJt, rhodd)
+    qdd = qdd_op + MinvJt @ lam
+    return qdd, lam, g, gdot
+
+
+class FastDynamics:
+    """Constrained forward dynamics of one rig, compiled (float only).
+
+    ``accel(q, qdot, tau)`` returns ``(qddot, lambda, g, gdot)`` exactly as
+    :func:`drake_flexloop.model.dynamics.forward_dynamics_lilly_orin` does, with the
+    Baumgarte rate and the elastic damping matrix fixed at construction.
+    """
+
+    def __init__(self, rig: Rig, *, baumgarte_rate: float = 0.0, damping=None):
+        if baumgarte_rate < 0:
+            raise ValueError(f"baumgarte_rate must be >= 0 (1/s), got {baumgarte_rate}")
+        self.rig = rig
+        self.alpha = float(baumgarte_rate)
+        ne = rig.n_e
+        self.damping = np.zeros((ne, ne)) if damping is None else np.asarray(damping, dtype=float)
+        r = rig
+        self._args = (
+            int(r.N), r.tip_x, r.stator_length, r.rotor_com, r.rotor_mass, r.rotor_inertia_cm,
+            r.stator_mass, r.stator_com, r.stator_inertia_cm,
+            np.ascontiguousarray(r.link_u0), np.ascontiguousarray(r.link_ux),
+            np.ascontiguousarray(r.link_upsi), np.ascontiguousarray(r.link_w),
+            np.ascontiguousarray(r.psi_tip), np.ascontiguousarray(r.dpsi_tip),
+            np.ascontiguousarray(r.A), np.ascontiguousarray(r.A_tip), np.ascontiguousarray(r.A_back),
+            np.ascontiguousarray(r.keep, dtype=np.int64),
+            np.ascontiguousarray(r.K_ee), np.ascontiguousarray(self.damping), r.motor_inertia,
+            np.asarray(r.joint1_position, dtype=float), np.asarray(r.joint6_position, dtype=float),
+            float(r.payload_com), float(r.payload_length),
+        )
+
+    def accel(self, q, qdot, tau):
+        """Constrained accelerations (Lilly-Orin with Baumgarte), float arrays."""
+        q = np.ascontiguousarray(q, dtype=float)
+        qdot = np.ascontiguousarray(qdot, dtype=float)
+        tau = np.ascontiguousarray(tau, dtype=float)
+        if HAVE_NUMBA:
+            qdd, lam, g, gdot = _kernel(*self._args, q, qdot, tau, self.alpha)
+            return qdd, lam, g, gdot
+        out = dynamics.forward_dynamics_lilly_orin(
+            self.rig, q, qdot, tau, baumgarte_rate=self.alpha, damping=self.damping
+        )
+        return out.qddot, out.lam, out.g, out.gdot
+
+
+@_njit
+def _rigid_jac_kernel(theta, body_length, s_len, xP, LP, j1, j6):
+    """Arm Jacobians at q_e = 0: J_1theta, J_1tip, J_2theta, J_2tip (see rigid_arm_jacobians)."""
+    J1t = np.zeros((3, 3))
+    J1tip = np.zeros((3, 4))
+    J2t = np.zeros((3, 3))
+    J2tip = np.zeros((3, 4))
+    # ---- arm 1, forward from joint 1
+    b0 = theta[0]
+    b1 = b0 + theta[1]
+    b2 = b1 + theta[2]
+    betas = (b0, b1)
+    p = np.zeros((3, 2))  # joints 1, 2, 3
+    p[0, 0] = j1[0]
+    p[0, 1] = j1[1]
+    for k in range(2):
+        c = np.cos(betas[k])
+        s = np.sin(betas[k])
+        p[k + 1, 0] = p[k, 0] + c * body_length[k]
+        p[k + 1, 1] = p[k, 1] + s * body_length[k]
+    c2 = np.cos(b2)
+    s2 = np.sin(b2)
+    F0 = p[2, 0] + c2 * xP
+    F1 = p[2, 1] + s2 * xP
+    for k in range(3):
+        J1t[0, k] = -(F1 - p[k, 1])
+        J1t[1, k] = F0 - p[k, 0]
+        J1t[2, k] = 1.0
+    for k in range(2):
+        c = np.cos(betas[k])
+        s = np.sin(betas[k])
+        # tip deflection v_k moves everything outboard along the body's y axis
+        J1tip[0, k] = -s
+        J1tip[1, k] = c
+        # tip slope rotates the tip frame and all outboard bodies about the link tip
+        tx = p[k + 1, 0] - c * s_len[k]
+        ty = p[k + 1, 1] - s * s_len[k]
+        J1tip[0, 2 + k] = -(F1 - ty)
+        J1tip[1, 2 + k] = F0 - tx
+        J1tip[2, 2 + k] = 1.0
+    # ---- arm 2, backward from joint 6: beta5' = -theta6, beta4' = beta5' - theta5, beta3' = beta4' - theta4
+    g5 = -theta[5]
+    g4 = g5 - theta[4]
+    g3 = g4 - theta[3]
+    c5 = np.cos(g5)
+    s5 = np.sin(g5)
+    c4 = np.cos(g4)
+    s4 = np.sin(g4)
+    c3 = np.cos(g3)
+    s3 = np.sin(g3)
+    q5x = j6[0] - c5 * body_length[4]  # joint 5
+    q5y = j6[1] - s5 * body_length[4]
+    q4x = q5x - c4 * body_length[3]  # joint 4
+    q4y = q5y - s4 * body_length[3]
+    G0 = q4x - c3 * (LP - xP)
+    G1 = q4y - s3 * (LP - xP)
+    # d/dtheta_{4,5,6}: rotation by -1 about joints 4, 5, 6 of what lies towards the payload
+    piv = ((q4x, q4y), (q5x, q5y), (j6[0], j6[1]))
+    for k in range(3):
+        J2t[0, k] = (G1 - piv[k][1])
+        J2t[1, k] = -(G0 - piv[k][0])
+        J2t[2, k] = -1.0
+    # tips of links 4 (B4, body 3) and 5 (B5, body 4): columns v4, v5, v4', v5'
+    cs = ((c4, s4), (c5, s5))
+    outer = ((q5x, q5y), (j6[0], j6[1]))  # outboard joint of B4 and B5
+    for k in range(2):
+        c = cs[k][0]
+        s = cs[k][1]
+        J2tip[0, k] = s
+        J2tip[1, k] = -c
+        tx = outer[k][0] - c * s_len[3 + k]
+        ty = outer[k][1] - s * s_len[3 + k]
+        J2tip[0, 2 + k] = (G1 - ty)
+        J2tip[1, 2 + k] = -(G0 - tx)
+        J2tip[2, 2 + k] = -1.0
+    return J1t, J1tip, J2t, J2tip
+
+
+def rigid_arm_jacobians(rig: Rig, theta):
+    """J_1theta, J_1e, J_2theta, J_2e of eq. (6) at (theta, q_e = 0), fast (float).
+
+    Each link enters F_i only through its tip deflection v(l) and slope
+    v'(l), so ``J_ie = J_i,tip Psi_i`` with Psi_i the tip values and slopes of
+    the shape functions. Equals :func:`drake_flexloop.model.kinematics.arm_jacobians`
+    at q_e = 0 (tested).
+    """
+    theta = np.ascontiguousarray(theta, dtype=float)
+    J1t, J1tip, J2t, J2tip = _rigid_jac_kernel(
+        theta, rig.body_length, rig.stator_length, float(rig.payload_com), float(rig.payload_length),
+        np.asarray(rig.joint1_position, dtype=float), np.asarray(rig.joint6_position, dtype=float),
+    )
+    Psi1, Psi2 = _tip_maps(rig)
+    return J1t, J1tip @ Psi1, J2t, J2tip @ Psi2
+
+
+def _tip_maps(rig: Rig):
+    """(4, 2N) maps from q_1e and q_2e to [v_a(l), v_b(l), v_a'(l), v_b'(l)] of each arm's links."""
+    cache = rig.__dict__.setdefault("_fast_tip_maps", None)
+    if cache is not None:
+        return cache
+    N = rig.N
+    maps = []
+    for a, b in ((0, 1), (3, 4)):
+        P = np.zeros((4, 2 * N))
+        P[0, :N] = rig.psi_tip[a]
+        P[1, N:] = rig.psi_tip[b]
+        P[2, :N] = rig.dpsi_tip[a]
+        P[3, N:] = rig.dpsi_tip[b]
+        maps.append(P)
+    object.__setattr__(rig, "_fast_tip_maps", tuple(maps))
+    return rig._fast_tip_maps
+
+
+@_njit
+def _inv3(A):
+    """Inverse of a 3x3 matrix by cofactors."""
+    a, b, c = A[0, 0], A[0, 1], A[0, 2]
+    d, e, f = A[1, 0], A[1, 1], A[1, 2]
+    g, h, i = A[2, 0], A[2, 1], A[2, 2]
+    co0 = e * i - f * h
+    co1 = f * g - d * i
+    co2 = d * h - e * g
+    det = a * co0 + b * co1 + c * co2
+    out = np.empty((3, 3))
+    out[0, 0] = co0 / det
+    out[1, 0] = co1 / det
+    out[2, 0] = co2 / det
+    out[0, 1] = (c * h - b * i) / det
+    out[1, 1] = (a * i - c * g) / det
+    out[2, 1] = (b * g - a * h) / det
+    out[0, 2] = (b * f - c * e) / det
+    out[1, 2] = (c * d - a * f) / det
+    out[2, 2] = (a * e - b * d) / det
+    return out
+
+
+@_njit
+def _flex_modes_kernel(theta, body_length, s_len, xP, LP, j1, j6, Psi1, Psi2):
+    """Jacobian products used by FlexibleModes at (theta, q_e = 0).
+
+    Returns (G, H): G (N_e, 6) maps tau to the generalised force on q_e,
+    -J_ie^T J_itheta^-T tau_i; H (6, N_e) maps q_e to the joint-angle
+    correction J_itheta^-1 J_ie q_ie.
+    """
+    J1t, J1tip, J2t, J2tip = _rigid_jac_kernel(theta, body_length, s_len, xP, LP, j1, j6)
+    J1e = J1tip @ Psi1
+    J2e = J2tip @ Psi2
+    A1 = _inv3(J1t)
+    A2 = _inv3(J2t)
+    n1 = J1e.shape[1]
+    n2 = J2e.shape[1]
+    G = np.zeros((n1 + n2, 6))
+    H = np.zeros((6, n1 + n2))
+    G[:n1, 0:3] = -(J1e.T @ A1.T)
+    G[n1:, 3:6] = -(J2e.T @ A2.T)
+    H[0:3, :n1] = A1 @ J1e
+    H[3:6, n1:] = A2 @ J2e
+    return G, H
+
+
+def flexible_modes_maps(rig: Rig, theta):
+    """(G, H) of eq. (46) at the rigid configuration theta (float, compiled).
+
+    ``G tau`` is the generalised force on q_e, ``-J_ie^T J_itheta^-T tau_i``;
+    ``H q_e`` is the joint-angle correction ``J_itheta^-1 J_ie q_ie``.
+    """
+    Psi1, Psi2 = _tip_maps(rig)
+    return _flex_modes_kernel(
+        np.ascontiguousarray(theta, dtype=float), rig.body_length, rig.stator_length,
+        float(rig.payload_com), float(rig.payload_length),
+        np.asarray(rig.joint1_position, dtype=float), np.asarray(rig.joint6_position, dtype=float),
+        np.ascontiguousarray(Psi1), np.ascontiguousarray(Psi2),
+    )
+
+
+@_njit
+def _closure_force_kernel(M, Cv, J, Jdv, g, v, tau, alpha):
+    n = M.shape[0]
+    rhs = np.empty((n, 4))
+    rhs[:, 0] = tau - Cv
+    rhs[:, 1:] = J.T
+    X = np.linalg.solve(M, rhs)
+    vdot_op = np.ascontiguousarray(X[:, 0])
+    MJt = np.ascontiguousarray(X[:, 1:])
+    r = J @ vdot_op + Jdv + 2.0 * alpha * (J @ v) + alpha * alpha * g
+    lam = -(_inv3(J @ MJt) @ r)
+    return J.T @ lam
+
+
+def closure_force(M, Cv, J, Jdv, g, v, tau, alpha: float):
+    """Lilly-Orin loop-closure generalised force J^T lambda (eqs. 10-12) with Baumgarte rate alpha.
+
+    ``lambda = -(J M^-1 J^T)^-1 (J M^-1 (tau - C v) + Jdot v + 2 alpha J v + alpha^2 g)``
+    for a 3-row constraint Jacobian J (float, compiled).
+    """
+    return _closure_force_kernel(
+        np.ascontiguousarray(M), np.ascontiguousarray(Cv), np.ascontiguousarray(J), np.ascontiguousarray(Jdv),
+        np.ascontiguousarray(g), np.ascontiguousarray(v), np.ascontiguousarray(tau), float(alpha),
+    )
+
+
+@_njit
+def _pose_kernel(q, N, tip_x, s_len, psi_tip, dpsi_tip, xP, LP, j1, j6):
+    """Payload pose through both arms (F_1, F_2) for the flexible rig, and their difference."""
+    theta = q[:6]
+    v = np.zeros(5)
+    vp = np.zeros(5)
+    slot = (0, 1, -1, 2, 3)
+    for b in range(5):
+        k = slot[b]
+        if k < 0:
+            continue
+        for i in range(N):
+            v[b] += q[6 + k * N + i] * psi_tip[b, i]
+            vp[b] += q[6 + k * N + i] * dpsi_tip[b, i]
+    # arm 1 forward
+    beta = 0.0
+    px = j1[0]
+    py = j1[1]
+    for b in range(2):
+        beta += theta[b]
+        c = np.cos(beta)
+        s = np.sin(beta)
+        r0 = tip_x[b] + s_len[b] * np.cos(vp[b])
+        r1 = v[b] + s_len[b] * np.sin(vp[b])
+        px += c * r0 - s * r1
+        py += s * r0 + c * r1
+        beta += vp[b]
+    beta += theta[2]
+    rho1 = np.empty(3)
+    rho1[0] = px + np.cos(beta) * xP
+    rho1[1] = py + np.sin(beta) * xP
+    rho1[2] = beta - np.pi
+    # arm 2 backward from joint 6
+    g = -theta[5] - vp[4]
+    qx = j6[0]
+    qy = j6[1]
+    for b in (4, 3):
+        c = np.cos(g)
+        s = np.sin(g)
+        r0 = tip_x[b] + s_len[b] * np.cos(vp[b])
+        r1 = v[b] + s_len[b] * np.sin(vp[b])
+        qx -= c * r0 - s * r1
+        qy -= s * r0 + c * r1
+        g = g - theta[b] - (vp[b - 1] if b == 4 else 0.0)
+    rho2 = np.empty(3)
+    rho2[0] = qx - np.cos(g) * (LP - xP)
+    rho2[1] = qy - np.sin(g) * (LP - xP)
+    rho2[2] = g - np.pi
+    for r in (rho1, rho2):
+        r[2] = r[2] - 2.0 * np.pi * np.ceil((r[2] - np.pi) / (2.0 * np.pi))
+    return rho1, rho2
+
+
+def payload_poses(rig: Rig, q):
+    """(F_1, F_2): payload pose [x, y, phi] through each arm at q (float, compiled)."""
+    return _pose_kernel(
+        np.ascontiguousarray(q, dtype=float), int(rig.N), rig.tip_x, rig.stator_length,
+        np.ascontiguousarray(rig.psi_tip), np.ascontiguousarray(rig.dpsi_tip),
+        float(rig.payload_com), float(rig.payload_length),
+        np.asarray(rig.joint1_position, dtype=float), np.asarray(rig.joint6_position, dtype=float),
+    )

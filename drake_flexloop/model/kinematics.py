@@ -1,0 +1,635 @@
+"""Kinematics of the two-arm closed loop: FK, IK, Jacobians, loop closure.
+
+Implements the forward kinematics maps ``rho = F_1(theta_1, q_1e) =
+F_2(theta_2, q_2e)`` (Section 2 of the paper), the arm Jacobians
+``J_1theta, J_1e, J_2theta, J_2e`` of eq. (6), the loop-closure constraint
+``F_1 - F_2 = 0`` with its Jacobian ``J_c = [J_1theta, -J_2theta, J_1e,
+-J_2e]`` of eq. (14) (equivalent to eq. (1)), the rigid inverse kinematics
+of each arm, and the mu-tip pose of eq. (9).
+
+Angles (docs/model.md section 2): ``beta_1 = theta_1``, ``beta_{n+1} = beta_n +
+v_n'(l) + theta_{n+1}``; ``phi = beta_3 - pi``; closure asks ``beta_6 = 0``
+and joint 6 at its ground position. Arm 2 is listed from the payload to the
+ground, so ``F_2`` walks backwards from joint 6.
+
+All functions accept float arrays; the chain functions also accept numpy
+object arrays of ``pydrake`` AutoDiffXd (no ``np.linalg`` is used there).
+Units: m, rad, m/s, rad/s.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import numpy as np
+import pydrake.math as _dm
+
+from drake_flexloop.model.rig import PAYLOAD, Rig
+
+__all__ = [
+    "UnreachablePoseError",
+    "SingularConfigurationError",
+    "ChainState",
+    "chain_state",
+    "tip_frame_vectors",
+    "ArmKinematics",
+    "arm_kinematics",
+    "payload_pose",
+    "payload_pose_arm1",
+    "payload_pose_arm2",
+    "arm_jacobians",
+    "closure_residual",
+    "constraint_jacobian",
+    "constraint_bias",
+    "rigid_inverse_kinematics",
+    "rigid_forward_kinematics",
+    "joint_positions",
+    "close_loop",
+    "body_polylines",
+    "mu_tip_pose",
+    "check_jacobian_invertible",
+    "wrap_angle",
+    "arm2_pose_from_tips",
+]
+
+_S = np.array([[0.0, -1.0], [1.0, 0.0]])
+
+
+class UnreachablePoseError(ValueError):
+    """A payload pose that an arm cannot reach."""
+
+
+class SingularConfigurationError(ValueError):
+    """A configuration where an arm Jacobian J_itheta is singular (straight or folded arm)."""
+
+
+def wrap_angle(a):
+    """Wrap angles to (-pi, pi]; works on floats and AutoDiff (shifts by a constant)."""
+    a = np.asarray(a)
+    if a.dtype == object:
+        vals = np.array([float(x.value()) if hasattr(x, "value") else float(x) for x in a.ravel()]).reshape(a.shape)
+        k = np.ceil((vals - np.pi) / (2 * np.pi))
+        return a - 2 * np.pi * k
+    return a - 2 * np.pi * np.ceil((a - np.pi) / (2 * np.pi))
+
+
+def _cos(x):
+    """cos for float arrays and for object arrays mixing floats and AutoDiffXd."""
+    x = np.asarray(x)
+    if x.dtype != object:
+        return np.cos(x)
+    return np.array([_dm.cos(v) for v in x.ravel()], dtype=object).reshape(x.shape)
+
+
+def _sin(x):
+    """sin for float arrays and for object arrays mixing floats and AutoDiffXd."""
+    x = np.asarray(x)
+    if x.dtype != object:
+        return np.sin(x)
+    return np.array([_dm.sin(v) for v in x.ravel()], dtype=object).reshape(x.shape)
+
+
+def _rot(beta):
+    """Rotation matrices R(beta) of shape (..., 2, 2) for any scalar type."""
+    c = _cos(beta)
+    s = _sin(beta)
+    R = np.empty(np.shape(beta) + (2, 2), dtype=object if np.asarray(c).dtype == object else float)
+    R[..., 0, 0] = c
+    R[..., 0, 1] = -s
+    R[..., 1, 0] = s
+    R[..., 1, 1] = c
+    return R
+
+
+def _perp(v):
+    """S v for the 90 degree rotation S = [[0, -1], [1, 0]], on the last axis."""
+    out = np.empty_like(v)
+    out[..., 0] = -v[..., 1]
+    out[..., 1] = v[..., 0]
+    return out
+
+
+def _padded_elastic(rig: Rig, q):
+    """Elastic coordinates as a (5, N) array with a zero row for the payload."""
+    q = np.asarray(q)
+    Q = np.zeros((5, rig.N), dtype=q.dtype)
+    if rig.N:
+        Q[[0, 1, 3, 4]] = q[6:].reshape(4, rig.N)
+    return Q
+
+
+def tip_frame_vectors(rig: Rig, Q, s, Qdot=None):
+    """Body-frame position of a point on each tip-frame axis, with derivatives.
+
+    For body b the point is at distance ``s[b]`` along the tip frame, i.e.
+    ``r_b = (l_r + l_L + s cos v', v + s sin v')`` with ``v = psi(l).q_b``,
+    ``v' = psi'(l).q_b`` (docs/model.md section 4: the stator translates with v(l) and
+    rotates with v'(l)).
+
+    Returns ``r`` (5, 2), ``r_q`` (5, 2, N) = dr/dq_b, and if ``Qdot`` is
+    given the second-order term ``r_qq[qdot, qdot]`` (5, 2); else None.
+    """
+    v = (Q * rig.psi_tip).sum(axis=-1)
+    vp = (Q * rig.dpsi_tip).sum(axis=-1)
+    cv = _cos(vp)
+    sv = _sin(vp)
+    r = np.stack([rig.tip_x + s * cv, v + s * sv], axis=-1)
+    r_q = np.stack(
+        [-(s * sv)[:, None] * rig.dpsi_tip, rig.psi_tip + (s * cv)[:, None] * rig.dpsi_tip],
+        axis=-2,
+    )
+    r_qq = None
+    if Qdot is not None:
+        vpd = (Qdot * rig.dpsi_tip).sum(axis=-1)
+        r_qq = -(s * vpd * vpd)[:, None] * np.stack([cv, sv], axis=-1)
+    return r, r_q, r_qq
+
+
+class ChainState(NamedTuple):
+    """Forward kinematics of the open chain cut at joint 6 (ground -> joint 1 -> B5).
+
+    Attributes (padded coordinates, see :mod:`drake_flexloop.model.rig`)
+    ----------
+    q_pad, qdot_pad : (n_pad,) coordinates and rates (qdot_pad None if not given)
+    Q, Qdot : (5, N) elastic coordinates per body (payload row zero)
+    beta : (5,) absolute body angles, rad
+    beta_dot : (5,) or None
+    R : (5, 2, 2) body rotations
+    p : (6, 2) positions of joints 1..6 reached through the chain, m
+    J_p : (6, 2, n_pad) their Jacobians
+    a_p : (6, 2) or None, their velocity-product accelerations Jdot qdot
+    """
+
+    q_pad: np.ndarray
+    qdot_pad: np.ndarray | None
+    Q: np.ndarray
+    Qdot: np.ndarray | None
+    beta: np.ndarray
+    beta_dot: np.ndarray | None
+    R: np.ndarray
+    p: np.ndarray
+    J_p: np.ndarray
+    a_p: np.ndarray | None
+
+
+def _world_vector(rig, R, A_rows, r, r_q, beta_dot=None, Qdot=None, r_qq=None):
+    """World vector W = R r of a body-frame vector, its Jacobian and bias.
+
+    ``R`` (5, 2, 2), ``A_rows`` (5, n_pad) angle rows, ``r`` (5, [P,] 2),
+    ``r_q`` (5, [P,] 2, N). Returns W, J_W (..., 2, n_pad) = S W A + R r_q E,
+    and the bias a_W = -W beta_dot^2 + 2 beta_dot S R r_q qdot_b + R r_qq.
+    """
+    extra = r.ndim - 2  # 0 for one vector per body, 1 for P points per body
+    Rx = R.reshape(R.shape[:1] + (1,) * extra + (2, 2))
+    W = (Rx @ r[..., None])[..., 0]
+    SW = _perp(W)
+    Arow = A_rows.reshape(A_rows.shape[:1] + (1,) * extra + (A_rows.shape[-1],))
+    J = SW[..., :, None] * Arow[..., None, :]
+    if rig.N:
+        Rr_q = Rx @ r_q  # (5, [P,] 2, N)
+        Ex = rig.E.reshape(rig.E.shape[:1] + (1,) * extra + rig.E.shape[1:])
+        J = J + Rr_q @ Ex
+    a = None
+    if beta_dot is not None:
+        bd = beta_dot.reshape(beta_dot.shape[:1] + (1,) * extra + (1,))
+        a = -W * (bd * bd)
+        if rig.N:
+            Qd = Qdot.reshape(Qdot.shape[:1] + (1,) * extra + (rig.N,))
+            Rr_q_qd = (Rr_q * Qd[..., None, :]).sum(axis=-1)
+            a = a + 2.0 * bd * _perp(Rr_q_qd)
+        if r_qq is not None:
+            a = a + (Rx @ r_qq[..., None])[..., 0]
+    return W, J, a
+
+
+def chain_state(rig: Rig, q, qdot=None) -> ChainState:
+    """Forward kinematics of the cut chain at (q, qdot): joint positions, Jacobians, biases."""
+    q = np.asarray(q)
+    if q.shape != (rig.n,):
+        raise ValueError(f"q must have shape ({rig.n},) for N = {rig.N} modes per link, got {q.shape}")
+    q_pad = rig.pad(q)
+    Q = _padded_elastic(rig, q)
+    qdot_pad = Qdot = beta_dot = None
+    if qdot is not None:
+        qdot = np.asarray(qdot)
+        if qdot.shape != (rig.n,):
+            raise ValueError(f"qdot must have shape ({rig.n},), got {qdot.shape}")
+        qdot_pad = rig.pad(qdot)
+        Qdot = _padded_elastic(rig, qdot)
+        beta_dot = rig.A @ qdot_pad
+    beta = rig.A @ q_pad
+    R = _rot(beta)
+    d, d_q, d_qq = tip_frame_vectors(rig, Q, rig.stator_length, Qdot)
+    D, J_D, a_D = _world_vector(rig, R, rig.A, d, d_q, beta_dot, Qdot, d_qq)
+    dtype = D.dtype
+    p = np.zeros((6, 2), dtype=dtype)
+    p[0] = rig.joint1_position
+    p[1:] = rig.joint1_position + np.cumsum(D, axis=0)
+    J_p = np.zeros((6, 2, rig.n_pad), dtype=dtype)
+    J_p[1:] = np.cumsum(J_D, axis=0)
+    a_p = None
+    if a_D is not None:
+        a_p = np.zeros((6, 2), dtype=a_D.dtype)
+        a_p[1:] = np.cumsum(a_D, axis=0)
+    return ChainState(q_pad, qdot_pad, Q, Qdot, beta, beta_dot, R, p, J_p, a_p)
+
+
+class ArmKinematics(NamedTuple):
+    """Payload pose through each arm, with Jacobians (padded) and biases.
+
+    rho1, rho2 : (3,) F_1(theta_1, q_1e) and F_2(theta_2, q_2e), [x, y, phi]
+    J1, J2 : (3, n_pad) their Jacobians with respect to q_pad
+    a1, a2 : (3,) or None, Jdot qdot of each
+    """
+
+    rho1: np.ndarray
+    rho2: np.ndarray
+    J1: np.ndarray
+    J2: np.ndarray
+    a1: np.ndarray | None
+    a2: np.ndarray | None
+
+
+def arm_kinematics(rig: Rig, q, qdot=None, chain: ChainState | None = None) -> ArmKinematics:
+    """F_1 (forward from joint 1) and F_2 (backward from joint 6), eq. (6).
+
+    ``rho`` locates the payload mass centre; ``phi = beta_3 - pi`` wrapped to
+    (-pi, pi].
+    """
+    cs = chain if chain is not None else chain_state(rig, q, qdot)
+    N = rig.N
+    # --- arm 1: j3 + R(beta_3) (x_P, 0)
+    off1 = np.zeros((5, 2))
+    off1[PAYLOAD, 0] = rig.payload_com
+    zq = np.zeros((5, 2, N))
+    W1, JW1, aW1 = _world_vector(rig, cs.R, rig.A, off1, zq, cs.beta_dot, cs.Qdot, None)
+    pos1 = cs.p[2] + W1[PAYLOAD]
+    J1 = np.concatenate([cs.J_p[2] + JW1[PAYLOAD], rig.A[PAYLOAD][None, :]], axis=0)
+    rho1 = np.concatenate([pos1, wrap_angle(cs.beta[PAYLOAD:PAYLOAD + 1] - np.pi)])
+    # --- arm 2: j6 - R(b5') d5 - R(b4') d4 - R(b3') (L_P - x_P, 0), angles backwards
+    beta_b = rig.A_back @ cs.q_pad
+    bdot_b = None if cs.qdot_pad is None else rig.A_back @ cs.qdot_pad
+    Rb = _rot(beta_b)
+    s_vec = rig.stator_length.copy()
+    d, d_q, d_qq = tip_frame_vectors(rig, cs.Q, s_vec, cs.Qdot)
+    d = d.copy()
+    d[PAYLOAD] = [rig.payload_length - rig.payload_com, 0.0]
+    # the payload has no elastic slot, so its d_q is already zero; d_qq too
+    if d_qq is not None:
+        d_qq = d_qq.copy()
+        d_qq[PAYLOAD] = 0.0
+    Wb, JWb, aWb = _world_vector(rig, Rb, rig.A_back, d, d_q, bdot_b, cs.Qdot, d_qq)
+    idx = [PAYLOAD, 3, 4]
+    pos2 = rig.joint6_position - Wb[idx].sum(axis=0)
+    J2 = np.concatenate([-JWb[idx].sum(axis=0), rig.A_back[PAYLOAD][None, :]], axis=0)
+    rho2 = np.concatenate([pos2, wrap_angle(beta_b[PAYLOAD:PAYLOAD + 1] - np.pi)])
+    a1 = a2 = None
+    if cs.a_p is not None:
+        a1 = np.concatenate([cs.a_p[2] + aW1[PAYLOAD], np.zeros(1)])
+        a2 = np.concatenate([-aWb[idx].sum(axis=0), np.zeros(1)])
+    return ArmKinematics(rho1, rho2, J1, J2, a1, a2)
+
+
+def payload_pose_arm1(rig: Rig, theta1, q1e=None):
+    """F_1(theta_1, q_1e): payload pose [x, y, phi] (m, m, rad) through arm 1 (eq. 6)."""
+    q = np.zeros(rig.n, dtype=np.asarray(theta1).dtype)
+    q[0:3] = theta1
+    if q1e is not None and rig.N:
+        q[6:6 + 2 * rig.N] = q1e
+    return arm_kinematics(rig, q).rho1
+
+
+def payload_pose_arm2(rig: Rig, theta2, q2e=None):
+    """F_2(theta_2, q_2e): payload pose [x, y, phi] (m, m, rad) through arm 2 (eq. 6)."""
+    q = np.zeros(rig.n, dtype=np.asarray(theta2).dtype)
+    q[3:6] = theta2
+    if q2e is not None and rig.N:
+        q[6 + 2 * rig.N:] = q2e
+    return arm_kinematics(rig, q).rho2
+
+
+def payload_pose(rig: Rig, q):
+    """Payload pose rho = F_1(theta_1, q_1e), [x, y, phi] (m, m, rad)."""
+    return arm_kinematics(rig, q).rho1
+
+
+def arm_jacobians(rig: Rig, q):
+    """J_1theta, J_1e, J_2theta, J_2e of eq. (6) at q, as a dict of (3, k) arrays.
+
+    J_itheta is (3, 3) and J_ie is (3, 2N); rows are [x, y, phi].
+    """
+    ak = arm_kinematics(rig, q)
+    J1 = ak.J1[:, rig.keep]
+    J2 = ak.J2[:, rig.keep]
+    sl = rig.slices()
+    return {
+        "J_1theta": J1[:, sl["theta1"]],
+        "J_1e": J1[:, sl["q1e"]],
+        "J_2theta": J2[:, sl["theta2"]],
+        "J_2e": J2[:, sl["q2e"]],
+    }
+
+
+def closure_residual(rig: Rig, q):
+    """Loop-closure error g(q) = F_1 - F_2 (eq. 1 in the form of eq. 14), angle wrapped; m, m, rad."""
+    ak = arm_kinematics(rig, q)
+    g = ak.rho1 - ak.rho2
+    g = np.concatenate([g[:2], wrap_angle(g[2:])])
+    return g
+
+
+def constraint_jacobian(rig: Rig, q):
+    """J_c = [J_1theta, -J_2theta, J_1e, -J_2e] of eq. (14), shape (3, n)."""
+    ak = arm_kinematics(rig, q)
+    return (ak.J1 - ak.J2)[:, rig.keep]
+
+
+def constraint_bias(rig: Rig, q, qdot):
+    """Jdot_c qdot, the velocity-product part of the constraint acceleration (eq. 11), (3,)."""
+    ak = arm_kinematics(rig, q, qdot)
+    return ak.a1 - ak.a2
+
+
+def body_polylines(rig: Rig, q, n_link_points: int = 41):
+    """World-frame polylines of the five bodies at q, for drawing (m).
+
+    Each flexible body gives rotor root -> link root -> deflected link points
+    -> link tip -> outboard joint (the stator is straight along the tip frame);
+    the payload gives joint 3 -> joint 4. Returns a list of five (k, 2) arrays
+    in body order B1, B2, B3, B4, B5.
+    """
+    q = np.asarray(q, dtype=float)
+    cs = chain_state(rig, q)
+    xi = np.linspace(0.0, 1.0, n_link_points)
+    out = []
+    flex_slot = {0: 0, 1: 1, 3: 2, 4: 3}
+    for b in range(5):
+        p, R = cs.p[b], cs.R[b]
+        if b == PAYLOAD:
+            pts = np.array([[0.0, 0.0], [rig.payload_length, 0.0]])
+        else:
+            bas = rig.bases[flex_slot[b]]
+            x = xi * bas.length
+            v = bas.values(x) @ cs.Q[b] if rig.N else np.zeros_like(x)
+            link = np.column_stack([rig.rotor_length[b] + x, v])
+            d, _, _ = tip_frame_vectors(rig, cs.Q, rig.stator_length)
+            pts = np.vstack([[0.0, 0.0], link, d[b]])
+        out.append(p + pts @ R.T)
+    return out
+
+
+def close_loop(rig: Rig, q, qdot=None, *, tol: float = 1e-13, max_iter: int = 20):
+    """Re-solve arm 2's joints so that the loop closes: F_2(theta_2, q_2e) = F_1(theta_1, q_1e).
+
+    Newton iterations on theta_2 with J_2theta (eq. 6); theta_1 and q_e are
+    kept. If ``qdot`` is given, thetadot_2 is set so that J_c qdot = 0:
+    thetadot_2 = J_2theta^-1 (J_1theta thetadot_1 + J_1e qdot_1e - J_2e qdot_2e).
+    Returns ``(q, qdot)`` (qdot None if not given).
+
+    Raises SingularConfigurationError if J_2theta is singular, ValueError if
+    the iteration does not converge (the deformation is too large to close).
+    """
+    q = np.array(q, dtype=float)
+    for _ in range(max_iter):
+        ak = arm_kinematics(rig, q)
+        g = ak.rho1 - ak.rho2
+        g[2] = wrap_angle(g[2])
+        if np.max(np.abs(g)) < tol:
+            break
+        J2t = ak.J2[:, rig.keep][:, 3:6]
+        check_jacobian_invertible(J2t, "J_2theta")
+        q[3:6] += np.linalg.solve(J2t, g)
+    else:
+        raise ValueError(f"close_loop: closure residual {np.max(np.abs(g)):.3e} after {max_iter} iterations")
+    if qdot is None:
+        return q, None
+    qdot = np.array(qdot, dtype=float)
+    Jc = constraint_jacobian(rig, q)
+    rest = Jc @ qdot - Jc[:, 3:6] @ qdot[3:6]
+    qdot[3:6] = np.linalg.solve(-Jc[:, 3:6], rest)
+    return q, qdot
+
+
+def joint_positions(rig: Rig, q):
+    """Positions of joints 1..6 reached through the chain from joint 1, (6, 2) in m.
+
+    Joint 6's row is where the cut chain puts it; on the closed loop it equals
+    the ground position.
+    """
+    return chain_state(rig, q).p
+
+
+# ---------------------------------------------------------------------------
+# Rigid inverse and forward kinematics
+# ---------------------------------------------------------------------------
+
+#: Smallest |sin| of an elbow angle accepted before a pose counts as singular.
+SINGULAR_SIN_TOL = 1e-4
+
+
+def _check_pose(rho):
+    try:
+        rho = np.asarray(rho, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"rho must be [x, y, phi] numbers (m, m, rad), got {rho!r}") from exc
+    if rho.shape != (3,):
+        raise ValueError(f"rho must be [x, y, phi] (3 values, m, m, rad), got shape {rho.shape}")
+    if not np.all(np.isfinite(rho)):
+        raise ValueError(f"rho must be finite, got {rho.tolist()}")
+    return rho
+
+
+def _two_link_ik(base, target, L1, L2, outward_right: bool, arm: str, rho):
+    """Planar two-link IK: angles of the two links from base to target."""
+    dvec = target - base
+    r = float(np.hypot(*dvec))
+    lo, hi = abs(L1 - L2), L1 + L2
+    if r > hi or r < lo:
+        raise UnreachablePoseError(
+            f"payload pose rho = {np.round(rho, 6).tolist()} is unreachable for {arm}: "
+            f"base-to-wrist distance {r:.6f} m is outside [{lo:.6f}, {hi:.6f}] m"
+        )
+    cg = (r**2 - L1**2 - L2**2) / (2 * L1 * L2)
+    cg = min(1.0, max(-1.0, cg))  # only rounding at the reach limits; checked just above
+    sg_abs = np.sqrt(1.0 - cg**2)
+    if sg_abs < SINGULAR_SIN_TOL:
+        raise SingularConfigurationError(
+            f"payload pose rho = {np.round(rho, 6).tolist()} puts {arm} straight or folded "
+            f"(|sin(elbow)| = {sg_abs:.2e} < {SINGULAR_SIN_TOL:g}): J_itheta is singular there"
+        )
+    # gamma > 0 turns the first link clockwise from base->target, which puts
+    # the elbow to the right of the line base->target.
+    gamma = sg_abs if outward_right else -sg_abs
+    gamma = np.arctan2(gamma, cg)
+    b1 = np.arctan2(dvec[1], dvec[0]) - np.arctan2(L2 * np.sin(gamma), L1 + L2 * np.cos(gamma))
+    b2 = b1 + gamma
+    return b1, b2
+
+
+def rigid_inverse_kinematics(rig: Rig, rho):
+    """Rigid IK of both arms: theta (6,) in rad for a payload pose rho = [x, y, phi].
+
+    Uses the rigid body lengths (joint to joint) and the elbow choices of the
+    model file (docs/model.md section 2: "outward" puts arm 1's elbow on the x > 0 side of
+    line joint1-joint3 and arm 2's on the x < -0.6 side of joint6-joint4).
+    Angles are wrapped to (-pi, pi].
+
+    Raises
+    ------
+    UnreachablePoseError
+        If an arm cannot reach the pose.
+    SingularConfigurationError
+        If an arm would be straight or folded (J_itheta singular).
+    """
+    rho = _check_pose(rho)
+    xy, phi = rho[:2], rho[2]
+    b3 = phi + np.pi
+    e3 = np.array([np.cos(b3), np.sin(b3)])
+    j3 = xy - rig.payload_com * e3
+    j4 = j3 + rig.payload_length * e3
+    L = rig.body_length
+    out1, out2 = rig.elbow_outward
+    # Arm 1: outward = elbow (joint 2) to the right of joint1 -> joint3.
+    b1, b2 = _two_link_ik(rig.joint1_position, j3, L[0], L[1], out1, "arm 1", rho)
+    # Arm 2 from the ground: joint 6 -> joint 5 -> joint 4; outward = elbow to
+    # the left of joint6 -> joint4, i.e. not to the right.
+    g5, g4 = _two_link_ik(rig.joint6_position, j4, L[4], L[3], not out2, "arm 2", rho)
+    # g5 is the direction joint6 -> joint5, g4 of joint5 -> joint4; the bodies
+    # point the other way (B4: joint4 -> joint5, B5: joint5 -> joint6).
+    b5 = g5 + np.pi
+    b4 = g4 + np.pi
+    theta = np.array([b1, b2 - b1, b3 - b2, b4 - b3, b5 - b4, -b5])
+    return wrap_angle(theta)
+
+
+def rigid_forward_kinematics(rig: Rig, theta):
+    """F_1(theta_1, 0) and F_2(theta_2, 0): rigid payload poses through each arm, (3,) each."""
+    theta = np.asarray(theta)
+    q = np.zeros(rig.n, dtype=theta.dtype)
+    q[:6] = theta
+    ak = arm_kinematics(rig, q)
+    return ak.rho1, ak.rho2
+
+
+def mu_tip_pose(rig: Rig, q, mu: float, C1: float):
+    """The mu-tip pose of eq. (9): mu rho + (1 - mu) [C1 F_1(theta_1, 0) + C2 F_2(theta_2, 0)].
+
+    ``rho`` is the true payload pose F_1(theta_1, q_1e).
+    """
+    if not 0.0 <= mu <= 1.0:
+        raise ValueError(f"mu must lie in [0, 1], got {mu}")
+    if not 0.0 < C1 < 1.0:
+        raise ValueError(f"C1 must lie in (0, 1), got {C1}")
+    q = np.asarray(q)
+    rho = payload_pose(rig, q)
+    r1, r2 = rigid_forward_kinematics(rig, q[:6])
+    return mu * rho + (1.0 - mu) * (C1 * r1 + (1.0 - C1) * r2)
+
+
+def check_jacobian_invertible(J, name: str, tol: float = 1e-8):
+    """Raise SingularConfigurationError if the square Jacobian J is (near) singular."""
+    s = np.linalg.svd(np.asarray(J, dtype=float), compute_uv=False)
+    if not np.all(np.isfinite(s)) or s[-1] <= tol * max(s[0], 1e-300):
+        raise SingularConfigurationError(
+            f"{name} is singular at this configuration (singular values {s.tolist()})"
+        )
+
+
+def arm2_pose_from_tips(rig: Rig, theta2, v_tip, vp_tip):
+    """F_2 from the tip deflections and slopes of links 4 and 5, with Jacobians.
+
+    ``F_2(theta_2, q_2e)`` (eq. 6) depends on a link's deflection only through
+    its tip deflection ``v(l)`` and slope ``v'(l)``, because the stator is
+    clamped to the link tip (docs/model.md section 4). Walking backwards from joint 6
+    (``beta_6 = 0``)::
+
+        beta_5 = -theta_6 - v_5',  beta_4 = beta_5 - theta_5 - v_4',
+        beta_3 = beta_4 - theta_4,
+        d_b = (l_r + l_L + l_s cos v_b', v_b + l_s sin v_b')   (b = 4, 5),
+        (x, y) = j_6 - R(beta_5) d_5 - R(beta_4) d_4 - R(beta_3) (L_P - x_P, 0),
+        phi = beta_3 - pi  (wrapped to (-pi, pi]).
+
+    Any deflection profile (a cubic fit, assumed modes) gives the same pose
+    as long as it has these tip values. Plain arithmetic, no ``np.linalg``:
+    it also runs on numpy object arrays of AutoDiffXd.
+
+    Parameters
+    ----------
+    rig : Rig
+    theta2 : array_like, (3,)
+        Joint angles theta_4, theta_5, theta_6, rad.
+    v_tip : array_like, (2,)
+        Tip deflections v_4(l_4), v_5(l_5), m.
+    vp_tip : array_like, (2,)
+        Tip slopes v_4'(l_4), v_5'(l_5), rad.
+
+    Returns
+    -------
+    rho : (3,) payload pose [x, y, phi] (m, m, rad).
+    J_theta : (3, 3) d rho / d theta_2 (J_2theta of eq. 6 at these tips).
+    J_tip : (3, 4) d rho / d (v_4(l), v_5(l), v_4'(l), v_5'(l)), columns in
+        that order (m/m, m/rad).
+    """
+    import math  # scalar trig on Python floats (imported here to leave the module head as it was)
+
+    theta2 = np.asarray(theta2)
+    v_tip = np.asarray(v_tip)
+    vp_tip = np.asarray(vp_tip)
+    for name, a, n in (("theta2", theta2, 3), ("v_tip", v_tip, 2), ("vp_tip", vp_tip, 2)):
+        if a.shape != (n,):
+            raise ValueError(f"{name} must have shape ({n},), got {a.shape}")
+    autodiff = object in (theta2.dtype, v_tip.dtype, vp_tip.dtype)
+    if autodiff:
+        cos, sin, dtype = np.cos, np.sin, object  # np.cos calls AutoDiffXd.cos()
+        th4, th5, th6 = theta2
+        v4, v5 = v_tip
+        vp4, vp5 = vp_tip
+    else:
+        cos, sin, dtype = math.cos, math.sin, float
+        # Python floats: scalar arithmetic on them is several times faster
+        # than on numpy scalars, and this runs at every integrator stage.
+        th4, th5, th6 = theta2.tolist()
+        v4, v5 = v_tip.tolist()
+        vp4, vp5 = vp_tip.tolist()
+    X4, X5 = float(rig.tip_x[3]), float(rig.tip_x[4])
+    s4, s5 = float(rig.stator_length[3]), float(rig.stator_length[4])
+    d3 = rig.payload_length - rig.payload_com
+    j6x, j6y = float(rig.joint6_position[0]), float(rig.joint6_position[1])
+
+    b5 = -th6 - vp5
+    b4 = b5 - th5 - vp4
+    b3 = b4 - th4
+    c3, n3 = cos(b3), sin(b3)
+    c4, n4 = cos(b4), sin(b4)
+    c5, n5 = cos(b5), sin(b5)
+    cv4, sv4 = cos(vp4), sin(vp4)
+    cv5, sv5 = cos(vp5), sin(vp5)
+    # Body-frame vectors d_b and their world images W_b = R(beta_b) d_b.
+    d4x, d4y = X4 + s4 * cv4, v4 + s4 * sv4
+    d5x, d5y = X5 + s5 * cv5, v5 + s5 * sv5
+    W3x, W3y = d3 * c3, d3 * n3
+    W4x, W4y = c4 * d4x - n4 * d4y, n4 * d4x + c4 * d4y
+    W5x, W5y = c5 * d5x - n5 * d5y, n5 * d5x + c5 * d5y
+    # Sums from the payload outwards: U_j = W_3 + ... + W_j.
+    U4x, U4y = W3x + W4x, W3y + W4y
+    U5x, U5y = U4x + W5x, U4y + W5y
+
+    phi = b3 - math.pi
+    phi_val = float(phi.value()) if autodiff and hasattr(phi, "value") else float(phi)
+    phi = phi - 2.0 * math.pi * math.ceil((phi_val - math.pi) / (2.0 * math.pi))
+
+    # One (3, 8) block [rho | J_theta | J_tip], returned as views.
+    # J_theta: theta_j lowers every beta_b with b <= j by 1, and
+    # d(R d)/d beta = S R d, so column j of the position rows is +S U_j; phi
+    # falls by 1 per joint. J_tip: v_b moves joint b's end along
+    # R(beta_b) (0, 1); v_b' turns beta_b and all inboard bodies (like
+    # theta_b) and swings the stator about the tip, by l_s R(beta_b + v_b') (0, 1).
+    a4x, a4y = -s4 * sin(b4 + vp4), s4 * cos(b4 + vp4)
+    a5x, a5y = -s5 * sin(b5 + vp5), s5 * cos(b5 + vp5)
+    out = np.array(
+        [[j6x - U5x, -W3y, -U4y, -U5y, n4, n5, -U4y - a4x, -U5y - a5x],
+         [j6y - U5y, W3x, U4x, U5x, -c4, -c5, U4x - a4y, U5x - a5y],
+         [phi, -1.0, -1.0, -1.0, 0.0, 0.0, -1.0, -1.0]],
+        dtype=dtype,
+    )
+    return out[:, 0], out[:, 1:4], out[:, 4:8]

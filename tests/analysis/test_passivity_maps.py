@@ -1,0 +1,68 @@
+"""Tests of drake_flexloop.analysis.passivity_maps: map points, parallel runs, figures and the closed-loop case."""
+
+import numpy as np
+
+from drake_flexloop.analysis.passivity_maps import (
+    closed_loop_case,
+    map_point,
+    nu_over_workspace,
+    nu_vs_C1,
+    nu_vs_C1_figure,
+    nu_vs_mu,
+    nu_vs_mu_figure,
+    nu_vs_payload,
+    nu_vs_payload_figure,
+    run_points,
+    workspace_figure,
+)
+
+
+def test_map_point_zeta_monotone(rig_params):
+    """More modal damping, smaller shortage: nu rises towards 0 with zeta_s (N = 2, mu = 0.8)."""
+    pt = map_point(rig_params, 2, rho=(-0.3, 0.8, 0.0), mu=0.8, C1=0.5, zetas=(0.0, 0.005, 0.01, 0.05))
+    assert pt["ok"] and pt["nu"][0] is None  # zeta_s = 0: -inf
+    nus = np.array(pt["nu"][1:])
+    assert np.all(nus < 0) and np.all(np.diff(nus) > 0)
+    assert all(pt["confirmed"][1:])
+    assert pt["asymmetry"] > 0.05
+
+
+def test_map_point_unreachable_is_reported(rig_params):
+    """An unreachable pose gives ok = False and the reason, not an exception (a map keeps going)."""
+    pt = map_point(rig_params, 2, rho=(1.5, 1.5, 0.0), mu=0.8, C1=0.5, zetas=(0.01,))
+    assert not pt["ok"] and "unreachable" in pt["error"]
+
+
+def test_parallel_equals_serial(rig_params):
+    """Two spawned worker processes return the same points, in order, as a serial run, with progress calls."""
+    tasks = [dict(params=rig_params, modes_per_link=1, rho=(-0.3, 0.8, 0.0), mu=m, C1=0.5, zetas=(0.01,))
+             for m in (0.2, 0.9)]
+    calls = []
+    par = run_points(tasks, workers=2, progress=lambda d, t: calls.append((d, t)))
+    ser = run_points(tasks, workers=1)
+    # spawned workers may order floating-point sums differently (BLAS threads):
+    # the same points to the last few digits, not bit for bit
+    np.testing.assert_allclose([p["nu"] for p in par], [p["nu"] for p in ser], rtol=1e-9, atol=1e-15)
+    assert calls[-1] == (2, 2)
+
+
+def test_sweeps_and_figures(rig_params):
+    """Each sweep returns its grid and points, and its figure draws (N = 1, tiny grids)."""
+    kw = dict(modes_per_link=1, workers=1)
+    d1 = nu_vs_mu(rig_params, mus=[0.0, 0.8], zetas=(0.01, 0.05), **kw)
+    d2 = nu_vs_payload(rig_params, eps=[1.0, 100.0], **kw)
+    d3 = nu_over_workspace(rig_params, xs=[-0.4, -0.2], ys=[0.7, 0.8], **kw)
+    d4 = nu_vs_C1(rig_params, C1s=[0.25, 0.75], **kw)
+    assert len(d3["points"]) == 4 and all(p["ok"] for p in d3["points"])
+    # Lemma 3 at N = 1: a 100 times heavier payload has a smaller shortage
+    assert d2["points"][1]["nu"][0] > d2["points"][0]["nu"][0]
+    for fig in (nu_vs_mu_figure(d1), nu_vs_payload_figure(d2), workspace_figure(d3), nu_vs_C1_figure(d4)):
+        assert fig.axes
+
+
+def test_closed_loop_case(rig_params):
+    """A closed-loop case gives a verdict at mu and a largest stable mu between 0 and 1 (N = 1, damped)."""
+    c = closed_loop_case(rig_params, 1, plant="truth", zeta_s=0.01, sampled=False, estimator="exact")
+    assert c["at_mu"]["verdict"] in ("stable", "marginal", "unstable")
+    assert c["largest_stable_mu"] is not None and 0.0 <= c["largest_stable_mu"] <= 1.0
+    assert c["grid_stable"][0] is True

@@ -1,0 +1,80 @@
+"""Tests of ``drake-flexloop passivity``, run in-process."""
+
+import json
+
+import pytest
+
+from drake_flexloop.cli import main
+from drake_flexloop.analysis.passivity_report import REPORT_FIGURES
+
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+KEYS = ("positive_real", "tests", "passivity_index", "worst_frequency_hz", "linearize_vs_modal_max_rel_err",
+        "closed_loop_stable", "closed_loop_max_real_eig")
+
+
+def run_json(capsys, *args):
+    status = main(["passivity", "--json", *args])
+    out, err = capsys.readouterr()
+    return status, (json.loads(out) if status == 0 else None), err
+
+
+def test_acceptance_point(capsys):
+    """Defaults: truth plant, reference pose, mu 0.8, C1 0.5, 10 modes per link; every key, verdicts agree."""
+    status, r, _ = run_json(capsys)
+    assert status == 0
+    for key in KEYS:
+        assert key in r, key
+    assert (r["plant"], r["mu"], r["C1"], r["modes_per_link"], r["rho"]) == ("truth", 0.8, 0.5, 10, [-0.3, 0.8, 0.0])
+    assert set(r["tests"]) == {"residue", "kyp_lmi", "frequency_sweep", "passivity_index"}
+    assert r["positive_real"] is False
+    assert r["verdicts_agree"] and set(r["verdicts"].values()) == {False}
+    # undamped: a non-Hermitian axis residue makes the index -inf (JSON null, with the flag)
+    assert r["passivity_index"] is None and r["passivity_index_is_minus_infinity"] is True
+    assert isinstance(r["worst_frequency_hz"], float)
+    assert r["linearize_vs_modal_max_rel_err"] < 1e-4
+    assert isinstance(r["closed_loop_stable"], bool) and isinstance(r["closed_loop_max_real_eig"], float)
+    assert r["states"] == {"linearized": 92, "minimal": 83, "removed": 9, "removed_blocks": r["states"]["removed_blocks"]}
+
+
+def test_design_plant_json(capsys):
+    """--plant design at mu = 0.8 is positive real by every test, with a finite index of 0."""
+    status, r, _ = run_json(capsys, "--plant", "design", "--modes-per-link", "2")
+    assert status == 0
+    assert r["positive_real"] is True and set(r["verdicts"].values()) == {True}
+    assert r["passivity_index"] == 0.0
+
+
+def test_zeta_s_gives_finite_index(capsys):
+    """--zeta-s 0.01 on the truth plant gives a finite negative index and a frequency."""
+    status, r, _ = run_json(capsys, "--zeta-s", "0.01", "--modes-per-link", "2")
+    assert status == 0
+    assert r["passivity_index"] < 0 and r["worst_frequency_hz"] > 0
+    assert r["tests"]["passivity_index"]["confirmed"] is True
+
+
+@pytest.mark.parametrize(
+    "args, match",
+    [
+        (["--mu", "1.5"], "--mu"),
+        (["--mu", "-0.2"], "--mu"),
+        (["--C1", "0"], "--C1"),
+        (["--C1", "1"], "--C1"),
+        (["--zeta-s", "-0.01"], "--zeta-s"),
+        (["--rho", "2", "2", "0"], "unreachable"),
+    ],
+)
+def test_bad_input_exits_2(capsys, args, match):
+    """Out-of-range mu, C1, zeta_s and an unreachable pose exit with status 2 and one line naming the problem."""
+    status, _, err = run_json(capsys, "--modes-per-link", "2", *args)
+    assert status == 2
+    assert match in err and err.count("\n") == 1
+
+
+def test_table_and_figures(capsys, tmp_path):
+    """Without --json: a table on stdout and the three figures as PNG files."""
+    status = main(["passivity", "--modes-per-link", "2", "--out", str(tmp_path)])
+    out, _ = capsys.readouterr()
+    assert status == 0
+    assert "residue (a)" in out and "KYP LMI (b)" in out and "closed loop" in out
+    for name in REPORT_FIGURES.values():
+        assert (tmp_path / name).read_bytes()[:8] == PNG_MAGIC

@@ -1,0 +1,81 @@
+"""Every script in examples/ runs, as a user would run it, and writes what it says it writes.
+
+Each example is started in a fresh interpreter with ``--out`` a temporary
+directory: quickly (``DRAKE_FLEXLOOP_QUICK=1``: shorter runs, fewer modes,
+the same steps) in the default test run, and as published (marked slow),
+within the minute that the examples promise.
+"""
+
+import os
+import re
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parents[2]
+
+
+EXAMPLES = sorted((REPO_ROOT / "examples").glob("*.py"))
+#: The files each example writes into --out.
+OUTPUTS = {
+    "line_tracking.py": ["line_tracking.png"],
+    "mode_shape.py": ["mode_shape_1.png"],
+    "passivity_vs_mu.py": ["passivity_vs_mu.png"],
+    "truth_vs_design.py": ["truth_vs_design.png"],
+    "custom_rig.py": ["my_rig.yaml"],
+}
+TIME_LIMIT_S = 60.0
+
+
+def run_example(script: Path, out: Path, quick: bool):
+    """Run ``script --out out`` in a new interpreter; return (process, wall time in s)."""
+    env = dict(os.environ, MPLBACKEND="Agg", DRAKE_FLEXLOOP_QUICK="1" if quick else "0")
+    t0 = time.perf_counter()
+    proc = subprocess.run([sys.executable, str(script), "--out", str(out)], cwd=out, env=env,
+                          capture_output=True, text=True, timeout=600)
+    return proc, time.perf_counter() - t0
+
+
+def check(script: Path, out: Path, quick: bool):
+    proc, wall = run_example(script, out, quick)
+    assert proc.returncode == 0, f"{script.name} failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}"
+    for name in OUTPUTS[script.name]:
+        path = out / name
+        assert path.is_file() and path.stat().st_size > 0, f"{script.name} did not write {name}"
+        assert re.search(rf"wrote .*{re.escape(name)}", proc.stdout), proc.stdout
+    assert wall < TIME_LIMIT_S, f"{script.name} took {wall:.1f} s"
+    return proc
+
+
+def test_every_example_is_listed():
+    """Each script in examples/ has its outputs listed here (so none goes untested)."""
+    assert {p.name for p in EXAMPLES} == set(OUTPUTS)
+
+
+@pytest.mark.parametrize("script", EXAMPLES, ids=lambda p: p.stem)
+def test_example_runs_quickly(script, tmp_path):
+    """The example runs in quick mode and writes its files."""
+    check(script, tmp_path, quick=True)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("script", EXAMPLES, ids=lambda p: p.stem)
+def test_example_runs_in_full_within_a_minute(script, tmp_path):
+    """The example as published (no quick mode) finishes within 60 s and writes its files."""
+    check(script, tmp_path, quick=False)
+
+
+def test_custom_rig_copy_loads_and_differs(tmp_path):
+    """The edited copy of the model file loads strictly and holds the new link length and payload."""
+    from drake_flexloop.model.params import load_rig
+
+    script = REPO_ROOT / "examples" / "custom_rig.py"
+    check(script, tmp_path, quick=True)
+    p = load_rig(tmp_path / "my_rig.yaml")
+    ref = load_rig()
+    assert p.bodies.B1.link.length == pytest.approx(0.45)
+    assert p.payload.mass == pytest.approx(2 * ref.payload.mass)
+    assert p.payload.com_offset == pytest.approx(ref.payload.com_offset)
