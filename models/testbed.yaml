@@ -1,26 +1,26 @@
 # The two-arm flexible closed-loop rig of Damaren, IJRR 19(3), 2000.
 #
-# Every number of the project's MODEL.md sections 2-6, in SI units. The
+# Every number of the project's docs/model.md sections 2-6, in SI units. The
 # paper's tables use grams: Table 1 gives first moments c in g m and second
 # moments J in g m^2, both about the segment's inboard end along its axis;
 # Table 2 gives the motor rotor inertias in g m^2. Entries marked "choice"
-# are not fixed by the paper; MODEL.md says why each was made.
-# Loaded and validated by drake_flexloop.params.load_rig().
+# are not fixed by the paper; docs/model.md says why each was made.
+# Loaded and validated by drake_flexloop.model.params.load_rig().
 
 base:
   length: 0.600                 # m (Table 1: base B0 0.600 m)
-  # choice (MODEL.md 2): joint 1 at the origin, joint 6 at
+  # choice (docs/model.md section 2): joint 1 at the origin, joint 6 at
   # joint1_position - (length, 0) = (-0.600, 0), so the paper's payload
   # positions x in [-0.6, 0] are symmetric about x = -0.3.
   joint1_position: [0.0, 0.0]   # m, choice
 
-elbows:                         # choice (MODEL.md 2): "outward" or "inward"
+elbows:                         # choice (docs/model.md section 2): "outward" or "inward"
   arm1: outward                 # choice: joint 2 on the x > 0 side of line joint1-joint3
   arm2: outward                 # choice: joint 5 on the x < -0.6 side of line joint6-joint4
 
 # Each flexible body = rigid rotor (inboard) + uniform Euler-Bernoulli link +
 # rigid stator (outboard). Links carry only length, mass and EI: the
-# bracketed link c, J of Table 1 are not used (MODEL.md 3; those of B4, B5
+# bracketed link c, J of Table 1 are not used (docs/model.md section 3; those of B4, B5
 # are physically impossible).
 bodies:
   B1:                           # body length 0.505 m
@@ -99,12 +99,12 @@ motors:
   rotor_inertia: [0.1278, 0.1504, 0.01605, 0.01605, 0.3069, 0.1278]
 
 options:
-  # choice (MODEL.md 3): false = use Tables 1 and 2 as printed (reproduces
+  # choice (docs/model.md section 3): false = use Tables 1 and 2 as printed (reproduces
   # Table 3); true = the B5 stator's J already holds joint 6's motor inertia.
   count_joint6_motor_in_b5_stator: false
 
 flexibility:
-  basis: clamped_free           # assumed-mode basis (MODEL.md 4: exact clamped-free modes, the paper's)
+  basis: clamped_free           # assumed-mode basis (docs/model.md section 4: exact clamped-free modes, the paper's)
   modes_per_link: 2             # simulation default (the paper's)
   analysis_modes_per_link: 10   # eigenproblem (22) default (the paper's)
   modal_damping_ratio: 0.0      # dimensionless; choice: none (the paper omits structural damping)
@@ -116,17 +116,17 @@ sensors:
   gauge_positions_link4: [0.0654, 0.1635, 0.2616]   # m; choice: 0.2, 0.5, 0.8 of the 0.327 m link
   gauge_positions_link5: [0.0780, 0.1950, 0.3120]   # m; choice: 0.2, 0.5, 0.8 of the 0.390 m link
   # m; choice (not given in the paper): surface strain = this * v'', half
-  # the 6 mm thickness of the aluminium links (MODEL.md 3).
+  # the 6 mm thickness of the aluminium links (docs/model.md section 3).
   gauge_distance_from_neutral_axis: 3.0e-3
   strain_noise_std: 1.0e-6      # strain (dimensionless); choice: about 1 microstrain, a typical bridge
   sample_period: 1.0e-3         # s (1 kHz sampling)
 
-# The controller of eq. (54) with gains of eq. (56) (MODEL.md 6). Its payload
+# The controller of eq. (54) with gains of eq. (56) (docs/model.md section 6). Its payload
 # model M_P is separate from the plant's payload above.
 controller:
   M_P: [15.7, 15.7, 0.537]      # kg, kg, kg m^2 (the paper's diag{15.7, 15.7, 0.537})
   Omega_c: 2.3                  # rad/s (the paper's)
-  zeta_paper: 0.4               # the paper's value: infeasible in eq. (56), see MODEL.md 6
+  zeta_paper: 0.4               # the paper's value: infeasible in eq. (56), see docs/model.md section 6
   zeta: 1.0                     # choice: the nearest feasible value (Lambda = Omega_c, K_d = Omega_c M_P)
   mu_line: 0.8                  # dimensionless, line manoeuvre (the paper's)
   mu_circle: 0.92               # dimensionless, circle manoeuvre (the paper's)
@@ -134,7 +134,7 @@ controller:
 
 reference_pose: [-0.3, 0.8, 0.0]   # m, m, rad: payload [x, y, phi] (Table 3, Fig. 4)
 
-# MODEL.md 7. Poses are payload [x, y, phi] in m, m, rad.
+# docs/model.md section 7. Poses are payload [x, y, phi] in m, m, rad.
 trajectories:
   line:
     start: [-0.6, 0.8, 0.0]     # m, m, rad (the paper's)
