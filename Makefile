@@ -1,9 +1,13 @@
-# make setup | run | test | bench. Each target sets up .venv first when needed.
+# make setup | run | test | bench | install-check | browser-deps.
+# setup, run, test and bench set up .venv first when needed; install-check
+# makes a venv of its own; browser-deps installs Chromium for the tests.
 VENV := .venv
 STAMP := $(VENV)/.installed
 PYTEST_ARGS ?=
+# BROWSER_DEPS=0 makes browser-deps (and so `make test`) install nothing.
+BROWSER_DEPS ?= 1
 
-.PHONY: setup run test bench
+.PHONY: setup run test bench install-check browser-deps
 
 setup: $(STAMP)
 
@@ -25,8 +29,40 @@ run: $(STAMP)
 	$(VENV)/bin/drake-flexloop simulate x_translation_c050 --out build/x_translation_c050
 	$(VENV)/bin/drake-flexloop modes --out build/modes
 
-test: $(STAMP)
+# The tests install nothing: browser-deps brings the browser that
+# tests/plots/test_browser.py needs (which skips, saying why, without one).
+test: browser-deps $(STAMP)
 	$(VENV)/bin/python -m pytest $(PYTEST_ARGS)
+
+# Debian's chromium for tests/plots/test_browser.py: installed with apt-get
+# when no chromium is on PATH (and DRAKE_FLEXLOOP_BROWSER names no executable).
+# As root with apt-get (CI) a failed install stops the build; otherwise it
+# says how to install it and goes on, and the browser test skips.
+browser-deps:
+	@if command -v chromium >/dev/null 2>&1; then \
+	    echo "browser-deps: chromium is $$(command -v chromium)"; \
+	elif [ -n "$${DRAKE_FLEXLOOP_BROWSER:-}" ] && command -v "$$DRAKE_FLEXLOOP_BROWSER" >/dev/null 2>&1; then \
+	    echo "browser-deps: using DRAKE_FLEXLOOP_BROWSER=$$DRAKE_FLEXLOOP_BROWSER"; \
+	elif [ "$(BROWSER_DEPS)" = 0 ]; then \
+	    echo "browser-deps: no chromium on PATH; BROWSER_DEPS=0, so not installing it (the browser test will skip)"; \
+	elif [ "$$(id -u)" != 0 ] || ! command -v apt-get >/dev/null 2>&1; then \
+	    echo "browser-deps: no chromium on PATH, and installing it needs root and apt-get:"; \
+	    echo "browser-deps:   sudo apt-get install chromium  (or set DRAKE_FLEXLOOP_BROWSER=/path/to/chrome);"; \
+	    echo "browser-deps: going on without it (the browser test will skip)"; \
+	else \
+	    echo "browser-deps: no chromium on PATH; installing Debian's chromium: apt-get update && apt-get install -y chromium"; \
+	    export DEBIAN_FRONTEND=noninteractive; \
+	    apt-get update -q && apt-get -q -o DPkg::Lock::Timeout=600 install -y chromium || exit 1; \
+	    command -v chromium >/dev/null 2>&1 || { echo "browser-deps: chromium still not on PATH after the install"; exit 1; }; \
+	    echo "browser-deps: installed $$(command -v chromium)"; \
+	fi
 
 bench: $(STAMP)
 	$(VENV)/bin/python benchmarks/run_all.py
+
+# What a user gets from `pip install .`: builds the wheel, installs it (not
+# editable) into a fresh venv in a temporary directory, and runs
+# `drake-flexloop modes` and `simulate x_translation_c050` from outside the
+# checkout (scripts/install_check.sh says what it checks). Needs PyPI.
+install-check:
+	bash scripts/install_check.sh
