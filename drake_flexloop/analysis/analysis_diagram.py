@@ -47,9 +47,9 @@ from drake_flexloop.model.kinematics import rigid_inverse_kinematics
 from drake_flexloop.analysis.lti import DEFAULT_RTOL, ModalRealization, StateSpace, add_modal_damping, minimal_realization
 from drake_flexloop.model.modal import ModalAnalysis, modal_analysis
 from drake_flexloop.model.rig import Rig
-from drake_flexloop.systems.analysis_systems import LoadSharing, MuTipRate, check_C1, check_mu
-from drake_flexloop.systems.design_plant import DesignPlant
-from drake_flexloop.systems.flexible_loop_plant import FlexibleLoopPlant
+from drake_flexloop.model.params import check_C1, check_mu
+from drake_flexloop.systems.analysis_systems import LoadSharing, MuTipRate
+from drake_flexloop.systems.assembly import PLANTS, add_plant
 
 __all__ = [
     "PLANTS",
@@ -61,13 +61,8 @@ __all__ = [
     "eq29_state_space",
     "check_pose",
     "check_zeta_s",
-    "add_plant",
     "quiet_autodiff_pow",
 ]
-
-#: The two plants (docs/model.md): "truth" = full flexible loop, "design" = rigid loop + eq. (46).
-PLANTS = ("truth", "design")
-
 
 def check_zeta_s(zeta_s) -> float:
     """``zeta_s`` as a float >= 0, else ValueError naming it."""
@@ -99,31 +94,6 @@ def quiet_autodiff_pow():
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="divide by zero encountered in power", category=RuntimeWarning)
         yield
-
-
-def add_plant(builder: DiagramBuilder, rig: Rig, plant: str, *, baumgarte_rate: float | None = None,
-              damping_ratio: float = 0.0):
-    """Add the truth or design plant.
-
-    ``damping_ratio`` is the plant's own modal damping (modes at the rig's
-    reference pose); the analysis keeps it 0 and adds ``zeta_s`` to the
-    linearised model instead, at the pose analysed (a cross-check in the
-    tests compares the two at the reference pose).
-    """
-    if plant not in PLANTS:
-        raise ValueError(f"plant = {plant!r} is not a valid choice; valid: {', '.join(PLANTS)}")
-    kw = {} if baumgarte_rate is None else {"baumgarte_rate": baumgarte_rate}
-    if plant == "truth":
-        return builder.AddNamedSystem("plant", FlexibleLoopPlant(rig, "lilly_orin", damping_ratio=damping_ratio, **kw))
-    return builder.AddNamedSystem("plant", DesignPlant(rig, damping_ratio=damping_ratio, **kw))
-
-
-def set_rest_pose(plant_system, plant: str, root_context, rho):
-    """Put the plant at rest at payload pose rho (links undeformed)."""
-    if plant == "truth":
-        plant_system.set_initial_pose(plant_system.GetMyMutableContextFromRoot(root_context), rho)
-    else:
-        plant_system.set_initial_pose(root_context, rho)
 
 
 @dataclass
@@ -168,8 +138,8 @@ def build_analysis_diagram(rig: Rig, plant: str = "truth", *, mu: float, C1: flo
     rho = check_pose(rig, rho)
     b = DiagramBuilder()
     p = add_plant(b, rig, plant, baumgarte_rate=baumgarte_rate, damping_ratio=plant_damping_ratio)
-    ls = b.AddNamedSystem("load_sharing", LoadSharing(rig, C1))
-    mt = b.AddNamedSystem("mu_tip_rate", MuTipRate(rig, mu, C1))
+    ls = b.AddNamedSystem("load_sharing", LoadSharing(rig, C1=C1))
+    mt = b.AddNamedSystem("mu_tip_rate", MuTipRate(rig, mu=mu, C1=C1))
     b.Connect(ls.GetOutputPort("tau"), p.GetInputPort("tau"))
     b.Connect(p.GetOutputPort("theta"), ls.GetInputPort("theta"))
     for name in ("theta", "theta_dot", "q_e", "q_e_dot"):
@@ -179,7 +149,7 @@ def build_analysis_diagram(rig: Rig, plant: str = "truth", *, mu: float, C1: flo
     d = b.Build()
     d.set_name(f"analysis_{plant}")
     ctx = d.CreateDefaultContext()
-    set_rest_pose(p, plant, ctx, rho)
+    p.set_initial_pose(ctx, rho)
     d.GetInputPort("tau_hat").FixValue(ctx, np.zeros(3))
     return AnalysisDiagram(d, ctx, p, rig, plant, rho, mu, C1)
 
@@ -246,7 +216,7 @@ def linearize_analysis(rig: Rig, plant: str = "truth", *, mu: float, C1: float, 
     )
 
 
-def eq29_state_space(ma: ModalAnalysis, C1: float, mu: float) -> StateSpace:
+def eq29_state_space(ma: ModalAnalysis, *, C1: float, mu: float) -> StateSpace:
     """A realisation of G(s) of eq. (29) from the modal analysis (no Drake): the modal route.
 
     States ``[etadot_r (3), (eta_alpha, etadot_alpha) per mode]``: the rigid
@@ -255,7 +225,7 @@ def eq29_state_space(ma: ModalAnalysis, C1: float, mu: float) -> StateSpace:
     etadot`` (``s / (s^2 + omega^2) c b^T``).
     """
     C1, mu = check_C1(C1), check_mu(mu)
-    b, c = ma.b_modes(C1), ma.c_modes(C1, mu)
+    b, c = ma.b_modes(C1=C1), ma.c_modes(C1=C1, mu=mu)
     n_m = len(ma.omega)
     n = 3 + 2 * n_m
     A = np.zeros((n, n))
@@ -317,7 +287,7 @@ def compare_with_modal(lin: LinearisedAnalysis, ma: ModalAnalysis | None = None)
     mu, C1 = lin.mu, lin.C1
     if lin.plant == "truth":
         omega_ref = ma.omega
-        c, bb = ma.c_modes(C1, mu), ma.b_modes(C1)
+        c, bb = ma.c_modes(C1=C1, mu=mu), ma.b_modes(C1=C1)
         res_ref = [0.5 * np.outer(c[:, a], bb[:, a]) for a in range(len(omega_ref))]
     else:
         if not np.allclose(lin.rho, lin.rig.reference_pose):

@@ -42,14 +42,12 @@ import scipy.linalg
 from pydrake.systems.framework import DiagramBuilder, InputPortSelection, OutputPortSelection
 from pydrake.systems.primitives import ConstantVectorSource, Demultiplexer, Linearize, Multiplexer
 
-from drake_flexloop.analysis.analysis_diagram import add_plant, check_pose, check_zeta_s, quiet_autodiff_pow, set_rest_pose
+from drake_flexloop.analysis.analysis_diagram import check_pose, check_zeta_s, quiet_autodiff_pow
 from drake_flexloop.analysis.lti import StateSpace, add_modal_damping, modal_decomposition
-from drake_flexloop.model.params import ControllerParams
+from drake_flexloop.model.params import ControllerParams, check_C1, check_mu
 from drake_flexloop.model.rig import Rig
-from drake_flexloop.systems.analysis_systems import MuTipExact, check_C1, check_mu
-from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
+from drake_flexloop.systems.assembly import ESTIMATORS, add_feedback, add_plant
 from drake_flexloop.systems.passivity_controller import passivity_controller_from_params
-from drake_flexloop.systems.sensor_model import add_ideal_sensors
 
 __all__ = [
     "ClosedLoopResult",
@@ -63,9 +61,6 @@ __all__ = [
     "ESTIMATORS",
 ]
 
-#: The two estimators: "gauges" = IdealSensors + MuTipEstimator (the rig's: strain-gauge fit on
-#: links 4, 5); "exact" = MuTipExact (eqs. 7, 9 from the plant's exact q_e: a diagnostic).
-ESTIMATORS = ("gauges", "exact")
 _PLANT_SIGNALS = ("theta", "theta_dot", "q_e", "q_e_dot")
 
 
@@ -124,33 +119,17 @@ def _verdict(margin, bound) -> str:
 
 def _add_feedback(b: DiagramBuilder, rig: Rig, *, mu: float, C1: float, rho, controller: ControllerParams,
                   estimator: str):
-    """Sensors (if any), estimator and controller with constant references; returns (inputs, controller).
+    """Ideal sensors, estimator and the paper's controller with constant references at ``rho``.
 
-    ``inputs`` maps each plant signal name to the input ports that take it.
+    Returns the :class:`~drake_flexloop.systems.assembly.Feedback`; its
+    ``plant_inputs`` map each plant signal name to the input ports that take it.
     """
-    if estimator not in ESTIMATORS:
-        raise ValueError(f"estimator = {estimator!r} is not a valid choice; valid: {', '.join(ESTIMATORS)}")
     ctl = b.AddNamedSystem("controller", passivity_controller_from_params(rig, controller, mu=mu, C1=C1))
-    inputs = {name: [] for name in _PLANT_SIGNALS}
-    if estimator == "gauges":
-        sens = add_ideal_sensors(b, rig, rig.params.sensors)
-        est = b.AddNamedSystem("estimator", MuTipEstimator(rig, mu, C1, rig.params.sensors))
-        for name in ("theta", "theta_dot", "strain", "strain_rate"):
-            b.Connect(sens.GetOutputPort(name), est.GetInputPort(name))
-        b.Connect(sens.GetOutputPort("theta"), ctl.GetInputPort("theta"))
-        for name in _PLANT_SIGNALS:
-            inputs[name].append(sens.GetInputPort(name))
-    else:
-        est = b.AddNamedSystem("estimator", MuTipExact(rig, mu, C1))
-        for name in _PLANT_SIGNALS:
-            inputs[name].append(est.GetInputPort(name))
-        inputs["theta"].append(ctl.GetInputPort("theta"))
-    for name in ("rho_mu", "rho_mu_dot", "rho", "rho_dot"):
-        b.Connect(est.GetOutputPort(name), ctl.GetInputPort(name))
+    references = {}
     for name, value in (("rho_d", rho), ("rhodot_d", np.zeros(3)), ("rhoddot_d", np.zeros(3))):
         src = b.AddNamedSystem(f"{name}_const", ConstantVectorSource(np.asarray(value, dtype=float)))
-        b.Connect(src.get_output_port(), ctl.GetInputPort(name))
-    return inputs, ctl
+        references[name] = src.get_output_port()
+    return add_feedback(b, rig, ctl, mu=mu, C1=C1, sensors="ideal", estimator=estimator, references=references)
 
 
 def build_closed_loop_diagram(rig: Rig, plant: str = "truth", *, mu: float, C1: float, rho=None,
@@ -166,14 +145,10 @@ def build_closed_loop_diagram(rig: Rig, plant: str = "truth", *, mu: float, C1: 
     controller = rig.params.controller if controller is None else controller
     b = DiagramBuilder()
     p = add_plant(b, rig, plant)
-    inputs, ctl = _add_feedback(b, rig, mu=mu, C1=C1, rho=rho, controller=controller, estimator=estimator)
-    for name, ports in inputs.items():
-        for port in ports:
-            b.Connect(p.GetOutputPort(name), port)
-    b.Connect(ctl.GetOutputPort("tau"), p.GetInputPort("tau"))
+    _add_feedback(b, rig, mu=mu, C1=C1, rho=rho, controller=controller, estimator=estimator).connect_plant(b, p)
     d = b.Build()
     ctx = d.CreateDefaultContext()
-    set_rest_pose(p, plant, ctx, rho)
+    p.set_initial_pose(ctx, rho)
     return d, ctx, p
 
 
@@ -209,7 +184,7 @@ def linearize_plant(rig: Rig, plant: str = "truth", *, rho=None) -> LinearisedPl
     b.ExportOutput(mux.get_output_port(0), "y")
     d = b.Build()
     ctx = d.CreateDefaultContext()
-    set_rest_pose(p, plant, ctx, rho)
+    p.set_initial_pose(ctx, rho)
     d.GetInputPort("tau").FixValue(ctx, np.zeros(6))
     t0 = time.perf_counter()
     with quiet_autodiff_pow():
@@ -231,13 +206,13 @@ def controller_gain(rig: Rig, theta_bar, *, mu: float, C1: float, rho, controlle
     controller = rig.params.controller if controller is None else controller
     sizes, _, _ = _meas(rig)
     b = DiagramBuilder()
-    inputs, ctl = _add_feedback(b, rig, mu=mu, C1=C1, rho=rho, controller=controller, estimator=estimator)
+    fb = _add_feedback(b, rig, mu=mu, C1=C1, rho=rho, controller=controller, estimator=estimator)
     demux = b.AddSystem(Demultiplexer([k for _, k in sizes]))
     for i, (name, _) in enumerate(sizes):
-        for port in inputs[name]:
+        for port in fb.plant_inputs[name]:
             b.Connect(demux.get_output_port(i), port)
     b.ExportInput(demux.get_input_port(0), "y")
-    b.ExportOutput(ctl.GetOutputPort("tau"), "tau")
+    b.ExportOutput(fb.tau, "tau")
     d = b.Build()
     ctx = d.CreateDefaultContext()
     y0 = np.zeros(sum(k for _, k in sizes))

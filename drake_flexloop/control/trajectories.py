@@ -31,8 +31,9 @@ from drake_flexloop.model.kinematics import (
     UnreachablePoseError,
     arm_jacobians,
     rigid_inverse_kinematics,
-    wrap_angle,
 )
+from drake_flexloop.model.params import check_C1
+from drake_flexloop.model.scalar_math import wrap_angle
 from drake_flexloop.model.params import Trajectories
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.model.task_space import task_space_model
@@ -378,8 +379,7 @@ def static_desired_deflections(rig: Rig, rho, tau_hat, C1: float) -> StaticDefle
     """
     if rig.N < 1:
         raise ValueError(f"static_desired_deflections needs a flexible rig (modes_per_link >= 1), got N = {rig.N}")
-    if isinstance(C1, bool) or not isinstance(C1, (int, float, np.floating)) or not 0.0 < C1 < 1.0:
-        raise ValueError(f"C1 = {C1!r} is out of range; valid: (0, 1) (load share of arm 1, C2 = 1 - C1)")
+    C1 = check_C1(C1)
     rho = np.atleast_2d(np.asarray(rho, dtype=float))
     tau_hat = np.atleast_2d(np.asarray(tau_hat, dtype=float))
     if rho.shape[1:] != (3,) or tau_hat.shape != rho.shape:

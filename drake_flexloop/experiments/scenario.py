@@ -19,7 +19,7 @@ from typing import Literal
 from pydrake.common.yaml import yaml_load_data
 from pydrake.systems.analysis import SimulatorConfig
 
-from drake_flexloop.model.params import build_dataclass
+from drake_flexloop.model.params import build_dataclass, check_C1, check_mu
 from drake_flexloop.resources import data_dir, default_rig_path
 
 __all__ = [
@@ -140,8 +140,8 @@ def _range(cond: bool, path: str, value, valid: str):
 def validate_scenario(sc: Scenario) -> Scenario:
     """Check ranges across the scenario; raise ValueError naming the field."""
     c = sc.controller
-    _range(0.0 < c.C1 < 1.0, "controller.C1", c.C1, "(0, 1)")
-    _range(0.0 <= c.mu <= 1.0, "controller.mu", c.mu, "[0, 1]")
+    check_C1(c.C1, name="controller.C1")
+    check_mu(c.mu, name="controller.mu")
     _range(c.Omega_c > 0, "controller.Omega_c", c.Omega_c, "(0, inf) rad/s")
     _range(c.zeta >= 1.0, "controller.zeta", c.zeta,
            "[1, inf): with diagonal K_d and Lambda, eq. (56) has no real positive solution for zeta < 1 (docs/model.md section 6)")

@@ -25,22 +25,20 @@ from dataclasses import dataclass, field
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
 from pydrake.systems.framework import DiagramBuilder, EventStatus
-from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput, ZeroOrderHold
+from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
-from drake_flexloop.model.kinematics import wrap_angle
+from drake_flexloop.model.scalar_math import wrap_angle
 from drake_flexloop.model.modal import modal_analysis
 from drake_flexloop.model.params import load_rig, with_modes_per_link
 from drake_flexloop.model.rig import Rig, build_rig
 from drake_flexloop.experiments.scenario import Scenario, resolve_model_path
-from drake_flexloop.systems.design_plant import DesignPlant
-from drake_flexloop.systems.flexible_loop_plant import FlexibleLoopPlant
-from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
+from drake_flexloop.systems.assembly import add_feedback, add_plant
 from drake_flexloop.systems.passivity_controller import PassivityController
-from drake_flexloop.systems.sensor_model import add_ideal_sensors, add_sensor_model
 from drake_flexloop.systems.trajectory_source import TrajectorySource
 from drake_flexloop.control.trajectories import circle_trajectory, line_trajectory
 
-__all__ = ["BuiltScenario", "SimulationResult", "build_scenario", "run_scenario", "apply_overrides", "check_fixed_step"]
+__all__ = ["BuiltScenario", "SimulationResult", "build_scenario", "run_scenario", "apply_overrides", "check_fixed_step",
+           "paper_controller"]
 
 
 @dataclass
@@ -136,24 +134,42 @@ def check_fixed_step(sc: Scenario, rig: Rig) -> None:
         )
 
 
-def build_scenario(sc: Scenario, *, rig: Rig | None = None) -> BuiltScenario:
+def paper_controller(sc: Scenario, rig: Rig):
+    """The paper's controller of eq. (54) with the scenario's settings (C1, mu, gains, feedforward)."""
+    c = sc.controller
+    M_P = c.M_P if c.M_P is not None else rig.params.controller.M_P
+    rig0 = build_rig(rig.params, modes_per_link=0) if c.feedforward == "full" else None
+    return PassivityController(rig, C1=c.C1, mu=c.mu, M_P=M_P, Omega_c=c.Omega_c, zeta=c.zeta,
+                               feedforward=c.feedforward, rig0=rig0)
+
+
+def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None) -> BuiltScenario:
     """Build the Diagram of a scenario (no simulation).
 
+    ``controller``: the system that closes the loop instead of the paper's
+    eq. (54) (:func:`paper_controller`): any Drake System with an output
+    port ``tau`` (6, N m) whose input ports are named after the signals of
+    :mod:`drake_flexloop.systems.assembly` (``rho_mu``, ``rho_mu_dot``,
+    ``rho``, ``rho_dot``, ``theta``, ``theta_dot``, ``strain``,
+    ``strain_rate``, ``rho_d``, ``rhodot_d``, ``rhoddot_d``; any subset). Or
+    a callable ``controller(scenario, rig)`` returning one. An output port
+    ``tau_hat`` (3) is logged when present. Ignored for the open-loop torque
+    pulse.
+
     Raises ValueError (or UnreachablePoseError) for an unreachable
-    trajectory, infeasible gains or out-of-range parameters.
+    trajectory, infeasible gains, out-of-range parameters or a controller
+    whose ports cannot be fed.
     """
     t0 = time.perf_counter()
     rig = _rig_for(sc) if rig is None else rig
     check_fixed_step(sc, rig)
     zeta = rig.params.flexibility.modal_damping_ratio
     b = DiagramBuilder()
-    if sc.plant == "design":
-        plant = b.AddNamedSystem("plant", DesignPlant(rig, mass_matrix=sc.mass_matrix, damping_ratio=zeta))
-    else:
-        plant = b.AddNamedSystem("plant", FlexibleLoopPlant(rig, sc.forward_dynamics, sc.baumgarte_rate, zeta))
+    plant = add_plant(b, rig, sc.plant, mass_matrix=sc.mass_matrix, forward_dynamics=sc.forward_dynamics,
+                      baumgarte_rate=sc.baumgarte_rate, damping_ratio=zeta)
     loggers = {}
     period = sc.log_period
-    controller = estimator = sensors = source = torque_source = manoeuvre = built_hold = None
+    ctl = estimator = sensors = source = torque_source = manoeuvre = built_hold = None
     if sc.manoeuvre == "torque_pulse":
         tp = sc.torque_pulse
         tau0 = np.zeros(6)
@@ -165,44 +181,22 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None) -> BuiltScenario:
     else:
         manoeuvre = _manoeuvre(sc, rig)
         source = b.AddNamedSystem("trajectory", TrajectorySource(manoeuvre))
+        if controller is None:
+            system = paper_controller(sc, rig)
+        elif callable(controller) and not hasattr(controller, "GetInputPort"):
+            system = controller(sc, rig)
+        else:
+            system = controller
+        ctl = b.AddNamedSystem("controller", system)
         c = sc.controller
-        M_P = c.M_P if c.M_P is not None else rig.params.controller.M_P
-        rig0 = build_rig(rig.params, modes_per_link=0) if c.feedforward == "full" else None
-        controller = b.AddNamedSystem(
-            "controller",
-            PassivityController(rig, C1=c.C1, mu=c.mu, M_P=M_P, Omega_c=c.Omega_c, zeta=c.zeta,
-                                feedforward=c.feedforward, rig0=rig0),
-        )
-        estimator = b.AddNamedSystem("estimator", MuTipEstimator(rig, c.mu, c.C1, rig.params.sensors))
-        if sc.sensors == "ideal":
-            sensors = add_ideal_sensors(b, rig, rig.params.sensors)
-            for name in ("theta", "theta_dot", "q_e", "q_e_dot"):
-                b.Connect(plant.GetOutputPort(name), sensors.GetInputPort(name))
-        else:
-            sensors = add_sensor_model(b, rig, rig.params.sensors, seed=sc.seed, noise=sc.noise)
-            for name in ("theta", "q_e"):
-                b.Connect(plant.GetOutputPort(name), sensors.GetInputPort(name))
-        for name in ("theta", "theta_dot", "strain", "strain_rate"):
-            b.Connect(sensors.GetOutputPort(name), estimator.GetInputPort(name))
-        for name in ("rho_mu", "rho_mu_dot", "rho", "rho_dot"):
-            b.Connect(estimator.GetOutputPort(name), controller.GetInputPort(name))
-        b.Connect(sensors.GetOutputPort("theta"), controller.GetInputPort("theta"))
-        for name in ("rho_d", "rhodot_d", "rhoddot_d"):
-            b.Connect(source.GetOutputPort(name), controller.GetInputPort(name))
-        if sc.sensors == "sampled":
-            # A digital controller: the torque is held between sensor samples
-            # (Drake's ZeroOrderHold). Holds sample the controller output computed
-            # from the previous sensor sample: one sample period of delay.
-            hold = b.AddNamedSystem("torque_hold", ZeroOrderHold(rig.params.sensors.sample_period, 6))
-            built_hold = hold
-            b.Connect(controller.GetOutputPort("tau"), hold.get_input_port())
-            tau_port = hold.get_output_port()
-        else:
-            tau_port = controller.GetOutputPort("tau")
-        b.Connect(tau_port, plant.GetInputPort("tau"))
+        fb = add_feedback(b, rig, ctl, mu=c.mu, C1=c.C1, sensors=sc.sensors, references=source,
+                          seed=sc.seed, noise=sc.noise)
+        fb.connect_plant(b, plant)
+        estimator, sensors, built_hold = fb.estimator, fb.sensors, fb.hold
         loggers["rho_d"] = LogVectorOutput(source.GetOutputPort("rho_d"), b, period)
-        loggers["tau"] = LogVectorOutput(tau_port, b, period)
-        loggers["tau_hat"] = LogVectorOutput(controller.GetOutputPort("tau_hat"), b, period)
+        loggers["tau"] = LogVectorOutput(fb.tau, b, period)
+        if ctl.HasOutputPort("tau_hat"):
+            loggers["tau_hat"] = LogVectorOutput(ctl.GetOutputPort("tau_hat"), b, period)
         loggers["rho_mu"] = LogVectorOutput(estimator.GetOutputPort("rho_mu"), b, period)
         loggers["rho_est"] = LogVectorOutput(estimator.GetOutputPort("rho"), b, period)
         loggers["theta_meas"] = LogVectorOutput(sensors.GetOutputPort("theta"), b, period)
@@ -210,7 +204,7 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None) -> BuiltScenario:
         loggers[name] = LogVectorOutput(plant.GetOutputPort(name), b, period)
     diagram = b.Build()
     diagram.set_name(sc.name)
-    return BuiltScenario(sc, rig, diagram, plant, controller, estimator, sensors, source, torque_source,
+    return BuiltScenario(sc, rig, diagram, plant, ctl, estimator, sensors, source, torque_source,
                          manoeuvre, built_hold, loggers, time.perf_counter() - t0)
 
 
@@ -247,7 +241,8 @@ class _Progress:
         self.stream.flush()
 
 
-def run_scenario(sc: Scenario, *, progress: bool = False, built: BuiltScenario | None = None) -> SimulationResult:
+def run_scenario(sc: Scenario, *, progress: bool = False, built: BuiltScenario | None = None,
+                 controller=None) -> SimulationResult:
     """Simulate a scenario and return its logs and summary.
 
     The summary has ``rms_error_m`` / ``max_error_m`` (Euclidean x-y error of
@@ -259,17 +254,13 @@ def run_scenario(sc: Scenario, *, progress: bool = False, built: BuiltScenario |
     time). A torque pulse is integrated up to its switch times and restarted
     there, never stepped across.
     """
-    built = build_scenario(sc) if built is None else built
+    built = build_scenario(sc, controller=controller) if built is None else built
     rig = built.rig
     sim = Simulator(built.diagram)
     ApplySimulatorConfig(sc.integrator.simulator_config(), sim)
     ctx = sim.get_mutable_context()
     pc = built.plant.GetMyMutableContextFromRoot(ctx)
-    rho0 = _initial_pose(sc, built)
-    if sc.plant == "design":
-        built.plant.set_initial_pose(ctx, rho0)
-    else:
-        built.plant.set_initial_pose(pc, rho0)
+    built.plant.set_initial_pose(ctx, _initial_pose(sc, built))
     prog = _Progress(sc.duration, sc.name) if progress else None
     if prog is not None:
         sim.set_monitor(prog)

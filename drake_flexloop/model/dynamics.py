@@ -34,8 +34,8 @@ from drake_flexloop.model.kinematics import (
     chain_state,
     check_jacobian_invertible,
     tip_frame_vectors,
-    wrap_angle,
 )
+from drake_flexloop.model.scalar_math import solve, wrap_angle
 from drake_flexloop.model.rig import Rig
 
 __all__ = [
@@ -48,6 +48,7 @@ __all__ = [
     "potential_energy",
     "ConstrainedAccel",
     "forward_dynamics_lilly_orin",
+    "lilly_orin_multiplier",
     "forward_dynamics_null_space",
     "null_space_basis",
 ]
@@ -192,6 +193,25 @@ def _check_tau(tau):
     return tau
 
 
+def lilly_orin_multiplier(J_c, qdd_op, Minv_JcT, Jc_dot_qdot, g, gdot, *, baumgarte_rate: float = 0.0):
+    """The constraint force lambda of Lilly-Orin, eqs. (10)-(12), with Baumgarte stabilisation.
+
+    ``lambda = -Lambda rhoddot_op`` with ``Lambda = (J_c M^-1 J_c^T)^-1`` and
+    ``rhoddot_op = J_c qddot_op + Jdot_c qdot + 2 a gdot + a^2 g`` (the
+    closure error's acceleration under the open-chain motion
+    ``qddot_op = M^-1 Q``, plus the Baumgarte terms for rate ``a``).
+
+    Parameters: ``J_c`` (3, n); ``qdd_op`` = M^-1 Q (n,); ``Minv_JcT`` =
+    M^-1 J_c^T (n, 3); ``Jc_dot_qdot`` (3,); the closure residual ``g`` and
+    its rate ``gdot`` = J_c qdot (3,). Floats or AutoDiffXd. The compiled
+    twin is :func:`drake_flexloop.model.dynamics_kernel._lilly_orin_kernel`.
+    """
+    rhodd_op = J_c @ qdd_op + Jc_dot_qdot
+    if baumgarte_rate:
+        rhodd_op = rhodd_op + 2.0 * baumgarte_rate * gdot + (baumgarte_rate * baumgarte_rate) * g
+    return -solve(J_c @ Minv_JcT, rhodd_op)
+
+
 def forward_dynamics_lilly_orin(rig: Rig, q, qdot, tau, *, baumgarte_rate: float = 0.0, damping=None):
     """Constrained accelerations by Lilly-Orin, eqs. (10)-(12).
 
@@ -217,11 +237,8 @@ def forward_dynamics_lilly_orin(rig: Rig, q, qdot, tau, *, baumgarte_rate: float
         qdd_op = scipy.linalg.cho_solve(cho, Qf)
         Minv_JcT = scipy.linalg.cho_solve(cho, terms.J_c.T)
     gdot = terms.J_c @ np.asarray(qdot)
-    rhodd_op = terms.J_c @ qdd_op + terms.Jc_dot_qdot
-    if baumgarte_rate:
-        rhodd_op = rhodd_op + 2.0 * baumgarte_rate * gdot + (baumgarte_rate * baumgarte_rate) * terms.g
-    Lam_inv = terms.J_c @ Minv_JcT
-    lam = -(drake_inv(Lam_inv) @ rhodd_op if Lam_inv.dtype == object else np.linalg.solve(Lam_inv, rhodd_op))
+    lam = lilly_orin_multiplier(terms.J_c, qdd_op, Minv_JcT, terms.Jc_dot_qdot, terms.g, gdot,
+                                baumgarte_rate=baumgarte_rate)
     qdd = qdd_op + Minv_JcT @ lam
     return ConstrainedAccel(qdd, lam, terms.g, gdot)
 

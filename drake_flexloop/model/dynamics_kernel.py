@@ -28,7 +28,7 @@ except ImportError:  # pragma: no cover - exercised only without numba
         return f
 
 
-__all__ = ["HAVE_NUMBA", "FastDynamics"]
+__all__ = ["HAVE_NUMBA", "FastDynamics", "rest_arm_jacobians", "tip_maps", "flexible_modes_maps", "closure_force", "payload_poses"]
 
 
 @_njit
@@ -251,19 +251,33 @@ def _kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     gdot = Jc @ qd
     Jdqd = a1 - a2
     # ---- Lilly-Orin (10-12)
+    qdd, lam = _lilly_orin_kernel(M, f, Jc, Jdqd, g, gdot, alpha)
+    return qdd, lam, g, gdot
+
+
+@_njit
+def _lilly_orin_kernel(M, f, J, Jdv, g, gdot, alpha):
+    """Lilly-Orin (eqs. 10-12) with Baumgarte rate alpha, compiled: (qddot, lambda).
+
+    ``lambda = -(J M^-1 J^T)^-1 (J M^-1 f + Jdot v + 2 alpha gdot + alpha^2 g)``
+    and ``qddot = M^-1 (f + J^T lambda)`` for the generalised force f and a
+    3-row constraint Jacobian J. The compiled twin of
+    :func:`drake_flexloop.model.dynamics.lilly_orin_multiplier`.
+    """
+    n = M.shape[0]
     L = np.linalg.cholesky(M)
-    # solve M X = [f, Jc^T]
+    # solve M X = [f, J^T]
     rhs = np.empty((n, 4))
     rhs[:, 0] = f
-    rhs[:, 1:] = Jc.T
+    rhs[:, 1:] = J.T
     Y = np.linalg.solve(L, rhs)
     X = np.linalg.solve(L.T, Y)
     qdd_op = X[:, 0]
     MinvJt = np.ascontiguousarray(X[:, 1:])
-    rhodd = Jc @ qdd_op + Jdqd + 2.0 * alpha * gdot + alpha * alpha * g
-    lam = -np.linalg.solve(Jc @ MinvJt, rhodd)
+    rhodd = J @ qdd_op + Jdv + 2.0 * alpha * gdot + alpha * alpha * g
+    lam = -np.linalg.solve(J @ MinvJt, rhodd)
     qdd = qdd_op + MinvJt @ lam
-    return qdd, lam, g, gdot
+    return qdd, lam
 
 
 class FastDynamics:
@@ -311,7 +325,7 @@ class FastDynamics:
 
 @_njit
 def _rigid_jac_kernel(theta, body_length, s_len, xP, LP, j1, j6):
-    """Arm Jacobians at q_e = 0: J_1theta, J_1tip, J_2theta, J_2tip (see rigid_arm_jacobians)."""
+    """Arm Jacobians at q_e = 0: J_1theta, J_1tip, J_2theta, J_2tip (see rest_arm_jacobians)."""
     J1t = np.zeros((3, 3))
     J1tip = np.zeros((3, 4))
     J2t = np.zeros((3, 3))
@@ -387,8 +401,8 @@ def _rigid_jac_kernel(theta, body_length, s_len, xP, LP, j1, j6):
     return J1t, J1tip, J2t, J2tip
 
 
-def rigid_arm_jacobians(rig: Rig, theta):
-    """J_1theta, J_1e, J_2theta, J_2e of eq. (6) at (theta, q_e = 0), fast (float).
+def rest_arm_jacobians(rig: Rig, theta, tips=None):
+    """J_1theta, J_1e, J_2theta, J_2e of eq. (6) at (theta, q_e = 0), compiled (float).
 
     Each link enters F_i only through its tip deflection v(l) and slope
     v'(l), so ``J_ie = J_i,tip Psi_i`` with Psi_i the tip values and slopes of
@@ -400,15 +414,18 @@ def rigid_arm_jacobians(rig: Rig, theta):
         theta, rig.body_length, rig.stator_length, float(rig.payload_com), float(rig.payload_length),
         np.asarray(rig.joint1_position, dtype=float), np.asarray(rig.joint6_position, dtype=float),
     )
-    Psi1, Psi2 = _tip_maps(rig)
+    Psi1, Psi2 = tip_maps(rig) if tips is None else tips
     return J1t, J1tip @ Psi1, J2t, J2tip @ Psi2
 
 
-def _tip_maps(rig: Rig):
-    """(4, 2N) maps from q_1e and q_2e to [v_a(l), v_b(l), v_a'(l), v_b'(l)] of each arm's links."""
-    cache = rig.__dict__.setdefault("_fast_tip_maps", None)
-    if cache is not None:
-        return cache
+def tip_maps(rig: Rig):
+    """(Psi_1, Psi_2): the (4, 2N) maps from q_1e and q_2e to each arm's link tips.
+
+    ``[v_a(l), v_b(l), v_a'(l), v_b'(l)] = Psi_i q_ie`` for the links a, b of
+    arm i (B1, B2 and B4, B5): tip deflections (m) and slopes (rad) of the
+    shape functions. Callers that evaluate often compute them once and pass
+    them on.
+    """
     N = rig.N
     maps = []
     for a, b in ((0, 1), (3, 4)):
@@ -417,9 +434,8 @@ def _tip_maps(rig: Rig):
         P[1, N:] = rig.psi_tip[b]
         P[2, :N] = rig.dpsi_tip[a]
         P[3, N:] = rig.dpsi_tip[b]
-        maps.append(P)
-    object.__setattr__(rig, "_fast_tip_maps", tuple(maps))
-    return rig._fast_tip_maps
+        maps.append(np.ascontiguousarray(P))
+    return tuple(maps)
 
 
 @_njit
@@ -469,13 +485,14 @@ def _flex_modes_kernel(theta, body_length, s_len, xP, LP, j1, j6, Psi1, Psi2):
     return G, H
 
 
-def flexible_modes_maps(rig: Rig, theta):
+def flexible_modes_maps(rig: Rig, theta, tips=None):
     """(G, H) of eq. (46) at the rigid configuration theta (float, compiled).
 
     ``G tau`` is the generalised force on q_e, ``-J_ie^T J_itheta^-T tau_i``;
     ``H q_e`` is the joint-angle correction ``J_itheta^-1 J_ie q_ie``.
+    ``tips``: :func:`tip_maps` of the rig, if the caller keeps them.
     """
-    Psi1, Psi2 = _tip_maps(rig)
+    Psi1, Psi2 = tip_maps(rig) if tips is None else tips
     return _flex_modes_kernel(
         np.ascontiguousarray(theta, dtype=float), rig.body_length, rig.stator_length,
         float(rig.payload_com), float(rig.payload_length),
@@ -484,30 +501,18 @@ def flexible_modes_maps(rig: Rig, theta):
     )
 
 
-@_njit
-def _closure_force_kernel(M, Cv, J, Jdv, g, v, tau, alpha):
-    n = M.shape[0]
-    rhs = np.empty((n, 4))
-    rhs[:, 0] = tau - Cv
-    rhs[:, 1:] = J.T
-    X = np.linalg.solve(M, rhs)
-    vdot_op = np.ascontiguousarray(X[:, 0])
-    MJt = np.ascontiguousarray(X[:, 1:])
-    r = J @ vdot_op + Jdv + 2.0 * alpha * (J @ v) + alpha * alpha * g
-    lam = -(_inv3(J @ MJt) @ r)
-    return J.T @ lam
-
-
 def closure_force(M, Cv, J, Jdv, g, v, tau, alpha: float):
     """Lilly-Orin loop-closure generalised force J^T lambda (eqs. 10-12) with Baumgarte rate alpha.
 
     ``lambda = -(J M^-1 J^T)^-1 (J M^-1 (tau - C v) + Jdot v + 2 alpha J v + alpha^2 g)``
-    for a 3-row constraint Jacobian J (float, compiled).
+    for a 3-row constraint Jacobian J (float, compiled; :func:`_lilly_orin_kernel`).
     """
-    return _closure_force_kernel(
-        np.ascontiguousarray(M), np.ascontiguousarray(Cv), np.ascontiguousarray(J), np.ascontiguousarray(Jdv),
-        np.ascontiguousarray(g), np.ascontiguousarray(v), np.ascontiguousarray(tau), float(alpha),
-    )
+    J = np.ascontiguousarray(J)
+    f = np.ascontiguousarray(tau - Cv)
+    gdot = J @ np.ascontiguousarray(v)
+    _, lam = _lilly_orin_kernel(np.ascontiguousarray(M), f, J, np.ascontiguousarray(Jdv), np.ascontiguousarray(g),
+                                gdot, float(alpha))
+    return J.T @ lam
 
 
 @_njit

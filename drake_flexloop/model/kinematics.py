@@ -21,10 +21,14 @@ from __future__ import annotations
 
 from typing import NamedTuple
 
+import math
+
 import numpy as np
-import pydrake.math as _dm
 
 from drake_flexloop.model.rig import PAYLOAD, Rig
+from drake_flexloop.model.scalar_math import cos as _cos
+from drake_flexloop.model.scalar_math import sin as _sin
+from drake_flexloop.model.scalar_math import wrap_angle
 
 __all__ = [
     "UnreachablePoseError",
@@ -46,10 +50,10 @@ __all__ = [
     "joint_positions",
     "close_loop",
     "body_polylines",
-    "mu_tip_pose",
     "check_jacobian_invertible",
-    "wrap_angle",
     "arm2_pose_from_tips",
+    "arm1_pose_rigid",
+    "rigid_arm_jacobians",
 ]
 
 _S = np.array([[0.0, -1.0], [1.0, 0.0]])
@@ -61,32 +65,6 @@ class UnreachablePoseError(ValueError):
 
 class SingularConfigurationError(ValueError):
     """A configuration where an arm Jacobian J_itheta is singular (straight or folded arm)."""
-
-
-def wrap_angle(a):
-    """Wrap angles to (-pi, pi]; works on floats and AutoDiff (shifts by a constant)."""
-    a = np.asarray(a)
-    if a.dtype == object:
-        vals = np.array([float(x.value()) if hasattr(x, "value") else float(x) for x in a.ravel()]).reshape(a.shape)
-        k = np.ceil((vals - np.pi) / (2 * np.pi))
-        return a - 2 * np.pi * k
-    return a - 2 * np.pi * np.ceil((a - np.pi) / (2 * np.pi))
-
-
-def _cos(x):
-    """cos for float arrays and for object arrays mixing floats and AutoDiffXd."""
-    x = np.asarray(x)
-    if x.dtype != object:
-        return np.cos(x)
-    return np.array([_dm.cos(v) for v in x.ravel()], dtype=object).reshape(x.shape)
-
-
-def _sin(x):
-    """sin for float arrays and for object arrays mixing floats and AutoDiffXd."""
-    x = np.asarray(x)
-    if x.dtype != object:
-        return np.sin(x)
-    return np.array([_dm.sin(v) for v in x.ravel()], dtype=object).reshape(x.shape)
 
 
 def _rot(beta):
@@ -511,21 +489,6 @@ def rigid_forward_kinematics(rig: Rig, theta):
     return ak.rho1, ak.rho2
 
 
-def mu_tip_pose(rig: Rig, q, mu: float, C1: float):
-    """The mu-tip pose of eq. (9): mu rho + (1 - mu) [C1 F_1(theta_1, 0) + C2 F_2(theta_2, 0)].
-
-    ``rho`` is the true payload pose F_1(theta_1, q_1e).
-    """
-    if not 0.0 <= mu <= 1.0:
-        raise ValueError(f"mu must lie in [0, 1], got {mu}")
-    if not 0.0 < C1 < 1.0:
-        raise ValueError(f"C1 must lie in (0, 1), got {C1}")
-    q = np.asarray(q)
-    rho = payload_pose(rig, q)
-    r1, r2 = rigid_forward_kinematics(rig, q[:6])
-    return mu * rho + (1.0 - mu) * (C1 * r1 + (1.0 - C1) * r2)
-
-
 def check_jacobian_invertible(J, name: str, tol: float = 1e-8):
     """Raise SingularConfigurationError if the square Jacobian J is (near) singular."""
     s = np.linalg.svd(np.asarray(J, dtype=float), compute_uv=False)
@@ -570,8 +533,6 @@ def arm2_pose_from_tips(rig: Rig, theta2, v_tip, vp_tip):
     J_tip : (3, 4) d rho / d (v_4(l), v_5(l), v_4'(l), v_5'(l)), columns in
         that order (m/m, m/rad).
     """
-    import math  # scalar trig on Python floats (imported here to leave the module head as it was)
-
     theta2 = np.asarray(theta2)
     v_tip = np.asarray(v_tip)
     vp_tip = np.asarray(vp_tip)
@@ -614,9 +575,7 @@ def arm2_pose_from_tips(rig: Rig, theta2, v_tip, vp_tip):
     U4x, U4y = W3x + W4x, W3y + W4y
     U5x, U5y = U4x + W5x, U4y + W5y
 
-    phi = b3 - math.pi
-    phi_val = float(phi.value()) if autodiff and hasattr(phi, "value") else float(phi)
-    phi = phi - 2.0 * math.pi * math.ceil((phi_val - math.pi) / (2.0 * math.pi))
+    phi = wrap_angle(b3 - math.pi)
 
     # One (3, 8) block [rho | J_theta | J_tip], returned as views.
     # J_theta: theta_j lowers every beta_b with b <= j by 1, and
@@ -633,3 +592,62 @@ def arm2_pose_from_tips(rig: Rig, theta2, v_tip, vp_tip):
         dtype=dtype,
     )
     return out[:, 0], out[:, 1:4], out[:, 4:8]
+
+
+def arm1_pose_rigid(rig: Rig, theta1):
+    """F_1(theta_1, 0) and J_1theta(theta_1, 0) of eq. (6): rigid arm 1, (3,) and (3, 3).
+
+    ``beta_1 = theta_1``, ``beta_2 = beta_1 + theta_2``, ``beta_3 = beta_2 +
+    theta_3``; ``(x, y) = j_1 + L_1 e(beta_1) + L_2 e(beta_2) + x_P e(beta_3)``
+    with the rigid body lengths L and ``e(b) = (cos b, sin b)``; ``phi =
+    beta_3 - pi`` wrapped to (-pi, pi]. Plain arithmetic on floats or
+    AutoDiffXd (object arrays); m, rad.
+    """
+    theta1 = np.asarray(theta1)
+    if theta1.shape != (3,):
+        raise ValueError(f"theta1 must have shape (3,), got {theta1.shape}")
+    if theta1.dtype == object:
+        cos, sin, dtype = np.cos, np.sin, object
+        t1, t2, t3 = theta1
+    else:
+        cos, sin, dtype = math.cos, math.sin, float
+        t1, t2, t3 = theta1.tolist()  # Python floats: fast scalar arithmetic
+    L1, L2 = float(rig.body_length[0]), float(rig.body_length[1])
+    xP = float(rig.payload_com)
+    j1x, j1y = float(rig.joint1_position[0]), float(rig.joint1_position[1])
+    b1 = t1
+    b2 = b1 + t2
+    b3 = b2 + t3
+    W1x, W1y = L1 * cos(b1), L1 * sin(b1)
+    W2x, W2y = L2 * cos(b2), L2 * sin(b2)
+    W3x, W3y = xP * cos(b3), xP * sin(b3)
+    U2x, U2y = W2x + W3x, W2y + W3y  # joint 2 to the mass centre
+    U1x, U1y = W1x + U2x, W1y + U2y  # joint 1 to the mass centre
+    phi = wrap_angle(b3 - math.pi)
+    # One (3, 4) block [rho | J_1theta]: column j of J is S times the vector
+    # from joint j to the mass centre; phi rises by 1 per joint.
+    out = np.array(
+        [[j1x + U1x, -U1y, -U2y, -W3y],
+         [j1y + U1y, U1x, U2x, W3x],
+         [phi, 1.0, 1.0, 1.0]],
+        dtype=dtype,
+    )
+    return out[:, 0], out[:, 1:4]
+
+
+def rigid_arm_jacobians(rig: Rig, theta):
+    """J_1theta(theta_1, 0) and J_2theta(theta_2, 0) of eq. (6) at joint angles theta (6,), rad.
+
+    The rigid arm Jacobians (links undeformed) that split the torques in the
+    load sharing (28) and the controller (54): a (2, 3, 3) array
+    ``[J_1theta, J_2theta]``, rows [x, y, phi]; floats or AutoDiffXd. From
+    :func:`arm1_pose_rigid` and :func:`arm2_pose_from_tips` at zero tip
+    deflection.
+    """
+    theta = np.asarray(theta)
+    if theta.shape != (6,):
+        raise ValueError(f"theta must have shape (6,), got {theta.shape}")
+    zeros = np.zeros(2)
+    _, J1 = arm1_pose_rigid(rig, theta[0:3])
+    _, J2, _ = arm2_pose_from_tips(rig, theta[3:6], zeros, zeros)
+    return np.stack([J1, J2])

@@ -34,9 +34,10 @@ from drake_flexloop.model.kinematics import (
     constraint_jacobian,
     rigid_inverse_kinematics,
 )
+from drake_flexloop.model.params import check_C1, check_mu
 from drake_flexloop.model.rig import Rig
 
-__all__ = ["ModalAnalysis", "modal_analysis", "null_space_from_svd", "reference_configuration"]
+__all__ = ["ModalAnalysis", "modal_analysis", "modal_damping_matrix", "null_space_from_svd", "reference_configuration"]
 
 
 def reference_configuration(rig: Rig, rho=None):
@@ -163,15 +164,15 @@ class ModalAnalysis:
         D = self.M_zz_rr @ np.linalg.solve(self.J_1theta, Jhat_e1) - self.M_zz_re
         return float(np.linalg.norm(D) / np.linalg.norm(self.M_zz_re))
 
-    def b_modes(self, C1: float):
+    def b_modes(self, *, C1: float):
         """b_alpha = C1 J_1theta theta_1alpha + C2 J_2theta theta_2alpha (eq. 30), (3, N_e)."""
-        _check_C1(C1)
+        check_C1(C1)
         return C1 * self.J_1theta @ self.q_modes[0:3] + (1 - C1) * self.J_2theta @ self.q_modes[3:6]
 
-    def c_modes(self, C1: float, mu: float):
+    def c_modes(self, *, C1: float, mu: float):
         """c_alpha of eq. (27) = (1 - mu) b_alpha + mu rho_alpha, (3, N_e)."""
-        _check_C1(C1)
-        _check_mu(mu)
+        check_C1(C1)
+        check_mu(mu)
         N2 = 2 * self.rig.N
         t1, t2 = self.q_modes[0:3], self.q_modes[3:6]
         e1, e2 = self.q_modes[6:6 + N2], self.q_modes[6 + N2:]
@@ -182,24 +183,14 @@ class ModalAnalysis:
         """J_1theta M_zz,rr^-1 J_1theta^T, the residue of the 1/s term of eq. (29), (3, 3)."""
         return self.J_1theta @ np.linalg.solve(self.M_zz_rr, self.J_1theta.T)
 
-    def transfer_function(self, s, C1: float, mu: float):
+    def transfer_function(self, s, *, C1: float, mu: float):
         """G(s) of eq. (29) from tau_hat to rhodot_mu at complex frequencies s, (len(s), 3, 3)."""
         s = np.atleast_1d(np.asarray(s, dtype=complex))
-        c, b = self.c_modes(C1, mu), self.b_modes(C1)
+        c, b = self.c_modes(C1=C1, mu=mu), self.b_modes(C1=C1)
         res = np.einsum("ia,ja->aij", c, b)  # (N_e, 3, 3)
         w2 = self.omega**2
         modal = np.einsum("ka,aij->kij", s[:, None] / (s[:, None] ** 2 + w2[None, :]), res)
         return modal + (1.0 / s)[:, None, None] * self.rigid_residue
-
-
-def _check_C1(C1):
-    if not 0.0 < C1 < 1.0:
-        raise ValueError(f"C1 must lie in (0, 1) (load-sharing parameter, C2 = 1 - C1), got {C1}")
-
-
-def _check_mu(mu):
-    if not 0.0 <= mu <= 1.0:
-        raise ValueError(f"mu must lie in [0, 1], got {mu}")
 
 
 def modal_analysis(rig: Rig, rho=None) -> ModalAnalysis:
@@ -267,3 +258,25 @@ def modal_analysis(rig: Rig, rho=None) -> ModalAnalysis:
         z_modes=z_modes,
         q_modes=q_modes,
     )
+
+
+def modal_damping_matrix(rig: Rig, zeta: float, rho=None, *, modes: ModalAnalysis | None = None):
+    """D_ee (N_e, N_e) that gives every elastic mode of (K_ee, Mhat_ee) the damping ratio zeta.
+
+    ``D = Mhat Phi diag(2 zeta omega_alpha) Phi^T Mhat`` with Phi the
+    mass-normalised elastic parts of the modes of eq. (22) at the payload
+    pose rho (default the reference pose) and Mhat = Mhat_ee of eq. (40), so
+    that ``Phi^T D Phi = diag(2 zeta omega_alpha)``. Units N m s (per elastic
+    coordinate). Zero for zeta = 0 or a rigid rig. ``modes``: the
+    :func:`modal_analysis` at rho, if the caller has it.
+    """
+    zeta = float(zeta)
+    if not np.isfinite(zeta) or zeta < 0:
+        raise ValueError(f"modal damping ratio = {zeta!r} is out of range; valid: [0, inf)")
+    if rig.N == 0:
+        return np.zeros((rig.n_e, rig.n_e))
+    if zeta == 0 and modes is None:
+        return np.zeros((rig.n_e, rig.n_e))
+    ma = modal_analysis(rig, rho) if modes is None else modes
+    Mh, Phi = ma.M_ee_hat, ma.z_modes[3:]
+    return Mh @ Phi @ np.diag(2.0 * zeta * ma.omega) @ Phi.T @ Mh

@@ -34,6 +34,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Literal
 
+import numpy as np
 from pydrake.common.yaml import yaml_load_data
 
 from drake_flexloop.resources import default_rig_path
@@ -63,6 +64,8 @@ __all__ = [
     "scale_payload",
     "scale_EI",
     "with_modes_per_link",
+    "check_C1",
+    "check_mu",
 ]
 
 #: The rig of the paper, ``models/testbed.yaml`` at the repository root.
@@ -121,6 +124,40 @@ _CLOSED_UNIT = _Interval(0.0, 1.0, True, True)
 def _rule(rule: _Interval | _NonEmpty) -> Any:
     """A dataclass field (no default) whose value must satisfy ``rule``."""
     return field(metadata={"rule": rule})
+
+
+def _number(name: str, value) -> float:
+    """``value`` as a float, else ValueError naming ``name`` (bool and strings are not numbers)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
+        raise ValueError(f"{name} = {value!r} has the wrong type; expected a number")
+    return float(value)
+
+
+def check_C1(C1, name: str = "C1") -> float:
+    """The load share ``C1`` of arm 1 as a float in (0, 1) (eq. 28; C2 = 1 - C1), else ValueError.
+
+    The paper excludes C1 = 0 and C2 = 0 (Section 4): each arm carries part
+    of the load. ``name`` is the parameter's name in the message (for
+    example ``controller.C1``).
+    """
+    x = _number(name, C1)
+    if not (math.isfinite(x) and _OPEN_UNIT.ok(x)):
+        raise ValueError(
+            f"{name} = {C1!r} is out of range; valid: (0, 1) (load share of arm 1, C2 = 1 - C1; "
+            "the paper disallows C1 = 0 and C2 = 0, Section 4)"
+        )
+    return x
+
+
+def check_mu(mu, name: str = "mu") -> float:
+    """The mu-tip parameter ``mu`` as a float in [0, 1] (eqs. 7-9), else ValueError.
+
+    mu = 0 gives the joint-only output, mu = 1 the payload itself.
+    """
+    x = _number(name, mu)
+    if not (math.isfinite(x) and _CLOSED_UNIT.ok(x)):
+        raise ValueError(f"{name} = {mu!r} is out of range; valid: [0, 1] (eq. 7: mu = 0 joints only, 1 the payload)")
+    return x
 
 
 # --- Schemas ----------------------------------------------------------------

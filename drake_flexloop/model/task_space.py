@@ -76,7 +76,8 @@ import weakref
 
 import numpy as np
 
-from drake_flexloop.model.kinematics import rigid_inverse_kinematics, wrap_angle
+from drake_flexloop.model.kinematics import rigid_inverse_kinematics
+from drake_flexloop.model.scalar_math import values, wrap_angle
 from drake_flexloop.model.rig import PAYLOAD, Rig
 
 __all__ = [
@@ -86,7 +87,6 @@ __all__ = [
     "task_space_mass_matrix",
     "task_space_mass_matrix_derivative",
     "task_space_coriolis",
-    "rigid_arm_jacobians",
 ]
 
 # Array index of the bodies of each arm, from the arm's ground: (a, b).
@@ -140,16 +140,6 @@ def lumped_rigid_bodies(rig: Rig):
     first[PAYLOAD] = rig.rotor_mass[PAYLOAD] * rig.rotor_com[PAYLOAD]
     second[PAYLOAD] = rig.rotor_inertia_cm[PAYLOAD] + rig.rotor_mass[PAYLOAD] * rig.rotor_com[PAYLOAD] ** 2
     return mass, first, second
-
-
-def _values(x) -> np.ndarray:
-    """Float values of a float, complex or AutoDiffXd array."""
-    x = np.asarray(x)
-    if x.dtype == object:
-        return np.array(
-            [float(v.value()) if hasattr(v, "value") else float(np.real(v)) for v in x.ravel()]
-        ).reshape(x.shape)
-    return np.real(x).astype(float)
 
 
 class TaskSpaceModel:
@@ -265,14 +255,6 @@ class TaskSpaceModel:
         rhoddot = np.stack([xdd, ydd, bdd[..., 2]], axis=-1)
         return rho, rhodot, rhoddot
 
-    def rigid_arm_jacobians(self, theta):
-        """J_1theta(theta_1, 0) and J_2theta(theta_2, 0) of eq. (6) as a (2, 3, 3) array.
-
-        Any scalar type (float, AutoDiffXd object arrays); rows [x, y, phi].
-        """
-        beta = self.beta_from_theta(theta)
-        return self.jacobian_beta(beta) @ _T
-
     @staticmethod
     def _inverse(J):
         """X = J^-1 for J = [[B, v], [0, 1]] (2 x 2 block B), any scalar type, (..., 3, 3)."""
@@ -304,7 +286,7 @@ class TaskSpaceModel:
         """
         rho = np.asarray(rho)
         generic = rho.dtype != float
-        rho_f = _values(rho) if generic else rho
+        rho_f = values(rho) if generic else rho
         beta = self.beta_from_theta(rigid_inverse_kinematics(self.rig, rho_f))
         beta[:, 2] = rho_f[2] + np.pi
         if not generic:
@@ -413,11 +395,3 @@ def task_space_coriolis(rig0: Rig, rho, rho_dot):
     kg m^2/s for the phi rows and columns.
     """
     return task_space_model(rig0).coriolis(rho, rho_dot)
-
-
-def rigid_arm_jacobians(rig: Rig, theta):
-    """J_1theta(theta_1, 0) and J_2theta(theta_2, 0) of eq. (6) at joint angles theta (6,).
-
-    Returns a (2, 3, 3) array [J_1theta, J_2theta]; float or AutoDiffXd.
-    """
-    return task_space_model(rig).rigid_arm_jacobians(theta)

@@ -20,61 +20,19 @@ is the output of the paper's analysis, not of the rig's sensors.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from drake_flexloop.control.load_sharing import load_sharing_torques
+from drake_flexloop.control.mu_tip import mu_tip_blend, mu_tip_rate
 from drake_flexloop.model.kinematics import arm_kinematics
+from drake_flexloop.model.params import check_C1, check_mu
 from drake_flexloop.model.rig import Rig
-from drake_flexloop.model.task_space import task_space_model
 
-__all__ = ["MuTipRate_", "MuTipRate", "MuTipExact_", "MuTipExact", "LoadSharing_", "LoadSharing", "check_mu", "check_C1"]
-
-
-def _number(name: str, value) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} = {value!r} has the wrong type; expected a number")
-    x = float(value)
-    if not math.isfinite(x):
-        raise ValueError(f"{name} = {value!r} is not finite")
-    return x
-
-
-def check_mu(mu) -> float:
-    """``mu`` as a float in [0, 1] (eq. 7), else ValueError naming it."""
-    x = _number("mu", mu)
-    if not 0.0 <= x <= 1.0:
-        raise ValueError(f"mu = {mu!r} is out of range; valid: [0, 1] (eq. 7: mu = 0 joints only, 1 the payload)")
-    return x
-
-
-def check_C1(C1) -> float:
-    """``C1`` as a float in (0, 1) (load share of arm 1, C2 = 1 - C1), else ValueError naming it."""
-    x = _number("C1", C1)
-    if not 0.0 < x < 1.0:
-        raise ValueError(
-            f"C1 = {C1!r} is out of range; valid: (0, 1) (load share of arm 1, C2 = 1 - C1; "
-            "the paper disallows C1 = 0 and C2 = 0, Section 4)"
-        )
-    return x
-
-
-def _rho_mu_dot(rig: Rig, ak, mu, C1, theta_dot, q_e_dot):
-    """Eq. (7) from the arm kinematics ``ak`` at q = [theta, q_e]."""
-    J1 = ak.J1[:, rig.keep]
-    J2 = ak.J2[:, rig.keep]
-    sl = rig.slices()
-    v1 = J1[:, sl["theta1"]] @ theta_dot[0:3]
-    v2 = J2[:, sl["theta2"]] @ theta_dot[3:6]
-    if rig.N:
-        N2 = 2 * rig.N  # q_e = col{q_1e, q_2e} (eqs. 4-5)
-        v1 = v1 + mu * (J1[:, sl["q1e"]] @ q_e_dot[:N2])
-        v2 = v2 + mu * (J2[:, sl["q2e"]] @ q_e_dot[N2:])
-    return C1 * v1 + (1.0 - C1) * v2
+__all__ = ["MuTipRate_", "MuTipRate", "MuTipExact_", "MuTipExact", "LoadSharing_", "LoadSharing"]
 
 
 @TemplateSystem.define("MuTipRate_", T_list=[float, AutoDiffXd])
@@ -98,7 +56,7 @@ def MuTipRate_(T):
             Load share of arm 1, in (0, 1); C2 = 1 - C1.
         """
 
-        def _construct(self, rig: Rig, mu: float, C1: float, converter=None):
+        def _construct(self, rig: Rig, *, mu: float, C1: float, converter=None):
             LeafSystem_[T].__init__(self, converter)
             self._rig = rig
             self._mu = check_mu(mu)
@@ -112,7 +70,7 @@ def MuTipRate_(T):
             self._out = self.DeclareVectorOutputPort("rho_mu_dot", 3, self.CalcRhoMuDot, prerequisites_of_calc=deps)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._rig, other._mu, other._C1, converter=converter)
+            Impl._construct(self, other._rig, mu=other._mu, C1=other._C1, converter=converter)
 
         @property
         def mu(self) -> float:
@@ -126,8 +84,8 @@ def MuTipRate_(T):
 
         def rho_mu_dot_of(self, theta, theta_dot, q_e, q_e_dot):
             """Eq. (7) for arrays of T: (3,)."""
-            ak = arm_kinematics(self._rig, np.concatenate([theta, q_e]))
-            return _rho_mu_dot(self._rig, ak, self._mu, self._C1, theta_dot, q_e_dot)
+            return mu_tip_rate(self._rig, np.concatenate([theta, q_e]), np.concatenate([theta_dot, q_e_dot]),
+                               mu=self._mu, C1=self._C1)
 
         def CalcRhoMuDot(self, context, output: BasicVector_[T]):
             output.SetFromVector(
@@ -164,18 +122,17 @@ def LoadSharing_(T):
             Load share of arm 1, in (0, 1); C2 = 1 - C1.
         """
 
-        def _construct(self, rig: Rig, C1: float, converter=None):
+        def _construct(self, rig: Rig, *, C1: float, converter=None):
             LeafSystem_[T].__init__(self, converter)
             self._rig = rig
             self._C1 = check_C1(C1)
-            self._model = task_space_model(rig)
             self._tau_hat_port = self.DeclareVectorInputPort("tau_hat", 3)
             self._theta_port = self.DeclareVectorInputPort("theta", 6)
             deps = {self._tau_hat_port.ticket(), self._theta_port.ticket()}
             self._tau_port = self.DeclareVectorOutputPort("tau", 6, self.CalcTorque, prerequisites_of_calc=deps)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._rig, other._C1, converter=converter)
+            Impl._construct(self, other._rig, C1=other._C1, converter=converter)
 
         @property
         def C1(self) -> float:
@@ -184,8 +141,7 @@ def LoadSharing_(T):
 
         def torques_of(self, theta, tau_hat):
             """Eq. (28) for arrays of T: (6,)."""
-            J = self._model.rigid_arm_jacobians(theta)
-            return np.concatenate([self._C1 * (J[0].T @ tau_hat), (1.0 - self._C1) * (J[1].T @ tau_hat)])
+            return load_sharing_torques(self._rig, theta, tau_hat, C1=self._C1)
 
         def CalcTorque(self, context, output: BasicVector_[T]):
             output.SetFromVector(self.torques_of(self._theta_port.Eval(context), self._tau_hat_port.Eval(context)))
@@ -213,7 +169,7 @@ def MuTipExact_(T):
         effect in the closed-loop analysis.
         """
 
-        def _construct(self, rig: Rig, mu: float, C1: float, converter=None):
+        def _construct(self, rig: Rig, *, mu: float, C1: float, converter=None):
             LeafSystem_[T].__init__(self, converter)
             self._rig = rig
             self._mu = check_mu(mu)
@@ -235,7 +191,7 @@ def MuTipExact_(T):
                 )
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._rig, other._mu, other._C1, converter=converter)
+            Impl._construct(self, other._rig, mu=other._mu, C1=other._C1, converter=converter)
 
         def _CalcSignals(self, context, value):
             value.set_value(self._signals(context))
@@ -251,8 +207,8 @@ def MuTipExact_(T):
             q0 = np.concatenate([theta, np.zeros(rig.n_e, dtype=q.dtype)])
             ak0 = arm_kinematics(rig, q0)
             C1, mu = self._C1, self._mu
-            rho_mu = mu * rho + (1.0 - mu) * (C1 * ak0.rho1 + (1.0 - C1) * ak0.rho2)
-            return rho, rho_dot, rho_mu, _rho_mu_dot(rig, ak, mu, C1, theta_dot, q_e_dot)
+            rho_mu = mu_tip_blend(rho, ak0.rho1, ak0.rho2, mu=mu, C1=C1)  # eq. (9)
+            return rho, rho_dot, rho_mu, mu_tip_rate(rig, q, qd, mu=mu, C1=C1, kinematics=ak)  # eq. (7)
 
     return Impl
 

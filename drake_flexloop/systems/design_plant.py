@@ -10,17 +10,17 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import ConstantVectorSource, Multiplexer
+from pydrake.systems.primitives import Adder, ConstantVectorSource, Multiplexer
 
 from drake_flexloop.model.kinematics import rigid_inverse_kinematics
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.systems.flexible_modes import FlexibleModes
-from drake_flexloop.systems.rigid_loop_plant import DEFAULT_BAUMGARTE_RATE, RigidLoopPlant
+from drake_flexloop.systems.rigid_loop_plant import DEFAULT_BAUMGARTE_RATE, RigidLoopPlant, own_context
 
 __all__ = ["DesignPlant", "PLANT_OUTPUTS"]
 
-#: Output ports shared by DesignPlant and FlexibleLoopPlant.
-PLANT_OUTPUTS = ("theta", "theta_dot", "q_e", "q_e_dot", "rho", "state", "closure_error")
+#: Output ports shared by DesignPlant and FlexibleLoopPlant (the plant interface).
+PLANT_OUTPUTS = ("theta", "theta_dot", "q_e", "q_e_dot", "rho", "state", "closure_error", "energy")
 
 
 class DesignPlant(Diagram):
@@ -29,7 +29,8 @@ class DesignPlant(Diagram):
     Input ``tau`` (6, N m). Outputs ``theta`` (6, rad, the encoder angles),
     ``theta_dot`` (6), ``q_e`` (4N), ``q_e_dot`` (4N), ``rho`` (3, payload
     [x, y, phi] where the rigid loop puts it), ``state`` (12 + 8N: rigid tree
-    state then [q_e, qdot_e]), ``closure_error`` (3) and ``theta_rigid`` (6).
+    state then [q_e, qdot_e]), ``closure_error`` (3), ``energy`` (1: rigid
+    kinetic energy plus the modal energy of eq. 46, J) and ``theta_rigid`` (6).
     With ``rig.N == 0`` the elastic part is absent (a rigid rig).
 
     Parameters
@@ -63,6 +64,10 @@ class DesignPlant(Diagram):
             b.Connect(rl.GetOutputPort("state"), mux.get_input_port(0))
             b.Connect(fm.GetOutputPort("state"), mux.get_input_port(1))
             b.ExportOutput(mux.get_output_port(0), "state")
+            energy = b.AddSystem(Adder(2, 1))
+            b.Connect(rl.GetOutputPort("kinetic_energy"), energy.get_input_port(0))
+            b.Connect(fm.GetOutputPort("energy"), energy.get_input_port(1))
+            b.ExportOutput(energy.get_output_port(), "energy")
             self.flexible_modes = fm
         else:
             b.ExportOutput(rl.GetOutputPort("theta_rigid"), "theta")
@@ -72,6 +77,7 @@ class DesignPlant(Diagram):
             zero2 = b.AddSystem(ConstantVectorSource(np.zeros(0)))
             b.ExportOutput(zero2.get_output_port(), "q_e_dot")
             b.ExportOutput(rl.GetOutputPort("state"), "state")
+            b.ExportOutput(rl.GetOutputPort("kinetic_energy"), "energy")
         b.ExportOutput(rl.GetOutputPort("rho"), "rho")
         b.ExportOutput(rl.GetOutputPort("closure_error"), "closure_error")
         b.ExportOutput(rl.GetOutputPort("theta_rigid"), "theta_rigid")
@@ -80,9 +86,16 @@ class DesignPlant(Diagram):
         self.rig = rig
 
     def set_initial_pose(self, root_context, rho, q_e=None, q_e_dot=None):
-        """Start at rest at payload pose rho (rigid IK), with optional elastic state."""
+        """Start at payload pose rho (m, m, rad; rigid IK, joints at rest), with optional elastic state.
+
+        ``root_context`` is the context of the root diagram, or this plant's
+        own context: the same convention as
+        :meth:`FlexibleLoopPlant.set_initial_pose`.
+        """
+        root_context = own_context(self, root_context)
         theta = rigid_inverse_kinematics(self.rig, rho)
-        self.rigid_loop.set_configuration(root_context, theta, np.zeros(6))
+        self.rigid_loop.set_configuration(self.GetMutableSubsystemContext(self.rigid_loop, root_context), theta,
+                                          np.zeros(6))
         if self.flexible_modes is not None:
             n_e = self.rig.n_e
             x = np.zeros(2 * n_e)
@@ -90,5 +103,5 @@ class DesignPlant(Diagram):
                 x[:n_e] = q_e
             if q_e_dot is not None:
                 x[n_e:] = q_e_dot
-            fc = self.flexible_modes.GetMyMutableContextFromRoot(root_context)
+            fc = self.GetMutableSubsystemContext(self.flexible_modes, root_context)
             fc.SetContinuousState(x)

@@ -18,28 +18,13 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from drake_flexloop.model import dynamics as dyn
 from drake_flexloop.model.dynamics_kernel import FastDynamics, payload_poses
 from drake_flexloop.model.kinematics import arm_kinematics, close_loop, closure_residual, rigid_inverse_kinematics
-from drake_flexloop.model.modal import modal_analysis
+from drake_flexloop.model.modal import modal_damping_matrix
 from drake_flexloop.model.rig import Rig
-from drake_flexloop.systems.rigid_loop_plant import DEFAULT_BAUMGARTE_RATE
+from drake_flexloop.systems.rigid_loop_plant import DEFAULT_BAUMGARTE_RATE, own_context
 
-__all__ = ["FlexibleLoopPlant_", "FlexibleLoopPlant", "FORWARD_DYNAMICS", "modal_damping_matrix"]
+__all__ = ["FlexibleLoopPlant_", "FlexibleLoopPlant", "FORWARD_DYNAMICS"]
 
 FORWARD_DYNAMICS = ("lilly_orin", "null_space")
-
-
-def modal_damping_matrix(rig: Rig, zeta: float, rho=None):
-    """D_ee (N_e, N_e) giving modal damping ratio zeta to the modes of (K_ee, Mhat_ee) at rho.
-
-    ``D = Mhat Phi diag(2 zeta omega) Phi^T Mhat`` with Phi the mass-normalised
-    elastic mode shapes of eq. (22); zero for zeta = 0.
-    """
-    if zeta < 0:
-        raise ValueError(f"modal damping ratio must be >= 0, got {zeta}")
-    if zeta == 0 or rig.N == 0:
-        return np.zeros((rig.n_e, rig.n_e))
-    ma = modal_analysis(rig, rho)
-    Mh, Phi = ma.M_ee_hat, ma.z_modes[3:]
-    return Mh @ Phi @ np.diag(2.0 * zeta * ma.omega) @ Phi.T @ Mh
 
 
 @TemplateSystem.define("FlexibleLoopPlant_", T_list=[float, AutoDiffXd])
@@ -132,8 +117,11 @@ def FlexibleLoopPlant_(T):
             derivatives.get_mutable_vector().SetFromVector(np.concatenate([qd, qdd]))
 
         # --- convenience
-        def set_initial_pose(self, context, rho, q_e=None, q_e_dot=None):
-            """Set the state at payload pose rho: rigid IK, then close the loop for the given q_e.
+        def set_initial_pose(self, root_context, rho, q_e=None, q_e_dot=None):
+            """Set the state at payload pose rho (m, m, rad): rigid IK, then close the loop for q_e.
+
+            ``root_context`` is the context of the root diagram, or this
+            plant's own context, as for :meth:`DesignPlant.set_initial_pose`.
 
             ``theta_1`` comes from the rigid IK of rho; with deformed links, arm 2's
             joints are re-solved so that F_1 = F_2 (and the rates so that
@@ -148,7 +136,7 @@ def FlexibleLoopPlant_(T):
             if q_e_dot is not None:
                 qd[6:] = q_e_dot
             q, qd = close_loop(rig, q, qd)
-            context.SetContinuousState(np.concatenate([q, qd]))
+            own_context(self, root_context).SetContinuousState(np.concatenate([q, qd]))
 
     return Impl
 

@@ -12,33 +12,25 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.math import inv as drake_inv
-from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from drake_flexloop.model.dynamics_kernel import flexible_modes_maps
-from drake_flexloop.model.kinematics import arm_kinematics
-from drake_flexloop.model.modal import modal_analysis
+from drake_flexloop.model.dynamics_kernel import flexible_modes_maps, tip_maps
+from drake_flexloop.model.kinematics import arm_jacobians, arm_kinematics
+from drake_flexloop.model.modal import modal_analysis, modal_damping_matrix
 from drake_flexloop.model.rig import Rig
+from drake_flexloop.model.scalar_math import solve
 
 __all__ = ["FlexibleModes_", "FlexibleModes", "MASS_MATRIX_OPTIONS"]
 
 MASS_MATRIX_OPTIONS = ("reference", "current")
 
 
-def _solve(A, b):
-    if A.dtype == object or np.asarray(b).dtype == object:
-        return drake_inv(A) @ b
-    return np.linalg.solve(A, b)
-
-
 def _mhat_and_modal_damping(rig: Rig, rho, zeta):
+    """Mhat_ee of eq. (40) at rho and the modal damping matrix of its modes."""
     ma = modal_analysis(rig, rho)
-    Mh = ma.M_ee_hat
-    # Modal damping 2 zeta omega in the modes of (K_ee, Mhat_ee): D = Mh Phi diag(2 zeta w) Phi^T Mh
-    Phi = ma.z_modes[3:]
-    D = Mh @ Phi @ np.diag(2.0 * zeta * ma.omega) @ Phi.T @ Mh
-    return Mh, D
+    return ma.M_ee_hat, modal_damping_matrix(rig, zeta, rho, modes=ma)
 
 
 @TemplateSystem.define("FlexibleModes_", T_list=[float, AutoDiffXd])
@@ -51,7 +43,8 @@ def FlexibleModes_(T):
         Continuous state ``[q_e, qdot_e]`` (4N each; link order B1, B2, B4, B5).
         Inputs ``tau`` (6, N m), ``theta_rigid`` (6, rad) and
         ``theta_dot_rigid`` (6, rad/s) from the rigid loop. Outputs ``q_e``,
-        ``q_e_dot``, ``state``, and the joint angles the encoders would read,
+        ``q_e_dot``, ``state``, ``energy`` (1: the modal kinetic and elastic
+        energy of eq. 46 with the reference Mhat_ee, J), and the joint angles the encoders would read,
         ``theta = theta_rigid - col{J_1theta^-1 J_1e q_1e, J_2theta^-1 J_2e q_2e}``
         (so that, under the nodal property, the payload stays where the rigid
         loop puts it), with ``theta_dot`` the same map applied to the rates
@@ -85,15 +78,24 @@ def FlexibleModes_(T):
             self._Mh_inv = np.linalg.inv(Mh)
             self._Minv_K = self._Mh_inv @ rig.K_ee
             self._Minv_D = self._Mh_inv @ D
-            self._memo = None  # (theta bytes, (G, H)): a pure-function cache of the last configuration
+            self._tips = tip_maps(rig)
             self._tau_port = self.DeclareVectorInputPort("tau", 6)
             self._theta_port = self.DeclareVectorInputPort("theta_rigid", 6)
             self._theta_dot_port = self.DeclareVectorInputPort("theta_dot_rigid", 6)
+            # The Jacobian maps of eq. (46) at the input rigid configuration,
+            # computed once per change of theta_rigid (a cache entry).
+            self._maps_cache = self.DeclareCacheEntry(
+                "maps G, H of eq. (46) at theta_rigid",
+                ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcMaps),
+                prerequisites_of_calc={self._theta_port.ticket()},
+            )
             self.DeclareContinuousState(n_e, n_e, 0)
             xt = {self.xc_ticket()}
             self.DeclareVectorOutputPort("q_e", n_e, self.CalcQe, prerequisites_of_calc=xt)
             self.DeclareVectorOutputPort("q_e_dot", n_e, self.CalcQeDot, prerequisites_of_calc=xt)
             self.DeclareVectorOutputPort("state", 2 * n_e, self.CalcState, prerequisites_of_calc=xt)
+            self._Mh = Mh
+            self.DeclareVectorOutputPort("energy", 1, self.CalcEnergy, prerequisites_of_calc=xt)
             self.DeclareVectorOutputPort(
                 "theta", 6, self.CalcTheta, prerequisites_of_calc={self.xc_ticket(), self._theta_port.ticket()}
             )
@@ -113,31 +115,25 @@ def FlexibleModes_(T):
         def _x(self, context):
             return context.get_continuous_state_vector().CopyToVector()
 
-        def _maps(self, theta):
-            """(G, H) at theta: G tau = force on q_e, H q_e = joint correction (float, memoised)."""
-            key = theta.tobytes()
-            if self._memo is not None and self._memo[0] == key:
-                return self._memo[1]
-            maps = flexible_modes_maps(self._rig, theta)
-            self._memo = (key, maps)
-            return maps
-
-        def _jacobians(self, theta):
+        def _CalcMaps(self, context, value):
+            """(G, H) at theta_rigid: G tau = force on q_e, H q_e = joint correction."""
+            theta = self._theta_port.Eval(context)
+            if T == float:
+                value.set_value(flexible_modes_maps(self._rig, theta, self._tips))
+                return
             rig = self._rig
             q = np.zeros(rig.n, dtype=theta.dtype)
             q[:6] = theta
-            ak = arm_kinematics(rig, q)
-            J1 = ak.J1[:, rig.keep]
-            J2 = ak.J2[:, rig.keep]
-            sl = rig.slices()
-            return J1[:, sl["theta1"]], J1[:, sl["q1e"]], J2[:, sl["theta2"]], J2[:, sl["q2e"]]
-
-        def _joint_correction(self, theta, qe):
-            if T == float:
-                return self._maps(theta)[1] @ qe
-            J1t, J1e, J2t, J2e = self._jacobians(theta)
-            N2 = 2 * self._rig.N
-            return np.concatenate([_solve(J1t, J1e @ qe[:N2]), _solve(J2t, J2e @ qe[N2:])])
+            J = arm_jacobians(rig, q)
+            J1t, J1e, J2t, J2e = J["J_1theta"], J["J_1e"], J["J_2theta"], J["J_2e"]
+            n1 = J1e.shape[1]
+            G = np.zeros((rig.n_e, 6), dtype=object)
+            H = np.zeros((6, rig.n_e), dtype=object)
+            G[:n1, 0:3] = -(J1e.T @ solve(J1t.T, np.eye(3)))
+            G[n1:, 3:6] = -(J2e.T @ solve(J2t.T, np.eye(3)))
+            H[0:3, :n1] = solve(J1t, J1e)
+            H[3:6, n1:] = solve(J2t, J2e)
+            value.set_value((G, H))
 
         # --- outputs
         def CalcQe(self, context, output: BasicVector_[T]):
@@ -149,29 +145,30 @@ def FlexibleModes_(T):
         def CalcState(self, context, output: BasicVector_[T]):
             output.SetFromVector(self._x(context))
 
+        def CalcEnergy(self, context, output: BasicVector_[T]):
+            """Modal energy 1/2 qdot_e^T Mhat_ee qdot_e + 1/2 q_e^T K_ee q_e of eq. (46), J."""
+            x = self._x(context)
+            qe, qed = x[: self._n_e], x[self._n_e:]
+            output.SetFromVector(np.array([0.5 * (qed @ self._Mh @ qed) + 0.5 * (qe @ self._rig.K_ee @ qe)]))
+
         def CalcTheta(self, context, output: BasicVector_[T]):
             theta = self._theta_port.Eval(context)
             qe = self._x(context)[: self._n_e]
-            output.SetFromVector(theta - self._joint_correction(theta, qe))
+            output.SetFromVector(theta - self._maps_cache.Eval(context)[1] @ qe)
 
         def CalcThetaDot(self, context, output: BasicVector_[T]):
-            theta = self._theta_port.Eval(context)
             theta_dot = self._theta_dot_port.Eval(context)
             qed = self._x(context)[self._n_e:]
-            output.SetFromVector(theta_dot - self._joint_correction(theta, qed))
+            output.SetFromVector(theta_dot - self._maps_cache.Eval(context)[1] @ qed)
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = self._x(context)
-            n_e, N2 = self._n_e, 2 * self._rig.N
+            n_e = self._n_e
             qe, qed = x[:n_e], x[n_e:]
             tau = self._tau_port.Eval(context)
             theta = self._theta_port.Eval(context)
             # generalised force on q_ie: -J_ie^T J_itheta^-T tau_i
-            if T == float:
-                f = self._maps(theta)[0] @ tau
-            else:
-                J1t, J1e, J2t, J2e = self._jacobians(theta)
-                f = -np.concatenate([J1e.T @ _solve(J1t.T, tau[:3]), J2e.T @ _solve(J2t.T, tau[3:])])
+            f = self._maps_cache.Eval(context)[0] @ tau
             if self._mass_matrix == "current":
                 rho = arm_kinematics(self._rig, np.r_[theta, np.zeros(n_e)]).rho1
                 Mh, D = _mhat_and_modal_damping(self._rig, rho, self._zeta)

@@ -32,35 +32,24 @@ from __future__ import annotations
 
 import math
 
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from drake_flexloop.model.kinematics import arm2_pose_from_tips
-from drake_flexloop.model.params import Sensors
+from drake_flexloop.control.mu_tip import mu_tip_blend
+from drake_flexloop.model.kinematics import arm1_pose_rigid, arm2_pose_from_tips
+from drake_flexloop.model.params import Sensors, check_C1, check_mu
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.systems.sensor_model import N_GAUGES
 
 __all__ = [
     "tip_deflection_map",
-    "rigid_arm1_pose",
     "MuTipEstimator_",
     "MuTipEstimator",
 ]
-
-
-def _check_fraction(name: str, value, low_closed: bool) -> float:
-    """``value`` as a float in [0, 1] (``low_closed``) or (0, 1), else ValueError naming it."""
-    valid = "[0, 1]" if low_closed else "(0, 1)"
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} = {value!r} has the wrong type; expected a number in {valid}")
-    x = float(value)
-    inside = (0.0 <= x <= 1.0) if low_closed else (0.0 < x < 1.0)
-    if not (math.isfinite(x) and inside):
-        raise ValueError(f"{name} = {value!r} is out of range; valid: {valid}")
-    return x
 
 
 def tip_deflection_map(rig: Rig, sensors: Sensors | None = None) -> np.ndarray:
@@ -97,48 +86,6 @@ def tip_deflection_map(rig: Rig, sensors: Sensors | None = None) -> np.ndarray:
     return T
 
 
-def rigid_arm1_pose(rig: Rig, theta1):
-    """F_1(theta_1, 0) and J_1theta(theta_1, 0): rigid arm 1, (3,) and (3, 3).
-
-    ``beta_1 = theta_1``, ``beta_2 = beta_1 + theta_2``, ``beta_3 = beta_2 +
-    theta_3``; ``(x, y) = j_1 + L_1 e(beta_1) + L_2 e(beta_2) + x_P e(beta_3)``
-    with the rigid body lengths L and ``e(b) = (cos b, sin b)``; ``phi =
-    beta_3 - pi`` wrapped to (-pi, pi]. Floats or AutoDiffXd object arrays.
-    """
-    theta1 = np.asarray(theta1)
-    if theta1.shape != (3,):
-        raise ValueError(f"theta1 must have shape (3,), got {theta1.shape}")
-    if theta1.dtype == object:
-        cos, sin, dtype = np.cos, np.sin, object
-        t1, t2, t3 = theta1
-    else:
-        cos, sin, dtype = math.cos, math.sin, float
-        t1, t2, t3 = theta1.tolist()  # Python floats: fast scalar arithmetic
-    L1, L2 = float(rig.body_length[0]), float(rig.body_length[1])
-    xP = float(rig.payload_com)
-    j1x, j1y = float(rig.joint1_position[0]), float(rig.joint1_position[1])
-    b1 = t1
-    b2 = b1 + t2
-    b3 = b2 + t3
-    W1x, W1y = L1 * cos(b1), L1 * sin(b1)
-    W2x, W2y = L2 * cos(b2), L2 * sin(b2)
-    W3x, W3y = xP * cos(b3), xP * sin(b3)
-    U2x, U2y = W2x + W3x, W2y + W3y  # joint 2 to the mass centre
-    U1x, U1y = W1x + U2x, W1y + U2y  # joint 1 to the mass centre
-    phi = b3 - math.pi
-    phi_val = float(phi.value()) if dtype is object and hasattr(phi, "value") else float(phi)
-    phi = phi - 2.0 * math.pi * math.ceil((phi_val - math.pi) / (2.0 * math.pi))
-    # One (3, 4) block [rho | J_1theta]: column j of J is S times the vector
-    # from joint j to the mass centre; phi rises by 1 per joint.
-    out = np.array(
-        [[j1x + U1x, -U1y, -U2y, -W3y],
-         [j1y + U1y, U1x, U2x, W3x],
-         [phi, 1.0, 1.0, 1.0]],
-        dtype=dtype,
-    )
-    return out[:, 0], out[:, 1:4]
-
-
 @TemplateSystem.define("MuTipEstimator_", T_list=[float, AutoDiffXd])
 def MuTipEstimator_(T):
     """Payload pose and mu-tip output of eqs. (8)-(9) from the sensors."""
@@ -172,19 +119,15 @@ def MuTipEstimator_(T):
             If ``mu`` or ``C1`` is outside its range (the message names it).
         """
 
-        def _construct(self, rig: Rig, mu: float, C1: float, sensors: Sensors | None = None, converter=None):
+        def _construct(self, rig: Rig, *, mu: float, C1: float, sensors: Sensors | None = None, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            self._mu = _check_fraction("mu", mu, low_closed=True)
-            self._C1 = _check_fraction("C1", C1, low_closed=False)
-            self._C2 = 1.0 - self._C1
+            self._mu = check_mu(mu)
+            self._C1 = check_C1(C1)
             sensors = rig.params.sensors if sensors is None else sensors
             self._rig = rig
             self._sensors = sensors
             self._T_tip = tip_deflection_map(rig, sensors)
             self._zeros2 = np.zeros(2)
-            # eq. (9) weights: rho_mu = mu rho + w1 F_1(theta_1, 0) + w2 F_2(theta_2, 0)
-            self._w1 = (1.0 - self._mu) * self._C1
-            self._w2 = (1.0 - self._mu) * self._C2
 
             self._theta_port = self.DeclareVectorInputPort("theta", 6)
             self._theta_dot_port = self.DeclareVectorInputPort("theta_dot", 6)
@@ -215,7 +158,7 @@ def MuTipEstimator_(T):
             self.DeclareVectorOutputPort("rho_mu_dot", 3, self.CalcRhoMuDot, prerequisites_of_calc=rate)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._rig, other._mu, other._C1, other._sensors, converter=converter)
+            Impl._construct(self, other._rig, mu=other._mu, C1=other._C1, sensors=other._sensors, converter=converter)
 
         @property
         def mu(self) -> float:
@@ -241,9 +184,9 @@ def MuTipEstimator_(T):
             tips = self._T_tip @ self._strain_port.Eval(context)
             theta2 = theta[3:6]
             rho, J_2theta, J_2tip = arm2_pose_from_tips(rig, theta2, tips[0:2], tips[2:4])
-            F1, J_1theta_0 = rigid_arm1_pose(rig, theta[0:3])
+            F1, J_1theta_0 = arm1_pose_rigid(rig, theta[0:3])
             F2, J_2theta_0, _ = arm2_pose_from_tips(rig, theta2, self._zeros2, self._zeros2)
-            rho_mu = self._mu * rho + self._w1 * F1 + self._w2 * F2  # eq. (9)
+            rho_mu = mu_tip_blend(rho, F1, F2, mu=self._mu, C1=self._C1)  # eq. (9)
             value.set_value((rho, rho_mu, J_2theta, J_2tip, J_1theta_0, J_2theta_0))
 
         def _CalcRates(self, context, value):
@@ -254,9 +197,8 @@ def MuTipEstimator_(T):
             theta1_dot, theta2_dot = theta_dot[0:3], theta_dot[3:6]
             rho_dot = J_2theta @ theta2_dot + J_2tip @ tips_dot
             # eq. (8) with J_itheta(theta_i, q_ie) ~ J_itheta(theta_i, 0)
-            rho_mu_dot = (
-                self._mu * rho_dot + self._w1 * (J_1theta_0 @ theta1_dot) + self._w2 * (J_2theta_0 @ theta2_dot)
-            )
+            rho_mu_dot = mu_tip_blend(rho_dot, J_1theta_0 @ theta1_dot, J_2theta_0 @ theta2_dot,
+                                      mu=self._mu, C1=self._C1)
             value.set_value((rho_dot, rho_mu_dot))
 
         # -- outputs --------------------------------------------------------

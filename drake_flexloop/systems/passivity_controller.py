@@ -37,9 +37,10 @@ from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from drake_flexloop.control.gains import gains_from_eq56
-from drake_flexloop.model.kinematics import wrap_angle
-from drake_flexloop.model.params import ControllerParams
+from drake_flexloop.control.load_sharing import load_sharing_torques
+from drake_flexloop.model.params import ControllerParams, check_C1, check_mu
 from drake_flexloop.model.rig import Rig, build_rig
+from drake_flexloop.model.scalar_math import wrap_angle
 from drake_flexloop.model.task_space import task_space_model
 
 __all__ = [
@@ -63,16 +64,6 @@ _INPUTS = (
     ("rhodot_d", 3),  # m/s, m/s, rad/s
     ("rhoddot_d", 3),  # m/s^2, m/s^2, rad/s^2
 )
-
-
-def _check_unit(name: str, value, low_closed: bool, valid: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-        raise ValueError(f"{name} must be a number, got {value!r}")
-    value = float(value)
-    ok = (0.0 <= value <= 1.0) if low_closed else (0.0 < value < 1.0)
-    if not ok:
-        raise ValueError(f"{name} = {value!r} is out of range; valid: {valid}")
-    return value
 
 
 def _check_spd(name: str, value) -> np.ndarray:
@@ -166,8 +157,8 @@ def PassivityController_(T):
                 raise ValueError(
                     f"feedforward = {feedforward!r} is not a valid choice; valid: {', '.join(map(repr, FEEDFORWARDS))}"
                 )
-            self._C1 = _check_unit("C1", C1, False, "(0, 1) (load share of arm 1, C2 = 1 - C1)")
-            self._mu = _check_unit("mu", mu, True, "[0, 1]")
+            self._C1 = check_C1(C1)
+            self._mu = check_mu(mu)
             self._M_P = _check_M_P(M_P)
             by_gains = Lambda is not None or K_d is not None
             by_rule = Omega_c is not None or zeta is not None
@@ -185,7 +176,6 @@ def PassivityController_(T):
             self._zeta = None if zeta is None else float(zeta)
             self._feedforward = feedforward
             self._rig = rig
-            self._jac_model = task_space_model(rig)
             self._rig0 = None
             self._model0 = None
             if feedforward == "full":
@@ -285,8 +275,7 @@ def PassivityController_(T):
 
         def torques_of(self, theta, tau_hat):
             """tau = [C1 J_1theta(theta_1), C2 J_2theta(theta_2)]^T tau_hat of eq. (28), (6,)."""
-            J = self._jac_model.rigid_arm_jacobians(theta)
-            return np.concatenate([self._C1 * (J[0].T @ tau_hat), (1.0 - self._C1) * (J[1].T @ tau_hat)])
+            return load_sharing_torques(self._rig, theta, tau_hat, C1=self._C1)
 
         def CalcTauHat(self, context, output: BasicVector_[T]):
             full = self._feedforward == "full"

@@ -24,7 +24,6 @@ from __future__ import annotations
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.math import RigidTransform
-from pydrake.math import inv as drake_inv
 from pydrake.multibody.plant import MultibodyPlant
 from pydrake.multibody.tree import (
     FixedOffsetFrame,
@@ -33,13 +32,16 @@ from pydrake.multibody.tree import (
     RotationalInertia,
     SpatialInertia,
 )
-from pydrake.systems.framework import BasicVector_, Diagram, DiagramBuilder, LeafSystem_
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import BasicVector_, Diagram, DiagramBuilder, LeafSystem_, ValueProducer
 from pydrake.systems.primitives import MatrixGain
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from drake_flexloop.model.dynamics import lilly_orin_multiplier
 from drake_flexloop.model.dynamics_kernel import closure_force
 from drake_flexloop.model.params import effective_b5_stator
 from drake_flexloop.model.rig import Rig
+from drake_flexloop.model.scalar_math import atan2, inv, wrap_angle
 
 __all__ = [
     "lumped_body_inertias",
@@ -48,6 +50,7 @@ __all__ = [
     "LoopClosure",
     "RigidLoopPlant",
     "DEFAULT_BAUMGARTE_RATE",
+    "own_context",
 ]
 
 #: Baumgarte rate alpha (1/s): closure error obeys gddot + 2 alpha gdot + alpha^2 g = 0.
@@ -129,13 +132,6 @@ def build_rigid_multibody_plant(rig: Rig) -> MultibodyPlant:
     return plant
 
 
-def _solve(A, B):
-    """A^-1 B for float or AutoDiffXd (object) matrices."""
-    if A.dtype == object or np.asarray(B).dtype == object:
-        return drake_inv(A) @ B
-    return np.linalg.solve(A, B)
-
-
 @TemplateSystem.define("LoopClosure_", T_list=[float, AutoDiffXd])
 def LoopClosure_(T):
     """Loop-closure force J_c^T lambda for the cut rigid tree (Lilly-Orin, eqs. 10-12)."""
@@ -148,8 +144,10 @@ def LoopClosure_(T):
         ``lambda = -(J_c M^-1 J_c^T)^-1 (J_c M^-1 (tau - C v) + Jdot_c v
         + 2 alpha gdot + alpha^2 g)``, where ``g`` is the pose of B6 at joint 6
         relative to the ground ([x, y, angle], eq. 1), ``closure_error`` (3:
-        g in m, m, rad) and ``rho`` (3: payload mass-centre pose [x, y, phi]).
-        Holds its own MultibodyPlant_[T] and a context of it.
+        g in m, m, rad), ``rho`` (3: payload mass-centre pose [x, y, phi]) and
+        ``kinetic_energy`` (1: 1/2 v^T M v of the rigid tree, J).
+        Holds its own MultibodyPlant_[T]; the plant's context at the input
+        state is a cache entry of this system's context.
         """
 
         def _construct(self, plant, rig, baumgarte_rate=DEFAULT_BAUMGARTE_RATE, converter=None):
@@ -160,7 +158,6 @@ def LoopClosure_(T):
             self._rig = rig
             self._alpha = float(baumgarte_rate)
             self._plant = plant if T == float else plant.ToScalarType[T]()
-            self._plant_context = self._plant.CreateDefaultContext()
             self._B6 = self._plant.GetBodyByName("B6").body_frame()
             self._B3 = self._plant.GetBodyByName("B3").body_frame()
             self._world = self._plant.world_frame()
@@ -168,44 +165,51 @@ def LoopClosure_(T):
             self._x_P = float(rig.payload_com)
             self._state_port = self.DeclareVectorInputPort("state", 12)
             self._tau_port = self.DeclareVectorInputPort("tau", 6)
-            self.DeclareVectorOutputPort("generalized_force", 6, self.CalcGeneralizedForce)
-            self.DeclareVectorOutputPort(
-                "closure_error", 3, self.CalcClosureError, prerequisites_of_calc={self._state_port.ticket()}
+            # Scratch data lives in the context: a MultibodyPlant context set to
+            # the input state, and the closure terms computed from it.
+            self._plant_context_cache = self.DeclareCacheEntry(
+                "plant context at the input state",
+                ValueProducer(allocate=self._AllocatePlantContext, calc=self._CalcPlantContext),
+                prerequisites_of_calc={self._state_port.ticket()},
             )
-            self.DeclareVectorOutputPort("rho", 3, self.CalcRho, prerequisites_of_calc={self._state_port.ticket()})
+            self._terms_cache = self.DeclareCacheEntry(
+                "closure terms (M, C v, J, Jdot v, g, v)",
+                ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcTerms),
+                prerequisites_of_calc={self._plant_context_cache.ticket()},
+            )
+            at_state = {self._plant_context_cache.ticket()}
+            self.DeclareVectorOutputPort(
+                "generalized_force", 6, self.CalcGeneralizedForce,
+                prerequisites_of_calc={self._terms_cache.ticket(), self._tau_port.ticket()},
+            )
+            self.DeclareVectorOutputPort("closure_error", 3, self.CalcClosureError, prerequisites_of_calc=at_state)
+            self.DeclareVectorOutputPort("rho", 3, self.CalcRho, prerequisites_of_calc=at_state)
+            self.DeclareVectorOutputPort(
+                "kinetic_energy", 1, self.CalcKineticEnergy, prerequisites_of_calc={self._terms_cache.ticket()}
+            )
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._plant_float, other._rig, other._alpha, converter=converter)
 
-        def _set_state(self, context):
-            x = self._state_port.Eval(context)
-            self._plant.SetPositionsAndVelocities(self._plant_context, x)
-            return x
+        def _AllocatePlantContext(self):
+            return AbstractValue.Make(_PlantScratch(self._plant.CreateDefaultContext()))
 
-        def _closure_pose(self):
-            X = self._plant.CalcRelativeTransform(self._plant_context, self._world, self._B6)
+        def _CalcPlantContext(self, context, value):
+            pc = value.get_mutable_value().context
+            self._plant.SetPositionsAndVelocities(pc, self._state_port.Eval(context))
+
+        def _plant_context(self, context):
+            return self._plant_context_cache.Eval(context).context
+
+        def _closure_pose(self, pc):
+            X = self._plant.CalcRelativeTransform(pc, self._world, self._B6)
             p = X.translation()
             Rm = X.rotation().matrix()
-            ang = np.arctan2(Rm[1, 0], Rm[0, 0]) if T == float else _atan2(Rm[1, 0], Rm[0, 0])
-            return np.array([p[0] - self._j6[0], p[1] - self._j6[1], ang])
+            return np.array([p[0] - self._j6[0], p[1] - self._j6[1], atan2(Rm[1, 0], Rm[0, 0])])
 
-        def CalcClosureError(self, context, output: BasicVector_[T]):
-            self._set_state(context)
-            output.SetFromVector(self._closure_pose())
-
-        def CalcRho(self, context, output: BasicVector_[T]):
-            self._set_state(context)
-            X = self._plant.CalcRelativeTransform(self._plant_context, self._world, self._B3)
-            Rm = X.rotation().matrix()
-            p = X.translation() + Rm[:, 0] * self._x_P
-            ang = np.arctan2(Rm[1, 0], Rm[0, 0]) if T == float else _atan2(Rm[1, 0], Rm[0, 0])
-            output.SetFromVector(np.array([p[0], p[1], _wrap(ang - np.pi)]))
-
-        def CalcGeneralizedForce(self, context, output: BasicVector_[T]):
-            x = self._set_state(context)
-            v = x[6:]
-            tau = self._tau_port.Eval(context)
-            plant, pc = self._plant, self._plant_context
+        def _CalcTerms(self, context, value):
+            pc = self._plant_context(context)
+            plant = self._plant
             M = plant.CalcMassMatrix(pc)
             Cv = plant.CalcBiasTerm(pc)
             Js = plant.CalcJacobianSpatialVelocity(pc, JacobianWrtVariable.kV, self._B6, [0.0, 0.0, 0.0], self._world, self._world)
@@ -214,42 +218,64 @@ def LoopClosure_(T):
             a_rot = A.rotational()
             a_tr = A.translational()
             Jdv = np.array([a_rot[2], a_tr[0], a_tr[1]])
-            g = self._closure_pose()
+            g = self._closure_pose(pc)
             g = np.array([g[2], g[0], g[1]])  # same row order as J
+            v = plant.GetVelocities(pc)
+            value.set_value((M, Cv, J, Jdv, g, v))
+
+        def CalcKineticEnergy(self, context, output: BasicVector_[T]):
+            """1/2 v^T M v of the cut rigid tree (motor inertias included), J."""
+            M, _, _, _, _, v = self._terms_cache.Eval(context)
+            output.SetFromVector(np.array([0.5 * (v @ M @ v)]))
+
+        def CalcClosureError(self, context, output: BasicVector_[T]):
+            output.SetFromVector(self._closure_pose(self._plant_context(context)))
+
+        def CalcRho(self, context, output: BasicVector_[T]):
+            X = self._plant.CalcRelativeTransform(self._plant_context(context), self._world, self._B3)
+            Rm = X.rotation().matrix()
+            p = X.translation() + Rm[:, 0] * self._x_P
+            ang = atan2(Rm[1, 0], Rm[0, 0])
+            output.SetFromVector(np.array([p[0], p[1], wrap_angle(ang - np.pi)]))
+
+        def CalcGeneralizedForce(self, context, output: BasicVector_[T]):
+            M, Cv, J, Jdv, g, v = self._terms_cache.Eval(context)
+            tau = self._tau_port.Eval(context)
             if T == float:
                 output.SetFromVector(closure_force(M, Cv, J, Jdv, g, v, tau, self._alpha))
                 return
-            # AutoDiffXd: the same algebra with Drake's inverse
-            gdot = J @ v
-            Minv = _inverse(M)
-            vdot_op = Minv @ (tau - Cv)
-            MJt = Minv @ J.T
-            rhs = J @ vdot_op + Jdv + 2.0 * self._alpha * gdot + self._alpha**2 * g
-            lam = -_solve(J @ MJt, rhs)
+            # AutoDiffXd: the numpy reference of eqs. (10)-(12)
+            Minv = inv(M)
+            lam = lilly_orin_multiplier(J, Minv @ (tau - Cv), Minv @ J.T, Jdv, g, J @ v, baumgarte_rate=self._alpha)
             output.SetFromVector(J.T @ lam)
 
     return Impl
 
 
-def _atan2(y, x):
-    from pydrake.math import atan2
+class _PlantScratch:
+    """A MultibodyPlant context held in a cache entry of :class:`LoopClosure` (copied by cloning)."""
 
-    return atan2(y, x)
+    def __init__(self, context):
+        self.context = context
 
-
-def _wrap(a):
-    v = a if isinstance(a, float) else a.value()
-    k = np.ceil((v - np.pi) / (2 * np.pi))
-    return a - 2 * np.pi * k
-
-
-def _inverse(M):
-    if M.dtype == object:
-        return drake_inv(M)
-    return np.linalg.inv(M)
+    def __deepcopy__(self, memo):
+        return _PlantScratch(self.context.Clone())
 
 
 LoopClosure = LoopClosure_[None]
+
+
+def own_context(system, context):
+    """``system``'s own mutable context: ``context`` itself if it is one, else found from the root ``context``.
+
+    The plants' ``set_initial_pose`` and ``set_configuration`` accept either,
+    so a caller never branches on the plant type.
+    """
+    try:
+        system.ValidateContext(context)
+        return context
+    except RuntimeError:
+        return system.GetMyMutableContextFromRoot(context)
 
 
 class RigidLoopPlant(Diagram):
@@ -257,8 +283,8 @@ class RigidLoopPlant(Diagram):
 
     Input port ``tau`` (6, N m, joint torques of motors 1..6). Output ports
     ``theta_rigid`` (6, rad), ``theta_dot_rigid`` (6, rad/s), ``rho`` (3,
-    payload [x, y, phi]), ``state`` (12) and ``closure_error`` (3; m, m, rad:
-    pose of B6 at joint 6 minus the ground's).
+    payload [x, y, phi]), ``state`` (12), ``closure_error`` (3; m, m, rad:
+    pose of B6 at joint 6 minus the ground's) and ``kinetic_energy`` (1, J).
 
     Attributes ``plant`` (the MultibodyPlant) and ``loop_closure``.
     """
@@ -283,14 +309,15 @@ class RigidLoopPlant(Diagram):
         builder.ExportOutput(closure.GetOutputPort("rho"), "rho")
         builder.ExportOutput(plant.get_state_output_port(), "state")
         builder.ExportOutput(closure.GetOutputPort("closure_error"), "closure_error")
+        builder.ExportOutput(closure.GetOutputPort("kinetic_energy"), "kinetic_energy")
         builder.BuildInto(self)
         self.plant = plant
         self.loop_closure = closure
         self.rig = rig
 
     def set_configuration(self, root_context, theta, theta_dot=None):
-        """Set the plant's joint angles (rad) and rates (rad/s) in the root diagram's context."""
-        pc = self.plant.GetMyMutableContextFromRoot(root_context)
+        """Set the plant's joint angles (rad) and rates (rad/s), given the root context (or this plant's own)."""
+        pc = self.GetMutableSubsystemContext(self.plant, own_context(self, root_context))
         self.plant.SetPositions(pc, np.asarray(theta, dtype=float))
         if theta_dot is not None:
             self.plant.SetVelocities(pc, np.asarray(theta_dot, dtype=float))

@@ -100,7 +100,7 @@ def test_eq29_realisation_matches_modal(rig2):
     """eq29_state_space realises ModalAnalysis.transfer_function (the modal route to G)."""
     ma = modal_analysis(rig2)
     s = 1j * np.array([1.0, 30.0, 200.0]) + 0.5
-    np.testing.assert_allclose(eq29_state_space(ma, 0.5, 0.8).evaluate(s), ma.transfer_function(s, 0.5, 0.8), rtol=1e-10)
+    np.testing.assert_allclose(eq29_state_space(ma, C1=0.5, mu=0.8).evaluate(s), ma.transfer_function(s, C1=0.5, mu=0.8), rtol=1e-10)
 
 
 def test_zeta_s_equals_plant_damping_at_reference_pose(rig2):
@@ -156,9 +156,9 @@ def test_lemma3_exact_limit_modal(rig2):
     ma = modal_analysis(rig2)
     lim = payload_only_coupling(ma)
     assert lim.lemma2_residual < 1e-12
-    assert np.max(np.abs(lim.rho_modes)) < 1e-12 * np.max(np.abs(lim.b_modes(0.5)))
-    assert positive_real_tests(eq29_state_space(lim, 0.5, 0.8)).verdicts == ALL_PR
-    assert not residue_test(eq29_state_space(ma, 0.5, 0.8)).positive_real
+    assert np.max(np.abs(lim.rho_modes)) < 1e-12 * np.max(np.abs(lim.b_modes(C1=0.5)))
+    assert positive_real_tests(eq29_state_space(lim, C1=0.5, mu=0.8)).verdicts == ALL_PR
+    assert not residue_test(eq29_state_space(ma, C1=0.5, mu=0.8)).positive_real
 
 
 @pytest.mark.parametrize(

@@ -10,7 +10,7 @@ from pydrake.systems.primitives import ConstantVectorSource, Linearize
 
 from drake_flexloop.model import dynamics as dyn
 from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
-from drake_flexloop.model.dynamics_kernel import rigid_arm_jacobians
+from drake_flexloop.model.dynamics_kernel import rest_arm_jacobians
 from drake_flexloop.model.kinematics import arm_jacobians, rigid_inverse_kinematics
 from drake_flexloop.model.modal import modal_analysis, reference_configuration
 from drake_flexloop.model.rig import build_rig
@@ -101,7 +101,7 @@ def test_fast_rigid_jacobians_match_kinematics(rig_params):
     rig = build_rig(rig_params, modes_per_link=3)
     q = reference_configuration(rig, [-0.1, 0.65, -0.1])
     J = arm_jacobians(rig, q)
-    F = rigid_arm_jacobians(rig, q[:6])
+    F = rest_arm_jacobians(rig, q[:6])
     for a, b in zip((J["J_1theta"], J["J_1e"], J["J_2theta"], J["J_2e"]), F):
         np.testing.assert_allclose(b, a, atol=1e-13)
 
@@ -144,7 +144,7 @@ def test_torques_split_as_C1_C2(line):
     rig = r.rig
     theta, tau, tau_hat = r["theta"], r["tau"], r["tau_hat"]
     for k in range(0, len(r.t), 7):
-        J1, _, J2, _ = rigid_arm_jacobians(rig, theta[k])
+        J1, _, J2, _ = rest_arm_jacobians(rig, theta[k])
         w1 = np.linalg.solve(J1.T, tau[k, :3])
         w2 = np.linalg.solve(J2.T, tau[k, 3:])
         # the controller uses the same ideal encoder angles: exact to round-off

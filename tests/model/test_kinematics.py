@@ -3,6 +3,7 @@
 import numpy as np
 import pytest
 
+from drake_flexloop.control.mu_tip import mu_tip_pose
 from drake_flexloop.model import kinematics as kin
 from drake_flexloop.model.dynamics import null_space_basis
 from drake_flexloop.model.modal import null_space_from_svd, reference_configuration
@@ -156,13 +157,13 @@ def test_mu_tip_pose_limits(rig3):
     rng = np.random.default_rng(4)
     q = _random_q(rig3, rng)
     rho = kin.payload_pose(rig3, q)
-    np.testing.assert_allclose(kin.mu_tip_pose(rig3, q, 1.0, 0.3), rho, atol=1e-15)
+    np.testing.assert_allclose(mu_tip_pose(rig3, q, mu=1.0, C1=0.3), rho, atol=1e-15)
     r1, r2 = kin.rigid_forward_kinematics(rig3, q[:6])
-    np.testing.assert_allclose(kin.mu_tip_pose(rig3, q, 0.0, 0.3), 0.3 * r1 + 0.7 * r2, atol=1e-15)
+    np.testing.assert_allclose(mu_tip_pose(rig3, q, mu=0.0, C1=0.3), 0.3 * r1 + 0.7 * r2, atol=1e-15)
     with pytest.raises(ValueError, match="mu"):
-        kin.mu_tip_pose(rig3, q, 1.2, 0.3)
+        mu_tip_pose(rig3, q, mu=1.2, C1=0.3)
     with pytest.raises(ValueError, match="C1"):
-        kin.mu_tip_pose(rig3, q, 0.5, 1.0)
+        mu_tip_pose(rig3, q, mu=0.5, C1=1.0)
 
 
 @pytest.mark.parametrize("rho", [[-0.3, 1.4, 0.0], [2.0, 0.0, 0.0], [-0.3, 0.0, 0.0]])

@@ -117,18 +117,18 @@ def test_transfer_function_matches_direct_solution(ma3):
         Bz = ma.R[:6].T @ B_tau  # R^T [1 O]^T tau
         dz = np.linalg.solve(s**2 * ma.M_zz + ma.K_zz, Bz)
         G_direct = s * C_out @ ma.R @ dz
-        G29 = ma.transfer_function(s, C1, mu)[0]
+        G29 = ma.transfer_function(s, C1=C1, mu=mu)[0]
         np.testing.assert_allclose(G29, G_direct, rtol=1e-9, atol=1e-12 * np.abs(G_direct).max())
 
 
 def test_c_alpha_decomposition(ma3):
     """c_alpha = (1 - mu) b_alpha + mu rho_alpha, so c = b at mu = 0 (eqs. 27, 30, 31)."""
     for mu in [0.0, 0.5, 0.8, 1.0]:
-        np.testing.assert_allclose(ma3.c_modes(0.3, mu), (1 - mu) * ma3.b_modes(0.3) + mu * ma3.rho_modes, atol=1e-13)
+        np.testing.assert_allclose(ma3.c_modes(C1=0.3, mu=mu), (1 - mu) * ma3.b_modes(C1=0.3) + mu * ma3.rho_modes, atol=1e-13)
     with pytest.raises(ValueError, match="C1"):
-        ma3.b_modes(0.0)
+        ma3.b_modes(C1=0.0)
     with pytest.raises(ValueError, match="mu"):
-        ma3.c_modes(0.5, -0.1)
+        ma3.c_modes(C1=0.5, mu=-0.1)
 
 
 def test_M_ee_hat_is_schur_complement(ma3):

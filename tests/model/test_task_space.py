@@ -8,9 +8,9 @@ from drake_flexloop.model import kinematics as kin
 from drake_flexloop.model.dynamics import forward_dynamics_null_space
 from drake_flexloop.model.modal import modal_analysis
 from drake_flexloop.model.rig import build_rig
+from drake_flexloop.model.kinematics import rigid_arm_jacobians
 from drake_flexloop.model.task_space import (
     lumped_rigid_bodies,
-    rigid_arm_jacobians,
     task_space_coriolis,
     task_space_mass_matrix,
     task_space_mass_matrix_derivative,

@@ -40,7 +40,7 @@ def test_energy_conserved_unforced(rig_params):
     ctx = sim.get_mutable_context()
     qe0 = np.zeros(rig.n_e)
     qe0[0], qe0[2 * rig.N] = 0.005, -0.003  # 5 mm and -3 mm modal amplitudes, links 1 and 4
-    plant.set_initial_pose(plant.GetMyMutableContextFromRoot(ctx), rig.reference_pose, q_e=qe0)
+    plant.set_initial_pose(ctx, rig.reference_pose, q_e=qe0)
     sim.AdvanceTo(10.0)
     E = le.FindLog(ctx).data()[0]
     assert E[0] > 0
@@ -113,7 +113,10 @@ def test_controller_on_truth_plant_settles(rig_params, feedforward):
     mixing of the axes' modes and the elastic residual. A controller that
     does not settle fails.
     """
-    sc = apply_overrides(load_scenario("x_translation_c050"), plant="truth", noise=False, feedforward=feedforward)
+    # Ideal sensors: with the 1 ms quantised encoders the run is chaotic at
+    # round-off level (a 1e-15 m change of the start pose moves the RMS error
+    # by tens of per cent, docs/design.md), so a bound on it would test luck.
+    sc = apply_overrides(load_scenario("x_translation_c050"), plant="truth", sensors="ideal", feedforward=feedforward)
     r = run_scenario(sc)
     rig0 = build_rig(rig_params, modes_per_link=0)
     M = task_space_mass_matrix(rig0, np.asarray(sc.line.end))

@@ -9,7 +9,8 @@ from pydrake.autodiffutils import ExtractGradient, ExtractValue, InitializeAutoD
 
 from drake_flexloop.model import kinematics as K
 from drake_flexloop.model.rig import build_rig
-from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator, rigid_arm1_pose, tip_deflection_map
+from drake_flexloop.model.kinematics import arm1_pose_rigid
+from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator, tip_deflection_map
 
 N_MODES = 2
 INPUTS = ("theta", "theta_dot", "strain", "strain_rate")
@@ -122,12 +123,12 @@ def test_arm2_pose_from_tips_jacobians_match_finite_differences(rig, theta_ref):
     np.testing.assert_allclose(ExtractValue(J_tip_ad), J_tip, rtol=0, atol=1e-15)
 
 
-def test_rigid_arm1_pose_matches_kinematics(rig, theta_ref):
-    """rigid_arm1_pose equals rigid_forward_kinematics and J_1theta of arm_jacobians at q_e = 0."""
+def test_arm1_pose_rigid_matches_kinematics(rig, theta_ref):
+    """arm1_pose_rigid equals rigid_forward_kinematics and J_1theta of arm_jacobians at q_e = 0."""
     rng = np.random.default_rng(3)
     for _ in range(10):
         theta = theta_ref + rng.normal(0.0, 0.3, 6)
-        rho1, J = rigid_arm1_pose(rig, theta[:3])
+        rho1, J = arm1_pose_rigid(rig, theta[:3])
         q = np.zeros(rig.n)
         q[:6] = theta
         np.testing.assert_allclose(rho1, K.rigid_forward_kinematics(rig, theta)[0], rtol=0, atol=1e-12)

@@ -14,7 +14,8 @@ from drake_flexloop.systems.passivity_controller import (
     PassivityController_,
     passivity_controller_from_params,
 )
-from drake_flexloop.model.task_space import rigid_arm_jacobians, task_space_coriolis, task_space_mass_matrix, task_space_model
+from drake_flexloop.model.kinematics import rigid_arm_jacobians
+from drake_flexloop.model.task_space import task_space_coriolis, task_space_mass_matrix, task_space_model
 from drake_flexloop.control.trajectories import manoeuvre_from_params
 
 M_P = np.array([15.7, 15.7, 0.537])

@@ -1,0 +1,221 @@
+"""Putting the rig's systems together: the plant choice and the feedback wiring, once.
+
+Every diagram of the package (a scenario's simulation, the closed-loop
+linearisation, the analysis diagram of eq. 29) is built from two calls:
+
+* :func:`add_plant` adds the truth plant (:class:`FlexibleLoopPlant`, the full
+  flexible loop) or the design plant (:class:`DesignPlant`, the rigid loop
+  plus eq. 46), named ``plant``. Both have the ports of
+  :data:`~drake_flexloop.systems.design_plant.PLANT_OUTPUTS` and the input
+  ``tau``, and the same ``set_initial_pose(root_context, rho)``.
+* :func:`add_feedback` adds the measurement chain and connects it to a
+  controller system::
+
+      plant --theta, theta_dot, q_e, q_e_dot--> sensors --theta, theta_dot, strain, strain_rate-->
+            MuTipEstimator --rho, rho_dot, rho_mu, rho_mu_dot--> controller --tau--> [hold] --> plant
+
+  with ``sensors`` either :func:`add_ideal_sensors` (continuous) or
+  :func:`add_sensor_model` (sampled encoders and gauges; then a
+  ``ZeroOrderHold`` at the sample period holds the torque: a digital
+  controller with one sample of delay), and the estimator either the rig's
+  gauge fit (``"gauges"``) or the exact mu-tip of eqs. (7), (9) from the
+  plant's coordinates (``"exact"``, :class:`MuTipExact`).
+
+The controller is any Drake system with an output port ``tau`` (6, N m).
+Each of its input ports is fed by name, from the first system that offers
+that name: the estimator (``rho``, ``rho_dot``, ``rho_mu``, ``rho_mu_dot``),
+then the sensors (``theta``, ``theta_dot``, ``strain``, ``strain_rate``:
+measured), then the references (``rho_d``, ``rhodot_d``, ``rhoddot_d``),
+then the plant itself (``theta``, ``theta_dot``, ``q_e``, ``q_e_dot``, exact;
+only with the exact estimator, which has no sensors). So the paper's
+:class:`PassivityController` and a user's joint-space law (inputs ``theta``,
+``theta_dot``, ``rho_d``, say) plug in alike.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.primitives import ZeroOrderHold
+
+from drake_flexloop.model.rig import Rig
+from drake_flexloop.systems.analysis_systems import MuTipExact
+from drake_flexloop.systems.design_plant import DesignPlant
+from drake_flexloop.systems.flexible_loop_plant import FlexibleLoopPlant
+from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
+from drake_flexloop.systems.sensor_model import add_ideal_sensors, add_sensor_model
+
+__all__ = [
+    "PLANTS",
+    "SENSORS",
+    "ESTIMATORS",
+    "PLANT_SIGNALS",
+    "REFERENCE_SIGNALS",
+    "Feedback",
+    "add_plant",
+    "add_feedback",
+]
+
+#: The two plants: "truth" = full flexible loop, "design" = rigid loop + eq. (46).
+PLANTS = ("truth", "design")
+#: The two sensor models: "ideal" = the plant's states, "sampled" = encoders and gauges at the sample period.
+SENSORS = ("ideal", "sampled")
+#: The two estimators: "gauges" = the rig's strain-gauge fit (MuTipEstimator); "exact" = MuTipExact.
+ESTIMATORS = ("gauges", "exact")
+#: The plant outputs a measurement chain reads.
+PLANT_SIGNALS = ("theta", "theta_dot", "q_e", "q_e_dot")
+#: The reference signals of a controller (Section 6 trajectories).
+REFERENCE_SIGNALS = ("rho_d", "rhodot_d", "rhoddot_d")
+
+
+def _choice(name: str, value, valid) -> None:
+    if value not in valid:
+        raise ValueError(f"{name} = {value!r} is not a valid choice; valid: {', '.join(valid)}")
+
+
+def add_plant(builder: DiagramBuilder, rig: Rig, plant: str, *, mass_matrix: str = "reference",
+              forward_dynamics: str = "lilly_orin", baumgarte_rate: float | None = None,
+              damping_ratio: float = 0.0):
+    """Add the truth or the design plant to ``builder``, named ``plant``; returns it.
+
+    Parameters
+    ----------
+    plant : {"truth", "design"}
+    mass_matrix : {"reference", "current"}
+        Design plant only: where Mhat_ee of eq. (40) is evaluated.
+    forward_dynamics : {"lilly_orin", "null_space"}
+        Truth plant only: eqs. (10-12) or (13-18).
+    baumgarte_rate : float, optional
+        Loop-closure stabilisation, 1/s (default: the plants' default).
+    damping_ratio : float
+        Modal damping ratio of the elastic modes at the reference pose, >= 0.
+    """
+    _choice("plant", plant, PLANTS)
+    kw = {} if baumgarte_rate is None else {"baumgarte_rate": baumgarte_rate}
+    if plant == "truth":
+        system = FlexibleLoopPlant(rig, forward_dynamics, damping_ratio=damping_ratio, **kw)
+    else:
+        system = DesignPlant(rig, mass_matrix=mass_matrix, damping_ratio=damping_ratio, **kw)
+    return builder.AddNamedSystem("plant", system)
+
+
+@dataclass
+class Feedback:
+    """The measurement chain added by :func:`add_feedback`, and what still needs connecting.
+
+    ``plant_inputs`` maps each plant signal (:data:`PLANT_SIGNALS`) to the
+    input ports that read it; ``tau`` is the output port to connect to the
+    plant's ``tau`` (the hold's with sampled sensors). :func:`connect_plant`
+    makes both connections.
+    """
+
+    controller: object
+    estimator: object
+    sensors: object | None
+    hold: object | None
+    tau: object
+    plant_inputs: dict = field(default_factory=dict)
+
+    def connect_plant(self, builder: DiagramBuilder, plant) -> None:
+        """Connect the plant's outputs to ``plant_inputs`` and ``tau`` to the plant."""
+        for name, ports in self.plant_inputs.items():
+            for port in ports:
+                builder.Connect(plant.GetOutputPort(name), port)
+        builder.Connect(self.tau, plant.GetInputPort("tau"))
+
+
+def _output(system, name):
+    """The output port ``name`` of ``system`` (a System, or a dict of output ports), else None."""
+    if system is None:
+        return None
+    if isinstance(system, dict):
+        return system.get(name)
+    return system.GetOutputPort(name) if system.HasOutputPort(name) else None
+
+
+def _names(system):
+    if system is None:
+        return []
+    if isinstance(system, dict):
+        return list(system)
+    return [system.get_output_port(k).get_name() for k in range(system.num_output_ports())]
+
+
+def add_feedback(builder: DiagramBuilder, rig: Rig, controller, *, mu: float, C1: float,
+                 sensors: str = "ideal", estimator: str = "gauges", references=None,
+                 seed: int = 0, noise: bool = True) -> Feedback:
+    """Add sensors and estimator, and feed every input of ``controller`` by name (module docstring).
+
+    Parameters
+    ----------
+    controller : System
+        Already added to ``builder``; an output port ``tau`` (6, N m).
+    mu, C1 : float
+        Of the estimator (eqs. 7-9), by keyword.
+    sensors : {"ideal", "sampled"}
+        Sampled sensors also add the torque hold (``ZeroOrderHold`` at the
+        sensor period).
+    estimator : {"gauges", "exact"}
+        The exact mu-tip reads the plant's coordinates (ideal sensors only).
+    references : System or dict, optional
+        A system with outputs ``rho_d``, ``rhodot_d``, ``rhoddot_d`` (for
+        example :class:`TrajectorySource`), already added; or a dict of
+        those names to output ports.
+    seed, noise
+        Of the sampled sensors.
+
+    Raises
+    ------
+    ValueError
+        For an unknown choice, the exact estimator with sampled sensors, or a
+        controller input port that nothing provides (the message lists what
+        is available).
+    """
+    _choice("sensors", sensors, SENSORS)
+    _choice("estimator", estimator, ESTIMATORS)
+    if not controller.HasOutputPort("tau"):
+        raise ValueError(f"the controller {controller.get_name()!r} has no output port 'tau' (6 joint torques, N m)")
+    plant_inputs = {name: [] for name in PLANT_SIGNALS}
+    sens = None
+    if estimator == "gauges":
+        est = builder.AddNamedSystem("estimator", MuTipEstimator(rig, mu=mu, C1=C1, sensors=rig.params.sensors))
+        if sensors == "ideal":
+            sens = add_ideal_sensors(builder, rig, rig.params.sensors)
+            wired = PLANT_SIGNALS
+        else:
+            sens = add_sensor_model(builder, rig, rig.params.sensors, seed=seed, noise=noise)
+            wired = ("theta", "q_e")
+        for name in wired:
+            plant_inputs[name].append(sens.GetInputPort(name))
+        for name in ("theta", "theta_dot", "strain", "strain_rate"):
+            builder.Connect(sens.GetOutputPort(name), est.GetInputPort(name))
+    else:
+        if sensors != "ideal":
+            raise ValueError("estimator = 'exact' reads the plant's coordinates; valid only with sensors = 'ideal'")
+        est = builder.AddNamedSystem("estimator", MuTipExact(rig, mu=mu, C1=C1))
+        for name in PLANT_SIGNALS:
+            plant_inputs[name].append(est.GetInputPort(name))
+    for i in range(controller.num_input_ports()):
+        port = controller.get_input_port(i)
+        name = port.get_name()
+        source = _output(est, name) or _output(sens, name) or _output(references, name)
+        if source is not None:
+            builder.Connect(source, port)
+        elif name in PLANT_SIGNALS and sens is None:
+            plant_inputs[name].append(port)
+        else:
+            offered = _names(est) + _names(sens) + _names(references)
+            if sens is None:
+                offered += list(PLANT_SIGNALS)
+            raise ValueError(f"controller input port {name!r} is not provided; available: {', '.join(offered)}")
+    hold = None
+    tau = controller.GetOutputPort("tau")
+    if sensors == "sampled":
+        # A digital controller: the torque is held between sensor samples. The
+        # hold samples the controller output computed from the previous sensor
+        # sample: one sample period of delay, as on the rig.
+        hold = builder.AddNamedSystem("torque_hold", ZeroOrderHold(rig.params.sensors.sample_period, 6))
+        builder.Connect(tau, hold.get_input_port())
+        tau = hold.get_output_port()
+    return Feedback(controller, est, sens, hold, tau, plant_inputs)
