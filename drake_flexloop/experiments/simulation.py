@@ -304,12 +304,21 @@ def run_scenario(sc: Scenario, *, progress: bool = False, built: BuiltScenario |
     signals = {k: v[: len(t)] for k, v in signals.items()}
     signals["tip_deflection"] = _tip_deflections(rig, signals["q_e"])
     summary = _summary(sc, signals, wall, built.build_time_s)
+    if built.controller is not None:
+        summary["controller"] = _system_class_name(built.controller)
     summary["num_derivative_evaluations"] = int(sim.get_integrator().get_num_derivative_evaluations())
     summary["num_steps"] = int(sim.get_integrator().get_num_steps_taken())
     if sc.sample_times:
         ts = sorted(samples)
         summary["samples"] = {"t": ts, "rho": [samples[k].tolist() for k in ts]}
     return SimulationResult(sc, rig, t, signals, summary)
+
+
+def _system_class_name(system) -> str:
+    """The class name of a system, without the scalar-type suffix of a TemplateSystem."""
+    name = type(system).__name__
+    marker = "_\N{MATHEMATICAL SCRIPT CAPITAL T}"  # TemplateSystem instantiations: Name_<T>float<U>
+    return name[: name.index(marker)] if marker in name else name
 
 
 def _tip_deflections(rig: Rig, q_e):
