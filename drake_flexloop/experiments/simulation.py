@@ -317,7 +317,7 @@ def run_scenario(sc: Scenario, *, progress: bool = False, built: BuiltScenario |
 def _system_class_name(system) -> str:
     """The class name of a system, without the scalar-type suffix of a TemplateSystem."""
     name = type(system).__name__
-    marker = "_\N{MATHEMATICAL SCRIPT CAPITAL T}"  # TemplateSystem instantiations: Name_<T>float<U>
+    marker = "_\N{MATHEMATICAL BOLD SCRIPT CAPITAL T}"  # TemplateSystem instantiations: Name_<T>float<U>
     return name[: name.index(marker)] if marker in name else name
 
 
