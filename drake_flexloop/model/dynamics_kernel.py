@@ -32,6 +32,25 @@ __all__ = ["HAVE_NUMBA", "FastDynamics", "rest_arm_jacobians", "tip_maps", "flex
 
 
 @_njit
+def _wrap(a):
+    """a wrapped to (-pi, pi]: the compiled twin of scalar_math.wrap_angle."""
+    return a - 2.0 * np.pi * np.ceil((a - np.pi) / (2.0 * np.pi))
+
+
+@_njit
+def _tip_values(Q, Qd, psi_tip, dpsi_tip, b, N):
+    """Tip deflection v(l), slope v'(l) and slope rate of body b from its elastic coordinates."""
+    v = 0.0
+    vp = 0.0
+    vpd = 0.0
+    for i in range(N):
+        v += Q[b, i] * psi_tip[b, i]
+        vp += Q[b, i] * dpsi_tip[b, i]
+        vpd += Qd[b, i] * dpsi_tip[b, i]
+    return v, vp, vpd
+
+
+@_njit
 def _point(Jp, ap, c, s, bd, Arow, col0, N, r0, r1, rq, rqq0, rqq1, u0, Qd_b, J, a):
     """World-frame Jacobian J (2, npad) and bias a (2,) of a body point.
 
@@ -112,13 +131,7 @@ def _kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
         bd = bdot[b]
         col0 = 6 + b * N
         Arow = A[b]
-        v = 0.0
-        vp = 0.0
-        vpd = 0.0
-        for i in range(N):
-            v += Q[b, i] * psi_tip[b, i]
-            vp += Q[b, i] * dpsi_tip[b, i]
-            vpd += Qd[b, i] * dpsi_tip[b, i]
+        v, vp, vpd = _tip_values(Q, Qd, psi_tip, dpsi_tip, b, N)
         cv = np.cos(vp)
         sv = np.sin(vp)
         if b == 2:
@@ -188,13 +201,7 @@ def _kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
             rqq0 = 0.0
             rqq1 = 0.0
         else:
-            v = 0.0
-            vp = 0.0
-            vpd = 0.0
-            for i in range(N):
-                v += Q[b, i] * psi_tip[b, i]
-                vp += Q[b, i] * dpsi_tip[b, i]
-                vpd += Qd[b, i] * dpsi_tip[b, i]
+            v, vp, vpd = _tip_values(Q, Qd, psi_tip, dpsi_tip, b, N)
             cv = np.cos(vp)
             sv = np.sin(vp)
             x = s_len[b]
@@ -233,11 +240,7 @@ def _kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     for b in range(2):
         c = np.cos(beta[b])
         s = np.sin(beta[b])
-        v = 0.0
-        vp = 0.0
-        for i in range(N):
-            v += Q[b, i] * psi_tip[b, i]
-            vp += Q[b, i] * dpsi_tip[b, i]
+        v, vp, _ = _tip_values(Q, Qd, psi_tip, dpsi_tip, b, N)
         r0 = tip_x[b] + s_len[b] * np.cos(vp)
         r1 = v + s_len[b] * np.sin(vp)
         p[0] += c * r0 - s * r1
@@ -247,7 +250,7 @@ def _kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     g[0] = p[0] + c * xP - pos2[0]
     g[1] = p[1] + s * xP - pos2[1]
     dphi = beta[2] - beta_b[2]
-    g[2] = dphi - 2.0 * np.pi * np.ceil((dphi - np.pi) / (2.0 * np.pi))
+    g[2] = _wrap(dphi)
     gdot = Jc @ qd
     Jdqd = a1 - a2
     # ---- Lilly-Orin (10-12)
@@ -563,8 +566,8 @@ def _pose_kernel(q, N, tip_x, s_len, psi_tip, dpsi_tip, xP, LP, j1, j6):
     rho2[0] = qx - np.cos(g) * (LP - xP)
     rho2[1] = qy - np.sin(g) * (LP - xP)
     rho2[2] = g - np.pi
-    for r in (rho1, rho2):
-        r[2] = r[2] - 2.0 * np.pi * np.ceil((r[2] - np.pi) / (2.0 * np.pi))
+    rho1[2] = _wrap(rho1[2])
+    rho2[2] = _wrap(rho2[2])
     return rho1, rho2
 
 

@@ -20,6 +20,7 @@ from drake_flexloop.model.dynamics_kernel import FastDynamics, payload_poses
 from drake_flexloop.model.kinematics import arm_kinematics, close_loop, closure_residual, rigid_inverse_kinematics
 from drake_flexloop.model.modal import modal_damping_matrix
 from drake_flexloop.model.rig import Rig
+from drake_flexloop.model.scalar_math import wrap_angle
 from drake_flexloop.systems.rigid_loop_plant import DEFAULT_BAUMGARTE_RATE, own_context
 
 __all__ = ["FlexibleLoopPlant_", "FlexibleLoopPlant", "FORWARD_DYNAMICS"]
@@ -91,7 +92,7 @@ def FlexibleLoopPlant_(T):
             if T == float:
                 r1, r2 = payload_poses(self._rig, q)
                 g = r1 - r2
-                g[2] -= 2 * np.pi * np.ceil((g[2] - np.pi) / (2 * np.pi))
+                g[2] = wrap_angle(g[2])
                 output.SetFromVector(g)
             else:
                 output.SetFromVector(closure_residual(self._rig, q))
