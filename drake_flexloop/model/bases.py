@@ -1233,20 +1233,22 @@ class ClampedFreeStaticBasis(_CombinationBasis):
     """
 
     name: ClassVar[str] = "clamped_free_static"
+    _mode_family: ClassVar[type] = ClampedFreeBasis
 
     def __init__(self, length: float, n: int) -> None:
         super().__init__(length, n)
         self._n_static = min(self.n, 2)
-        self._modes = ClampedFreeBasis(self.length, max(self.n - 2, 0))
+        self._modes = self._mode_family(self.length, max(self.n - 2, 0))
         self._orthogonalise()
 
     def _raw(self, x: FloatArray, order: int) -> FloatArray:
+        """The static tip shapes (up to 2), then the modes of ``_mode_family``."""
         static = _static_shapes(x, self.length, order)[:, : self._n_static]
         return np.hstack([static, _modes_derivative(self._modes, x, order)])
 
 
 @register_basis
-class CraigBamptonBasis(_CombinationBasis):
+class CraigBamptonBasis(ClampedFreeStaticBasis):
     """Static tip shapes plus clamped-clamped (fixed-interface) modes: Craig-Bampton for one link.
 
     The component-mode synthesis of Craig and Bampton (AIAA J. 6(7), 1968)
@@ -1269,16 +1271,7 @@ class CraigBamptonBasis(_CombinationBasis):
     """
 
     name: ClassVar[str] = "craig_bampton"
-
-    def __init__(self, length: float, n: int) -> None:
-        super().__init__(length, n)
-        self._n_static = min(self.n, 2)
-        self._modes = _ClampedClampedModes(self.length, max(self.n - 2, 0))
-        self._orthogonalise()
-
-    def _raw(self, x: FloatArray, order: int) -> FloatArray:
-        static = _static_shapes(x, self.length, order)[:, : self._n_static]
-        return np.hstack([static, _modes_derivative(self._modes, x, order)])
+    _mode_family: ClassVar[type] = _ClampedClampedModes
 
 
 @register_basis
