@@ -15,7 +15,9 @@ import matplotlib
 
 matplotlib.use("Agg")
 
-from drake_flexloop.analysis.basis_convergence import convergence_study, format_report, plot_convergence  # noqa: E402
+from drake_flexloop.analysis.basis_convergence import convergence_study, format_report  # noqa: E402
+from drake_flexloop.plots import save  # noqa: E402
+from drake_flexloop.plots.convergence_figures import basis_convergence_figure  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DOC = REPO_ROOT / "docs" / "basis_convergence.md"
@@ -25,8 +27,7 @@ FIGURE = DOC.with_suffix(".png")
 def main() -> int:
     start = time.perf_counter()
     study = convergence_study(progress=lambda msg: print(msg, file=sys.stderr, flush=True))
-    DOC.parent.mkdir(parents=True, exist_ok=True)
-    plot_convergence(study).savefig(FIGURE, dpi=110)
+    save(basis_convergence_figure(study), FIGURE)
     DOC.write_text(format_report(study, figure=FIGURE.name))
     elapsed = time.perf_counter() - start
     for basis in study.bases:

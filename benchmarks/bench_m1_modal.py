@@ -30,7 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
-from drake_flexloop.plots.modal_figures import PAPER_TABLE3_HZ
+from drake_flexloop.analysis.frequency_convergence import PAPER_TABLE3_HZ
 from drake_flexloop.model.modal import modal_analysis
 from drake_flexloop.model.params import load_rig
 from drake_flexloop.model.rig import build_rig

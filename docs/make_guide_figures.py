@@ -20,11 +20,11 @@ import json
 import sys
 from pathlib import Path
 
-from drake_flexloop.plots.animation import rig_figure
 from drake_flexloop.cli import main
-from drake_flexloop.plots.modal_figures import save
 from drake_flexloop.model.params import load_rig
 from drake_flexloop.model.rig import build_rig
+from drake_flexloop.plots import save
+from drake_flexloop.plots.animation import rig_figure
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "guide"

@@ -251,7 +251,7 @@ def _add_modes_parser(sub) -> None:
 
 def _modes_report(ma, model: str) -> dict[str, Any]:
     """The JSON-ready summary of one modal analysis (the ``modes --json`` output)."""
-    from drake_flexloop.plots.modal_figures import PAPER_TABLE3_EXPERIMENT_HZ, PAPER_TABLE3_HZ
+    from drake_flexloop.analysis.frequency_convergence import PAPER_TABLE3_EXPERIMENT_HZ, PAPER_TABLE3_HZ
 
     f = np.asarray(ma.frequencies_hz, dtype=float)
     k = min(len(f), len(PAPER_TABLE3_HZ))
@@ -296,29 +296,31 @@ def _modes_table(report: dict[str, Any], rows: int = TABLE_ROWS) -> str:
 
 def _modes_figures(ma, params: RigParams, args: argparse.Namespace) -> list[Path]:
     """Write Figs. 4-7 into ``args.out``; returns the paths."""
+    from drake_flexloop.analysis.modal_sweeps import nodal_quality_vs_payload_scale, sweep_y
     from drake_flexloop.plots import modal_figures as figures
+    from drake_flexloop.plots import save
 
     rho, N, basis = ma.rho, ma.rig.N, ma.rig.basis_name
     k = args.sweep_points
     written = []
     fig = figures.mode_shapes_figure(ma, n_modes=min(6, ma.rig.n_e))
-    written.append(figures.save(fig, args.out / MODES_FIGURES[4]))
+    written.append(save(fig, args.out / MODES_FIGURES[4]))
 
     eps = np.logspace(np.log10(EPS_P_RANGE[0]), np.log10(EPS_P_RANGE[1]), k)
-    data5 = figures.nodal_quality_vs_payload_scale(
+    data5 = nodal_quality_vs_payload_scale(
         params, eps, N, rho=rho, basis=basis, progress=_StderrProgress("Fig. 5 sweep, eps_P")
     )
-    written.append(figures.save(figures.nodal_quality_vs_payload_scale_figure(data5), args.out / MODES_FIGURES[5]))
+    written.append(save(figures.nodal_quality_vs_payload_scale_figure(data5), args.out / MODES_FIGURES[5]))
 
     ys = np.linspace(Y_RANGE[0], Y_RANGE[1], k)
-    data67 = figures.sweep_y(
+    data67 = sweep_y(
         params, ys, x=float(rho[0]), phi=float(rho[2]), modes_per_link=N, basis=basis,
         progress=_StderrProgress("Figs. 6-7 sweep, y"),
     )
     for y, reason in data67["skipped"]:
         print(f"{PROG} modes: skipped y = {y:g} m in Figs. 6-7: {reason}", file=sys.stderr)
-    written.append(figures.save(figures.nodal_quality_vs_y_figure(data67), args.out / MODES_FIGURES[6]))
-    written.append(figures.save(figures.frequencies_vs_y_figure(data67), args.out / MODES_FIGURES[7]))
+    written.append(save(figures.nodal_quality_vs_y_figure(data67), args.out / MODES_FIGURES[6]))
+    written.append(save(figures.frequencies_vs_y_figure(data67), args.out / MODES_FIGURES[7]))
     return written
 
 
@@ -378,19 +380,21 @@ def _add_convergence_parser(sub) -> None:
 
 def cmd_convergence(args: argparse.Namespace) -> int:
     """``convergence``: write ``convergence.md`` and ``convergence.png`` into ``--out``."""
-    from drake_flexloop.plots import modal_figures as figures
+    from drake_flexloop.analysis.frequency_convergence import convergence_markdown, frequency_convergence
     from drake_flexloop.model.bases import available_bases
+    from drake_flexloop.plots import save
+    from drake_flexloop.plots.convergence_figures import frequency_convergence_figure
 
     params, model = _load_params(args)
     basis = params.flexibility.basis if args.basis is None else args.basis
     if basis not in available_bases():
         raise CliError(f"unknown basis {basis!r}; valid values of basis: {', '.join(available_bases())}")
     Ns = sorted(set(args.table_modes) | set(args.figure_modes) | {10})
-    data = figures.frequency_convergence(
+    data = frequency_convergence(
         params, Ns, n_modes=args.n_modes, basis=basis, progress=_StderrProgress("convergence, N")
     )
-    fig_path = figures.save(figures.frequency_convergence_figure(data), args.out / "convergence.png")
-    text = figures.convergence_markdown(data, args.table_modes, figure_file=fig_path.name, source=model)
+    fig_path = save(frequency_convergence_figure(data), args.out / "convergence.png")
+    text = convergence_markdown(data, args.table_modes, figure_file=fig_path.name, source=model)
     md_path = args.out / "convergence.md"
     md_path.write_text(text, encoding="utf-8")
     print(f"wrote {md_path}")
@@ -426,7 +430,9 @@ def _add_bases_parser(sub) -> None:
 
 def cmd_bases(args: argparse.Namespace) -> int:
     """``bases``: write ``basis_convergence.md`` and ``basis_convergence.png`` into ``--out``."""
-    from drake_flexloop.analysis.basis_convergence import convergence_study, format_report, plot_convergence
+    from drake_flexloop.analysis.basis_convergence import convergence_study, format_report
+    from drake_flexloop.plots import save
+    from drake_flexloop.plots.convergence_figures import basis_convergence_figure
 
     params, _ = _load_params(args)
     try:
@@ -436,9 +442,7 @@ def cmd_bases(args: argparse.Namespace) -> int:
         )
     except ValueError as err:  # unknown basis
         raise CliError(str(err)) from None
-    args.out.mkdir(parents=True, exist_ok=True)
-    fig_path = args.out / "basis_convergence.png"
-    plot_convergence(study).savefig(fig_path, dpi=110)
+    fig_path = save(basis_convergence_figure(study), args.out / "basis_convergence.png")
     md_path = args.out / "basis_convergence.md"
     md_path.write_text(format_report(study, figure=fig_path.name, command=f"{PROG} bases"), encoding="utf-8")
     print(f"wrote {md_path}")
@@ -575,8 +579,8 @@ def _write_simulation_logs(result, sc, out: Path) -> list[Path]:
 
 def _write_simulation_figures(result, sc, out: Path) -> list[Path]:
     """The figures of the scenario's manoeuvre (:data:`SIMULATE_FIGURES`) in ``out``."""
+    from drake_flexloop.plots import save
     from drake_flexloop.plots import simulation_figures as sim_figures
-    from drake_flexloop.plots.modal_figures import save
 
     draw = {
         "tracking": sim_figures.tracking_figure,

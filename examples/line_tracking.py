@@ -17,9 +17,9 @@ import argparse
 import os
 from pathlib import Path
 
-from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
-from drake_flexloop.plots.modal_figures import save
 from drake_flexloop.experiments.scenario import load_scenario
+from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
+from drake_flexloop.plots import save
 from drake_flexloop.plots.simulation_figures import tracking_figure
 
 

@@ -29,10 +29,10 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from drake_flexloop.analysis.analysis_diagram import linearize_analysis
-from drake_flexloop.plots.modal_figures import save
-from drake_flexloop.model.params import load_rig
 from drake_flexloop.analysis.positive_real import passivity_index
+from drake_flexloop.model.params import load_rig
 from drake_flexloop.model.rig import build_rig
+from drake_flexloop.plots import save
 
 
 def main(argv=None):

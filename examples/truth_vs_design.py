@@ -21,8 +21,8 @@ from pathlib import Path
 import numpy as np
 
 from drake_flexloop.experiments.simulation import apply_overrides, run_scenario
-from drake_flexloop.plots.modal_figures import save
 from drake_flexloop.experiments.scenario import load_scenario
+from drake_flexloop.plots import save
 from drake_flexloop.plots.simulation_figures import tracking_comparison_figure
 
 

@@ -25,9 +25,10 @@ A basis whose link Gram matrix int rho phi phi^T becomes too ill-conditioned
 (``ILL_CONDITIONED``), or whose eigenproblem fails, is reported as such at
 that count and not computed beyond it, rather than crashing the study.
 
-Library functions return data; :func:`format_report` and
-:func:`plot_convergence` turn a study into markdown and a figure, and
-``benchmarks/bench_basis_convergence.py`` writes them to ``docs/``.
+Library functions return data; :func:`format_report` turns a study into
+markdown, :func:`drake_flexloop.plots.convergence_figures.basis_convergence_figure`
+draws it, and ``drake-flexloop bases`` (or
+``benchmarks/bench_basis_convergence.py``) writes both to ``docs/``.
 """
 
 from __future__ import annotations
@@ -38,6 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from drake_flexloop.analysis.frequency_convergence import PAPER_TABLE3_HZ
 from drake_flexloop.model import bases as beam
 from drake_flexloop.model.modal import modal_analysis
 from drake_flexloop.model.params import RigParams, load_rig
@@ -52,7 +54,6 @@ __all__ = [
     "TABLE3_HZ",
     "convergence_study",
     "format_report",
-    "plot_convergence",
     "richardson_extrapolate",
 ]
 
@@ -67,7 +68,7 @@ ILL_CONDITIONED = 1e12
 ACCEPTANCE_TOLERANCE = 2.5e-3
 
 #: Table 3 of the paper, numerical column (10 clamped-free modes per link), Hz.
-TABLE3_HZ = np.array([4.1, 5.4, 8.4, 9.8, 27.3, 29.6])
+TABLE3_HZ = np.array(PAPER_TABLE3_HZ)
 
 #: Display order of the bases in tables and figures: the paper's first.
 _ORDER = ("clamped_free", "loaded", "clamped_free_static", "craig_bampton", "polynomial", "legendre")
@@ -639,46 +640,3 @@ def format_report(
         "`models/testbed.yaml` so that Table 3 (10 modes per link) is reproduced as published.")
     add("")
     return "\n".join(line for line in lines if line is not None) + "\n"
-
-
-def plot_convergence(study: ConvergenceStudy, *, floor: float = 1e-10):
-    """Max relative error over the first six and the first ``n_modes`` modes against N, log y.
-
-    One curve per basis; an 'x' marks the count where a basis became
-    ill-conditioned or failed; the dashed line is the 0.25 % acceptance
-    tolerance. Errors below ``floor`` (rounding) are drawn at ``floor``.
-    Returns the matplotlib Figure.
-    """
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(10.0, 4.2), layout="constrained")
-    axes = fig.subplots(1, 2, sharey=True)
-    styles = {
-        "clamped_free": ("C0", "o"),
-        "loaded": ("C1", "s"),
-        "clamped_free_static": ("C2", "^"),
-        "craig_bampton": ("C3", "v"),
-        "polynomial": ("C4", "D"),
-        "legendre": ("C5", "."),
-    }
-    for ax, n in zip(axes, (6, study.n_modes), strict=True):
-        for b in study.bases:
-            seq = study.sequences[b]
-            err = study.max_error(b, n)
-            color, marker = styles.get(b, ("k", "x"))
-            ax.semilogy(seq.counts, np.maximum(err, floor), marker=marker, ms=3, lw=1.2, color=color, label=b)
-            fail = seq.first_failure()
-            last = seq.last_meaningful_count()
-            if fail is not None and last is not None:
-                ax.semilogy([fail[0]], [np.maximum(err[seq.counts == last][0], floor)], "x", ms=9, mew=2,
-                            color=color)
-        ax.axhline(ACCEPTANCE_TOLERANCE, color="k", ls="--", lw=0.8)
-        ax.set_xlabel("shape functions per link N")
-        ax.set_title(f"max relative error, modes 1-{n}")
-        ax.grid(True, which="major", alpha=0.3)
-        ax.set_xlim(0, int(max(s.counts.max() for s in study.sequences.values())) + 1)
-    axes[0].set_ylabel(f"|f / f_ref - 1| (f_ref: {study.reference_basis}, N = {study.reference_count})")
-    axes[0].legend(fontsize=8, loc="upper right")
-    axes[1].text(0.98, ACCEPTANCE_TOLERANCE * 1.3, "0.25 %", transform=axes[1].get_yaxis_transform(),
-                 ha="right", va="bottom", fontsize=8)
-    return fig

@@ -53,7 +53,7 @@ def compare_plants(sc: Scenario, *, progress: bool = False) -> dict:
 
 def write_comparison(sc: Scenario, out_dir, *, progress: bool = False) -> dict:
     """Run :func:`compare_plants`, write ``<name>_design_vs_truth.png`` and ``.json`` into out_dir."""
-    from drake_flexloop.plots.modal_figures import save
+    from drake_flexloop.plots import save
     from drake_flexloop.plots.simulation_figures import tracking_comparison_figure
 
     out = Path(out_dir)

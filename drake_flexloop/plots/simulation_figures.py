@@ -2,7 +2,7 @@
 
 Each figure function takes one :class:`~drake_flexloop.experiments.simulation.SimulationResult`
 (or a labelled set of them) and returns a :class:`matplotlib.figure.Figure`,
-built without pyplot; :func:`drake_flexloop.plots.modal_figures.save` writes it. The
+built without pyplot; :func:`drake_flexloop.plots.save` writes it. The
 "desired" curves are computed by the data functions here from the run's own
 scenario and logs, so a result alone is enough:
 

@@ -7,9 +7,9 @@ from drake_flexloop.analysis.basis_convergence import (
     ConvergenceStudy,
     convergence_study,
     format_report,
-    plot_convergence,
     richardson_extrapolate,
 )
+from drake_flexloop.plots.convergence_figures import basis_convergence_figure
 
 
 def test_richardson_recovers_a_pure_power_law():
@@ -84,7 +84,7 @@ def test_report_and_figure(study):
     assert "## Converged values" in text and "## Recommendation" in text
     assert "| `legendre` | 2 |" in text and "| `polynomial` | 8 |" in text
     assert "ill-conditioned" in text
-    fig = plot_convergence(study)
+    fig = basis_convergence_figure(study)
     assert len(fig.axes) == 2
 
 
