@@ -82,6 +82,9 @@ def figure(rows):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from drake_flexloop.plots import save
+    from drake_flexloop.plots.passivity_figures import PASSIVITY_DPI
+
     labels = [f"{r['plant']}\nN = {r['modes_per_link']}\n({r['states_linearized']} -> {r['states_minimal']})" for r in rows]
     parts = [("linearize_s", "Drake Linearize"), ("minimal_realization_s", "minimal realisation"),
              ("residue_verdict_s", "residue verdict")]
@@ -101,9 +104,7 @@ def figure(rows):
                  fontsize=9)
     ax.legend(fontsize=8)
     fig.tight_layout()
-    FIG.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(FIG, dpi=150)
-    plt.close(fig)
+    save(fig, FIG, dpi=PASSIVITY_DPI)
 
 
 def main() -> int:

@@ -38,6 +38,12 @@ Commands (one ``cmd_<name>`` function each, thin over the library):
     eigenvalues (:mod:`drake_flexloop.analysis.passivity_report`); ``--json`` prints
     one JSON object, otherwise a table and figures into ``--out``.
 
+``passivity-maps``
+    Regenerates the passivity maps of the truth plant (the index against mu,
+    payload scale, workspace and C1; :mod:`drake_flexloop.analysis.passivity_maps`)
+    as JSON and PNG files and the closed-loop study as JSON into ``--out``
+    (default ``docs/passivity``), with ``--workers`` processes.
+
 ``animate``
     Simulates a scenario (flags ``--plant``, ``--duration``) and writes a
     standalone HTML animation of the rig (:mod:`drake_flexloop.plots.animation`)
@@ -65,6 +71,7 @@ import argparse
 import json
 import os
 import sys
+import time
 from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
@@ -86,6 +93,7 @@ __all__ = [
     "cmd_simulate",
     "cmd_animate",
     "cmd_passivity",
+    "cmd_passivity_maps",
     "SIMULATE_FIGURES",
 ]
 
@@ -201,19 +209,32 @@ def _build_rig(params: RigParams, modes_per_link: int, basis: str):
 
 
 class _StderrProgress:
-    """A counter line on stderr: rewritten in place on a terminal, else a few checkpoints."""
+    """A counter line on stderr: rewritten in place on a terminal, else a few checkpoints.
 
-    def __init__(self, label: str, stream=None):
+    ``unit`` follows the count (``"3/21 points"``); with ``elapsed`` the
+    seconds since the counter was made follow it too.
+    """
+
+    def __init__(self, label: str, stream=None, *, unit: str = "", elapsed: bool = False):
         self.label = label
         self.stream = sys.stderr if stream is None else stream
         self.tty = bool(getattr(self.stream, "isatty", lambda: False)())
+        self.unit = f" {unit}" if unit else ""
+        self.clock = time.perf_counter if elapsed else None
+        self.t0 = time.perf_counter()
+
+    def _text(self, done: int, total: int) -> str:
+        text = f"{self.label}: {done}/{total}{self.unit}"
+        if self.clock is not None:
+            text += f", {self.clock() - self.t0:6.1f} s"
+        return text
 
     def __call__(self, done: int, total: int) -> None:
         if self.tty:
             end = "\n" if done == total else ""
-            self.stream.write(f"\r{self.label}: {done}/{total}{end}")
+            self.stream.write(f"\r{self._text(done, total)}{end}")
         elif done == total or done in {total // 4, total // 2, (3 * total) // 4} - {0}:
-            self.stream.write(f"{self.label}: {done}/{total}\n")
+            self.stream.write(f"{self._text(done, total)}\n")
         self.stream.flush()
 
 
@@ -694,8 +715,9 @@ def _add_passivity_parser(sub) -> None:
 
 def cmd_passivity(args: argparse.Namespace) -> int:
     """``passivity``: the report of :func:`drake_flexloop.analysis.passivity_report.passivity_report`."""
-    from drake_flexloop.analysis.passivity_report import REPORT_FIGURES, closed_loop_figure, hermitian_part_figure, passivity_report
-    from drake_flexloop.analysis.passivity_report import residue_asymmetry_figure, save
+    from drake_flexloop.analysis.passivity_report import REPORT_FIGURES, passivity_report
+    from drake_flexloop.plots import save
+    from drake_flexloop.plots.passivity_figures import PASSIVITY_DPI, REPORT_FIGURE_FUNCTIONS
 
     params, model = _load_params(args)
     mu = params.controller.mu_line if args.mu is None else args.mu
@@ -719,10 +741,9 @@ def cmd_passivity(args: argparse.Namespace) -> int:
         print(json.dumps(_json_ready(report), indent=2))
         return 0
     print(_passivity_table(report))
-    figs = {"hermitian": hermitian_part_figure, "residues": residue_asymmetry_figure, "closed_loop": closed_loop_figure}
     print()
-    for key, make in figs.items():
-        path = save(make(report), args.out / REPORT_FIGURES[key])
+    for key, make in REPORT_FIGURE_FUNCTIONS.items():
+        path = save(make(report), args.out / REPORT_FIGURES[key], dpi=PASSIVITY_DPI)
         print(f"wrote {_display_path(path)}")
     return 0
 
@@ -757,6 +778,59 @@ def _passivity_table(r: dict[str, Any]) -> str:
             f"exact mu-tip {cl['continuous_exact_mu_tip']['verdict']} (max Re {cl['continuous_exact_mu_tip']['max_real_eig']:.4g})"
         )
     return "\n".join(rows)
+
+
+# ---------------------------------------------------------------------------
+# passivity-maps
+# ---------------------------------------------------------------------------
+
+#: The studies of ``passivity-maps --only``, in run order: the names of
+#: :data:`drake_flexloop.analysis.passivity_maps.STUDIES` (repeated here so that
+#: building the parser does not import that module and its Drake diagrams).
+PASSIVITY_MAP_STUDIES = ("mu", "payload", "workspace", "C1", "closed_loop")
+
+
+def _add_passivity_maps_parser(sub) -> None:
+    p = sub.add_parser(
+        "passivity-maps",
+        help="the truth plant's passivity index across mu, payload, workspace and C1, and the closed-loop study",
+        description=(
+            "Regenerates the passivity maps of the truth plant (nu against mu, payload scale, workspace and C1, "
+            "with the undamped residue asymmetry) as JSON and PNG files, and the closed-loop study of eq. (54) "
+            "as JSON, into --out; progress on stderr. The full set takes about 15 min on 2 CPUs."
+        ),
+    )
+    p.add_argument("--model", metavar="PATH", type=Path, default=None,
+                   help="rig parameter file (default: models/testbed.yaml of the package)")
+    p.add_argument("--out", metavar="DIR", type=Path, default=Path("docs/passivity"),
+                   help="output directory (default: docs/passivity)")
+    p.add_argument("--modes-per-link", metavar="N", type=_positive_int, default=10,
+                   help="assumed modes per link (default: 10)")
+    p.add_argument("--workers", metavar="K", type=_positive_int, default=max(1, os.cpu_count() or 1),
+                   help="worker processes (default: the number of CPUs)")
+    p.add_argument("--only", metavar="NAME", nargs="+", choices=PASSIVITY_MAP_STUDIES,
+                   default=list(PASSIVITY_MAP_STUDIES),
+                   help=f"studies to run (default: all of {' '.join(PASSIVITY_MAP_STUDIES)})")
+    p.set_defaults(func=cmd_passivity_maps)
+
+
+def cmd_passivity_maps(args: argparse.Namespace) -> int:
+    """``passivity-maps``: each study of ``--only`` as ``<name>.json`` (a map also ``<name>.png``) in ``--out``."""
+    from drake_flexloop.analysis.passivity_maps import MAP_FILES, run_map
+    from drake_flexloop.plots import save
+    from drake_flexloop.plots.passivity_figures import MAP_FIGURES, PASSIVITY_DPI
+
+    params, _ = _load_params(args)
+    args.out.mkdir(parents=True, exist_ok=True)
+    for key in args.only:
+        progress = _StderrProgress(key, unit="points", elapsed=True)
+        data = run_map(key, params, modes_per_link=args.modes_per_link, workers=args.workers, progress=progress)
+        written = [args.out / f"{MAP_FILES[key]}.json"]
+        written[0].write_text(json.dumps(data, indent=1), encoding="utf-8")
+        if key in MAP_FIGURES:
+            written.append(save(MAP_FIGURES[key](data), args.out / f"{MAP_FILES[key]}.png", dpi=PASSIVITY_DPI))
+        print(f"{key}: {', '.join(str(path) for path in written)} ({data['wall_time_s']:.1f} s)")
+    return 0
 
 
 # ---------------------------------------------------------------------------
@@ -842,6 +916,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_simulate_parser(sub)
     _add_animate_parser(sub)
     _add_passivity_parser(sub)
+    _add_passivity_maps_parser(sub)
     return parser
 
 

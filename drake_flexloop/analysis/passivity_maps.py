@@ -19,20 +19,21 @@ The sweeps (module functions returning data):
 * :func:`nu_vs_C1` against the load share.
 
 They run their points in parallel processes (``workers``) and report
-progress through a ``progress(done, total)`` callback. The ``*_figure``
-functions plot them; :func:`write_maps` runs all four and writes JSON and
-PNG files. :func:`payload_only_coupling` builds Lemma 3's exact nodal
-limit for the modal formula (29).
+progress through a ``progress(done, total)`` callback.
+:func:`closed_loop_study` runs the closed loop of eq. (54) on both plants;
+:func:`run_map` runs one of these studies by name, as
+``drake-flexloop passivity-maps`` does to regenerate ``docs/passivity/``.
+The figures are drawn by :mod:`drake_flexloop.plots.passivity_figures`.
+:func:`payload_only_coupling` builds Lemma 3's exact nodal limit for the
+modal formula (29).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import multiprocessing
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from pathlib import Path
 
 import numpy as np
 import scipy.linalg
@@ -54,22 +55,19 @@ __all__ = [
     "nu_over_workspace",
     "nu_vs_C1",
     "payload_only_coupling",
-    "nu_vs_mu_figure",
-    "nu_vs_payload_figure",
-    "workspace_figure",
-    "nu_vs_C1_figure",
-    "write_maps",
     "closed_loop_case",
     "closed_loop_study",
+    "STUDIES",
     "MAP_FILES",
-    "main",
+    "run_map",
 ]
 
 #: The damping ratios of the nu-against-mu map (the issue's).
 MAP_ZETAS = (0.005, 0.01, 0.02, 0.05)
-#: Output files of write_maps.
+#: Output file of each study of :func:`run_map`, without its suffix (``.json``; a map also ``.png``).
 MAP_FILES = {
     "mu": "nu_vs_mu", "payload": "nu_vs_payload", "workspace": "nu_workspace", "C1": "nu_vs_C1",
+    "closed_loop": "closed_loop",
 }
 
 
@@ -232,120 +230,6 @@ def payload_only_coupling(ma: ModalAnalysis) -> ModalAnalysis:
 
 
 # ---------------------------------------------------------------------------
-# Figures
-# ---------------------------------------------------------------------------
-
-
-def _nu(pt, k=0):
-    """nu of a point, NaN if -inf or failed, and 0 if positive real to rounding (|nu| below its tolerance)."""
-    v = pt["nu"][k] if pt["ok"] else None
-    if v is None:
-        return np.nan
-    if pt.get("positive_real") and pt["positive_real"][k]:
-        return 0.0
-    return v
-
-
-def nu_vs_mu_figure(data: dict):
-    """-nu (log) against mu, one curve per zeta_s; and the undamped residue asymmetry."""
-    import matplotlib.pyplot as plt
-
-    mus = np.array(data["mus"])
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
-    for k, z in enumerate(data["zetas"]):
-        nu = np.array([_nu(p, k) for p in data["points"]])
-        a1.semilogy(mus, np.where(nu < 0, -nu, np.nan), "o-", ms=3, label=f"zeta_s = {z:g}")
-    a1.set_xlabel("mu")
-    a1.set_ylabel("-nu (m/(N s)): shortage of passivity")
-    a1.set_title("passivity index of the truth plant", fontsize=9)
-    a1.legend(fontsize=8)
-    asym = np.array([p["asymmetry"] if p["ok"] else np.nan for p in data["points"]])
-    a2.semilogy(mus, np.maximum(asym, 1e-16), "s-", ms=3, color="C4")
-    a2.set_xlabel("mu")
-    a2.set_ylabel("worst residue asymmetry (zeta_s = 0)")
-    a2.set_title("||R - R^H|| / max ||R||: zero means positive real", fontsize=9)
-    rho = data["rho"]
-    fig.suptitle(f"truth plant, rho = [{rho[0]:g}, {rho[1]:g}, {rho[2]:g}], C1 = {data['C1']:g}, "
-                 f"N = {data['modes_per_link']}", fontsize=10)
-    fig.tight_layout()
-    return fig
-
-
-def nu_vs_payload_figure(data: dict):
-    """Lemma 3: -nu and the residue asymmetry against eps_P (log-log)."""
-    import matplotlib.pyplot as plt
-
-    eps = np.array(data["eps_P"])
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
-    for k, z in enumerate(data["zetas"]):
-        nu = np.array([_nu(p, k) for p in data["points"]])
-        a1.loglog(eps, np.where(nu < 0, -nu, np.nan), "o-", ms=3, label=f"zeta_s = {z:g}")
-        pos = nu >= 0
-        if np.any(pos):
-            a1.plot(eps[pos], np.full(pos.sum(), np.nanmin(np.where(nu < 0, -nu, np.nan))), "v", color="C2",
-                    label="nu >= 0 to rounding (positive real)")
-    a1.set_xlabel("payload scale eps_P")
-    a1.set_ylabel("-nu (m/(N s))")
-    a1.set_title(f"mu = {data['mu']:g}: the shortage vanishes as eps_P grows (Lemma 3)", fontsize=9)
-    a1.legend(fontsize=8)
-    asym = np.array([p["asymmetry"] if p["ok"] else np.nan for p in data["points"]])
-    a2.loglog(eps, asym, "s-", ms=3, color="C4", label="computed")
-    ref = asym[-1] * eps[-1] / eps
-    a2.loglog(eps, ref, "k--", lw=0.7, label="slope 1 / eps_P")
-    a2.set_xlabel("payload scale eps_P")
-    a2.set_ylabel("worst residue asymmetry (zeta_s = 0)")
-    a2.legend(fontsize=8)
-    fig.suptitle(f"truth plant, N = {data['modes_per_link']}, C1 = {data['C1']:g}", fontsize=10)
-    fig.tight_layout()
-    return fig
-
-
-def workspace_figure(data: dict):
-    """nu (zeta_s of the map) and the residue asymmetry over the x-y workspace."""
-    import matplotlib.pyplot as plt
-
-    xs, ys = np.array(data["xs"]), np.array(data["ys"])
-    nu = np.array([_nu(p) for p in data["points"]]).reshape(len(ys), len(xs))
-    asym = np.array([p["asymmetry"] if p["ok"] else np.nan for p in data["points"]]).reshape(len(ys), len(xs))
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(12, 4.2))
-    im = a1.pcolormesh(xs, ys, np.log10(np.where(nu < 0, -nu, np.nan)), shading="nearest")
-    fig.colorbar(im, ax=a1, label="log10(-nu)")
-    a1.set_title(f"passivity shortage, mu = {data['mu']:g}, zeta_s = {data['zetas'][0]:g}", fontsize=9)
-    im2 = a2.pcolormesh(xs, ys, np.log10(asym), shading="nearest", cmap="magma")
-    fig.colorbar(im2, ax=a2, label="log10(residue asymmetry)")
-    a2.set_title("worst residue asymmetry, zeta_s = 0", fontsize=9)
-    for a in (a1, a2):
-        a.set_xlabel("payload x (m)")
-        a.set_ylabel("payload y (m)")
-        a.set_aspect("equal")
-    fig.suptitle(f"truth plant over the workspace, phi = {data['phi']:g}, C1 = {data['C1']:g}, "
-                 f"N = {data['modes_per_link']}", fontsize=10)
-    fig.tight_layout()
-    return fig
-
-
-def nu_vs_C1_figure(data: dict):
-    """-nu and the residue asymmetry against C1."""
-    import matplotlib.pyplot as plt
-
-    c = np.array(data["C1s"])
-    fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4.2))
-    for k, z in enumerate(data["zetas"]):
-        nu = np.array([_nu(p, k) for p in data["points"]])
-        a1.semilogy(c, np.where(nu < 0, -nu, np.nan), "o-", ms=3, label=f"zeta_s = {z:g}")
-    a1.set_xlabel("C1")
-    a1.set_ylabel("-nu (m/(N s))")
-    a1.legend(fontsize=8)
-    asym = np.array([p["asymmetry"] if p["ok"] else np.nan for p in data["points"]])
-    a2.semilogy(c, asym, "s-", ms=3, color="C4")
-    a2.set_xlabel("C1")
-    a2.set_ylabel("worst residue asymmetry (zeta_s = 0)")
-    fig.suptitle(f"truth plant, mu = {data['mu']:g}, N = {data['modes_per_link']}", fontsize=10)
-    fig.tight_layout()
-    return fig
-
-
-# ---------------------------------------------------------------------------
 # Closed-loop study
 # ---------------------------------------------------------------------------
 
@@ -392,73 +276,30 @@ def closed_loop_study(params=None, *, modes_per_link: int = 10, zetas=(0.0, 0.01
     return {"kind": "closed_loop", "modes_per_link": modes_per_link, "mu": mu, "C1": C1, "cases": results}
 
 
-def write_maps(out: Path, *, params=None, modes_per_link: int = 10, workers: int = 2, progress_factory=None,
-               which=("mu", "payload", "workspace", "C1")) -> dict:
-    """Run the maps in ``which`` and write ``<name>.json`` and ``<name>.png`` into ``out``; returns the paths."""
-    from drake_flexloop.analysis.passivity_report import save
-
-    out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
-    runs = {
-        "mu": (nu_vs_mu, nu_vs_mu_figure),
-        "payload": (nu_vs_payload, nu_vs_payload_figure),
-        "workspace": (nu_over_workspace, workspace_figure),
-        "C1": (nu_vs_C1, nu_vs_C1_figure),
-    }
-    written = {}
-    for key in which:
-        if key == "closed_loop":
-            prog = progress_factory(key) if progress_factory else None
-            t0 = time.perf_counter()
-            data = closed_loop_study(params, modes_per_link=modes_per_link, workers=workers, progress=prog)
-            data["wall_time_s"] = time.perf_counter() - t0
-            jp = out / "closed_loop.json"
-            jp.write_text(json.dumps(data, indent=1), encoding="utf-8")
-            written[key] = {"json": jp, "wall_time_s": data["wall_time_s"]}
-            continue
-        fn, fig_fn = runs[key]
-        prog = progress_factory(key) if progress_factory else None
-        t0 = time.perf_counter()
-        data = fn(params, modes_per_link=modes_per_link, workers=workers, progress=prog)
-        data["wall_time_s"] = time.perf_counter() - t0
-        jp = out / f"{MAP_FILES[key]}.json"
-        jp.write_text(json.dumps(data, indent=1), encoding="utf-8")
-        pp = save(fig_fn(data), out / f"{MAP_FILES[key]}.png")
-        written[key] = {"json": jp, "png": pp, "wall_time_s": data["wall_time_s"]}
-    return written
+#: The studies of :func:`run_map`: the four maps, then the closed-loop study.
+STUDIES = ("mu", "payload", "workspace", "C1", "closed_loop")
 
 
-def main(argv=None) -> int:
-    """``python -m drake_flexloop.analysis.passivity_maps [--out DIR] [--modes-per-link N] [--workers K] [--only ...]``:
-    regenerate the maps (JSON and PNG) and the closed-loop study (JSON), with progress on stderr."""
-    import argparse
-    import sys
+def run_map(name: str, params=None, *, modes_per_link: int = 10, workers: int = 1, progress=None) -> dict:
+    """One study of :data:`STUDIES` on its default grid, with its wall time.
 
-    ap = argparse.ArgumentParser(prog="python -m drake_flexloop.analysis.passivity_maps", description=main.__doc__)
-    ap.add_argument("--out", type=Path, default=Path("docs/passivity"))
-    ap.add_argument("--modes-per-link", type=int, default=10)
-    ap.add_argument("--workers", type=int, default=max(1, (multiprocessing.cpu_count() or 1)))
-    ap.add_argument("--only", nargs="+", default=["mu", "payload", "workspace", "C1", "closed_loop"],
-                    choices=["mu", "payload", "workspace", "C1", "closed_loop"])
-    a = ap.parse_args(argv)
+    ``"mu"``, ``"payload"``, ``"workspace"`` and ``"C1"`` are
+    :func:`nu_vs_mu`, :func:`nu_vs_payload`, :func:`nu_over_workspace` and
+    :func:`nu_vs_C1`; ``"closed_loop"`` is :func:`closed_loop_study`. This
+    is what ``drake-flexloop passivity-maps`` runs for each ``--only`` name
+    and writes to ``<MAP_FILES[name]>.json`` (and, for a map, the figure of
+    :data:`drake_flexloop.plots.passivity_figures.MAP_FIGURES` to ``.png``).
 
-    def factory(name):
-        t0 = time.perf_counter()
-
-        def report(done, total):
-            sys.stderr.write(f"\r{name}: {done}/{total} points, {time.perf_counter() - t0:6.1f} s")
-            if done == total:
-                sys.stderr.write("\n")
-            sys.stderr.flush()
-
-        return report
-
-    written = write_maps(a.out, modes_per_link=a.modes_per_link, workers=a.workers, progress_factory=factory,
-                         which=a.only)
-    for key, w in written.items():
-        print(f"{key}: {', '.join(str(v) for k, v in w.items() if k != 'wall_time_s')} ({w['wall_time_s']:.1f} s)")
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
+    Returns
+    -------
+    dict
+        The study's data, JSON-ready, with ``wall_time_s`` (s) added.
+    """
+    runs = {"mu": nu_vs_mu, "payload": nu_vs_payload, "workspace": nu_over_workspace, "C1": nu_vs_C1,
+            "closed_loop": closed_loop_study}
+    if name not in runs:
+        raise ValueError(f"unknown study {name!r}; valid: {', '.join(STUDIES)}")
+    t0 = time.perf_counter()
+    data = runs[name](params, modes_per_link=modes_per_link, workers=workers, progress=progress)
+    data["wall_time_s"] = time.perf_counter() - t0
+    return data

@@ -1,18 +1,28 @@
-"""Tests of drake_flexloop.analysis.passivity_maps: map points, parallel runs, figures and the closed-loop case."""
+"""Tests of drake_flexloop.analysis.passivity_maps: map points, parallel runs, the closed-loop case, and
+their figures (drake_flexloop.plots.passivity_figures) and command (``drake-flexloop passivity-maps``)."""
+
+import json
 
 import numpy as np
+import pytest
 
 from drake_flexloop.analysis.passivity_maps import (
+    MAP_FILES,
+    STUDIES,
     closed_loop_case,
     map_point,
     nu_over_workspace,
     nu_vs_C1,
-    nu_vs_C1_figure,
     nu_vs_mu,
-    nu_vs_mu_figure,
     nu_vs_payload,
-    nu_vs_payload_figure,
+    run_map,
     run_points,
+)
+from drake_flexloop.plots.passivity_figures import (
+    MAP_FIGURES,
+    nu_vs_C1_figure,
+    nu_vs_mu_figure,
+    nu_vs_payload_figure,
     workspace_figure,
 )
 
@@ -66,3 +76,29 @@ def test_closed_loop_case(rig_params):
     assert c["at_mu"]["verdict"] in ("stable", "marginal", "unstable")
     assert c["largest_stable_mu"] is not None and 0.0 <= c["largest_stable_mu"] <= 1.0
     assert c["grid_stable"][0] is True
+
+
+def test_every_study_has_a_file_and_every_map_a_figure():
+    """run_map's studies, their output files, the maps' figures and the CLI's --only choices agree."""
+    from drake_flexloop.cli import PASSIVITY_MAP_STUDIES
+
+    assert tuple(PASSIVITY_MAP_STUDIES) == STUDIES
+    assert set(MAP_FILES) == set(STUDIES)
+    assert set(MAP_FIGURES) == set(STUDIES) - {"closed_loop"}
+    with pytest.raises(ValueError, match="unknown study"):
+        run_map("nope")
+
+
+def test_cli_passivity_maps_writes_json_and_png(capsys, tmp_path):
+    """drake-flexloop passivity-maps --only C1 writes nu_vs_C1.json (the data of run_map) and nu_vs_C1.png."""
+    from drake_flexloop.cli import main
+
+    status = main(["passivity-maps", "--out", str(tmp_path), "--only", "C1", "--modes-per-link", "1",
+                   "--workers", "1"])
+    assert status == 0
+    out = capsys.readouterr().out
+    assert out.startswith("C1: ") and "nu_vs_C1.json" in out and "nu_vs_C1.png" in out
+    data = json.loads((tmp_path / "nu_vs_C1.json").read_text(encoding="utf-8"))
+    assert data["kind"] == "C1" and data["modes_per_link"] == 1 and data["wall_time_s"] > 0
+    assert len(data["points"]) == len(data["C1s"])
+    assert (tmp_path / "nu_vs_C1.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
