@@ -44,6 +44,12 @@ Commands (one ``cmd_<name>`` function each, thin over the library):
     as JSON and PNG files and the closed-loop study as JSON into ``--out``
     (default ``docs/passivity``), with ``--workers`` processes.
 
+``compare``
+    Runs a scenario on the design and the truth plant with both feedforwards
+    (:mod:`drake_flexloop.experiments.design_vs_truth`) and writes the overlaid
+    runs and the split of the tracking error into ``--out`` (default
+    ``docs/design_vs_truth``).
+
 ``animate``
     Simulates a scenario (flags ``--plant``, ``--duration``) and writes a
     standalone HTML animation of the rig (:mod:`drake_flexloop.plots.animation`)
@@ -94,6 +100,7 @@ __all__ = [
     "cmd_animate",
     "cmd_passivity",
     "cmd_passivity_maps",
+    "cmd_compare",
     "SIMULATE_FIGURES",
 ]
 
@@ -560,25 +567,30 @@ def _json_ready(value: Any) -> Any:
     return value
 
 
-def _load_simulate_scenario(args: argparse.Namespace):
-    """The scenario of ``args.scenario`` with the command-line overrides applied."""
+def _load_scenario(scenario: str, **overrides):
+    """The scenario ``scenario`` (a name in diagrams/ or a YAML path) with ``apply_overrides(**overrides)``."""
     from drake_flexloop.experiments.simulation import apply_overrides
     from drake_flexloop.experiments.scenario import load_scenario
 
     try:
-        sc = load_scenario(args.scenario)
+        sc = load_scenario(scenario)
     except OSError as err:
-        raise CliError(f"cannot read scenario file {args.scenario}: {err.strerror or err}") from None
+        raise CliError(f"cannot read scenario file {scenario}: {err.strerror or err}") from None
     except ValueError as err:  # missing file, malformed YAML, unknown key, out-of-range field
         raise CliError(str(err)) from None
     try:
-        return apply_overrides(
-            sc, plant=args.plant, sensors=args.sensors, noise=False if args.no_noise else None,
-            feedforward=args.feedforward, modes_per_link=args.modes_per_link, basis=args.basis,
-            C1=args.C1, mu=args.mu, duration=args.duration,
-        )
+        return apply_overrides(sc, **overrides)
     except ValueError as err:
         raise CliError(str(err)) from None
+
+
+def _load_simulate_scenario(args: argparse.Namespace):
+    """The scenario of ``args.scenario`` with the command-line overrides applied."""
+    return _load_scenario(
+        args.scenario, plant=args.plant, sensors=args.sensors, noise=False if args.no_noise else None,
+        feedforward=args.feedforward, modes_per_link=args.modes_per_link, basis=args.basis,
+        C1=args.C1, mu=args.mu, duration=args.duration,
+    )
 
 
 def _write_simulation_logs(result, sc, out: Path) -> list[Path]:
@@ -834,6 +846,59 @@ def cmd_passivity_maps(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------------
+# compare
+# ---------------------------------------------------------------------------
+
+
+def _add_compare_parser(sub) -> None:
+    p = sub.add_parser(
+        "compare",
+        help="one scenario on the design and the truth plant, with both feedforwards",
+        description=(
+            "Runs a scenario of diagrams/ (a name or a YAML path) on the design plant (rigid loop plus eq. (46)) "
+            "and on the truth plant, each with the paper's and the full feedforward, and writes "
+            "<name>_design_vs_truth.png (the four runs overlaid) and <name>_design_vs_truth.json (the tracking "
+            "errors, and the RMS payload differences due to flexibility and to the feedforward) into --out."
+        ),
+    )
+    p.add_argument("scenario", metavar="SCENARIO",
+                   help="scenario name in diagrams/ (e.g. x_translation_c050, circle) or a YAML file path")
+    p.add_argument("--out", metavar="DIR", type=Path, default=Path("docs/design_vs_truth"),
+                   help="output directory (default: docs/design_vs_truth)")
+    p.add_argument("--duration", metavar="T", type=_positive_float, default=None,
+                   help="simulated time in s (default: the scenario's)")
+    _one_line_usage_errors(p, "compare")
+    p.set_defaults(func=cmd_compare)
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    """``compare``: :func:`~drake_flexloop.experiments.design_vs_truth.compare_plants`, its figure and JSON."""
+    from drake_flexloop.experiments.design_vs_truth import compare_plants
+    from drake_flexloop.plots import save
+    from drake_flexloop.plots.simulation_figures import design_vs_truth_figure
+
+    sc = _load_scenario(args.scenario, duration=args.duration)
+    try:
+        res = compare_plants(sc, progress=True)
+    except ValueError as err:  # unknown basis, unreachable trajectory or pose, infeasible gains
+        raise CliError(f"{args.scenario}: {err}") from None
+    except (RuntimeError, ArithmeticError, np.linalg.LinAlgError) as err:  # Drake's integrator errors
+        sys.stderr.write("\n")
+        raise SimulationFailed(f"{args.scenario}: the simulation failed ({type(err).__name__}: {err})") from None
+    png = save(design_vs_truth_figure(res, sc.name), args.out / f"{sc.name}_design_vs_truth.png")
+    js = args.out / f"{sc.name}_design_vs_truth.json"
+    js.write_text(json.dumps({"table": res["table"], "split_rms_m": res["split"]}, indent=2))
+    print(f"{PROG} compare: {sc.name}, x-y payload error (rms, max) in mm")
+    for row in res["table"]:
+        print(f"  {row['plant']:>6} plant, {row['feedforward']:>5} feedforward: "
+              f"{1000 * row['rms_error_m']:7.3f}, {1000 * row['max_error_m']:7.3f}")
+    print("rms payload difference (mm): " + ", ".join(f"{k} {1000 * v:.3f}" for k, v in res["split"].items()))
+    print(f"wrote {_display_path(png)}")
+    print(f"wrote {_display_path(js)}")
+    return 0
+
+
+# ---------------------------------------------------------------------------
 # animate
 # ---------------------------------------------------------------------------
 
@@ -917,6 +982,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_animate_parser(sub)
     _add_passivity_parser(sub)
     _add_passivity_maps_parser(sub)
+    _add_compare_parser(sub)
     return parser
 
 

@@ -6,32 +6,64 @@ each with the paper's feedforward (M_rhorho = M_P, C_rho = 0) and the full
 rigid one (eqs. 39, 45), and splits the tracking error into its parts: how
 much is flexibility (truth against design at the same feedforward) and how
 much is the feedforward (paper against full on the same plant).
+:func:`payload_gap` is the distance between two runs' payload paths.
+
+``drake-flexloop compare SCENARIO`` writes the comparison
+(``docs/design_vs_truth/``); ``examples/truth_vs_design.py`` is the short
+version, on one feedforward. The figure is
+:func:`drake_flexloop.plots.simulation_figures.design_vs_truth_figure`.
 """
 
 from __future__ import annotations
 
-import json
-from pathlib import Path
+from collections.abc import Sequence
 
 import numpy as np
 
-from drake_flexloop.experiments.simulation import apply_overrides, run_scenario
 from drake_flexloop.experiments.scenario import Scenario
+from drake_flexloop.experiments.simulation import SimulationResult, apply_overrides, run_scenario
 
-__all__ = ["compare_plants", "write_comparison"]
+__all__ = ["PLANTS", "FEEDFORWARDS", "compare_plants", "payload_gap"]
+
+#: The two plants, in run order.
+PLANTS = ("design", "truth")
+#: The two feedforwards of the controller (``controller.feedforward``).
+FEEDFORWARDS = ("paper", "full")
 
 
-def compare_plants(sc: Scenario, *, progress: bool = False) -> dict:
-    """Run ``sc`` on both plants with both feedforwards; return the results and a table.
+def payload_gap(a: SimulationResult, b: SimulationResult) -> np.ndarray:
+    """Distance between the payload positions of two runs, sample by sample, m.
+
+    ``|rho_xy,a(t_k) - rho_xy,b(t_k)|`` over the samples both runs logged
+    (runs of one scenario are logged at the same period; the shorter one,
+    e.g. a run that stopped early, sets the length).
+    """
+    return np.linalg.norm(_xy_difference(a, b), axis=1)
+
+
+def _xy_difference(a: SimulationResult, b: SimulationResult) -> np.ndarray:
+    """rho_xy,a - rho_xy,b over the samples both runs logged, (n, 2), m."""
+    n = min(len(a.t), len(b.t))
+    return a["rho"][:n, :2] - b["rho"][:n, :2]
+
+
+def compare_plants(sc: Scenario, *, feedforwards: Sequence[str] = FEEDFORWARDS, progress: bool = False) -> dict:
+    """Run ``sc`` on both plants with each feedforward; return the results and a table.
 
     Returns ``{"runs": {(plant, feedforward): SimulationResult}, "table": [...],
     "split": {...}}``; the split compares the x-y RMS errors (m):
     ``flexibility_<ff>`` = RMS of (rho_truth - rho_design) at feedforward ff,
-    ``feedforward_<plant>`` = RMS of (rho_paper - rho_full) on that plant.
+    ``feedforward_<plant>`` = RMS of (rho_paper - rho_full) on that plant
+    (only when both feedforwards are run). ``feedforwards`` defaults to
+    both, in :data:`FEEDFORWARDS` order.
     """
+    feedforwards = tuple(feedforwards)
+    unknown = [ff for ff in feedforwards if ff not in FEEDFORWARDS]
+    if unknown or not feedforwards:
+        raise ValueError(f"feedforwards must be some of {FEEDFORWARDS}, got {feedforwards!r}")
     runs = {}
-    for plant in ("design", "truth"):
-        for ff in ("paper", "full"):
+    for plant in PLANTS:
+        for ff in feedforwards:
             runs[(plant, ff)] = run_scenario(apply_overrides(sc, plant=plant, feedforward=ff), progress=progress)
     table = []
     for (plant, ff), r in runs.items():
@@ -40,30 +72,10 @@ def compare_plants(sc: Scenario, *, progress: bool = False) -> dict:
                                          "max_error_phi_rad", "max_tip_deflection_m", "wall_time_s")})
 
     def _rms_diff(a, b):
-        n = min(len(a.t), len(b.t))
-        d = a["rho"][:n, :2] - b["rho"][:n, :2]
+        d = _xy_difference(a, b)
         return float(np.sqrt(np.mean(np.sum(d * d, axis=1))))
 
-    split = {
-        **{f"flexibility_{ff}": _rms_diff(runs[("truth", ff)], runs[("design", ff)]) for ff in ("paper", "full")},
-        **{f"feedforward_{p}": _rms_diff(runs[(p, "paper")], runs[(p, "full")]) for p in ("design", "truth")},
-    }
+    split = {f"flexibility_{ff}": _rms_diff(runs[("truth", ff)], runs[("design", ff)]) for ff in feedforwards}
+    if set(feedforwards) == set(FEEDFORWARDS):
+        split.update({f"feedforward_{p}": _rms_diff(runs[(p, "paper")], runs[(p, "full")]) for p in PLANTS})
     return {"runs": runs, "table": table, "split": split}
-
-
-def write_comparison(sc: Scenario, out_dir, *, progress: bool = False) -> dict:
-    """Run :func:`compare_plants`, write ``<name>_design_vs_truth.png`` and ``.json`` into out_dir."""
-    from drake_flexloop.plots import save
-    from drake_flexloop.plots.simulation_figures import tracking_comparison_figure
-
-    out = Path(out_dir)
-    out.mkdir(parents=True, exist_ok=True)
-    res = compare_plants(sc, progress=progress)
-    labelled = {f"{p} plant, {ff} feedforward": r for (p, ff), r in res["runs"].items()}
-    fig = tracking_comparison_figure(labelled)
-    fig.suptitle(f"{sc.name}: desired, design plant and truth plant")
-    png = out / f"{sc.name}_design_vs_truth.png"
-    save(fig, png)
-    js = out / f"{sc.name}_design_vs_truth.json"
-    js.write_text(json.dumps({"table": res["table"], "split_rms_m": res["split"]}, indent=2))
-    return {"figure": str(png), "json": str(js), "table": res["table"], "split": res["split"]}

@@ -14,6 +14,7 @@ Fig. 9: joint angles, x-translation        :func:`joint_angles_figure`
 Fig. 12: circle                            :func:`circle_figure`
 (benchmark S1) open-loop torque pulse      :func:`torque_pulse_figure`
 (design against truth) overlaid runs       :func:`tracking_comparison_figure`
+(design against truth) both feedforwards   :func:`design_vs_truth_figure`
 =========================================  =======================================
 
 Desired curves: the payload's is the logged ``rho_d``; the tip deflections'
@@ -51,6 +52,7 @@ __all__ = [
     "circle_figure",
     "torque_pulse_figure",
     "tracking_comparison_figure",
+    "design_vs_truth_figure",
 ]
 
 #: The static solution of (47) costs an inverse kinematics and a Jacobian per
@@ -409,4 +411,32 @@ def tracking_comparison_figure(
     axes[3].legend(loc="best", fontsize="small")
     sc = first.scenario
     fig.suptitle(f"Payload tracking and tip deflections, {sc.manoeuvre}:\n{', '.join(results)}", fontsize="medium")
+    return fig
+
+
+def design_vs_truth_figure(comparison: Mapping, name: str, *,
+                           max_points: int | None = DEFAULT_MAX_STATIC_POINTS) -> Figure:
+    """The runs of a design-against-truth comparison overlaid, as in Fig. 8.
+
+    :func:`tracking_comparison_figure` of every (plant, feedforward) run,
+    labelled ``"<plant> plant, <feedforward> feedforward"``, titled with the
+    scenario's name. Units as there: payload x, y in m, phi in rad, tip
+    deflections of links 4 and 5 in mm, time in s.
+
+    Parameters
+    ----------
+    comparison : dict
+        Output of :func:`drake_flexloop.experiments.design_vs_truth.compare_plants`.
+    name : str
+        The scenario's name, for the title.
+    max_points : int or None, optional
+        Samples of each static solution of eq. (47) (see :func:`desired_tip_deflections`).
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    labelled = {f"{plant} plant, {ff} feedforward": run for (plant, ff), run in comparison["runs"].items()}
+    fig = tracking_comparison_figure(labelled, max_points=max_points)
+    fig.suptitle(f"{name}: desired, design plant and truth plant")
     return fig
