@@ -85,7 +85,7 @@ from typing import Any
 import numpy as np
 
 from drake_flexloop.model.kinematics import SingularConfigurationError, UnreachablePoseError
-from drake_flexloop.model.params import DEFAULT_RIG_PATH, RigParams, load_rig
+from drake_flexloop.model.params import DEFAULT_RIG_PATH, RigParams, check_C1, check_mu, load_rig
 
 __all__ = [
     "CliError",
@@ -734,10 +734,11 @@ def cmd_passivity(args: argparse.Namespace) -> int:
     params, model = _load_params(args)
     mu = params.controller.mu_line if args.mu is None else args.mu
     C1 = params.controller.C1 if args.C1 is None else args.C1
-    if not (np.isfinite(mu) and 0.0 <= mu <= 1.0):
-        raise CliError(f"--mu {mu:g} is out of range; valid: [0, 1]")
-    if not (np.isfinite(C1) and 0.0 < C1 < 1.0):
-        raise CliError(f"--C1 {C1:g} is out of range; valid: (0, 1) (C2 = 1 - C1 must be > 0 too)")
+    try:
+        mu = check_mu(mu, name="--mu")
+        C1 = check_C1(C1, name="--C1")
+    except ValueError as err:
+        raise CliError(str(err)) from None
     if not (np.isfinite(args.zeta_s) and args.zeta_s >= 0.0):
         raise CliError(f"--zeta-s {args.zeta_s:g} is out of range; valid: >= 0")
     N = params.flexibility.analysis_modes_per_link if args.modes_per_link is None else args.modes_per_link
