@@ -43,7 +43,7 @@ from drake_flexloop.analysis.frequency_convergence import PAPER_TABLE3_HZ
 from drake_flexloop.model import bases as beam
 from drake_flexloop.model.modal import modal_analysis
 from drake_flexloop.model.params import RigParams, load_rig
-from drake_flexloop.model.rig import build_rig
+from drake_flexloop.model.rig import ILL_CONDITIONED, build_rig
 
 __all__ = [
     "ACCEPTANCE_TOLERANCE",
@@ -57,12 +57,11 @@ __all__ = [
     "richardson_extrapolate",
 ]
 
-#: Largest admissible 2-norm condition number of a link's Gram matrix
-#: int rho phi phi^T. Rounding then perturbs the mass data by up to
-#: eps * cond ~ 2e-4 relative, ten times below the 0.25 % being judged; the
-#: monomial basis passes it at N = 7 (cond 4e11) and loses positive
-#: definiteness of the reduced mass matrix at N = 8 (cond 1.4e13).
-ILL_CONDITIONED = 1e12
+# ILL_CONDITIONED (model.rig): the largest admissible 2-norm condition number
+# of a link's Gram matrix int rho phi phi^T. Rounding then perturbs the mass
+# data by up to eps * cond ~ 2e-4 relative, ten times below the 0.25 % being
+# judged; the monomial basis passes it at N = 7 (cond 4e11) and loses positive
+# definiteness of the reduced mass matrix at N = 8 (cond 1.4e13).
 
 #: The accuracy asked of a simulation basis (issue #6), relative.
 ACCEPTANCE_TOLERANCE = 2.5e-3
@@ -270,7 +269,7 @@ def _solve_sequence(
         if stopped:
             status.append("skipped")
             continue
-        rig = build_rig(params, modes_per_link=int(N), basis=basis)
+        rig = build_rig(params, modes_per_link=int(N), basis=basis, check_conditioning=False)
         # cond(rho W) = cond(W): the unit-density Gram matrix suffices.
         cond[i] = max(b.modal_integrals(1.0, 1.0).condition_number for b in rig.bases)
         if not cond[i] <= cond_limit:

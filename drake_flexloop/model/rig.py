@@ -44,7 +44,8 @@ import numpy as np
 from drake_flexloop.model import bases as beam
 from drake_flexloop.model.params import RigParams, effective_b5_stator, load_rig
 
-__all__ = ["Rig", "build_rig", "replace_params", "BODY_NAMES", "FLEX_BODIES", "LINK_NAMES"]
+__all__ = ["Rig", "build_rig", "replace_params", "BODY_NAMES", "FLEX_BODIES", "LINK_NAMES", "ILL_CONDITIONED",
+           "MAX_MODES_PER_LINK"]
 
 #: Names of the five moving bodies, in array order.
 BODY_NAMES = ("B1", "B2", "B3", "B4", "B5")
@@ -53,6 +54,13 @@ FLEX_BODIES = (0, 1, 3, 4)
 #: Names of the four flexible links, in q_e order.
 LINK_NAMES = ("B1", "B2", "B4", "B5")
 PAYLOAD = 2
+#: Largest condition number of a link's Gram matrix int rho phi phi^T accepted: rounding in the
+#: mass data is amplified by up to this factor (eps * 1e12 ~ 2e-4 relative), and the monomial
+#: basis loses positive definiteness of the reduced mass matrix just above it (N = 8, 1.4e13).
+ILL_CONDITIONED = 1e12
+#: Most shape functions per link accepted: the convergence studies go to 40; beyond 200 the
+#: bases' evaluation costs minutes per link and their accuracy is not verified.
+MAX_MODES_PER_LINK = 200
 
 
 @dataclass(frozen=True, eq=False, repr=False)
@@ -165,6 +173,7 @@ def build_rig(
     *,
     modes_per_link: int | None = None,
     basis: str | None = None,
+    check_conditioning: bool = True,
 ) -> Rig:
     """Compile the parameters into a :class:`Rig`.
 
@@ -176,6 +185,16 @@ def build_rig(
         N, shape functions per link (default ``flexibility.modes_per_link``).
     basis : str, optional
         Assumed-mode basis name (default ``flexibility.basis``).
+    check_conditioning : bool
+        Refuse (ValueError) a basis whose Gram matrix has a condition number
+        above :data:`ILL_CONDITIONED` (the convergence study turns this off
+        to report such counts itself).
+
+    Raises
+    ------
+    ValueError
+        For N outside [0, MAX_MODES_PER_LINK], an unknown basis, or an
+        ill-conditioned one (the message names the basis, N and what to use).
     """
     if params is None:
         params = load_rig()
@@ -183,6 +202,11 @@ def build_rig(
     if isinstance(N, bool) or not isinstance(N, (int, np.integer)) or N < 0:
         raise ValueError(f"modes_per_link must be an integer >= 0, got {N!r}")
     N = int(N)
+    if N > MAX_MODES_PER_LINK:
+        raise ValueError(
+            f"modes_per_link = {N} is out of range; valid: 0 to {MAX_MODES_PER_LINK} "
+            "(beyond that the bases cost minutes per link and their accuracy is not verified)"
+        )
     basis_name = params.flexibility.basis if basis is None else basis
 
     B = params.bodies
@@ -225,6 +249,15 @@ def build_rig(
         # The tip-body data is used only by bases that need it ("loaded").
         tip = beam.TipBody(stator.mass, stator.first_moment, stator.second_moment)
         bas = beam.make_basis(basis_name, link.length, N, tip=tip, mass_per_length=rho, EI=link.EI)
+        if check_conditioning and N:
+            cond = bas.modal_integrals(1.0, 1.0).condition_number  # cond(rho W) = cond(W)
+            if not cond <= ILL_CONDITIONED:
+                raise ValueError(
+                    f"basis {basis_name!r} with {N} functions per link is ill-conditioned (condition number "
+                    f"{cond:.1e} of a link's mass matrix, above {ILL_CONDITIONED:.0e}): the frequencies would "
+                    "lose most of their digits; use basis 'legendre' (the same span, orthogonal) or fewer "
+                    "functions per link"
+                )
         bases.append(bas)
         u0, ux, upsi, w = _virtual_link_points(bas, rho, rotor.length, P)
         link_u0[b], link_ux[b], link_upsi[b], link_w[b] = u0, ux, upsi, w

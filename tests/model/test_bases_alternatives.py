@@ -375,7 +375,9 @@ def test_clamped_free_modes_miss_the_tip_loads():
 
 def test_public_signatures_do_not_depend_on_the_basis():
     """build_rig, modal_analysis and make_basis keep their signatures; make_basis's new options are keyword-only."""
-    assert list(inspect.signature(build_rig).parameters) == ["params", "modes_per_link", "basis"]
+    rig_params = inspect.signature(build_rig).parameters
+    assert list(rig_params)[:3] == ["params", "modes_per_link", "basis"]
+    assert all(p.kind is inspect.Parameter.KEYWORD_ONLY for p in list(rig_params.values())[1:])
     assert list(inspect.signature(modal_analysis).parameters) == ["rig", "rho"]
     params = inspect.signature(make_basis).parameters
     required = [p for p, v in params.items() if v.default is inspect.Parameter.empty]
