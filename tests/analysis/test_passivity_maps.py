@@ -71,11 +71,24 @@ def test_sweeps_and_figures(rig_params):
 
 
 def test_closed_loop_case(rig_params):
-    """A closed-loop case gives a verdict at mu and a largest stable mu between 0 and 1 (N = 1, damped)."""
-    c = closed_loop_case(rig_params, 1, plant="truth", zeta_s=0.01, sampled=False, estimator="exact")
-    assert c["at_mu"]["verdict"] in ("stable", "marginal", "unstable")
-    assert c["largest_stable_mu"] is not None and 0.0 <= c["largest_stable_mu"] <= 1.0
-    assert c["grid_stable"][0] is True
+    """Closed-loop verdicts the theory fixes: the damped design plant is stable at every mu (Lemma 1 + passivity);
+    the truth plant with the gauge estimator is unstable at mu = 0.8 and stable at mu = 0.
+
+    Design plant: its residues are (1 - mu) bhat bhat^T, Hermitian PSD for every mu (Lemma 1),
+    so with modal damping G is positive real and the passive controller of eq. (54) closes a
+    stable loop for every mu in [0, 1] (at mu = 1 the modes are unobservable but damped).
+    Truth plant, 2 clamped-free modes per link, gauges, undamped: at mu = 0 the mu-tip uses the
+    joint angles only (c_alpha = b_alpha, positive real), so stable; at mu = 0.8 the gauge fit's
+    spillover destabilises it (docs/design.md), which a nonlinear simulation confirms
+    (tests/analysis/test_nonlinear_confirms_linear.py).
+    """
+    c = closed_loop_case(rig_params, 1, plant="design", zeta_s=0.01, sampled=False, estimator="exact")
+    assert c["at_mu"]["verdict"] == "stable" and c["at_mu"]["max_real_eig"] < 0
+    assert all(c["grid_stable"]) and c["largest_stable_mu"] == 1.0
+    c = closed_loop_case(rig_params, 2, plant="truth", zeta_s=0.0, sampled=False, estimator="gauges")
+    assert c["at_mu"]["verdict"] == "unstable" and c["at_mu"]["max_real_eig"] > 0
+    assert c["grid_stable"][0] is True and c["monotone"]
+    assert 0.0 < c["largest_stable_mu"] < 0.8
 
 
 def test_every_study_has_a_file_and_every_map_a_figure():

@@ -32,8 +32,26 @@ def test_acceptance_point(capsys):
     assert r["passivity_index"] is None and r["passivity_index_is_minus_infinity"] is True
     assert isinstance(r["worst_frequency_hz"], float)
     assert r["linearize_vs_modal_max_rel_err"] < 1e-4
-    assert isinstance(r["closed_loop_stable"], bool) and isinstance(r["closed_loop_max_real_eig"], float)
+    # 10 clamped-free modes per link, gauge estimator, undamped: the strain-gauge fit's spillover makes the
+    # loop unstable (docs/design.md; at 2 modes per link a nonlinear run confirms it,
+    # tests/analysis/test_nonlinear_confirms_linear.py); the flag and the eigenvalue must say the same
+    assert r["closed_loop_stable"] is False and r["closed_loop_max_real_eig"] > 0
     assert r["states"] == {"linearized": 92, "minimal": 83, "removed": 9, "removed_blocks": r["states"]["removed_blocks"]}
+
+
+@pytest.mark.parametrize("mu, stable", [(0.0, True), (0.8, False)])
+def test_closed_loop_verdict(capsys, mu, stable):
+    """At 2 modes per link the closed-loop flag is True at mu = 0 and False at mu = 0.8, matching its eigenvalue.
+
+    mu = 0: the mu-tip uses the joint angles only, c_alpha = b_alpha, G is positive real
+    and the passive controller of eq. (54) gives a stable loop. mu = 0.8: the gauge-fit
+    spillover (docs/design.md), confirmed by a nonlinear simulation in
+    tests/analysis/test_nonlinear_confirms_linear.py.
+    """
+    status, r, _ = run_json(capsys, "--modes-per-link", "2", "--mu", str(mu))
+    assert status == 0
+    assert r["closed_loop_stable"] is stable
+    assert (r["closed_loop_max_real_eig"] < 0) is stable
 
 
 def test_design_plant_json(capsys):

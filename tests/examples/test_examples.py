@@ -2,15 +2,15 @@
 
 Each example is started in a fresh interpreter with ``--out`` a temporary
 directory: quickly (``DRAKE_FLEXLOOP_QUICK=1``: shorter runs, fewer modes,
-the same steps) in the default test run, and as published (marked slow),
-within the minute that the examples promise.
+the same steps) in the default test run, and as published (marked slow).
+No test asserts a wall time: a machine's load is not a property of the code
+(the timings belong to benchmarks/).
 """
 
 import os
 import re
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import pytest
@@ -26,27 +26,24 @@ OUTPUTS = {
     "passivity_vs_mu.py": ["passivity_vs_mu.png"],
     "truth_vs_design.py": ["truth_vs_design.png"],
     "custom_rig.py": ["my_rig.yaml"],
+    "own_controller.py": ["own_controller.png"],
 }
-TIME_LIMIT_S = 60.0
 
 
 def run_example(script: Path, out: Path, quick: bool):
-    """Run ``script --out out`` in a new interpreter; return (process, wall time in s)."""
+    """Run ``script --out out`` in a new interpreter; return the finished process."""
     env = dict(os.environ, MPLBACKEND="Agg", DRAKE_FLEXLOOP_QUICK="1" if quick else "0")
-    t0 = time.perf_counter()
-    proc = subprocess.run([sys.executable, str(script), "--out", str(out)], cwd=out, env=env,
+    return subprocess.run([sys.executable, str(script), "--out", str(out)], cwd=out, env=env,
                           capture_output=True, text=True, timeout=600)
-    return proc, time.perf_counter() - t0
 
 
 def check(script: Path, out: Path, quick: bool):
-    proc, wall = run_example(script, out, quick)
+    proc = run_example(script, out, quick)
     assert proc.returncode == 0, f"{script.name} failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}"
     for name in OUTPUTS[script.name]:
         path = out / name
         assert path.is_file() and path.stat().st_size > 0, f"{script.name} did not write {name}"
         assert re.search(rf"wrote .*{re.escape(name)}", proc.stdout), proc.stdout
-    assert wall < TIME_LIMIT_S, f"{script.name} took {wall:.1f} s"
     return proc
 
 
@@ -63,8 +60,8 @@ def test_example_runs_quickly(script, tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("script", EXAMPLES, ids=lambda p: p.stem)
-def test_example_runs_in_full_within_a_minute(script, tmp_path):
-    """The example as published (no quick mode) finishes within 60 s and writes its files."""
+def test_example_runs_in_full(script, tmp_path):
+    """The example as published (no quick mode) runs and writes its files."""
     check(script, tmp_path, quick=False)
 
 

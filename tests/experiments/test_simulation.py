@@ -11,7 +11,7 @@ from pydrake.systems.primitives import ConstantVectorSource, Linearize
 from drake_flexloop.model import dynamics as dyn
 from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
 from drake_flexloop.model.dynamics_kernel import rest_arm_jacobians
-from drake_flexloop.model.kinematics import arm_jacobians, rigid_inverse_kinematics
+from drake_flexloop.model.kinematics import arm_jacobians, rigid_forward_kinematics, rigid_inverse_kinematics
 from drake_flexloop.model.modal import modal_analysis, reference_configuration
 from drake_flexloop.model.rig import build_rig
 from drake_flexloop.experiments.scenario import IntegratorConfig, load_scenario, load_scenario_from_string
@@ -178,17 +178,34 @@ def test_exactness_rigid_full_feedforward(line):
 
 
 def test_paper_feedforward_tracking_is_equally_good_for_all_C1(line):
-    """With the paper's feedforward the x-y RMS errors at C1 = 0.25, 0.5, 0.75 lie within 15 % of one another.
+    """At C1 = 0.25, 0.5, 0.75 torques and mu-tip follow C1 (eqs. 28, 9), and the x-y RMS errors agree to 15 %.
 
-    Noise-free and with ideal sensors: with the sampled encoders, quantisation
-    (1.5 mrad steps, about 0.8 mm at the payload) makes each run's chatter
-    differ by several mm, which would test the quantiser rather than the
-    load sharing.
+    The 15 % is the paper's claim ("the payload tracking is as good as C1 = 0.5",
+    Section 6); the load sharing itself is checked exactly in every run: each
+    arm's task-space wrench J_itheta^-T tau_i is C_i tau_hat, and rho_mu = mu rho
+    + (1 - mu) (C1 F_1(theta_1, 0) + C2 F_2(theta_2, 0)), both to round-off with
+    ideal sensors (the controller and estimator read the same angles as the log).
+    A controller or estimator that ignores C1 gives the same runs for all three
+    and fails the exact checks. Noise-free and with ideal sensors: with the
+    sampled encoders, quantisation (1.5 mrad steps, about 0.8 mm at the payload)
+    makes each run's chatter differ by several mm, which would test the quantiser
+    rather than the load sharing.
     """
     rms = []
+    mu = line.controller.mu
     for C1 in (0.25, 0.5, 0.75):
         r = run_scenario(apply_overrides(line, noise=False, C1=C1, sensors="ideal"))
         rms.append(r.summary["rms_error_m"])
+        rig = r.rig
+        for k in range(0, len(r.t), 25):
+            th, tau, tau_hat = r["theta_meas"][k], r["tau"][k], r["tau_hat"][k]
+            J1, _, J2, _ = rest_arm_jacobians(rig, th)
+            scale = max(1.0, np.abs(tau_hat).max())
+            np.testing.assert_allclose(np.linalg.solve(J1.T, tau[:3]), C1 * tau_hat, atol=1e-9 * scale)
+            np.testing.assert_allclose(np.linalg.solve(J2.T, tau[3:]), (1 - C1) * tau_hat, atol=1e-9 * scale)
+            r1, r2 = rigid_forward_kinematics(rig, th)
+            expected = mu * r["rho_est"][k] + (1 - mu) * (C1 * r1 + (1 - C1) * r2)
+            np.testing.assert_allclose(r["rho_mu"][k], expected, atol=1e-12)
     rms = np.array(rms)
     assert rms.max() / rms.min() < 1.15, rms
 

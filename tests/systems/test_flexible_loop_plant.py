@@ -4,10 +4,12 @@ import dataclasses
 
 import numpy as np
 import pytest
+import scipy.linalg
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator, SimulatorConfig
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, InputPortSelection, OutputPortSelection
 from pydrake.systems.primitives import ConstantVectorSource, Linearize, LogVectorOutput
 
+from drake_flexloop.analysis.analysis_diagram import quiet_autodiff_pow
 from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
 from drake_flexloop.control.gains import gains_from_eq56
 from drake_flexloop.model.modal import modal_analysis
@@ -45,7 +47,8 @@ def test_energy_conserved_unforced(rig_params):
     E = le.FindLog(ctx).data()[0]
     assert E[0] > 0
     assert np.max(np.abs(E - E[0])) / E[0] < 1e-6
-    assert np.max(np.abs(lc.FindLog(ctx).data()[:2])) < 1e-9
+    # every closure component, phi included (rad; 1e-9 rad at the 0.6 m payload is 0.6 nm)
+    assert np.max(np.abs(lc.FindLog(ctx).data())) < 1e-9
 
 
 @pytest.mark.parametrize("N", [2, 10])
@@ -98,44 +101,84 @@ def test_stiff_truth_plant_follows_rigid_design_plant(rig_params):
     np.testing.assert_allclose(r_t["rho"][:n, :2], r_r["rho"][:n, :2], atol=2e-5)
 
 
-@pytest.mark.parametrize("feedforward", ["paper", "full"])
-def test_controller_on_truth_plant_settles(rig_params, feedforward):
-    """On the truth plant the line (C1 = 0.5, noise-free) settles after 2 s as fast as the rigid closed loop allows.
+def _rigid_error_rate(rig_params, sc):
+    """sigma: the slowest decay rate of the rigid error dynamics the controller is designed for (eqs. 54, 56).
 
-    After t0 = 2 s rho_d is constant and the rigid error obeys the linear
-    system M e'' + (M_P Lambda + K_d) e' + K_d Lambda e = 0 (paper
-    feedforward, M_rhorho approximated by M_P) or M (e'' + Lambda e') +
-    K_d (e' + Lambda e) = 0 (full), with M = M_rhorho(rho_end) of eq. (39)
-    coupling the axes. Its slowest decay rate sigma comes from the eigenvalues
-    of that system. Each mode obeys |e(t0 + T)| <= exp(-sigma T) (|e0| +
-    |edot0 + sigma e0| T), so we require the final error, per axis, below 1.5
-    times that bound with e0, edot0 from the run at t0: the factor covers the
-    mixing of the axes' modes and the elastic residual. A controller that
-    does not settle fails.
+    After the line rho_d is constant and the rigid error obeys M e'' + D e' + K e = 0 with
+    D = M_P Lambda + K_d, K = K_d Lambda (paper feedforward, M_rhorho = M_P) or
+    D = M Lambda + K_d (full), M = M_rhorho(rho_end) of eq. (39).
     """
-    # Ideal sensors: with the 1 ms quantised encoders the run is chaotic at
-    # round-off level (a 1e-15 m change of the start pose moves the RMS error
-    # by tens of per cent, docs/design.md), so a bound on it would test luck.
-    sc = apply_overrides(load_scenario("x_translation_c050"), plant="truth", sensors="ideal", feedforward=feedforward)
-    r = run_scenario(sc)
     rig0 = build_rig(rig_params, modes_per_link=0)
     M = task_space_mass_matrix(rig0, np.asarray(sc.line.end))
     M_P = np.diag(rig_params.controller.M_P)
     Lam, K_d = gains_from_eq56(rig_params.controller.M_P, sc.controller.Omega_c, sc.controller.zeta)
-    if feedforward == "paper":
-        D, K = M_P @ Lam + K_d, K_d @ Lam
-    else:
-        D, K = M @ Lam + K_d, K_d @ Lam
+    D = (M_P if sc.controller.feedforward == "paper" else M) @ Lam + K_d
+    K = K_d @ Lam
     A = np.block([[np.zeros((3, 3)), np.eye(3)], [-np.linalg.solve(M, K), -np.linalg.solve(M, D)]])
-    sigma = -np.max(np.linalg.eigvals(A).real)
-    assert sigma > 0
+    return -np.max(np.linalg.eigvals(A).real)
+
+
+@pytest.mark.parametrize("feedforward", ["paper", "full"])
+def test_controller_on_truth_plant_settles(rig_params, feedforward):
+    """On the truth plant the line settles as its closed loop linearised at rho_end predicts, at the rigid design rate.
+
+    Two claims. (1) The closed loop linearised at rest at rho_end (Drake's Linearize of the
+    scenario's own diagram) decays at the slowest rate sigma of the rigid error dynamics the
+    gains are designed for, to 10 %: the flexible modes (4 Hz and up) barely move the rigid
+    poles (about 1 rad/s). A controller whose error does not settle, or grows, has a pole
+    near or right of 0 and fails. (2) From the simulated state at t0 = 2 s (end of the line),
+    the nonlinear run's payload pose follows that linear prediction up to the second-order
+    remainder: with delta the largest excursion (phi in rad, or x-y over the payload length
+    L = 0.6 m), 2 delta^2 in phi and 2 L delta^2 in x-y. A first-order difference (a wrong
+    gain, a phi error that drifts) exceeds that.
+    """
+    sc = apply_overrides(load_scenario("x_translation_c050"), plant="truth", noise=False, sensors="ideal",
+                         feedforward=feedforward)
+    built = build_scenario(sc)
+    plant, d = built.plant, built.diagram
+
+    def rest_state(rho):
+        own = plant.CreateDefaultContext()  # a context of its own, so the plant's context is the root
+        plant.set_initial_pose(own, np.asarray(rho, dtype=float))
+        return own.get_continuous_state_vector().CopyToVector()
+
+    rho_end = np.asarray(sc.line.end)
+    lctx = d.CreateDefaultContext()
+    lctx.SetTime(sc.duration)  # past the line: rho_d = rho_end, rates zero
+    xbar = rest_state(rho_end)
+    plant.GetMyMutableContextFromRoot(lctx).SetContinuousState(xbar)
+    with quiet_autodiff_pow():
+        A = Linearize(d, lctx, input_port_index=InputPortSelection.kNoInput,
+                      output_port_index=OutputPortSelection.kNoOutput, equilibrium_check_tolerance=1e-8).A()
+    sigma = _rigid_error_rate(rig_params, sc)
+    slowest = -np.max(np.linalg.eigvals(A).real)
+    assert abs(slowest - sigma) < 0.1 * sigma, (slowest, sigma)
+
+    sim = Simulator(d)
+    ApplySimulatorConfig(sc.integrator.simulator_config(), sim)
+    ctx = sim.get_mutable_context()
+    pc = plant.GetMyMutableContextFromRoot(ctx)
+    pc.SetContinuousState(rest_state(sc.line.start))
+    sim.Initialize()
     t0 = sc.line.duration
-    T = sc.duration - t0
-    err = r["rho"] - r["rho_d"]
-    k0 = int(np.argmin(np.abs(r.t - t0)))
-    e0 = err[k0]
-    edot0 = (err[k0 + 1] - err[k0 - 1]) / (r.t[k0 + 1] - r.t[k0 - 1])
-    for ax in (slice(0, 2), slice(2, 3)):
-        e_a, ed_a = np.linalg.norm(e0[ax]), np.linalg.norm(edot0[ax] + sigma * e0[ax])
-        bound = 1.5 * np.exp(-sigma * T) * (e_a + ed_a * T)
-        assert np.linalg.norm(err[-1, ax]) < bound, (feedforward, ax, err[-1], bound, sigma)
+    sim.AdvanceTo(t0)
+    x0 = pc.get_continuous_state_vector().CopyToVector()
+    out = plant.CreateDefaultContext()
+    plant.GetInputPort("tau").FixValue(out, np.zeros(6))
+
+    def rho(x):
+        out.SetContinuousState(x)
+        return plant.GetOutputPort("rho").Eval(out).copy()
+
+    err, dev = [], []
+    for t in np.linspace(t0, sc.duration, 9)[1:]:
+        sim.AdvanceTo(t)
+        x = pc.get_continuous_state_vector().CopyToVector()
+        x_lin = xbar + scipy.linalg.expm(A * (t - t0)) @ (x0 - xbar)
+        err.append(rho(x) - rho_end)
+        dev.append(rho(x) - rho(x_lin))
+    err, dev = np.array(err), np.array(dev)
+    L = 0.6  # m, payload length (joint 3 to joint 4, Table 1: 0.598 m)
+    delta = max(np.abs(err[:, 2]).max(), np.hypot(err[:, 0], err[:, 1]).max() / L, np.abs(x0 - xbar)[:6].max())
+    assert np.abs(dev[:, 2]).max() < 2 * delta**2, (feedforward, dev, delta)
+    assert np.hypot(dev[:, 0], dev[:, 1]).max() < 2 * L * delta**2, (feedforward, dev, delta)
