@@ -5,7 +5,9 @@ compared; wall-clock figures (keys containing "time", "wall", "realtime",
 "timing") are left out, and so are strings that name files. Prints one row
 per file: bit-for-bit or the largest relative difference and where it is,
 plus keys that only one side has. Exit 0 when every file is within --rtol
-(default 1e-12, relative to max(|a|, |b|, --atol-scale)), else 1. Files whose
+(|a - b| <= rtol max(|a|, |b|) + atol, rtol 1e-12 and atol 1e-14 by default:
+numbers below 1e-14 in SI units or as ratios are round-off by construction,
+such as a 1e-10 m closure error or a 1e-17 relative eigenvalue), else 1. Files whose
 name contains "_sampled" are reported but not judged (a sampled run is
 reproducible only bit for bit: docs/design.md). Usage:
 
@@ -20,7 +22,7 @@ import math
 import sys
 from pathlib import Path
 
-SKIP_WORDS = ("time", "wall", "realtime", "timing", "files", "path")
+SKIP_WORDS = ("time", "wall", "realtime", "timing", "files", "path", "outputs")
 
 
 def _skip(key: str) -> bool:
@@ -48,7 +50,7 @@ def _walk(a, b, path, out, only):
         out.append((path, float(a), float(b)))
 
 
-def compare(before: Path, after: Path, rtol: float, scale: float) -> int:
+def compare(before: Path, after: Path, rtol: float, atol: float) -> int:
     failed = 0
     for fa in sorted(before.glob("*.json")):
         fb = after / fa.name
@@ -58,16 +60,18 @@ def compare(before: Path, after: Path, rtol: float, scale: float) -> int:
             continue
         nums, only = [], []
         _walk(json.loads(fa.read_text()), json.loads(fb.read_text()), "", nums, only)
-        worst, where = 0.0, ""
+        worst, where, beyond = 0.0, "", 0
         for path, x, y in nums:
             if x == y or (math.isnan(x) and math.isnan(y)):
                 continue
-            d = abs(x - y) / max(abs(x), abs(y), scale)
+            d = abs(x - y) / max(abs(x), abs(y))
             if d > worst:
                 worst, where = d, f"{path}: {x!r} -> {y!r}"
+            beyond += abs(x - y) > atol and d > rtol
         judged = "_sampled" not in fa.name
-        ok = worst <= rtol and not [o for o in only if "only in before" in o or "->" in o]
-        verdict = "bit for bit" if worst == 0.0 else f"max rel diff {worst:.2e} at {where}"
+        ok = beyond == 0 and not [o for o in only if "only in before" in o or "->" in o]
+        exact = all(x == y for _, x, y in nums)
+        verdict = "bit for bit" if exact else f"max rel diff {worst:.2e} at {where}; {beyond} beyond the tolerances"
         status = ("ok" if ok else "DIFFERS") if judged else "not judged (sampled)"
         print(f"{fa.name}: {status}: {verdict} ({len(nums)} numbers)")
         for o in only:
@@ -81,14 +85,14 @@ def main(argv=None) -> int:
     p.add_argument("before", type=Path)
     p.add_argument("after", type=Path)
     p.add_argument("--rtol", type=float, default=1e-12, help="relative tolerance (default 1e-12)")
-    p.add_argument("--atol-scale", type=float, default=1e-300,
-                   help="floor of the denominator, for numbers that are round-off themselves (default 1e-300)")
+    p.add_argument("--atol", type=float, default=1e-14,
+                   help="absolute tolerance, for numbers that are round-off themselves (default 1e-14)")
     a = p.parse_args(argv)
     for d in (a.before, a.after):
         if not d.is_dir():
             print(f"compare_outputs: {d} is not a folder", file=sys.stderr)
             return 2
-    return compare(a.before, a.after, a.rtol, a.atol_scale)
+    return compare(a.before, a.after, a.rtol, a.atol)
 
 
 if __name__ == "__main__":

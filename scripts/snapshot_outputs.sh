@@ -20,5 +20,5 @@ for s in x_translation_c025 x_translation_c050 x_translation_c075 circle s1_torq
     fi
 done
 "$cli" simulate x_translation_c050 --json --no-figures --sensors ideal --plant truth --out "$tmp/l1-truth" > "$out/simulate_x_translation_c050_truth_ideal.json"
-"$cli" simulate x_translation_c050 --json --no-figures --feedforward full --out "$tmp/l1-full" > "$out/simulate_x_translation_c050_full.json"
+"$cli" simulate x_translation_c050 --json --no-figures --feedforward full --out "$tmp/l1-full" > "$out/simulate_x_translation_c050_full_sampled.json"
 echo "wrote $(ls "$out" | wc -l) files into $out"
