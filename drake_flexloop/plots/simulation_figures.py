@@ -19,7 +19,8 @@ Fig. 12: circle                            :func:`circle_figure`
 
 Desired curves: the payload's is the logged ``rho_d``; the tip deflections'
 is the static solution of eq. (47) (``Mhat_ee = O``) with ``tau_hat_d`` the
-logged ``tau_hat``, as in the paper (:func:`desired_tip_deflections`); the
+logged ``tau_hat``, as in the paper (:func:`desired_tip_deflections`), left
+out (and the legend says so) for a controller without a ``tau_hat`` output; the
 joint angles' is the rigid inverse kinematics along the path
 (:func:`desired_joint_angles`).
 
@@ -46,6 +47,7 @@ __all__ = [
     "DEFAULT_MAX_STATIC_POINTS",
     "manoeuvre_of",
     "desired_tip_deflections",
+    "static_missing_note",
     "desired_joint_angles",
     "tracking_figure",
     "joint_angles_figure",
@@ -121,7 +123,8 @@ def desired_tip_deflections(
     (t, tip_link4, tip_link5) or None
         Times (s) and v(l) of links B4 and B5 (m), each (k',); None for an
         open-loop run or a rigid rig (modes_per_link = 0), which have no
-        desired deflection.
+        desired deflection, and for a controller that has no ``tau_hat``
+        output (nothing logged to solve (47) with; :func:`static_missing_note`).
     """
     s = result.signals
     if "rho_d" not in s or "tau_hat" not in s or result.rig.N < 1:
@@ -129,6 +132,20 @@ def desired_tip_deflections(
     idx = _even_indices(len(result.t), max_points)
     sd = static_desired_deflections(result.rig, s["rho_d"][idx], s["tau_hat"][idx], result.scenario.controller.C1)
     return result.t[idx], sd.tip_link4, sd.tip_link5
+
+
+def static_missing_note(result: SimulationResult) -> str | None:
+    """The legend text for a closed-loop run without static desired deflections, else None.
+
+    A controller other than eq. (54) need not have a ``tau_hat`` output; its
+    run then has no ``tau_hat`` log and :func:`desired_tip_deflections`
+    returns None although the run is closed-loop on a flexible rig. The
+    figures leave the static curve out and put this note in the legend.
+    """
+    s = result.signals
+    if "rho_d" in s and "tau_hat" not in s and result.rig.N >= 1:
+        return "no static desired (eq. 47): controller has no tau_hat"
+    return None
 
 
 def desired_joint_angles(result: SimulationResult, manoeuvre: Manoeuvre | None = None) -> np.ndarray | None:
@@ -188,6 +205,8 @@ def _tip_axes(axes, result: SimulationResult, static=None) -> None:
         if static is not None:
             ax.plot(static[0], _M_TO_MM * static[link - 3], label="desired (static, eq. 47)", gid="desired",
                     **dict(_DESIRED, linewidth=0.9))
+        elif (note := static_missing_note(result)) is not None:
+            ax.plot([], [], label=note, gid="no_static", **dict(_DESIRED, linewidth=0.9))
         ax.plot(t, _M_TO_MM * tips[:, col], label="simulated", gid="simulated", **_SIMULATED)
         ax.set_ylabel(f"link {link} tip v(l) (mm)")
         ax.grid(True, alpha=0.3)
@@ -403,6 +422,9 @@ def tracking_comparison_figure(
             if static is not None:
                 ax.plot(static[0], _M_TO_MM * static[1 + k], color=colour, linestyle=":", linewidth=1.2,
                         label=f"{label}, static (eq. 47)", gid=f"desired:{label}")
+            elif (note := static_missing_note(res)) is not None:
+                ax.plot([], [], color=colour, linestyle=":", linewidth=1.2, label=f"{label}: {note}",
+                        gid=f"no_static:{label}")
     for j, ax in enumerate(axes):
         ax.set_ylabel(_POSE_LABELS[j] if j < 3 else f"link {j + 1} tip v(l) (mm)")
         ax.grid(True, alpha=0.3)
