@@ -26,7 +26,8 @@ def _imports(path: Path):
                 yield node.module
             elif node.module == "drake_flexloop":
                 for alias in node.names:
-                    yield f"drake_flexloop.{alias.name}"
+                    if not alias.name.startswith("__"):  # __version__ and the like are not modules
+                        yield f"drake_flexloop.{alias.name}"
         elif isinstance(node, ast.Import):
             for alias in node.names:
                 if alias.name.startswith("drake_flexloop."):
