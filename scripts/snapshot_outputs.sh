@@ -14,7 +14,8 @@ trap 'rm -rf "$tmp"' EXIT
 "$cli" passivity --json > "$out/passivity_truth.json"
 "$cli" passivity --json --plant design --modes-per-link 2 --basis legendre > "$out/passivity_design.json"
 for s in x_translation_c025 x_translation_c050 x_translation_c075 circle s1_torque_pulse; do
-    "$cli" simulate "$s" --json --no-figures --sensors ideal --out "$tmp/$s-ideal" > "$out/simulate_${s}_ideal.json"
+    if [ "$s" = s1_torque_pulse ]; then sensors=""; else sensors="--sensors ideal"; fi
+    "$cli" simulate "$s" --json --no-figures $sensors --out "$tmp/$s-ideal" > "$out/simulate_${s}_ideal.json"
     if [ "$s" != s1_torque_pulse ]; then
         "$cli" simulate "$s" --json --no-figures --sensors sampled --out "$tmp/$s-sampled" > "$out/simulate_${s}_sampled.json"
     fi

@@ -12,6 +12,7 @@ is strict (unknown keys, wrong types and out-of-range values raise
 from __future__ import annotations
 
 import dataclasses
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
@@ -19,6 +20,7 @@ from typing import Literal
 from pydrake.common.yaml import yaml_load_data
 from pydrake.systems.analysis import SimulatorConfig
 
+from drake_flexloop.experiments.guard import GuardConfig
 from drake_flexloop.model.params import build_dataclass, check_C1, check_mu
 from drake_flexloop.resources import data_dir, default_rig_path
 
@@ -130,6 +132,7 @@ class Scenario:
     integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
     log_period: float = 0.005  # s, sampling of the logged signals
     sample_times: tuple[float, ...] | None = None  # s, times reported in the JSON "samples" block
+    guard: GuardConfig = field(default_factory=GuardConfig)  # divergence guard bounds (experiments/guard.py)
 
 
 def _range(cond: bool, path: str, value, valid: str):
@@ -137,8 +140,19 @@ def _range(cond: bool, path: str, value, valid: str):
         raise ValueError(f"{path} = {value!r} is out of range; valid: {valid}")
 
 
+#: A scenario name is used as a file name: letters, digits, '_', '-', '.', not starting with '.'.
+NAME_PATTERN = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]{0,99}")
+#: Largest log period: the tracking RMS is computed from the logged samples (maxima come from every step).
+MAX_LOG_PERIOD = 0.01  # s
+
+
 def validate_scenario(sc: Scenario) -> Scenario:
     """Check ranges across the scenario; raise ValueError naming the field."""
+    if not isinstance(sc.name, str) or not NAME_PATTERN.fullmatch(sc.name):
+        raise ValueError(
+            f"name = {sc.name!r} is not a valid scenario name; valid: 1-100 letters, digits, '_', '-' or '.', "
+            "not starting with '.' (it names the output files)"
+        )
     c = sc.controller
     check_C1(c.C1, name="controller.C1")
     check_mu(c.mu, name="controller.mu")
@@ -150,7 +164,8 @@ def validate_scenario(sc: Scenario) -> Scenario:
             _range(m > 0, f"controller.M_P[{i}]", m, "(0, inf)")
     _range(sc.duration > 0, "duration", sc.duration, "(0, inf) s")
     _range(sc.modes_per_link >= 0, "modes_per_link", sc.modes_per_link, "integers >= 0")
-    _range(sc.log_period > 0, "log_period", sc.log_period, "(0, inf) s")
+    _range(0 < sc.log_period <= MAX_LOG_PERIOD, "log_period", sc.log_period,
+           f"(0, {MAX_LOG_PERIOD:g}] s (the tracking errors are computed from the logged samples)")
     _range(sc.baumgarte_rate >= 0, "baumgarte_rate", sc.baumgarte_rate, "[0, inf) 1/s")
     if sc.modal_damping_ratio is not None:
         _range(sc.modal_damping_ratio >= 0, "modal_damping_ratio", sc.modal_damping_ratio, "[0, inf)")
@@ -165,6 +180,13 @@ def validate_scenario(sc: Scenario) -> Scenario:
     tp = sc.torque_pulse
     _range(1 <= tp.joint <= 6, "torque_pulse.joint", tp.joint, "1..6")
     _range(0 <= tp.t_on < tp.t_off, "torque_pulse.t_off", tp.t_off, f"(t_on = {tp.t_on}, inf) s")
+    g = sc.guard
+    _range(g.max_tip_deflection_fraction > 0, "guard.max_tip_deflection_fraction", g.max_tip_deflection_fraction,
+           "(0, inf) (of the link length)")
+    _range(g.max_closure_error_m > 0, "guard.max_closure_error_m", g.max_closure_error_m, "(0, inf) m")
+    _range(g.energy_factor >= 1, "guard.energy_factor", g.energy_factor, "[1, inf)")
+    _range(g.energy_check_period_s > 0, "guard.energy_check_period_s", g.energy_check_period_s, "(0, inf) s")
+    _range(g.check_period_s > 0, "guard.check_period_s", g.check_period_s, "(0, inf) s")
     if sc.sample_times is not None:
         for i, t in enumerate(sc.sample_times):
             _range(0 <= t <= sc.duration, f"sample_times[{i}]", t, f"[0, duration = {sc.duration}] s")

@@ -18,27 +18,28 @@ summary of the tracking errors.
 from __future__ import annotations
 
 import dataclasses
-import sys
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import DiagramBuilder, EventStatus
+from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from drake_flexloop.model.scalar_math import wrap_angle
 from drake_flexloop.model.modal import modal_analysis
 from drake_flexloop.model.params import load_rig, with_modes_per_link
 from drake_flexloop.model.rig import Rig, build_rig
+from drake_flexloop.experiments.guard import Progress, RunMonitor, SimulationDiverged, SimulationFailedError
 from drake_flexloop.experiments.scenario import Scenario, resolve_model_path
+from drake_flexloop.experiments.scenario import replace as replace_scenario
 from drake_flexloop.systems.assembly import add_feedback, add_plant
 from drake_flexloop.systems.passivity_controller import PassivityController
 from drake_flexloop.systems.trajectory_source import TrajectorySource
 from drake_flexloop.control.trajectories import circle_trajectory, line_trajectory
 
 __all__ = ["BuiltScenario", "SimulationResult", "build_scenario", "run_scenario", "apply_overrides", "check_fixed_step",
-           "paper_controller"]
+           "paper_controller", "SimulationDiverged", "SimulationFailedError"]
 
 
 @dataclass
@@ -76,7 +77,19 @@ class SimulationResult:
 
 def apply_overrides(sc: Scenario, *, plant=None, sensors=None, noise=None, feedforward=None,
                     modes_per_link=None, basis=None, C1=None, mu=None, duration=None) -> Scenario:
-    """A copy of the scenario with command-line overrides applied (None keeps a field)."""
+    """A copy of the scenario with command-line overrides applied (None keeps a field).
+
+    Raises ValueError for an override the scenario does not use: the
+    controller's (``feedforward``, ``C1``, ``mu``) and the sensors'
+    (``sensors``, ``noise``) on the open-loop torque pulse.
+    """
+    if sc.manoeuvre == "torque_pulse":
+        unused = {k: v for k, v in dict(feedforward=feedforward, C1=C1, mu=mu, sensors=sensors, noise=noise).items()
+                  if v is not None}
+        if unused:
+            names = ", ".join(f"{k} = {v!r}" for k, v in unused.items())
+            raise ValueError(f"{names}: not used by the open-loop torque pulse {sc.name!r} (no controller, "
+                             "no sensors); valid overrides: plant, modes_per_link, basis, duration")
     top = dict(plant=plant, sensors=sensors, noise=noise, modes_per_link=modes_per_link, basis=basis, duration=duration)
     changes = {k: v for k, v in top.items() if v is not None}
     if duration is not None and sc.sample_times is not None:
@@ -84,9 +97,7 @@ def apply_overrides(sc: Scenario, *, plant=None, sensors=None, noise=None, feedf
     ctrl = {k: v for k, v in dict(feedforward=feedforward, C1=C1, mu=mu).items() if v is not None}
     if ctrl:
         changes["controller"] = dataclasses.replace(sc.controller, **ctrl)
-    from drake_flexloop.experiments.scenario import replace
-
-    return replace(sc, **changes)
+    return replace_scenario(sc, **changes)
 
 
 def _rig_for(sc: Scenario) -> Rig:
@@ -216,32 +227,7 @@ def _initial_pose(sc: Scenario, built: BuiltScenario):
     return built.rig.reference_pose
 
 
-class _Progress:
-    """Prints simulated time as a percentage on stderr, about every 5 %."""
-
-    def __init__(self, duration: float, label: str, stream=None):
-        self.duration = duration
-        self.label = label
-        self.stream = stream if stream is not None else sys.stderr
-        self.next = 0.0
-        self.t0 = time.perf_counter()
-
-    def __call__(self, context):
-        t = context.get_time()
-        if t >= self.next:
-            frac = min(1.0, t / self.duration)
-            wall = time.perf_counter() - self.t0
-            self.stream.write(f"\r{self.label}: t = {t:6.3f} / {self.duration:g} s  [{100 * frac:5.1f} %]  wall {wall:6.1f} s")
-            self.stream.flush()
-            self.next += 0.05 * self.duration
-        return EventStatus.Succeeded()
-
-    def done(self):
-        self.stream.write("\n")
-        self.stream.flush()
-
-
-def run_scenario(sc: Scenario, *, progress: bool = False, built: BuiltScenario | None = None,
+def run_scenario(sc: Scenario, *, progress=False, built: BuiltScenario | None = None,
                  controller=None) -> SimulationResult:
     """Simulate a scenario and return its logs and summary.
 
@@ -253,6 +239,22 @@ def run_scenario(sc: Scenario, *, progress: bool = False, built: BuiltScenario |
     ``sample_times``, ``samples`` with ``t`` and ``rho`` ([x, y, phi] per
     time). A torque pulse is integrated up to its switch times and restarted
     there, never stepped across.
+
+    ``max_tip_deflection_m`` and ``closure_error_max_m`` are maxima over every
+    integrator step (the run's monitor), not only over the logged samples;
+    the tracking errors come from the logs, whose period the scenario loader
+    bounds (``log_period``). ``status`` is ``"ok"``; ``seed`` is the noise seed.
+
+    ``progress``: True prints a progress line on stderr about once a second
+    of wall time with the time left (or pass a :class:`~drake_flexloop.experiments.guard.Progress`).
+
+    Raises
+    ------
+    SimulationDiverged
+        When the divergence guard (the scenario's ``guard`` block) trips: the
+        time, the quantity, its value and the bound are in the message.
+    SimulationFailedError
+        When the integrator fails (a non-finite derivative, a step too small).
     """
     built = build_scenario(sc, controller=controller) if built is None else built
     rig = built.rig
@@ -261,9 +263,10 @@ def run_scenario(sc: Scenario, *, progress: bool = False, built: BuiltScenario |
     ctx = sim.get_mutable_context()
     pc = built.plant.GetMyMutableContextFromRoot(ctx)
     built.plant.set_initial_pose(ctx, _initial_pose(sc, built))
-    prog = _Progress(sc.duration, sc.name) if progress else None
-    if prog is not None:
-        sim.set_monitor(prog)
+    prog = progress if isinstance(progress, Progress) else (Progress(sc.duration, sc.name) if progress else None)
+    monitor = RunMonitor(built.plant, rig, sc.guard, prog)
+    monitor.start(ctx)
+    sim.set_monitor(monitor)
     sim.Initialize()
     if built.hold is not None:
         # start the held torque at the controller's initial output, not at zero
@@ -281,7 +284,24 @@ def run_scenario(sc: Scenario, *, progress: bool = False, built: BuiltScenario |
         samples[0.0] = built.plant.GetOutputPort("rho").Eval(pc).copy()
     t_wall = time.perf_counter()
     for t_stop in sorted(stops):
-        sim.AdvanceTo(t_stop)
+        try:
+            status = sim.AdvanceTo(t_stop)
+        except (RuntimeError, ArithmeticError, np.linalg.LinAlgError) as err:
+            if prog is not None:
+                prog.done(ctx.get_time())
+            first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            raise SimulationFailedError(
+                f"the integration failed at t = {ctx.get_time():.4f} s ({type(err).__name__}: {first}); "
+                "a diverging run usually ends so",
+                time_s=ctx.get_time(),
+            ) from err
+        if monitor.tripped is not None:
+            if prog is not None:
+                prog.done(ctx.get_time())
+            raise monitor.tripped
+        if not status.succeeded():
+            raise SimulationFailedError(f"the simulation stopped at t = {ctx.get_time():.4f} s: "
+                                        f"{status.FormatMessage()}", time_s=ctx.get_time())
         if built.torque_source is not None:
             tp = sc.torque_pulse
             tau = np.zeros(6)
@@ -293,7 +313,7 @@ def run_scenario(sc: Scenario, *, progress: bool = False, built: BuiltScenario |
             samples[t_stop] = built.plant.GetOutputPort("rho").Eval(pc).copy()
     wall = time.perf_counter() - t_wall
     if prog is not None:
-        prog.done()
+        prog.done(ctx.get_time())
     signals = {}
     t = None
     for name, lg in built.loggers.items():
@@ -304,6 +324,12 @@ def run_scenario(sc: Scenario, *, progress: bool = False, built: BuiltScenario |
     signals = {k: v[: len(t)] for k, v in signals.items()}
     signals["tip_deflection"] = _tip_deflections(rig, signals["q_e"])
     summary = _summary(sc, signals, wall, built.build_time_s)
+    # maxima over every step, not only the logged samples
+    summary["max_tip_deflection_m"] = max(summary["max_tip_deflection_m"], monitor.max_tip_deflection_m)
+    summary["closure_error_max_m"] = max(summary["closure_error_max_m"], monitor.max_closure_error_m)
+    summary["max_energy_j"] = monitor.max_energy_j
+    summary["seed"] = sc.seed
+    summary["status"] = "ok"
     if built.controller is not None:
         summary["controller"] = _system_class_name(built.controller)
     summary["num_derivative_evaluations"] = int(sim.get_integrator().get_num_derivative_evaluations())
