@@ -265,13 +265,14 @@ def run_scenario(sc: Scenario, *, progress=False, built: BuiltScenario | None = 
     built.plant.set_initial_pose(ctx, _initial_pose(sc, built))
     prog = progress if isinstance(progress, Progress) else (Progress(sc.duration, sc.name) if progress else None)
     monitor = RunMonitor(built.plant, rig, sc.guard, prog)
+    if built.hold is not None:
+        # start the held torque at the controller's initial output, not at zero (before
+        # Initialize, which logs it at t = 0)
+        tau0 = built.controller.GetOutputPort("tau").Eval(built.controller.GetMyContextFromRoot(ctx))
+        built.hold.GetMyMutableContextFromRoot(ctx).SetDiscreteState(tau0)
     monitor.start(ctx)
     sim.set_monitor(monitor)
     sim.Initialize()
-    if built.hold is not None:
-        # start the held torque at the controller's initial output, not at zero
-        tau0 = built.controller.GetOutputPort("tau").Eval(built.controller.GetMyContextFromRoot(ctx))
-        built.hold.GetMyMutableContextFromRoot(ctx).SetDiscreteState(tau0)
     # Stop at every discontinuity of the input (torque pulse) and at the sample times.
     stops = {sc.duration}
     if sc.sample_times:
@@ -332,6 +333,8 @@ def run_scenario(sc: Scenario, *, progress=False, built: BuiltScenario | None = 
     summary["status"] = "ok"
     if built.controller is not None:
         summary["controller"] = _system_class_name(built.controller)
+        if summary["controller"] != "PassivityController":
+            summary["feedforward"] = None  # the scenario's eq. (54) feedforward is not in the loop
     summary["num_derivative_evaluations"] = int(sim.get_integrator().get_num_derivative_evaluations())
     summary["num_steps"] = int(sim.get_integrator().get_num_steps_taken())
     if sc.sample_times:

@@ -196,13 +196,22 @@ def add_feedback(builder: DiagramBuilder, rig: Rig, controller, *, mu: float, C1
         est = builder.AddNamedSystem("estimator", MuTipExact(rig, mu=mu, C1=C1))
         for name in PLANT_SIGNALS:
             plant_inputs[name].append(est.GetInputPort(name))
+    if controller.GetOutputPort("tau").size() != 6:
+        raise ValueError(f"the controller's output port 'tau' has size {controller.GetOutputPort('tau').size()}; "
+                         "valid: 6 (joint torques, N m)")
     for i in range(controller.num_input_ports()):
         port = controller.get_input_port(i)
         name = port.get_name()
         source = _output(est, name) or _output(sens, name) or _output(references, name)
         if source is not None:
+            if source.size() != port.size():
+                raise ValueError(f"controller input port {name!r} has size {port.size()}; valid: {source.size()} "
+                                 f"(the size of the signal {name!r})")
             builder.Connect(source, port)
         elif name in PLANT_SIGNALS and sens is None:
+            size = 6 if name.startswith("theta") else rig.n_e
+            if port.size() != size:
+                raise ValueError(f"controller input port {name!r} has size {port.size()}; valid: {size}")
             plant_inputs[name].append(port)
         else:
             offered = _names(est) + _names(sens) + _names(references)

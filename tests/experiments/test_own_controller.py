@@ -241,8 +241,6 @@ def test_sampled_sensors_hold_the_torque_over_each_sample_period(l1_ideal):
     np.testing.assert_allclose(steps, np.tile(tau0 * 10.0 * sc.log_period, (len(steps), 1)), rtol=0, atol=1e-12)
 
 
-@pytest.mark.xfail(strict=True, reason="run_scenario sets the torque hold's state after Simulator.Initialize(), "
-                   "which has already logged the hold's default (zero) as tau at t = 0")
 def test_logged_held_torque_at_t0_is_the_applied_one(l1_ideal):
     """With sampled sensors the plant gets tau0 from t = 0 (the trajectory test above), so the log should say so."""
     sc = apply_overrides(l1_ideal, sensors="sampled", duration=0.01)
@@ -324,3 +322,18 @@ def test_example_bad_flags_exit_2_with_one_line(flags, tmp_path, capsys):
     out, err = capsys.readouterr()
     assert len(err.strip().splitlines()) == 1 and "error" in err, err
     assert out == "" and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize("port, size", [("theta", 3), ("rho_d", 2)])
+def test_controller_port_of_the_wrong_size_is_refused(l1_ideal, port, size):
+    """A controller input of the wrong size gives ValueError naming the port and the size it must have."""
+    from pydrake.systems.framework import LeafSystem
+
+    class WrongSize(LeafSystem):
+        def __init__(self):
+            super().__init__()
+            self.DeclareVectorInputPort(port, size)
+            self.DeclareVectorOutputPort("tau", 6, lambda c, o: o.SetFromVector(np.zeros(6)))
+
+    with pytest.raises(ValueError, match=rf"controller input port '{port}' has size {size}; valid: "):
+        run_scenario(apply_overrides(l1_ideal, duration=0.01), controller=WrongSize())
