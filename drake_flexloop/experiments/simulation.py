@@ -39,7 +39,7 @@ from drake_flexloop.systems.trajectory_source import TrajectorySource
 from drake_flexloop.control.trajectories import circle_trajectory, line_trajectory
 
 __all__ = ["BuiltScenario", "SimulationResult", "build_scenario", "run_scenario", "apply_overrides", "check_fixed_step",
-           "paper_controller", "SimulationDiverged", "SimulationFailedError"]
+           "paper_controller", "SimulationDiverged", "SimulationFailedError", "check_cost"]
 
 
 @dataclass
@@ -145,6 +145,42 @@ def check_fixed_step(sc: Scenario, rig: Rig) -> None:
         )
 
 
+#: Most integrator steps a run may take at least (duration / max_step_size): 4000 for the paper's
+#: experiments; 2e6 steps take half an hour or more on one core.
+MAX_STEPS = 2_000_000
+#: Wall time of one integrator step of the closed-loop diagram, s: measured about 1 ms per RK3 step
+#: of L1 on the design plant with the 1 ms sensors (0.3 ms on the truth plant at N = 2).
+STEP_COST_S = 1.0e-3
+#: Runs whose estimated wall time exceeds this get a warning on stderr before they start, s.
+WARN_WALL_S = 300.0
+
+
+def check_cost(sc: Scenario, *, stream=None) -> float:
+    """The least number of integrator steps of a run (duration / max_step_size); refuse absurd runs.
+
+    Raises ValueError naming ``duration`` and ``integrator.max_step_size``
+    when the run needs more than :data:`MAX_STEPS` steps (a step can only be
+    shorter than ``max_step_size``, so this is a lower bound); warns on
+    ``stream`` (default stderr) when the estimated wall time,
+    :data:`STEP_COST_S` per step, exceeds :data:`WARN_WALL_S`.
+    """
+    import sys
+
+    steps = sc.duration / sc.integrator.max_step_size
+    if steps > MAX_STEPS:
+        raise ValueError(
+            f"duration = {sc.duration:g} s with integrator.max_step_size = {sc.integrator.max_step_size:g} s needs at "
+            f"least {steps:.3g} steps (about {steps * STEP_COST_S / 3600:.3g} h of wall time at {1e3 * STEP_COST_S:g} ms "
+            f"per step); valid: at most "
+            f"{MAX_STEPS:.0e} steps: shorten duration or raise max_step_size"
+        )
+    wall = steps * STEP_COST_S
+    if wall > WARN_WALL_S:
+        print(f"warning: {sc.name}: at least {steps:.3g} integrator steps, about {wall / 60:.0f} min of wall time",
+              file=sys.stderr if stream is None else stream, flush=True)
+    return steps
+
+
 def paper_controller(sc: Scenario, rig: Rig):
     """The paper's controller of eq. (54) with the scenario's settings (C1, mu, gains, feedforward)."""
     c = sc.controller
@@ -172,6 +208,7 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None) -> 
     whose ports cannot be fed.
     """
     t0 = time.perf_counter()
+    check_cost(sc)
     rig = _rig_for(sc) if rig is None else rig
     check_fixed_step(sc, rig)
     zeta = rig.params.flexibility.modal_damping_ratio
