@@ -355,7 +355,7 @@ class StaticDeflections(NamedTuple):
     tip_link5: np.ndarray
 
 
-def static_desired_deflections(rig: Rig, rho, tau_hat, C1: float) -> StaticDeflections:
+def static_desired_deflections(rig: Rig, rho, tau_hat, *, C1: float) -> StaticDeflections:
     """The static solution of eq. (47), Mhat_ee = O: K_ee q_ed = -[C1 J_1e, C2 J_2e]^T tau_hat_d.
 
     These are the "desired" curves of the tip-deflection plots (Fig. 8),

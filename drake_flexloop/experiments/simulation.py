@@ -39,7 +39,7 @@ from drake_flexloop.systems.trajectory_source import TrajectorySource
 from drake_flexloop.control.trajectories import circle_trajectory, line_trajectory
 
 __all__ = ["BuiltScenario", "SimulationResult", "build_scenario", "run_scenario", "apply_overrides", "check_fixed_step",
-           "paper_controller", "SimulationDiverged", "SimulationFailedError", "check_cost"]
+           "paper_controller", "SimulationDiverged", "SimulationFailedError", "check_cost", "manoeuvre_of"]
 
 
 @dataclass
@@ -110,7 +110,12 @@ def _rig_for(sc: Scenario) -> Rig:
     return build_rig(params, modes_per_link=sc.modes_per_link, basis=sc.basis)
 
 
-def _manoeuvre(sc: Scenario, rig: Rig):
+def manoeuvre_of(sc: Scenario, rig: Rig):
+    """The reference manoeuvre of a scenario (Section 6 line or circle; None for a torque pulse).
+
+    The same object the run's ``TrajectorySource`` is built from
+    (docs/model.md section 7); ``rig`` is the run's rig.
+    """
     if sc.manoeuvre == "line":
         ln = sc.line
         return line_trajectory(rig, ln.start, ln.end, ln.duration)
@@ -227,7 +232,7 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None) -> 
         b.Connect(torque_source.get_output_port(), plant.GetInputPort("tau"))
         loggers["tau"] = LogVectorOutput(torque_source.get_output_port(), b, period)
     else:
-        manoeuvre = _manoeuvre(sc, rig)
+        manoeuvre = manoeuvre_of(sc, rig)
         source = b.AddNamedSystem("trajectory", TrajectorySource(manoeuvre))
         if controller is None:
             system = paper_controller(sc, rig)

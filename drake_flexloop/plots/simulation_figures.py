@@ -38,10 +38,10 @@ from collections.abc import Mapping
 import numpy as np
 from matplotlib.figure import Figure
 
-from drake_flexloop.experiments.simulation import SimulationResult
-from drake_flexloop.model.rig import Rig
+from drake_flexloop.control.trajectories import Manoeuvre, static_desired_deflections
 from drake_flexloop.experiments.scenario import Scenario
-from drake_flexloop.control.trajectories import Manoeuvre, circle_trajectory, line_trajectory, static_desired_deflections
+from drake_flexloop.experiments.simulation import SimulationResult, manoeuvre_of
+from drake_flexloop.model.rig import Rig
 
 __all__ = [
     "DEFAULT_MAX_STATIC_POINTS",
@@ -68,31 +68,6 @@ _M_TO_MM = 1.0e3
 _DESIRED = dict(color="k", linestyle="--", linewidth=1.2)
 _SIMULATED = dict(color="tab:blue", linewidth=1.4)
 _POSE_LABELS = ("payload x (m)", "payload y (m)", "payload phi (rad)")
-
-
-def manoeuvre_of(scenario: Scenario, rig: Rig) -> Manoeuvre | None:
-    """The reference manoeuvre a scenario's run followed (None for a torque pulse).
-
-    Parameters
-    ----------
-    scenario : Scenario
-        Its ``manoeuvre`` and ``line`` / ``circle`` blocks are used.
-    rig : Rig
-        The run's rig (``SimulationResult.rig``).
-
-    Returns
-    -------
-    Manoeuvre or None
-        The line or circle of docs/model.md section 7, the same as the run's
-        ``TrajectorySource`` was built from.
-    """
-    if scenario.manoeuvre == "line":
-        ln = scenario.line
-        return line_trajectory(rig, ln.start, ln.end, ln.duration)
-    if scenario.manoeuvre == "circle":
-        ci = scenario.circle
-        return circle_trajectory(rig, ci.center, ci.radius, ci.period)
-    return None
 
 
 def _even_indices(k: int, max_points: int | None) -> np.ndarray:
@@ -130,7 +105,7 @@ def desired_tip_deflections(
     if "rho_d" not in s or "tau_hat" not in s or result.rig.N < 1:
         return None
     idx = _even_indices(len(result.t), max_points)
-    sd = static_desired_deflections(result.rig, s["rho_d"][idx], s["tau_hat"][idx], result.scenario.controller.C1)
+    sd = static_desired_deflections(result.rig, s["rho_d"][idx], s["tau_hat"][idx], C1=result.scenario.controller.C1)
     return result.t[idx], sd.tip_link4, sd.tip_link5
 
 

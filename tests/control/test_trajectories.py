@@ -229,7 +229,7 @@ def test_static_deflections_solve_eq47(rig2, line):
     rho, _, _ = line.eval(t)
     tau_hat = rng.standard_normal((t.size, 3)) * [10.0, 10.0, 1.0]
     C1 = 0.25
-    out = static_desired_deflections(rig2, rho, tau_hat, C1)
+    out = static_desired_deflections(rig2, rho, tau_hat, C1=C1)
     N = rig2.N
     for k in range(t.size):
         q = np.zeros(rig2.n)
@@ -240,9 +240,9 @@ def test_static_deflections_solve_eq47(rig2, line):
         np.testing.assert_allclose(out.tip_link4[k], rig2.psi_tip[3] @ out.q_ed[k, 2 * N:3 * N], rtol=1e-14)
         np.testing.assert_allclose(out.tip_link5[k], rig2.psi_tip[4] @ out.q_ed[k, 3 * N:], rtol=1e-14)
     # linear in tau_hat; zero load gives zero deflection
-    half = static_desired_deflections(rig2, rho, 0.5 * tau_hat, C1)
+    half = static_desired_deflections(rig2, rho, 0.5 * tau_hat, C1=C1)
     np.testing.assert_allclose(half.q_ed, 0.5 * out.q_ed, rtol=1e-12, atol=1e-18)
-    np.testing.assert_array_equal(static_desired_deflections(rig2, rho, 0 * tau_hat, C1).q_ed, 0.0)
+    np.testing.assert_array_equal(static_desired_deflections(rig2, rho, 0 * tau_hat, C1=C1).q_ed, 0.0)
 
 
 def test_static_deflections_are_a_held_payload_equilibrium(rig2):
@@ -257,7 +257,7 @@ def test_static_deflections_are_a_held_payload_equilibrium(rig2):
     rho = rig2.reference_pose
     tau_hat = np.array([3.0, -2.0, 0.5])
     C1 = 0.3
-    out = static_desired_deflections(rig2, rho, tau_hat, C1)
+    out = static_desired_deflections(rig2, rho, tau_hat, C1=C1)
     q = np.zeros(rig2.n)
     q[:6] = kin.rigid_inverse_kinematics(rig2, rho)
     ak = kin.arm_kinematics(rig2, q)
@@ -277,8 +277,8 @@ def test_static_deflections_bad_arguments(rig0, rig2):
     """A rigid rig, C1 outside (0, 1) or mismatched shapes raise ValueError."""
     rho = rig2.reference_pose
     with pytest.raises(ValueError, match="modes_per_link"):
-        static_desired_deflections(rig0, rho, np.zeros(3), 0.5)
+        static_desired_deflections(rig0, rho, np.zeros(3), C1=0.5)
     with pytest.raises(ValueError, match="C1"):
-        static_desired_deflections(rig2, rho, np.zeros(3), 1.0)
+        static_desired_deflections(rig2, rho, np.zeros(3), C1=1.0)
     with pytest.raises(ValueError, match="tau_hat"):
-        static_desired_deflections(rig2, rho, np.zeros((2, 3)), 0.5)
+        static_desired_deflections(rig2, rho, np.zeros((2, 3)), C1=0.5)

@@ -65,7 +65,7 @@ def test_desired_tip_deflections_are_the_static_solution_of_47(line_run):
     """desired_tip_deflections equals static_desired_deflections at logged rho_d and tau_hat, to 1e-15 m."""
     t, tip4, tip5 = sim_figures.desired_tip_deflections(line_run, max_points=None)
     s = line_run.signals
-    ref = static_desired_deflections(line_run.rig, s["rho_d"], s["tau_hat"], 0.5)
+    ref = static_desired_deflections(line_run.rig, s["rho_d"], s["tau_hat"], C1=0.5)
     np.testing.assert_array_equal(t, line_run.t)
     np.testing.assert_allclose(tip4, ref.tip_link4, rtol=0, atol=1e-15)
     np.testing.assert_allclose(tip5, ref.tip_link5, rtol=0, atol=1e-15)
