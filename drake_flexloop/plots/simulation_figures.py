@@ -39,7 +39,6 @@ import numpy as np
 from matplotlib.figure import Figure
 
 from drake_flexloop.control.trajectories import Manoeuvre, static_desired_deflections
-from drake_flexloop.experiments.scenario import Scenario
 from drake_flexloop.experiments.simulation import SimulationResult, manoeuvre_of
 from drake_flexloop.model.rig import Rig
 
