@@ -118,12 +118,11 @@ class Progress:
         self.stream.flush()
 
     def done(self, t: float) -> None:
-        """The final line (only if a line was printed before, or on a terminal)."""
-        if self.started or self.tty:
-            self.update(t, force=True)
-            if self.tty:
-                self.stream.write("\n")
-                self.stream.flush()
+        """The final line, always (a short run prints only this one)."""
+        self.update(t, force=True)
+        if self.tty:
+            self.stream.write("\n")
+            self.stream.flush()
 
 
 class RunMonitor:

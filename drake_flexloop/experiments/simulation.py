@@ -307,14 +307,16 @@ def run_scenario(sc: Scenario, *, progress=False, built: BuiltScenario | None = 
     built.plant.set_initial_pose(ctx, _initial_pose(sc, built))
     prog = progress if isinstance(progress, Progress) else (Progress(sc.duration, sc.name) if progress else None)
     monitor = RunMonitor(built.plant, rig, sc.guard, prog)
-    if built.hold is not None:
-        # start the held torque at the controller's initial output, not at zero (before
-        # Initialize, which logs it at t = 0)
-        tau0 = built.controller.GetOutputPort("tau").Eval(built.controller.GetMyContextFromRoot(ctx))
-        built.hold.GetMyMutableContextFromRoot(ctx).SetDiscreteState(tau0)
     monitor.start(ctx)
     sim.set_monitor(monitor)
     sim.Initialize()
+    tau0 = None
+    if built.hold is not None:
+        # Start the held torque at the controller's initial output, not at zero. It needs the
+        # sensors' first sample, which Initialize takes (and Initialize has logged the hold's
+        # default at t = 0: that log row is corrected below).
+        tau0 = built.controller.GetOutputPort("tau").Eval(built.controller.GetMyContextFromRoot(ctx)).copy()
+        built.hold.GetMyMutableContextFromRoot(ctx).SetDiscreteState(tau0)
     # Stop at every discontinuity of the input (torque pulse) and at the sample times.
     stops = {sc.duration}
     if sc.sample_times:
@@ -365,6 +367,8 @@ def run_scenario(sc: Scenario, *, progress=False, built: BuiltScenario | None = 
             t = log.sample_times().copy()
         signals[name] = log.data().T.copy()
     signals = {k: v[: len(t)] for k, v in signals.items()}
+    if tau0 is not None and len(t) and t[0] == 0.0:
+        signals["tau"][0] = tau0  # the torque applied from t = 0 (logged before the hold was set)
     signals["tip_deflection"] = _tip_deflections(rig, signals["q_e"])
     summary = _summary(sc, signals, wall, built.build_time_s)
     # maxima over every step, not only the logged samples
