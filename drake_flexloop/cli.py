@@ -58,41 +58,81 @@ Commands (one ``cmd_<name>`` function each, thin over the library):
 
 Adding a command: write ``_add_<name>_parser(subparsers)`` that registers
 its options (reuse :func:`add_model_options` for ``--model``,
-``--modes-per-link`` and ``--basis``) and sets ``func=cmd_<name>``, call it
-from :func:`build_parser`, and make ``cmd_<name>(args) -> int`` raise
-:class:`CliError` for bad input.
+``--modes-per-link`` and ``--basis``; give every number option a type of
+:func:`_float_in` or :func:`_int_in`, so that NaN, inf and out-of-range
+values are usage errors naming the flag) and sets ``func=cmd_<name>``, call
+it from :func:`build_parser`, and make ``cmd_<name>(args) -> int`` raise
+:class:`CliError` for bad input, check ``--out`` with :func:`check_out_folder`
+(or :func:`check_out_file`) before computing anything, and write its files
+through :class:`OutputSet` (a folder of its own) or :class:`FileBatch` (files
+in a shared folder).
 
-Exit status: 0 on success; 1 when a simulation stops with an error (an
-integrator failure or a non-finite state: in practice a diverging run); 2
-for bad input (an unreadable or malformed model
-or scenario file, an unknown basis, an unreachable or singular payload pose
-or trajectory, infeasible gains), reported as one line on stderr without a
-traceback, and for usage errors (argparse; ``simulate`` reports those on one
-line too).
+Outputs. A command that owns its ``--out`` folder (``simulate``, ``modes``,
+``passivity``) writes the whole set into a temporary folder beside it
+(``.<name>.tmp-<pid>-...``) and swaps it into place at the end, so the folder
+holds either the previous complete set or the new one; an existing folder is
+replaced only if it holds nothing but files the command writes. Commands
+whose folder is shared with other files (``convergence``, ``bases``,
+``passivity-maps``, ``compare``, and ``animate`` for its one file) write each
+file beside its target and rename it over the target at the end. On failure
+or Ctrl-C nothing is left behind. ``summary.json`` and the NPZ of
+``simulate``, and ``provenance.json`` of ``modes`` and ``passivity``, record
+the command line, the scenario and its file, the seed, the package version
+and, from a git checkout, the commit (:func:`provenance`).
+
+Exit status (:data:`EXIT_STATUS`, also in ``drake-flexloop --help``): 0
+success; 1 the computation failed (a simulation stopped by the divergence
+guard, an integrator failure); 2 bad input, every case (a flag value that is
+not a finite number in its range, a missing, unreadable, binary or malformed
+model or scenario file, an unknown or ill-conditioned basis, an unreachable
+or singular pose, an ``--out`` that cannot be written, a flag the scenario
+does not use, usage errors); 130 interrupted (Ctrl-C). Every failure is one
+line on stderr, ``drake-flexloop <command>: error: <message>`` (``...:
+interrupted`` for Ctrl-C), without a traceback. :func:`main` returns the
+status, except for usage errors, where argparse raises ``SystemExit(2)``.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import ctypes
+import datetime
+import errno
+import functools
 import json
+import math
 import os
+import shutil
+import signal
+import subprocess
 import sys
+import tempfile
+import threading
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from drake_flexloop import __version__
 from drake_flexloop.model.kinematics import SingularConfigurationError, UnreachablePoseError
-from drake_flexloop.model.params import DEFAULT_RIG_PATH, RigParams, check_C1, check_mu, load_rig
+from drake_flexloop.model.params import DEFAULT_RIG_PATH, RigParams, load_rig
+from drake_flexloop.model.rig import MAX_MODES_PER_LINK
 
 __all__ = [
     "CliError",
     "SimulationFailed",
+    "EXIT_STATUS",
     "main",
     "build_parser",
     "add_model_options",
+    "check_out_folder",
+    "check_out_file",
+    "OutputSet",
+    "FileBatch",
+    "provenance",
     "cmd_modes",
     "cmd_convergence",
     "cmd_bases",
@@ -102,9 +142,23 @@ __all__ = [
     "cmd_passivity_maps",
     "cmd_compare",
     "SIMULATE_FIGURES",
+    "MODES_FIGURES",
+    "MAX_FPS",
 ]
 
 PROG = "drake-flexloop"
+
+#: The exit-code contract, as ``drake-flexloop --help`` prints it.
+EXIT_STATUS = """\
+exit status:
+  0    success
+  1    the computation failed: a simulation stopped by the divergence guard, an integrator failure
+  2    bad input, every case: a flag value that is not a finite number in its range; a missing,
+       unreadable, binary or malformed model or scenario file; an unknown or ill-conditioned
+       basis; an unreachable or singular pose; an --out that cannot be written; a flag the
+       scenario does not use; usage errors (no command: the commands are listed, status 2)
+  130  interrupted (Ctrl-C); nothing is left half-written in --out
+Every failure is one line on stderr, "drake-flexloop COMMAND: error: MESSAGE", without a traceback."""
 
 #: Figure files of ``modes`` (without --json), by the paper's figure number.
 MODES_FIGURES = {
@@ -128,6 +182,21 @@ SIMULATE_FIGURES = {
     "circle": {"circle": "fig12_circle.png"},
     "torque_pulse": {"torque_pulse": "torque_pulse_response.png"},
 }
+#: The provenance file of the sets of ``modes`` and ``passivity`` (``simulate`` keeps it in summary.json).
+PROVENANCE_FILE = "provenance.json"
+#: Largest ``--fps`` of ``animate``: every frame is stored in the page (about 1.5 kB per frame and second).
+MAX_FPS = 240.0
+#: Largest ``--exaggerate`` of ``animate``.
+MAX_EXAGGERATION = 1000.0
+#: Largest ``--sweep-points`` of ``modes`` (each point is one eigenproblem (22) per sweep).
+MAX_SWEEP_POINTS = 1000
+#: Largest ``--workers`` of ``passivity-maps``.
+MAX_WORKERS = 256
+#: Why N is bounded, for the messages of the ``--modes-per-link`` options.
+N_LIMIT_REASON = (
+    " per link: the cost grows as N^3, about 40 s and 0.2 GB for one pose at N = 200 and minutes and 2 GB at "
+    "N = 1000 (modes repeats it at 2 x --sweep-points poses), and beyond 200 the bases' accuracy is not verified"
+)
 
 
 class CliError(Exception):
@@ -137,31 +206,77 @@ class CliError(Exception):
 
 
 class SimulationFailed(CliError):
-    """A simulation that stopped with an error (a diverging run); exit status 1."""
+    """A computation that failed (a diverging simulation, an integrator failure); exit status 1."""
 
     exit_status = 1
 
 
 # ---------------------------------------------------------------------------
-# Shared helpers
+# Number options: finite, in range, or a usage error naming the flag
 # ---------------------------------------------------------------------------
 
 
-def _positive_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {text!r}") from None
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"expected a positive integer, got {value}")
-    return value
+def _fmt(x: float) -> str:
+    return "inf" if x == math.inf else "-inf" if x == -math.inf else f"{x:g}"
 
 
-def _at_least_two(text: str) -> int:
-    value = _positive_int(text)
-    if value < 2:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 2, got {value}")
-    return value
+def _float_in(low: float = -math.inf, high: float = math.inf, *, low_open: bool = False,
+              high_open: bool = False, note: str = "") -> Callable[[str], float]:
+    """An argparse ``type``: a finite float in the interval, else a message with the value and the interval.
+
+    argparse puts the flag in front (``argument --mu: inf is not a finite
+    number; valid: [0, 1] ...``).
+    """
+    lo = "(" if low_open or low == -math.inf else "["
+    hi = ")" if high_open or high == math.inf else "]"
+    interval = "finite numbers" if (low, high) == (-math.inf, math.inf) else f"{lo}{_fmt(low)}, {_fmt(high)}{hi}"
+    valid = interval + (f" {note}" if note else "")
+
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not a number; valid: {valid}") from None
+        if not math.isfinite(value):
+            raise argparse.ArgumentTypeError(f"{text} is not a finite number; valid: {valid}")
+        above = value > low if low_open else value >= low
+        below = value < high if high_open else value <= high
+        if not (above and below):
+            raise argparse.ArgumentTypeError(f"{text} is out of range; valid: {valid}")
+        return value
+
+    parse.__name__ = "number"
+    return parse
+
+
+def _int_in(low: int, high: int | None = None, *, reason: str = "") -> Callable[[str], int]:
+    """An argparse ``type``: an integer in [low, high], else a message with the value, the range and ``reason``.
+
+    ``reason`` follows "above the limit of <high>" as is (start it with " per link: ..." or ": ...").
+    """
+    valid = f"integers >= {low}" if high is None else f"{low} to {high}"
+
+    def parse(text: str) -> int:
+        try:
+            value = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{text!r} is not an integer; valid: {valid}") from None
+        if value < low:
+            raise argparse.ArgumentTypeError(f"{value} is out of range; valid: {valid}")
+        if high is not None and value > high:
+            raise argparse.ArgumentTypeError(f"{value} is above the limit of {high}{reason}; valid: {valid}")
+        return value
+
+    parse.__name__ = "integer"
+    return parse
+
+
+_POSITIVE_DURATION = _float_in(0.0, low_open=True, note="s")
+_MODES_PER_LINK = _int_in(1, MAX_MODES_PER_LINK, reason=N_LIMIT_REASON)
+_RHO = _float_in(note="(x and y in m, phi in rad)")
+_MU = _float_in(0.0, 1.0, note="(eq. 7: mu = 0 joints only, 1 the payload)")
+_C1 = _float_in(0.0, 1.0, low_open=True, high_open=True,
+                note="(load share of arm 1, C2 = 1 - C1; the paper disallows 0 and 1, Section 4)")
 
 
 def add_model_options(parser: argparse.ArgumentParser) -> None:
@@ -171,8 +286,9 @@ def add_model_options(parser: argparse.ArgumentParser) -> None:
         help="rig parameter file (default: models/testbed.yaml of the package)",
     )
     parser.add_argument(
-        "--modes-per-link", metavar="N", type=_positive_int, default=None,
-        help="assumed modes per link (default: flexibility.analysis_modes_per_link of the model, 10)",
+        "--modes-per-link", metavar="N", type=_MODES_PER_LINK, default=None,
+        help="assumed modes per link, 1 to %d (default: flexibility.analysis_modes_per_link of the model, 10)"
+        % MAX_MODES_PER_LINK,
     )
     parser.add_argument(
         "--basis", metavar="NAME", default=None,
@@ -190,20 +306,53 @@ def _display_path(path: Path) -> str:
     """``path`` relative to the working directory when inside it, else as is."""
     try:
         return os.path.relpath(path) if Path(path).resolve().is_relative_to(Path.cwd()) else str(path)
-    except ValueError:  # another drive on Windows
+    except (ValueError, OSError):  # another drive on Windows; a vanished working directory
         return str(path)
+
+
+# ---------------------------------------------------------------------------
+# Input files: model, scenario, basis
+# ---------------------------------------------------------------------------
+
+
+def _not_text(err: UnicodeDecodeError) -> str:
+    return f"it is not a text file (byte 0x{err.object[err.start]:02x} at offset {err.start} is not UTF-8)"
 
 
 def _load_params(args: argparse.Namespace) -> tuple[RigParams, str]:
     """The model of ``--model`` (or the default) and its name for messages."""
     path = DEFAULT_RIG_PATH if args.model is None else args.model
+    shown = _display_path(path)
+    where = f"--model {shown}" if args.model is not None else f"model file {shown}"
+    if Path(path).is_dir():
+        raise CliError(f"{where}: cannot read model file: it is a directory; valid: a rig YAML file")
     try:
         params = load_rig(path)
     except OSError as err:
-        raise CliError(f"cannot read model file {_display_path(path)}: {err.strerror or err}") from None
-    except ValueError as err:
+        raise CliError(f"{where}: cannot read model file: {err.strerror or err}; valid: a readable rig YAML file") from None
+    except UnicodeDecodeError as err:
+        raise CliError(f"{where}: cannot read model file: {_not_text(err)}; valid: a rig YAML file") from None
+    except ValueError as err:  # malformed YAML, a missing or unknown key, a value out of range: names the field
         raise CliError(str(err)) from None
-    return params, _display_path(path)
+    return params, shown
+
+
+def _check_basis(basis: str, where: str) -> None:
+    """CliError unless ``basis`` is a registered basis; ``where`` names its source (flag or field)."""
+    from drake_flexloop.model.bases import available_bases
+
+    if basis not in available_bases():
+        named = f"{where} {basis}" if where.startswith("--") else f"{where} = {basis!r}"
+        raise CliError(f"{named} is not a known basis; valid: {', '.join(available_bases())}")
+
+
+def _model_basis(args: argparse.Namespace, params: RigParams, model: str) -> str:
+    """The basis of ``--basis``, else the model file's ``flexibility.basis``, checked and named by source."""
+    if args.basis is not None:
+        _check_basis(args.basis, "--basis")
+        return args.basis
+    _check_basis(params.flexibility.basis, f"{model}: flexibility.basis")
+    return params.flexibility.basis
 
 
 def _build_rig(params: RigParams, modes_per_link: int, basis: str):
@@ -211,8 +360,380 @@ def _build_rig(params: RigParams, modes_per_link: int, basis: str):
 
     try:
         return build_rig(params, modes_per_link=modes_per_link, basis=basis)
-    except ValueError as err:  # unknown basis, bad N
+    except ValueError as err:  # bad N, an ill-conditioned basis (the message says what to use)
         raise CliError(str(err)) from None
+    except np.linalg.LinAlgError as err:
+        raise CliError(_ill_conditioned(basis, modes_per_link, err)) from None
+
+
+def _ill_conditioned(basis: str, N: int, err: Exception) -> str:
+    return (f"basis {basis!r} at N = {N} per link: the eigenproblem failed ({_one_line(str(err))}), "
+            "the basis is numerically ill-conditioned there; use basis 'legendre' or fewer functions per link")
+
+
+def _pose_source(args: argparse.Namespace, rig, model: str) -> tuple[np.ndarray, str]:
+    """The pose of ``--rho``, else the model file's ``reference_pose``, and how to name it in a message."""
+    if args.rho is not None:
+        rho = np.asarray(args.rho, dtype=float)
+        return rho, "--rho {:g} {:g} {:g}".format(*rho)
+    rho = rig.reference_pose
+    return rho, "{}: reference_pose = [{:g}, {:g}, {:g}]".format(model, *rho)
+
+
+def _load_scenario(scenario: str, **overrides):
+    """The scenario ``scenario`` (a name in diagrams/ or a YAML path) with ``apply_overrides(**overrides)``."""
+    from drake_flexloop.experiments.scenario import load_scenario
+    from drake_flexloop.experiments.simulation import apply_overrides
+
+    try:
+        sc = load_scenario(scenario)
+    except OSError as err:
+        raise CliError(f"cannot read scenario file {scenario}: {err.strerror or err}") from None
+    except UnicodeDecodeError as err:
+        raise CliError(f"cannot read scenario file {scenario}: {_not_text(err)}; valid: a scenario YAML file") from None
+    except ValueError as err:  # missing file, malformed YAML, unknown key, out-of-range field
+        raise CliError(str(err)) from None
+    _check_output_name(sc.name, scenario)
+    try:
+        return apply_overrides(sc, **overrides)
+    except ValueError as err:
+        raise CliError(f"{scenario}: {err}") from None
+
+
+def _check_output_name(name: str, scenario: str) -> None:
+    """CliError unless the scenario ``name`` can name files inside ``--out`` (no path, no hidden file)."""
+    bad = (not name.strip() or name != name.strip() or name.startswith(".") or len(name.encode()) > 200
+           or any(c in name for c in "/\\\0:") or any(ord(c) < 32 for c in name))
+    if bad:
+        raise CliError(
+            f"{scenario}: name = {name!r} cannot name the output files (it would write outside --out or a hidden "
+            "file); valid: a non-empty file name without '/', '\\\\', ':' or a leading '.', e.g. my_run"
+        )
+
+
+# ---------------------------------------------------------------------------
+# Outputs: checked before anything runs, written as a whole or not at all
+# ---------------------------------------------------------------------------
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+def _as_created(path: Path, *, folder: bool) -> None:
+    """Give a path made by ``tempfile`` (mode 0700 or 0600) the mode a plain mkdir or open would have."""
+    os.chmod(path, (0o777 if folder else 0o666) & ~_umask())
+
+
+def _nearest_existing(path: Path) -> Path:
+    """``path`` if it exists (as anything), else its nearest existing ancestor (absolute)."""
+    p = Path(os.path.abspath(path))
+    while not (p.exists() or p.is_symlink()) and p != p.parent:
+        p = p.parent
+    return p
+
+
+def _probe_writable(folder: Path, flag: str, shown: str) -> None:
+    """CliError unless a folder can be made (and removed) in ``folder``: the real test, also for root."""
+    try:
+        os.rmdir(tempfile.mkdtemp(prefix=".drake-flexloop-probe-", dir=folder))
+    except OSError as err:
+        raise CliError(f"{flag} {shown}: cannot write in {_display_path(folder)} ({err.strerror or err}); "
+                       "valid: a place you can write in") from None
+
+
+def _replaceable_entries(folder: Path, owns: Callable[[str], bool]) -> list[str]:
+    """Entries of ``folder`` that are not plain files named as ``owns`` accepts."""
+    foreign = []
+    for entry in sorted(os.listdir(folder)):
+        p = folder / entry
+        if p.is_symlink() or not p.is_file() or not owns(entry):
+            foreign.append(entry + ("/" if p.is_dir() and not p.is_symlink() else ""))
+    return foreign
+
+
+def check_out_folder(path: Path, command: str, *, owns: Callable[[str], bool] | None = None,
+                     flag: str = "--out") -> None:
+    """Check, before anything runs, that ``path`` can become an output folder; CliError (exit 2) if not.
+
+    Refused: an existing file at ``path``, a path under a file, a place
+    where nothing can be written. With ``owns`` (a folder that
+    :class:`OutputSet` replaces as a whole) also a folder holding entries
+    that ``owns`` does not accept (files the command does not write), and
+    the working folder or one holding it.
+    """
+    p = Path(path)
+    shown = _display_path(p)
+    if p.exists() and not p.is_dir():
+        raise CliError(f"{flag} {shown} is a file; valid: a folder (an existing one or one to be created)")
+    anchor = _nearest_existing(p)
+    if not anchor.is_dir():
+        raise CliError(f"{flag} {shown} is under {_display_path(anchor)}, which is a file, not a folder; "
+                       "valid: a folder path")
+    if owns is None:
+        _probe_writable(anchor, flag, shown)
+        return
+    if p.is_dir():
+        real, cwd = p.resolve(), Path.cwd().resolve()
+        if real == cwd or real in cwd.parents:
+            raise CliError(f"{flag} {shown} is the working folder or holds it, and {command} replaces its "
+                           "--out folder as a whole; valid: a folder of its own, e.g. build/<name>")
+        try:
+            foreign = _replaceable_entries(p, owns)
+        except OSError as err:
+            raise CliError(f"{flag} {shown}: cannot list the folder ({err.strerror or err})") from None
+        if foreign:
+            listed = ", ".join(foreign[:3]) + (f" and {len(foreign) - 3} more" if len(foreign) > 3 else "")
+            raise CliError(f"{flag} {shown} holds files that {command} does not write ({listed}), and the new set "
+                           f"replaces the folder as a whole; valid: a new or empty folder, or one holding an "
+                           f"earlier {command} set")
+    _probe_writable(_nearest_existing(p.parent), flag, shown)
+
+
+def check_out_file(path: Path, *, suffixes: Sequence[str] = (".html",), flag: str = "--out") -> None:
+    """Check, before anything runs, that the file ``path`` can be written; CliError (exit 2) if not."""
+    p = Path(path)
+    shown = _display_path(p)
+    if p.is_dir():
+        raise CliError(f"{flag} {shown} is a folder; valid: a file path ending in {' or '.join(suffixes)}")
+    if p.suffix.lower() not in suffixes:
+        raise CliError(f"{flag} {shown} does not end in {' or '.join(suffixes)}; valid: a file path such as "
+                       f"build/run/animation{suffixes[0]}")
+    anchor = _nearest_existing(p.parent)
+    if not anchor.is_dir():
+        raise CliError(f"{flag} {shown} is under {_display_path(anchor)}, which is a file, not a folder; "
+                       "valid: a file path in a folder")
+    _probe_writable(anchor, flag, shown)
+
+
+@contextlib.contextmanager
+def _signals_deferred():
+    """Hold SIGINT back while files are renamed into place (delivered, as KeyboardInterrupt, after)."""
+    can = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
+    if can:
+        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        if can:
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two existing paths in one step (Linux ``renameat2(RENAME_EXCHANGE)``); False where unsupported."""
+    if not sys.platform.startswith("linux"):
+        return False
+    try:
+        renameat2 = ctypes.CDLL(None, use_errno=True).renameat2
+    except (OSError, AttributeError):
+        return False
+    renameat2.argtypes = [ctypes.c_int, ctypes.c_char_p, ctypes.c_int, ctypes.c_char_p, ctypes.c_uint]
+    at_fdcwd, rename_exchange = -100, 2
+    if renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.ENOSYS, errno.EINVAL, errno.ENOTSUP, errno.EOPNOTSUPP):
+        return False
+    raise OSError(code, os.strerror(code), str(b))
+
+
+class OutputSet:
+    """A folder written as one set: files go to :meth:`path` (a temporary folder beside ``target``),
+    and :meth:`commit` swaps it into place, replacing the previous set.
+
+    Use as a context manager: leaving it without :meth:`commit` (an error, Ctrl-C) removes the
+    temporary folder, and ``target`` keeps its previous contents. The temporary folder is made
+    in the nearest existing ancestor of ``target`` (the same file system), named
+    ``.<name>.tmp-<pid>-...``; missing parents of ``target`` are made at the commit only.
+    """
+
+    def __init__(self, target: Path):
+        self.target = Path(target)
+        self._abs = Path(os.path.abspath(target))
+        self.tmp: Path | None = None
+
+    def __enter__(self) -> OutputSet:
+        where = _nearest_existing(self._abs.parent)
+        self.tmp = Path(tempfile.mkdtemp(prefix=f".{self._abs.name}.tmp-{os.getpid()}-", dir=where))
+        _as_created(self.tmp, folder=True)
+        return self
+
+    def path(self, name: str) -> Path:
+        """Where to write the set's file ``name`` now."""
+        return self.tmp / name
+
+    def final(self, name: str) -> Path:
+        """Where the file ``name`` will be after :meth:`commit` (as the user gave ``target``)."""
+        return self.target / name
+
+    def commit(self) -> None:
+        """Move the set into place: the previous set (if any) is replaced in one step and removed."""
+        with _signals_deferred():
+            parent = self._abs.parent
+            parent.mkdir(parents=True, exist_ok=True)
+            if self.tmp.parent != parent:
+                moved = parent / self.tmp.name
+                os.rename(self.tmp, moved)
+                self.tmp = moved
+            old = None
+            if self._abs.exists() or self._abs.is_symlink():
+                if _exchange(self.tmp, self._abs):
+                    old = self.tmp
+                else:
+                    old = Path(tempfile.mkdtemp(prefix=f".{self._abs.name}.old-{os.getpid()}-", dir=parent))
+                    os.rmdir(old)
+                    os.rename(self._abs, old)
+                    os.rename(self.tmp, self._abs)
+            else:
+                os.rename(self.tmp, self._abs)
+            self.tmp = None
+            if old is not None:
+                shutil.rmtree(old, ignore_errors=True)
+
+    def __exit__(self, *exc) -> bool:
+        if self.tmp is not None:
+            with _signals_deferred():  # a second Ctrl-C must not leave half a temporary folder
+                shutil.rmtree(self.tmp, ignore_errors=True)
+            self.tmp = None
+        return False
+
+
+class FileBatch:
+    """Files for a shared folder, each written beside its target and renamed over it at :meth:`commit`.
+
+    The same interface as :class:`OutputSet` (:meth:`path`, :meth:`final`,
+    :meth:`commit`, a context manager that removes what was not committed),
+    for folders that hold other files too (``docs/``): only the batch's own
+    files are replaced. ``folder`` is made at the commit if missing.
+    """
+
+    def __init__(self, folder: Path):
+        self.folder = Path(folder)
+        self._staged: dict[str, Path] = {}
+
+    def __enter__(self) -> FileBatch:
+        self._where = _nearest_existing(self.folder)
+        return self
+
+    def path(self, name: str) -> Path:
+        """Where to write the file ``name`` now (a hidden file with the same suffix)."""
+        suffix = Path(name).suffix
+        fd, tmp = tempfile.mkstemp(prefix=f".{name}.tmp-{os.getpid()}-", suffix=suffix, dir=self._where)
+        os.close(fd)
+        self._staged[name] = Path(tmp)
+        _as_created(Path(tmp), folder=False)
+        return Path(tmp)
+
+    def final(self, name: str) -> Path:
+        return self.folder / name
+
+    def commit(self) -> None:
+        """Rename every written file over its target."""
+        with _signals_deferred():
+            self.folder.mkdir(parents=True, exist_ok=True)
+            for name, tmp in list(self._staged.items()):
+                os.replace(tmp, self.folder / name)
+                del self._staged[name]
+
+    def __exit__(self, *exc) -> bool:
+        with _signals_deferred():
+            for tmp in self._staged.values():
+                with contextlib.suppress(OSError):
+                    tmp.unlink()
+        self._staged.clear()
+        return False
+
+
+@functools.lru_cache(maxsize=1)
+def _git_state() -> tuple[str, bool] | None:
+    """(commit, modified) of the git checkout the package runs from, or None (not a checkout, no git)."""
+    pkg = Path(__file__).resolve().parent
+
+    def git(*argv: str) -> subprocess.CompletedProcess:
+        return subprocess.run(["git", "-C", str(pkg), *argv], capture_output=True, text=True, timeout=10,
+                              stdin=subprocess.DEVNULL)
+
+    try:
+        # the package's own files must be tracked: a wheel installed into a venv inside some other
+        # checkout is not "running from a checkout"
+        if git("ls-files", "--error-unmatch", Path(__file__).name).returncode != 0:
+            return None
+        head = git("rev-parse", "HEAD")
+        if head.returncode != 0:
+            return None
+        status = git("status", "--porcelain", "--untracked-files=no", "--", ".")
+        return head.stdout.strip(), bool(status.stdout.strip())
+    except (OSError, subprocess.SubprocessError):
+        return None
+
+
+def _version_text() -> str:
+    git = _git_state()
+    if git is None:
+        return f"{PROG} {__version__}"
+    return f"{PROG} {__version__} (git {git[0][:12]}{', with uncommitted changes' if git[1] else ''})"
+
+
+def _json_value(value: Any) -> Any:
+    if isinstance(value, Path):
+        return str(value)
+    if isinstance(value, (list, tuple)):
+        return [_json_value(v) for v in value]
+    return value
+
+
+def provenance(args: argparse.Namespace, *, scenario=None, scenario_file: Path | None = None) -> dict[str, Any]:
+    """Where a set of results came from: the command line, the scenario, the seed, the version, the commit.
+
+    ``overrides`` has every option given on the command line (with its
+    parsed value); ``git_commit`` and ``git_modified`` (uncommitted changes
+    to the package) are present only when the package runs from a git checkout.
+    """
+    parser = getattr(args, "_parser", None)
+    overrides = {}
+    for action in getattr(parser, "_actions", []):
+        if not action.option_strings or action.dest in ("help", "json"):
+            continue
+        value = getattr(args, action.dest, None)
+        if value != action.default:
+            overrides[max(action.option_strings, key=len)] = _json_value(value)
+    record: dict[str, Any] = {
+        "command": args.command,
+        "argv": [PROG, *getattr(args, "_argv", [])],
+        "overrides": overrides,
+    }
+    if scenario is not None:
+        record.update(scenario=scenario.name, scenario_file=None if scenario_file is None else str(scenario_file),
+                      seed=int(scenario.seed))
+    record["package_version"] = __version__
+    git = _git_state()
+    if git is not None:
+        record["git_commit"], record["git_modified"] = git
+    record["created_utc"] = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+    return record
+
+
+def _write_provenance(outset, args: argparse.Namespace, files: list[str]) -> str:
+    record = dict(provenance(args), files=sorted(files))
+    outset.path(PROVENANCE_FILE).write_text(json.dumps(record, indent=2) + "\n", encoding="utf-8")
+    return PROVENANCE_FILE
+
+
+@contextlib.contextmanager
+def _writing(out: Path):
+    """A write that fails after the computation (disk full, a folder removed meanwhile): exit 1, one line.
+
+    The :class:`OutputSet` or :class:`FileBatch` inside has removed what it
+    wrote, so ``out`` keeps its previous files.
+    """
+    try:
+        yield
+    except OSError as err:
+        where = f" ({_display_path(Path(err.filename))})" if getattr(err, "filename", None) else ""
+        raise SimulationFailed(f"cannot write the results to {_display_path(out)}: {err.strerror or err}{where}; "
+                               "its previous files are kept") from None
 
 
 class _StderrProgress:
@@ -262,19 +783,25 @@ def _add_modes_parser(sub) -> None:
     )
     add_model_options(p)
     p.add_argument(
-        "--rho", nargs=3, type=float, metavar=("X", "Y", "PHI"), default=None,
+        "--rho", nargs=3, type=_RHO, metavar=("X", "Y", "PHI"), default=None,
         help="payload pose [x, y, phi] in m, m, rad (default: the model's reference_pose, -0.3 0.8 0)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout and nothing else")
     p.add_argument(
         "--out", metavar="DIR", type=Path, default=Path("build/modes"),
-        help="directory for the figures (default: build/modes); ignored with --json",
+        help="folder for the figures, replaced as a whole (default: build/modes); ignored with --json",
     )
     p.add_argument(
-        "--sweep-points", metavar="K", type=_at_least_two, default=31,
-        help="points of the eps_P sweep (Fig. 5) and of the y sweep (Figs. 6-7) (default: 31)",
+        "--sweep-points", metavar="K", type=_int_in(2, MAX_SWEEP_POINTS, reason=": each point is one eigenproblem (22)"),
+        default=31,
+        help="points of the eps_P sweep (Fig. 5) and of the y sweep (Figs. 6-7), 2 to %d (default: 31)"
+        % MAX_SWEEP_POINTS,
     )
     p.set_defaults(func=cmd_modes)
+
+
+def _modes_owns(name: str) -> bool:
+    return name in MODES_FIGURES.values() or name == PROVENANCE_FILE
 
 
 def _modes_report(ma, model: str) -> dict[str, Any]:
@@ -322,23 +849,22 @@ def _modes_table(report: dict[str, Any], rows: int = TABLE_ROWS) -> str:
     return "\n".join(out)
 
 
-def _modes_figures(ma, params: RigParams, args: argparse.Namespace) -> list[Path]:
-    """Write Figs. 4-7 into ``args.out``; returns the paths."""
+def _modes_figures(ma, params: RigParams, args: argparse.Namespace, outset) -> list[str]:
+    """Write Figs. 4-7 into the set ``outset``; returns the file names."""
     from drake_flexloop.analysis.modal_sweeps import nodal_quality_vs_payload_scale, sweep_y
     from drake_flexloop.plots import modal_figures as figures
     from drake_flexloop.plots import save
 
     rho, N, basis = ma.rho, ma.rig.N, ma.rig.basis_name
     k = args.sweep_points
-    written = []
     fig = figures.mode_shapes_figure(ma, n_modes=min(6, ma.rig.n_e))
-    written.append(save(fig, args.out / MODES_FIGURES[4]))
+    save(fig, outset.path(MODES_FIGURES[4]))
 
     eps = np.logspace(np.log10(EPS_P_RANGE[0]), np.log10(EPS_P_RANGE[1]), k)
     data5 = nodal_quality_vs_payload_scale(
         params, eps, N, rho=rho, basis=basis, progress=_StderrProgress("Fig. 5 sweep, eps_P")
     )
-    written.append(save(figures.nodal_quality_vs_payload_scale_figure(data5), args.out / MODES_FIGURES[5]))
+    save(figures.nodal_quality_vs_payload_scale_figure(data5), outset.path(MODES_FIGURES[5]))
 
     ys = np.linspace(Y_RANGE[0], Y_RANGE[1], k)
     data67 = sweep_y(
@@ -347,32 +873,45 @@ def _modes_figures(ma, params: RigParams, args: argparse.Namespace) -> list[Path
     )
     for y, reason in data67["skipped"]:
         print(f"{PROG} modes: skipped y = {y:g} m in Figs. 6-7: {reason}", file=sys.stderr)
-    written.append(save(figures.nodal_quality_vs_y_figure(data67), args.out / MODES_FIGURES[6]))
-    written.append(save(figures.frequencies_vs_y_figure(data67), args.out / MODES_FIGURES[7]))
-    return written
+    save(figures.nodal_quality_vs_y_figure(data67), outset.path(MODES_FIGURES[6]))
+    save(figures.frequencies_vs_y_figure(data67), outset.path(MODES_FIGURES[7]))
+    return [MODES_FIGURES[i] for i in (4, 5, 6, 7)]
+
+
+def _modal(rig, rho, pose: str):
+    """:func:`~drake_flexloop.model.modal.modal_analysis` at ``rho``, with errors named after ``pose``."""
+    from drake_flexloop.model.modal import modal_analysis
+
+    try:
+        return modal_analysis(rig, rho)
+    except (UnreachablePoseError, SingularConfigurationError) as err:
+        raise CliError(f"{pose}: {err}") from None
+    except np.linalg.LinAlgError as err:
+        raise CliError(_ill_conditioned(rig.basis_name, rig.N, err)) from None
 
 
 def cmd_modes(args: argparse.Namespace) -> int:
     """``modes``: modal analysis at ``--rho``; JSON on stdout, or a table and Figs. 4-7."""
-    from drake_flexloop.model.modal import modal_analysis
-
     params, model = _load_params(args)
     N = params.flexibility.analysis_modes_per_link if args.modes_per_link is None else args.modes_per_link
-    basis = params.flexibility.basis if args.basis is None else args.basis
+    basis = _model_basis(args, params, model)
+    if not args.json:
+        check_out_folder(args.out, "modes", owns=_modes_owns)
     rig = _build_rig(params, N, basis)
-    rho = rig.reference_pose if args.rho is None else np.asarray(args.rho, dtype=float)
-    try:
-        ma = modal_analysis(rig, rho)
-    except (UnreachablePoseError, SingularConfigurationError) as err:
-        raise CliError("--rho {:g} {:g} {:g}: {}".format(*rho, err)) from None
+    rho, pose = _pose_source(args, rig, model)
+    ma = _modal(rig, rho, pose)
     report = _modes_report(ma, model)
     if args.json:
         print(json.dumps(report, indent=2))
         return 0
     print(_modes_table(report))
     print()
-    for path in _modes_figures(ma, params, args):
-        print(f"wrote {path}")
+    with _writing(args.out), OutputSet(args.out) as outset:
+        names = _modes_figures(ma, params, args, outset)
+        names.append(_write_provenance(outset, args, names))
+        outset.commit()
+    for name in names:
+        print(f"wrote {outset.final(name)}")
     return 0
 
 
@@ -395,38 +934,48 @@ def _add_convergence_parser(sub) -> None:
     p.add_argument("--basis", metavar="NAME", default=None,
                    help="assumed-mode basis (default: flexibility.basis of the model)")
     p.add_argument("--out", metavar="DIR", type=Path, default=Path("docs"),
-                   help="output directory (default: docs)")
-    p.add_argument("--table-modes", metavar="N", nargs="+", type=_positive_int, default=list(CONVERGENCE_TABLE_N),
+                   help="output folder; only the two files are replaced (default: docs)")
+    p.add_argument("--table-modes", metavar="N", nargs="+", type=_MODES_PER_LINK, default=list(CONVERGENCE_TABLE_N),
                    help="modes per link of the table columns (default: 2 10 20 40)")
-    p.add_argument("--figure-modes", metavar="N", nargs="+", type=_positive_int,
+    p.add_argument("--figure-modes", metavar="N", nargs="+", type=_MODES_PER_LINK,
                    default=list(CONVERGENCE_FIGURE_N),
                    help="modes per link of the figure (default: 2 ... 40); the table's are added")
-    p.add_argument("--n-modes", metavar="K", type=_positive_int, default=8,
-                   help="number of frequencies, lowest first (default: 8)")
+    p.add_argument("--n-modes", metavar="K", type=_int_in(1), default=8,
+                   help="number of frequencies, lowest first, at most 4 x the smallest --table-modes (default: 8)")
     p.set_defaults(func=cmd_convergence)
 
 
 def cmd_convergence(args: argparse.Namespace) -> int:
     """``convergence``: write ``convergence.md`` and ``convergence.png`` into ``--out``."""
     from drake_flexloop.analysis.frequency_convergence import convergence_markdown, frequency_convergence
-    from drake_flexloop.model.bases import available_bases
     from drake_flexloop.plots import save
     from drake_flexloop.plots.convergence_figures import frequency_convergence_figure
 
     params, model = _load_params(args)
-    basis = params.flexibility.basis if args.basis is None else args.basis
-    if basis not in available_bases():
-        raise CliError(f"unknown basis {basis!r}; valid values of basis: {', '.join(available_bases())}")
+    basis = _model_basis(args, params, model)
+    n_min = min(args.table_modes)
+    if args.n_modes > 4 * n_min:
+        raise CliError(f"argument --n-modes: {args.n_modes} is more than the 4N = {4 * n_min} frequencies of the "
+                       f"table's N = {n_min} column (--table-modes); valid: 1 to {4 * n_min}")
+    check_out_folder(args.out, "convergence")
     Ns = sorted(set(args.table_modes) | set(args.figure_modes) | {10})
-    data = frequency_convergence(
-        params, Ns, n_modes=args.n_modes, basis=basis, progress=_StderrProgress("convergence, N")
-    )
-    fig_path = save(frequency_convergence_figure(data), args.out / "convergence.png")
-    text = convergence_markdown(data, args.table_modes, figure_file=fig_path.name, source=model)
-    md_path = args.out / "convergence.md"
-    md_path.write_text(text, encoding="utf-8")
-    print(f"wrote {md_path}")
-    print(f"wrote {fig_path}")
+    try:
+        data = frequency_convergence(
+            params, Ns, n_modes=args.n_modes, basis=basis, progress=_StderrProgress("convergence, N")
+        )
+    except (UnreachablePoseError, SingularConfigurationError) as err:
+        raise CliError("{}: reference_pose = [{:g}, {:g}, {:g}]: {}".format(model, *params.reference_pose, err)) from None
+    except ValueError as err:  # an ill-conditioned basis at one of the N
+        raise CliError(str(err)) from None
+    except np.linalg.LinAlgError as err:
+        raise CliError(_ill_conditioned(basis, max(Ns), err)) from None
+    with _writing(args.out), FileBatch(args.out) as batch:
+        save(frequency_convergence_figure(data), batch.path("convergence.png"))
+        text = convergence_markdown(data, args.table_modes, figure_file="convergence.png", source=model)
+        batch.path("convergence.md").write_text(text, encoding="utf-8")
+        batch.commit()
+    print(f"wrote {batch.final('convergence.md')}")
+    print(f"wrote {batch.final('convergence.png')}")
     return 0
 
 
@@ -449,10 +998,10 @@ def _add_bases_parser(sub) -> None:
                    help="rig parameter file (default: models/testbed.yaml of the package)")
     p.add_argument("--bases", metavar="NAME", nargs="+", default=None,
                    help="bases to compare (default: every registered basis)")
-    p.add_argument("--max-modes-per-link", metavar="N", type=_positive_int, default=40,
-                   help="largest number of functions per link (default: 40)")
+    p.add_argument("--max-modes-per-link", metavar="N", type=_MODES_PER_LINK, default=40,
+                   help="largest number of functions per link, 1 to %d (default: 40)" % MAX_MODES_PER_LINK)
     p.add_argument("--out", metavar="DIR", type=Path, default=Path("docs"),
-                   help="output directory (default: docs)")
+                   help="output folder; only the two files are replaced (default: docs)")
     p.set_defaults(func=cmd_bases)
 
 
@@ -462,19 +1011,24 @@ def cmd_bases(args: argparse.Namespace) -> int:
     from drake_flexloop.plots import save
     from drake_flexloop.plots.convergence_figures import basis_convergence_figure
 
-    params, _ = _load_params(args)
+    params, model = _load_params(args)
+    check_out_folder(args.out, "bases")
     try:
         study = convergence_study(
             params, bases=args.bases, counts=range(1, args.max_modes_per_link + 1),
             progress=lambda msg: print(f"{PROG} bases: {msg}", file=sys.stderr, flush=True),
         )
-    except ValueError as err:  # unknown basis
+    except (UnreachablePoseError, SingularConfigurationError) as err:
+        raise CliError("{}: reference_pose = [{:g}, {:g}, {:g}]: {}".format(model, *params.reference_pose, err)) from None
+    except ValueError as err:  # an unknown basis of --bases (named), a bad count
         raise CliError(str(err)) from None
-    fig_path = save(basis_convergence_figure(study), args.out / "basis_convergence.png")
-    md_path = args.out / "basis_convergence.md"
-    md_path.write_text(format_report(study, figure=fig_path.name, command=f"{PROG} bases"), encoding="utf-8")
-    print(f"wrote {md_path}")
-    print(f"wrote {fig_path}")
+    with _writing(args.out), FileBatch(args.out) as batch:
+        save(basis_convergence_figure(study), batch.path("basis_convergence.png"))
+        batch.path("basis_convergence.md").write_text(
+            format_report(study, figure="basis_convergence.png", command=f"{PROG} bases"), encoding="utf-8")
+        batch.commit()
+    print(f"wrote {batch.final('basis_convergence.md')}")
+    print(f"wrote {batch.final('basis_convergence.png')}")
     return 0
 
 
@@ -483,33 +1037,19 @@ def cmd_bases(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------------
 
 
-def _non_negative_int(text: str) -> int:
-    try:
-        value = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {text!r}") from None
-    if value < 0:
-        raise argparse.ArgumentTypeError(f"expected an integer >= 0, got {value}")
-    return value
-
-
-def _positive_float(text: str) -> float:
-    try:
-        value = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text!r}") from None
-    if not (np.isfinite(value) and value > 0):
-        raise argparse.ArgumentTypeError(f"expected a positive number, got {text}")
-    return value
-
-
-def _one_line_usage_errors(parser: argparse.ArgumentParser, command: str) -> None:
+def _one_line_usage_errors(parser: argparse.ArgumentParser, command: str | None) -> None:
     """Make ``parser`` report usage errors as one stderr line (still ``SystemExit(2)``)."""
+    who = PROG if command is None else f"{PROG} {command}"
 
     def error(message: str):
-        parser.exit(2, f"{PROG} {command}: error: {message} (see {PROG} {command} --help)\n")
+        parser.exit(2, f"{who}: error: {message} (see {who} --help)\n")
 
     parser.error = error
+
+
+#: Flags of ``simulate`` that only a closed loop uses: refused on the open-loop torque pulse.
+CLOSED_LOOP_FLAGS = {"mu": "--mu", "C1": "--C1", "feedforward": "--feedforward", "sensors": "--sensors",
+                     "no_noise": "--no-noise"}
 
 
 def _add_simulate_parser(sub) -> None:
@@ -519,37 +1059,44 @@ def _add_simulate_parser(sub) -> None:
         description=(
             "Simulates a scenario (a name in diagrams/ or a YAML path) with Drake: the passivity-based "
             "closed loop of eq. (54) on the line or circle of Section 6, or an open-loop torque pulse. "
-            "Flags override the scenario file. Writes <name>.npz (t, every logged signal, the summary as "
-            "JSON), summary.json and the figures after the paper's Figs. 8-12 into --out; progress on stderr."
+            "Flags override the scenario file. Writes <name>.npz (t, every logged signal, the summary, "
+            "the scenario and the provenance as JSON), summary.json and the figures after the paper's "
+            "Figs. 8-12 into --out, replacing the folder's previous set as a whole; progress on stderr."
         ),
     )
     p.add_argument("scenario", metavar="SCENARIO",
                    help="scenario name in diagrams/ (e.g. x_translation_c050, circle) or a YAML file path")
     p.add_argument("--out", metavar="DIR", type=Path, default=None,
-                   help="output directory (default: build/<scenario name>)")
+                   help="output folder, replaced as a whole (default: build/<scenario name>)")
     p.add_argument("--json", action="store_true",
                    help="print the summary and the files written as one JSON object on stdout, nothing else")
     p.add_argument("--no-noise", action="store_true",
-                   help="sensor noise off (the sampling and quantisation of --sensors sampled stay)")
+                   help="sensor noise off (the sampling and quantisation of --sensors sampled stay); closed loop only")
     p.add_argument("--sensors", choices=("ideal", "sampled"), default=None,
-                   help="ideal: true states; sampled: encoders and strain gauges at the sample period")
+                   help="ideal: true states; sampled: encoders and strain gauges at the sample period; closed loop only")
     p.add_argument("--feedforward", choices=("paper", "full"), default=None,
-                   help="paper: M_rhorho = M_P, C_rho = 0; full: rigid eqs. (39) and (45)")
+                   help="paper: M_rhorho = M_P, C_rho = 0; full: rigid eqs. (39) and (45); closed loop only")
     p.add_argument("--plant", choices=("design", "truth"), default=None,
                    help="design: rigid loop plus eq. (46); truth: the full flexible loop")
-    p.add_argument("--modes-per-link", metavar="N", type=_non_negative_int, default=None,
-                   help="assumed modes per link (0: rigid rig; default: the scenario's)")
+    p.add_argument("--modes-per-link", metavar="N", type=_int_in(0, MAX_MODES_PER_LINK, reason=N_LIMIT_REASON),
+                   default=None, help="assumed modes per link, 0 to %d (0: rigid rig; default: the scenario's)"
+                   % MAX_MODES_PER_LINK)
     p.add_argument("--basis", metavar="NAME", default=None,
                    help="assumed-mode basis (default: the scenario's, else the model file's)")
-    p.add_argument("--C1", metavar="C1", type=float, default=None,
-                   help="load share of arm 1 in (0, 1), C2 = 1 - C1 (default: the scenario's)")
-    p.add_argument("--mu", metavar="MU", type=float, default=None,
-                   help="mu-tip parameter in [0, 1], eq. (7) (default: the scenario's)")
-    p.add_argument("--duration", metavar="T", type=_positive_float, default=None,
+    p.add_argument("--C1", metavar="C1", type=_C1, default=None,
+                   help="load share of arm 1 in (0, 1), C2 = 1 - C1 (default: the scenario's); closed loop only")
+    p.add_argument("--mu", metavar="MU", type=_MU, default=None,
+                   help="mu-tip parameter in [0, 1], eq. (7) (default: the scenario's); closed loop only")
+    p.add_argument("--duration", metavar="T", type=_POSITIVE_DURATION, default=None,
                    help="simulated time in s (default: the scenario's); later sample_times are dropped")
-    p.add_argument("--no-figures", action="store_true", help="write the logs and summary only")
-    _one_line_usage_errors(p, "simulate")
+    p.add_argument("--no-figures", action="store_true", help="write the logs and summary only (no figures in the set)")
     p.set_defaults(func=cmd_simulate)
+
+
+def _simulate_owns(name: str) -> bool:
+    """Files of a ``simulate`` set (and ``animate``'s default file, which belongs to a run of the folder)."""
+    figures = {n for kinds in SIMULATE_FIGURES.values() for n in kinds.values()}
+    return name.endswith(".npz") or name in figures or name in ("summary.json", "animation.html")
 
 
 def _json_ready(value: Any) -> Any:
@@ -567,25 +1114,23 @@ def _json_ready(value: Any) -> Any:
     return value
 
 
-def _load_scenario(scenario: str, **overrides):
-    """The scenario ``scenario`` (a name in diagrams/ or a YAML path) with ``apply_overrides(**overrides)``."""
-    from drake_flexloop.experiments.simulation import apply_overrides
-    from drake_flexloop.experiments.scenario import load_scenario
-
-    try:
-        sc = load_scenario(scenario)
-    except OSError as err:
-        raise CliError(f"cannot read scenario file {scenario}: {err.strerror or err}") from None
-    except ValueError as err:  # missing file, malformed YAML, unknown key, out-of-range field
-        raise CliError(str(err)) from None
-    try:
-        return apply_overrides(sc, **overrides)
-    except ValueError as err:
-        raise CliError(str(err)) from None
+def _refuse_unused_flags(args: argparse.Namespace, sc, flags: dict[str, str]) -> None:
+    """CliError naming the first flag of ``flags`` given for an open-loop torque pulse, which would ignore it."""
+    if sc.manoeuvre != "torque_pulse":
+        return
+    for dest, flag in flags.items():
+        value = getattr(args, dest, None)
+        if value is not None and value is not False:
+            raise CliError(
+                f"{flag}: scenario {sc.name!r} is an open-loop torque pulse (manoeuvre: torque_pulse), which has no "
+                f"controller, sensors or noise, so {flag} would be ignored; valid: omit {flag}"
+            )
 
 
 def _load_simulate_scenario(args: argparse.Namespace):
     """The scenario of ``args.scenario`` with the command-line overrides applied."""
+    sc = _load_scenario(args.scenario)
+    _refuse_unused_flags(args, sc, CLOSED_LOOP_FLAGS)
     return _load_scenario(
         args.scenario, plant=args.plant, sensors=args.sensors, noise=False if args.no_noise else None,
         feedforward=args.feedforward, modes_per_link=args.modes_per_link, basis=args.basis,
@@ -593,25 +1138,98 @@ def _load_simulate_scenario(args: argparse.Namespace):
     )
 
 
-def _write_simulation_logs(result, sc, out: Path) -> list[Path]:
-    """``<name>.npz`` (t, every signal, summary and scenario as JSON strings) in ``out``."""
+def _scenario_basis(args: argparse.Namespace, sc) -> None:
+    """Check the basis a run will use, naming where it comes from (--basis, the scenario, the model file)."""
+    if sc.modes_per_link == 0:
+        return
+    if getattr(args, "basis", None) is not None:
+        _check_basis(args.basis, "--basis")
+    elif sc.basis is not None:
+        _check_basis(sc.basis, f"{args.scenario}: basis")
+    else:
+        from drake_flexloop.experiments.scenario import resolve_model_path
+
+        path = resolve_model_path(sc)
+        try:
+            params = load_rig(path)
+        except (OSError, ValueError):
+            return  # the run reports it, naming the file
+        _check_basis(params.flexibility.basis, f"{_display_path(path)}: flexibility.basis")
+
+
+def _scenario_file(scenario: str) -> Path | None:
+    from drake_flexloop.experiments.scenario import find_scenario_file
+
+    try:
+        return find_scenario_file(scenario).resolve()
+    except (OSError, ValueError):
+        return None
+
+
+def _run(label: str, fn: Callable[[], Any], *, pose: str | None = None) -> Any:
+    """Run a simulation step; its errors as the contract wants: bad input 2, a failed run 1.
+
+    ``ValueError`` (an unknown basis, an unreachable trajectory or pose,
+    infeasible gains, an absurd estimated cost) is bad input, an unreachable
+    or singular pose named by ``pose`` when given. A run stopped
+    by the divergence guard, or an integrator failure (``RuntimeError``,
+    ``ArithmeticError``, ``LinAlgError``), is a failed computation.
+    """
+    try:
+        from drake_flexloop.experiments.guard import SimulationFailedError
+    except ImportError:  # a library without the guard
+        SimulationFailedError = ()
+    try:
+        return fn()
+    except SimulationFailedError as err:  # the guard's own one-line message: time, quantity, value, bound
+        _end_progress_line()
+        raise SimulationFailed(f"{label}: {err}") from None
+    except np.linalg.LinAlgError as err:
+        _end_progress_line()
+        raise SimulationFailed(f"{label}: the simulation failed ({type(err).__name__}: {err})") from None
+    except (UnreachablePoseError, SingularConfigurationError) as err:
+        _end_progress_line()
+        raise CliError(f"{label}: {pose + ': ' if pose else ''}{err}") from None
+    except ValueError as err:
+        _end_progress_line()
+        raise CliError(f"{label}: {err}") from None
+    except (RuntimeError, ArithmeticError) as err:  # Drake's integrator errors
+        _end_progress_line()
+        raise SimulationFailed(
+            f"{label}: the simulation failed ({type(err).__name__}: {_one_line(str(err))}); "
+            "a diverging run usually ends so: try a shorter --duration to see the growth"
+        ) from None
+
+
+def _initial_pose_field(sc) -> str | None:
+    """``initial_pose = [...]`` of a scenario that sets one (to name it when it is unreachable), else None."""
+    return None if sc.initial_pose is None else "initial_pose = [{:g}, {:g}, {:g}]".format(*sc.initial_pose)
+
+
+def _end_progress_line() -> None:
+    """On a terminal, clear a progress line left without its newline, so that a message starts a line."""
+    if getattr(sys.stderr, "isatty", lambda: False)():
+        sys.stderr.write("\r\033[K")
+        sys.stderr.flush()
+
+
+def _write_simulation_logs(result, sc, path: Path, record: dict[str, Any]) -> None:
+    """``<name>.npz`` (t, every signal; summary, scenario and provenance as JSON strings) at ``path``."""
     import dataclasses
 
-    out.mkdir(parents=True, exist_ok=True)
     arrays = {"t": np.asarray(result.t)}
     for name, value in result.signals.items():
-        if name in ("t", "summary", "scenario"):
+        if name in ("t", "summary", "scenario", "provenance"):
             raise RuntimeError(f"logged signal name {name!r} clashes with an NPZ entry")
         arrays[name] = np.asarray(value)
     arrays["summary"] = np.array(json.dumps(_json_ready(result.summary)))
     arrays["scenario"] = np.array(json.dumps(_json_ready(dataclasses.asdict(sc))))
-    npz = out / f"{sc.name}.npz"
-    np.savez_compressed(npz, **arrays)
-    return [npz]
+    arrays["provenance"] = np.array(json.dumps(_json_ready(record)))
+    np.savez_compressed(path, **arrays)
 
 
-def _write_simulation_figures(result, sc, out: Path) -> list[Path]:
-    """The figures of the scenario's manoeuvre (:data:`SIMULATE_FIGURES`) in ``out``."""
+def _write_simulation_figures(result, sc, outset) -> list[str]:
+    """The figures of the scenario's manoeuvre (:data:`SIMULATE_FIGURES`) in the set; their names."""
     from drake_flexloop.plots import save
     from drake_flexloop.plots import simulation_figures as sim_figures
 
@@ -621,7 +1239,11 @@ def _write_simulation_figures(result, sc, out: Path) -> list[Path]:
         "circle": sim_figures.circle_figure,
         "torque_pulse": sim_figures.torque_pulse_figure,
     }
-    return [save(draw[kind](result), out / name) for kind, name in SIMULATE_FIGURES[sc.manoeuvre].items()]
+    names = []
+    for kind, name in SIMULATE_FIGURES[sc.manoeuvre].items():
+        save(draw[kind](result), outset.path(name))
+        names.append(name)
+    return names
 
 
 def _simulation_text(summary: dict[str, Any]) -> str:
@@ -651,45 +1273,41 @@ def _simulation_text(summary: dict[str, Any]) -> str:
 
 
 def cmd_simulate(args: argparse.Namespace) -> int:
-    """``simulate``: run a scenario; write logs, ``summary.json`` and figures into ``--out``."""
-    import contextlib
-
-    from drake_flexloop.experiments.simulation import build_scenario, run_scenario
-    from drake_flexloop.model.kinematics import SingularConfigurationError, UnreachablePoseError
+    """``simulate``: run a scenario; write logs, ``summary.json`` and figures into ``--out`` as one set."""
+    from drake_flexloop.experiments import simulation
 
     sc = _load_simulate_scenario(args)
+    _scenario_basis(args, sc)
     out = Path("build") / sc.name if args.out is None else args.out
+    check_out_folder(out, "simulate", owns=_simulate_owns)
     # With --json, stdout carries the JSON object only: anything the library prints goes to stderr.
     quiet = contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext()
     with quiet:
-        try:
-            built = build_scenario(sc)  # unknown basis, unreachable trajectory, infeasible gains
-        except ValueError as err:
-            raise CliError(f"{args.scenario}: {err}") from None
-        try:
-            result = run_scenario(sc, progress=True, built=built)
-        except (UnreachablePoseError, SingularConfigurationError) as err:  # initial_pose
-            raise CliError(f"{args.scenario}: {err}") from None
-        except (RuntimeError, ArithmeticError, np.linalg.LinAlgError) as err:
-            # Drake's integrator errors, non-finite states: almost always a diverging run.
-            sys.stderr.write("\n")
-            raise SimulationFailed(
-                f"{args.scenario}: the simulation failed ({type(err).__name__}: {err}); "
-                "a diverging run usually ends so: try a shorter --duration to see the growth"
-            ) from None
-        written = _write_simulation_logs(result, sc, out)
-        if not args.no_figures:
-            written += _write_simulation_figures(result, sc, out)
-    summary_path = out / "summary.json"
-    written.append(summary_path)
-    report = _json_ready(dict(result.summary, outputs=[_display_path(p) for p in written]))
-    summary_path.write_text(json.dumps(report, indent=2, allow_nan=False) + "\n", encoding="utf-8")
+        built = _run(args.scenario, lambda: simulation.build_scenario(sc))
+        result = _run(args.scenario, lambda: simulation.run_scenario(sc, progress=True, built=built),
+                  pose=_initial_pose_field(sc))
+        summary = dict(result.summary)
+        summary.setdefault("seed", int(sc.seed))
+        summary.setdefault("status", "ok")
+        result.summary = summary
+        record = provenance(args, scenario=sc, scenario_file=_scenario_file(args.scenario))
+        names = [f"{sc.name}.npz"]
+        with _writing(out), OutputSet(out) as outset:
+            _write_simulation_logs(result, sc, outset.path(names[0]), record)
+            if not args.no_figures:
+                names += _write_simulation_figures(result, sc, outset)
+            names.append("summary.json")
+            report = _json_ready(dict(summary, outputs=[_display_path(outset.final(n)) for n in names],
+                                      provenance=record))
+            text = json.dumps(report, indent=2, allow_nan=False)
+            outset.path("summary.json").write_text(text + "\n", encoding="utf-8")
+            outset.commit()
     if args.json:
-        print(json.dumps(report, indent=2, allow_nan=False))
+        print(text)
         return 0
-    print(_simulation_text(result.summary))
-    for path in written:
-        print(f"wrote {_display_path(path)}")
+    print(_simulation_text(summary))
+    for name in names:
+        print(f"wrote {_display_path(outset.final(name))}")
     return 0
 
 
@@ -711,16 +1329,17 @@ def _add_passivity_parser(sub) -> None:
     add_model_options(p)
     p.add_argument("--plant", choices=("truth", "design"), default="truth", help="plant to linearise (default: truth)")
     p.add_argument(
-        "--rho", nargs=3, type=float, metavar=("X", "Y", "PHI"), default=None,
+        "--rho", nargs=3, type=_RHO, metavar=("X", "Y", "PHI"), default=None,
         help="payload pose [x, y, phi] in m, m, rad (default: the model's reference_pose, -0.3 0.8 0)",
     )
-    p.add_argument("--mu", type=float, default=None, help="mu of the mu-tip (7), in [0, 1] (default: controller.mu_line, 0.8)")
-    p.add_argument("--C1", type=float, default=None, help="load share of arm 1, in (0, 1) (default: controller.C1, 0.5)")
-    p.add_argument("--zeta-s", type=float, default=0.0, help="modal damping ratio added to the flexible modes, >= 0 (default 0)")
+    p.add_argument("--mu", type=_MU, default=None, help="mu of the mu-tip (7), in [0, 1] (default: controller.mu_line, 0.8)")
+    p.add_argument("--C1", type=_C1, default=None, help="load share of arm 1, in (0, 1) (default: controller.C1, 0.5)")
+    p.add_argument("--zeta-s", type=_float_in(0.0), default=0.0,
+                   help="modal damping ratio added to the flexible modes, >= 0 (default 0)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout and nothing else")
     p.add_argument(
         "--out", metavar="DIR", type=Path, default=Path("build/passivity"),
-        help="directory for the figures (default: build/passivity); ignored with --json",
+        help="folder for the figures, replaced as a whole (default: build/passivity); ignored with --json",
     )
     p.set_defaults(func=cmd_passivity)
 
@@ -728,36 +1347,46 @@ def _add_passivity_parser(sub) -> None:
 def cmd_passivity(args: argparse.Namespace) -> int:
     """``passivity``: the report of :func:`drake_flexloop.analysis.passivity_report.passivity_report`."""
     from drake_flexloop.analysis.passivity_report import REPORT_FIGURES, passivity_report
+    from drake_flexloop.model.params import check_C1, check_mu
     from drake_flexloop.plots import save
     from drake_flexloop.plots.passivity_figures import PASSIVITY_DPI, REPORT_FIGURE_FUNCTIONS
 
     params, model = _load_params(args)
-    mu = params.controller.mu_line if args.mu is None else args.mu
-    C1 = params.controller.C1 if args.C1 is None else args.C1
     try:
-        mu = check_mu(mu, name="--mu")
-        C1 = check_C1(C1, name="--C1")
+        mu = check_mu(params.controller.mu_line if args.mu is None else args.mu,
+                      name="--mu" if args.mu is not None else f"{model}: controller.mu_line")
+        C1 = check_C1(params.controller.C1 if args.C1 is None else args.C1,
+                      name="--C1" if args.C1 is not None else f"{model}: controller.C1")
     except ValueError as err:
         raise CliError(str(err)) from None
-    if not (np.isfinite(args.zeta_s) and args.zeta_s >= 0.0):
-        raise CliError(f"--zeta-s {args.zeta_s:g} is out of range; valid: >= 0")
     N = params.flexibility.analysis_modes_per_link if args.modes_per_link is None else args.modes_per_link
-    basis = params.flexibility.basis if args.basis is None else args.basis
+    basis = _model_basis(args, params, model)
+    if not args.json:
+        check_out_folder(args.out, "passivity",
+                         owns=lambda name: name in REPORT_FIGURES.values() or name == PROVENANCE_FILE)
     rig = _build_rig(params, N, basis)
-    rho = rig.reference_pose if args.rho is None else np.asarray(args.rho, dtype=float)
+    rho, pose = _pose_source(args, rig, model)
     try:
         report = passivity_report(rig, args.plant, rho=rho, mu=mu, C1=C1, zeta_s=args.zeta_s, keep=not args.json)
     except (UnreachablePoseError, SingularConfigurationError) as err:
-        raise CliError("--rho {:g} {:g} {:g}: {}".format(*rho, err)) from None
+        raise CliError(f"{pose}: {err}") from None
+    except np.linalg.LinAlgError as err:
+        raise CliError(_ill_conditioned(basis, N, err)) from None
     report = {"model": model, **report}
     if args.json:
         print(json.dumps(_json_ready(report), indent=2))
         return 0
     print(_passivity_table(report))
     print()
-    for key, make in REPORT_FIGURE_FUNCTIONS.items():
-        path = save(make(report), args.out / REPORT_FIGURES[key], dpi=PASSIVITY_DPI)
-        print(f"wrote {_display_path(path)}")
+    with _writing(args.out), OutputSet(args.out) as outset:
+        names = []
+        for key, make in REPORT_FIGURE_FUNCTIONS.items():
+            save(make(report), outset.path(REPORT_FIGURES[key]), dpi=PASSIVITY_DPI)
+            names.append(REPORT_FIGURES[key])
+        names.append(_write_provenance(outset, args, names))
+        outset.commit()
+    for name in names:
+        print(f"wrote {_display_path(outset.final(name))}")
     return 0
 
 
@@ -816,11 +1445,11 @@ def _add_passivity_maps_parser(sub) -> None:
     p.add_argument("--model", metavar="PATH", type=Path, default=None,
                    help="rig parameter file (default: models/testbed.yaml of the package)")
     p.add_argument("--out", metavar="DIR", type=Path, default=Path("docs/passivity"),
-                   help="output directory (default: docs/passivity)")
-    p.add_argument("--modes-per-link", metavar="N", type=_positive_int, default=10,
-                   help="assumed modes per link (default: 10)")
-    p.add_argument("--workers", metavar="K", type=_positive_int, default=max(1, os.cpu_count() or 1),
-                   help="worker processes (default: the number of CPUs)")
+                   help="output folder; only each study's files are replaced, when the study ends (default: docs/passivity)")
+    p.add_argument("--modes-per-link", metavar="N", type=_MODES_PER_LINK, default=10,
+                   help="assumed modes per link, 1 to %d (default: 10)" % MAX_MODES_PER_LINK)
+    p.add_argument("--workers", metavar="K", type=_int_in(1, MAX_WORKERS), default=max(1, os.cpu_count() or 1),
+                   help="worker processes, 1 to %d (default: the number of CPUs)" % MAX_WORKERS)
     p.add_argument("--only", metavar="NAME", nargs="+", choices=PASSIVITY_MAP_STUDIES,
                    default=list(PASSIVITY_MAP_STUDIES),
                    help=f"studies to run (default: all of {' '.join(PASSIVITY_MAP_STUDIES)})")
@@ -833,16 +1462,23 @@ def cmd_passivity_maps(args: argparse.Namespace) -> int:
     from drake_flexloop.plots import save
     from drake_flexloop.plots.passivity_figures import MAP_FIGURES, PASSIVITY_DPI
 
-    params, _ = _load_params(args)
-    args.out.mkdir(parents=True, exist_ok=True)
+    params, model = _load_params(args)
+    _check_basis(params.flexibility.basis, f"{model}: flexibility.basis")
+    check_out_folder(args.out, "passivity-maps")
     for key in args.only:
         progress = _StderrProgress(key, unit="points", elapsed=True)
-        data = run_map(key, params, modes_per_link=args.modes_per_link, workers=args.workers, progress=progress)
-        written = [args.out / f"{MAP_FILES[key]}.json"]
-        written[0].write_text(json.dumps(data, indent=1), encoding="utf-8")
-        if key in MAP_FIGURES:
-            written.append(save(MAP_FIGURES[key](data), args.out / f"{MAP_FILES[key]}.png", dpi=PASSIVITY_DPI))
-        print(f"{key}: {', '.join(str(path) for path in written)} ({data['wall_time_s']:.1f} s)")
+        try:
+            data = run_map(key, params, modes_per_link=args.modes_per_link, workers=args.workers, progress=progress)
+        except ValueError as err:  # an ill-conditioned basis, an unreachable pose of the model file
+            raise CliError(f"{key}: {err}") from None
+        with _writing(args.out), FileBatch(args.out) as batch:
+            names = [f"{MAP_FILES[key]}.json"]
+            batch.path(names[0]).write_text(json.dumps(data, indent=1), encoding="utf-8")
+            if key in MAP_FIGURES:
+                names.append(f"{MAP_FILES[key]}.png")
+                save(MAP_FIGURES[key](data), batch.path(names[1]), dpi=PASSIVITY_DPI)
+            batch.commit()
+        print(f"{key}: {', '.join(str(batch.final(n)) for n in names)} ({data['wall_time_s']:.1f} s)")
     return 0
 
 
@@ -865,10 +1501,9 @@ def _add_compare_parser(sub) -> None:
     p.add_argument("scenario", metavar="SCENARIO",
                    help="scenario name in diagrams/ (e.g. x_translation_c050, circle) or a YAML file path")
     p.add_argument("--out", metavar="DIR", type=Path, default=Path("docs/design_vs_truth"),
-                   help="output directory (default: docs/design_vs_truth)")
-    p.add_argument("--duration", metavar="T", type=_positive_float, default=None,
+                   help="output folder; only the two files are replaced (default: docs/design_vs_truth)")
+    p.add_argument("--duration", metavar="T", type=_POSITIVE_DURATION, default=None,
                    help="simulated time in s (default: the scenario's)")
-    _one_line_usage_errors(p, "compare")
     p.set_defaults(func=cmd_compare)
 
 
@@ -879,23 +1514,27 @@ def cmd_compare(args: argparse.Namespace) -> int:
     from drake_flexloop.plots.simulation_figures import design_vs_truth_figure
 
     sc = _load_scenario(args.scenario, duration=args.duration)
-    try:
-        res = compare_plants(sc, progress=True)
-    except ValueError as err:  # unknown basis, unreachable trajectory or pose, infeasible gains
-        raise CliError(f"{args.scenario}: {err}") from None
-    except (RuntimeError, ArithmeticError, np.linalg.LinAlgError) as err:  # Drake's integrator errors
-        sys.stderr.write("\n")
-        raise SimulationFailed(f"{args.scenario}: the simulation failed ({type(err).__name__}: {err})") from None
-    png = save(design_vs_truth_figure(res, sc.name), args.out / f"{sc.name}_design_vs_truth.png")
-    js = args.out / f"{sc.name}_design_vs_truth.json"
-    js.write_text(json.dumps({"table": res["table"], "split_rms_m": res["split"]}, indent=2))
+    if sc.manoeuvre == "torque_pulse":
+        raise CliError(f"{args.scenario}: compare runs a closed-loop manoeuvre on both plants with both feedforwards, "
+                       "and this scenario is an open-loop torque pulse (manoeuvre: torque_pulse); valid: a line or "
+                       "circle scenario")
+    _scenario_basis(args, sc)
+    check_out_folder(args.out, "compare")
+    res = _run(args.scenario, lambda: compare_plants(sc, progress=True))
+    png, js = f"{sc.name}_design_vs_truth.png", f"{sc.name}_design_vs_truth.json"
+    record = provenance(args, scenario=sc, scenario_file=_scenario_file(args.scenario))
+    with _writing(args.out), FileBatch(args.out) as batch:
+        save(design_vs_truth_figure(res, sc.name), batch.path(png))
+        batch.path(js).write_text(json.dumps({"table": res["table"], "split_rms_m": res["split"],
+                                              "provenance": record}, indent=2))
+        batch.commit()
     print(f"{PROG} compare: {sc.name}, x-y payload error (rms, max) in mm")
     for row in res["table"]:
         print(f"  {row['plant']:>6} plant, {row['feedforward']:>5} feedforward: "
               f"{1000 * row['rms_error_m']:7.3f}, {1000 * row['max_error_m']:7.3f}")
     print("rms payload difference (mm): " + ", ".join(f"{k} {1000 * v:.3f}" for k, v in res["split"].items()))
-    print(f"wrote {_display_path(png)}")
-    print(f"wrote {_display_path(js)}")
+    print(f"wrote {_display_path(batch.final(png))}")
+    print(f"wrote {_display_path(batch.final(js))}")
     return 0
 
 
@@ -922,45 +1561,39 @@ def _add_animate_parser(sub) -> None:
     p.add_argument("--plant", choices=("design", "truth"), default=None,
                    help="design: rigid loop plus eq. (46); truth: the full flexible loop (default: the scenario's)")
     p.add_argument("--out", metavar="FILE.html", type=Path, default=None,
-                   help="output file (default: build/<scenario name>/animation.html)")
-    p.add_argument("--exaggerate", metavar="K", type=_positive_float, default=DEFAULT_EXAGGERATION,
+                   help="output file, ending in .html (default: build/<scenario name>/animation.html)")
+    p.add_argument("--exaggerate", metavar="K", type=_float_in(0.0, MAX_EXAGGERATION, low_open=True),
+                   default=DEFAULT_EXAGGERATION,
                    help="factor on the drawn deformation about each joint-to-joint chord "
-                        f"(default: {DEFAULT_EXAGGERATION:g}; 1 draws the true shape)")
-    p.add_argument("--duration", metavar="T", type=_positive_float, default=None,
+                        f"(default: {DEFAULT_EXAGGERATION:g}; 1 draws the true shape; at most {MAX_EXAGGERATION:g})")
+    p.add_argument("--duration", metavar="T", type=_POSITIVE_DURATION, default=None,
                    help="simulated time in s (default: the scenario's)")
-    p.add_argument("--fps", metavar="F", type=_positive_float, default=DEFAULT_FPS,
-                   help=f"frames per second of the recording (default: {DEFAULT_FPS:g})")
-    _one_line_usage_errors(p, "animate")
+    p.add_argument("--fps", metavar="F", type=_float_in(0.0, MAX_FPS, low_open=True,
+                                                        note="frames per second (every frame is stored in the page)"),
+                   default=DEFAULT_FPS,
+                   help=f"frames per second of the recording, at most {MAX_FPS:g} (default: {DEFAULT_FPS:g})")
     p.set_defaults(func=cmd_animate)
 
 
 def cmd_animate(args: argparse.Namespace) -> int:
     """``animate``: simulate a scenario and write its HTML animation to ``--out``."""
+    from drake_flexloop.experiments import simulation
     from drake_flexloop.plots.animation import write_animation
-    from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
-    from drake_flexloop.experiments.scenario import load_scenario
 
-    try:
-        sc = load_scenario(args.scenario)
-        sc = apply_overrides(sc, plant=args.plant, duration=args.duration)
-    except OSError as err:
-        raise CliError(f"cannot read scenario file {args.scenario}: {err.strerror or err}") from None
-    except ValueError as err:  # missing file, malformed YAML, unknown key, out-of-range field
-        raise CliError(str(err)) from None
+    sc = _load_scenario(args.scenario, plant=args.plant, duration=args.duration)
+    _scenario_basis(args, sc)
     out = Path("build") / sc.name / "animation.html" if args.out is None else args.out
-    try:
-        built = build_scenario(sc)  # unknown basis, unreachable trajectory, infeasible gains
-        result = run_scenario(sc, progress=True, built=built)
-    except ValueError as err:  # includes unreachable or singular initial poses
-        raise CliError(f"{args.scenario}: {err}") from None
-    except (RuntimeError, ArithmeticError) as err:  # Drake's integrator errors: a diverging run
-        sys.stderr.write("\n")
-        raise SimulationFailed(f"{args.scenario}: the simulation failed ({type(err).__name__}: {err})") from None
-    path = write_animation(result, out, exaggerate=args.exaggerate, fps=args.fps)
+    check_out_file(out)
+    built = _run(args.scenario, lambda: simulation.build_scenario(sc))
+    result = _run(args.scenario, lambda: simulation.run_scenario(sc, progress=True, built=built),
+                  pose=_initial_pose_field(sc))
+    with _writing(out), FileBatch(out.parent) as batch:
+        write_animation(result, batch.path(out.name), exaggerate=args.exaggerate, fps=args.fps)
+        batch.commit()
     s = result.summary
     print(f"{PROG} animate: {sc.name}, {sc.plant} plant, {s['sim_time_s']:g} s, "
           f"max tip deflection {1000 * s['max_tip_deflection_m']:.2f} mm drawn x{args.exaggerate:g}")
-    print(f"wrote {_display_path(path)}")
+    print(f"wrote {_display_path(out)}")
     return 0
 
 
@@ -969,12 +1602,26 @@ def cmd_animate(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------------
 
 
+class _VersionAction(argparse.Action):
+    """``--version``: the package version and, from a git checkout, the commit."""
+
+    def __init__(self, option_strings, dest=argparse.SUPPRESS, default=argparse.SUPPRESS, help=None):
+        super().__init__(option_strings, dest=dest, default=default, nargs=0, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        print(_version_text())
+        parser.exit(0)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    """The ``drake-flexloop`` argument parser with every subcommand."""
+    """The ``drake-flexloop`` argument parser with every subcommand; usage errors are one stderr line."""
     parser = argparse.ArgumentParser(
         prog=PROG,
         description="The two-arm flexible closed-loop rig of Damaren (IJRR 2000), with Drake.",
+        epilog=EXIT_STATUS,
+        formatter_class=argparse.RawDescriptionHelpFormatter,
     )
+    parser.add_argument("--version", action=_VersionAction, help="print the version (and git commit) and exit")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     _add_modes_parser(sub)
     _add_convergence_parser(sub)
@@ -984,22 +1631,90 @@ def build_parser() -> argparse.ArgumentParser:
     _add_passivity_parser(sub)
     _add_passivity_maps_parser(sub)
     _add_compare_parser(sub)
+    _one_line_usage_errors(parser, None)
+    for name, p in sub.choices.items():
+        _one_line_usage_errors(p, name)
+        p.epilog = EXIT_STATUS
+        p.formatter_class = argparse.RawDescriptionHelpFormatter
+        p.set_defaults(_parser=p)
     return parser
+
+
+class _Interrupted:
+    """Set by the SIGINT handler of :func:`main`: an error raised while unwinding from Ctrl-C is still Ctrl-C."""
+
+    seen = False
+
+
+@contextlib.contextmanager
+def _sigint_raises():
+    """SIGINT raises KeyboardInterrupt (as by default) and is remembered in :class:`_Interrupted`."""
+    _Interrupted.seen = False
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        _Interrupted.seen = True
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGINT, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous if previous is not None else signal.default_int_handler)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``drake-flexloop`` with ``argv`` (default ``sys.argv[1:]``); returns the exit status.
 
-    Bad input gives status 2 and one line ``drake-flexloop <command>: error:
-    <message>`` on stderr; a failed simulation gives status 1 and such a
-    line. Usage errors raise ``SystemExit(2)`` from argparse.
+    The statuses are :data:`EXIT_STATUS`: bad input gives 2, a failed
+    computation 1, each with one line ``drake-flexloop <command>: error:
+    <message>`` on stderr; Ctrl-C gives 130 and one line ``drake-flexloop
+    <command>: interrupted``. Usage errors, which argparse finds (an unknown
+    flag or choice, a number flag that is not finite or out of range, no
+    command: then the help, listing the commands, goes to stdout), raise
+    ``SystemExit(2)`` after their one stderr line, as argparse does, and
+    ``--help`` and ``--version`` ``SystemExit(0)``; the console script exits
+    with the same statuses either way.
     """
-    args = build_parser().parse_args(argv)
+    argv = list(sys.argv[1:] if argv is None else argv)
+    parser = build_parser()
+    if not argv:
+        parser.print_help()
+        parser.exit(2, f"{PROG}: error: no command given; the commands are listed above "
+                       f"(see {PROG} COMMAND --help)\n")
+    args, extra = parser.parse_known_args(argv)
+    if extra:  # reported by the subcommand, so that the message names it
+        args._parser.error(f"unrecognized arguments: {' '.join(extra)}")
+    args._argv = argv
     try:
-        return args.func(args)
+        with _sigint_raises():
+            return args.func(args)
+    except KeyboardInterrupt:
+        return _interrupted(args.command)
     except CliError as err:
+        if _Interrupted.seen:  # an integrator error raised while unwinding from Ctrl-C
+            return _interrupted(args.command)
+        _end_progress_line()
         print(f"{PROG} {args.command}: error: {_one_line(str(err))}", file=sys.stderr)
         return err.exit_status
+    except BrokenPipeError:  # stdout closed early (``| head``)
+        with contextlib.suppress(OSError):
+            sys.stdout = open(os.devnull, "w")
+        return 0
+    except Exception:
+        # Ctrl-C inside compiled code (numba, Drake) surfaces as another exception (SystemError,
+        # RuntimeError): still an interrupt. Anything else is a bug: its traceback is wanted.
+        if _Interrupted.seen:
+            return _interrupted(args.command)
+        raise
+
+
+def _interrupted(command: str) -> int:
+    _end_progress_line()
+    print(f"{PROG} {command}: interrupted", file=sys.stderr)
+    return 130
 
 
 if __name__ == "__main__":

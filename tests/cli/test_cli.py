@@ -151,8 +151,9 @@ def test_convergence_writes_table_and_figure(capsys, tmp_path):
 
 
 def test_usage_error_is_argparse_exit_2(capsys):
-    """A malformed --rho (two numbers) is a usage error: SystemExit with status 2."""
+    """A malformed --rho (two numbers) is a usage error: SystemExit with status 2, one stderr line."""
     with pytest.raises(SystemExit) as info:
         main(["modes", "--rho", "0.1", "0.2"])
     assert info.value.code == 2
-    capsys.readouterr()
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("drake-flexloop modes: error: argument --rho")

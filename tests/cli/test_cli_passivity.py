@@ -13,7 +13,11 @@ KEYS = ("positive_real", "tests", "passivity_index", "worst_frequency_hz", "line
 
 
 def run_json(capsys, *args):
-    status = main(["passivity", "--json", *args])
+    """``passivity --json args``: (status, parsed stdout or None, stderr); a usage error's SystemExit is its status."""
+    try:
+        status = main(["passivity", "--json", *args])
+    except SystemExit as exc:  # argparse: --mu, --C1, --zeta-s out of range or not finite
+        status = exc.code
     out, err = capsys.readouterr()
     return status, (json.loads(out) if status == 0 else None), err
 

@@ -22,8 +22,11 @@ C050_TEXT = (REPO_ROOT / "diagrams" / "x_translation_c050.yaml").read_text()
 
 
 def simulate(capsys, *args):
-    """Run ``simulate`` with ``args``; return (exit status, stdout, stderr)."""
-    status = main(["simulate", *args])
+    """Run ``simulate`` with ``args``; return (exit status, stdout, stderr); a usage error's SystemExit is its status."""
+    try:
+        status = main(["simulate", *args])
+    except SystemExit as exc:
+        status = exc.code
     out, err = capsys.readouterr()
     return status, out, err
 
@@ -72,10 +75,14 @@ def test_json_is_one_object_with_finite_summary(json_run):
     assert report["closure_error_max_m"] < 1e-9  # the design plant closes the loop exactly
 
 
-def test_progress_goes_to_stderr(json_run):
-    """The progress indication is on stderr and names the scenario and the percentage."""
-    _, _, err, _ = json_run
-    assert "x_translation_c050" in err and "%" in err
+def test_progress_goes_to_stderr(capsys, tmp_path):
+    """A run of more than a second of wall time prints progress lines on stderr (scenario, percentage, time left)."""
+    status, out, err = simulate(capsys, "x_translation_c050", "--json", "--no-figures", "--duration", "2",
+                                "--out", str(tmp_path))
+    assert status == 0 and json.loads(out)["sim_time_s"] == 2.0
+    progress = [line for line in err.splitlines() if line.startswith("x_translation_c050: t = ")]
+    assert progress and "%" in progress[-1] and "left" in progress[-1], err
+    assert "\r" not in err  # not a terminal: one line per update
 
 
 def test_logs_and_summary_are_written(json_run):
@@ -121,11 +128,11 @@ def test_C1_and_mu_flags_override_the_controller(capsys, tmp_path):
     assert (report["C1"], report["mu"]) == (0.25, 0.5)
 
 
-def test_C1_flag_out_of_range_exits_2_naming_the_field(capsys, tmp_path):
-    """--C1 1.5 is outside (0, 1): exit 2 naming controller.C1, nothing written."""
+def test_C1_flag_out_of_range_exits_2_naming_the_flag(capsys, tmp_path):
+    """--C1 1.5 is outside (0, 1): exit 2 naming --C1, its value and the range, nothing written."""
     status, out, err = simulate(capsys, "x_translation_c050", "--C1", "1.5", "--out", str(tmp_path / "o"))
     assert status == 2 and out == ""
-    assert_one_line_error(err, "controller.C1", "1.5")
+    assert_one_line_error(err, "--C1", "1.5", "(0, 1)")
     assert not (tmp_path / "o").exists()
 
 
