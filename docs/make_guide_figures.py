@@ -17,7 +17,9 @@ The HTML animation (3 MB) is not stored; ``drake-flexloop animate`` writes it.
 import contextlib
 import io
 import json
+import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 from drake_flexloop.cli import main
@@ -46,16 +48,25 @@ def main_figures():
     with contextlib.redirect_stdout(buf):
         run("modes", "--modes-per-link", "10", "--json")
     (OUT / "table3.json").write_text(json.dumps(json.loads(buf.getvalue()), indent=2) + "\n")
-    run("modes", "--out", str(OUT))
-    for name in SCENARIOS:
-        run("simulate", name, "--out", str(OUT / name))
-        # keep only the figures the guide shows (the logs are large; the numbers are quoted in the guide)
-        keep = {"fig8_tracking.png", "fig12_circle.png"}
-        if name == SCENARIOS[0]:
-            keep.add("fig9_joint_angles.png")
-        for f in (OUT / name).iterdir():
-            if f.name not in keep:
-                f.unlink()
+    with tempfile.TemporaryDirectory() as tmp:
+        # each command writes its own complete set into a fresh folder; the guide keeps the figures
+        run("modes", "--out", str(Path(tmp) / "modes"))
+        for f in sorted((Path(tmp) / "modes").glob("fig*.png")):
+            shutil.copy2(f, OUT / f.name)
+        for name in SCENARIOS:
+            run("simulate", name, "--out", str(Path(tmp) / name))
+            # keep only the figures the guide shows (the logs are large; the numbers are quoted in the guide)
+            keep = {"fig8_tracking.png", "fig12_circle.png"}
+            if name == SCENARIOS[0]:
+                keep.add("fig9_joint_angles.png")
+            (OUT / name).mkdir(parents=True, exist_ok=True)
+            for f in (Path(tmp) / name).iterdir():
+                if f.name in keep:
+                    shutil.copy2(f, OUT / name / f.name)
+            summary = json.loads((Path(tmp) / name / "summary.json").read_text())
+            print(f"{name}: x-y RMS {1e3 * summary['rms_error_m']:.1f} mm, max {1e3 * summary['max_error_m']:.1f} mm; "
+                  f"phi RMS {summary['rms_error_phi_rad']:.3f} rad, max {summary['max_error_phi_rad']:.3f} rad; "
+                  f"final {1e3 * summary['final_error_m']:.1f} mm", file=sys.stderr)
 
 
 if __name__ == "__main__":
