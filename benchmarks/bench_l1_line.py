@@ -1,4 +1,4 @@
-"""Benchmark L1 (shared BENCHMARKS.md): the paper's line manoeuvre under control.
+"""Benchmark L1 (benchmarks/README.md): the paper's line manoeuvre under control.
 
 Line from [-0.6, 0.8, 0] to [0, 0.8, 0] in 2 s, C1 = 0.5, mu = 0.8, gains of
 eq. (56) at Omega_c = 2.3 rad/s, zeta = 1, simulated to 4 s, sensor noise on

@@ -1,4 +1,4 @@
-"""Benchmark M1 (BENCHMARKS.md): modal analysis, eq. (22), at the reference pose.
+"""Benchmark M1 (benchmarks/README.md): modal analysis, eq. (22), at the reference pose.
 
 For N = 2, 10 and 40 clamped-free modes per link: build the rig once (its
 time is reported apart), then time ``modal_analysis(rig)`` (inverse
@@ -8,7 +8,7 @@ table with the first six frequencies and the median wall time, says whether
 the 10 ms target at N = 10 is met, and writes the results to
 ``build/bench/m1.json``.
 
-Accuracy evidence (BENCHMARKS.md asks for some with every timing): the
+Accuracy evidence (benchmarks/README.md asks for some with every timing): the
 relative residual of the full eigenproblem (22), max over modes of
 ``||K_zz z - omega^2 M_zz z|| / ||K_zz z||``, which checks that the reduced
 problem solved by ``modal.py`` is (22); and the change of the first six

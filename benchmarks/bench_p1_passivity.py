@@ -1,4 +1,4 @@
-"""Benchmark P1 (BENCHMARKS.md): linearise with Drake and decide positive-realness.
+"""Benchmark P1 (benchmarks/README.md): linearise with Drake and decide positive-realness.
 
 At the reference pose, mu = 0.8, C1 = 0.5: Drake's ``Linearize`` of the
 analysis diagram tau_hat -> rho_mu_dot (:mod:`drake_flexloop.analysis.analysis_diagram`),

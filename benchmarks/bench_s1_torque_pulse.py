@@ -1,4 +1,4 @@
-"""Benchmark S1 (shared BENCHMARKS.md): torque pulse on the free loop, open loop.
+"""Benchmark S1 (benchmarks/README.md): torque pulse on the free loop, open loop.
 
 Joint 1 gets +1 N m for 0 <= t < 0.5 s from rest at rho = [-0.3, 0.8, 0],
 links undeformed; simulated to 2 s, stopping and restarting at the switch.

@@ -1,4 +1,4 @@
-# Benchmark S1 (shared BENCHMARKS.md): torque pulse on the free loop, open loop.
+# Benchmark S1 (benchmarks/README.md): torque pulse on the free loop, open loop.
 # Start at rest at rho = [-0.3, 0.8, 0], links undeformed; joint 1 torque
 # +1.0 N m about +z for 0 <= t < 0.5 s, then 0; no gravity, no damping.
 # The switch at 0.5 s is a discontinuity: the run stops there and restarts.
