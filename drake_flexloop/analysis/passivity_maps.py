@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import dataclasses
 import multiprocessing
+import signal
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
 
@@ -115,6 +116,11 @@ def _call(kwargs):
     return map_point(**kwargs)
 
 
+def _ignore_sigint() -> None:
+    """Worker initialiser: SIGINT ignored, so an interrupt prints nothing from the workers."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def run_points(tasks: list, *, workers: int = 1, progress=None) -> list:
     """Run :func:`map_point` on each task dict (in order), in ``workers`` spawned processes."""
     total = len(tasks)
@@ -126,7 +132,8 @@ def run_points(tasks: list, *, workers: int = 1, progress=None) -> list:
                 progress(i + 1, total)
         return results
     ctx = multiprocessing.get_context("spawn")  # fork is unsafe with pydrake's threads
-    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+    # Workers ignore Ctrl-C: the parent gets it, cancels the pool and reports once.
+    with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint) as ex:
         futs = {ex.submit(_call, t): i for i, t in enumerate(tasks)}
         done = 0
         for f in as_completed(futs):
@@ -267,7 +274,7 @@ def closed_loop_study(params=None, *, modes_per_link: int = 10, zetas=(0.0, 0.01
                 progress(i + 1, len(tasks))
     else:
         ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as ex:
+        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint) as ex:
             futs = {ex.submit(_call_case, t): i for i, t in enumerate(tasks)}
             for k, f in enumerate(as_completed(futs), 1):
                 results[futs[f]] = f.result()
