@@ -5,19 +5,19 @@ quantity, its value and its bound (:class:`SimulationDiverged`), instead of
 ending with a success-looking summary of impossible numbers. The guard is a
 Simulator monitor (called after every integrator step) that checks:
 
-* the state is finite;
-* every link's tip deflection |v(l)| stays below ``max_tip_deflection_fraction``
-  of the link's length: the linear elastic kinematics of the model
-  (docs/model.md section 4) mean nothing beyond a small fraction;
-* the loop-closure error stays below ``max_closure_error_m``;
-
-(these three after every step, or every ``check_period_s`` of simulated time
-when the steps are shorter: 1 ms, against divergence rates of a few per
-second);
+* the state is finite, and every link's tip deflection |v(l)| stays below
+  ``max_tip_deflection_fraction`` of the link's length (the linear elastic
+  kinematics of the model, docs/model.md section 4, mean nothing beyond a
+  small fraction): after every step, or every ``check_period_s`` (1 ms) of
+  simulated time when the steps are shorter, against divergence rates of a
+  few per second;
+* the loop-closure error stays below ``max_closure_error_m`` (every
+  ``closure_check_period_s``, 10 ms: a drifting closure is a late symptom);
 * the energy E (kinetic + elastic, the plant's ``energy`` port) stays below
   ``energy_factor`` times what it started with plus what the torques can
   have put in, ``E(0) + int max(tau^T thetadot, 0) dt``, plus 1 J (checked
-  every ``energy_check_period_s``, the work integrated at the same instants).
+  every ``energy_check_period_s``, 0.1 s, the work integrated at the same
+  instants).
 
 The bounds are scenario parameters (``guard:`` in a scenario file) with
 defaults that a correct run never reaches: the paper's experiments stay
@@ -51,8 +51,9 @@ class GuardConfig:
     max_tip_deflection_fraction: float = 0.25  # |v(l)| / link length
     max_closure_error_m: float = 1.0e-3  # m, largest |x|, |y| closure error (rad for the angle)
     energy_factor: float = 10.0  # E(t) <= factor (E(0) + work of the torques) + 1 J
-    check_period_s: float = 1.0e-3  # s of simulated time between state checks (at most one per step)
-    energy_check_period_s: float = 0.02  # s of simulated time between energy checks
+    check_period_s: float = 1.0e-3  # s of simulated time between state and tip checks (at most one per step)
+    closure_check_period_s: float = 0.01  # s of simulated time between closure-error checks
+    energy_check_period_s: float = 0.1  # s of simulated time between energy checks
 
 
 class SimulationFailedError(RuntimeError):
@@ -145,6 +146,7 @@ class RunMonitor:
         self._tips = np.stack([bas.tip_values() for bas in rig.bases]) if rig.N else np.zeros((4, 0))
         self._N = rig.N
         self._lengths = np.array([bas.length for bas in rig.bases]) if rig.N else np.ones(4)
+        self._inv_lengths = 1.0 / self._lengths
         self._q_e = plant.GetOutputPort("q_e")
         self._closure = plant.GetOutputPort("closure_error")
         self._energy = plant.GetOutputPort("energy")
@@ -158,6 +160,7 @@ class RunMonitor:
         self.work_in = 0.0
         self._last_energy_t = None
         self._next_check_t = -math.inf
+        self._last_closure_t = -math.inf
         self.tripped: SimulationDiverged | None = None
         self.steps = 0
 
@@ -174,31 +177,35 @@ class RunMonitor:
         self._last_energy_t = root_context.get_time()
         self._check_state(root_context.get_time(), pc)
 
-    def _check_state(self, t, pc):
+    def _check_state(self, t, pc, closure: bool = True):
+        """Finite state and tip deflections; the closure error too if ``closure``."""
         cfg = self.config
         x = pc.get_continuous_state_vector().CopyToVector()
-        if not np.all(np.isfinite(x)):
+        if not math.isfinite(float(x @ x)):  # NaN or inf anywhere (or an overflowing state)
             return self._trip(t, "a plant state", float("nan"), 0.0, field="the state must stay finite")
         if self._N:
             q_e = self._q_e.Eval(pc)
-            v = np.abs(np.einsum("ln,ln->l", q_e.reshape(4, self._N), self._tips))  # |v(l)| per link
-            frac = v / self._lengths
-            k = int(np.argmax(frac))
-            if v[k] > self.max_tip_deflection_m:
-                self.max_tip_deflection_m = float(v[k])
-            if frac[k] > self.max_tip_deflection_fraction:
-                self.max_tip_deflection_fraction = float(frac[k])
-            if cfg.enabled and frac[k] > cfg.max_tip_deflection_fraction:
+            frac = np.abs((q_e.reshape(4, self._N) * self._tips).sum(axis=1)) * self._inv_lengths
+            k = int(frac.argmax())
+            f = float(frac[k])
+            if f > self.max_tip_deflection_fraction:
+                self.max_tip_deflection_fraction = f
+            v = f * float(self._lengths[k])
+            if v > self.max_tip_deflection_m:
+                self.max_tip_deflection_m = v
+            if f > cfg.max_tip_deflection_fraction:
                 name = ("B1", "B2", "B4", "B5")[k]
-                return self._trip(t, f"the tip deflection of link {name}", float(v[k]),
+                return self._trip(t, f"the tip deflection of link {name}", v,
                                   cfg.max_tip_deflection_fraction * self._lengths[k], "m",
                                   f"guard.max_tip_deflection_fraction = {cfg.max_tip_deflection_fraction:g} "
                                   f"of its length {self._lengths[k]:g} m")
+        if not closure:
+            return None
         g = self._closure.Eval(pc)
-        e = float(np.max(np.abs(g[:2])))
+        e = max(abs(float(g[0])), abs(float(g[1])))
         if e > self.max_closure_error_m:
             self.max_closure_error_m = e
-        if cfg.enabled and (not math.isfinite(e) or e > cfg.max_closure_error_m):
+        if not math.isfinite(e) or e > cfg.max_closure_error_m:
             return self._trip(t, "the loop-closure error", e, cfg.max_closure_error_m, "m",
                               "guard.max_closure_error_m")
         return None
@@ -225,7 +232,10 @@ class RunMonitor:
         if self.config.enabled and t >= self._next_check_t:
             self._next_check_t = t + self.config.check_period_s
             pc = self.plant.GetMyContextFromRoot(root_context)
-            status = self._check_state(t, pc)
+            closure = t - self._last_closure_t >= self.config.closure_check_period_s
+            if closure:
+                self._last_closure_t = t
+            status = self._check_state(t, pc, closure)
             if status is None and t - self._last_energy_t >= self.config.energy_check_period_s:
                 status = self._check_energy(t, pc)
         if self.progress is not None:

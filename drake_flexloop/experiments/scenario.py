@@ -187,6 +187,7 @@ def validate_scenario(sc: Scenario) -> Scenario:
     _range(g.energy_factor >= 1, "guard.energy_factor", g.energy_factor, "[1, inf)")
     _range(g.energy_check_period_s > 0, "guard.energy_check_period_s", g.energy_check_period_s, "(0, inf) s")
     _range(g.check_period_s > 0, "guard.check_period_s", g.check_period_s, "(0, inf) s")
+    _range(g.closure_check_period_s > 0, "guard.closure_check_period_s", g.closure_check_period_s, "(0, inf) s")
     if sc.sample_times is not None:
         for i, t in enumerate(sc.sample_times):
             _range(0 <= t <= sc.duration, f"sample_times[{i}]", t, f"[0, duration = {sc.duration}] s")
