@@ -252,6 +252,7 @@ class ClosedLoopResult:
     verdict: str = ""  # "stable", "marginal" (an eigenvalue within rounding of the boundary), "unstable"
 
     def as_dict(self, n_eig: int = 12) -> dict:
+        """The result as a JSON-ready dict, with the n_eig rightmost eigenvalues (by real part, or |z| when sampled)."""
         lam = self.eigenvalues
         with np.errstate(divide="ignore"):  # |z| = 0 (the delay states) -> -inf, sorted last
             key = (np.log(np.abs(lam)) / self.sample_period) if self.sampled else lam.real

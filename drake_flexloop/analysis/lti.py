@@ -91,14 +91,17 @@ class StateSpace:
 
     @property
     def n_states(self) -> int:
+        """Number of states, the size of A."""
         return self.A.shape[0]
 
     @property
     def n_inputs(self) -> int:
+        """Number of inputs, the columns of B."""
         return self.D.shape[1]
 
     @property
     def n_outputs(self) -> int:
+        """Number of outputs, the rows of C."""
         return self.D.shape[0]
 
     def poles(self) -> np.ndarray:
@@ -145,10 +148,12 @@ class ModeBlock:
 
     @property
     def dim(self) -> int:
+        """Size of the block (1 for a real pole, 2 for a pair, more for a defective cluster)."""
         return self.A.shape[0]
 
     @property
     def poles(self) -> np.ndarray:
+        """Eigenvalues of the block, 1/s."""
         return np.linalg.eigvals(self.A) if self.dim else np.zeros(0, dtype=complex)
 
     @property
@@ -216,6 +221,7 @@ class ModalRealization:
 
     @property
     def n_states(self) -> int:
+        """Number of states over all blocks."""
         return sum(b.dim for b in self.blocks)
 
     def state_space(self) -> StateSpace:
@@ -229,6 +235,7 @@ class ModalRealization:
         return StateSpace(A, B, C, self.D)
 
     def poles(self) -> np.ndarray:
+        """Eigenvalues of all blocks, 1/s."""
         return np.concatenate([b.poles for b in self.blocks]) if self.blocks else np.zeros(0, dtype=complex)
 
     def evaluate(self, s) -> np.ndarray:

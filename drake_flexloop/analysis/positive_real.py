@@ -335,6 +335,7 @@ class ResidueTestResult:
     tolerances: dict = field(default_factory=dict)
 
     def as_dict(self) -> dict:
+        """The residue test's result as a JSON-ready dict."""
         return {
             "positive_real": self.positive_real,
             "lossless": self.lossless,
@@ -441,6 +442,7 @@ class SweepResult:
     n_points: int
 
     def as_dict(self) -> dict:
+        """The frequency sweep's result as a JSON-ready dict."""
         return {
             "positive_real": self.positive_real,
             "min_eig": self.min_value,
@@ -549,6 +551,7 @@ class KypResult:
     P: np.ndarray | None = None
 
     def as_dict(self) -> dict:
+        """The KYP LMI's result as a JSON-ready dict."""
         return {
             "positive_real": self.positive_real,
             "status": self.status,
@@ -823,6 +826,7 @@ class PassivityIndexResult:
         return bool(np.isfinite(self.nu) and self.nu >= -self.tolerance)
 
     def as_dict(self) -> dict:
+        """The passivity index's result as a JSON-ready dict."""
         return {
             "nu": None if not np.isfinite(self.nu) else self.nu,
             "nu_is_minus_infinity": bool(np.isneginf(self.nu)),
@@ -923,6 +927,7 @@ class PositiveRealReport:
 
     @property
     def verdicts(self) -> dict:
+        """The four tests' positive-real verdicts by name."""
         nu = self.index.nu
         return {
             "residue": self.residue.positive_real,
@@ -933,10 +938,12 @@ class PositiveRealReport:
 
     @property
     def agree(self) -> bool:
+        """True if the four tests give the same verdict."""
         v = [x for x in self.verdicts.values() if x is not None]
         return len(set(v)) == 1
 
     def as_dict(self) -> dict:
+        """The report as a JSON-ready dict."""
         return {
             "positive_real": self.positive_real,
             "verdicts": self.verdicts,
