@@ -107,7 +107,16 @@ flexibility:
   basis: clamped_free           # assumed-mode basis (docs/model.md section 4: exact clamped-free modes, the paper's)
   modes_per_link: 2             # simulation default (the paper's)
   analysis_modes_per_link: 10   # eigenproblem (22) default (the paper's)
-  modal_damping_ratio: 0.0      # dimensionless; choice: none (the paper omits structural damping)
+  modal_damping_ratio: 0.0      # dimensionless; the constant-ratio case of `damping` (kept for older files); 0 = off
+  # Structural damping D_ee on qdot_e (docs/model.md section 11). choice: none, as in
+  # the paper (it omits damping); an engineering estimate for the rig's links when
+  # on: 0.5-2 % per mode (e.g. model: ratio, ratio: 0.01). Set only the chosen model's fields.
+  damping:
+    model: none                 # none | ratio | rayleigh | per_mode
+    ratio: 0.0                  # dimensionless, model ratio: every mode of (K_ee, Mhat_ee) at the reference pose
+    rayleigh_alpha: 0.0         # 1/s, model rayleigh: D_ee = alpha Mhat_ee + beta K_ee
+    rayleigh_beta: 0.0          # s, model rayleigh; mode ratio (alpha/omega + beta omega)/2
+    ratios: []                  # dimensionless, model per_mode: lowest mode first; later modes take the last
 
 # Section 6 of the paper. Encoders on all 6 joints; three strain gauges on
 # each of links 4 and 5 (x measured from the link root, the rotor/link joint).

@@ -28,7 +28,7 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from drake_flexloop.model.scalar_math import wrap_angle
 from drake_flexloop.model.modal import modal_analysis
-from drake_flexloop.model.params import load_rig, with_modes_per_link
+from drake_flexloop.model.params import StructuralDamping, load_rig, with_modes_per_link
 from drake_flexloop.model.rig import Rig, build_rig
 from drake_flexloop.experiments.guard import Progress, RunMonitor, SimulationDiverged, SimulationFailedError
 from drake_flexloop.experiments.scenario import Scenario, resolve_model_path
@@ -104,8 +104,10 @@ def _rig_for(sc: Scenario) -> Rig:
     params = load_rig(resolve_model_path(sc))
     params = with_modes_per_link(params, sc.modes_per_link)
     if sc.modal_damping_ratio is not None:
+        # the scenario's constant ratio replaces the model file's damping description (docs/model.md section 11)
         params = dataclasses.replace(
-            params, flexibility=dataclasses.replace(params.flexibility, modal_damping_ratio=sc.modal_damping_ratio)
+            params, flexibility=dataclasses.replace(params.flexibility, modal_damping_ratio=sc.modal_damping_ratio,
+                                                    damping=StructuralDamping())
         )
     return build_rig(params, modes_per_link=sc.modes_per_link, basis=sc.basis)
 
@@ -216,10 +218,10 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None) -> 
     check_cost(sc)
     rig = _rig_for(sc) if rig is None else rig
     check_fixed_step(sc, rig)
-    zeta = rig.params.flexibility.modal_damping_ratio
+    damping = rig.params.flexibility.structural_damping()
     b = DiagramBuilder()
     plant = add_plant(b, rig, sc.plant, mass_matrix=sc.mass_matrix, forward_dynamics=sc.forward_dynamics,
-                      baumgarte_rate=sc.baumgarte_rate, damping_ratio=zeta)
+                      baumgarte_rate=sc.baumgarte_rate, damping=damping)
     loggers = {}
     period = sc.log_period
     ctl = estimator = sensors = source = torque_source = manoeuvre = built_hold = None

@@ -34,10 +34,19 @@ from drake_flexloop.model.kinematics import (
     constraint_jacobian,
     rigid_inverse_kinematics,
 )
-from drake_flexloop.model.params import check_C1, check_mu
+from drake_flexloop.model.params import StructuralDamping, check_C1, check_mu, check_structural_damping
 from drake_flexloop.model.rig import Rig
 
-__all__ = ["ModalAnalysis", "modal_analysis", "modal_damping_matrix", "null_space_from_svd", "reference_configuration"]
+__all__ = [
+    "ModalAnalysis",
+    "modal_analysis",
+    "modal_damping_matrix",
+    "structural_damping",
+    "structural_damping_matrix",
+    "modal_damping_ratios",
+    "null_space_from_svd",
+    "reference_configuration",
+]
 
 
 def reference_configuration(rig: Rig, rho=None):
@@ -268,15 +277,93 @@ def modal_damping_matrix(rig: Rig, zeta: float, rho=None, *, modes: ModalAnalysi
     pose rho (default the reference pose) and Mhat = Mhat_ee of eq. (40), so
     that ``Phi^T D Phi = diag(2 zeta omega_alpha)``. Units N m s (per elastic
     coordinate). Zero for zeta = 0 or a rigid rig. ``modes``: the
-    :func:`modal_analysis` at rho, if the caller has it.
+    :func:`modal_analysis` at rho, if the caller has it. The constant-ratio
+    case of :func:`structural_damping_matrix`.
     """
     zeta = float(zeta)
     if not np.isfinite(zeta) or zeta < 0:
         raise ValueError(f"modal damping ratio = {zeta!r} is out of range; valid: [0, inf)")
-    if rig.N == 0:
+    return structural_damping_matrix(rig, StructuralDamping(model="ratio", ratio=zeta), rho, modes=modes)
+
+
+def structural_damping(damping=None, damping_ratio: float = 0.0) -> StructuralDamping:
+    """A checked :class:`~drake_flexloop.model.params.StructuralDamping` from a plant's two arguments.
+
+    ``damping``: a description (docs/model.md section 11), or None; then a
+    positive ``damping_ratio`` (the older constant-ratio argument) gives the
+    model "ratio" and zero gives "none". Both set: ValueError.
+    """
+    ratio = float(damping_ratio)
+    if not np.isfinite(ratio) or ratio < 0:
+        raise ValueError(f"damping_ratio = {damping_ratio!r} is out of range; valid: [0, inf)")
+    if damping is None:
+        return StructuralDamping(model="ratio", ratio=ratio) if ratio > 0 else StructuralDamping()
+    if not isinstance(damping, StructuralDamping):
+        raise ValueError(f"damping = {damping!r} has the wrong type; expected a StructuralDamping or None")
+    if ratio > 0:
+        raise ValueError(f"damping_ratio = {ratio!r} and damping = {damping!r} both set the structural damping; "
+                         "valid: one of them")
+    for name in ("ratio", "rayleigh_alpha", "rayleigh_beta"):
+        v = getattr(damping, name)
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v) or v < 0:
+            raise ValueError(f"damping.{name} = {v!r} is out of range; valid: a finite number >= 0")
+    for i, v in enumerate(damping.ratios):
+        if isinstance(v, bool) or not isinstance(v, (int, float, np.integer, np.floating)) or not np.isfinite(v) or v < 0:
+            raise ValueError(f"damping.ratios[{i}] = {v!r} is out of range; valid: a finite number >= 0")
+    return check_structural_damping(damping, "damping")
+
+
+def modal_damping_ratios(damping: StructuralDamping, omega) -> np.ndarray:
+    """The damping ratio of each mode of frequency ``omega`` (rad/s, ascending) under ``damping``.
+
+    "none": 0; "ratio": ``ratio``; "per_mode": ``ratios[k]`` for mode k,
+    the last entry for the modes beyond the list; "rayleigh":
+    ``(rayleigh_alpha / omega + rayleigh_beta omega) / 2``.
+    """
+    omega = np.asarray(omega, dtype=float)
+    if damping.model == "none":
+        return np.zeros_like(omega)
+    if damping.model == "ratio":
+        return np.full_like(omega, float(damping.ratio))
+    if damping.model == "per_mode":
+        r = np.asarray(damping.ratios, dtype=float)
+        return r[np.minimum(np.arange(omega.size), r.size - 1)]
+    return 0.5 * (damping.rayleigh_alpha / omega + damping.rayleigh_beta * omega)
+
+
+def structural_damping_matrix(rig: Rig, damping=None, rho=None, *, modes: ModalAnalysis | None = None):
+    """D_ee (N_e, N_e), N m s per elastic coordinate, of a structural damping description.
+
+    ``damping``: a :class:`~drake_flexloop.model.params.StructuralDamping`
+    (default: the rig's, ``rig.params.flexibility.structural_damping()``) or
+    a float (the constant ratio). With Mhat = Mhat_ee of eq. (40) and Phi the
+    mass-normalised elastic parts of the modes of eq. (22), both at the
+    payload pose rho (default the reference pose; ``modes``: the
+    :func:`modal_analysis` there, if the caller has it):
+
+    * "none": D = 0 (exact zeros, no modal analysis);
+    * "ratio", "per_mode": ``D = Mhat Phi diag(2 zeta_alpha omega_alpha) Phi^T Mhat``
+      with zeta_alpha of :func:`modal_damping_ratios`, so that
+      ``Phi^T D Phi = diag(2 zeta_alpha omega_alpha)``;
+    * "rayleigh": ``D = rayleigh_alpha Mhat + rayleigh_beta K_ee`` (no eigenvectors
+      needed), which gives each mode ``zeta = (alpha / omega + beta omega) / 2``.
+
+    A constant float matrix: the plants use it for float and AutoDiffXd alike.
+    """
+    if damping is None:
+        damping = rig.params.flexibility.structural_damping()
+    elif not isinstance(damping, StructuralDamping):
+        damping = structural_damping(None, damping)
+    else:
+        damping = structural_damping(damping)
+    if rig.N == 0 or damping.model == "none":
         return np.zeros((rig.n_e, rig.n_e))
-    if zeta == 0 and modes is None:
+    if damping.model == "ratio" and damping.ratio == 0 and modes is None:
         return np.zeros((rig.n_e, rig.n_e))
     ma = modal_analysis(rig, rho) if modes is None else modes
-    Mh, Phi = ma.M_ee_hat, ma.z_modes[3:]
+    Mh = ma.M_ee_hat
+    if damping.model == "rayleigh":
+        return damping.rayleigh_alpha * Mh + damping.rayleigh_beta * np.asarray(rig.K_ee, dtype=float)
+    Phi = ma.z_modes[3:]
+    zeta = modal_damping_ratios(damping, ma.omega)
     return Mh @ Phi @ np.diag(2.0 * zeta * ma.omega) @ Phi.T @ Mh

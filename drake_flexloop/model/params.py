@@ -50,6 +50,9 @@ __all__ = [
     "Motors",
     "Options",
     "Flexibility",
+    "StructuralDamping",
+    "DAMPING_MODELS",
+    "check_structural_damping",
     "Sensors",
     "ControllerParams",
     "LineTrajectory",
@@ -276,14 +279,48 @@ class Options:
     count_joint6_motor_in_b5_stator: bool
 
 
+#: The structural damping models of :class:`StructuralDamping` (docs/model.md section 11).
+DAMPING_MODELS = ("none", "ratio", "rayleigh", "per_mode")
+#: The fields of :class:`StructuralDamping` each model uses (the others must stay at their defaults).
+_DAMPING_FIELDS = {"none": (), "ratio": ("ratio",), "rayleigh": ("rayleigh_alpha", "rayleigh_beta"),
+                   "per_mode": ("ratios",)}
+
+
+@dataclass
+class StructuralDamping:
+    """Structural damping D_ee of the elastic coordinates (docs/model.md section 11).
+
+    ``model``: ``"none"`` (D = 0, the paper's), ``"ratio"`` (every mode of
+    (K_ee, Mhat_ee) at the reference pose gets the damping ratio ``ratio``),
+    ``"rayleigh"`` (D_ee = rayleigh_alpha Mhat_ee + rayleigh_beta K_ee) or
+    ``"per_mode"`` (mode k, lowest first, gets ``ratios[k]``; the modes
+    beyond the list take its last value). Only the fields of the chosen
+    model may be set (checked by :func:`validate_rig`).
+    """
+
+    model: Literal["none", "ratio", "rayleigh", "per_mode"] = "none"
+    ratio: float = field(default=0.0, metadata={"rule": _NONNEGATIVE})  # dimensionless, model "ratio"
+    rayleigh_alpha: float = field(default=0.0, metadata={"rule": _NONNEGATIVE})  # 1/s, mass-proportional
+    rayleigh_beta: float = field(default=0.0, metadata={"rule": _NONNEGATIVE})  # s, stiffness-proportional
+    ratios: tuple[float, ...] = field(default=(), metadata={"rule": _NONNEGATIVE})  # dimensionless, lowest mode first
+
+
 @dataclass
 class Flexibility:
-    """Assumed-mode discretisation of the links (docs/model.md section 4)."""
+    """Assumed-mode discretisation of the links (docs/model.md section 4) and their damping (section 11)."""
 
     basis: str = _rule(_NonEmpty())  # basis name, e.g. "clamped_free" (checked by beam.py)
     modes_per_link: int = _rule(_NONNEGATIVE)  # count, for simulation
     analysis_modes_per_link: int = _rule(_NONNEGATIVE)  # count, for eigenproblem (22)
-    modal_damping_ratio: float = _rule(_NONNEGATIVE)  # dimensionless, structural damping
+    # dimensionless: the constant-ratio case of `damping`, kept for existing files (> 0 only with damping.model none)
+    modal_damping_ratio: float = field(default=0.0, metadata={"rule": _NONNEGATIVE})
+    damping: StructuralDamping = field(default_factory=StructuralDamping)  # structural damping model
+
+    def structural_damping(self) -> StructuralDamping:
+        """The damping in force: ``damping``, or a positive ``modal_damping_ratio`` as the model "ratio"."""
+        if self.damping.model == "none" and self.modal_damping_ratio > 0:
+            return StructuralDamping(model="ratio", ratio=self.modal_damping_ratio)
+        return self.damping
 
 
 @dataclass
@@ -533,8 +570,36 @@ def _effective_b5_stator(p: RigParams) -> RigidSegment:
     )
 
 
+def check_structural_damping(d: StructuralDamping, path: str = "flexibility.damping") -> StructuralDamping:
+    """Raise ValueError naming the field unless ``d`` is a consistent damping description.
+
+    Types and ranges are the loader's; this checks the model name, that only
+    the chosen model's fields are set, and that ``per_mode`` has its list.
+    """
+    if d.model not in DAMPING_MODELS:
+        raise ValueError(f"{path}.model = {d.model!r} is not a valid choice; valid: {', '.join(DAMPING_MODELS)}")
+    defaults = StructuralDamping()
+    for name in ("ratio", "rayleigh_alpha", "rayleigh_beta", "ratios"):
+        value = getattr(d, name)
+        if name not in _DAMPING_FIELDS[d.model] and value != getattr(defaults, name):
+            users = [m for m, names in _DAMPING_FIELDS.items() if name in names]
+            raise ValueError(f"{path}.{name} = {value!r} is not used by {path}.model = {d.model!r}; "
+                             f"valid: leave it out, or set {path}.model to {users[0]!r}")
+    if d.model == "per_mode" and len(d.ratios) == 0:
+        raise ValueError(f"{path}.ratios = [] is empty; valid: a list of damping ratios >= 0, lowest mode first "
+                         f"(the modes beyond the list take its last value)")
+    return d
+
+
 def _check_rig(p: RigParams) -> None:
     """Checks that involve more than one field (types and ranges are done)."""
+    check_structural_damping(p.flexibility.damping)
+    if p.flexibility.modal_damping_ratio > 0 and p.flexibility.damping.model != "none":
+        raise ValueError(
+            f"flexibility.modal_damping_ratio = {p.flexibility.modal_damping_ratio!r} and flexibility.damping.model = "
+            f"{p.flexibility.damping.model!r} both set the structural damping; valid: one of them "
+            "(modal_damping_ratio is the constant-ratio case: damping.model: ratio)"
+        )
     for name in ("B1", "B2", "B4", "B5"):
         body = getattr(p.bodies, name)
         _check_segment(body.rotor, f"bodies.{name}.rotor")

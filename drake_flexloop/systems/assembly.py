@@ -76,7 +76,7 @@ def _choice(name: str, value, valid) -> None:
 
 def add_plant(builder: DiagramBuilder, rig: Rig, plant: str, *, mass_matrix: str = "reference",
               forward_dynamics: str = "lilly_orin", baumgarte_rate: float | None = None,
-              damping_ratio: float = 0.0):
+              damping_ratio: float = 0.0, damping=None):
     """Add the truth or the design plant to ``builder``, named ``plant``; returns it.
 
     Parameters
@@ -90,13 +90,17 @@ def add_plant(builder: DiagramBuilder, rig: Rig, plant: str, *, mass_matrix: str
         Loop-closure stabilisation, 1/s (default: the plants' default).
     damping_ratio : float
         Modal damping ratio of the elastic modes at the reference pose, >= 0.
+    damping : StructuralDamping, optional
+        The structural damping description instead (none, ratio, Rayleigh or
+        per mode, docs/model.md section 11), e.g.
+        ``rig.params.flexibility.structural_damping()``; then ``damping_ratio`` stays 0.
     """
     _choice("plant", plant, PLANTS)
     kw = {} if baumgarte_rate is None else {"baumgarte_rate": baumgarte_rate}
     if plant == "truth":
-        system = FlexibleLoopPlant(rig, forward_dynamics, damping_ratio=damping_ratio, **kw)
+        system = FlexibleLoopPlant(rig, forward_dynamics, damping_ratio=damping_ratio, damping=damping, **kw)
     else:
-        system = DesignPlant(rig, mass_matrix=mass_matrix, damping_ratio=damping_ratio, **kw)
+        system = DesignPlant(rig, mass_matrix=mass_matrix, damping_ratio=damping_ratio, damping=damping, **kw)
     return builder.AddNamedSystem("plant", system)
 
 

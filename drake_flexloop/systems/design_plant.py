@@ -40,12 +40,15 @@ class DesignPlant(Diagram):
         Where Mhat_ee of eq. (40) is evaluated (FlexibleModes).
     damping_ratio : float
         Optional modal damping of the elastic modes (default 0).
+    damping : StructuralDamping, optional
+        The structural damping description instead (none, ratio, Rayleigh,
+        per mode; docs/model.md section 11); with it, ``damping_ratio`` stays 0.
     baumgarte_rate : float
         Loop-closure stabilisation rate, 1/s.
     """
 
     def __init__(self, rig: Rig, *, mass_matrix: str = "reference", damping_ratio: float = 0.0,
-                 baumgarte_rate: float = DEFAULT_BAUMGARTE_RATE):
+                 baumgarte_rate: float = DEFAULT_BAUMGARTE_RATE, damping=None):
         Diagram.__init__(self)
         b = DiagramBuilder()
         rl = b.AddSystem(RigidLoopPlant(rig, baumgarte_rate=baumgarte_rate))
@@ -53,7 +56,7 @@ class DesignPlant(Diagram):
         b.ExportInput(rl.GetInputPort("tau"), "tau")
         self.flexible_modes = None
         if rig.N > 0:
-            fm = b.AddSystem(FlexibleModes(rig, mass_matrix, None, damping_ratio))
+            fm = b.AddSystem(FlexibleModes(rig, mass_matrix, None, damping_ratio, damping=damping))
             fm.set_name("flexible_modes")
             b.ConnectInput("tau", fm.GetInputPort("tau"))
             b.Connect(rl.GetOutputPort("theta_rigid"), fm.GetInputPort("theta_rigid"))

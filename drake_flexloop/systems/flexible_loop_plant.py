@@ -18,7 +18,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from drake_flexloop.model import dynamics as dyn
 from drake_flexloop.model.dynamics_kernel import FastDynamics, payload_poses
 from drake_flexloop.model.kinematics import arm_kinematics, close_loop, closure_residual, rigid_inverse_kinematics
-from drake_flexloop.model.modal import modal_damping_matrix
+from drake_flexloop.model.modal import modal_damping_matrix, structural_damping, structural_damping_matrix
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.model.scalar_math import wrap_angle
 from drake_flexloop.systems.rigid_loop_plant import DEFAULT_BAUMGARTE_RATE, own_context
@@ -43,11 +43,15 @@ def FlexibleLoopPlant_(T):
 
         Parameters: ``rig``; ``forward_dynamics`` "lilly_orin" or "null_space";
         ``baumgarte_rate`` (1/s, Lilly-Orin only); ``damping_ratio`` (modal
-        damping of the elastic modes at the reference pose, default 0).
+        damping of the elastic modes at the reference pose, default 0) or
+        ``damping`` (a :class:`~drake_flexloop.model.params.StructuralDamping`:
+        none, ratio, Rayleigh or per mode; docs/model.md section 11). Either
+        gives the constant matrix D_ee of
+        :func:`~drake_flexloop.model.modal.structural_damping_matrix` on qdot_e.
         """
 
         def _construct(self, rig, forward_dynamics="lilly_orin", baumgarte_rate=DEFAULT_BAUMGARTE_RATE,
-                       damping_ratio=0.0, converter=None):
+                       damping_ratio=0.0, converter=None, damping=None):
             LeafSystem_[T].__init__(self, converter)
             if forward_dynamics not in FORWARD_DYNAMICS:
                 raise ValueError(f"forward_dynamics must be one of {FORWARD_DYNAMICS}, got {forward_dynamics!r}")
@@ -56,8 +60,9 @@ def FlexibleLoopPlant_(T):
             self._rig = rig
             self._fd_name = forward_dynamics
             self._alpha = float(baumgarte_rate)
+            self._damping = structural_damping(damping, damping_ratio)
             self._zeta = float(damping_ratio)
-            self._D = modal_damping_matrix(rig, damping_ratio)
+            self._D = structural_damping_matrix(rig, self._damping)
             self._fast = FastDynamics(rig, baumgarte_rate=baumgarte_rate, damping=self._D) if T == float else None
             n = rig.n
             self._n = n
@@ -75,7 +80,7 @@ def FlexibleLoopPlant_(T):
             self.DeclareVectorOutputPort("energy", 1, self.CalcEnergy, prerequisites_of_calc=xt)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._rig, other._fd_name, other._alpha, other._zeta, converter=converter)
+            Impl._construct(self, other._rig, other._fd_name, other._alpha, converter=converter, damping=other._damping)
 
         def _x(self, context):
             return context.get_continuous_state_vector().CopyToVector()

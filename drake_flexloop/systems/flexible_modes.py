@@ -18,7 +18,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from drake_flexloop.model.dynamics_kernel import flexible_modes_maps, tip_maps
 from drake_flexloop.model.kinematics import arm_jacobians, arm_kinematics
-from drake_flexloop.model.modal import modal_analysis, modal_damping_matrix
+from drake_flexloop.model.modal import modal_analysis, structural_damping, structural_damping_matrix
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.model.scalar_math import solve
 
@@ -27,10 +27,10 @@ __all__ = ["FlexibleModes_", "FlexibleModes", "MASS_MATRIX_OPTIONS"]
 MASS_MATRIX_OPTIONS = ("reference", "current")
 
 
-def _mhat_and_modal_damping(rig: Rig, rho, zeta):
-    """Mhat_ee of eq. (40) at rho and the modal damping matrix of its modes."""
+def _mhat_and_modal_damping(rig: Rig, rho, damping):
+    """Mhat_ee of eq. (40) at rho and the structural damping matrix D_ee there (a StructuralDamping)."""
     ma = modal_analysis(rig, rho)
-    return ma.M_ee_hat, modal_damping_matrix(rig, zeta, rho, modes=ma)
+    return ma.M_ee_hat, structural_damping_matrix(rig, damping, rho, modes=ma)
 
 
 @TemplateSystem.define("FlexibleModes_", T_list=[float, AutoDiffXd])
@@ -55,10 +55,14 @@ def FlexibleModes_(T):
         eq. 40 at ``reference_pose``, default the rig's reference pose) or
         "current" (recomputed at the current rigid configuration, float only),
         and ``damping_ratio`` >= 0 (modal damping of the (K_ee, Mhat_ee) modes;
-        default 0, as in the paper).
+        default 0, as in the paper) or ``damping`` (a
+        :class:`~drake_flexloop.model.params.StructuralDamping`, docs/model.md
+        section 11; D_ee of :func:`~drake_flexloop.model.modal.structural_damping_matrix`
+        at the pose where Mhat_ee is evaluated).
         """
 
-        def _construct(self, rig, mass_matrix="reference", reference_pose=None, damping_ratio=0.0, converter=None):
+        def _construct(self, rig, mass_matrix="reference", reference_pose=None, damping_ratio=0.0, converter=None,
+                       damping=None):
             LeafSystem_[T].__init__(self, converter)
             if mass_matrix not in MASS_MATRIX_OPTIONS:
                 raise ValueError(f"mass_matrix must be one of {MASS_MATRIX_OPTIONS}, got {mass_matrix!r}")
@@ -71,10 +75,11 @@ def FlexibleModes_(T):
             self._rig = rig
             self._mass_matrix = mass_matrix
             self._ref = rig.reference_pose if reference_pose is None else np.asarray(reference_pose, dtype=float)
+            self._damping = structural_damping(damping, damping_ratio)
             self._zeta = float(damping_ratio)
             n_e = rig.n_e
             self._n_e = n_e
-            Mh, D = _mhat_and_modal_damping(rig, self._ref, self._zeta)
+            Mh, D = _mhat_and_modal_damping(rig, self._ref, self._damping)
             self._Mh_inv = np.linalg.inv(Mh)
             self._Minv_K = self._Mh_inv @ rig.K_ee
             self._Minv_D = self._Mh_inv @ D
@@ -108,7 +113,7 @@ def FlexibleModes_(T):
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(
-                self, other._rig, other._mass_matrix, other._ref, other._zeta, converter=converter
+                self, other._rig, other._mass_matrix, other._ref, converter=converter, damping=other._damping
             )
 
         # --- helpers
@@ -171,7 +176,7 @@ def FlexibleModes_(T):
             f = self._maps_cache.Eval(context)[0] @ tau
             if self._mass_matrix == "current":
                 rho = arm_kinematics(self._rig, np.r_[theta, np.zeros(n_e)]).rho1
-                Mh, D = _mhat_and_modal_damping(self._rig, rho, self._zeta)
+                Mh, D = _mhat_and_modal_damping(self._rig, rho, self._damping)
                 qedd = np.linalg.solve(Mh, f - self._rig.K_ee @ qe - D @ qed)
             else:
                 qedd = self._Mh_inv @ f - self._Minv_K @ qe - self._Minv_D @ qed
