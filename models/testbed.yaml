@@ -129,6 +129,23 @@ sensors:
   gauge_distance_from_neutral_axis: 3.0e-3
   strain_noise_std: 1.0e-6      # strain (dimensionless); choice: about 1 microstrain, a typical bridge
   sample_period: 1.0e-3         # s (1 kHz sampling)
+  # Signal conditioning (docs/model.md sections 17-18); null = off, today's
+  # ideal chain. Estimates when on: 200 Hz, 2nd order; 16 bits over +-2000e-6.
+  gauge_filter_cutoff: null     # Hz, strain amplifier low-pass (anti-alias); null = none
+  gauge_filter_order: 2         # 1 or 2 (used only with a cutoff)
+  gauge_filter_damping: 0.7071067811865476   # dimensionless, order 2 (Butterworth)
+  adc_bits: null                # bits of the strain ADC; null = no ADC quantisation (set with adc_range)
+  adc_range: null               # strain (dimensionless), full scale +-adc_range
+  encoder_rate_filter_cutoff: null   # Hz, first-order low-pass after differencing; null = none
+
+# The motors' torque loop and the joints' friction (docs/model.md sections 15-16).
+# Defaults off: the paper's ideal torque source and frictionless joints.
+actuators:
+  torque_loop_bandwidth: null   # Hz, PI current loop as a first-order lag, T = 1/(2 pi f); null = ideal (estimate when on: 1000)
+  torque_limit: null            # N m per joint 1..6, saturation of the command; null = none
+  viscous_friction: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # N m s/rad per joint
+  coulomb_friction: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0]   # N m per joint
+  coulomb_velocity_scale: 0.01  # rad/s, Coulomb torque F_c tanh(thetadot / scale)
 
 # The controller of eq. (54) with gains of eq. (56) (docs/model.md section 6). Its payload
 # model M_P is separate from the plant's payload above.

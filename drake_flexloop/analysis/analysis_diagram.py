@@ -49,7 +49,7 @@ from drake_flexloop.model.modal import ModalAnalysis, modal_analysis
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.model.params import check_C1, check_mu
 from drake_flexloop.systems.analysis_systems import LoadSharing, MuTipRate
-from drake_flexloop.systems.assembly import PLANTS, add_plant
+from drake_flexloop.systems.assembly import PLANTS, add_plant, tau_input
 
 __all__ = [
     "PLANTS",
@@ -140,7 +140,7 @@ def build_analysis_diagram(rig: Rig, plant: str = "truth", *, mu: float, C1: flo
     p = add_plant(b, rig, plant, baumgarte_rate=baumgarte_rate, damping_ratio=plant_damping_ratio)
     ls = b.AddNamedSystem("load_sharing", LoadSharing(rig, C1=C1))
     mt = b.AddNamedSystem("mu_tip_rate", MuTipRate(rig, mu=mu, C1=C1))
-    b.Connect(ls.GetOutputPort("tau"), p.GetInputPort("tau"))
+    b.Connect(ls.GetOutputPort("tau"), tau_input(p))
     b.Connect(p.GetOutputPort("theta"), ls.GetInputPort("theta"))
     for name in ("theta", "theta_dot", "q_e", "q_e_dot"):
         b.Connect(p.GetOutputPort(name), mt.GetInputPort(name))

@@ -46,7 +46,7 @@ from drake_flexloop.analysis.analysis_diagram import check_pose, check_zeta_s, q
 from drake_flexloop.analysis.lti import StateSpace, add_modal_damping, modal_decomposition
 from drake_flexloop.model.params import ControllerParams, check_C1, check_mu
 from drake_flexloop.model.rig import Rig
-from drake_flexloop.systems.assembly import ESTIMATORS, add_feedback, add_plant
+from drake_flexloop.systems.assembly import ESTIMATORS, add_feedback, add_plant, tau_input
 from drake_flexloop.systems.passivity_controller import passivity_controller_from_params
 
 __all__ = [
@@ -180,7 +180,7 @@ def linearize_plant(rig: Rig, plant: str = "truth", *, rho=None) -> LinearisedPl
     mux = b.AddSystem(Multiplexer([k for _, k in sizes]))
     for i, (name, _) in enumerate(sizes):
         b.Connect(p.GetOutputPort(name), mux.get_input_port(i))
-    b.ExportInput(p.GetInputPort("tau"), "tau")
+    b.ExportInput(tau_input(p), "tau")
     b.ExportOutput(mux.get_output_port(0), "y")
     d = b.Build()
     ctx = d.CreateDefaultContext()
@@ -218,6 +218,12 @@ def controller_gain(rig: Rig, theta_bar, *, mu: float, C1: float, rho, controlle
     y0 = np.zeros(sum(k for _, k in sizes))
     y0[:6] = theta_bar
     d.GetInputPort("y").FixValue(ctx, y0)
+    if d.num_continuous_states() > 0:
+        raise ValueError(
+            f"sensors.gauge_filter_cutoff = {rig.params.sensors.gauge_filter_cutoff!r} Hz: the gauge filter has "
+            "states, so the measurement chain is no static gain K; valid here: null. Linearise the whole "
+            "closed-loop diagram instead (build_closed_loop_diagram and Drake's Linearize; docs/model.md section 17)"
+        )
     lin = Linearize(d, ctx, input_port_index=d.GetInputPort("y").get_index(),
                     output_port_index=d.GetOutputPort("tau").get_index())
     return np.asarray(lin.D())
@@ -315,6 +321,11 @@ def closed_loop(lp: LinearisedPlant, *, mu: float, C1: float, zeta_s: float = 0.
         i = int(np.argmin(margin))
         return ClosedLoopResult(lp.plant, mu, C1, zeta_s, False, None, lam, float(np.max(lam.real)), None,
                                 verdict == "stable", float(bound[i]), Acl.shape[0], cross, estimator, verdict)
+    if rig.params.sensors.encoder_rate_filter_cutoff is not None:
+        raise ValueError(
+            f"sensors.encoder_rate_filter_cutoff = {rig.params.sensors.encoder_rate_filter_cutoff!r} Hz: the sampled "
+            "closed loop models plain differencing only; valid here: null (docs/model.md section 18)"
+        )
     T = float(rig.params.sensors.sample_period)
     Ad, Bd = _zoh(A, B, T)
     _, pos, rate = _meas(rig)

@@ -33,7 +33,7 @@ from drake_flexloop.model.rig import Rig, build_rig
 from drake_flexloop.experiments.guard import Progress, RunMonitor, SimulationDiverged, SimulationFailedError
 from drake_flexloop.experiments.scenario import Scenario, resolve_model_path
 from drake_flexloop.experiments.scenario import replace as replace_scenario
-from drake_flexloop.systems.assembly import add_feedback, add_plant
+from drake_flexloop.systems.assembly import add_feedback, add_plant, added_poles, tau_input
 from drake_flexloop.systems.passivity_controller import PassivityController
 from drake_flexloop.systems.trajectory_source import TrajectorySource
 from drake_flexloop.control.trajectories import circle_trajectory, line_trajectory
@@ -152,6 +152,36 @@ def check_fixed_step(sc: Scenario, rig: Rig) -> None:
         )
 
 
+#: Stability polynomials R(z) of the fixed-step explicit schemes (coefficients of z^0, z^1, ...).
+_STABILITY_POLYNOMIAL = {"runge_kutta3": [1, 1, 1 / 2, 1 / 6], "bogacki_shampine3": [1, 1, 1 / 2, 1 / 6],
+                         "runge_kutta5": [1, 1, 1 / 2, 1 / 6, 1 / 24, 1 / 120, 1 / 600]}
+
+
+def check_fixed_step_filters(sc: Scenario, rig: Rig) -> None:
+    """Raise if a fixed-step explicit integrator would be unstable on the torque lag or the gauge filter.
+
+    The poles of :func:`~drake_flexloop.systems.assembly.added_poles` (docs/model.md
+    sections 15, 17) must satisfy |R(p h)| <= 1 for the scheme's stability polynomial R.
+    """
+    it = sc.integrator
+    if it.use_error_control or it.scheme not in _STABILITY_POLYNOMIAL:
+        return
+    coeffs = _STABILITY_POLYNOMIAL[it.scheme][::-1]
+    h = it.max_step_size
+    for p in added_poles(rig):
+        if abs(np.polyval(coeffs, p * h)) > 1.0:
+            lo, hi = 0.0, h
+            for _ in range(60):
+                mid = 0.5 * (lo + hi)
+                lo, hi = (mid, hi) if abs(np.polyval(coeffs, p * mid)) <= 1.0 else (lo, mid)
+            raise ValueError(
+                f"integrator.max_step_size = {h} s is unstable for {it.scheme} without error control: the "
+                f"torque lag or gauge filter pole {p.real:.4g}{p.imag:+.4g}i 1/s (actuators.torque_loop_bandwidth, "
+                f"sensors.gauge_filter_cutoff) needs max_step_size < {lo:.3g} s; valid: (0, {lo:.3g}) s, "
+                "or use_error_control: true"
+            )
+
+
 #: Most integrator steps a run may take at least (duration / max_step_size): 4000 for the paper's
 #: experiments; 2e6 steps take half an hour or more on one core.
 MAX_STEPS = 2_000_000
@@ -218,6 +248,7 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None) -> 
     check_cost(sc)
     rig = _rig_for(sc) if rig is None else rig
     check_fixed_step(sc, rig)
+    check_fixed_step_filters(sc, rig)
     damping = rig.params.flexibility.structural_damping()
     b = DiagramBuilder()
     plant = add_plant(b, rig, sc.plant, mass_matrix=sc.mass_matrix, forward_dynamics=sc.forward_dynamics,
@@ -231,7 +262,7 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None) -> 
         if tp.t_on == 0.0:
             tau0[tp.joint - 1] = tp.torque
         torque_source = b.AddNamedSystem("torque_profile", ConstantVectorSource(tau0))
-        b.Connect(torque_source.get_output_port(), plant.GetInputPort("tau"))
+        b.Connect(torque_source.get_output_port(), tau_input(plant))
         loggers["tau"] = LogVectorOutput(torque_source.get_output_port(), b, period)
     else:
         manoeuvre = manoeuvre_of(sc, rig)

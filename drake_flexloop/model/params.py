@@ -54,6 +54,7 @@ __all__ = [
     "DAMPING_MODELS",
     "check_structural_damping",
     "Sensors",
+    "Actuators",
     "ControllerParams",
     "LineTrajectory",
     "CircleTrajectory",
@@ -127,6 +128,11 @@ _CLOSED_UNIT = _Interval(0.0, 1.0, True, True)
 def _rule(rule: _Interval | _NonEmpty) -> Any:
     """A dataclass field (no default) whose value must satisfy ``rule``."""
     return field(metadata={"rule": rule})
+
+
+def _rule_default(rule: _Interval | _NonEmpty, default: Any) -> Any:
+    """A dataclass field with ``default`` whose value (unless null) must satisfy ``rule``."""
+    return field(default=default, metadata={"rule": rule})
 
 
 def _number(name: str, value) -> float:
@@ -333,6 +339,28 @@ class Sensors:
     gauge_distance_from_neutral_axis: float = _rule(_POSITIVE)  # m; strain = this * v''
     strain_noise_std: float = _rule(_NONNEGATIVE)  # strain (dimensionless), per sample
     sample_period: float = _rule(_POSITIVE)  # s
+    # Signal conditioning (docs/model.md sections 17-18); null = off (today's ideal chain).
+    gauge_filter_cutoff: float | None = _rule_default(_POSITIVE, None)  # Hz, amplifier low-pass on the strains
+    gauge_filter_order: int = 2  # 1 or 2 (2: damping gauge_filter_damping)
+    gauge_filter_damping: float = _rule_default(_POSITIVE, 0.7071067811865476)  # dimensionless, 2nd order only
+    adc_bits: int | None = None  # bits of the strain ADC, 1..32; with adc_range
+    adc_range: float | None = _rule_default(_POSITIVE, None)  # strain, full scale +-adc_range
+    encoder_rate_filter_cutoff: float | None = _rule_default(_POSITIVE, None)  # Hz, low-pass after differencing
+
+
+@dataclass
+class Actuators:
+    """The motors' torque loop and the joints' friction (docs/model.md sections 15-16); defaults off.
+
+    ``torque_loop_bandwidth`` null and ``torque_limit`` null give the ideal
+    torque source of the paper's model; zero friction gives frictionless joints.
+    """
+
+    torque_loop_bandwidth: float | None = _rule_default(_POSITIVE, None)  # Hz, first-order lag 1/(1 + s/(2 pi f))
+    torque_limit: Vec6 | None = _rule_default(_POSITIVE, None)  # N m per joint, |tau| <= limit
+    viscous_friction: Vec6 = _rule_default(_NONNEGATIVE, (0.0,) * 6)  # N m s/rad per joint
+    coulomb_friction: Vec6 = _rule_default(_NONNEGATIVE, (0.0,) * 6)  # N m per joint
+    coulomb_velocity_scale: float = _rule_default(_POSITIVE, 0.01)  # rad/s, tanh(thetadot / scale) smoothing
 
 
 @dataclass
@@ -397,6 +425,7 @@ class RigParams:
     controller: ControllerParams
     reference_pose: Vec3  # m, m, rad: payload [x, y, phi] of Table 3
     trajectories: Trajectories
+    actuators: Actuators = field(default_factory=Actuators)  # torque loop and friction (default: ideal)
 
 
 # --- Strict loader ----------------------------------------------------------
@@ -463,7 +492,7 @@ def _build(schema: Any, data: Any, path: str) -> Any:
                 raise ValueError(f"{sub}: missing key (expected {_type_name(hints[f.name])})")
             value = _build(hints[f.name], data[f.name], sub)
             rule = f.metadata.get("rule")
-            if rule is not None:
+            if rule is not None and value is not None:
                 items = value if isinstance(value, tuple) else (value,)
                 for i, item in enumerate(items):
                     if not rule.ok(item):
@@ -629,6 +658,20 @@ def _check_rig(p: RigParams) -> None:
                 f"sensors.{field_name} = {list(positions)!r} repeats a position;"
                 f" valid: distinct positions (the strain fit needs them)"
             )
+    _check_conditioning(p.sensors)
+
+
+def _check_conditioning(s: Sensors) -> None:
+    """The signal-conditioning fields of ``sensors`` (docs/model.md sections 17-18)."""
+    if s.gauge_filter_order not in (1, 2):
+        raise ValueError(f"sensors.gauge_filter_order = {s.gauge_filter_order!r} is out of range; valid: 1 or 2")
+    if s.adc_bits is not None and not 1 <= s.adc_bits <= 32:
+        raise ValueError(f"sensors.adc_bits = {s.adc_bits!r} is out of range; valid: an integer in [1, 32] or null")
+    if (s.adc_bits is None) != (s.adc_range is None):
+        raise ValueError(
+            f"sensors.adc_bits = {s.adc_bits!r} and sensors.adc_range = {s.adc_range!r}: valid: both null"
+            " (no ADC) or both set"
+        )
 
 
 # --- Public API -------------------------------------------------------------

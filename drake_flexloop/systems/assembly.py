@@ -21,6 +21,28 @@ linearisation, the analysis diagram of eq. 29) is built from two calls:
   gauge fit (``"gauges"``) or the exact mu-tip of eqs. (7), (9) from the
   plant's coordinates (``"exact"``, :class:`MuTipExact`).
 
+The rig's high-frequency physics (docs/model.md sections 15-18) comes from
+the rig's parameters, each piece off by default (then nothing is added and
+the diagrams are today's):
+
+* :func:`add_plant` puts the motors' torque loop (:class:`TorqueActuators`:
+  saturation and first-order lag, ``actuators.torque_loop_bandwidth`` and
+  ``actuators.torque_limit``) and the joint friction (:class:`JointFriction`
+  from the plant's ``theta_dot``, summed by an Adder) in front of the plant's
+  ``tau``::
+
+      command --> actuators --> (+) --> plant.tau
+                    joint_friction(theta_dot) --^
+
+  The torque command then goes to :func:`tau_input` of the plant (the
+  actuators' ``tau_command``, the adder's input, or the plant's ``tau`` when
+  all is off); :meth:`Feedback.connect_plant` does that.
+* :func:`add_feedback` puts the gauge amplifiers' low-pass
+  (:class:`GaugeFilter`, ``sensors.gauge_filter_cutoff``) between the plant's
+  ``q_e`` and the strains: it feeds the sampled sensors' ``strain`` input, or
+  with ideal sensors gives the estimator its ``strain`` and ``strain_rate``.
+  The ADC and the encoder rate filter live in :class:`SensorModel`.
+
 The controller is any Drake system with an output port ``tau`` (6, N m).
 Each of its input ports is fed by name, from the first system that offers
 that name: the estimator (``rho``, ``rho_dot``, ``rho_mu``, ``rho_mu_dot``),
@@ -36,13 +58,17 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import numpy as np
 from pydrake.systems.framework import DiagramBuilder
-from pydrake.systems.primitives import ZeroOrderHold
+from pydrake.systems.primitives import Adder, ZeroOrderHold
 
 from drake_flexloop.model.rig import Rig
+from drake_flexloop.systems.actuators import torque_actuators_from_params
 from drake_flexloop.systems.analysis_systems import MuTipExact
 from drake_flexloop.systems.design_plant import DesignPlant
 from drake_flexloop.systems.flexible_loop_plant import FlexibleLoopPlant
+from drake_flexloop.systems.gauge_filter import gauge_filter_from_params
+from drake_flexloop.systems.joint_friction import joint_friction_from_params
 from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
 from drake_flexloop.systems.sensor_model import add_ideal_sensors, add_sensor_model
 
@@ -53,7 +79,11 @@ __all__ = [
     "PLANT_SIGNALS",
     "REFERENCE_SIGNALS",
     "Feedback",
+    "Actuation",
     "add_plant",
+    "actuation_of",
+    "tau_input",
+    "added_poles",
     "add_feedback",
 ]
 
@@ -101,7 +131,82 @@ def add_plant(builder: DiagramBuilder, rig: Rig, plant: str, *, mass_matrix: str
         system = FlexibleLoopPlant(rig, forward_dynamics, damping_ratio=damping_ratio, damping=damping, **kw)
     else:
         system = DesignPlant(rig, mass_matrix=mass_matrix, damping_ratio=damping_ratio, damping=damping, **kw)
-    return builder.AddNamedSystem("plant", system)
+    system = builder.AddNamedSystem("plant", system)
+    system._flexloop_actuation = _add_actuation(builder, rig, system)
+    return system
+
+
+@dataclass
+class Actuation:
+    """What :func:`add_plant` put in front of the plant's ``tau`` (module docstring); None = not added.
+
+    ``command`` is the input port the torque command drives; ``tau`` the
+    output port whose value reaches the plant's ``tau`` (None when the command
+    is connected to the plant directly).
+    """
+
+    actuators: object | None
+    friction: object | None
+    adder: object | None
+    command: object
+    tau: object | None
+
+
+def _add_actuation(builder: DiagramBuilder, rig: Rig, plant) -> Actuation:
+    params = rig.params.actuators
+    act = torque_actuators_from_params(params)
+    fric = joint_friction_from_params(params)
+    adder = None
+    command = plant.GetInputPort("tau")
+    tau = None
+    if act is not None:
+        act = builder.AddNamedSystem("actuators", act)
+        command, tau = act.GetInputPort("tau_command"), act.GetOutputPort("tau")
+    if fric is not None:
+        fric = builder.AddNamedSystem("joint_friction", fric)
+        adder = builder.AddNamedSystem("joint_torque", Adder(2, 6))
+        builder.Connect(plant.GetOutputPort("theta_dot"), fric.GetInputPort("theta_dot"))
+        builder.Connect(fric.GetOutputPort("tau"), adder.get_input_port(1))
+        if act is not None:
+            builder.Connect(tau, adder.get_input_port(0))
+        else:
+            command = adder.get_input_port(0)
+        tau = adder.get_output_port()
+    if tau is not None:
+        builder.Connect(tau, plant.GetInputPort("tau"))
+    return Actuation(act, fric, adder, command, tau)
+
+
+def actuation_of(plant) -> Actuation:
+    """The :class:`Actuation` :func:`add_plant` built for ``plant`` (a bare plant: nothing added)."""
+    found = getattr(plant, "_flexloop_actuation", None)
+    return found if found is not None else Actuation(None, None, None, plant.GetInputPort("tau"), None)
+
+
+def tau_input(plant):
+    """The input port a torque command (6, N m) drives: through the actuators and friction when present."""
+    return actuation_of(plant).command
+
+
+def added_poles(rig: Rig) -> np.ndarray:
+    """The continuous poles (1/s, complex) the rig's torque lag and gauge filter add to a diagram.
+
+    One per lag or filter (each repeats on all six channels): ``-2 pi f_bw``
+    for the torque loop, the gauge filter's ``-2 pi f_c`` (order 1) or its
+    pair (order 2). Empty when both are off. For step-size checks.
+    """
+    poles = []
+    bw = rig.params.actuators.torque_loop_bandwidth
+    if bw is not None:
+        poles.append(complex(-2.0 * np.pi * bw))
+    s = rig.params.sensors
+    if s.gauge_filter_cutoff is not None:
+        w = 2.0 * np.pi * s.gauge_filter_cutoff
+        if s.gauge_filter_order == 1:
+            poles.append(complex(-w))
+        else:
+            poles.extend(np.roots([1.0, 2.0 * s.gauge_filter_damping * w, w * w]).astype(complex))
+    return np.array(poles, dtype=complex)
 
 
 @dataclass
@@ -126,7 +231,7 @@ class Feedback:
         for name, ports in self.plant_inputs.items():
             for port in ports:
                 builder.Connect(plant.GetOutputPort(name), port)
-        builder.Connect(self.tau, plant.GetInputPort("tau"))
+        builder.Connect(self.tau, tau_input(plant))
 
 
 def _output(system, name):
@@ -182,18 +287,30 @@ def add_feedback(builder: DiagramBuilder, rig: Rig, controller, *, mu: float, C1
         raise ValueError(f"the controller {controller.get_name()!r} has no output port 'tau' (6 joint torques, N m)")
     plant_inputs = {name: [] for name in PLANT_SIGNALS}
     sens = None
+    measured = None
     if estimator == "gauges":
         est = builder.AddNamedSystem("estimator", MuTipEstimator(rig, mu=mu, C1=C1, sensors=rig.params.sensors))
+        gauge_filter = gauge_filter_from_params(rig)
+        if gauge_filter is not None:
+            gauge_filter = builder.AddNamedSystem("gauge_filter", gauge_filter)
+            plant_inputs["q_e"].append(gauge_filter.GetInputPort("q_e"))
         if sensors == "ideal":
             sens = add_ideal_sensors(builder, rig, rig.params.sensors)
             wired = PLANT_SIGNALS
         else:
-            sens = add_sensor_model(builder, rig, rig.params.sensors, seed=seed, noise=noise)
-            wired = ("theta", "q_e")
+            sens = add_sensor_model(builder, rig, rig.params.sensors, seed=seed, noise=noise,
+                                    strain_input=gauge_filter is not None)
+            wired = ("theta",) if gauge_filter is not None else ("theta", "q_e")
+            if gauge_filter is not None:
+                builder.Connect(gauge_filter.GetOutputPort("strain"), sens.GetInputPort("strain"))
         for name in wired:
             plant_inputs[name].append(sens.GetInputPort(name))
-        for name in ("theta", "theta_dot", "strain", "strain_rate"):
-            builder.Connect(sens.GetOutputPort(name), est.GetInputPort(name))
+        measured = {name: sens.GetOutputPort(name) for name in ("theta", "theta_dot", "strain", "strain_rate")}
+        if gauge_filter is not None and sensors == "ideal":
+            for name in ("strain", "strain_rate"):
+                measured[name] = gauge_filter.GetOutputPort(name)
+        for name, port in measured.items():
+            builder.Connect(port, est.GetInputPort(name))
     else:
         if sensors != "ideal":
             raise ValueError("estimator = 'exact' reads the plant's coordinates; valid only with sensors = 'ideal'")
@@ -206,7 +323,7 @@ def add_feedback(builder: DiagramBuilder, rig: Rig, controller, *, mu: float, C1
     for i in range(controller.num_input_ports()):
         port = controller.get_input_port(i)
         name = port.get_name()
-        source = _output(est, name) or _output(sens, name) or _output(references, name)
+        source = _output(est, name) or _output(measured, name) or _output(references, name)
         if source is not None:
             if source.size() != port.size():
                 raise ValueError(f"controller input port {name!r} has size {port.size()}; valid: {source.size()} "
@@ -218,7 +335,7 @@ def add_feedback(builder: DiagramBuilder, rig: Rig, controller, *, mu: float, C1
                 raise ValueError(f"controller input port {name!r} has size {port.size()}; valid: {size}")
             plant_inputs[name].append(port)
         else:
-            offered = _names(est) + _names(sens) + _names(references)
+            offered = _names(est) + _names(measured) + _names(references)
             if sens is None:
                 offered += list(PLANT_SIGNALS)
             raise ValueError(f"controller input port {name!r} is not provided; available: {', '.join(offered)}")

@@ -123,6 +123,21 @@ def SensorModel_(T):
           docstring; no noise with ``noise=False``);
         * ``strain_rate`` (6, 1/s): ``(strain_k - strain_{k-1}) / T``.
 
+        Signal conditioning (docs/model.md sections 17-18), each off when its
+        field of ``sensors`` is null:
+
+        * ``adc_bits``, ``adc_range``: the strain ADC. A sample (noise
+          included) is clipped to ``[-adc_range, adc_range]`` and rounded to
+          the step ``2 adc_range / 2^adc_bits``.
+        * ``encoder_rate_filter_cutoff`` f_r (Hz): the rate estimate is
+          low-passed after differencing, ``r_k = a r_{k-1} + (1 - a) d_k``
+          with ``d_k = (theta_k - theta_{k-1}) / T`` and ``a = exp(-2 pi f_r T)``
+          (the sampled first-order lag: its step response at the samples is
+          ``1 - exp(-2 pi f_r k T)``); six more discrete states, zero at t_0.
+        * With ``strain_input=True`` the system reads an input ``strain`` (6,
+          for example the amplifier's output, :class:`~drake_flexloop.systems.gauge_filter.GaugeFilter`)
+          instead of ``q_e``.
+
         Sampling: an initialization event takes sample 0 at the start time
         t_0 and stores it as both the current and the previous sample, so
         the rates are zero until the first periodic sample at t_0 + T (the
@@ -149,7 +164,8 @@ def SensorModel_(T):
             Default seed of the strain noise, an integer in [0, 2^53).
         """
 
-        def _construct(self, rig: Rig, sensors: Sensors | None = None, noise: bool = True, seed: int = 0, converter=None):
+        def _construct(self, rig: Rig, sensors: Sensors | None = None, noise: bool = True, seed: int = 0,
+                       strain_input: bool = False, converter=None):
             LeafSystem_[T].__init__(self, converter)
             sensors = rig.params.sensors if sensors is None else sensors
             counts = sensors.encoder_counts_per_rev
@@ -170,10 +186,18 @@ def SensorModel_(T):
             self._std = std if self._noise else 0.0
             self._S = gauge_strain_matrix(rig, sensors)
             self._float = _is_float(T)
+            self._strain_input = bool(strain_input)
+            bits, full_scale = getattr(sensors, "adc_bits", None), getattr(sensors, "adc_range", None)
+            self._adc = None if bits is None else (2.0 * float(full_scale) / 2.0 ** int(bits), float(full_scale))
+            cutoff = getattr(sensors, "encoder_rate_filter_cutoff", None)
+            self._rate_a = None if cutoff is None else math.exp(-2.0 * math.pi * float(cutoff) * period)
 
             self._theta_port = self.DeclareVectorInputPort("theta", 6)
-            self._q_e_port = self.DeclareVectorInputPort("q_e", rig.n_e)
-            self.DeclareDiscreteState(4 * N_GAUGES)
+            if self._strain_input:
+                self._q_e_port = self.DeclareVectorInputPort("strain", N_GAUGES)
+            else:
+                self._q_e_port = self.DeclareVectorInputPort("q_e", rig.n_e)
+            self.DeclareDiscreteState(4 * N_GAUGES + (0 if self._rate_a is None else 6))
             self._seed_index = self.DeclareNumericParameter(BasicVector_[T]([float(self._default_seed)]))
             self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
             self.DeclarePeriodicDiscreteUpdateEvent(period, period, self._update)
@@ -185,7 +209,8 @@ def SensorModel_(T):
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(
-                self, other._rig, other._sensors, noise=other._noise, seed=other._default_seed, converter=converter
+                self, other._rig, other._sensors, noise=other._noise, seed=other._default_seed,
+                strain_input=other._strain_input, converter=converter
             )
 
         # -- properties -----------------------------------------------------
@@ -240,18 +265,42 @@ def SensorModel_(T):
             else:
                 values = np.array([a.value() for a in theta])
                 theta_meas = theta + (np.round(values / delta) * delta - values)
-            strain = self._S @ q_e
+            strain = q_e if self._strain_input else self._S @ q_e
             if self._std > 0.0:
                 strain = strain + self._std * self._standard_normal(context)
+            if self._adc is not None:
+                strain = self._quantise_strain(strain)
             return np.concatenate([theta_meas, strain])
+
+        def _quantise_strain(self, strain):
+            """The ADC: clip to +-range, round to the step (a constant shift for AutoDiffXd)."""
+            step, full = self._adc
+            if self._float:
+                return np.round(np.clip(strain, -full, full) / step) * step
+            values = np.array([a.value() for a in strain])
+            out = strain + (np.round(np.clip(values, -full, full) / step) * step - values)
+            for i, v in enumerate(values):
+                if abs(v) > full:
+                    out[i] = T(float(np.round(np.clip(v, -full, full) / step) * step))
+            return out
 
         def _initialize(self, context, discrete_state):
             sample = self._sample(context)
-            discrete_state.set_value(np.concatenate([sample, sample]))
+            if self._rate_a is None:
+                discrete_state.set_value(np.concatenate([sample, sample]))
+            else:
+                discrete_state.set_value(np.concatenate([sample, sample, np.zeros(6)]))
 
         def _update(self, context, discrete_state):
-            previous = context.get_discrete_state_vector().value()[: 2 * N_GAUGES]
-            discrete_state.set_value(np.concatenate([self._sample(context), previous]))
+            x = context.get_discrete_state_vector().value()
+            previous = x[: 2 * N_GAUGES]
+            sample = self._sample(context)
+            if self._rate_a is None:
+                discrete_state.set_value(np.concatenate([sample, previous]))
+            else:
+                a = self._rate_a
+                rate = a * x[4 * N_GAUGES:] + (1.0 - a) * (sample[0:6] - previous[0:6]) / self._period
+                discrete_state.set_value(np.concatenate([sample, previous, rate]))
 
         # -- outputs --------------------------------------------------------
 
@@ -260,6 +309,9 @@ def SensorModel_(T):
 
         def CalcThetaDot(self, context, output):
             x = context.get_discrete_state_vector().value()
+            if self._rate_a is not None:
+                output.SetFromVector(x[4 * N_GAUGES:])
+                return
             output.SetFromVector((x[0:6] - x[12:18]) / self._period)
 
         def CalcStrain(self, context, output):
@@ -347,6 +399,7 @@ def add_sensor_model(
     *,
     seed: int = 0,
     noise: bool = True,
+    strain_input: bool = False,
     name: str = "sensors",
 ) -> SensorModel:
     """Add a :class:`SensorModel` (float) to ``builder``; its ports are left unconnected.
@@ -368,7 +421,7 @@ def add_sensor_model(
     name : str
         System name in the diagram.
     """
-    system = builder.AddSystem(SensorModel(rig, sensors, noise=noise, seed=seed))
+    system = builder.AddSystem(SensorModel(rig, sensors, noise=noise, seed=seed, strain_input=strain_input))
     system.set_name(name)
     return system
 
