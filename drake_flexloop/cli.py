@@ -20,9 +20,9 @@ Commands (one ``cmd_<name>`` function each, thin over the library):
 ``simulate``
     Runs a scenario of ``diagrams/`` (a name or a YAML path) with Drake,
     the paper's closed loop or an open-loop torque pulse, with flags that
-    override the file (``--plant``, ``--sensors``, ``--no-noise``,
-    ``--feedforward``, ``--modes-per-link``, ``--basis``, ``--C1``, ``--mu``,
-    ``--duration``).
+    override the file (``--plant``, ``--sensors``, ``--estimator``,
+    ``--no-noise``, ``--feedforward``, ``--modes-per-link``, ``--basis``,
+    ``--C1``, ``--mu``, ``--duration``).
     Writes the logs (``<name>.npz``), ``summary.json`` and the figures after
     the paper's Figs. 8-12 (:mod:`drake_flexloop.plots.simulation_figures`) into
     ``--out`` (default ``build/<name>``); with ``--json`` prints the summary
@@ -35,8 +35,10 @@ Commands (one ``cmd_<name>`` function each, thin over the library):
     realisation and runs the positive-real tests of
     :mod:`drake_flexloop.analysis.positive_real` (residue, KYP LMI, frequency sweep,
     passivity index), the comparison with eq. (29) and the closed-loop
-    eigenvalues (:mod:`drake_flexloop.analysis.passivity_report`); ``--json`` prints
-    one JSON object, otherwise a table and figures into ``--out``.
+    eigenvalues (:mod:`drake_flexloop.analysis.passivity_report`), whose verdict
+    ``closed_loop_stable`` is that of the loop with ``--estimator`` (the rig's
+    gauge fit, default, or the exact mu-tip); ``--json`` prints one JSON
+    object, otherwise a table and figures into ``--out``.
 
 ``passivity-maps``
     Regenerates the passivity maps of the truth plant (the index against mu,
@@ -1049,7 +1051,12 @@ def _one_line_usage_errors(parser: argparse.ArgumentParser, command: str | None)
 
 #: Flags of ``simulate`` that only a closed loop uses: refused on the open-loop torque pulse.
 CLOSED_LOOP_FLAGS = {"mu": "--mu", "C1": "--C1", "feedforward": "--feedforward", "sensors": "--sensors",
-                     "no_noise": "--no-noise"}
+                     "no_noise": "--no-noise", "estimator": "--estimator"}
+#: The estimators of ``--estimator`` (those of drake_flexloop.systems.assembly.ESTIMATORS, repeated so that
+#: building the parser does not import Drake).
+ESTIMATOR_CHOICES = ("gauges", "exact")
+ESTIMATOR_HELP = ("gauges: the rig's strain-gauge fit (x^2, x^3 on links 4 and 5, Section 6); exact: the mu-tip of "
+                  "eqs. (7) and (9) from the plant's coordinates")
 
 
 def _add_simulate_parser(sub) -> None:
@@ -1074,6 +1081,8 @@ def _add_simulate_parser(sub) -> None:
                    help="sensor noise off (the sampling and quantisation of --sensors sampled stay); closed loop only")
     p.add_argument("--sensors", choices=("ideal", "sampled"), default=None,
                    help="ideal: true states; sampled: encoders and strain gauges at the sample period; closed loop only")
+    p.add_argument("--estimator", choices=ESTIMATOR_CHOICES, default=None,
+                   help=ESTIMATOR_HELP + " (--sensors ideal only); default: the scenario's; closed loop only")
     p.add_argument("--feedforward", choices=("paper", "full"), default=None,
                    help="paper: M_rhorho = M_P, C_rho = 0; full: rigid eqs. (39) and (45); closed loop only")
     p.add_argument("--plant", choices=("design", "truth"), default=None,
@@ -1123,7 +1132,7 @@ def _refuse_unused_flags(args: argparse.Namespace, sc, flags: dict[str, str]) ->
         if value is not None and value is not False:
             raise CliError(
                 f"{flag}: scenario {sc.name!r} is an open-loop torque pulse (manoeuvre: torque_pulse), which has no "
-                f"controller, sensors or noise, so {flag} would be ignored; valid: omit {flag}"
+                f"controller, sensors, estimator or noise, so {flag} would be ignored; valid: omit {flag}"
             )
 
 
@@ -1134,7 +1143,7 @@ def _load_simulate_scenario(args: argparse.Namespace):
     return _load_scenario(
         args.scenario, plant=args.plant, sensors=args.sensors, noise=False if args.no_noise else None,
         feedforward=args.feedforward, modes_per_link=args.modes_per_link, basis=args.basis,
-        C1=args.C1, mu=args.mu, duration=args.duration,
+        C1=args.C1, mu=args.mu, duration=args.duration, estimator=args.estimator,
     )
 
 
@@ -1250,7 +1259,9 @@ def _simulation_text(summary: dict[str, Any]) -> str:
     """A few human-readable lines of a run's summary (``simulate`` without --json)."""
     lines = [
         f"{PROG} simulate: {summary['scenario']}, {summary['plant']} plant, {summary['sensors']} sensors"
-        f"{'' if summary['noise'] else ' (no noise)'}, {summary['modes_per_link']} modes per link",
+        f"{'' if summary['noise'] else ' (no noise)'}"
+        f"{'' if summary.get('estimator') is None else ', ' + summary['estimator'] + ' estimator'}"
+        f", {summary['modes_per_link']} modes per link",
     ]
     if "rms_error_m" in summary:
         lines.append(
@@ -1336,6 +1347,8 @@ def _add_passivity_parser(sub) -> None:
     p.add_argument("--C1", type=_C1, default=None, help="load share of arm 1, in (0, 1) (default: controller.C1, 0.5)")
     p.add_argument("--zeta-s", type=_float_in(0.0), default=0.0,
                    help="modal damping ratio added to the flexible modes, >= 0 (default 0)")
+    p.add_argument("--estimator", choices=ESTIMATOR_CHOICES, default="gauges",
+                   help=ESTIMATOR_HELP + "; the closed-loop verdict is the loop's with this estimator (default: gauges)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout and nothing else")
     p.add_argument(
         "--out", metavar="DIR", type=Path, default=Path("build/passivity"),
@@ -1367,7 +1380,8 @@ def cmd_passivity(args: argparse.Namespace) -> int:
     rig = _build_rig(params, N, basis)
     rho, pose = _pose_source(args, rig, model)
     try:
-        report = passivity_report(rig, args.plant, rho=rho, mu=mu, C1=C1, zeta_s=args.zeta_s, keep=not args.json)
+        report = passivity_report(rig, args.plant, rho=rho, mu=mu, C1=C1, zeta_s=args.zeta_s,
+                                  estimator=args.estimator, keep=not args.json)
     except (UnreachablePoseError, SingularConfigurationError) as err:
         raise CliError(f"{pose}: {err}") from None
     except np.linalg.LinAlgError as err:
@@ -1414,10 +1428,17 @@ def _passivity_table(r: dict[str, Any]) -> str:
     ]
     if "closed_loop" in r:
         cl = r["closed_loop"]
+        est = r.get("estimator", "gauges")
+        which = "exact mu-tip" if est == "exact" else "gauge estimator"
         rows.append(
-            f"closed loop (eq. 54): continuous {cl['continuous']['verdict']} (max Re {cl['continuous']['max_real_eig']:.4g} 1/s); "
-            f"1 ms sampled {cl['sampled']['verdict']} (max |z| {cl['sampled']['max_modulus']:.6f}); "
-            f"exact mu-tip {cl['continuous_exact_mu_tip']['verdict']} (max Re {cl['continuous_exact_mu_tip']['max_real_eig']:.4g})"
+            f"closed-loop verdict (--estimator {est}, {which}, continuous, ideal sensors): "
+            f"{'stable' if r['closed_loop_stable'] else 'unstable'} (max Re {r['closed_loop_max_real_eig']:.4g} 1/s)"
+        )
+        rows.append(
+            f"closed loop (eq. 54): gauges continuous {cl['continuous']['verdict']} (max Re {cl['continuous']['max_real_eig']:.4g} 1/s); "
+            f"gauges 1 ms sampled {cl['sampled']['verdict']} (max |z| {cl['sampled']['max_modulus']:.6f}); "
+            f"exact mu-tip continuous {cl['continuous_exact_mu_tip']['verdict']} "
+            f"(max Re {cl['continuous_exact_mu_tip']['max_real_eig']:.4g} 1/s)"
         )
     return "\n".join(rows)
 

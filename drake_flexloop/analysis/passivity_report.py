@@ -22,6 +22,7 @@ from drake_flexloop.analysis.positive_real import as_modal, frequency_sweep, pos
 from drake_flexloop.model.modal import modal_analysis
 from drake_flexloop.model.params import check_C1, check_mu
 from drake_flexloop.model.rig import Rig
+from drake_flexloop.systems.assembly import ESTIMATORS
 
 __all__ = [
     "passivity_report",
@@ -43,7 +44,7 @@ def _finite(x):
 
 def passivity_report(rig: Rig, plant: str = "truth", *, rho=None, mu: float = 0.8, C1: float = 0.5,
                      zeta_s: float = 0.0, solver: str = "clarabel", closed_loop_checks: bool = True,
-                     keep: bool = False) -> dict:
+                     estimator: str = "gauges", keep: bool = False) -> dict:
     """The passivity analysis at one configuration (module docstring).
 
     Parameters
@@ -58,6 +59,12 @@ def passivity_report(rig: Rig, plant: str = "truth", *, rho=None, mu: float = 0.
         Also the closed-loop eigenvalues (continuous with ideal sensors,
         the 1 ms sampled loop, and the continuous loop with the exact mu-tip
         of eqs. 7 and 9 in place of the gauge estimator).
+    estimator : {"gauges", "exact"}
+        Whose continuous closed loop (ideal sensors) gives THE verdict,
+        ``closed_loop_stable`` and ``closed_loop_max_real_eig``: the rig's
+        gauge fit (``closed_loop["continuous"]``) or the exact mu-tip
+        (``closed_loop["continuous_exact_mu_tip"]``). All three loops are
+        reported either way; the report's ``estimator`` says which was used.
     keep : bool
         Put the Python objects (linearisation, test results) under ``"_objects"``
         for the figures (not JSON-ready).
@@ -68,6 +75,8 @@ def passivity_report(rig: Rig, plant: str = "truth", *, rho=None, mu: float = 0.
         Keys of ``drake-flexloop passivity --json`` (see ``docs/passivity.md``).
     """
     mu, C1, zeta_s = check_mu(mu), check_C1(C1), check_zeta_s(zeta_s)
+    if estimator not in ESTIMATORS:
+        raise ValueError(f"estimator = {estimator!r} is not a valid choice; valid: {', '.join(ESTIMATORS)}")
     t0 = time.perf_counter()
     lin = linearize_analysis(rig, plant, mu=mu, C1=C1, rho=rho, zeta_s=zeta_s)
     t_lin = time.perf_counter() - t0
@@ -87,6 +96,7 @@ def passivity_report(rig: Rig, plant: str = "truth", *, rho=None, mu: float = 0.
         "mu": mu,
         "C1": C1,
         "zeta_s": zeta_s,
+        "estimator": estimator,
         "positive_real": bool(tests.positive_real),
         "verdicts": tests.verdicts,
         "verdicts_agree": bool(tests.agree),
@@ -115,8 +125,9 @@ def passivity_report(rig: Rig, plant: str = "truth", *, rho=None, mu: float = 0.
         cont = closed_loop(lp, mu=mu, C1=C1, zeta_s=zeta_s, whole_diagram=True)
         samp = closed_loop(lp, mu=mu, C1=C1, zeta_s=zeta_s, sampled=True)
         exact = closed_loop(lp, mu=mu, C1=C1, zeta_s=zeta_s, estimator="exact")
-        out["closed_loop_stable"] = bool(cont.stable)
-        out["closed_loop_max_real_eig"] = float(cont.max_real)
+        verdict = exact if estimator == "exact" else cont
+        out["closed_loop_stable"] = bool(verdict.stable)
+        out["closed_loop_max_real_eig"] = float(verdict.max_real)
         out["closed_loop"] = {"continuous": cont.as_dict(), "sampled": samp.as_dict(),
                               "continuous_exact_mu_tip": exact.as_dict()}
         out["timing_s"]["closed_loop"] = time.perf_counter() - t2

@@ -120,6 +120,7 @@ class Scenario:
     initial_pose: tuple[float, float, float] | None = None  # m, m, rad; null: the manoeuvre's start
     controller: ControllerConfig = field(default_factory=ControllerConfig)
     sensors: Literal["sampled", "ideal"] = "sampled"  # sampled: encoders + strain gauges at sample_period
+    estimator: Literal["gauges", "exact"] = "gauges"  # gauges: the rig's strain-gauge fit; exact: eqs. (7), (9) from the plant's coordinates (ideal sensors only)
     noise: bool = True  # sensor noise on (sampling stays when off)
     seed: int = 0  # noise seed
     modes_per_link: int = 2  # shape functions per link (0: rigid rig)
@@ -162,6 +163,12 @@ def validate_scenario(sc: Scenario) -> Scenario:
     if c.M_P is not None:
         for i, m in enumerate(c.M_P):
             _range(m > 0, f"controller.M_P[{i}]", m, "(0, inf)")
+    if sc.manoeuvre != "torque_pulse" and sc.estimator == "exact" and sc.sensors != "ideal":
+        raise ValueError(
+            f"estimator = 'exact' with sensors = {sc.sensors!r}: the exact mu-tip of eqs. (7), (9) reads the plant's "
+            "coordinates, not sampled encoders and gauges; valid: sensors = 'ideal' with estimator = 'exact', "
+            "or estimator = 'gauges'"
+        )
     _range(sc.duration > 0, "duration", sc.duration, "(0, inf) s")
     _range(sc.modes_per_link >= 0, "modes_per_link", sc.modes_per_link, "integers >= 0")
     _range(0 < sc.log_period <= MAX_LOG_PERIOD, "log_period", sc.log_period,

@@ -76,21 +76,25 @@ class SimulationResult:
 
 
 def apply_overrides(sc: Scenario, *, plant=None, sensors=None, noise=None, feedforward=None,
-                    modes_per_link=None, basis=None, C1=None, mu=None, duration=None) -> Scenario:
+                    modes_per_link=None, basis=None, C1=None, mu=None, duration=None, estimator=None) -> Scenario:
     """A copy of the scenario with command-line overrides applied (None keeps a field).
 
     Raises ValueError for an override the scenario does not use: the
-    controller's (``feedforward``, ``C1``, ``mu``) and the sensors'
-    (``sensors``, ``noise``) on the open-loop torque pulse.
+    controller's (``feedforward``, ``C1``, ``mu``), the sensors'
+    (``sensors``, ``noise``) and the estimator's (``estimator``) on the
+    open-loop torque pulse; and for ``estimator = "exact"`` with sampled
+    sensors (the exact mu-tip reads the plant's coordinates).
     """
     if sc.manoeuvre == "torque_pulse":
-        unused = {k: v for k, v in dict(feedforward=feedforward, C1=C1, mu=mu, sensors=sensors, noise=noise).items()
+        unused = {k: v for k, v in dict(feedforward=feedforward, C1=C1, mu=mu, sensors=sensors, noise=noise,
+                                        estimator=estimator).items()
                   if v is not None}
         if unused:
             names = ", ".join(f"{k} = {v!r}" for k, v in unused.items())
             raise ValueError(f"{names}: not used by the open-loop torque pulse {sc.name!r} (no controller, "
-                             "no sensors); valid overrides: plant, modes_per_link, basis, duration")
-    top = dict(plant=plant, sensors=sensors, noise=noise, modes_per_link=modes_per_link, basis=basis, duration=duration)
+                             "no sensors, no estimator); valid overrides: plant, modes_per_link, basis, duration")
+    top = dict(plant=plant, sensors=sensors, noise=noise, modes_per_link=modes_per_link, basis=basis, duration=duration,
+               estimator=estimator)
     changes = {k: v for k, v in top.items() if v is not None}
     if duration is not None and sc.sample_times is not None:
         changes["sample_times"] = tuple(t for t in sc.sample_times if t <= duration)
@@ -275,8 +279,8 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None) -> 
             system = controller
         ctl = b.AddNamedSystem("controller", system)
         c = sc.controller
-        fb = add_feedback(b, rig, ctl, mu=c.mu, C1=c.C1, sensors=sc.sensors, references=source,
-                          seed=sc.seed, noise=sc.noise)
+        fb = add_feedback(b, rig, ctl, mu=c.mu, C1=c.C1, sensors=sc.sensors, estimator=sc.estimator,
+                          references=source, seed=sc.seed, noise=sc.noise)
         fb.connect_plant(b, plant)
         estimator, sensors, built_hold = fb.estimator, fb.sensors, fb.hold
         loggers["rho_d"] = LogVectorOutput(source.GetOutputPort("rho_d"), b, period)
@@ -285,7 +289,9 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None) -> 
             loggers["tau_hat"] = LogVectorOutput(ctl.GetOutputPort("tau_hat"), b, period)
         loggers["rho_mu"] = LogVectorOutput(estimator.GetOutputPort("rho_mu"), b, period)
         loggers["rho_est"] = LogVectorOutput(estimator.GetOutputPort("rho"), b, period)
-        loggers["theta_meas"] = LogVectorOutput(sensors.GetOutputPort("theta"), b, period)
+        # the exact estimator has no sensors: the controller reads the plant's own theta
+        measured = sensors if sensors is not None else plant
+        loggers["theta_meas"] = LogVectorOutput(measured.GetOutputPort("theta"), b, period)
     for name in ("rho", "theta", "q_e", "closure_error"):
         loggers[name] = LogVectorOutput(plant.GetOutputPort(name), b, period)
     diagram = b.Build()
@@ -318,7 +324,8 @@ def run_scenario(sc: Scenario, *, progress=False, built: BuiltScenario | None = 
     ``max_tip_deflection_m`` and ``closure_error_max_m`` are maxima over every
     integrator step (the run's monitor), not only over the logged samples;
     the tracking errors come from the logs, whose period the scenario loader
-    bounds (``log_period``). ``status`` is ``"ok"``; ``seed`` is the noise seed.
+    bounds (``log_period``). ``status`` is ``"ok"``; ``seed`` is the noise seed;
+    ``estimator`` the scenario's (``gauges`` or ``exact``; None for a torque pulse).
 
     ``progress``: True prints a progress line on stderr about once a second
     of wall time with the time left (or pass a :class:`~drake_flexloop.experiments.guard.Progress`).
@@ -444,6 +451,7 @@ def _summary(sc: Scenario, s: dict, wall: float, build_time: float) -> dict:
         "plant": sc.plant,
         "feedforward": sc.controller.feedforward if sc.manoeuvre != "torque_pulse" else None,
         "sensors": sc.sensors,
+        "estimator": sc.estimator if sc.manoeuvre != "torque_pulse" else None,
         "noise": sc.noise,
         "modes_per_link": sc.modes_per_link,
         "C1": sc.controller.C1,

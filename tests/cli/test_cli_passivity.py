@@ -100,3 +100,36 @@ def test_table_and_figures(capsys, tmp_path):
     assert "residue (a)" in out and "KYP LMI (b)" in out and "closed loop" in out
     for name in REPORT_FIGURES.values():
         assert (tmp_path / name).read_bytes()[:8] == PNG_MAGIC
+
+
+def test_estimator_chooses_the_closed_loop_verdict(capsys):
+    """--estimator gauges | exact gives the two verdicts of docs/passivity.md section 7 (truth plant, zeta_s = 0.01,
+    continuous loop, mu = 0.8): unstable with the gauge fit (its spillover), stable with the exact mu-tip, whose
+    rightmost eigenvalue is the rigid payload under the gains (Re about -0.64 1/s, slower than Omega_c = 2.3).
+    Both loops are in the report either way; the verdict and ``estimator`` follow the flag."""
+    reports = {}
+    for est in ("gauges", "exact"):
+        status, r, err = run_json(capsys, "--modes-per-link", "2", "--zeta-s", "0.01", "--estimator", est)
+        assert status == 0, err
+        reports[est] = r
+    g, e = reports["gauges"], reports["exact"]
+    assert (g["estimator"], e["estimator"]) == ("gauges", "exact")
+    assert g["closed_loop_stable"] is False and g["closed_loop_max_real_eig"] > 1.0
+    assert e["closed_loop_stable"] is True and -1.0 < e["closed_loop_max_real_eig"] < -0.3
+    # the same three loops in both reports; the verdict is the chosen one's
+    for loop in ("continuous", "sampled", "continuous_exact_mu_tip"):
+        assert g["closed_loop"][loop]["verdict"] == e["closed_loop"][loop]["verdict"], loop
+        assert g["closed_loop"][loop]["max_real_eig"] == e["closed_loop"][loop]["max_real_eig"], loop
+    assert g["closed_loop_max_real_eig"] == g["closed_loop"]["continuous"]["max_real_eig"]
+    assert e["closed_loop_max_real_eig"] == e["closed_loop"]["continuous_exact_mu_tip"]["max_real_eig"]
+    assert g["closed_loop"]["continuous"]["verdict"] == "unstable"
+    assert e["closed_loop"]["continuous_exact_mu_tip"]["verdict"] == "stable"
+
+
+def test_table_names_the_estimator_of_the_verdict(capsys, tmp_path):
+    """Without --json the table says which estimator's loop gives the closed-loop verdict."""
+    status = main(["passivity", "--modes-per-link", "2", "--zeta-s", "0.01", "--estimator", "exact",
+                   "--out", str(tmp_path)])
+    out, _ = capsys.readouterr()
+    assert status == 0
+    assert "closed-loop verdict (--estimator exact, exact mu-tip, continuous, ideal sensors): stable" in out

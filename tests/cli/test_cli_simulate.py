@@ -268,3 +268,26 @@ def test_bad_flag_values_are_one_line_usage_errors(capsys, args, needle):
     out, err = capsys.readouterr()
     assert out == ""
     assert_one_line_error(err, needle)
+
+
+def test_exact_estimator_keeps_the_clamped_free_loop_bounded_where_the_gauge_fit_diverges(capsys, tmp_path):
+    """--estimator exact vs gauges on the truth plant with 2 clamped-free modes at mu = 0.8 (docs/design.md).
+
+    The gauge fit v = q1 x^2 + q2 x^3 misreads the second clamped-free mode's tip, and that measurement
+    spillover grows modes 5-6 until the divergence guard stops the run (exit 1, no set written); the exact
+    mu-tip of eqs. (7) and (9) from the plant's coordinates has no spillover and the run stays bounded
+    (exit 0), its summary naming the estimator.
+    """
+    common = ["x_translation_c050", "--sensors", "ideal", "--basis", "clamped_free", "--plant", "truth",
+              "--duration", "1.5", "--no-figures", "--json"]
+    status, out, err = simulate(capsys, *common, "--estimator", "exact", "--out", str(tmp_path / "exact"))
+    assert status == 0, err
+    summary = json.loads(out)
+    assert (summary["estimator"], summary["sensors"], summary["status"]) == ("exact", "ideal", "ok")
+    assert summary["max_tip_deflection_m"] < 0.05 and summary["max_error_m"] < 0.1
+    assert json.loads((tmp_path / "exact" / "summary.json").read_text())["estimator"] == "exact"
+    status, out, err = simulate(capsys, *common, "--estimator", "gauges", "--out", str(tmp_path / "gauges"))
+    assert (status, out) == (1, "")
+    (line,) = [x for x in err.strip().splitlines() if " t = " not in x or "error" in x]
+    assert line.startswith("drake-flexloop simulate: error:") and "diverged" in line, err
+    assert not (tmp_path / "gauges").exists()
