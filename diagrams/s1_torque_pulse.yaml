@@ -10,9 +10,17 @@ manoeuvre: torque_pulse
 torque_pulse: {joint: 1, torque: 1.0, t_on: 0.0, t_off: 0.5}
 initial_pose: [-0.3, 0.8, 0.0]
 modes_per_link: 2
+# The experiment files' basis (docs/basis_convergence.md): at N = 2 the links'
+# shape functions span x^2, x^3. Against the converged answer (the same truth
+# plant, legendre, N = 10, runge_kutta5 at 1e-10; N = 4 and 6 are within
+# 5e-9 rad and 1.3e-9 m of it) 2 legendre functions keep phi within 4.4e-7 rad
+# (the largest, at 2 s) and x, y within 2.8e-8 m at the sample times; the
+# paper's 2 clamped-free modes (the model file's basis) are 3.4e-4 rad off in
+# phi at 0.5 s (1.6e-4 at 2 s) and 6.1e-5 m in x, y.
+basis: legendre
 duration: 2.0
-# RK3 at 1e-4 keeps the payload pose within 1e-7 m of a 1e-12 RK5 reference
-# (S1 benchmark, 2 modes per link); the benchmark reports the check.
+# RK3 at 1e-4 keeps the payload pose within 1.7e-7 m and 6.5e-7 rad of a 1e-12
+# RK5 reference (S1 benchmark, 2 functions per link); the benchmark reports the check.
 integrator: {scheme: runge_kutta3, accuracy: 1.0e-4, max_step_size: 0.01}
 log_period: 0.005
 sample_times: [0.5, 1.0, 1.5, 2.0]
