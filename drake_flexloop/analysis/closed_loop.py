@@ -30,10 +30,41 @@ check of the whole-diagram linearisation. Modal damping ``zeta_s`` is added
 to the plant's flexible modes in the linearised plant
 (:func:`drake_flexloop.analysis.lti.add_modal_damping`, in the plant's own
 coordinates), as in the passivity analysis.
+
+The rig's signal-conditioning physics (docs/model.md sections 15-18), each
+part of the linear model when its parameter is on (with all of them off the
+results are those above, bit for bit):
+
+* the torque loop's lag (``actuators.torque_loop_bandwidth``) and the viscous
+  joint friction are in front of the plant's ``tau`` in the diagram
+  :func:`linearize_plant` linearises, so ``A_p`` has the 6 lag states and the
+  friction. The Coulomb friction is not linear: it is left out of the linear
+  model (its smoothed ``tanh`` would linearise to the viscous-like slope
+  ``F_c / v_s``, valid only for joint rates far below ``v_s``);
+  :attr:`LinearisedPlant.coulomb_omitted` says when it was dropped.
+* the strain-gauge low-pass (``sensors.gauge_filter_cutoff``): continuous,
+  the measurement chain (gauge filter, ideal sensors, estimator,
+  controller) linearised by Drake is the state-space ``(A_f, B_f, C_f,
+  D_f)`` from the plant signals to ``tau`` (:func:`feedback_chain`), and
+  ``A_cl = [[A_p + B_p D_f C_y, B_p C_f], [B_f C_y, A_f]]`` gains the filter's
+  poles. Sampled, the ADC samples the filter's output: the plant and the
+  filter (``dx_g/dt = A_g x_g + B_g q_e``, strain ``C_g x_g``, Drake's
+  Linearize of :class:`~drake_flexloop.systems.gauge_filter.GaugeFilter`) are
+  discretised together by the zero-order hold, the samples are
+  ``p = [theta, C_g x_g]`` and the gain acts on the measured signals,
+  ``tau = K_m [theta, theta_dot, strain, strain_rate]`` (:func:`measurement_gain`).
+* the encoder rate filter (``sensors.encoder_rate_filter_cutoff``, sampled
+  only; the strain rates stay plain differences, as in
+  :class:`~drake_flexloop.systems.sensor_model.SensorModel`) adds six states
+  ``r_{k-1}``: ``r_k = a r_{k-1} + (1 - a) (theta_k - theta_{k-1}) / T``,
+  ``a = exp(-2 pi f_r T)``, and ``theta_dot`` in ``u_k`` is ``r_{k-1}``. As in
+  SensorModel the stored ``theta_{k-2}`` is then read by nothing: six
+  eigenvalues at ``z = 0``.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass
 
@@ -47,7 +78,10 @@ from drake_flexloop.analysis.lti import StateSpace, add_modal_damping, modal_dec
 from drake_flexloop.model.params import ControllerParams, check_C1, check_mu
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.systems.assembly import ESTIMATORS, add_feedback, add_plant, tau_input
+from drake_flexloop.systems.gauge_filter import gauge_filter_from_params
+from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
 from drake_flexloop.systems.passivity_controller import passivity_controller_from_params
+from drake_flexloop.systems.sensor_model import N_GAUGES
 
 __all__ = [
     "ClosedLoopResult",
@@ -55,7 +89,11 @@ __all__ = [
     "build_closed_loop_diagram",
     "linearize_plant",
     "controller_gain",
+    "feedback_chain",
+    "measurement_gain",
+    "gauge_filter_ss",
     "closed_loop",
+    "sampled_loop_matrix",
     "largest_stable_mu",
     "STABILITY_RTOL",
     "ESTIMATORS",
@@ -162,6 +200,7 @@ class LinearisedPlant:
     ss: StateSpace  # A (n, n), B (n, 6), C_y (24, n), D = 0
     theta_bar: np.ndarray  # joint angles at rest
     linearize_time_s: float
+    coulomb_omitted: bool = False  # the rig's Coulomb friction was left out (module docstring); rig is then the copy without it
 
     def damped_A(self, zeta_s: float) -> np.ndarray:
         """A with modal damping 2 zeta_s omega etadot on each flexible mode (plant coordinates)."""
@@ -172,8 +211,19 @@ class LinearisedPlant:
 
 
 def linearize_plant(rig: Rig, plant: str = "truth", *, rho=None) -> LinearisedPlant:
-    """Drake's Linearize of the plant at rest: input tau, output y = [theta, theta_dot, q_e, q_e_dot]."""
+    """Drake's Linearize of the plant at rest: input tau, output y = [theta, theta_dot, q_e, q_e_dot].
+
+    The torque lag and the viscous friction the rig's ``actuators`` switch on
+    are part of it (the command is the actuators' input); the Coulomb friction
+    is not linear and is left out: the plant linearised, and the result's
+    ``rig``, is then a copy of ``rig`` with ``coulomb_friction`` zero
+    (``coulomb_omitted``).
+    """
     rho = check_pose(rig, rho)
+    coulomb_omitted = bool(any(rig.params.actuators.coulomb_friction))
+    if coulomb_omitted:
+        act = dataclasses.replace(rig.params.actuators, coulomb_friction=(0.0,) * 6)
+        rig = dataclasses.replace(rig, params=dataclasses.replace(rig.params, actuators=act))
     sizes, _, _ = _meas(rig)
     b = DiagramBuilder()
     p = add_plant(b, rig, plant)
@@ -192,7 +242,8 @@ def linearize_plant(rig: Rig, plant: str = "truth", *, rho=None) -> LinearisedPl
                         output_port_index=d.GetOutputPort("y").get_index(), equilibrium_check_tolerance=1e-8)
     t = time.perf_counter() - t0
     y0 = d.GetOutputPort("y").Eval(ctx)
-    return LinearisedPlant(rig, plant, rho, StateSpace(lin.A(), lin.B(), lin.C(), lin.D()), np.asarray(y0[:6]), t)
+    return LinearisedPlant(rig, plant, rho, StateSpace(lin.A(), lin.B(), lin.C(), lin.D()), np.asarray(y0[:6]), t,
+                           coulomb_omitted)
 
 
 def controller_gain(rig: Rig, theta_bar, *, mu: float, C1: float, rho, controller: ControllerParams | None = None,
@@ -203,6 +254,20 @@ def controller_gain(rig: Rig, theta_bar, *, mu: float, C1: float, rho, controlle
     the rest signals (the gauges read ``S q_e``, linear, so differencing the
     samples of q_e or of the strains is the same).
     """
+    d, ctx = _feedback_diagram(rig, theta_bar, mu=mu, C1=C1, rho=rho, controller=controller, estimator=estimator)
+    if d.num_continuous_states() > 0:
+        raise ValueError(
+            f"sensors.gauge_filter_cutoff = {rig.params.sensors.gauge_filter_cutoff!r} Hz: the gauge filter has "
+            "states, so the measurement chain is no static gain K; valid here: null. Use feedback_chain (its "
+            "state space) or measurement_gain (K on the measured signals); closed_loop does (docs/model.md section 17)"
+        )
+    lin = Linearize(d, ctx, input_port_index=d.GetInputPort("y").get_index(),
+                    output_port_index=d.GetOutputPort("tau").get_index())
+    return np.asarray(lin.D())
+
+
+def _feedback_diagram(rig: Rig, theta_bar, *, mu, C1, rho, controller, estimator):
+    """The measurement chain (gauge filter if on, ideal sensors, estimator, controller): input y, output tau."""
     controller = rig.params.controller if controller is None else controller
     sizes, _, _ = _meas(rig)
     b = DiagramBuilder()
@@ -218,15 +283,87 @@ def controller_gain(rig: Rig, theta_bar, *, mu: float, C1: float, rho, controlle
     y0 = np.zeros(sum(k for _, k in sizes))
     y0[:6] = theta_bar
     d.GetInputPort("y").FixValue(ctx, y0)
-    if d.num_continuous_states() > 0:
-        raise ValueError(
-            f"sensors.gauge_filter_cutoff = {rig.params.sensors.gauge_filter_cutoff!r} Hz: the gauge filter has "
-            "states, so the measurement chain is no static gain K; valid here: null. Linearise the whole "
-            "closed-loop diagram instead (build_closed_loop_diagram and Drake's Linearize; docs/model.md section 17)"
-        )
+    return d, ctx
+
+
+def feedback_chain(rig: Rig, theta_bar, *, mu: float, C1: float, rho, controller: ControllerParams | None = None,
+                   estimator: str = "gauges") -> StateSpace:
+    """The measurement chain from y = [theta, theta_dot, q_e, q_e_dot] to tau as a state space (Drake's Linearize).
+
+    Its states are the gauge filter's (``sensors.gauge_filter_cutoff``, with
+    the gauge estimator; none otherwise, and then ``D`` is
+    :func:`controller_gain`'s K). The filter starts, and rests, at zero strain
+    (the rest pose has ``q_e = 0``).
+    """
+    d, ctx = _feedback_diagram(rig, theta_bar, mu=mu, C1=C1, rho=rho, controller=controller, estimator=estimator)
     lin = Linearize(d, ctx, input_port_index=d.GetInputPort("y").get_index(),
                     output_port_index=d.GetOutputPort("tau").get_index())
+    return StateSpace(lin.A(), lin.B(), lin.C(), lin.D())
+
+
+#: The measured signals the gauge estimator and the controller read, in the order of measurement_gain's columns.
+_MEASURED = (("theta", 6), ("theta_dot", 6), ("strain", N_GAUGES), ("strain_rate", N_GAUGES))
+
+
+def measurement_gain(rig: Rig, theta_bar, *, mu: float, C1: float, rho,
+                     controller: ControllerParams | None = None) -> np.ndarray:
+    """K_m (6, 24): tau = K_m [theta, theta_dot, strain, strain_rate] (deviations; gauge estimator).
+
+    Drake's Linearize of the stateless :class:`MuTipEstimator` and controller
+    fed by the measured signals themselves (what the sampled sensors hand
+    over), wired as :func:`~drake_flexloop.systems.assembly.add_feedback`
+    does: each controller input from the estimator, else the measured
+    signals, else the constant references. Without a gauge filter
+    ``K_m blockdiag(I, I, S, S)`` is :func:`controller_gain`'s K.
+    """
+    controller = rig.params.controller if controller is None else controller
+    mu, C1 = check_mu(mu), check_C1(C1)
+    b = DiagramBuilder()
+    ctl = b.AddNamedSystem("controller", passivity_controller_from_params(rig, controller, mu=mu, C1=C1))
+    est = b.AddNamedSystem("estimator", MuTipEstimator(rig, mu=mu, C1=C1, sensors=rig.params.sensors))
+    demux = b.AddSystem(Demultiplexer([k for _, k in _MEASURED]))
+    measured = {name: demux.get_output_port(i) for i, (name, _) in enumerate(_MEASURED)}
+    for name, port in measured.items():
+        b.Connect(port, est.GetInputPort(name))
+    references = {}
+    for name, value in (("rho_d", rho), ("rhodot_d", np.zeros(3)), ("rhoddot_d", np.zeros(3))):
+        src = b.AddNamedSystem(f"{name}_const", ConstantVectorSource(np.asarray(value, dtype=float)))
+        references[name] = src.get_output_port()
+    for i in range(ctl.num_input_ports()):
+        port = ctl.get_input_port(i)
+        name = port.get_name()
+        if est.HasOutputPort(name):
+            b.Connect(est.GetOutputPort(name), port)
+        elif name in measured:
+            b.Connect(measured[name], port)
+        else:
+            b.Connect(references[name], port)
+    b.ExportInput(demux.get_input_port(0), "m")
+    b.ExportOutput(ctl.GetOutputPort("tau"), "tau")
+    d = b.Build()
+    ctx = d.CreateDefaultContext()
+    m0 = np.zeros(sum(k for _, k in _MEASURED))
+    m0[:6] = theta_bar
+    d.GetInputPort("m").FixValue(ctx, m0)
+    lin = Linearize(d, ctx, input_port_index=d.GetInputPort("m").get_index(),
+                    output_port_index=d.GetOutputPort("tau").get_index())
     return np.asarray(lin.D())
+
+
+def gauge_filter_ss(rig: Rig) -> StateSpace | None:
+    """The rig's gauge filter linearised by Drake (exact, it is linear): q_e -> strain; None when it is off.
+
+    ``A_g`` has the filter's poles (docs/model.md section 17) six times;
+    ``C_g x_g`` is the amplifier output the ADC samples.
+    """
+    gf = gauge_filter_from_params(rig)
+    if gf is None:
+        return None
+    ctx = gf.CreateDefaultContext()
+    gf.GetInputPort("q_e").FixValue(ctx, np.zeros(rig.n_e))
+    lin = Linearize(gf, ctx, input_port_index=gf.GetInputPort("q_e").get_index(),
+                    output_port_index=gf.GetOutputPort("strain").get_index())
+    return StateSpace(lin.A(), lin.B(), lin.C(), lin.D())
 
 
 def _zoh(A, B, T):
@@ -273,6 +410,66 @@ class ClosedLoopResult:
         }
 
 
+def sampled_loop_matrix(lp: LinearisedPlant, *, mu: float, C1: float, zeta_s: float = 0.0,
+                        controller: ControllerParams | None = None, estimator: str = "gauges"):
+    """(Phi, T): the sampled closed loop's transition matrix (module docstring) and the sample period.
+
+    State ``[x_k, p_{k-1}, p_{k-2}, r_{k-1}]``: ``x`` the continuous states
+    before the sampler at ``t_k = k T`` (the plant's, then the gauge filter's
+    if on), ``p`` the samples (``[theta, q_e]``; ``[theta, strain]`` with the
+    gauge filter), ``r`` the filtered encoder rates (only with
+    ``sensors.encoder_rate_filter_cutoff``). These are the plant's and the
+    filter's states and :class:`SensorModel`'s discrete state before its
+    update at ``t_k``.
+    """
+    mu, C1 = check_mu(mu), check_C1(C1)
+    zeta_s = check_zeta_s(zeta_s)
+    rig = lp.rig
+    gauge_filter = estimator == "gauges" and rig.params.sensors.gauge_filter_cutoff is not None
+    A = lp.damped_A(zeta_s)
+    B, Cy = lp.ss.B, lp.ss.C
+    n = A.shape[0]
+    T = float(rig.params.sensors.sample_period)
+    _, pos, rate = _meas(rig)
+    if not gauge_filter:
+        K = controller_gain(rig, lp.theta_bar, mu=mu, C1=C1, rho=lp.rho, controller=controller, estimator=estimator)
+        Ad, Bd = _zoh(A, B, T)
+        Cp = Cy[pos]
+        Kp, Kr = K[:, pos], K[:, rate]
+    else:
+        # plant (+ torque lag) and gauge filter before the sampler, discretised together; p = [theta, strain]
+        g = gauge_filter_ss(rig)
+        ng = g.A.shape[0]
+        qe = np.r_[12:12 + rig.n_e]
+        Ac = np.block([[A, np.zeros((n, ng))], [g.B @ Cy[qe], g.A]])
+        Bc = np.vstack([B, np.zeros((ng, B.shape[1]))])
+        Ad, Bd = _zoh(Ac, Bc, T)
+        Cp = np.block([[Cy[0:6], np.zeros((6, ng))], [np.zeros((N_GAUGES, n)), g.C]])
+        Km = measurement_gain(rig, lp.theta_bar, mu=mu, C1=C1, rho=lp.rho, controller=controller)
+        Kp, Kr = Km[:, np.r_[0:6, 12:18]], Km[:, np.r_[6:12, 18:24]]
+        n = Ad.shape[0]
+    q = Cp.shape[0]
+    rate_cutoff = rig.params.sensors.encoder_rate_filter_cutoff
+    nr = 0 if rate_cutoff is None else 6
+    Phi = np.zeros((n + 2 * q + nr, n + 2 * q + nr))
+    if nr:
+        # theta_dot in u_k is the filtered rate r_{k-1}; the strain rates stay differences
+        a = float(np.exp(-2.0 * np.pi * float(rate_cutoff) * T))
+        Kr_theta = Kr[:, :6].copy()
+        Kr = Kr.copy()
+        Kr[:, :6] = 0.0
+        Phi[:n, n + 2 * q:] = Bd @ Kr_theta
+        Phi[n + 2 * q:, :n] = (1.0 - a) / T * Cp[:6]
+        Phi[n + 2 * q:, n:n + 6] = -(1.0 - a) / T * np.eye(6)
+        Phi[n + 2 * q:, n + 2 * q:] = a * np.eye(6)
+    Phi[:n, :n] = Ad
+    Phi[:n, n:n + q] = Bd @ (Kp + Kr / T)
+    Phi[:n, n + q:n + 2 * q] = -Bd @ Kr / T
+    Phi[n:n + q, :n] = Cp
+    Phi[n + q:n + 2 * q, n:n + q] = np.eye(q)
+    return Phi, T
+
+
 def closed_loop(lp: LinearisedPlant, *, mu: float, C1: float, zeta_s: float = 0.0, sampled: bool = False,
                 controller: ControllerParams | None = None, whole_diagram: bool = False,
                 estimator: str = "gauges") -> ClosedLoopResult:
@@ -297,12 +494,20 @@ def closed_loop(lp: LinearisedPlant, *, mu: float, C1: float, zeta_s: float = 0.
     mu, C1 = check_mu(mu), check_C1(C1)
     zeta_s = check_zeta_s(zeta_s)
     rig = lp.rig
-    K = controller_gain(rig, lp.theta_bar, mu=mu, C1=C1, rho=lp.rho, controller=controller, estimator=estimator)
+    gauge_filter = estimator == "gauges" and rig.params.sensors.gauge_filter_cutoff is not None
     A = lp.damped_A(zeta_s)
     B, Cy = lp.ss.B, lp.ss.C
+    n = A.shape[0]
     cross = None
     if not sampled:
-        Acl = A + B @ K @ Cy
+        if not gauge_filter:
+            K = controller_gain(rig, lp.theta_bar, mu=mu, C1=C1, rho=lp.rho, controller=controller,
+                                estimator=estimator)
+            Acl = A + B @ K @ Cy
+        else:
+            f = feedback_chain(rig, lp.theta_bar, mu=mu, C1=C1, rho=lp.rho, controller=controller,
+                               estimator=estimator)
+            Acl = np.block([[A + B @ f.D @ Cy, B @ f.C], [f.B @ Cy, f.A]])
         if whole_diagram:
             d, ctx, _ = build_closed_loop_diagram(rig, lp.plant, mu=mu, C1=C1, rho=lp.rho, controller=controller,
                                                   estimator=estimator)
@@ -311,7 +516,11 @@ def closed_loop(lp: LinearisedPlant, *, mu: float, C1: float, zeta_s: float = 0.
                 lin = Linearize(d, ctx, input_port_index=InputPortSelection.kNoInput,
                                 output_port_index=OutputPortSelection.kNoOutput, equilibrium_check_tolerance=1e-8)
             t_lin = time.perf_counter() - t0
-            Ad = lin.A() + (A - lp.ss.A)
+            if not gauge_filter:
+                Ad = lin.A() + (A - lp.ss.A)
+            else:  # the diagram's states: the plant's (and the actuators') first, then the filter's
+                Ad = lin.A().copy()
+                Ad[:n, :n] += A - lp.ss.A
             err = float(np.max(np.abs(Ad - Acl)) / np.max(np.abs(Acl)))
             lam_d = np.linalg.eigvals(Ad)
             cross = {"max_rel_diff": err, "linearize_time_s": t_lin,
@@ -321,23 +530,7 @@ def closed_loop(lp: LinearisedPlant, *, mu: float, C1: float, zeta_s: float = 0.
         i = int(np.argmin(margin))
         return ClosedLoopResult(lp.plant, mu, C1, zeta_s, False, None, lam, float(np.max(lam.real)), None,
                                 verdict == "stable", float(bound[i]), Acl.shape[0], cross, estimator, verdict)
-    if rig.params.sensors.encoder_rate_filter_cutoff is not None:
-        raise ValueError(
-            f"sensors.encoder_rate_filter_cutoff = {rig.params.sensors.encoder_rate_filter_cutoff!r} Hz: the sampled "
-            "closed loop models plain differencing only; valid here: null (docs/model.md section 18)"
-        )
-    T = float(rig.params.sensors.sample_period)
-    Ad, Bd = _zoh(A, B, T)
-    _, pos, rate = _meas(rig)
-    Cp = Cy[pos]
-    Kp, Kr = K[:, pos], K[:, rate]
-    n, q = A.shape[0], len(pos)
-    Phi = np.zeros((n + 2 * q, n + 2 * q))
-    Phi[:n, :n] = Ad
-    Phi[:n, n:n + q] = Bd @ (Kp + Kr / T)
-    Phi[:n, n + q:] = -Bd @ Kr / T
-    Phi[n:n + q, :n] = Cp
-    Phi[n + q:, n:n + q] = np.eye(q)
+    Phi, T = sampled_loop_matrix(lp, mu=mu, C1=C1, zeta_s=zeta_s, controller=controller, estimator=estimator)
     z, margin, bound = _eig_with_bounds(Phi, discrete=True)
     verdict = _verdict(margin, bound)
     i = int(np.argmin(margin))
