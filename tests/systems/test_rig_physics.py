@@ -406,8 +406,11 @@ def test_fixed_step_refuses_a_torque_lag_it_cannot_integrate(rig_params):
     check_fixed_step_filters(sc, build_rig(_with(rig_params, gauge_filter_cutoff=200.0), modes_per_link=2))
 
 
-def test_static_gain_closed_loop_refuses_what_it_does_not_model(rig_params):
-    """The K-based closed loop: the torque lag is in the linearised plant; a gauge filter or rate filter is refused."""
+def test_closed_loop_models_the_torque_lag(rig_params):
+    """The linear closed loop: the torque lag is in the linearised plant (its 6 states), and Drake's whole diagram agrees.
+
+    (The gauge and rate filters are in the linear loop too: tests/analysis/test_closed_loop_filters.py.)
+    """
     from drake_flexloop.analysis.closed_loop import closed_loop
 
     lagged = build_rig(_with(rig_params, actuators=Actuators(torque_loop_bandwidth=300.0)), modes_per_link=2,
@@ -416,9 +419,3 @@ def test_static_gain_closed_loop_refuses_what_it_does_not_model(rig_params):
     res = closed_loop(lp, mu=0.8, C1=0.5, whole_diagram=True)
     assert res.n_states == 2 * lagged.n + 6
     assert res.cross_check["max_rel_diff"] < 1e-8  # Drake's whole diagram with the lag = A_p + B_p K C_y
-    filtered = build_rig(_with(rig_params, gauge_filter_cutoff=200.0), modes_per_link=2, basis="legendre")
-    with pytest.raises(ValueError, match="sensors.gauge_filter_cutoff = 200.0 Hz"):
-        closed_loop(linearize_plant(filtered), mu=0.8, C1=0.5)
-    rate = build_rig(_with(rig_params, encoder_rate_filter_cutoff=50.0), modes_per_link=2, basis="legendre")
-    with pytest.raises(ValueError, match="sensors.encoder_rate_filter_cutoff = 50.0 Hz"):
-        closed_loop(linearize_plant(rate), mu=0.8, C1=0.5, sampled=True)
