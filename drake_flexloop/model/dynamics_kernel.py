@@ -79,13 +79,97 @@ def _point(Jp, ap, c, s, bd, Arow, col0, N, r0, r1, rq, rqq0, rqq1, u0, Qd_b, J,
 
 
 @_njit
-def _add_point_mass(Mp, fp, m, J, a):
-    """Mp += m J^T J and fp -= m J^T a for one translating mass point."""
-    npad = Mp.shape[0]
-    for k in range(npad):
+def _add_point_mass(Mp, fp, m, J, a, act, na):
+    """Mp += m J^T J and fp -= m J^T a for one translating mass point.
+
+    Only the ``na`` columns listed in ``act`` can be nonzero in J (the body's
+    chain and its own elastic columns); the others add exact zeros.
+    """
+    for kk in range(na):
+        k = act[kk]
         fp[k] -= m * (J[0, k] * a[0] + J[1, k] * a[1])
-        for l in range(npad):
-            Mp[k, l] += m * (J[0, k] * J[0, l] + J[1, k] * J[1, l])
+        mk0 = m * J[0, k]
+        mk1 = m * J[1, k]
+        for ll in range(na):
+            l = act[ll]
+            Mp[k, l] += mk0 * J[0, l] + mk1 * J[1, l]
+
+
+@_njit
+def _link_points(Mp, fp, Jp, ap, c, s, bd, Arow, col0, N, lux, lupsi, lu0, lw, Q_b, Qd_b, C, d, c0, c1, act, na):
+    """Mp += sum_p w_p J_p^T J_p and fp -= sum_p w_p J_p^T a_p over a link's mass points.
+
+    A point at body-frame (x_p, v(x_p)) with v = psi_p . q_b moves with
+    J_p = u0_p [Jp] + (-W_1, W_0) A_b + R (0, psi_p) on the link's columns and
+    bias a_p = u0_p ap - W bd^2 + 2 bd S R (0, psi_p . qdot_b), W = R r_p
+    (:func:`_point` with no second-order term). Both are assembled through
+    the (3 + N) coefficients of each row on B = [Jp_x, Jp_y, A_b, e_col0..].
+    """
+    npad = Mp.shape[0]
+    nc = 3 + N
+    C[:, :] = 0.0
+    d[:] = 0.0
+    P = lw.shape[0]
+    bd2 = bd * bd
+    for p in range(P):
+        w = lw[p]
+        if w == 0.0:
+            continue
+        defl = 0.0
+        for i in range(N):
+            defl += lupsi[p, i] * Q_b[i]
+        r0 = lux[p]
+        W0 = c * r0 - s * defl
+        W1 = s * r0 + c * defl
+        u0 = lu0[p]
+        t0 = 0.0
+        t1 = 0.0
+        c0[0] = u0
+        c0[1] = 0.0
+        c0[2] = -W1
+        c1[0] = 0.0
+        c1[1] = u0
+        c1[2] = W0
+        for i in range(N):
+            g0 = -s * lupsi[p, i]
+            g1 = c * lupsi[p, i]
+            c0[3 + i] = g0
+            c1[3 + i] = g1
+            t0 += g0 * Qd_b[i]
+            t1 += g1 * Qd_b[i]
+        a0 = u0 * ap[0] - W0 * bd2 + 2.0 * bd * (-t1)
+        a1 = u0 * ap[1] - W1 * bd2 + 2.0 * bd * t0
+        for k in range(nc):
+            d[k] += w * (c0[k] * a0 + c1[k] * a1)
+            wk0 = w * c0[k]
+            wk1 = w * c1[k]
+            for l in range(nc):
+                C[k, l] += wk0 * c0[l] + wk1 * c1[l]
+    # T = C B (nc, npad): rows 0..2 of B are dense, rows 3.. are unit columns;
+    # only the body's active columns (act[:na]) can be nonzero
+    T = np.zeros((nc, npad))
+    for k in range(nc):
+        for mm in range(na):
+            m = act[mm]
+            T[k, m] = C[k, 0] * Jp[0, m] + C[k, 1] * Jp[1, m] + C[k, 2] * Arow[m]
+        for i in range(N):
+            T[k, col0 + i] += C[k, 3 + i]
+    # Mp += B^T T, fp -= B^T d
+    for mm in range(na):
+        m = act[mm]
+        b0 = Jp[0, m]
+        b1 = Jp[1, m]
+        b2 = Arow[m]
+        fp[m] -= b0 * d[0] + b1 * d[1] + b2 * d[2]
+        if b0 != 0.0 or b1 != 0.0 or b2 != 0.0:
+            for ll in range(na):
+                l = act[ll]
+                Mp[m, l] += b0 * T[0, l] + b1 * T[1, l] + b2 * T[2, l]
+    for i in range(N):
+        fp[col0 + i] -= d[3 + i]
+        for ll in range(na):
+            l = act[ll]
+            Mp[col0 + i, l] += T[3 + i, l]
 
 
 @_njit
@@ -97,9 +181,15 @@ def _tip_rq(rq, x, sv, cv, psi, dpsi, N):
 
 
 @_njit
-def _kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
-            lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
-            Kee, Dee, Im, j1, j6, xP, LP, q, qd, tau, alpha):
+def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
+              lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
+              Kee, Dee, Im, j1, j6, xP, LP, q, qd, tau):
+    """The terms of eq. (2) under constraint (14) at (q, qdot, tau): (M, f, J_c, Jdot_c qdot, g, gdot).
+
+    M (n, n) mass matrix with the motor inertias, f (n) the generalised force
+    (tau, velocity terms, -K_ee q_e - D_ee qdot_e), J_c (3, n) the closure
+    Jacobian, its bias, the closure residual g = F_1 - F_2 and gdot = J_c qdot.
+    """
     n = q.shape[0]
     npad = 6 + 5 * N
     qp = np.zeros(npad)
@@ -124,6 +214,16 @@ def _kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     rq = np.zeros((2, N))
     P = lw.shape[1]
     J3 = np.zeros((2, npad))  # inboard joint of the payload (joint 3)
+    Cb = np.zeros((3 + N, 3 + N))
+    db = np.zeros(3 + N)
+    c0 = np.zeros(3 + N)
+    c1 = np.zeros(3 + N)
+    act = np.empty(npad, dtype=np.int64)
+    has_points = np.zeros(5, dtype=np.bool_)
+    for b in range(5):
+        for p in range(P):
+            if lw[b, p] != 0.0:
+                has_points[b] = True
     a3 = np.zeros(2)
     for b in range(5):
         c = np.cos(beta[b])
@@ -137,34 +237,42 @@ def _kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
         if b == 2:
             J3[:, :] = Jp
             a3[:] = ap
+        # the columns this body's points can move with: the inboard point's,
+        # the body angle's and tip angle's rows, and its own elastic columns
+        na = 0
+        for k in range(npad):
+            if (Jp[0, k] != 0.0 or Jp[1, k] != 0.0 or Arow[k] != 0.0 or A_tip[b, k] != 0.0
+                    or (col0 <= k < col0 + N)):
+                act[na] = k
+                na += 1
         # rotor mass centre (rigid in the body frame)
         rq[:, :] = 0.0
         _point(Jp, ap, c, s, bd, Arow, col0, N, rotor_com[b], 0.0, rq, 0.0, 0.0, 1.0, Qd[b], J, a)
         m = rotor_m[b]
-        _add_point_mass(Mp, fp, m, J, a)
-        # link virtual mass points
-        for p in range(P):
-            w = lw[b, p]
-            if w == 0.0:
-                continue
-            defl = 0.0
-            for i in range(N):
-                defl += lupsi[b, p, i] * Q[b, i]
-                rq[0, i] = 0.0
-                rq[1, i] = lupsi[b, p, i]
-            _point(Jp, ap, c, s, bd, Arow, col0, N, lux[b, p], defl, rq, 0.0, 0.0, lu0[b, p], Qd[b], J, a)
-            _add_point_mass(Mp, fp, w, J, a)
+        _add_point_mass(Mp, fp, m, J, a, act, na)
+        # link virtual mass points: each point's Jacobian is a combination of
+        # the rows B = [Jp_x, Jp_y, A_b, e_(col0+i)] (the inboard joint's point
+        # Jacobian, the body angle's row, the link's own elastic columns), so
+        # sum_p w J^T J = B^T C B and sum_p w J^T a = B^T d with C, d of size
+        # 3 + N accumulated over the points: O(N^2) per point, not O(npad^2).
+        if has_points[b]:
+            _link_points(Mp, fp, Jp, ap, c, s, bd, Arow, col0, N, lux[b], lupsi[b], lu0[b], lw[b],
+                         Q[b], Qd[b], Cb, db, c0, c1, act, na)
         # stator mass centre on the tip frame axis
         if st_m[b] > 0.0:
             x = st_com[b]
             _tip_rq(rq, x, sv, cv, psi_tip[b], dpsi_tip[b], N)
             _point(Jp, ap, c, s, bd, Arow, col0, N, tip_x[b] + x * cv, v + x * sv, rq,
                    -x * vpd * vpd * cv, -x * vpd * vpd * sv, 1.0, Qd[b], J, a)
-            _add_point_mass(Mp, fp, st_m[b], J, a)
+            _add_point_mass(Mp, fp, st_m[b], J, a, act, na)
         # rotational inertia: rotor at beta_b, stator at the tip-frame angle
-        for k in range(npad):
-            for l in range(npad):
-                Mp[k, l] += rotor_J[b] * A[b, k] * A[b, l] + st_J[b] * A_tip[b, k] * A_tip[b, l]
+        for kk in range(na):
+            k = act[kk]
+            rk = rotor_J[b] * A[b, k]
+            sk = st_J[b] * A_tip[b, k]
+            for ll in range(na):
+                l = act[ll]
+                Mp[k, l] += rk * A[b, l] + sk * A_tip[b, l]
         # advance to the outboard joint: p_{b+1} = p_b + R d_b
         x = s_len[b]
         _tip_rq(rq, x, sv, cv, psi_tip[b], dpsi_tip[b], N)
@@ -253,9 +361,59 @@ def _kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     g[2] = _wrap(dphi)
     gdot = Jc @ qd
     Jdqd = a1 - a2
-    # ---- Lilly-Orin (10-12)
+    return M, f, Jc, Jdqd, g, gdot
+
+
+@_njit
+def _kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
+            lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
+            Kee, Dee, Im, j1, j6, xP, LP, q, qd, tau, alpha):
+    """Constrained accelerations: :func:`_assemble`, then Lilly-Orin (10-12): (qddot, lambda, g, gdot)."""
+    M, f, Jc, Jdqd, g, gdot = _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
+                                        lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
+                                        Kee, Dee, Im, j1, j6, xP, LP, q, qd, tau)
     qdd, lam = _lilly_orin_kernel(M, f, Jc, Jdqd, g, gdot, alpha)
     return qdd, lam, g, gdot
+
+
+@_njit
+def _cholesky(M):
+    """Lower-triangular L with L L^T = M for a symmetric positive definite M (raises if it is not)."""
+    n = M.shape[0]
+    L = np.zeros((n, n))
+    for j in range(n):
+        acc = M[j, j]
+        for k in range(j):
+            acc -= L[j, k] * L[j, k]
+        if not acc > 0.0:
+            raise ValueError("mass matrix is not positive definite")
+        d = np.sqrt(acc)
+        L[j, j] = d
+        for i in range(j + 1, n):
+            acc = M[i, j]
+            for k in range(j):
+                acc -= L[i, k] * L[j, k]
+            L[i, j] = acc / d
+    return L
+
+
+@_njit
+def _chol_solve(L, B):
+    """X = (L L^T)^-1 B for lower-triangular L, by two triangular sweeps (B is (n, k))."""
+    n, k = B.shape
+    X = B.copy()
+    for c in range(k):
+        for i in range(n):
+            acc = X[i, c]
+            for j in range(i):
+                acc -= L[i, j] * X[j, c]
+            X[i, c] = acc / L[i, i]
+        for i in range(n - 1, -1, -1):
+            acc = X[i, c]
+            for j in range(i + 1, n):
+                acc -= L[j, i] * X[j, c]
+            X[i, c] = acc / L[i, i]
+    return X
 
 
 @_njit
@@ -268,17 +426,16 @@ def _lilly_orin_kernel(M, f, J, Jdv, g, gdot, alpha):
     :func:`drake_flexloop.model.dynamics.lilly_orin_multiplier`.
     """
     n = M.shape[0]
-    L = np.linalg.cholesky(M)
+    L = _cholesky(M)
     # solve M X = [f, J^T]
     rhs = np.empty((n, 4))
     rhs[:, 0] = f
     rhs[:, 1:] = J.T
-    Y = np.linalg.solve(L, rhs)
-    X = np.linalg.solve(L.T, Y)
+    X = _chol_solve(L, rhs)
     qdd_op = X[:, 0]
     MinvJt = np.ascontiguousarray(X[:, 1:])
     rhodd = J @ qdd_op + Jdv + 2.0 * alpha * gdot + alpha * alpha * g
-    lam = -np.linalg.solve(J @ MinvJt, rhodd)
+    lam = -(_inv3(J @ MinvJt) @ rhodd)
     qdd = qdd_op + MinvJt @ lam
     return qdd, lam
 
