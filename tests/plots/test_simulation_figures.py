@@ -6,13 +6,17 @@ units) do not depend on the length of the run.
 """
 
 import math
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
+import scipy.signal
 from matplotlib.figure import Figure
 
 from drake_flexloop.plots import simulation_figures as sim_figures
-from drake_flexloop.experiments.simulation import apply_overrides, run_scenario
+from drake_flexloop.experiments.simulation import apply_overrides, manoeuvre_of, run_scenario
+from drake_flexloop.model.rig import build_rig
+from drake_flexloop.model.task_space import task_space_model
 from drake_flexloop.model.kinematics import rigid_inverse_kinematics
 from drake_flexloop.experiments.scenario import load_scenario, load_scenario_from_string
 from drake_flexloop.control.trajectories import static_desired_deflections
@@ -30,6 +34,18 @@ duration: 0.2
 def line_run():
     """0.3 s of x_translation_c050 with ideal sensors."""
     return run_scenario(apply_overrides(load_scenario("x_translation_c050"), duration=0.3, sensors="ideal"))
+
+
+@pytest.fixture(scope="module")
+def sampled_run():
+    """0.3 s of x_translation_c050 as in the scenario file: sampled, quantised, noisy sensors; paper feedforward."""
+    return run_scenario(apply_overrides(load_scenario("x_translation_c050"), duration=0.3))
+
+
+@pytest.fixture(scope="module")
+def sampled_full_run():
+    """0.3 s of x_translation_c050 with sampled sensors and the full feedforward (eqs. 39, 45)."""
+    return run_scenario(apply_overrides(load_scenario("x_translation_c050"), duration=0.3, feedforward="full"))
 
 
 @pytest.fixture(scope="module")
@@ -163,3 +179,128 @@ def test_comparison_figure_needs_a_run():
     """An empty mapping of runs is a ValueError."""
     with pytest.raises(ValueError, match="at least one"):
         sim_figures.tracking_comparison_figure({})
+
+
+# ---------------------------------------------------------------------------
+# tau_hat_d of (47): logged, feedforward or low-passed (issue 12 item 7)
+# ---------------------------------------------------------------------------
+
+
+def _legend_texts(ax):
+    return [t.get_text() for t in ax.get_legend().get_texts()]
+
+
+def _desired_rates(run):
+    """rho_d, rhodot_d, rhoddot_d of the run's manoeuvre at the logged times, after checking rho_d is the logged one."""
+    rho_d, rhodot_d, rhoddot_d = manoeuvre_of(run.scenario, run.rig).eval(run.t)
+    np.testing.assert_allclose(rho_d, run.signals["rho_d"], rtol=0, atol=1e-12)
+    return rho_d, rhodot_d, rhoddot_d
+
+
+def test_sampled_runs_default_to_the_feedforward_source(sampled_run, line_run):
+    """auto: the feedforward for sampled sensors, the logged tau_hat for ideal ones; a bad name is a ValueError."""
+    assert sim_figures.static_source(sampled_run) == "feedforward"
+    assert sim_figures.static_source(line_run) == "tau_hat"
+    default = sim_figures.desired_tip_deflections(sampled_run, max_points=None)
+    ff = sim_figures.desired_tip_deflections(sampled_run, max_points=None, source="feedforward")
+    for a, b in zip(default, ff):
+        np.testing.assert_array_equal(a, b)
+    with pytest.raises(ValueError, match="valid: 'auto'"):
+        sim_figures.desired_tip_deflections(sampled_run, source="raw")
+
+
+def test_paper_feedforward_source_is_47_with_M_P_rhoddot_d(sampled_run):
+    """source = feedforward, paper: static_desired_deflections with tau_hat_d = diag(M_P) rhoddot_d, to 1e-15 m."""
+    _, _, rhoddot_d = _desired_rates(sampled_run)
+    M_P = np.asarray(sampled_run.rig.params.controller.M_P)
+    assert sampled_run.scenario.controller.M_P is None and sampled_run.scenario.controller.feedforward == "paper"
+    tau_ff = rhoddot_d * M_P
+    assert np.abs(tau_ff).max() > 0.1  # the manoeuvre accelerates within 0.3 s: not a trivial zero
+    ref = static_desired_deflections(sampled_run.rig, sampled_run.signals["rho_d"], tau_ff, C1=0.5)
+    t, tip4, tip5 = sim_figures.desired_tip_deflections(sampled_run, max_points=None, source="feedforward")
+    np.testing.assert_array_equal(t, sampled_run.t)
+    np.testing.assert_allclose(tip4, ref.tip_link4, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(tip5, ref.tip_link5, rtol=0, atol=1e-15)
+
+
+def test_full_feedforward_source_is_47_with_M_rhorho_and_C_rho(sampled_full_run):
+    """source = feedforward, full: tau_hat_d = M_rhorho(rho_d) rhoddot_d + C_rho(rho_d, rhodot_d) rhodot_d, to 1e-12 m."""
+    run = sampled_full_run
+    rho_d, rhodot_d, rhoddot_d = _desired_rates(run)
+    model0 = task_space_model(build_rig(run.rig.params, modes_per_link=0))
+    tau_ff = []
+    for r, rd, rdd in zip(rho_d, rhodot_d, rhoddot_d):
+        M, C = model0.mass_and_coriolis(r, rd)
+        tau_ff.append(M @ rdd + C @ rd)
+    tau_ff = np.array(tau_ff)
+    np.testing.assert_allclose(sim_figures.feedforward_tau_hat(run), tau_ff, rtol=1e-12, atol=1e-12)
+    ref = static_desired_deflections(run.rig, run.signals["rho_d"], tau_ff, C1=0.5)
+    t, tip4, tip5 = sim_figures.desired_tip_deflections(run, max_points=None, source="feedforward")
+    np.testing.assert_allclose(tip4, ref.tip_link4, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(tip5, ref.tip_link5, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("zero_phase", [False, True])
+def test_low_pass_of_a_constant_is_the_constant(zero_phase):
+    """Unit gain at DC: a constant (two columns) comes out unchanged to 1e-12, causal or zero-phase."""
+    x = np.tile([3.5, -0.25], (400, 1))
+    np.testing.assert_allclose(sim_figures.low_pass(x, 5e-3, 5.0, zero_phase=zero_phase), x, rtol=0, atol=1e-12)
+
+
+def test_causal_low_pass_of_a_step_is_one_minus_exp():
+    """Causal: a unit step at t = 0 (zeros before) gives 1 - exp(-(t + dt) / tau), tau = 1 / (2 pi f_c), to 1e-12."""
+    dt, fc = 5e-3, 5.0
+    tau = 1.0 / (2.0 * math.pi * fc)
+    t = dt * np.arange(-50, 300)
+    y = sim_figures.low_pass((t >= 0).astype(float), dt, fc, zero_phase=False)
+    np.testing.assert_array_equal(y[t < 0], 0.0)
+    np.testing.assert_allclose(y[t >= 0], 1.0 - np.exp(-(t[t >= 0] + dt) / tau), rtol=0, atol=1e-12)
+
+
+def test_zero_phase_low_pass_of_a_step_is_the_symmetric_closed_form():
+    """filtfilt of a unit step at t = 0: 1 - exp(-(t + dt)/tau) / (1 + a) after, exp(t/tau) / (1 + a) before.
+
+    ``a = exp(-dt / tau)``; checked more than 10 tau from both ends of the
+    record (where filtfilt's end padding has decayed below 1e-4), to 1e-9.
+    """
+    dt, fc = 5e-3, 5.0
+    tau = 1.0 / (2.0 * math.pi * fc)
+    a = math.exp(-dt / tau)
+    t = dt * np.arange(-400, 400)
+    y = sim_figures.low_pass((t >= 0).astype(float), dt, fc)
+    expected = np.where(t >= 0, 1.0 - np.exp(-(t + dt) / tau) / (1.0 + a), np.exp(t / tau) / (1.0 + a))
+    inner = (t > t[0] + 10 * tau) & (t < t[-1] - 10 * tau)
+    np.testing.assert_allclose(y[inner], expected[inner], rtol=0, atol=1e-9)
+    assert y[t == 0][0] == pytest.approx(1.0 - a / (1.0 + a), abs=1e-9)  # no lag: about 1/2 at the step
+
+
+def test_filtered_source_is_47_with_tau_hat_through_filtfilt_at_5_hz(sampled_run):
+    """source = filtered: the logged tau_hat through filtfilt of the 5 Hz first-order pole (testbed: no rate filter)."""
+    assert sampled_run.rig.params.sensors.encoder_rate_filter_cutoff is None
+    assert sim_figures.tau_hat_cutoff_hz(sampled_run) == 5.0
+    dt = sampled_run.scenario.log_period
+    a = math.exp(-2.0 * math.pi * 5.0 * dt)
+    tau_f = scipy.signal.filtfilt([1.0 - a], [1.0, -a], sampled_run.signals["tau_hat"], axis=0)
+    ref = static_desired_deflections(sampled_run.rig, sampled_run.signals["rho_d"], tau_f, C1=0.5)
+    _, tip4, tip5 = sim_figures.desired_tip_deflections(sampled_run, max_points=None, source="filtered")
+    np.testing.assert_allclose(tip4, ref.tip_link4, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(tip5, ref.tip_link5, rtol=0, atol=1e-15)
+
+
+def test_filter_cutoff_is_the_models_encoder_rate_filter_when_set():
+    """A model with sensors.encoder_rate_filter_cutoff = 40 Hz filters tau_hat at 40 Hz."""
+    fake = SimpleNamespace(rig=SimpleNamespace(params=SimpleNamespace(sensors=SimpleNamespace(
+        encoder_rate_filter_cutoff=40.0))))
+    assert sim_figures.tau_hat_cutoff_hz(fake) == 40.0
+
+
+def test_legend_names_the_source(sampled_run, line_run):
+    """The desired tip curve's legend says which tau_hat_d solved (47), in the single and the overlay figures."""
+    assert "desired (static, eq. 47, from feedforward)" in _legend_texts(sim_figures.tracking_figure(sampled_run).axes[3])
+    assert "desired (static, eq. 47, from tau_hat)" in _legend_texts(sim_figures.tracking_figure(line_run).axes[3])
+    fig = sim_figures.tracking_figure(sampled_run, source="filtered", max_points=20)
+    assert "desired (static, eq. 47, from tau_hat low-passed at 5 Hz)" in _legend_texts(fig.axes[3])
+    ax = sim_figures.tracking_comparison_figure({"sampled": sampled_run, "ideal": line_run}, max_points=20).axes[3]
+    texts = _legend_texts(ax)
+    assert "sampled, static, eq. 47, from feedforward" in texts
+    assert "ideal, static, eq. 47, from tau_hat" in texts
