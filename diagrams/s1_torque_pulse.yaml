@@ -19,8 +19,16 @@ modes_per_link: 2
 # phi at 0.5 s (1.6e-4 at 2 s) and 6.1e-5 m in x, y.
 basis: legendre
 duration: 2.0
-# RK3 at 1e-4 keeps the payload pose within 1.7e-7 m and 6.5e-7 rad of a 1e-12
-# RK5 reference (S1 benchmark, 2 functions per link); the benchmark reports the check.
+# The truth plant steps itself every 5 ms (a multiple of which are the pulse's
+# end, the sample times and the log period) with its L-stable implicit
+# integrator at 5e-5 (docs/design.md, "The truth plant's integration"): against
+# the converged answer (runge_kutta5 at 1e-10) the payload pose at the sample
+# times is within 1.1e-7 m and 7e-7 rad at any N from 2 to 10, and N = 10 costs
+# about twice N = 2 (benchmarks/bench_truth_cost.py).
+plant_stepper: {time_step: 0.005, accuracy: 5.0e-5}
+# For the continuous truth plant (plant_stepper.time_step: 0): RK3 at 1e-4
+# keeps the payload pose within 1.7e-7 m and 6.5e-7 rad of the reference at
+# N = 2, but its steps shrink with the fastest elastic mode (65 s at N = 10).
 integrator: {scheme: runge_kutta3, accuracy: 1.0e-4, max_step_size: 0.01}
 log_period: 0.005
 sample_times: [0.5, 1.0, 1.5, 2.0]

@@ -151,6 +151,7 @@ class RunMonitor:
         self._closure = plant.GetOutputPort("closure_error")
         self._energy = plant.GetOutputPort("energy")
         self._theta_dot = plant.GetOutputPort("theta_dot")
+        self._state = plant.GetOutputPort("state")
         self._tau = plant.GetInputPort("tau")
         self.max_tip_deflection_m = 0.0
         self.max_tip_deflection_fraction = 0.0
@@ -180,7 +181,7 @@ class RunMonitor:
     def _check_state(self, t, pc, closure: bool = True):
         """Finite state and tip deflections; the closure error too if ``closure``."""
         cfg = self.config
-        x = pc.get_continuous_state_vector().CopyToVector()
+        x = self._state.Eval(pc)
         if not math.isfinite(float(x @ x)):  # NaN or inf anywhere (or an overflowing state)
             return self._trip(t, "a plant state", float("nan"), 0.0, field="the state must stay finite")
         if self._N:

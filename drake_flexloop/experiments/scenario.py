@@ -26,6 +26,7 @@ from drake_flexloop.resources import data_dir, default_rig_path
 
 __all__ = [
     "IntegratorConfig",
+    "PlantStepperConfig",
     "ControllerConfig",
     "LineConfig",
     "CircleConfig",
@@ -63,6 +64,26 @@ class IntegratorConfig:
             use_error_control=self.use_error_control,
             target_realtime_rate=0.0,
         )
+
+
+@dataclass
+class PlantStepperConfig:
+    """The truth plant's own time stepping (docs/design.md, "The truth plant's integration").
+
+    ``time_step`` > 0 runs the truth plant as a discrete system
+    (:class:`~drake_flexloop.systems.flexible_loop_plant.DiscreteFlexibleLoopPlant`):
+    every ``time_step`` it samples its torque and integrates over the step
+    with its compiled L-stable implicit integrator to ``accuracy``, at a cost
+    nearly independent of the modes per link. It then stands in for the
+    torque hold of the sampled sensors, so with ``sensors: sampled`` it must
+    equal the sensors' sample period. 0 runs the continuous truth plant with
+    ``integrator``. Used by the truth plant with sampled sensors or a torque
+    pulse; with ideal sensors (a continuous controller) and on the design
+    plant the continuous plant and ``integrator`` are used.
+    """
+
+    time_step: float = 0.0  # s; 0: the continuous truth plant
+    accuracy: float = 1.0e-4  # local error tolerance (relative and absolute, max norm over q and qdot)
 
 
 @dataclass
@@ -131,6 +152,7 @@ class Scenario:
     modal_damping_ratio: float | None = None  # structural damping ratio; null: the model file's
     duration: float = 4.0  # s
     integrator: IntegratorConfig = field(default_factory=IntegratorConfig)
+    plant_stepper: PlantStepperConfig = field(default_factory=PlantStepperConfig)  # truth plant's own stepping
     log_period: float = 0.005  # s, sampling of the logged signals
     sample_times: tuple[float, ...] | None = None  # s, times reported in the JSON "samples" block
     guard: GuardConfig = field(default_factory=GuardConfig)  # divergence guard bounds (experiments/guard.py)
@@ -179,6 +201,10 @@ def validate_scenario(sc: Scenario) -> Scenario:
     it = sc.integrator
     _range(it.accuracy > 0, "integrator.accuracy", it.accuracy, "(0, inf)")
     _range(it.max_step_size > 0, "integrator.max_step_size", it.max_step_size, "(0, inf) s")
+    ps = sc.plant_stepper
+    _range(ps.time_step >= 0 and ps.time_step < float("inf"), "plant_stepper.time_step", ps.time_step,
+           "[0, inf) s (0: the continuous truth plant)")
+    _range(0 < ps.accuracy < 0.1, "plant_stepper.accuracy", ps.accuracy, "(0, 0.1)")
     ln = sc.line
     _range(ln.duration > 0, "line.duration", ln.duration, "(0, inf) s")
     ci = sc.circle

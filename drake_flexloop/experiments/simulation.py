@@ -39,7 +39,8 @@ from drake_flexloop.systems.trajectory_source import TrajectorySource
 from drake_flexloop.control.trajectories import circle_trajectory, line_trajectory
 
 __all__ = ["BuiltScenario", "SimulationResult", "build_scenario", "run_scenario", "apply_overrides", "check_fixed_step",
-           "paper_controller", "SimulationDiverged", "SimulationFailedError", "check_cost", "manoeuvre_of"]
+           "paper_controller", "SimulationDiverged", "SimulationFailedError", "check_cost", "manoeuvre_of",
+           "uses_discrete_plant", "check_plant_stepper"]
 
 
 @dataclass
@@ -135,6 +136,45 @@ def manoeuvre_of(sc: Scenario, rig: Rig):
 _IMAG_AXIS_LIMIT = {"runge_kutta3": 3**0.5, "runge_kutta5": 3.3, "bogacki_shampine3": 3**0.5}
 
 
+def uses_discrete_plant(sc: Scenario) -> bool:
+    """True when the scenario runs the discrete truth plant: ``plant_stepper.time_step`` > 0 on the
+    truth plant, with sampled sensors or an open-loop torque pulse (a torque that is held anyway)."""
+    return (sc.plant == "truth" and sc.plant_stepper.time_step > 0
+            and (sc.manoeuvre == "torque_pulse" or sc.sensors == "sampled"))
+
+
+def _on_grid(t: float, h: float) -> bool:
+    k = round(t / h)
+    return abs(t - k * h) <= 1e-9 * max(1.0, abs(t))
+
+
+def check_plant_stepper(sc: Scenario, rig: Rig) -> None:
+    """Raise ValueError if the discrete truth plant's time step does not fit the scenario.
+
+    With sampled sensors it stands in for the torque hold, so it must equal
+    the sensors' sample period; the torque pulse's switching times, the
+    duration and the sample times must lie on its time grid (the plant's
+    state is exact only at the grid points).
+    """
+    if not uses_discrete_plant(sc):
+        return
+    h = sc.plant_stepper.time_step
+    if sc.manoeuvre != "torque_pulse":
+        T = float(rig.params.sensors.sample_period)
+        if abs(h - T) > 1e-12 * T:
+            raise ValueError(f"plant_stepper.time_step = {h!r} s with sampled sensors; valid: the sensors' sample "
+                             f"period sensors.sample_period = {T!r} s (the plant holds the torque as the digital "
+                             "controller does), or 0 for the continuous truth plant")
+    checks = [("duration", sc.duration)]
+    if sc.manoeuvre == "torque_pulse":
+        checks += [("torque_pulse.t_on", sc.torque_pulse.t_on), ("torque_pulse.t_off", sc.torque_pulse.t_off)]
+    checks += [(f"sample_times[{i}]", t) for i, t in enumerate(sc.sample_times or ())]
+    for name, t in checks:
+        if not _on_grid(t, h):
+            raise ValueError(f"{name} = {t!r} s is off the discrete truth plant's time grid; valid: a multiple of "
+                             f"plant_stepper.time_step = {h!r} s")
+
+
 def check_fixed_step(sc: Scenario, rig: Rig) -> None:
     """Raise if a fixed-step explicit integrator would be unstable on the fastest elastic mode.
 
@@ -144,7 +184,7 @@ def check_fixed_step(sc: Scenario, rig: Rig) -> None:
     comes from eq. (22) at the reference pose.
     """
     it = sc.integrator
-    if it.use_error_control or it.scheme not in _IMAG_AXIS_LIMIT or rig.N == 0:
+    if it.use_error_control or it.scheme not in _IMAG_AXIS_LIMIT or rig.N == 0 or uses_discrete_plant(sc):
         return
     omega_max = float(modal_analysis(rig).omega.max())
     limit = _IMAG_AXIS_LIMIT[it.scheme]
@@ -207,13 +247,16 @@ def check_cost(sc: Scenario, *, stream=None) -> float:
     """
     import sys
 
-    steps = sc.duration / sc.integrator.max_step_size
+    step, step_name = sc.integrator.max_step_size, "integrator.max_step_size"
+    if uses_discrete_plant(sc):
+        step, step_name = sc.plant_stepper.time_step, "plant_stepper.time_step"
+    steps = sc.duration / step
     if steps > MAX_STEPS:
         raise ValueError(
-            f"duration = {sc.duration:g} s with integrator.max_step_size = {sc.integrator.max_step_size:g} s needs at "
+            f"duration = {sc.duration:g} s with {step_name} = {step:g} s needs at "
             f"least {steps:.3g} steps (about {steps * STEP_COST_S / 3600:.3g} h of wall time at {1e3 * STEP_COST_S:g} ms "
             f"per step); valid: at most "
-            f"{MAX_STEPS:.0e} steps: shorten duration or raise max_step_size"
+            f"{MAX_STEPS:.0e} steps: shorten duration or raise {step_name.split('.')[-1]}"
         )
     wall = steps * STEP_COST_S
     if wall > WARN_WALL_S:
@@ -252,11 +295,15 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None) -> 
     check_cost(sc)
     rig = _rig_for(sc) if rig is None else rig
     check_fixed_step(sc, rig)
-    check_fixed_step_filters(sc, rig)
+    discrete = uses_discrete_plant(sc)
+    if not discrete:
+        check_fixed_step_filters(sc, rig)
+    check_plant_stepper(sc, rig)
     damping = rig.params.flexibility.structural_damping()
     b = DiagramBuilder()
     plant = add_plant(b, rig, sc.plant, mass_matrix=sc.mass_matrix, forward_dynamics=sc.forward_dynamics,
-                      baumgarte_rate=sc.baumgarte_rate, damping=damping)
+                      baumgarte_rate=sc.baumgarte_rate, damping=damping,
+                      time_step=sc.plant_stepper.time_step if discrete else 0.0, accuracy=sc.plant_stepper.accuracy)
     loggers = {}
     period = sc.log_period
     ctl = estimator = sensors = source = torque_source = manoeuvre = built_hold = None
@@ -280,7 +327,7 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None) -> 
         ctl = b.AddNamedSystem("controller", system)
         c = sc.controller
         fb = add_feedback(b, rig, ctl, mu=c.mu, C1=c.C1, sensors=sc.sensors, estimator=sc.estimator,
-                          references=source, seed=sc.seed, noise=sc.noise)
+                          references=source, seed=sc.seed, noise=sc.noise, torque_hold=not discrete)
         fb.connect_plant(b, plant)
         estimator, sensors, built_hold = fb.estimator, fb.sensors, fb.hold
         loggers["rho_d"] = LogVectorOutput(source.GetOutputPort("rho_d"), b, period)
@@ -423,6 +470,11 @@ def run_scenario(sc: Scenario, *, progress=False, built: BuiltScenario | None = 
             summary["feedforward"] = None  # the scenario's eq. (54) feedforward is not in the loop
     summary["num_derivative_evaluations"] = int(sim.get_integrator().get_num_derivative_evaluations())
     summary["num_steps"] = int(sim.get_integrator().get_num_steps_taken())
+    if hasattr(built.plant, "stepper_counts"):
+        summary["plant_stepper"] = {"time_step_s": built.plant.time_step, "accuracy": built.plant.accuracy,
+                                    **built.plant.stepper_counts(ctx)}
+    else:
+        summary["plant_stepper"] = None
     if sc.sample_times:
         ts = sorted(samples)
         summary["samples"] = {"t": ts, "rho": [samples[k].tolist() for k in ts]}

@@ -79,24 +79,24 @@ def _point(Jp, ap, c, s, bd, Arow, col0, N, r0, r1, rq, rqq0, rqq1, u0, Qd_b, J,
 
 
 @_njit
-def _add_point_mass(Mp, fp, m, J, a, act, na):
+def _add_point_mass(Mp, fp, m, J, a, hi):
     """Mp += m J^T J and fp -= m J^T a for one translating mass point.
 
-    Only the ``na`` columns listed in ``act`` can be nonzero in J (the body's
-    chain and its own elastic columns); the others add exact zeros.
+    Only the columns below ``hi`` can be nonzero in J (the body's chain and
+    its own elastic columns come first in the padded coordinates); the
+    others would add exact zeros.
     """
-    for kk in range(na):
-        k = act[kk]
+    for k in range(hi):
         fp[k] -= m * (J[0, k] * a[0] + J[1, k] * a[1])
         mk0 = m * J[0, k]
         mk1 = m * J[1, k]
-        for ll in range(na):
-            l = act[ll]
-            Mp[k, l] += mk0 * J[0, l] + mk1 * J[1, l]
+        if mk0 != 0.0 or mk1 != 0.0:
+            for l in range(hi):
+                Mp[k, l] += mk0 * J[0, l] + mk1 * J[1, l]
 
 
 @_njit
-def _link_points(Mp, fp, Jp, ap, c, s, bd, Arow, col0, N, lux, lupsi, lu0, lw, Q_b, Qd_b, C, d, c0, c1, act, na):
+def _link_points(Mp, fp, Jp, ap, c, s, bd, Arow, col0, N, lux, lupsi, lu0, lw, Q_b, Qd_b, C, d, c0, c1, hi):
     """Mp += sum_p w_p J_p^T J_p and fp -= sum_p w_p J_p^T a_p over a link's mass points.
 
     A point at body-frame (x_p, v(x_p)) with v = psi_p . q_b moves with
@@ -146,29 +146,25 @@ def _link_points(Mp, fp, Jp, ap, c, s, bd, Arow, col0, N, lux, lupsi, lu0, lw, Q
             for l in range(nc):
                 C[k, l] += wk0 * c0[l] + wk1 * c1[l]
     # T = C B (nc, npad): rows 0..2 of B are dense, rows 3.. are unit columns;
-    # only the body's active columns (act[:na]) can be nonzero
+    # only the columns below hi can be nonzero
     T = np.zeros((nc, npad))
     for k in range(nc):
-        for mm in range(na):
-            m = act[mm]
+        for m in range(hi):
             T[k, m] = C[k, 0] * Jp[0, m] + C[k, 1] * Jp[1, m] + C[k, 2] * Arow[m]
         for i in range(N):
             T[k, col0 + i] += C[k, 3 + i]
     # Mp += B^T T, fp -= B^T d
-    for mm in range(na):
-        m = act[mm]
+    for m in range(hi):
         b0 = Jp[0, m]
         b1 = Jp[1, m]
         b2 = Arow[m]
         fp[m] -= b0 * d[0] + b1 * d[1] + b2 * d[2]
         if b0 != 0.0 or b1 != 0.0 or b2 != 0.0:
-            for ll in range(na):
-                l = act[ll]
+            for l in range(hi):
                 Mp[m, l] += b0 * T[0, l] + b1 * T[1, l] + b2 * T[2, l]
     for i in range(N):
         fp[col0 + i] -= d[3 + i]
-        for ll in range(na):
-            l = act[ll]
+        for l in range(hi):
             Mp[col0 + i, l] += T[3 + i, l]
 
 
@@ -218,7 +214,6 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     db = np.zeros(3 + N)
     c0 = np.zeros(3 + N)
     c1 = np.zeros(3 + N)
-    act = np.empty(npad, dtype=np.int64)
     has_points = np.zeros(5, dtype=np.bool_)
     for b in range(5):
         for p in range(P):
@@ -237,19 +232,18 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
         if b == 2:
             J3[:, :] = Jp
             a3[:] = ap
-        # the columns this body's points can move with: the inboard point's,
-        # the body angle's and tip angle's rows, and its own elastic columns
-        na = 0
-        for k in range(npad):
-            if (Jp[0, k] != 0.0 or Jp[1, k] != 0.0 or Arow[k] != 0.0 or A_tip[b, k] != 0.0
-                    or (col0 <= k < col0 + N)):
-                act[na] = k
-                na += 1
+        # the columns this body's points can move with (the inboard point's,
+        # the body angle's and tip angle's rows, its own elastic columns) all
+        # lie below hi
+        hi = col0 + N
+        for k in range(col0 + N, npad):
+            if Jp[0, k] != 0.0 or Jp[1, k] != 0.0 or Arow[k] != 0.0 or A_tip[b, k] != 0.0:
+                hi = k + 1
         # rotor mass centre (rigid in the body frame)
         rq[:, :] = 0.0
         _point(Jp, ap, c, s, bd, Arow, col0, N, rotor_com[b], 0.0, rq, 0.0, 0.0, 1.0, Qd[b], J, a)
         m = rotor_m[b]
-        _add_point_mass(Mp, fp, m, J, a, act, na)
+        _add_point_mass(Mp, fp, m, J, a, hi)
         # link virtual mass points: each point's Jacobian is a combination of
         # the rows B = [Jp_x, Jp_y, A_b, e_(col0+i)] (the inboard joint's point
         # Jacobian, the body angle's row, the link's own elastic columns), so
@@ -257,22 +251,21 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
         # 3 + N accumulated over the points: O(N^2) per point, not O(npad^2).
         if has_points[b]:
             _link_points(Mp, fp, Jp, ap, c, s, bd, Arow, col0, N, lux[b], lupsi[b], lu0[b], lw[b],
-                         Q[b], Qd[b], Cb, db, c0, c1, act, na)
+                         Q[b], Qd[b], Cb, db, c0, c1, hi)
         # stator mass centre on the tip frame axis
         if st_m[b] > 0.0:
             x = st_com[b]
             _tip_rq(rq, x, sv, cv, psi_tip[b], dpsi_tip[b], N)
             _point(Jp, ap, c, s, bd, Arow, col0, N, tip_x[b] + x * cv, v + x * sv, rq,
                    -x * vpd * vpd * cv, -x * vpd * vpd * sv, 1.0, Qd[b], J, a)
-            _add_point_mass(Mp, fp, st_m[b], J, a, act, na)
+            _add_point_mass(Mp, fp, st_m[b], J, a, hi)
         # rotational inertia: rotor at beta_b, stator at the tip-frame angle
-        for kk in range(na):
-            k = act[kk]
+        for k in range(hi):
             rk = rotor_J[b] * A[b, k]
             sk = st_J[b] * A_tip[b, k]
-            for ll in range(na):
-                l = act[ll]
-                Mp[k, l] += rk * A[b, l] + sk * A_tip[b, l]
+            if rk != 0.0 or sk != 0.0:
+                for l in range(hi):
+                    Mp[k, l] += rk * A[b, l] + sk * A_tip[b, l]
         # advance to the outboard joint: p_{b+1} = p_b + R d_b
         x = s_len[b]
         _tip_rq(rq, x, sv, cv, psi_tip[b], dpsi_tip[b], N)
@@ -399,21 +392,29 @@ def _cholesky(M):
 
 @_njit
 def _chol_solve(L, B):
-    """X = (L L^T)^-1 B for lower-triangular L, by two triangular sweeps (B is (n, k))."""
+    """X = (L L^T)^-1 B for lower-triangular L, by two triangular sweeps (B is (n, k)).
+
+    The sweeps run on the columns of B as contiguous rows of X^T, against
+    the rows of L and of L^T, so every inner loop is a contiguous dot product.
+    """
     n, k = B.shape
-    X = B.copy()
+    XT = np.ascontiguousarray(B.T)
+    LT = np.ascontiguousarray(L.T)
     for c in range(k):
+        x = XT[c]
         for i in range(n):
-            acc = X[i, c]
+            acc = x[i]
+            Li = L[i]
             for j in range(i):
-                acc -= L[i, j] * X[j, c]
-            X[i, c] = acc / L[i, i]
+                acc -= Li[j] * x[j]
+            x[i] = acc / Li[i]
         for i in range(n - 1, -1, -1):
-            acc = X[i, c]
+            acc = x[i]
+            Ui = LT[i]
             for j in range(i + 1, n):
-                acc -= L[j, i] * X[j, c]
-            X[i, c] = acc / L[i, i]
-    return X
+                acc -= Ui[j] * x[j]
+            x[i] = acc / Ui[i]
+    return np.ascontiguousarray(XT.T)
 
 
 @_njit

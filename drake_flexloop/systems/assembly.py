@@ -66,7 +66,7 @@ from drake_flexloop.model.rig import Rig
 from drake_flexloop.systems.actuators import torque_actuators_from_params
 from drake_flexloop.systems.analysis_systems import MuTipExact
 from drake_flexloop.systems.design_plant import DesignPlant
-from drake_flexloop.systems.flexible_loop_plant import FlexibleLoopPlant
+from drake_flexloop.systems.flexible_loop_plant import DiscreteFlexibleLoopPlant, FlexibleLoopPlant
 from drake_flexloop.systems.gauge_filter import gauge_filter_from_params
 from drake_flexloop.systems.joint_friction import joint_friction_from_params
 from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
@@ -81,6 +81,7 @@ __all__ = [
     "Feedback",
     "Actuation",
     "add_plant",
+    "check_discrete_plant_physics",
     "actuation_of",
     "tau_input",
     "added_poles",
@@ -106,7 +107,7 @@ def _choice(name: str, value, valid) -> None:
 
 def add_plant(builder: DiagramBuilder, rig: Rig, plant: str, *, mass_matrix: str = "reference",
               forward_dynamics: str = "lilly_orin", baumgarte_rate: float | None = None,
-              damping_ratio: float = 0.0, damping=None):
+              damping_ratio: float = 0.0, damping=None, time_step: float = 0.0, accuracy: float = 1.0e-4):
     """Add the truth or the design plant to ``builder``, named ``plant``; returns it.
 
     Parameters
@@ -124,16 +125,52 @@ def add_plant(builder: DiagramBuilder, rig: Rig, plant: str, *, mass_matrix: str
         The structural damping description instead (none, ratio, Rayleigh or
         per mode, docs/model.md section 11), e.g.
         ``rig.params.flexibility.structural_damping()``; then ``damping_ratio`` stays 0.
+    time_step : float
+        Truth plant only: 0 (the default) adds the continuous
+        :class:`FlexibleLoopPlant`; > 0 the :class:`DiscreteFlexibleLoopPlant`
+        stepping every ``time_step`` s with its implicit integrator at
+        ``accuracy``. It samples its own torque, so the rig's torque lag,
+        joint friction and gauge filter (continuous systems beside the plant)
+        are refused with it.
     """
     _choice("plant", plant, PLANTS)
     kw = {} if baumgarte_rate is None else {"baumgarte_rate": baumgarte_rate}
-    if plant == "truth":
+    if plant == "truth" and time_step > 0:
+        check_discrete_plant_physics(rig)
+        if forward_dynamics != "lilly_orin":
+            raise ValueError(f"forward_dynamics = {forward_dynamics!r} with the discrete truth plant (time step "
+                             f"{time_step} s); valid: 'lilly_orin' (the null-space form runs on the continuous plant)")
+        system = DiscreteFlexibleLoopPlant(rig, time_step, accuracy=accuracy, damping_ratio=damping_ratio,
+                                           damping=damping, **kw)
+    elif plant == "truth":
         system = FlexibleLoopPlant(rig, forward_dynamics, damping_ratio=damping_ratio, damping=damping, **kw)
     else:
         system = DesignPlant(rig, mass_matrix=mass_matrix, damping_ratio=damping_ratio, damping=damping, **kw)
     system = builder.AddNamedSystem("plant", system)
     system._flexloop_actuation = _add_actuation(builder, rig, system)
     return system
+
+
+def check_discrete_plant_physics(rig: Rig) -> None:
+    """Raise ValueError if the rig has physics the discrete truth plant cannot sample.
+
+    The torque loop's lag, the joint friction and the gauge amplifier's
+    filter are continuous systems between the plant and the controller; the
+    discrete plant reads its torque once per step, so it would hold a lagged
+    torque or a friction torque computed from the held rates, and feed the
+    filter a staircase.
+    """
+    a = rig.params.actuators
+    s = rig.params.sensors
+    for name, value in (("actuators.torque_loop_bandwidth", a.torque_loop_bandwidth),
+                        ("actuators.viscous_friction", getattr(a, "viscous_friction", None)),
+                        ("actuators.coulomb_friction", getattr(a, "coulomb_friction", None)),
+                        ("sensors.gauge_filter_cutoff", s.gauge_filter_cutoff)):
+        if value is not None and not (isinstance(value, (tuple, list)) and not any(value)):
+            raise ValueError(
+                f"{name} = {value!r} with the discrete truth plant: it samples its torque once per time step and "
+                "cannot integrate a continuous lag, friction or filter beside it; valid: null, or "
+                "plant_stepper.time_step: 0 (the continuous truth plant, integrated by Drake)")
 
 
 @dataclass
@@ -253,7 +290,7 @@ def _names(system):
 
 def add_feedback(builder: DiagramBuilder, rig: Rig, controller, *, mu: float, C1: float,
                  sensors: str = "ideal", estimator: str = "gauges", references=None,
-                 seed: int = 0, noise: bool = True) -> Feedback:
+                 seed: int = 0, noise: bool = True, torque_hold: bool = True) -> Feedback:
     """Add sensors and estimator, and feed every input of ``controller`` by name (module docstring).
 
     Parameters
@@ -273,6 +310,10 @@ def add_feedback(builder: DiagramBuilder, rig: Rig, controller, *, mu: float, C1
         those names to output ports.
     seed, noise
         Of the sampled sensors.
+    torque_hold : bool
+        With sampled sensors, add the ``ZeroOrderHold`` on the torque (True);
+        False when the plant samples its torque itself at the sensor period
+        (:class:`DiscreteFlexibleLoopPlant`).
 
     Raises
     ------
@@ -341,7 +382,7 @@ def add_feedback(builder: DiagramBuilder, rig: Rig, controller, *, mu: float, C1
             raise ValueError(f"controller input port {name!r} is not provided; available: {', '.join(offered)}")
     hold = None
     tau = controller.GetOutputPort("tau")
-    if sensors == "sampled":
+    if sensors == "sampled" and torque_hold:
         # A digital controller: the torque is held between sensor samples. The
         # hold samples the controller output computed from the previous sensor
         # sample: one sample period of delay, as on the rig.

@@ -6,16 +6,26 @@ Accelerations by Lilly-Orin (10-12) with Baumgarte stabilisation (the
 default), or by the null-space form (13-18). Float evaluations use the
 compiled kernel of :mod:`drake_flexloop.model.dynamics_kernel`; AutoDiffXd (for
 ``Linearize``) uses the numpy reference of :mod:`drake_flexloop.model.dynamics`.
+
+:class:`DiscreteFlexibleLoopPlant` is the same model as a discrete-time
+system (MultibodyPlant's ``time_step`` is the precedent): every
+``time_step`` seconds it samples its torque input and integrates the
+equations over the step with the compiled L-stable implicit integrator of
+:mod:`drake_flexloop.model.implicit_stepper`, so its cost does not grow with
+the fastest elastic mode (docs/design.md, "The truth plant's integration").
 """
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.framework import BasicVector_, LeafSystem, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from drake_flexloop.model import dynamics as dyn
+from drake_flexloop.model import implicit_stepper
 from drake_flexloop.model.dynamics_kernel import FastDynamics, payload_poses
 from drake_flexloop.model.kinematics import arm_kinematics, close_loop, closure_residual, rigid_inverse_kinematics
 from drake_flexloop.model.modal import modal_damping_matrix, structural_damping, structural_damping_matrix
@@ -23,7 +33,8 @@ from drake_flexloop.model.rig import Rig
 from drake_flexloop.model.scalar_math import wrap_angle
 from drake_flexloop.systems.rigid_loop_plant import DEFAULT_BAUMGARTE_RATE, own_context
 
-__all__ = ["FlexibleLoopPlant_", "FlexibleLoopPlant", "FORWARD_DYNAMICS"]
+__all__ = ["FlexibleLoopPlant_", "FlexibleLoopPlant", "DiscreteFlexibleLoopPlant", "FORWARD_DYNAMICS",
+           "TruthPlantStepFailed"]
 
 FORWARD_DYNAMICS = ("lilly_orin", "null_space")
 
@@ -148,3 +159,186 @@ def FlexibleLoopPlant_(T):
 
 
 FlexibleLoopPlant = FlexibleLoopPlant_[None]
+
+
+class TruthPlantStepFailed(RuntimeError):
+    """The discrete truth plant's implicit integrator could not complete a step (its message says why and when)."""
+
+
+_STATUS_TEXT = {
+    implicit_stepper.STATUS_TOO_MANY_STEPS: "more than {max_steps} substeps in one time step",
+    implicit_stepper.STATUS_STEP_TOO_SMALL: "the substep fell below 1e-12 s (Newton iterations do not converge)",
+    implicit_stepper.STATUS_NOT_FINITE: "a non-finite state",
+}
+
+
+#: Time steps one approximate Jacobian of the discrete truth plant serves (docs/design.md).
+JACOBIAN_MAX_AGE = 10
+
+
+class DiscreteFlexibleLoopPlant(LeafSystem):
+    """Truth plant (eqs. 2, 10-12) as a discrete-time system stepping every ``time_step`` s.
+
+    The same inputs, outputs and model as :class:`FlexibleLoopPlant` (input
+    ``tau`` (6, N m); outputs ``theta``, ``theta_dot``, ``q_e``, ``q_e_dot``,
+    ``rho``, ``state``, ``closure_error``, ``energy``) with the Lilly-Orin
+    accelerations and Baumgarte stabilisation. A periodic discrete update at
+    ``t_k = k time_step`` samples ``tau`` and integrates the equations over
+    ``[t_k, t_k+1]`` with the torque held, by the compiled three-stage L-stable
+    SDIRK method of order 3 of :func:`~drake_flexloop.model.implicit_stepper.integrate_interval`
+    with error control (local error below ``accuracy``, relative and
+    absolute, in the max norm over q and qdot, in as many substeps as that
+    takes). The outputs are the sample-and-hold of the trajectory: the state
+    at ``t_k`` on ``[t_k, t_k+1)``, and at ``t_k+1`` itself the new state,
+    so whatever samples the plant at ``t_k+1`` (the sensors, the loggers)
+    reads ``x(t_k+1)``.
+
+    Sampling its own torque, the plant replaces the zero-order hold of a
+    digital controller at the same period: with the 1 ms sensors the loop is
+    the one of :class:`FlexibleLoopPlant` behind a ``ZeroOrderHold``, up to
+    the integration error. Float only (``Linearize`` uses the continuous plant).
+
+    Discrete state: group 0 ``[x_k, x_k+1]`` (2 x 2n), group 1 ``[t_k+1,
+    h, eta, substeps, evaluations, rejected, jacobians, age]`` (the next
+    sample time, the integrator's next substep (s) and Newton contraction
+    estimate, its counters since the start, and the age in steps of the
+    Jacobian in group 2, ``[J_q, J_v]`` (2 n^2), which serves
+    :data:`JACOBIAN_MAX_AGE` steps unless the iterations fail).
+
+    Parameters: ``rig``; ``time_step`` (s, > 0); ``accuracy`` (in (0, 0.1));
+    ``baumgarte_rate`` (1/s); ``damping_ratio`` or ``damping`` as for
+    :class:`FlexibleLoopPlant`; ``max_substeps`` per time step.
+    """
+
+    def __init__(self, rig, time_step: float, *, accuracy: float = 1.0e-4, baumgarte_rate=DEFAULT_BAUMGARTE_RATE,
+                 damping_ratio=0.0, damping=None, max_substeps: int = 100_000):
+        LeafSystem.__init__(self)
+        if not (isinstance(time_step, (int, float)) and math.isfinite(time_step) and time_step > 0):
+            raise ValueError(f"time_step = {time_step!r} is out of range; valid: (0, inf) s")
+        if not (isinstance(accuracy, (int, float)) and 0 < accuracy < 0.1):
+            raise ValueError(f"accuracy = {accuracy!r} is out of range; valid: (0, 0.1)")
+        if baumgarte_rate < 0:
+            raise ValueError(f"baumgarte_rate must be >= 0 (1/s), got {baumgarte_rate}")
+        self._rig = rig
+        self._h = float(time_step)
+        self._accuracy = float(accuracy)
+        self._alpha = float(baumgarte_rate)
+        self._max_substeps = int(max_substeps)
+        self._damping = structural_damping(damping, damping_ratio)
+        self._D = structural_damping_matrix(rig, self._damping)
+        self._fast = FastDynamics(rig, baumgarte_rate=baumgarte_rate, damping=self._D)
+        n = rig.n
+        self._n = n
+        q_rest = np.zeros(n)
+        q_rest[:6] = rigid_inverse_kinematics(rig, rig.reference_pose)
+        implicit_stepper.warm_up(self._fast, q_rest)
+        self._tau_port = self.DeclareVectorInputPort("tau", 6)
+        self._xs_index = self.DeclareDiscreteState(4 * n)
+        self._meta_index = self.DeclareDiscreteState(np.array([0.0, self._h / 4.0, 1.0, 0.0, 0.0, 0.0, 0.0, -1.0]))
+        self._jac_index = self.DeclareDiscreteState(2 * n * n)
+        self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._step)
+        deps = {self.xd_ticket(), self.time_ticket()}
+        ne = rig.n_e
+        self.DeclareVectorOutputPort("theta", 6, lambda c, o: o.SetFromVector(self._x(c)[:6]), prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("theta_dot", 6, lambda c, o: o.SetFromVector(self._x(c)[n:n + 6]),
+                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("q_e", ne, lambda c, o: o.SetFromVector(self._x(c)[6:n]), prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("q_e_dot", ne, lambda c, o: o.SetFromVector(self._x(c)[n + 6:]),
+                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("rho", 3, lambda c, o: o.SetFromVector(payload_poses(rig, self._x(c)[:n])[0]),
+                                     prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("state", 2 * n, lambda c, o: o.SetFromVector(self._x(c)), prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("closure_error", 3, self._calc_closure_error, prerequisites_of_calc=deps)
+        self.DeclareVectorOutputPort("energy", 1, self._calc_energy, prerequisites_of_calc=deps)
+
+    @property
+    def time_step(self) -> float:
+        """The sample period of the plant, s."""
+        return self._h
+
+    @property
+    def accuracy(self) -> float:
+        """The integrator's local error tolerance (relative and absolute)."""
+        return self._accuracy
+
+    def _x(self, context):
+        """The held state: x_k+1 at (or after) its time t_k+1, else x_k."""
+        xs = context.get_discrete_state(self._xs_index).value()
+        t_next = context.get_discrete_state(self._meta_index).value()[0]
+        m = 2 * self._n
+        if context.get_time() >= t_next - 1e-9 * self._h:
+            return xs[m:]
+        return xs[:m]
+
+    def _calc_closure_error(self, context, output):
+        r1, r2 = payload_poses(self._rig, self._x(context)[: self._n])
+        g = r1 - r2
+        g[2] = wrap_angle(g[2])
+        output.SetFromVector(g)
+
+    def _calc_energy(self, context, output):
+        x = self._x(context)
+        q, qd = x[: self._n], x[self._n:]
+        output.SetFromVector(np.array([dyn.kinetic_energy(self._rig, q, qd) + dyn.potential_energy(self._rig, q)]))
+
+    def _step(self, context, discrete_state):
+        n, m = self._n, 2 * self._n
+        xs = context.get_discrete_state(self._xs_index).value()
+        meta = context.get_discrete_state(self._meta_index).value()
+        jac = context.get_discrete_state(self._jac_index).value().reshape(2, n, n).copy()
+        age = meta[7]
+        x0 = xs[m:]
+        tau = self._tau_port.Eval(context)
+        t = context.get_time()
+        if not np.all(np.isfinite(tau)):
+            raise TruthPlantStepFailed(f"the truth plant's torque input is not finite at t = {t:.4f} s: {tau}")
+        q, v, h_next, eta, steps, evals, rejects, fresh, status = implicit_stepper.integrate_interval(
+            self._fast, x0[:n], x0[n:], tau, self._h, float(meta[1]), rtol=self._accuracy, atol=self._accuracy,
+            eta=float(meta[2]), max_steps=self._max_substeps,
+            jacobian=(jac[0], jac[1], 0 <= age < JACOBIAN_MAX_AGE))
+        if status != implicit_stepper.STATUS_OK:
+            why = _STATUS_TEXT[status].format(max_steps=self._max_substeps)
+            raise TruthPlantStepFailed(f"the truth plant's implicit integrator failed on the step from t = {t:.4f} s: "
+                                       f"{why}")
+        new_xs = np.empty(2 * m)
+        new_xs[:m] = x0
+        new_xs[m:n + m] = q
+        new_xs[n + m:] = v
+        discrete_state.get_mutable_vector(self._xs_index).SetFromVector(new_xs)
+        discrete_state.get_mutable_vector(self._meta_index).SetFromVector(
+            [t + self._h, min(h_next, self._h), eta, meta[3] + steps, meta[4] + evals, meta[5] + rejects,
+             meta[6] + fresh, 0.0 if fresh else age + 1.0])
+        if fresh:
+            discrete_state.get_mutable_vector(self._jac_index).SetFromVector(jac.ravel())
+
+    def stepper_counts(self, context) -> dict:
+        """The integrator's counters since the start: substeps, acceleration evaluations, rejected substeps."""
+        meta = own_context(self, context).get_discrete_state(self._meta_index).value()
+        return {"substeps": int(meta[3]), "evaluations": int(meta[4]), "rejected": int(meta[5]),
+                "jacobians": int(meta[6])}
+
+    def set_initial_pose(self, root_context, rho, q_e=None, q_e_dot=None):
+        """Set the state at payload pose rho (m, m, rad), as :meth:`FlexibleLoopPlant.set_initial_pose` does.
+
+        The state at the context's time is both the held and the next state.
+        """
+        rig = self._rig
+        q = np.zeros(rig.n)
+        q[:6] = rigid_inverse_kinematics(rig, rho)
+        qd = np.zeros(rig.n)
+        if q_e is not None:
+            q[6:] = q_e
+        if q_e_dot is not None:
+            qd[6:] = q_e_dot
+        q, qd = close_loop(rig, q, qd)
+        self.set_state(root_context, np.concatenate([q, qd]))
+
+    def set_state(self, root_context, x):
+        """Set the state ``x = [q, qdot]`` (2n) at the context's time."""
+        ctx = own_context(self, root_context)
+        x = np.asarray(x, dtype=float)
+        ctx.get_mutable_discrete_state(self._xs_index).SetFromVector(np.concatenate([x, x]))
+        meta = ctx.get_discrete_state(self._meta_index).value().copy()
+        meta[0] = ctx.get_time()
+        meta[7] = -1.0  # no Jacobian yet
+        ctx.get_mutable_discrete_state(self._meta_index).SetFromVector(meta)

@@ -15,7 +15,7 @@ from drake_flexloop.control.gains import gains_from_eq56
 from drake_flexloop.model.modal import modal_analysis
 from drake_flexloop.model.params import scale_EI
 from drake_flexloop.model.rig import build_rig
-from drake_flexloop.experiments.scenario import IntegratorConfig, load_scenario
+from drake_flexloop.experiments.scenario import IntegratorConfig, PlantStepperConfig, load_scenario
 from drake_flexloop.systems.flexible_loop_plant import FlexibleLoopPlant
 from drake_flexloop.model.task_space import task_space_mass_matrix
 
@@ -72,7 +72,10 @@ def test_linearize_at_rest_gives_modal_frequencies(rig_params, N):
 
 
 def _s1(N=2, **kw):
+    """S1; with an ``integrator`` given, on the continuous truth plant (the one Drake's integrator steps)."""
     sc = apply_overrides(load_scenario("s1_torque_pulse"), modes_per_link=N)
+    if "integrator" in kw:
+        kw.setdefault("plant_stepper", PlantStepperConfig(time_step=0.0))
     return dataclasses.replace(sc, **kw)
 
 

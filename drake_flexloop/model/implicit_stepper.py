@@ -1,0 +1,393 @@
+"""An L-stable implicit integrator of the truth dynamics, compiled (float only).
+
+The truth plant's equations (eq. 2 of the cut chain under constraint (14),
+accelerations by Lilly-Orin, eqs. 10-12, with Baumgarte stabilisation) are
+stiff: the elastic frequencies grow like N^2 with the number N of shape
+functions per link, so an explicit integrator's step shrinks with the
+fastest mode (794 Hz at N = 4, tens of kHz at N = 10) although the motion of
+interest lives below 100 Hz. This module integrates them over an interval
+with the torque held, by Alexander's three-stage, stiffly accurate,
+L-stable SDIRK method of order 3 (R. Alexander, SIAM J. Numer. Anal. 14,
+1977; Hairer & Wanner, Solving ODEs II, section IV.6, table 6.5), with
+error control:
+
+* stage i solves ``V_i = v~_i + h gamma a(q~_i + h gamma V_i, V_i)`` for
+  the stage velocity V_i (q~_i, v~_i from the earlier stages) by simplified
+  Newton iterations with the iteration matrix
+  ``W = I - h gamma J_v - (h gamma)^2 J_q`` (n x n, the second-order form
+  of ``I - h gamma J`` on the first-order system);
+* ``J_q = da/dq`` and ``J_v = da/dqdot`` are approximated by their stiff
+  part, the elastic stiffness and damping seen through the constrained
+  inverse mass, and the Baumgarte terms: with ``P = M^-1 - M^-1 J_c^T
+  (J_c M^-1 J_c^T)^-1 J_c M^-1``, ``J_q = -P [0 K_ee] - M^-1 J_c^T
+  S^-1 alpha^2 J_c`` and ``J_v = -P [0 D_ee] - 2 alpha M^-1 J_c^T S^-1
+  J_c``. The omitted terms (velocity products, geometric stiffness) are of
+  the order of the rigid motion's rates squared, so the iterations still
+  converge in one to three steps; the approximation changes the cost, not
+  the converged answer. One Jacobian serves a whole call (a time step of
+  the plant) unless the iterations fail; W is refactored for each substep.
+* the local error is the difference from an embedded second-order solution
+  (weights ``bhat`` on the first two stages, ``sum bhat = 1``,
+  ``sum bhat c = 1/2``), filtered through ``W^-1`` as Hairer & Wanner do
+  (section IV.8) so that a stiff component does not inflate it, measured in
+  the max norm scaled by ``atol + rtol |y|``; the step size follows the
+  usual controller ``h <- h min(4, max(0.2, 0.9 err^(-1/3)))``.
+
+The result is the state at the end of the interval, the step size to try
+next, and counts (steps, acceleration evaluations, rejected steps).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from drake_flexloop.model.dynamics_kernel import HAVE_NUMBA, _assemble, _chol_solve, _cholesky, _inv3, _njit
+
+__all__ = ["warm_up", "SDIRK_GAMMA", "SDIRK_A", "SDIRK_BHAT", "STATUS_OK", "STATUS_TOO_MANY_STEPS", "STATUS_STEP_TOO_SMALL",
+           "STATUS_NOT_FINITE", "integrate_interval"]
+
+#: gamma of Alexander's SDIRK3: the root in (1/6, 1/2) of x^3 - 3 x^2 + 3 x / 2 - 1/6 = 0.
+SDIRK_GAMMA = 0.43586652150845899941601945
+_TAU2 = (1.0 + SDIRK_GAMMA) / 2.0
+_B1 = -(6.0 * SDIRK_GAMMA**2 - 16.0 * SDIRK_GAMMA + 1.0) / 4.0
+_B2 = (6.0 * SDIRK_GAMMA**2 - 20.0 * SDIRK_GAMMA + 5.0) / 4.0
+#: The Butcher matrix (stiffly accurate: the last row is the weights b).
+SDIRK_A = np.array([[SDIRK_GAMMA, 0.0, 0.0],
+                    [_TAU2 - SDIRK_GAMMA, SDIRK_GAMMA, 0.0],
+                    [_B1, _B2, SDIRK_GAMMA]])
+#: The stage times c (fractions of the step).
+SDIRK_C = np.array([SDIRK_GAMMA, _TAU2, 1.0])
+_BH2 = (0.5 - SDIRK_GAMMA) / (_TAU2 - SDIRK_GAMMA)
+#: Embedded second-order weights on the three stages.
+SDIRK_BHAT = np.array([1.0 - _BH2, _BH2, 0.0])
+_E = SDIRK_A[2] - SDIRK_BHAT  # error weights
+
+STATUS_OK = 0
+STATUS_TOO_MANY_STEPS = 1
+STATUS_STEP_TOO_SMALL = 2
+STATUS_NOT_FINITE = 3
+
+_NEWTON_MAX = 7
+_ETA_MIN = 0.05
+_NEWTON_KAPPA = 0.01  # stop when the estimated iteration error is below kappa (scaled)
+
+
+@_njit
+def _lu_factor(W, piv):
+    """In-place LU factorisation with partial pivoting of the square matrix W (row swaps in piv)."""
+    n = W.shape[0]
+    for k in range(n):
+        p = k
+        big = abs(W[k, k])
+        for i in range(k + 1, n):
+            if abs(W[i, k]) > big:
+                big = abs(W[i, k])
+                p = i
+        piv[k] = p
+        if p != k:
+            for j in range(n):
+                tmp = W[k, j]
+                W[k, j] = W[p, j]
+                W[p, j] = tmp
+        d = W[k, k]
+        if d == 0.0:
+            return False
+        for i in range(k + 1, n):
+            W[i, k] /= d
+            lik = W[i, k]
+            if lik != 0.0:
+                for j in range(k + 1, n):
+                    W[i, j] -= lik * W[k, j]
+    return True
+
+
+@_njit
+def _lu_solve(LU, piv, b, x):
+    """x = W^-1 b from the factors of :func:`_lu_factor` (x may not alias b)."""
+    n = LU.shape[0]
+    for i in range(n):
+        x[i] = b[i]
+    for k in range(n):
+        p = piv[k]
+        if p != k:
+            tmp = x[k]
+            x[k] = x[p]
+            x[p] = tmp
+    for i in range(n):
+        acc = x[i]
+        for j in range(i):
+            acc -= LU[i, j] * x[j]
+        x[i] = acc
+    for i in range(n - 1, -1, -1):
+        acc = x[i]
+        for j in range(i + 1, n):
+            acc -= LU[i, j] * x[j]
+        x[i] = acc / LU[i, i]
+
+
+@_njit
+def _accel_and_jacobian(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
+                        lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
+                        Kee, Dee, Im, j1, j6, xP, LP, q, qd, tau, alpha, want_jac, Jq, Jv):
+    """Constrained accelerations (Lilly-Orin with Baumgarte) at (q, qd); with want_jac also J_q, J_v (in place)."""
+    M, f, Jc, Jdv, g, gdot = _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
+                                       lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
+                                       Kee, Dee, Im, j1, j6, xP, LP, q, qd, tau)
+    n = M.shape[0]
+    L = _cholesky(M)
+    rhs = np.empty((n, 4))
+    rhs[:, 0] = f
+    rhs[:, 1:] = Jc.T
+    X = _chol_solve(L, rhs)
+    qdd_op = X[:, 0]
+    MinvJt = np.ascontiguousarray(X[:, 1:])
+    S = Jc @ MinvJt
+    Sinv = _inv3(S)
+    rhodd = Jc @ qdd_op + Jdv + 2.0 * alpha * gdot + alpha * alpha * g
+    lam = -(Sinv @ rhodd)
+    qdd = qdd_op + MinvJt @ lam
+    if want_jac:
+        ne = n - 6
+        G = MinvJt @ (Sinv @ Jc)  # M^-1 J^T S^-1 J_c (n, n)
+        Jq[:, :] = -alpha * alpha * G
+        Jv[:, :] = -2.0 * alpha * G
+        if ne > 0:
+            # P E K = M^-1 E K - M^-1 J^T S^-1 J M^-1 E K with E = [0; I]: one solve with E K (and E D)
+            damped = False
+            for i in range(ne):
+                for j in range(ne):
+                    if Dee[i, j] != 0.0:
+                        damped = True
+            rhs2 = np.zeros((n, 2 * ne if damped else ne))
+            rhs2[6:, :ne] = Kee
+            if damped:
+                rhs2[6:, ne:] = Dee
+            R = _chol_solve(L, rhs2)
+            PR = R - MinvJt @ (Sinv @ (Jc @ R))
+            Jq[:, 6:] -= PR[:, :ne]
+            if damped:
+                Jv[:, 6:] -= PR[:, ne:]
+    return qdd
+
+
+@_njit
+def _scaled_max(dx, ref0, ref1, rtol, atol):
+    e = 0.0
+    for i in range(dx.shape[0]):
+        s = atol + rtol * max(abs(ref0[i]), abs(ref1[i]))
+        r = abs(dx[i]) / s
+        if r > e:
+            e = r
+    return e
+
+
+@_njit
+def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
+               lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
+               Kee, Dee, Im, j1, j6, xP, LP, q0, v0, tau, alpha, H, h_try, eta_in, rtol, atol, max_steps, h_min,
+               kappa, eta_min, Jq, Jv, jac_valid):
+    n = q0.shape[0]
+    eta = max(eta_in, eta_min)
+    g = SDIRK_GAMMA
+    a = SDIRK_A
+    e_w = _E
+    q = q0.copy()
+    v = v0.copy()
+    W = np.empty((n, n))
+    piv = np.empty(n, dtype=np.int64)
+    F = np.empty(n)
+    dV = np.empty(n)
+    fv = np.empty(n)
+    Vs = np.empty((3, n))
+    As = np.empty((3, n))
+    t = 0.0
+    h = min(h_try, H)
+    have_jac = jac_valid
+    A2p = np.zeros(n)
+    A3p = np.zeros(n)
+    hp = 0.0
+    prev_valid = False
+    fresh = 0  # Jacobians formed in this call
+    steps = 0
+    evals = 0
+    rejects = 0
+    h_next = h_try
+    while t < H * (1.0 - 1e-12):
+        if steps + rejects >= max_steps:
+            return q, v, h_next, eta, steps, evals, rejects, fresh, STATUS_TOO_MANY_STEPS
+        last = False
+        h_prop = h
+        if t + h >= H * (1.0 - 1e-12):
+            h = H - t
+            last = True
+        hg = h * g
+        ok = True
+        have_W = False
+        if have_jac:
+            # the Jacobian of this call, refactored for this substep's h
+            for r in range(n):
+                for c in range(n):
+                    W[r, c] = -hg * Jv[r, c] - hg * hg * Jq[r, c]
+                W[r, r] += 1.0
+            have_W = _lu_factor(W, piv)
+        for i in range(3):
+            qt = q.copy()
+            vt = v.copy()
+            for j in range(i):
+                qt += h * a[i, j] * Vs[j]
+                vt += h * a[i, j] * As[j]
+            # predictor: the stage acceleration extrapolated linearly from the two
+            # latest stage accelerations (of this step, or the last stages of the
+            # previous accepted step)
+            V = vt.copy()
+            if i == 0:
+                if prev_valid:
+                    s_ = SDIRK_C[0] * h / ((1.0 - SDIRK_C[1]) * hp)
+                    V += hg * (A3p + s_ * (A3p - A2p))
+            elif i == 1:
+                if prev_valid:
+                    V += hg * (As[0] + (SDIRK_C[1] - SDIRK_C[0]) / SDIRK_C[0] * (As[0] - A3p))
+                else:
+                    V += hg * As[0]
+            else:
+                V += hg * (As[1] + (1.0 - SDIRK_C[1]) / (SDIRK_C[1] - SDIRK_C[0]) * (As[1] - As[0]))
+            dnorm_prev = 0.0
+            converged = False
+            # a measured contraction can be far below the iteration's true rate (a
+            # second correction at round-off); it is floored at _ETA_MIN
+            eta = max(eta, eta_min)
+            for m in range(_NEWTON_MAX):
+                Q = qt + hg * V
+                acc = _accel_and_jacobian(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
+                                          lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
+                                          Kee, Dee, Im, j1, j6, xP, LP, Q, V, tau, alpha, not have_W, Jq, Jv)
+                evals += 1
+                if not have_W:
+                    have_jac = True
+                    fresh += 1
+                    for r in range(n):
+                        for c in range(n):
+                            W[r, c] = -hg * Jv[r, c] - hg * hg * Jq[r, c]
+                        W[r, r] += 1.0
+                    have_W = _lu_factor(W, piv)
+                    if not have_W:
+                        break
+                for r in range(n):
+                    F[r] = vt[r] + hg * acc[r] - V[r]
+                _lu_solve(W, piv, F, dV)
+                V = V + dV
+                dnorm = _scaled_max(dV, V, vt, rtol, atol)
+                if not math.isfinite(dnorm):
+                    ok = False
+                    break
+                if m > 0:
+                    theta = dnorm / dnorm_prev if dnorm_prev > 0.0 else 0.0
+                    if theta >= 0.99:
+                        ok = False
+                        break
+                    eta = theta / (1.0 - theta)
+                # eta: the contraction estimate theta / (1 - theta), carried over from the
+                # last iterations (Hairer & Wanner IV.8): eta dnorm bounds the remaining error
+                if eta * dnorm <= kappa:
+                    converged = True
+                    break
+                dnorm_prev = dnorm
+            if not (ok and converged):
+                ok = False
+                eta = 1.0
+                have_jac = False  # a fresh Jacobian for the retry
+                break
+            Vs[i] = V
+            As[i] = (V - vt) / hg
+        if not ok:
+            rejects += 1
+            h *= 0.25
+            if h < h_min:
+                return q, v, h, eta, steps, evals, rejects, fresh, STATUS_STEP_TOO_SMALL
+            continue
+        # stiffly accurate: the last stage is the new state
+        q1 = q.copy()
+        v1 = v.copy()
+        for j in range(3):
+            q1 += h * a[2, j] * Vs[j]
+            v1 += h * a[2, j] * As[j]
+        eq = np.zeros(n)
+        ev = np.zeros(n)
+        for j in range(3):
+            eq += h * e_w[j] * Vs[j]
+            ev += h * e_w[j] * As[j]
+        # filter through (I - h gamma J)^-1 in the second-order form
+        _lu_solve(W, piv, ev + hg * (Jq @ eq), fv)
+        fq = eq + hg * fv
+        err = max(_scaled_max(fq, q, q1, rtol, atol), _scaled_max(fv, v, v1, rtol, atol))
+        if not math.isfinite(err):
+            return q, v, h, eta, steps, evals, rejects, fresh, STATUS_NOT_FINITE
+        fac = 0.9 * (max(err, 1e-10)) ** (-1.0 / 3.0)
+        fac = min(4.0, max(0.2, fac))
+        if err <= 1.0:
+            t += h
+            q = q1
+            v = v1
+            steps += 1
+            A2p[:] = As[1]
+            A3p[:] = As[2]
+            hp = h
+            prev_valid = True
+            if last:
+                # a step cut short by the interval's end keeps the longer proposal
+                h_next = max(h * fac, h_prop) if h < h_prop else h * fac
+                break
+            h = h * fac
+            h_next = h
+        else:
+            rejects += 1
+            h = h * fac
+            if h < h_min:
+                return q, v, h, eta, steps, evals, rejects, fresh, STATUS_STEP_TOO_SMALL
+    return q, v, h_next, eta, steps, evals, rejects, fresh, STATUS_OK
+
+
+def integrate_interval(fast, q0, v0, tau, H: float, h_try: float, *, rtol: float, atol: float, eta: float = 1.0,
+                       max_steps: int = 100_000, h_min: float = 1e-12, kappa: float | None = None,
+                       eta_min: float | None = None, jacobian=None):
+    """Integrate the truth dynamics over an interval of H seconds with the torque ``tau`` (6, N m) held.
+
+    ``fast`` is the :class:`~drake_flexloop.model.dynamics_kernel.FastDynamics`
+    of the rig (its Baumgarte rate and elastic damping matrix are used).
+    ``q0``, ``v0`` (n) the start state, ``h_try`` (s) the first step size to
+    try, ``rtol``/``atol`` the local error tolerances (max norm over q and
+    qdot); ``eta`` the Newton contraction estimate carried over from the
+    last call (1 to start); ``jacobian`` an optional ``(J_q, J_v, valid)``
+    of two (n, n) arrays, updated in place, that carries the approximate
+    Jacobian from one call to the next (used if ``valid``; formed afresh
+    otherwise, and whenever the iterations fail). Returns ``(q, qdot,
+    h_next, eta, steps, evaluations, rejected, jacobians, status)``:
+    ``jacobians`` the number of Jacobians formed, ``status`` one of the
+    ``STATUS_*`` codes (0: reached H).
+    """
+    if not HAVE_NUMBA:  # pragma: no cover - the stepper needs the compiled kernel
+        raise RuntimeError("the implicit truth-plant stepper needs numba (pip install numba)")
+    args = fast._args
+    n = len(q0)
+    if jacobian is None:
+        Jq, Jv, valid = np.empty((n, n)), np.empty((n, n)), False
+    else:
+        Jq, Jv, valid = jacobian
+    return _integrate(*args, np.ascontiguousarray(q0, dtype=float), np.ascontiguousarray(v0, dtype=float),
+                      np.ascontiguousarray(tau, dtype=float), float(fast.alpha), float(H), float(h_try),
+                      float(eta), float(rtol), float(atol), int(max_steps), float(h_min),
+                      _NEWTON_KAPPA if kappa is None else float(kappa), _ETA_MIN if eta_min is None else float(eta_min),
+                      Jq, Jv, bool(valid))
+
+
+def warm_up(fast, q0) -> None:
+    """Compile (or load from numba's cache) the stepper for this rig's sizes: one tiny step from rest at ``q0``.
+
+    Called when a discrete truth plant is built, so that the compile time
+    falls in the build, not in the timed simulation.
+    """
+    n = len(q0)
+    integrate_interval(fast, q0, np.zeros(n), np.zeros(6), 1e-9, 1e-9, rtol=1e-3, atol=1e-3,
+                       jacobian=(np.empty((n, n)), np.empty((n, n)), False))
