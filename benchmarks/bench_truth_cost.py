@@ -1,39 +1,38 @@
 """Benchmark S2 (benchmarks/README.md): the truth plant's cost against the number of shape functions per link.
 
-The truth plant (FlexibleLoopPlant, legendre basis) at N = 2, 4, 6, 8, 10
-functions per link, with today's integrators beside Drake's implicit ones:
+The truth plant (legendre basis) at N = 2, 4, 6, 8, 10 functions per link,
+the discrete truth plant with its compiled L-stable stepper (the scenario
+files' setting, docs/design.md "The truth plant's integration") beside the
+continuous plant under Drake's integrators (the files' former setting, and
+Drake's implicit radau3):
 
-* S1 (``diagrams/s1_torque_pulse.yaml``, open loop, 2 s): the file's
-  runge_kutta3 at 1e-4 with error control; radau3 at 1e-3 and 1e-4;
-  implicit_euler at 1e-4 and 1e-5; radau3 in fixed 1 ms steps (the sensor
-  period). Wall time (median of ``--repeats`` runs, the variants alternating
-  in this one process; a variant whose run exceeds ``--long-run-s`` is timed
-  once), steps, derivative evaluations, and the payload pose error at the
-  sample times (0.5, 1, 1.5, 2 s) against a reference: the same plant with
+* S1 (``diagrams/s1_torque_pulse.yaml``, open loop, 2 s): wall time
+  (median of ``--repeats`` runs, the variants alternating in this one
+  process; a variant whose run exceeds ``--long-run-s`` is timed once),
+  steps, acceleration evaluations, and the payload pose error at the sample
+  times (0.5, 1, 1.5, 2 s) against a reference: the continuous plant with
   runge_kutta5 at 1e-10, whose own convergence is the difference from
   runge_kutta5 at 5e-11 (halving). The references are kept in
-  ``build/bench/truth_cost_reference.json`` and reused while the scenario,
-  rig and model sources they came from are unchanged (``--fresh-reference``
-  recomputes them; they take about 20 minutes at N = 2..10).
+  ``build/bench/truth_cost_reference.json`` and reused while the manoeuvre
+  and the physics fingerprint (the accelerations at a fixed state, 10
+  digits) are unchanged (``--fresh-reference`` recomputes them: about 5
+  minutes for N = 2..10). The S1 cost ratio N = 10 / N = 2 comes from
+  alternating pairs of runs.
 * L1 (``diagrams/x_translation_c050.yaml``, closed loop, 4 s) on the truth
-  plant with ideal sensors and with the 1 ms sensors: the file's fixed 1 ms
-  runge_kutta3 (refused at N >= 4 by ``check_fixed_step``), radau3 and
-  implicit_euler in fixed 1 ms steps, radau3 with error control at 1e-3,
-  and (1 ms sensors only) runge_kutta3 with error control at 1e-4, the
-  accurate explicit run that tells a divergence of the loop from one of the
-  integrator. Status (ok, refused, or diverged at t), wall time and
-  real-time factor.
+  plant with the 1 ms sensors (the file's discrete plant; the continuous
+  plant with the former fixed 1 ms RK3, refused at N >= 4 by
+  ``check_fixed_step``; radau3 at 1e-3; RK3 at 1e-4, the accurate explicit
+  run that tells a divergence of the loop from one of the integrator) and
+  with ideal sensors (continuous plant only). Status (ok, refused, or
+  diverged at t), wall time and real-time factor.
 * The circle (``diagrams/circle.yaml``, 12 s, 1 ms sensors) at
-  ``--circle-N`` with the fixed-step variants.
-* The cost of one derivative evaluation: the compiled kernel alone
-  (``FastDynamics.accel``) and the whole S1 diagram (``CalcTimeDerivatives``).
+  ``--circle-N``.
+* The cost of one derivative evaluation of the continuous plant: the
+  compiled kernel alone (``FastDynamics.accel``) and the whole S1 diagram.
 
-Drake's implicit integrators form their Jacobian by forward differences of
-the diagram's float derivatives by default (pydrake exposes no way to change
-that scheme); with Jacobian reuse one Jacobian (n + 1 evaluations) serves a
-whole S1 run. ``--profile`` prints the cProfile top 10 of the cheapest S1
-option that meets the pose target at the largest N, and of the cheapest L1
-option that runs with the 1 ms sensors there.
+``--profile`` prints the cProfile top 10 of the cheapest S1 option that
+meets the pose target at the largest N, and of the cheapest L1 option that
+runs with the 1 ms sensors there.
 
 Run: .venv/bin/python benchmarks/bench_truth_cost.py [--N 2 4 6 8 10] [--repeats 3] [--skip-l1] [--profile]
      (or make bench). Writes build/bench/truth_cost.json and build/bench/truth_cost.png.
@@ -59,6 +58,7 @@ from drake_flexloop.experiments.guard import SimulationDiverged, SimulationFaile
 from drake_flexloop.experiments.scenario import find_scenario_file, load_scenario, resolve_model_path
 from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
 from drake_flexloop.model.dynamics_kernel import FastDynamics
+from drake_flexloop.model.kinematics import rigid_inverse_kinematics
 from drake_flexloop.model.modal import modal_analysis
 
 REPO = Path(__file__).resolve().parent.parent
@@ -71,41 +71,46 @@ TARGET_COST_RATIO = 3.0
 TARGET_POSE_ERR_M = 1e-6
 TARGET_RTF = 1.0
 
-#: S1 integrators: name -> IntegratorConfig fields (the first is the scenario file's).
+#: S1 integrators: name -> IntegratorConfig fields of the continuous plant; None: the scenario file's
+#: own settings (the discrete truth plant and its implicit stepper).
 S1_VARIANTS = {
-    "rk3 1e-4 (file)": dict(scheme="runge_kutta3", accuracy=1e-4, max_step_size=0.01, use_error_control=True),
-    "radau3 1e-3": dict(scheme="radau3", accuracy=1e-3, max_step_size=0.01, use_error_control=True),
-    "radau3 1e-4": dict(scheme="radau3", accuracy=1e-4, max_step_size=0.01, use_error_control=True),
-    "implicit_euler 1e-4": dict(scheme="implicit_euler", accuracy=1e-4, max_step_size=0.01, use_error_control=True),
-    "implicit_euler 1e-5": dict(scheme="implicit_euler", accuracy=1e-5, max_step_size=0.01, use_error_control=True),
-    "radau3 fixed 1 ms": dict(scheme="radau3", accuracy=1e-3, max_step_size=1e-3, use_error_control=False),
+    "discrete 5 ms, 5e-5 (file)": None,
+    "rk3 1e-4 (continuous)": dict(scheme="runge_kutta3", accuracy=1e-4, max_step_size=0.01, use_error_control=True),
+    "radau3 1e-4 (continuous)": dict(scheme="radau3", accuracy=1e-4, max_step_size=0.01, use_error_control=True),
 }
 #: The S1 reference and its halving.
 REFERENCE = dict(scheme="runge_kutta5", accuracy=1e-10, max_step_size=0.01, use_error_control=True)
 REFERENCE_HALF = dict(REFERENCE, accuracy=5e-11)
 
-#: Closed-loop integrators (L1, circle): name -> fields; None keeps the scenario file's.
+#: Closed-loop integrators (L1, circle): name -> fields of the continuous plant; None: the file's settings
+#: (with the 1 ms sensors the discrete truth plant; with ideal sensors the continuous plant, the file's RK3).
 LOOP_VARIANTS = {
-    "rk3 fixed 1 ms (file)": None,
-    "radau3 fixed 1 ms": dict(scheme="radau3", max_step_size=1e-3, use_error_control=False),
-    "implicit_euler fixed 1 ms": dict(scheme="implicit_euler", max_step_size=1e-3, use_error_control=False),
-    "radau3 1e-3": dict(scheme="radau3", accuracy=1e-3, max_step_size=1e-3, use_error_control=True),
+    "file (discrete, 1 ms, 1e-3)": None,
+    "rk3 fixed 1 ms (continuous)": dict(scheme="runge_kutta3", max_step_size=1e-3, use_error_control=False),
+    "radau3 1e-3 (continuous)": dict(scheme="radau3", accuracy=1e-3, max_step_size=1e-3, use_error_control=True),
     # accurate explicit integration, the arbiter of whether a divergence is the loop's or the integrator's;
     # with the 1 ms sensors only (with ideal sensors it steps at the fastest mode's period, minutes at N = 10)
-    "rk3 1e-4": dict(scheme="runge_kutta3", accuracy=1e-4, max_step_size=1e-3, use_error_control=True),
+    "rk3 1e-4 (continuous)": dict(scheme="runge_kutta3", accuracy=1e-4, max_step_size=1e-3, use_error_control=True),
 }
-SAMPLED_ONLY = ("rk3 1e-4",)
-CIRCLE_VARIANTS = ("rk3 fixed 1 ms (file)", "radau3 fixed 1 ms", "implicit_euler fixed 1 ms")
+#: Variants run with the sampled sensors only (with ideal sensors the file's variant is the continuous RK3).
+SAMPLED_ONLY = ("rk3 1e-4 (continuous)", "file (discrete, 1 ms, 1e-3)")
+CIRCLE_VARIANTS = ("file (discrete, 1 ms, 1e-3)", "rk3 fixed 1 ms (continuous)")
 
 
 def _log(msg):
     print(msg, file=sys.stderr, flush=True)
 
 
+def _continuous(sc):
+    """The scenario on the continuous truth plant (its integrator), not the discrete one."""
+    return dataclasses.replace(sc, plant_stepper=dataclasses.replace(sc.plant_stepper, time_step=0.0))
+
+
 def _with_integrator(sc, fields):
+    """The scenario on the continuous plant with these integrator fields; None keeps the file's settings."""
     if fields is None:
         return sc
-    return dataclasses.replace(sc, integrator=dataclasses.replace(sc.integrator, **fields))
+    return dataclasses.replace(_continuous(sc), integrator=dataclasses.replace(sc.integrator, **fields))
 
 
 def _run(sc):
@@ -123,9 +128,12 @@ def _run(sc):
         return {"status": status, "message": str(err).splitlines()[0], "sim_time_s": err.time_s,
                 "wall_time_s": wall, "realtime_factor": err.time_s / wall, "build_time_s": built.build_time_s}, None
     s = res.summary
+    ps = s.get("plant_stepper")
+    steps = ps["substeps"] if ps else s["num_steps"]
+    evals = ps["evaluations"] if ps else s["num_derivative_evaluations"]
     return {"status": "ok", "wall_time_s": s["wall_time_s"], "sim_time_s": sc.duration,
             "realtime_factor": s["realtime_factor"], "build_time_s": built.build_time_s,
-            "num_steps": s["num_steps"], "num_derivative_evaluations": s["num_derivative_evaluations"]}, res
+            "num_steps": steps, "num_derivative_evaluations": evals, "plant_stepper": ps}, res
 
 
 def _samples(res):
@@ -137,14 +145,32 @@ def _samples(res):
 # ---------------------------------------------------------------------------
 
 
+def physics_fingerprint(sc) -> str:
+    """The truth plant's accelerations at a fixed state, to 10 significant digits: what a reference depends on.
+
+    Two versions of the code whose compiled kernels agree to round-off give
+    the same fingerprint (so a reference survives a faster kernel); a change
+    of the physics (or of the rig, the basis, N, the damping) changes it.
+    """
+    rig = build_scenario(_continuous(sc)).rig
+    fd = FastDynamics(rig, baumgarte_rate=sc.baumgarte_rate)
+    rng = np.random.default_rng(12345)
+    q = np.zeros(rig.n)
+    q[:6] = rigid_inverse_kinematics(rig, np.asarray(sc.initial_pose, dtype=float))
+    q[6:] = 1e-3 * rng.standard_normal(rig.n_e)
+    qd = 0.1 * rng.standard_normal(rig.n)
+    tau = rng.standard_normal(6)
+    qdd = fd.accel(q, qd, tau)[0]
+    return " ".join(f"{x:.9e}" for x in qdd)
+
+
 def _reference_key(sc) -> str:
-    """A digest of what the reference depends on: scenario, rig file, model and plant sources, settings."""
+    """A digest of what the reference depends on: the manoeuvre, the physics fingerprint, the settings."""
     h = hashlib.sha256()
-    h.update(find_scenario_file("s1_torque_pulse").read_bytes())
-    h.update(Path(resolve_model_path(sc)).read_bytes())
-    for p in sorted((REPO / "drake_flexloop" / "model").glob("*.py")) + [
-            REPO / "drake_flexloop" / "systems" / "flexible_loop_plant.py"]:
-        h.update(p.read_bytes())
+    what = [dataclasses.asdict(sc.torque_pulse), list(sc.initial_pose), sc.duration, list(sc.sample_times),
+            sc.baumgarte_rate, sc.forward_dynamics]
+    h.update(json.dumps(what, sort_keys=True).encode())
+    h.update(physics_fingerprint(sc).encode())
     h.update(json.dumps([sc.modes_per_link, sc.basis, REFERENCE, REFERENCE_HALF], sort_keys=True).encode())
     return h.hexdigest()[:16]
 
@@ -222,7 +248,7 @@ def bench_s1(Ns, repeats, long_run_s, fresh_reference):
 
 
 #: The S1 options whose cost ratio between the smallest and largest N is timed in alternating pairs.
-RATIO_VARIANTS = ("radau3 1e-3", "radau3 1e-4", "radau3 fixed 1 ms")
+RATIO_VARIANTS = ("discrete 5 ms, 5e-5 (file)", "radau3 1e-4 (continuous)")
 
 
 def bench_s1_ratio(lo, hi, pairs):
@@ -301,7 +327,7 @@ def bench_eval_cost(Ns):
     base = apply_overrides(load_scenario("s1_torque_pulse"), basis=BASIS)
     rows = []
     for N in Ns:
-        sc = apply_overrides(base, modes_per_link=N)
+        sc = _continuous(apply_overrides(base, modes_per_link=N))
         built = build_scenario(sc)
         rig = built.rig
         ctx = built.diagram.CreateDefaultContext()
@@ -396,14 +422,14 @@ def print_tables(s1_rows, loop_rows, evals):
         Ns = sorted({r["N"] for r in s1_rows})
         print(f"\nS1, truth plant, {BASIS}: wall time (median), steps, derivative evaluations, payload pose error at 2 s "
               "against runge_kutta5 1e-10 (its halving difference in the last column)")
-        print(f"{'variant':<22} {'N':>3} {'wall (s)':>9} {'/N=2':>6} {'steps':>7} {'evals':>8} {'err 2s (m)':>11} "
+        print(f"{'variant':<27} {'N':>3} {'wall (s)':>9} {'/N=2':>6} {'steps':>7} {'evals':>8} {'err 2s (m)':>11} "
               f"{'err 2s (rad)':>12} {'ref halving (m)':>15}")
         for v in S1_VARIANTS:
             rr = {r["N"]: r for r in s1_rows if r["variant"] == v}
             for N in Ns:
                 r = rr[N]
                 ratio = r["wall_time_s_median"] / rr[Ns[0]]["wall_time_s_median"]
-                print(f"{v:<22} {N:3d} {r['wall_time_s_median']:9.3f} {ratio:6.2f} {r['num_steps']:7d} "
+                print(f"{v:<27} {N:3d} {r['wall_time_s_median']:9.3f} {ratio:6.2f} {r['num_steps']:7d} "
                       f"{r['num_derivative_evaluations']:8d} {r['pose_error_2s_m']:11.1e} {r['pose_error_2s_rad']:12.1e} "
                       f"{r['reference_halving_2s_m']:15.1e}")
     for name in ("x_translation_c050", "circle"):
@@ -411,14 +437,14 @@ def print_tables(s1_rows, loop_rows, evals):
         if not rr:
             continue
         print(f"\n{name}, truth plant, {BASIS}: status, wall time, real-time factor")
-        print(f"{'variant':<26} {'N':>3} {'sensors':<8} {'status':<9} {'wall (s)':>9} {'RTF':>7} {'steps':>7} {'evals':>8}")
+        print(f"{'variant':<28} {'N':>3} {'sensors':<8} {'status':<9} {'wall (s)':>9} {'RTF':>7} {'steps':>7} {'evals':>8}")
         for r in rr:
             if r["status"] == "refused":
-                print(f"{r['variant']:<26} {r['N']:3d} {r['sensors']:<8} refused   ({r['message'][:70]}...)")
+                print(f"{r['variant']:<28} {r['N']:3d} {r['sensors']:<8} refused   ({r['message'][:70]}...)")
                 continue
             extra = (f"{r['num_steps']:7d} {r['num_derivative_evaluations']:8d}" if r["status"] == "ok"
                      else f"  {r['message'][:60]}")
-            print(f"{r['variant']:<26} {r['N']:3d} {r['sensors']:<8} {r['status']:<9} {r['wall_time_s']:9.2f} "
+            print(f"{r['variant']:<28} {r['N']:3d} {r['sensors']:<8} {r['status']:<9} {r['wall_time_s']:9.2f} "
                   f"{r['realtime_factor']:7.3f} {extra}")
 
 

@@ -30,5 +30,13 @@ duration: 4.0       # s
 # inside RK3's stability limit sqrt(3). Encoder quantisation makes runs differ
 # at the 1 mm level whatever the tolerance (benchmarks/bench_l1_line.py).
 integrator: {scheme: runge_kutta3, accuracy: 1.0e-3, max_step_size: 1.0e-3, use_error_control: false}
+# With plant: truth (and the sampled sensors) the truth plant steps itself at
+# the 1 ms sample period with its L-stable implicit integrator (docs/design.md,
+# "The truth plant's integration"), so any modes_per_link from 2 to 10 runs as
+# it is. At 1e-3 the deterministic loop (noise off, 2^40-count encoders, N = 2)
+# stays within 3e-6 m of an accurate explicit run over L1's 4 s (3e-4: 1e-7 m
+# at 15 % more cost), a thousand times below the quantised loop's run-to-run
+# spread (docs/design.md, "Sampled runs are reproducible only bit for bit").
+plant_stepper: {time_step: 1.0e-3, accuracy: 1.0e-3}
 log_period: 0.005
 sample_times: [0.5, 1.0, 1.5, 2.0, 3.0, 4.0]
