@@ -213,8 +213,9 @@ class LinearisedPlant:
 def linearize_plant(rig: Rig, plant: str = "truth", *, rho=None) -> LinearisedPlant:
     """Drake's Linearize of the plant at rest: input tau, output y = [theta, theta_dot, q_e, q_e_dot].
 
-    The torque lag and the viscous friction the rig's ``actuators`` switch on
-    are part of it (the command is the actuators' input); the Coulomb friction
+    The rig's structural damping (``flexibility.damping``, docs/model.md
+    section 11), the torque lag and the viscous friction the rig's
+    ``actuators`` switch on are part of it (the command is the actuators' input); the Coulomb friction
     is not linear and is left out: the plant linearised, and the result's
     ``rig``, is then a copy of ``rig`` with ``coulomb_friction`` zero
     (``coulomb_omitted``).
@@ -226,7 +227,7 @@ def linearize_plant(rig: Rig, plant: str = "truth", *, rho=None) -> LinearisedPl
         rig = dataclasses.replace(rig, params=dataclasses.replace(rig.params, actuators=act))
     sizes, _, _ = _meas(rig)
     b = DiagramBuilder()
-    p = add_plant(b, rig, plant)
+    p = add_plant(b, rig, plant, damping=rig.params.flexibility.structural_damping())
     mux = b.AddSystem(Multiplexer([k for _, k in sizes]))
     for i, (name, _) in enumerate(sizes):
         b.Connect(p.GetOutputPort(name), mux.get_input_port(i))

@@ -327,7 +327,8 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None) -> 
         ctl = b.AddNamedSystem("controller", system)
         c = sc.controller
         fb = add_feedback(b, rig, ctl, mu=c.mu, C1=c.C1, sensors=sc.sensors, estimator=sc.estimator,
-                          references=source, seed=sc.seed, noise=sc.noise, torque_hold=not discrete)
+                          references=source, seed=sc.seed, noise=sc.noise, torque_hold=not discrete,
+                          plant_strains=discrete and rig.params.sensors.gauge_filter_cutoff is not None)
         fb.connect_plant(b, plant)
         estimator, sensors, built_hold = fb.estimator, fb.sensors, fb.hold
         loggers["rho_d"] = LogVectorOutput(source.GetOutputPort("rho_d"), b, period)

@@ -187,8 +187,16 @@ def _scaled_max(dx, ref0, ref1, rtol, atol):
 def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
                Kee, Dee, Im, j1, j6, xP, LP, q0, v0, tau, alpha, H, h_try, eta_in, rtol, atol, max_steps, h_min,
-               kappa, eta_min, Jq, Jv, jac_valid):
+               kappa, eta_min, Jq, Jv, jac_valid, Af, Bf, z0, z_atol):
     n = q0.shape[0]
+    mz = z0.shape[0]
+    z = z0.copy()
+    Qs = np.empty((3, n))
+    Fz = np.empty((3, mz))
+    Wz = np.empty((mz, mz))
+    pivz = np.empty(mz, dtype=np.int64)
+    Zi = np.empty(mz)
+    ezf = np.empty(mz)
     eta = max(eta_in, eta_min)
     g = SDIRK_GAMMA
     a = SDIRK_A
@@ -216,7 +224,7 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     h_next = h_try
     while t < H * (1.0 - 1e-12):
         if steps + rejects >= max_steps:
-            return q, v, h_next, eta, steps, evals, rejects, fresh, STATUS_TOO_MANY_STEPS
+            return q, v, z, h_next, eta, steps, evals, rejects, fresh, STATUS_TOO_MANY_STEPS
         last = False
         h_prop = h
         if t + h >= H * (1.0 - 1e-12):
@@ -301,11 +309,12 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                 break
             Vs[i] = V
             As[i] = (V - vt) / hg
+            Qs[i] = qt + hg * V
         if not ok:
             rejects += 1
             h *= 0.25
             if h < h_min:
-                return q, v, h, eta, steps, evals, rejects, fresh, STATUS_STEP_TOO_SMALL
+                return q, v, z, h, eta, steps, evals, rejects, fresh, STATUS_STEP_TOO_SMALL
             continue
         # stiffly accurate: the last stage is the new state
         q1 = q.copy()
@@ -322,14 +331,36 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
         _lu_solve(W, piv, ev + hg * (Jq @ eq), fv)
         fq = eq + hg * fv
         err = max(_scaled_max(fq, q, q1, rtol, atol), _scaled_max(fv, v, v1, rtol, atol))
+        z1 = z.copy()
+        if mz > 0:
+            # the linear filter dz/dt = Af z + Bf q_e, driven by the stages' q_e (one-way coupled):
+            # the same SDIRK stages, each a linear solve with I - h gamma Af
+            for r in range(mz):
+                for c in range(mz):
+                    Wz[r, c] = -hg * Af[r, c]
+                Wz[r, r] += 1.0
+            _lu_factor(Wz, pivz)
+            for i in range(3):
+                zt = z.copy()
+                for j in range(i):
+                    zt += h * a[i, j] * Fz[j]
+                _lu_solve(Wz, pivz, zt + hg * (Bf @ Qs[i][6:]), Zi)
+                Fz[i] = (Zi - zt) / hg
+            ez = np.zeros(mz)
+            for j in range(3):
+                z1 += h * a[2, j] * Fz[j]
+                ez += h * e_w[j] * Fz[j]
+            _lu_solve(Wz, pivz, ez, ezf)
+            err = max(err, _scaled_max(ezf, z, z1, rtol, z_atol))
         if not math.isfinite(err):
-            return q, v, h, eta, steps, evals, rejects, fresh, STATUS_NOT_FINITE
+            return q, v, z, h, eta, steps, evals, rejects, fresh, STATUS_NOT_FINITE
         fac = 0.9 * (max(err, 1e-10)) ** (-1.0 / 3.0)
         fac = min(4.0, max(0.2, fac))
         if err <= 1.0:
             t += h
             q = q1
             v = v1
+            z = z1
             steps += 1
             A2p[:] = As[1]
             A3p[:] = As[2]
@@ -345,13 +376,13 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
             rejects += 1
             h = h * fac
             if h < h_min:
-                return q, v, h, eta, steps, evals, rejects, fresh, STATUS_STEP_TOO_SMALL
-    return q, v, h_next, eta, steps, evals, rejects, fresh, STATUS_OK
+                return q, v, z, h, eta, steps, evals, rejects, fresh, STATUS_STEP_TOO_SMALL
+    return q, v, z, h_next, eta, steps, evals, rejects, fresh, STATUS_OK
 
 
 def integrate_interval(fast, q0, v0, tau, H: float, h_try: float, *, rtol: float, atol: float, eta: float = 1.0,
                        max_steps: int = 100_000, h_min: float = 1e-12, kappa: float | None = None,
-                       eta_min: float | None = None, jacobian=None):
+                       eta_min: float | None = None, jacobian=None, output_filter=None):
     """Integrate the truth dynamics over an interval of H seconds with the torque ``tau`` (6, N m) held.
 
     ``fast`` is the :class:`~drake_flexloop.model.dynamics_kernel.FastDynamics`
@@ -366,6 +397,12 @@ def integrate_interval(fast, q0, v0, tau, H: float, h_try: float, *, rtol: float
     h_next, eta, steps, evaluations, rejected, jacobians, status)``:
     ``jacobians`` the number of Jacobians formed, ``status`` one of the
     ``STATUS_*`` codes (0: reached H).
+
+    ``output_filter``: an optional ``(A_f, B_f, z0, z_atol)``, a linear
+    filter ``dz/dt = A_f z + B_f q_e`` driven by the elastic coordinates
+    (the strain-gauge amplifiers), integrated by the same stages (each a
+    linear solve) and under the same error control with absolute tolerance
+    ``z_atol``; then the state at H comes first: ``(z, q, qdot, ...)``.
     """
     if not HAVE_NUMBA:  # pragma: no cover - the stepper needs the compiled kernel
         raise RuntimeError("the implicit truth-plant stepper needs numba (pip install numba)")
@@ -375,11 +412,18 @@ def integrate_interval(fast, q0, v0, tau, H: float, h_try: float, *, rtol: float
         Jq, Jv, valid = np.empty((n, n)), np.empty((n, n)), False
     else:
         Jq, Jv, valid = jacobian
-    return _integrate(*args, np.ascontiguousarray(q0, dtype=float), np.ascontiguousarray(v0, dtype=float),
+    if output_filter is None:
+        Af, Bf, z0, z_atol = np.zeros((0, 0)), np.zeros((0, max(n - 6, 0))), np.zeros(0), 1.0
+    else:
+        Af, Bf, z0, z_atol = output_filter
+    out = _integrate(*args, np.ascontiguousarray(q0, dtype=float), np.ascontiguousarray(v0, dtype=float),
                       np.ascontiguousarray(tau, dtype=float), float(fast.alpha), float(H), float(h_try),
                       float(eta), float(rtol), float(atol), int(max_steps), float(h_min),
                       _NEWTON_KAPPA if kappa is None else float(kappa), _ETA_MIN if eta_min is None else float(eta_min),
-                      Jq, Jv, bool(valid))
+                      Jq, Jv, bool(valid), np.ascontiguousarray(Af, dtype=float), np.ascontiguousarray(Bf, dtype=float),
+                      np.ascontiguousarray(z0, dtype=float), float(z_atol))
+    q, v, z = out[0], out[1], out[2]
+    return (z, q, v) + tuple(out[3:]) if output_filter is not None else (q, v) + tuple(out[3:])
 
 
 def warm_up(fast, q0) -> None:

@@ -129,9 +129,11 @@ def add_plant(builder: DiagramBuilder, rig: Rig, plant: str, *, mass_matrix: str
         Truth plant only: 0 (the default) adds the continuous
         :class:`FlexibleLoopPlant`; > 0 the :class:`DiscreteFlexibleLoopPlant`
         stepping every ``time_step`` s with its implicit integrator at
-        ``accuracy``. It samples its own torque, so the rig's torque lag,
-        joint friction and gauge filter (continuous systems beside the plant)
-        are refused with it.
+        ``accuracy``. It samples its own torque, so the rig's torque lag and
+        joint friction (continuous systems beside the plant) are refused
+        with it; the gauge amplifiers' filter, if on, it integrates itself
+        (outputs ``strain``, ``strain_rate``; :func:`add_feedback` with
+        ``plant_strains=True``).
     """
     _choice("plant", plant, PLANTS)
     kw = {} if baumgarte_rate is None else {"baumgarte_rate": baumgarte_rate}
@@ -141,7 +143,8 @@ def add_plant(builder: DiagramBuilder, rig: Rig, plant: str, *, mass_matrix: str
             raise ValueError(f"forward_dynamics = {forward_dynamics!r} with the discrete truth plant (time step "
                              f"{time_step} s); valid: 'lilly_orin' (the null-space form runs on the continuous plant)")
         system = DiscreteFlexibleLoopPlant(rig, time_step, accuracy=accuracy, damping_ratio=damping_ratio,
-                                           damping=damping, **kw)
+                                           damping=damping, gauge_filter=rig.params.sensors.gauge_filter_cutoff
+                                           is not None, **kw)
     elif plant == "truth":
         system = FlexibleLoopPlant(rig, forward_dynamics, damping_ratio=damping_ratio, damping=damping, **kw)
     else:
@@ -154,22 +157,21 @@ def add_plant(builder: DiagramBuilder, rig: Rig, plant: str, *, mass_matrix: str
 def check_discrete_plant_physics(rig: Rig) -> None:
     """Raise ValueError if the rig has physics the discrete truth plant cannot sample.
 
-    The torque loop's lag, the joint friction and the gauge amplifier's
-    filter are continuous systems between the plant and the controller; the
-    discrete plant reads its torque once per step, so it would hold a lagged
-    torque or a friction torque computed from the held rates, and feed the
-    filter a staircase.
+    The torque loop's lag and the joint friction are continuous systems
+    between the controller and the plant; the discrete plant reads its
+    torque once per step, so it would hold a lagged torque, or a friction
+    torque computed from the held rates. (The gauge amplifiers' filter it
+    integrates itself.)
     """
     a = rig.params.actuators
     s = rig.params.sensors
     for name, value in (("actuators.torque_loop_bandwidth", a.torque_loop_bandwidth),
                         ("actuators.viscous_friction", getattr(a, "viscous_friction", None)),
-                        ("actuators.coulomb_friction", getattr(a, "coulomb_friction", None)),
-                        ("sensors.gauge_filter_cutoff", s.gauge_filter_cutoff)):
+                        ("actuators.coulomb_friction", getattr(a, "coulomb_friction", None))):
         if value is not None and not (isinstance(value, (tuple, list)) and not any(value)):
             raise ValueError(
                 f"{name} = {value!r} with the discrete truth plant: it samples its torque once per time step and "
-                "cannot integrate a continuous lag, friction or filter beside it; valid: null, or "
+                "cannot integrate a continuous lag or friction beside it; valid: null (zero friction), or "
                 "plant_stepper.time_step: 0 (the continuous truth plant, integrated by Drake)")
 
 
@@ -290,7 +292,8 @@ def _names(system):
 
 def add_feedback(builder: DiagramBuilder, rig: Rig, controller, *, mu: float, C1: float,
                  sensors: str = "ideal", estimator: str = "gauges", references=None,
-                 seed: int = 0, noise: bool = True, torque_hold: bool = True) -> Feedback:
+                 seed: int = 0, noise: bool = True, torque_hold: bool = True,
+                 plant_strains: bool = False) -> Feedback:
     """Add sensors and estimator, and feed every input of ``controller`` by name (module docstring).
 
     Parameters
@@ -314,6 +317,10 @@ def add_feedback(builder: DiagramBuilder, rig: Rig, controller, *, mu: float, C1
         With sampled sensors, add the ``ZeroOrderHold`` on the torque (True);
         False when the plant samples its torque itself at the sensor period
         (:class:`DiscreteFlexibleLoopPlant`).
+    plant_strains : bool
+        The plant integrates the gauge amplifiers' filter itself and offers
+        ``strain`` (and ``strain_rate``): no :class:`GaugeFilter` is added and
+        the sampled sensors read the plant's ``strain``.
 
     Raises
     ------
@@ -331,7 +338,9 @@ def add_feedback(builder: DiagramBuilder, rig: Rig, controller, *, mu: float, C1
     measured = None
     if estimator == "gauges":
         est = builder.AddNamedSystem("estimator", MuTipEstimator(rig, mu=mu, C1=C1, sensors=rig.params.sensors))
-        gauge_filter = gauge_filter_from_params(rig)
+        gauge_filter = None if plant_strains else gauge_filter_from_params(rig)
+        if plant_strains:
+            plant_inputs["strain"] = []
         if gauge_filter is not None:
             gauge_filter = builder.AddNamedSystem("gauge_filter", gauge_filter)
             plant_inputs["q_e"].append(gauge_filter.GetInputPort("q_e"))
@@ -340,8 +349,8 @@ def add_feedback(builder: DiagramBuilder, rig: Rig, controller, *, mu: float, C1
             wired = PLANT_SIGNALS
         else:
             sens = add_sensor_model(builder, rig, rig.params.sensors, seed=seed, noise=noise,
-                                    strain_input=gauge_filter is not None)
-            wired = ("theta",) if gauge_filter is not None else ("theta", "q_e")
+                                    strain_input=gauge_filter is not None or plant_strains)
+            wired = ("theta", "strain") if plant_strains else ("theta",) if gauge_filter is not None else ("theta", "q_e")
             if gauge_filter is not None:
                 builder.Connect(gauge_filter.GetOutputPort("strain"), sens.GetInputPort("strain"))
         for name in wired:

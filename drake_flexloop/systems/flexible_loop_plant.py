@@ -174,6 +174,35 @@ _STATUS_TEXT = {
 
 #: Time steps one approximate Jacobian of the discrete truth plant serves (docs/design.md).
 JACOBIAN_MAX_AGE = 10
+#: Strain (dimensionless) against which the gauge amplifiers' integration error is measured: the
+#: order of the largest strains of the experiments (tip deflections of 20 mm on the 0.4 m links).
+GAUGE_STRAIN_SCALE = 1.0e-3
+
+
+def _gauge_filter_matrices(rig):
+    """(A_f, B_f) of the strain-gauge amplifiers, dz/dt = A_f z + B_f q_e (docs/model.md section 17); None if off.
+
+    Order 1: z = y (6), dy/dt = omega (S q_e - y). Order 2: z = [y, dy/dt]
+    (12), d2y/dt2 = omega^2 (S q_e - y) - 2 zeta omega dy/dt; the ADC reads y.
+    The same filter as :class:`~drake_flexloop.systems.gauge_filter.GaugeFilter`.
+    """
+    from drake_flexloop.systems.sensor_model import gauge_strain_matrix
+
+    s = rig.params.sensors
+    if s.gauge_filter_cutoff is None:
+        return None
+    S = gauge_strain_matrix(rig, s)
+    w = 2.0 * math.pi * float(s.gauge_filter_cutoff)
+    if s.gauge_filter_order == 1:
+        return -w * np.eye(6), w * S
+    z = float(s.gauge_filter_damping)
+    Af = np.zeros((12, 12))
+    Af[:6, 6:] = np.eye(6)
+    Af[6:, :6] = -w * w * np.eye(6)
+    Af[6:, 6:] = -2.0 * z * w * np.eye(6)
+    Bf = np.zeros((12, S.shape[1]))
+    Bf[6:] = w * w * S
+    return Af, Bf
 
 
 class DiscreteFlexibleLoopPlant(LeafSystem):
@@ -211,7 +240,7 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
     """
 
     def __init__(self, rig, time_step: float, *, accuracy: float = 1.0e-4, baumgarte_rate=DEFAULT_BAUMGARTE_RATE,
-                 damping_ratio=0.0, damping=None, max_substeps: int = 100_000):
+                 damping_ratio=0.0, damping=None, max_substeps: int = 100_000, gauge_filter: bool = False):
         LeafSystem.__init__(self)
         if not (isinstance(time_step, (int, float)) and math.isfinite(time_step) and time_step > 0):
             raise ValueError(f"time_step = {time_step!r} is out of range; valid: (0, inf) s")
@@ -236,6 +265,12 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         self._xs_index = self.DeclareDiscreteState(4 * n)
         self._meta_index = self.DeclareDiscreteState(np.array([0.0, self._h / 4.0, 1.0, 0.0, 0.0, 0.0, 0.0, -1.0]))
         self._jac_index = self.DeclareDiscreteState(2 * n * n)
+        self._filter = _gauge_filter_matrices(rig) if gauge_filter else None
+        if gauge_filter and self._filter is None:
+            raise ValueError("gauge_filter = True but sensors.gauge_filter_cutoff is null; valid: a cutoff in Hz")
+        if self._filter is not None:
+            self._mz = self._filter[0].shape[0]
+            self._z_index = self.DeclareDiscreteState(2 * self._mz)
         self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._step)
         deps = {self.xd_ticket(), self.time_ticket()}
         ne = rig.n_e
@@ -250,6 +285,10 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         self.DeclareVectorOutputPort("state", 2 * n, lambda c, o: o.SetFromVector(self._x(c)), prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("closure_error", 3, self._calc_closure_error, prerequisites_of_calc=deps)
         self.DeclareVectorOutputPort("energy", 1, self._calc_energy, prerequisites_of_calc=deps)
+        if self._filter is not None:
+            self.DeclareVectorOutputPort("strain", 6, lambda c, o: o.SetFromVector(self._z(c)[:6]),
+                                         prerequisites_of_calc=deps)
+            self.DeclareVectorOutputPort("strain_rate", 6, self._calc_strain_rate, prerequisites_of_calc=deps)
 
     @property
     def time_step(self) -> float:
@@ -269,6 +308,18 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         if context.get_time() >= t_next - 1e-9 * self._h:
             return xs[m:]
         return xs[:m]
+
+    def _z(self, context):
+        """The held gauge-amplifier state, selected as :meth:`_x` selects the plant state."""
+        zs = context.get_discrete_state(self._z_index).value()
+        t_next = context.get_discrete_state(self._meta_index).value()[0]
+        if context.get_time() >= t_next - 1e-9 * self._h:
+            return zs[self._mz:]
+        return zs[: self._mz]
+
+    def _calc_strain_rate(self, context, output):
+        Af, Bf = self._filter[0], self._filter[1]
+        output.SetFromVector((Af @ self._z(context) + Bf @ self._x(context)[6: self._n])[:6])
 
     def _calc_closure_error(self, context, output):
         r1, r2 = payload_poses(self._rig, self._x(context)[: self._n])
@@ -292,10 +343,17 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         t = context.get_time()
         if not np.all(np.isfinite(tau)):
             raise TruthPlantStepFailed(f"the truth plant's torque input is not finite at t = {t:.4f} s: {tau}")
-        q, v, h_next, eta, steps, evals, rejects, fresh, status = implicit_stepper.integrate_interval(
-            self._fast, x0[:n], x0[n:], tau, self._h, float(meta[1]), rtol=self._accuracy, atol=self._accuracy,
-            eta=float(meta[2]), max_steps=self._max_substeps,
-            jacobian=(jac[0], jac[1], 0 <= age < JACOBIAN_MAX_AGE))
+        kw = dict(rtol=self._accuracy, atol=self._accuracy, eta=float(meta[2]), max_steps=self._max_substeps,
+                  jacobian=(jac[0], jac[1], 0 <= age < JACOBIAN_MAX_AGE))
+        if self._filter is not None:
+            zs = context.get_discrete_state(self._z_index).value()
+            z0 = zs[self._mz:]
+            kw["output_filter"] = (self._filter[0], self._filter[1], z0, self._accuracy * GAUGE_STRAIN_SCALE)
+            z, q, v, h_next, eta, steps, evals, rejects, fresh, status = implicit_stepper.integrate_interval(
+                self._fast, x0[:n], x0[n:], tau, self._h, float(meta[1]), **kw)
+        else:
+            q, v, h_next, eta, steps, evals, rejects, fresh, status = implicit_stepper.integrate_interval(
+                self._fast, x0[:n], x0[n:], tau, self._h, float(meta[1]), **kw)
         if status != implicit_stepper.STATUS_OK:
             why = _STATUS_TEXT[status].format(max_steps=self._max_substeps)
             raise TruthPlantStepFailed(f"the truth plant's implicit integrator failed on the step from t = {t:.4f} s: "
@@ -310,6 +368,8 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
              meta[6] + fresh, 0.0 if fresh else age + 1.0])
         if fresh:
             discrete_state.get_mutable_vector(self._jac_index).SetFromVector(jac.ravel())
+        if self._filter is not None:
+            discrete_state.get_mutable_vector(self._z_index).SetFromVector(np.concatenate([z0, z]))
 
     def stepper_counts(self, context) -> dict:
         """The integrator's counters since the start: substeps, acceleration evaluations, rejected substeps."""

@@ -257,3 +257,24 @@ def test_coulomb_friction_is_left_out(rig_params):
     assert with_c.coulomb_omitted and not without.coulomb_omitted
     assert not any(with_c.rig.params.actuators.coulomb_friction)
     np.testing.assert_array_equal(with_c.ss.A, without.ss.A)
+
+
+def test_linearised_plant_carries_the_rigs_structural_damping():
+    """A rig with flexibility.damping ratio 2 % linearises to the undamped rig with zeta_s = 0.02 added.
+
+    Two routes to the same modal damping at the reference pose: the plant's
+    D_ee (docs/model.md section 11) inside ``linearize_plant``, and
+    ``closed_loop``'s own ``zeta_s`` on the undamped plant. They agree to
+    1e-6 relative (the modal problems are the same up to round-off); a
+    linearisation that dropped the rig's damping differs by the whole
+    damping (|d lambda| ~ 2 % of the largest |lambda|).
+    """
+    from drake_flexloop.model.params import StructuralDamping, load_rig
+
+    p = load_rig()
+    undamped = build_rig(p, modes_per_link=2, basis="legendre")
+    damped = build_rig(dataclasses.replace(p, flexibility=dataclasses.replace(
+        p.flexibility, damping=StructuralDamping(model="ratio", ratio=0.02))), modes_per_link=2, basis="legendre")
+    a = np.sort_complex(closed_loop(linearize_plant(undamped), mu=0.8, C1=0.5, zeta_s=0.02).eigenvalues)
+    b = np.sort_complex(closed_loop(linearize_plant(damped), mu=0.8, C1=0.5).eigenvalues)
+    assert np.abs(a - b).max() < 1e-6 * np.abs(a).max()

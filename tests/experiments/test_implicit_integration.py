@@ -176,3 +176,29 @@ def test_continuous_and_discrete_plants_share_the_outputs():
     assert names(a) == names(b)
     assert [a.get_output_port(i).size() for i in range(a.num_output_ports())] == \
         [b.get_output_port(i).size() for i in range(b.num_output_ports())]
+
+
+def test_discrete_plant_integrates_the_gauge_amplifiers(fine_l1):
+    """With the gauge filter on (2nd order, 200 Hz) the discrete plant's own amplifier states reproduce GaugeFilter.
+
+    The continuous plant behind the torque hold feeds :class:`GaugeFilter`
+    (RK3 at 1e-9); the discrete plant integrates the same filter in its
+    stepper (accuracy 1e-5) and the sensors read its ``strain``. Both are the
+    same sampled-data loop, so the paths agree to 1e-7 m as without the
+    filter; reading the unfiltered strains instead moves them by 1e-4 m.
+    """
+    sc, rig = fine_l1
+    sc = apply_overrides(sc, duration=0.5)
+    p = dataclasses.replace(rig.params, sensors=dataclasses.replace(rig.params.sensors, gauge_filter_cutoff=200.0,
+                                                                    gauge_filter_order=2))
+    rig_f = build_rig(p, modes_per_link=2, basis="legendre")
+    cont = _continuous(sc, scheme="runge_kutta3", accuracy=1e-9, use_error_control=True, max_step_size=1e-3)
+    built_c = build_scenario(cont, rig=rig_f)
+    assert built_c.diagram.HasSubsystemNamed("gauge_filter")
+    ref = run_scenario(cont, built=built_c)
+    disc = dataclasses.replace(sc, plant_stepper=PlantStepperConfig(time_step=1e-3, accuracy=1e-5))
+    built = build_scenario(disc, rig=rig_f)
+    assert not built.diagram.HasSubsystemNamed("gauge_filter") and built.plant.HasOutputPort("strain")
+    res = run_scenario(disc, built=built)
+    d = np.abs(res.signals["rho"] - ref.signals["rho"])
+    assert d[:, :2].max() < 1e-7, d.max(axis=0)
