@@ -433,7 +433,7 @@ def _lilly_orin_kernel(M, f, J, Jdv, g, gdot, alpha):
     rhs[:, 0] = f
     rhs[:, 1:] = J.T
     X = _chol_solve(L, rhs)
-    qdd_op = X[:, 0]
+    qdd_op = np.ascontiguousarray(X[:, 0])
     MinvJt = np.ascontiguousarray(X[:, 1:])
     rhodd = J @ qdd_op + Jdv + 2.0 * alpha * gdot + alpha * alpha * g
     lam = -(_inv3(J @ MinvJt) @ rhodd)

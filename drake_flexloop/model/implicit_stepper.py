@@ -141,7 +141,7 @@ def _accel_and_jacobian(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_c
     rhs[:, 0] = f
     rhs[:, 1:] = Jc.T
     X = _chol_solve(L, rhs)
-    qdd_op = X[:, 0]
+    qdd_op = np.ascontiguousarray(X[:, 0])
     MinvJt = np.ascontiguousarray(X[:, 1:])
     S = Jc @ MinvJt
     Sinv = _inv3(S)
