@@ -392,6 +392,8 @@ def figure(s1_rows, loop_rows, path):
         for i, v in enumerate(LOOP_VARIANTS):
             rr = [r for r in loop_rows if r["scenario"] == "x_translation_c050" and r["sensors"] == sensors
                   and r["variant"] == v]
+            if not rr:
+                continue  # not run with these sensors
             ok = [r for r in rr if r["status"] == "ok"]
             label = v
             for status in ("refused", "diverged", "failed"):
