@@ -89,6 +89,19 @@ def test_discrete_plant_agrees_with_rk5_on_s1(s1, s1_rk5):
     assert dl[:, :2].max() < 1e-7, dl.max(axis=0)
 
 
+def test_substeps_do_not_follow_the_fastest_mode(s1):
+    """S1 from its file at N = 6 takes at most twice the substeps of N = 2 (the fastest mode: 78 Hz -> 2751 Hz).
+
+    With the stiffness in the Newton iteration matrix the substep is set by
+    the accuracy on the slow motion, whatever N. Without it the iterations
+    diverge once (h gamma omega_max)^2 > 1, so the substeps must fall below
+    1 / (gamma omega_max) = 1.3e-4 s at N = 6: more than 15000 of them in
+    2 s, against about 1200 at N = 2.
+    """
+    counts = {N: run_scenario(apply_overrides(s1, modes_per_link=N)).summary["plant_stepper"] for N in (2, 6)}
+    assert counts[6]["substeps"] <= 2 * counts[2]["substeps"], counts
+
+
 def test_file_settings_stay_near_rk5_on_s1(s1, s1_rk5):
     """The S1 file's own stepper settings (5 ms, 5e-5) are within 1e-6 m of RK5 (the issue's target for the file at any N)."""
     res = run_scenario(s1)
@@ -115,7 +128,7 @@ def test_discrete_plant_reproduces_the_held_continuous_loop(fine_l1):
     RK3 at 1e-9 with steps of at most 1 ms, the discrete one by its own
     stepper. The loop is stable, so local errors of 1e-5 (scaled) per
     substep do not grow. A discrete plant that read its torque one sample
-    late (or early) differs at the 1e-4 m level within 0.1 s.
+    late (behind a second hold) differs by 5e-6 m at 0.1 s and 1.6e-4 m at 1 s.
     """
     sc, rig = fine_l1
     cont = _continuous(sc, scheme="runge_kutta3", accuracy=1e-9, use_error_control=True, max_step_size=1e-3)
