@@ -1257,11 +1257,14 @@ def _write_simulation_figures(result, sc, outset) -> list[str]:
 
 def _simulation_text(summary: dict[str, Any]) -> str:
     """A few human-readable lines of a run's summary (``simulate`` without --json)."""
+    open_loop = summary.get("estimator") is None  # the torque pulse: no sensors, no estimator
+    stepper = summary.get("plant_stepper")
     lines = [
-        f"{PROG} simulate: {summary['scenario']}, {summary['plant']} plant, {summary['sensors']} sensors"
-        f"{'' if summary['noise'] else ' (no noise)'}"
-        f"{'' if summary.get('estimator') is None else ', ' + summary['estimator'] + ' estimator'}"
-        f", {summary['modes_per_link']} modes per link",
+        f"{PROG} simulate: {summary['scenario']}, {summary['plant']} plant"
+        + (f" (discrete, {1e3 * stepper['time_step_s']:g} ms steps)" if stepper else "")
+        + (", open loop" if open_loop else f", {summary['sensors']} sensors"
+           f"{'' if summary['noise'] else ' (no noise)'}, {summary['estimator']} estimator")
+        + f", {summary['modes_per_link']} modes per link",
     ]
     if "rms_error_m" in summary:
         lines.append(
