@@ -129,6 +129,7 @@ def make_inputs(w: Path) -> None:
         "sc_euler.yaml": _pulse_scenario(
             ("integrator: {scheme: runge_kutta3, accuracy: 1.0e-4, max_step_size: 0.01}",
              "integrator: {scheme: explicit_euler, accuracy: 1.0e-4, max_step_size: 0.01, use_error_control: false}"),
+            ("plant_stepper: {time_step: 0.005, accuracy: 5.0e-5}", "plant_stepper: {time_step: 0.0}"),
         ),
         # other files
         "afile": "not a folder\n",

@@ -344,7 +344,11 @@ def test_defaults_off_leave_a_short_line_run_bit_identical(rig_params):
     from drake_flexloop.experiments.scenario import load_scenario
     from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
 
-    sc = apply_overrides(load_scenario("x_translation_c050"), duration=0.05, plant="truth")
+    from drake_flexloop.experiments.scenario import PlantStepperConfig
+
+    # the continuous truth plant behind the torque hold (the file's discrete plant is checked apart)
+    sc = dataclasses.replace(apply_overrides(load_scenario("x_translation_c050"), duration=0.05, plant="truth"),
+                    plant_stepper=PlantStepperConfig(time_step=0.0))
     runs = []
     for params in (rig_params, load_rig_from_string(_old_model_text())):
         rig = build_rig(params, modes_per_link=sc.modes_per_link, basis=sc.basis)
