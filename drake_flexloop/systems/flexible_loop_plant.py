@@ -232,11 +232,14 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
     sample time, the integrator's next substep (s) and Newton contraction
     estimate, its counters since the start, and the age in steps of the
     Jacobian in group 2, ``[J_q, J_v]`` (2 n^2), which serves
-    :data:`JACOBIAN_MAX_AGE` steps unless the iterations fail).
+    :data:`JACOBIAN_MAX_AGE` steps unless the iterations fail); with the
+    gauge filter, group 3 its states ``[z_k, z_k+1]``.
 
     Parameters: ``rig``; ``time_step`` (s, > 0); ``accuracy`` (in (0, 0.1));
     ``baumgarte_rate`` (1/s); ``damping_ratio`` or ``damping`` as for
-    :class:`FlexibleLoopPlant`; ``max_substeps`` per time step.
+    :class:`FlexibleLoopPlant`; ``max_substeps`` per time step;
+    ``gauge_filter``: integrate the strain-gauge amplifiers' filter of
+    ``rig.params.sensors`` (outputs ``strain``, ``strain_rate``).
     """
 
     def __init__(self, rig, time_step: float, *, accuracy: float = 1.0e-4, baumgarte_rate=DEFAULT_BAUMGARTE_RATE,
