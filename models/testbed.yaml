@@ -137,6 +137,7 @@ sensors:
   adc_bits: null                # bits of the strain ADC; null = no ADC quantisation (set with adc_range)
   adc_range: null               # strain (dimensionless), full scale +-adc_range
   encoder_rate_filter_cutoff: null   # Hz, first-order low-pass after differencing; null = none
+  strain_rate_filter_cutoff: null  # Hz, first-order low-pass after differencing the strains; null = plain differencing (docs/model.md section 18)
 
 # The motors' torque loop and the joints' friction (docs/model.md sections 15-16).
 # Defaults off: the paper's ideal torque source and frictionless joints.

@@ -81,7 +81,7 @@ from drake_flexloop.systems.assembly import ESTIMATORS, add_feedback, add_plant,
 from drake_flexloop.systems.gauge_filter import gauge_filter_from_params
 from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
 from drake_flexloop.systems.passivity_controller import passivity_controller_from_params
-from drake_flexloop.systems.sensor_model import N_GAUGES
+from drake_flexloop.systems.sensor_model import gauge_strain_matrix, N_GAUGES
 
 __all__ = [
     "ClosedLoopResult",
@@ -426,43 +426,54 @@ def sampled_loop_matrix(lp: LinearisedPlant, *, mu: float, C1: float, zeta_s: fl
     mu, C1 = check_mu(mu), check_C1(C1)
     zeta_s = check_zeta_s(zeta_s)
     rig = lp.rig
-    gauge_filter = estimator == "gauges" and rig.params.sensors.gauge_filter_cutoff is not None
+    sensors = rig.params.sensors
+    gauge_filter = estimator == "gauges" and sensors.gauge_filter_cutoff is not None
+    strain_filter = estimator == "gauges" and getattr(sensors, "strain_rate_filter_cutoff", None) is not None
     A = lp.damped_A(zeta_s)
     B, Cy = lp.ss.B, lp.ss.C
     n = A.shape[0]
-    T = float(rig.params.sensors.sample_period)
+    T = float(sensors.sample_period)
     _, pos, rate = _meas(rig)
-    if not gauge_filter:
-        K = controller_gain(rig, lp.theta_bar, mu=mu, C1=C1, rho=lp.rho, controller=controller, estimator=estimator)
-        Ad, Bd = _zoh(A, B, T)
-        Cp = Cy[pos]
-        Kp, Kr = K[:, pos], K[:, rate]
-    else:
+    qe = np.r_[12:12 + rig.n_e]
+    if gauge_filter:
         # plant (+ torque lag) and gauge filter before the sampler, discretised together; p = [theta, strain]
         g = gauge_filter_ss(rig)
         ng = g.A.shape[0]
-        qe = np.r_[12:12 + rig.n_e]
         Ac = np.block([[A, np.zeros((n, ng))], [g.B @ Cy[qe], g.A]])
         Bc = np.vstack([B, np.zeros((ng, B.shape[1]))])
         Ad, Bd = _zoh(Ac, Bc, T)
         Cp = np.block([[Cy[0:6], np.zeros((6, ng))], [np.zeros((N_GAUGES, n)), g.C]])
+    elif strain_filter:
+        # p = [theta, strain = S q_e]: the filtered strain rates are states on the strain channels
+        Ad, Bd = _zoh(A, B, T)
+        Cp = np.vstack([Cy[0:6], gauge_strain_matrix(rig, sensors) @ Cy[qe]])
+    if gauge_filter or strain_filter:
         Km = measurement_gain(rig, lp.theta_bar, mu=mu, C1=C1, rho=lp.rho, controller=controller)
         Kp, Kr = Km[:, np.r_[0:6, 12:18]], Km[:, np.r_[6:12, 18:24]]
-        n = Ad.shape[0]
+    else:
+        K = controller_gain(rig, lp.theta_bar, mu=mu, C1=C1, rho=lp.rho, controller=controller, estimator=estimator)
+        Ad, Bd = _zoh(A, B, T)
+        Cp = Cy[pos]
+        Kp, Kr = K[:, pos], K[:, rate]
+    n = Ad.shape[0]
     q = Cp.shape[0]
-    rate_cutoff = rig.params.sensors.encoder_rate_filter_cutoff
-    nr = 0 if rate_cutoff is None else 6
+    # the sampled rate filters (SensorModel): r_k = a r_{k-1} + (1 - a) (p_k - p_{k-1}) / T on the encoder
+    # channels (0:6) and, with strain_rate_filter_cutoff, on the strain channels (6:12); u_k reads r_{k-1}
+    filters = []
+    if sensors.encoder_rate_filter_cutoff is not None:
+        filters.append((np.s_[0:6], float(np.exp(-2.0 * np.pi * float(sensors.encoder_rate_filter_cutoff) * T))))
+    if strain_filter:
+        filters.append((np.s_[6:12], float(np.exp(-2.0 * np.pi * float(sensors.strain_rate_filter_cutoff) * T))))
+    nr = 6 * len(filters)
     Phi = np.zeros((n + 2 * q + nr, n + 2 * q + nr))
-    if nr:
-        # theta_dot in u_k is the filtered rate r_{k-1}; the strain rates stay differences
-        a = float(np.exp(-2.0 * np.pi * float(rate_cutoff) * T))
-        Kr_theta = Kr[:, :6].copy()
-        Kr = Kr.copy()
-        Kr[:, :6] = 0.0
-        Phi[:n, n + 2 * q:] = Bd @ Kr_theta
-        Phi[n + 2 * q:, :n] = (1.0 - a) / T * Cp[:6]
-        Phi[n + 2 * q:, n:n + 6] = -(1.0 - a) / T * np.eye(6)
-        Phi[n + 2 * q:, n + 2 * q:] = a * np.eye(6)
+    Kr = Kr.copy()
+    for j, (ch, a) in enumerate(filters):
+        cols = np.s_[n + 2 * q + 6 * j:n + 2 * q + 6 * (j + 1)]
+        Phi[:n, cols] = Bd @ Kr[:, ch]
+        Kr[:, ch] = 0.0
+        Phi[cols, :n] = (1.0 - a) / T * Cp[ch]
+        Phi[cols, n + ch.start:n + ch.stop] = -(1.0 - a) / T * np.eye(6)
+        Phi[cols, cols] = a * np.eye(6)
     Phi[:n, :n] = Ad
     Phi[:n, n:n + q] = Bd @ (Kp + Kr / T)
     Phi[:n, n + q:n + 2 * q] = -Bd @ Kr / T

@@ -346,6 +346,7 @@ class Sensors:
     adc_bits: int | None = None  # bits of the strain ADC, 1..32; with adc_range
     adc_range: float | None = _rule_default(_POSITIVE, None)  # strain, full scale +-adc_range
     encoder_rate_filter_cutoff: float | None = _rule_default(_POSITIVE, None)  # Hz, low-pass after differencing
+    strain_rate_filter_cutoff: float | None = _rule_default(_POSITIVE, None)  # Hz, low-pass after differencing the strains
 
 
 @dataclass

@@ -134,6 +134,12 @@ def SensorModel_(T):
           with ``d_k = (theta_k - theta_{k-1}) / T`` and ``a = exp(-2 pi f_r T)``
           (the sampled first-order lag: its step response at the samples is
           ``1 - exp(-2 pi f_r k T)``); six more discrete states, zero at t_0.
+        * ``strain_rate_filter_cutoff`` f_s (Hz): the same low-pass on the
+          differenced strains, ``s_k = b s_{k-1} + (1 - b) (strain_k -
+          strain_{k-1}) / T``, ``b = exp(-2 pi f_s T)``: the estimator's
+          strain rates (the tip rates of the mu-tip's rate, eq. 8) without
+          the differenced noise; six more discrete states, after the
+          encoder filter's, zero at t_0.
         * With ``strain_input=True`` the system reads an input ``strain`` (6,
           for example the amplifier's output, :class:`~drake_flexloop.systems.gauge_filter.GaugeFilter`)
           instead of ``q_e``.
@@ -191,13 +197,19 @@ def SensorModel_(T):
             self._adc = None if bits is None else (2.0 * float(full_scale) / 2.0 ** int(bits), float(full_scale))
             cutoff = getattr(sensors, "encoder_rate_filter_cutoff", None)
             self._rate_a = None if cutoff is None else math.exp(-2.0 * math.pi * float(cutoff) * period)
+            cutoff = getattr(sensors, "strain_rate_filter_cutoff", None)
+            self._srate_a = None if cutoff is None else math.exp(-2.0 * math.pi * float(cutoff) * period)
+            # discrete state: samples (12), previous samples (12), then the filtered encoder rates (6)
+            # and the filtered strain rates (6) when those filters are on
+            self._i_rate = 4 * N_GAUGES
+            self._i_srate = self._i_rate + (0 if self._rate_a is None else 6)
 
             self._theta_port = self.DeclareVectorInputPort("theta", 6)
             if self._strain_input:
                 self._q_e_port = self.DeclareVectorInputPort("strain", N_GAUGES)
             else:
                 self._q_e_port = self.DeclareVectorInputPort("q_e", rig.n_e)
-            self.DeclareDiscreteState(4 * N_GAUGES + (0 if self._rate_a is None else 6))
+            self.DeclareDiscreteState(self._i_srate + (0 if self._srate_a is None else 6))
             self._seed_index = self.DeclareNumericParameter(BasicVector_[T]([float(self._default_seed)]))
             self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
             self.DeclarePeriodicDiscreteUpdateEvent(period, period, self._update)
@@ -286,21 +298,25 @@ def SensorModel_(T):
 
         def _initialize(self, context, discrete_state):
             sample = self._sample(context)
-            if self._rate_a is None:
-                discrete_state.set_value(np.concatenate([sample, sample]))
-            else:
-                discrete_state.set_value(np.concatenate([sample, sample, np.zeros(6)]))
+            parts = [sample, sample]
+            if self._rate_a is not None:
+                parts.append(np.zeros(6))
+            if self._srate_a is not None:
+                parts.append(np.zeros(6))
+            discrete_state.set_value(np.concatenate(parts))
 
         def _update(self, context, discrete_state):
             x = context.get_discrete_state_vector().value()
             previous = x[: 2 * N_GAUGES]
             sample = self._sample(context)
-            if self._rate_a is None:
-                discrete_state.set_value(np.concatenate([sample, previous]))
-            else:
-                a = self._rate_a
-                rate = a * x[4 * N_GAUGES:] + (1.0 - a) * (sample[0:6] - previous[0:6]) / self._period
-                discrete_state.set_value(np.concatenate([sample, previous, rate]))
+            parts = [sample, previous]
+            if self._rate_a is not None:
+                a, i = self._rate_a, self._i_rate
+                parts.append(a * x[i:i + 6] + (1.0 - a) * (sample[0:6] - previous[0:6]) / self._period)
+            if self._srate_a is not None:
+                a, i = self._srate_a, self._i_srate
+                parts.append(a * x[i:i + 6] + (1.0 - a) * (sample[6:12] - previous[6:12]) / self._period)
+            discrete_state.set_value(np.concatenate(parts))
 
         # -- outputs --------------------------------------------------------
 
@@ -310,7 +326,7 @@ def SensorModel_(T):
         def CalcThetaDot(self, context, output):
             x = context.get_discrete_state_vector().value()
             if self._rate_a is not None:
-                output.SetFromVector(x[4 * N_GAUGES:])
+                output.SetFromVector(x[self._i_rate:self._i_rate + 6])
                 return
             output.SetFromVector((x[0:6] - x[12:18]) / self._period)
 
@@ -319,6 +335,9 @@ def SensorModel_(T):
 
         def CalcStrainRate(self, context, output):
             x = context.get_discrete_state_vector().value()
+            if self._srate_a is not None:
+                output.SetFromVector(x[self._i_srate:self._i_srate + 6])
+                return
             output.SetFromVector((x[6:12] - x[18:24]) / self._period)
 
     return Impl

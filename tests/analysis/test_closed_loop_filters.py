@@ -205,12 +205,18 @@ def test_defaults_off_are_bit_identical(rig_params, plain):
 # --- (3) the sampled loop against a simulation of the sampled Drake diagram ----------
 
 
-def test_sampled_loop_matches_a_simulation_of_the_diagram(rig_params):
-    """Gauge filter (100 Hz, order 1) and rate filter (100 Hz) on, noise off, 2^50 counts: the truth plant,
-    gauge filter, SensorModel and torque hold simulated from rest + 1e-6 in q_e, and Phi^M applied to
-    the state read at sample k0, agree at sample k0 + M to 1e-3 (an off-by-one period gives ~0.1)."""
-    params = _with(rig_params, gauge_filter_cutoff=100.0, gauge_filter_order=1, encoder_rate_filter_cutoff=100.0,
-                   encoder_counts_per_rev=2**50)
+@pytest.mark.parametrize("filters", [
+    dict(gauge_filter_cutoff=100.0, gauge_filter_order=1, encoder_rate_filter_cutoff=100.0),
+    dict(gauge_filter_cutoff=100.0, gauge_filter_order=1, encoder_rate_filter_cutoff=100.0,
+         strain_rate_filter_cutoff=50.0),
+    dict(strain_rate_filter_cutoff=50.0),
+], ids=["gauge+encoder", "gauge+encoder+strain-rate", "strain-rate"])
+def test_sampled_loop_matches_a_simulation_of_the_diagram(rig_params, filters):
+    """Gauge filter (100 Hz, order 1), encoder rate filter (100 Hz), strain-rate filter (50 Hz) on, noise off,
+    2^50 counts: the truth plant, gauge filter, SensorModel and torque hold simulated from rest + 1e-6 in
+    q_e, and Phi^M applied to the state read at sample k0, agree at sample k0 + M to 1e-3 (an off-by-one
+    period gives ~0.1)."""
+    params = _with(rig_params, encoder_counts_per_rev=2**50, **filters)
     rig = build_rig(params, modes_per_link=2, basis="legendre")
     lp = linearize_plant(rig)
     Phi, T = sampled_loop_matrix(lp, mu=MU, C1=C1)
@@ -237,7 +243,7 @@ def test_sampled_loop_matches_a_simulation_of_the_diagram(rig_params):
     def state():  # [x_k, p_{k-1}, p_{k-2}, r_{k-1}]: SensorModel's state before its update at t_k
         xs = sc.get_discrete_state_vector().value()
         return np.r_[ctx.get_continuous_state_vector().CopyToVector() - xbar, xs[0:12] - pbar, xs[12:24] - pbar,
-                     xs[24:30]]
+                     xs[24:]]
 
     k0, M = 3, 30
     sim.AdvanceTo(k0 * T)

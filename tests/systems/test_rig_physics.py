@@ -22,7 +22,7 @@ from drake_flexloop.systems.actuators import TorqueActuators, torque_loop_time_c
 from drake_flexloop.systems.assembly import actuation_of, add_plant, tau_input
 from drake_flexloop.systems.gauge_filter import GaugeFilter
 from drake_flexloop.systems.joint_friction import JointFriction
-from drake_flexloop.systems.sensor_model import SensorModel
+from drake_flexloop.systems.sensor_model import SensorModel, gauge_strain_matrix
 
 TIGHT = SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-10, max_step_size=1e-4)
 
@@ -184,6 +184,33 @@ def test_encoder_rate_filter_step_response_at_the_samples(rig_params):
         np.testing.assert_allclose(got, slope * (1.0 - math.exp(-2.0 * math.pi * fr * k * T)), rtol=1e-9)
 
 
+def test_strain_rate_filter_step_response_at_the_samples(rig_params):
+    """A strain ramp differences to a step of rate w; filtered: w (1 - exp(-2 pi f_s k T)), with the encoder
+    filter on too (each filter reads its own channels; the encoder rate of a constant angle stays 0)."""
+    fs, fr = 50.0, 40.0
+    params = _with(rig_params, strain_rate_filter_cutoff=fs, encoder_rate_filter_cutoff=fr)
+    rig = build_rig(params, modes_per_link=2, basis="legendre")
+    T = params.sensors.sample_period
+    S = gauge_strain_matrix(rig)
+    qdot = np.linalg.pinv(S) @ (1e-4 * np.arange(1, 7))  # elastic rates whose strain rates are 1e-4 * (1..6) 1/s
+    w = S @ qdot
+    b = DiagramBuilder()
+    sm = b.AddSystem(SensorModel(rig, noise=False))
+    ramp = b.AddSystem(_Ramp(qdot, rig.n_e))
+    th = b.AddSystem(ConstantVectorSource(np.full(6, 0.1)))
+    b.Connect(ramp.get_output_port(), sm.GetInputPort("q_e"))
+    b.Connect(th.get_output_port(), sm.GetInputPort("theta"))
+    d = b.Build()
+    sim = Simulator(d)
+    sim.Initialize()
+    sc = sm.GetMyContextFromRoot(sim.get_context())
+    for k in (1, 3, 10, 40):
+        sim.AdvanceTo(k * T + 0.5 * T)
+        np.testing.assert_allclose(sm.GetOutputPort("strain_rate").Eval(sc),
+                                   w * (1.0 - math.exp(-2.0 * math.pi * fs * k * T)), rtol=1e-9)
+        np.testing.assert_array_equal(sm.GetOutputPort("theta_dot").Eval(sc), np.zeros(6))
+
+
 # --- Linearize: the new poles join the plant's ------------------------------
 
 
@@ -316,7 +343,8 @@ def _old_model_text():
             continue
         in_block = False
         if line.strip().split(":")[0] in ("gauge_filter_cutoff", "gauge_filter_order", "gauge_filter_damping",
-                                          "adc_bits", "adc_range", "encoder_rate_filter_cutoff"):
+                                          "adc_bits", "adc_range", "encoder_rate_filter_cutoff",
+                                          "strain_rate_filter_cutoff"):
             continue
         keep.append(line)
     text = "\n".join(keep) + "\n"
@@ -380,6 +408,7 @@ def test_defaults_off_leave_a_short_line_run_bit_identical(rig_params):
     ("sensors", "gauge_filter_cutoff", "200", r"sensors.gauge_filter_cutoff = '200' \(str\) has the wrong type"),
     ("sensors", "adc_bits", 12, r"sensors.adc_bits = 12 and sensors.adc_range = None"),
     ("sensors", "encoder_rate_filter_cutoff", 0.0, r"sensors.encoder_rate_filter_cutoff = 0.0"),
+    ("sensors", "strain_rate_filter_cutoff", -5.0, r"sensors.strain_rate_filter_cutoff = -5.0"),
 ])
 def test_model_file_fields_are_validated_by_name(block, field, value, match):
     text = default_rig_path().read_text(encoding="utf-8")
