@@ -24,7 +24,7 @@ duration: 2.0
 # integrator at 5e-5 (docs/design.md, "The truth plant's integration"): against
 # the converged answer (runge_kutta5 at 1e-10) the payload pose at the sample
 # times is within 1.1e-7 m and 7e-7 rad at any N from 2 to 10, and N = 10 costs
-# about twice N = 2 (benchmarks/bench_truth_cost.py).
+# two to three times N = 2 (benchmarks/bench_truth_cost.py).
 plant_stepper: {time_step: 0.005, accuracy: 5.0e-5}
 # For the continuous truth plant (plant_stepper.time_step: 0): RK3 at 1e-4
 # keeps the payload pose within 1.7e-7 m and 6.5e-7 rad of the reference at
