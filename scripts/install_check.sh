@@ -17,6 +17,7 @@
 #      and, with a user's own files given by path, a copy of the rig and a
 #      scenario that names it:
 #        drake-flexloop modes --model my_rig.yaml --json
+#        drake-flexloop simulate s1_torque_pulse --modes-per-link 6 --no-figures --duration 0.5 --out DIR
 #        drake-flexloop simulate my_scenario.yaml --no-figures --duration 0.2 --out DIR
 #      checking each exit status and the files each one writes.
 #
@@ -143,6 +144,10 @@ step "drake-flexloop simulate x_translation_c050 (figures)"
 run "$cli" simulate x_translation_c050 --duration 0.2 --out "$cwd/sim"
 expect_files "$cwd/sim/summary.json" "$cwd/sim/x_translation_c050.npz" \
     "$cwd/sim/fig8_tracking.png" "$cwd/sim/fig9_joint_angles.png"
+
+step "drake-flexloop simulate s1_torque_pulse --modes-per-link 6 (the discrete truth plant, compiled in the install)"
+run "$cli" simulate s1_torque_pulse --modes-per-link 6 --no-figures --duration 0.5 --out "$cwd/s1"
+expect_files "$cwd/s1/summary.json" "$cwd/s1/s1_torque_pulse.npz"
 
 step "a user's own rig and scenario, by path"
 run cp "$repo/models/testbed.yaml" "$cwd/my_rig.yaml"
