@@ -686,7 +686,7 @@ def _json_value(value: Any) -> Any:
     return value
 
 
-def provenance(args: argparse.Namespace, *, scenario=None, scenario_file: Path | None = None) -> dict[str, Any]:
+def provenance(args: argparse.Namespace, *, scenario=None, scenario_file: str | None = None) -> dict[str, Any]:
     """Where a set of results came from: the command line, the scenario, the seed, the version, the commit.
 
     ``overrides`` has every option given on the command line (with its
@@ -1166,13 +1166,20 @@ def _scenario_basis(args: argparse.Namespace, sc) -> None:
         _check_basis(params.flexibility.basis, f"{_display_path(path)}: flexibility.basis")
 
 
-def _scenario_file(scenario: str) -> Path | None:
+def _scenario_file(scenario: str) -> str | None:
+    """The scenario file as a provenance record names it: ``diagrams/<name>.yaml`` for a shipped one
+    (wherever the package is installed), else the path as given; None if it cannot be found."""
     from drake_flexloop.experiments.scenario import find_scenario_file
+    from drake_flexloop.resources import data_dir
 
     try:
-        return find_scenario_file(scenario).resolve()
+        path = find_scenario_file(scenario).resolve()
     except (OSError, ValueError):
         return None
+    shipped = data_dir("diagrams").resolve()
+    if path.parent == shipped:
+        return f"diagrams/{path.name}"
+    return str(scenario)
 
 
 def _run(label: str, fn: Callable[[], Any], *, pose: str | None = None) -> Any:

@@ -2,7 +2,7 @@
 
 Run by hand from the repository root::
 
-    .venv/bin/python tests/cli/bad_inputs_table.py > /tmp/table.md
+    .venv/bin/python tests/cli/bad_inputs_table.py > build/bad_inputs.md
 
 Each case runs as the tests run it, in a work folder of its own holding the
 input files (``make_inputs``) that is the working directory, so the commands

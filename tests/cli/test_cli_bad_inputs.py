@@ -513,7 +513,7 @@ def test_no_figures_run_replaces_a_set_with_figures(tmp_path):
     assert summary["status"] == "ok" and summary["seed"] == 1 and summary["mu"] == 0.5
     prov = summary["provenance"]
     assert prov["scenario"] == X and prov["seed"] == 1
-    assert prov["scenario_file"].endswith(f"diagrams/{X}.yaml")
+    assert prov["scenario_file"] == f"diagrams/{X}.yaml"  # repository-relative, no path of this machine
     assert prov["overrides"] == {"--duration": 0.05, "--no-figures": True, "--mu": 0.5, "--out": str(out)}
     assert prov["argv"][1:3] == ["simulate", X]
     import drake_flexloop

@@ -2,10 +2,10 @@
 
 The session fixture :func:`browser` finds Chromium on PATH (or the executable
 that ``DRAKE_FLEXLOOP_BROWSER`` names) and installs nothing: when there is no
-browser the tests skip, saying so. ``make browser-deps`` installs Debian's
-``chromium`` (``apt-get update && apt-get install -y chromium``, as root) when
-it is missing, and ``make test`` runs that target first, so CI on a fresh
-machine runs these tests.
+browser the tests skip, saying so. Bringing the browser is the Makefile's
+job: ``make test`` runs its ``browser-deps`` target first, which installs
+Debian's chromium when it is missing, so CI on a fresh machine runs these
+tests.
 
 The screenshot and the page it shows stay in ``build/browser/`` of the
 repository for a person to look at.
