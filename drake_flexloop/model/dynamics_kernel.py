@@ -418,13 +418,14 @@ def _chol_solve(L, B):
 
 
 @_njit
-def _lilly_orin_kernel(M, f, J, Jdv, g, gdot, alpha):
-    """Lilly-Orin (eqs. 10-12) with Baumgarte rate alpha, compiled: (qddot, lambda).
+def _lilly_orin_factors(M, f, J, Jdv, g, gdot, alpha):
+    """Lilly-Orin (eqs. 10-12) with Baumgarte rate alpha, compiled: (qddot, lambda, L, M^-1 J^T, S^-1).
 
     ``lambda = -(J M^-1 J^T)^-1 (J M^-1 f + Jdot v + 2 alpha gdot + alpha^2 g)``
     and ``qddot = M^-1 (f + J^T lambda)`` for the generalised force f and a
-    3-row constraint Jacobian J. The compiled twin of
-    :func:`drake_flexloop.model.dynamics.lilly_orin_multiplier`.
+    3-row constraint Jacobian J; also the factors it computes on the way
+    (the Cholesky factor L of M, M^-1 J^T and S^-1 = (J M^-1 J^T)^-1), which
+    the implicit stepper's Jacobian reuses.
     """
     n = M.shape[0]
     L = _cholesky(M)
@@ -435,9 +436,21 @@ def _lilly_orin_kernel(M, f, J, Jdv, g, gdot, alpha):
     X = _chol_solve(L, rhs)
     qdd_op = np.ascontiguousarray(X[:, 0])
     MinvJt = np.ascontiguousarray(X[:, 1:])
+    Sinv = _inv3(J @ MinvJt)
     rhodd = J @ qdd_op + Jdv + 2.0 * alpha * gdot + alpha * alpha * g
-    lam = -(_inv3(J @ MinvJt) @ rhodd)
+    lam = -(Sinv @ rhodd)
     qdd = qdd_op + MinvJt @ lam
+    return qdd, lam, L, MinvJt, Sinv
+
+
+@_njit
+def _lilly_orin_kernel(M, f, J, Jdv, g, gdot, alpha):
+    """Lilly-Orin (eqs. 10-12) with Baumgarte rate alpha, compiled: (qddot, lambda).
+
+    The compiled twin of :func:`drake_flexloop.model.dynamics.lilly_orin_multiplier`
+    (:func:`_lilly_orin_factors` without the factors).
+    """
+    qdd, lam, _, _, _ = _lilly_orin_factors(M, f, J, Jdv, g, gdot, alpha)
     return qdd, lam
 
 

@@ -43,7 +43,7 @@ import math
 
 import numpy as np
 
-from drake_flexloop.model.dynamics_kernel import HAVE_NUMBA, _assemble, _chol_solve, _cholesky, _inv3, _njit
+from drake_flexloop.model.dynamics_kernel import HAVE_NUMBA, _assemble, _chol_solve, _lilly_orin_factors, _njit
 
 __all__ = ["warm_up", "SDIRK_GAMMA", "SDIRK_A", "SDIRK_BHAT", "STATUS_OK", "STATUS_TOO_MANY_STEPS", "STATUS_STEP_TOO_SMALL",
            "STATUS_NOT_FINITE", "integrate_interval"]
@@ -136,18 +136,7 @@ def _accel_and_jacobian(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_c
                                        lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
                                        Kee, Dee, Im, j1, j6, xP, LP, q, qd, tau)
     n = M.shape[0]
-    L = _cholesky(M)
-    rhs = np.empty((n, 4))
-    rhs[:, 0] = f
-    rhs[:, 1:] = Jc.T
-    X = _chol_solve(L, rhs)
-    qdd_op = np.ascontiguousarray(X[:, 0])
-    MinvJt = np.ascontiguousarray(X[:, 1:])
-    S = Jc @ MinvJt
-    Sinv = _inv3(S)
-    rhodd = Jc @ qdd_op + Jdv + 2.0 * alpha * gdot + alpha * alpha * g
-    lam = -(Sinv @ rhodd)
-    qdd = qdd_op + MinvJt @ lam
+    qdd, _, L, MinvJt, Sinv = _lilly_orin_factors(M, f, Jc, Jdv, g, gdot, alpha)
     if want_jac:
         ne = n - 6
         G = MinvJt @ (Sinv @ Jc)  # M^-1 J^T S^-1 J_c (n, n)

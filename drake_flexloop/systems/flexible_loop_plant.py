@@ -34,9 +34,41 @@ from drake_flexloop.model.scalar_math import wrap_angle
 from drake_flexloop.systems.rigid_loop_plant import DEFAULT_BAUMGARTE_RATE, own_context
 
 __all__ = ["FlexibleLoopPlant_", "FlexibleLoopPlant", "DiscreteFlexibleLoopPlant", "FORWARD_DYNAMICS",
-           "TruthPlantStepFailed"]
+           "TruthPlantStepFailed", "truth_state_at"]
 
 FORWARD_DYNAMICS = ("lilly_orin", "null_space")
+
+
+def truth_state_at(rig: Rig, rho, q_e=None, q_e_dot=None) -> np.ndarray:
+    """The truth plant's state ``[q, qdot]`` (2n) at payload pose rho (m, m, rad), consistent with the loop.
+
+    ``theta`` from the rigid IK of rho, the given elastic coordinates and
+    rates (default zero), then arm 2's joints re-solved so that F_1 = F_2 and
+    the rates so that J_c qdot = 0 (:func:`drake_flexloop.model.kinematics.close_loop`).
+    """
+    q = np.zeros(rig.n)
+    q[:6] = rigid_inverse_kinematics(rig, rho)
+    qd = np.zeros(rig.n)
+    if q_e is not None:
+        q[6:] = q_e
+    if q_e_dot is not None:
+        qd[6:] = q_e_dot
+    q, qd = close_loop(rig, q, qd)
+    return np.concatenate([q, qd])
+
+
+def _closure_error(rig: Rig, q) -> np.ndarray:
+    """F_1 - F_2 (m, m, rad; angle wrapped) of float coordinates q, compiled."""
+    r1, r2 = payload_poses(rig, q)
+    g = r1 - r2
+    g[2] = wrap_angle(g[2])
+    return g
+
+
+def _energy(rig: Rig, q, qd) -> np.ndarray:
+    """Kinetic plus elastic energy (J), as a 1-vector."""
+    return np.array([dyn.kinetic_energy(rig, q, qd) + dyn.potential_energy(rig, q)])
+
 
 
 @TemplateSystem.define("FlexibleLoopPlant_", T_list=[float, AutoDiffXd])
@@ -106,17 +138,13 @@ def FlexibleLoopPlant_(T):
         def CalcClosureError(self, context, output: BasicVector_[T]):
             q = self._x(context)[: self._n]
             if T == float:
-                r1, r2 = payload_poses(self._rig, q)
-                g = r1 - r2
-                g[2] = wrap_angle(g[2])
-                output.SetFromVector(g)
+                output.SetFromVector(_closure_error(self._rig, q))
             else:
                 output.SetFromVector(closure_residual(self._rig, q))
 
         def CalcEnergy(self, context, output: BasicVector_[T]):
             x = self._x(context)
-            q, qd = x[: self._n], x[self._n:]
-            output.SetFromVector(np.array([dyn.kinetic_energy(self._rig, q, qd) + dyn.potential_energy(self._rig, q)]))
+            output.SetFromVector(_energy(self._rig, x[: self._n], x[self._n:]))
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = self._x(context)
@@ -144,16 +172,7 @@ def FlexibleLoopPlant_(T):
             joints are re-solved so that F_1 = F_2 (and the rates so that
             J_c qdot = 0), see :func:`drake_flexloop.model.kinematics.close_loop`.
             """
-            rig = self._rig
-            q = np.zeros(rig.n)
-            q[:6] = rigid_inverse_kinematics(rig, rho)
-            qd = np.zeros(rig.n)
-            if q_e is not None:
-                q[6:] = q_e
-            if q_e_dot is not None:
-                qd[6:] = q_e_dot
-            q, qd = close_loop(rig, q, qd)
-            own_context(self, root_context).SetContinuousState(np.concatenate([q, qd]))
+            own_context(self, root_context).SetContinuousState(truth_state_at(self._rig, rho, q_e, q_e_dot))
 
     return Impl
 
@@ -325,15 +344,11 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         output.SetFromVector((Af @ self._z(context) + Bf @ self._x(context)[6: self._n])[:6])
 
     def _calc_closure_error(self, context, output):
-        r1, r2 = payload_poses(self._rig, self._x(context)[: self._n])
-        g = r1 - r2
-        g[2] = wrap_angle(g[2])
-        output.SetFromVector(g)
+        output.SetFromVector(_closure_error(self._rig, self._x(context)[: self._n]))
 
     def _calc_energy(self, context, output):
         x = self._x(context)
-        q, qd = x[: self._n], x[self._n:]
-        output.SetFromVector(np.array([dyn.kinetic_energy(self._rig, q, qd) + dyn.potential_energy(self._rig, q)]))
+        output.SetFromVector(_energy(self._rig, x[: self._n], x[self._n:]))
 
     def _step(self, context, discrete_state):
         n, m = self._n, 2 * self._n
@@ -385,16 +400,7 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
 
         The state at the context's time is both the held and the next state.
         """
-        rig = self._rig
-        q = np.zeros(rig.n)
-        q[:6] = rigid_inverse_kinematics(rig, rho)
-        qd = np.zeros(rig.n)
-        if q_e is not None:
-            q[6:] = q_e
-        if q_e_dot is not None:
-            qd[6:] = q_e_dot
-        q, qd = close_loop(rig, q, qd)
-        self.set_state(root_context, np.concatenate([q, qd]))
+        self.set_state(root_context, truth_state_at(self._rig, rho, q_e, q_e_dot))
 
     def set_state(self, root_context, x):
         """Set the state ``x = [q, qdot]`` (2n) at the context's time."""

@@ -142,6 +142,17 @@ class _Ramp(LeafSystem):
         self.DeclareVectorOutputPort("y", size, lambda c, o: o.SetFromVector(self._slope * c.get_time()))
 
 
+def _sampled_sensors(rig, theta_source, q_e_source):
+    """A noise-free SensorModel fed by two sources, initialised: (simulator, sensors, their context)."""
+    b = DiagramBuilder()
+    sm = b.AddSystem(SensorModel(rig, noise=False))
+    b.Connect(b.AddSystem(theta_source).get_output_port(), sm.GetInputPort("theta"))
+    b.Connect(b.AddSystem(q_e_source).get_output_port(), sm.GetInputPort("q_e"))
+    sim = Simulator(b.Build())
+    sim.Initialize()
+    return sim, sm, sm.GetMyContextFromRoot(sim.get_context())
+
+
 def test_adc_quantises_and_clips_the_strains(rig_params):
     """Sample = round(clip(eps, -R, R) / step) step, step = 2 R / 2^bits."""
     params = _with(rig_params, adc_bits=4, adc_range=1e-3)
@@ -168,16 +179,7 @@ def test_encoder_rate_filter_step_response_at_the_samples(rig_params):
     T = params.sensors.sample_period
     counts = params.sensors.encoder_counts_per_rev
     slope = np.arange(1, 7) * (2.0 * math.pi / counts) / T  # k counts per sample, joint k
-    b = DiagramBuilder()
-    sm = b.AddSystem(SensorModel(rig, noise=False))
-    ramp = b.AddSystem(_Ramp(slope, 6))
-    q = b.AddSystem(ConstantVectorSource(np.zeros(rig.n_e)))
-    b.Connect(ramp.get_output_port(), sm.GetInputPort("theta"))
-    b.Connect(q.get_output_port(), sm.GetInputPort("q_e"))
-    d = b.Build()
-    sim = Simulator(d)
-    sim.Initialize()
-    sc = sm.GetMyContextFromRoot(sim.get_context())
+    sim, sm, sc = _sampled_sensors(rig, _Ramp(slope, 6), ConstantVectorSource(np.zeros(rig.n_e)))
     for k in (1, 3, 10, 40):
         sim.AdvanceTo(k * T + 0.5 * T)
         got = sm.GetOutputPort("theta_dot").Eval(sc)
@@ -194,16 +196,7 @@ def test_strain_rate_filter_step_response_at_the_samples(rig_params):
     S = gauge_strain_matrix(rig)
     qdot = np.linalg.pinv(S) @ (1e-4 * np.arange(1, 7))  # elastic rates whose strain rates are 1e-4 * (1..6) 1/s
     w = S @ qdot
-    b = DiagramBuilder()
-    sm = b.AddSystem(SensorModel(rig, noise=False))
-    ramp = b.AddSystem(_Ramp(qdot, rig.n_e))
-    th = b.AddSystem(ConstantVectorSource(np.full(6, 0.1)))
-    b.Connect(ramp.get_output_port(), sm.GetInputPort("q_e"))
-    b.Connect(th.get_output_port(), sm.GetInputPort("theta"))
-    d = b.Build()
-    sim = Simulator(d)
-    sim.Initialize()
-    sc = sm.GetMyContextFromRoot(sim.get_context())
+    sim, sm, sc = _sampled_sensors(rig, ConstantVectorSource(np.full(6, 0.1)), _Ramp(qdot, rig.n_e))
     for k in (1, 3, 10, 40):
         sim.AdvanceTo(k * T + 0.5 * T)
         np.testing.assert_allclose(sm.GetOutputPort("strain_rate").Eval(sc),
