@@ -6,7 +6,8 @@ stiff: the elastic frequencies grow like N^2 with the number N of shape
 functions per link, so an explicit integrator's step shrinks with the
 fastest mode (794 Hz at N = 4, tens of kHz at N = 10) although the motion of
 interest lives below 100 Hz. This module integrates them over an interval
-with the torque held, by Alexander's three-stage, stiffly accurate,
+with the torque command held (and optionally passed through the torque
+loop's first-order lag, in its exact form), by Alexander's three-stage, stiffly accurate,
 L-stable SDIRK method of order 3 (R. Alexander, SIAM J. Numer. Anal. 14,
 1977; Hairer & Wanner, Solving ODEs II, section IV.6, table 6.5), with
 error control:
@@ -45,7 +46,7 @@ import numpy as np
 
 from drake_flexloop.model.dynamics_kernel import HAVE_NUMBA, _assemble, _chol_solve, _lilly_orin_factors, _njit
 
-__all__ = ["warm_up", "SDIRK_GAMMA", "SDIRK_A", "SDIRK_BHAT", "STATUS_OK", "STATUS_TOO_MANY_STEPS", "STATUS_STEP_TOO_SMALL",
+__all__ = ["warm_up", "lagged_torque", "SDIRK_GAMMA", "SDIRK_A", "SDIRK_BHAT", "STATUS_OK", "STATUS_TOO_MANY_STEPS", "STATUS_STEP_TOO_SMALL",
            "STATUS_NOT_FINITE", "integrate_interval"]
 
 #: gamma of Alexander's SDIRK3: the root in (1/6, 1/2) of x^3 - 3 x^2 + 3 x / 2 - 1/6 = 0.
@@ -173,10 +174,22 @@ def _scaled_max(dx, ref0, ref1, rtol, atol):
 
 
 @_njit
+def _scaled_max_each(dx, ref0, ref1, rtol, atol):
+    """As :func:`_scaled_max` with one absolute tolerance per component (``atol`` an array)."""
+    e = 0.0
+    for i in range(dx.shape[0]):
+        s = atol[i] + rtol * max(abs(ref0[i]), abs(ref1[i]))
+        r = abs(dx[i]) / s
+        if r > e:
+            e = r
+    return e
+
+
+@_njit
 def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
-               Kee, Dee, Im, j1, j6, xP, LP, q0, v0, tau, alpha, H, h_try, eta_in, rtol, atol, max_steps, h_min,
-               kappa, eta_min, Jq, Jv, jac_valid, Af, Bf, z0, z_atol):
+               Kee, Dee, Im, j1, j6, xP, LP, q0, v0, tau, tau_m0, inv_tc, alpha, H, h_try, eta_in, rtol, atol,
+               max_steps, h_min, kappa, eta_min, Jq, Jv, jac_valid, Af, Bf, z0, z_atol):
     n = q0.shape[0]
     mz = z0.shape[0]
     z = z0.copy()
@@ -202,6 +215,7 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     t = 0.0
     h = min(h_try, H)
     have_jac = jac_valid
+    tau_s = tau.copy()  # the torque at the stage's time (the held command unless the lag is on)
     A2p = np.zeros(n)
     A3p = np.zeros(n)
     hp = 0.0
@@ -230,6 +244,11 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                 W[r, r] += 1.0
             have_W = _lu_factor(W, piv)
         for i in range(3):
+            if inv_tc > 0.0:
+                # the torque loop's first-order lag, exact for the held command: tau_m(t) = tau + (tau_m0 - tau) e^(-t / T)
+                decay = math.exp(-inv_tc * (t + SDIRK_C[i] * h))
+                for r in range(6):
+                    tau_s[r] = tau[r] + (tau_m0[r] - tau[r]) * decay
             qt = q.copy()
             vt = v.copy()
             for j in range(i):
@@ -259,7 +278,7 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                 Q = qt + hg * V
                 acc = _accel_and_jacobian(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                                           lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
-                                          Kee, Dee, Im, j1, j6, xP, LP, Q, V, tau, alpha, not have_W, Jq, Jv)
+                                          Kee, Dee, Im, j1, j6, xP, LP, Q, V, tau_s, alpha, not have_W, Jq, Jv)
                 evals += 1
                 if not have_W:
                     have_jac = True
@@ -340,7 +359,7 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                 z1 += h * a[2, j] * Fz[j]
                 ez += h * e_w[j] * Fz[j]
             _lu_solve(Wz, pivz, ez, ezf)
-            err = max(err, _scaled_max(ezf, z, z1, rtol, z_atol))
+            err = max(err, _scaled_max_each(ezf, z, z1, rtol, z_atol))
         if not math.isfinite(err):
             return q, v, z, h, eta, steps, evals, rejects, fresh, STATUS_NOT_FINITE
         fac = 0.9 * (max(err, 1e-10)) ** (-1.0 / 3.0)
@@ -371,7 +390,7 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
 
 def integrate_interval(fast, q0, v0, tau, H: float, h_try: float, *, rtol: float, atol: float, eta: float = 1.0,
                        max_steps: int = 100_000, h_min: float = 1e-12, kappa: float | None = None,
-                       eta_min: float | None = None, jacobian=None, output_filter=None):
+                       eta_min: float | None = None, jacobian=None, output_filter=None, torque_lag=None):
     """Integrate the truth dynamics over an interval of H seconds with the torque ``tau`` (6, N m) held.
 
     ``fast`` is the :class:`~drake_flexloop.model.dynamics_kernel.FastDynamics`
@@ -391,7 +410,15 @@ def integrate_interval(fast, q0, v0, tau, H: float, h_try: float, *, rtol: float
     filter ``dz/dt = A_f z + B_f q_e`` driven by the elastic coordinates
     (the strain-gauge amplifiers), integrated by the same stages (each a
     linear solve) and under the same error control with absolute tolerance
-    ``z_atol``; then the state at H comes first: ``(z, q, qdot, ...)``.
+    ``z_atol`` (a scalar, or one per component of z, in z's units); then the
+    state at H comes first: ``(z, q, qdot, ...)``.
+
+    ``torque_lag``: an optional ``(tau_m0, T)``: the joints receive the
+    motors' torque ``tau_m``, the first-order lag ``T dtau_m/dt = tau -
+    tau_m`` of the held command ``tau`` from ``tau_m0`` (6, N m) at the
+    interval's start, used in its exact form ``tau + (tau_m0 - tau)
+    exp(-t / T)`` at each stage's time (docs/model.md section 15). Its value
+    at H is :func:`lagged_torque` ``(tau, tau_m0, T, H)``.
     """
     if not HAVE_NUMBA:  # pragma: no cover - the stepper needs the compiled kernel
         raise RuntimeError("the implicit truth-plant stepper needs numba (pip install numba)")
@@ -402,17 +429,30 @@ def integrate_interval(fast, q0, v0, tau, H: float, h_try: float, *, rtol: float
     else:
         Jq, Jv, valid = jacobian
     if output_filter is None:
-        Af, Bf, z0, z_atol = np.zeros((0, 0)), np.zeros((0, max(n - 6, 0))), np.zeros(0), 1.0
+        Af, Bf, z0, z_atol = np.zeros((0, 0)), np.zeros((0, max(n - 6, 0))), np.zeros(0), np.zeros(0)
     else:
         Af, Bf, z0, z_atol = output_filter
+        z_atol = np.ascontiguousarray(np.broadcast_to(np.asarray(z_atol, dtype=float), np.shape(z0)))
+    tau = np.ascontiguousarray(tau, dtype=float)
+    if torque_lag is None:
+        tau_m0, inv_tc = tau, 0.0
+    else:
+        tau_m0, inv_tc = np.ascontiguousarray(torque_lag[0], dtype=float), 1.0 / float(torque_lag[1])
     out = _integrate(*args, np.ascontiguousarray(q0, dtype=float), np.ascontiguousarray(v0, dtype=float),
-                      np.ascontiguousarray(tau, dtype=float), float(fast.alpha), float(H), float(h_try),
+                      tau, tau_m0, inv_tc, float(fast.alpha), float(H), float(h_try),
                       float(eta), float(rtol), float(atol), int(max_steps), float(h_min),
                       _NEWTON_KAPPA if kappa is None else float(kappa), _ETA_MIN if eta_min is None else float(eta_min),
                       Jq, Jv, bool(valid), np.ascontiguousarray(Af, dtype=float), np.ascontiguousarray(Bf, dtype=float),
-                      np.ascontiguousarray(z0, dtype=float), float(z_atol))
+                      np.ascontiguousarray(z0, dtype=float), z_atol)
     q, v, z = out[0], out[1], out[2]
     return (z, q, v) + tuple(out[3:]) if output_filter is not None else (q, v) + tuple(out[3:])
+
+
+def lagged_torque(tau, tau_m0, time_constant: float, t: float) -> np.ndarray:
+    """The torque loop's lagged torque (N m) ``t`` s after ``tau_m0`` under the held command ``tau``: the exact
+    solution ``tau + (tau_m0 - tau) exp(-t / T)`` of ``T dtau_m/dt = tau - tau_m`` (docs/model.md section 15)."""
+    tau = np.asarray(tau, dtype=float)
+    return tau + (np.asarray(tau_m0, dtype=float) - tau) * math.exp(-t / time_constant)
 
 
 def warm_up(fast, q0) -> None:

@@ -56,6 +56,7 @@ only with the exact estimator, which has no sensors). So the paper's
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -63,7 +64,7 @@ from pydrake.systems.framework import DiagramBuilder
 from pydrake.systems.primitives import Adder, ZeroOrderHold
 
 from drake_flexloop.model.rig import Rig
-from drake_flexloop.systems.actuators import torque_actuators_from_params
+from drake_flexloop.systems.actuators import torque_actuators_from_params, torque_loop_time_constant
 from drake_flexloop.systems.analysis_systems import MuTipExact
 from drake_flexloop.systems.design_plant import DesignPlant
 from drake_flexloop.systems.flexible_loop_plant import DiscreteFlexibleLoopPlant, FlexibleLoopPlant
@@ -142,9 +143,12 @@ def add_plant(builder: DiagramBuilder, rig: Rig, plant: str, *, mass_matrix: str
         if forward_dynamics != "lilly_orin":
             raise ValueError(f"forward_dynamics = {forward_dynamics!r} with the discrete truth plant (time step "
                              f"{time_step} s); valid: 'lilly_orin' (the null-space form runs on the continuous plant)")
+        bw = rig.params.actuators.torque_loop_bandwidth
         system = DiscreteFlexibleLoopPlant(rig, time_step, accuracy=accuracy, damping_ratio=damping_ratio,
                                            damping=damping, gauge_filter=rig.params.sensors.gauge_filter_cutoff
-                                           is not None, **kw)
+                                           is not None,
+                                           torque_time_constant=None if bw is None else torque_loop_time_constant(bw),
+                                           **kw)
     elif plant == "truth":
         system = FlexibleLoopPlant(rig, forward_dynamics, damping_ratio=damping_ratio, damping=damping, **kw)
     else:
@@ -157,21 +161,19 @@ def add_plant(builder: DiagramBuilder, rig: Rig, plant: str, *, mass_matrix: str
 def check_discrete_plant_physics(rig: Rig) -> None:
     """Raise ValueError if the rig has physics the discrete truth plant cannot sample.
 
-    The torque loop's lag and the joint friction are continuous systems
-    between the controller and the plant; the discrete plant reads its
-    torque once per step, so it would hold a lagged torque, or a friction
-    torque computed from the held rates. (The gauge amplifiers' filter it
-    integrates itself.)
+    The joint friction is a continuous system between the controller and
+    the plant, a torque of the joint rates; the discrete plant reads its
+    torque once per step, so it would hold a friction torque computed from
+    the held rates. (The gauge amplifiers' filter and the torque loop's lag
+    it integrates itself.)
     """
     a = rig.params.actuators
-    s = rig.params.sensors
-    for name, value in (("actuators.torque_loop_bandwidth", a.torque_loop_bandwidth),
-                        ("actuators.viscous_friction", getattr(a, "viscous_friction", None)),
+    for name, value in (("actuators.viscous_friction", getattr(a, "viscous_friction", None)),
                         ("actuators.coulomb_friction", getattr(a, "coulomb_friction", None))):
         if value is not None and not (isinstance(value, (tuple, list)) and not any(value)):
             raise ValueError(
                 f"{name} = {value!r} with the discrete truth plant: it samples its torque once per time step and "
-                "cannot integrate a continuous lag or friction beside it; valid: null (zero friction), or "
+                "cannot integrate a friction torque beside it; valid: zeros (no friction), or "
                 "plant_stepper.time_step: 0 (the continuous truth plant, integrated by Drake)")
 
 
@@ -193,6 +195,9 @@ class Actuation:
 
 def _add_actuation(builder: DiagramBuilder, rig: Rig, plant) -> Actuation:
     params = rig.params.actuators
+    if isinstance(plant, DiscreteFlexibleLoopPlant):
+        # the discrete truth plant integrates the torque loop's lag itself; the saturation stays in front
+        params = dataclasses.replace(params, torque_loop_bandwidth=None)
     act = torque_actuators_from_params(params)
     fric = joint_friction_from_params(params)
     adder = None

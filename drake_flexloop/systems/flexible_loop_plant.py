@@ -199,11 +199,17 @@ GAUGE_STRAIN_SCALE = 1.0e-3
 
 
 def _gauge_filter_matrices(rig):
-    """(A_f, B_f) of the strain-gauge amplifiers, dz/dt = A_f z + B_f q_e (docs/model.md section 17); None if off.
+    """(A_f, B_f, z_scale) of the strain-gauge amplifiers, dz/dt = A_f z + B_f q_e (docs/model.md section 17); None if off.
 
     Order 1: z = y (6), dy/dt = omega (S q_e - y). Order 2: z = [y, dy/dt]
     (12), d2y/dt2 = omega^2 (S q_e - y) - 2 zeta omega dy/dt; the ADC reads y.
     The same filter as :class:`~drake_flexloop.systems.gauge_filter.GaugeFilter`.
+    ``z_scale`` (per state) is what the integration error of z is measured
+    against: :data:`GAUGE_STRAIN_SCALE` for y, and ``omega`` times that
+    for dy/dt (strain/s), the rate that changes y by the scale in the
+    filter's time constant 1/omega. (One scale for both would hold the
+    rate state, which the kHz content of the strains drives, a thousand
+    times tighter than y, and set every substep.)
     """
     from drake_flexloop.systems.sensor_model import gauge_strain_matrix
 
@@ -213,7 +219,7 @@ def _gauge_filter_matrices(rig):
     S = gauge_strain_matrix(rig, s)
     w = 2.0 * math.pi * float(s.gauge_filter_cutoff)
     if s.gauge_filter_order == 1:
-        return -w * np.eye(6), w * S
+        return -w * np.eye(6), w * S, np.full(6, GAUGE_STRAIN_SCALE)
     z = float(s.gauge_filter_damping)
     Af = np.zeros((12, 12))
     Af[:6, 6:] = np.eye(6)
@@ -221,7 +227,7 @@ def _gauge_filter_matrices(rig):
     Af[6:, 6:] = -2.0 * z * w * np.eye(6)
     Bf = np.zeros((12, S.shape[1]))
     Bf[6:] = w * w * S
-    return Af, Bf
+    return Af, Bf, np.concatenate([np.full(6, GAUGE_STRAIN_SCALE), np.full(6, w * GAUGE_STRAIN_SCALE)])
 
 
 class DiscreteFlexibleLoopPlant(LeafSystem):
@@ -258,11 +264,17 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
     ``baumgarte_rate`` (1/s); ``damping_ratio`` or ``damping`` as for
     :class:`FlexibleLoopPlant`; ``max_substeps`` per time step;
     ``gauge_filter``: integrate the strain-gauge amplifiers' filter of
-    ``rig.params.sensors`` (outputs ``strain``, ``strain_rate``).
+    ``rig.params.sensors`` (outputs ``strain``, ``strain_rate``);
+    ``torque_time_constant`` (s): the motors' torque loop as the
+    first-order lag of the sampled command (docs/model.md section 15),
+    integrated exactly inside the step (discrete state group ``[tau_m(t_k),
+    tau_m(t_k+1)]``, from zero as :class:`TorqueActuators`'s state); None:
+    the command is the joint torque.
     """
 
     def __init__(self, rig, time_step: float, *, accuracy: float = 1.0e-4, baumgarte_rate=DEFAULT_BAUMGARTE_RATE,
-                 damping_ratio=0.0, damping=None, max_substeps: int = 100_000, gauge_filter: bool = False):
+                 damping_ratio=0.0, damping=None, max_substeps: int = 100_000, gauge_filter: bool = False,
+                 torque_time_constant: float | None = None):
         LeafSystem.__init__(self)
         if not (isinstance(time_step, (int, float)) and math.isfinite(time_step) and time_step > 0):
             raise ValueError(f"time_step = {time_step!r} is out of range; valid: (0, inf) s")
@@ -270,7 +282,10 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
             raise ValueError(f"accuracy = {accuracy!r} is out of range; valid: (0, 0.1)")
         if baumgarte_rate < 0:
             raise ValueError(f"baumgarte_rate must be >= 0 (1/s), got {baumgarte_rate}")
+        if torque_time_constant is not None and not (math.isfinite(torque_time_constant) and torque_time_constant > 0):
+            raise ValueError(f"torque_time_constant = {torque_time_constant!r} is out of range; valid: (0, inf) s")
         self._rig = rig
+        self._tc = None if torque_time_constant is None else float(torque_time_constant)
         self._h = float(time_step)
         self._accuracy = float(accuracy)
         self._alpha = float(baumgarte_rate)
@@ -293,6 +308,9 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         if self._filter is not None:
             self._mz = self._filter[0].shape[0]
             self._z_index = self.DeclareDiscreteState(2 * self._mz)
+        if self._tc is not None:
+            # the torque loop's lagged torque [tau_m(t_k), tau_m(t_k+1)], from rest as TorqueActuators' state
+            self._lag_index = self.DeclareDiscreteState(12)
         self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._step)
         deps = {self.xd_ticket(), self.time_ticket()}
         ne = rig.n_e
@@ -363,10 +381,13 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
             raise TruthPlantStepFailed(f"the truth plant's torque input is not finite at t = {t:.4f} s: {tau}")
         kw = dict(rtol=self._accuracy, atol=self._accuracy, eta=float(meta[2]), max_steps=self._max_substeps,
                   jacobian=(jac[0], jac[1], 0 <= age < JACOBIAN_MAX_AGE))
+        if self._tc is not None:
+            tau_m0 = context.get_discrete_state(self._lag_index).value()[6:]
+            kw["torque_lag"] = (tau_m0, self._tc)
         if self._filter is not None:
             zs = context.get_discrete_state(self._z_index).value()
             z0 = zs[self._mz:]
-            kw["output_filter"] = (self._filter[0], self._filter[1], z0, self._accuracy * GAUGE_STRAIN_SCALE)
+            kw["output_filter"] = (self._filter[0], self._filter[1], z0, self._accuracy * self._filter[2])
             z, q, v, h_next, eta, steps, evals, rejects, fresh, status = implicit_stepper.integrate_interval(
                 self._fast, x0[:n], x0[n:], tau, self._h, float(meta[1]), **kw)
         else:
@@ -388,6 +409,9 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
             discrete_state.get_mutable_vector(self._jac_index).SetFromVector(jac.ravel())
         if self._filter is not None:
             discrete_state.get_mutable_vector(self._z_index).SetFromVector(np.concatenate([z0, z]))
+        if self._tc is not None:
+            discrete_state.get_mutable_vector(self._lag_index).SetFromVector(
+                np.concatenate([tau_m0, implicit_stepper.lagged_torque(tau, tau_m0, self._tc, self._h)]))
 
     def stepper_counts(self, context) -> dict:
         """The integrator's counters since the start: substeps, acceleration evaluations, rejected substeps."""

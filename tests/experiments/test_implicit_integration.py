@@ -167,12 +167,12 @@ def test_discrete_plant_outputs_are_the_sample_and_hold():
 
 
 def test_discrete_plant_refuses_what_it_cannot_sample(s1, fine_l1):
-    """A continuous torque lag beside the plant, a time step other than the sample period, an off-grid pulse end."""
+    """Joint friction beside the plant, a time step other than the sample period, an off-grid pulse end."""
     p = load_rig(resolve_model_path(s1))
-    lagged = build_rig(dataclasses.replace(p, actuators=Actuators(torque_loop_bandwidth=300.0)), modes_per_link=2,
-                       basis="legendre")
-    with pytest.raises(ValueError, match="actuators.torque_loop_bandwidth = 300.0 with the discrete truth plant"):
-        build_scenario(s1, rig=lagged)
+    rubbing = build_rig(dataclasses.replace(p, actuators=Actuators(viscous_friction=(0.1,) * 6)), modes_per_link=2,
+                        basis="legendre")
+    with pytest.raises(ValueError, match=r"actuators.viscous_friction = \(0.1, .* with the discrete truth plant"):
+        build_scenario(s1, rig=rubbing)
     sc, rig = fine_l1
     with pytest.raises(ValueError, match=r"plant_stepper.time_step = 0.002 s with sampled sensors"):
         build_scenario(dataclasses.replace(sc, plant_stepper=PlantStepperConfig(time_step=0.002)), rig=rig)
@@ -215,3 +215,58 @@ def test_discrete_plant_integrates_the_gauge_amplifiers(fine_l1):
     res = run_scenario(disc, built=built)
     d = np.abs(res.signals["rho"] - ref.signals["rho"])
     assert d[:, :2].max() < 1e-7, d.max(axis=0)
+
+
+def test_gauge_amplifiers_do_not_set_the_substep():
+    """Noisy L1 at N = 4 (0.5 s, accuracy 1e-2): the 200 Hz amplifier states add at most 1.5x the substeps.
+
+    The amplifier is a linear, non-stiff filter (omega h = 1.26 at 1 ms);
+    with its rate state dy/dt measured against omega times the strain
+    scale, its local error is of the order of the mechanical states' and
+    the substep stays the motion's (one per sample here). Measured against
+    the strain scale itself, the rate state, which the kHz content of the
+    strains drives, is held a thousand times tighter and sets every
+    substep: over four times as many.
+    """
+    sc = apply_overrides(load_scenario("x_translation_c050"), plant="truth", modes_per_link=4, duration=0.5)
+    sc = dataclasses.replace(sc, plant_stepper=PlantStepperConfig(time_step=1e-3, accuracy=1e-2))
+    p = load_rig(resolve_model_path(sc))
+    counts = {}
+    for cutoff in (None, 200.0):
+        pp = dataclasses.replace(p, sensors=dataclasses.replace(p.sensors, gauge_filter_cutoff=cutoff))
+        rig = build_rig(pp, modes_per_link=4, basis="legendre")
+        counts[cutoff] = run_scenario(sc, built=build_scenario(sc, rig=rig)).summary["plant_stepper"]
+    assert counts[200.0]["substeps"] + counts[200.0]["rejected"] <= 1.5 * counts[None]["substeps"], counts
+
+
+def test_discrete_plant_integrates_the_torque_lag(fine_l1):
+    """With a 300 Hz torque loop (and a 30 N m saturation) the discrete plant's own lag reproduces TorqueActuators.
+
+    The continuous plant behind the torque hold is driven through
+    :class:`TorqueActuators` (a continuous first-order lag, RK3 at 1e-9);
+    the discrete plant applies the lag's exact solution for the held
+    command at each stage time, at accuracy 1e-7: the lag's transient
+    (T = 0.53 ms) is fast on the 1 ms sample, and its substeps are set by
+    the error control (at 1e-5 the local errors it admits add up to 3e-6 m
+    over the run). Both are the same sampled-data loop, so the paths agree
+    to 1e-7 m; the unlagged torque moves them by far more, which the last
+    assertion checks, and so would a wrong sign or time origin of the
+    exponential.
+    """
+    sc, rig = fine_l1
+    sc = apply_overrides(sc, duration=0.3)
+    lag = dataclasses.replace(rig.params, actuators=dataclasses.replace(rig.params.actuators, torque_loop_bandwidth=300.0,
+                                                                          torque_limit=(30.0,) * 6))
+    rig_l = build_rig(lag, modes_per_link=2, basis="legendre")
+    cont = _continuous(sc, scheme="runge_kutta3", accuracy=1e-9, use_error_control=True, max_step_size=1e-3)
+    built_c = build_scenario(cont, rig=rig_l)
+    assert built_c.diagram.HasSubsystemNamed("actuators")
+    ref = run_scenario(cont, built=built_c)
+    disc = dataclasses.replace(sc, plant_stepper=PlantStepperConfig(time_step=1e-3, accuracy=1e-7))
+    built = build_scenario(disc, rig=rig_l)
+    assert built.diagram.HasSubsystemNamed("actuators")  # the saturation stays in front of the plant
+    res = run_scenario(disc, built=built)
+    d = np.abs(res.signals["rho"] - ref.signals["rho"])
+    assert d[:, :2].max() < 1e-7, d.max(axis=0)
+    plain = run_scenario(disc, built=build_scenario(disc, rig=rig))
+    assert np.abs(plain.signals["rho"] - ref.signals["rho"])[:, :2].max() > 1e-6
