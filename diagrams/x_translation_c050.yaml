@@ -3,7 +3,11 @@
 # then settles until 4 s. C1 = 0.5, mu = 0.8 (the paper's values).
 name: x_translation_c050
 description: "x-translation, C1 = 0.5, mu = 0.8, gains of eq. (56) at Omega_c = 2.3 rad/s, zeta = 1"
-model: ../models/testbed.yaml
+# The paper's rig with the high-frequency physics of a real one: 1 % structural
+# damping, the gauge amplifiers' 200 Hz filter and 50 Hz low-passes on the
+# differenced rates (models/rig.yaml; README "Model defaults"). For the
+# paper's model as published: --model testbed.yaml.
+model: ../models/rig.yaml
 plant: design
 manoeuvre: line
 line: {start: [-0.6, 0.8, 0.0], end: [0.0, 0.8, 0.0], duration: 2.0}
@@ -33,10 +37,13 @@ integrator: {scheme: runge_kutta3, accuracy: 1.0e-3, max_step_size: 1.0e-3, use_
 # With plant: truth (and the sampled sensors) the truth plant steps itself at
 # the 1 ms sample period with its L-stable implicit integrator (docs/design.md,
 # "The truth plant's integration"), so any modes_per_link from 2 to 10 runs as
-# it is. At 1e-3 the deterministic loop (noise off, 2^40-count encoders, N = 2)
-# stays within 3e-6 m of an accurate explicit run over L1's 4 s (3e-4: 1e-7 m
-# at 15 % more cost), a thousand times below the quantised loop's run-to-run
-# spread (docs/design.md, "Sampled runs are reproducible only bit for bit").
-plant_stepper: {time_step: 1.0e-3, accuracy: 1.0e-3}
+# it is. At 1e-2 a sample period is one substep at any N. On L1 the
+# deterministic loop (noise off, 2^40-count encoders, N = 10) stays within
+# 2.3e-5 m of the same plant at 1e-5, a hundred times below the quantised
+# loop's run-to-run spread (2 mm between two seeds at N = 10; docs/design.md,
+# "Sampled runs are reproducible only bit for bit"); with noise, 1e-2, 1e-3
+# and 1e-4 give tracking errors that differ less than two seeds' do, and
+# 1e-3 costs 1.5x, 1e-4 3.5x the time.
+plant_stepper: {time_step: 1.0e-3, accuracy: 1.0e-2}
 log_period: 0.005
 sample_times: [0.5, 1.0, 1.5, 2.0, 3.0, 4.0]

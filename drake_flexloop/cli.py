@@ -1087,6 +1087,9 @@ def _add_simulate_parser(sub) -> None:
                    help="paper: M_rhorho = M_P, C_rho = 0; full: rigid eqs. (39) and (45); closed loop only")
     p.add_argument("--plant", choices=("design", "truth"), default=None,
                    help="design: rigid loop plus eq. (46); truth: the full flexible loop")
+    p.add_argument("--model", metavar="PATH", type=Path, default=None,
+                   help="rig parameter file replacing the scenario's (e.g. models/testbed.yaml, the paper's rig "
+                        "without the high-frequency physics of models/rig.yaml)")
     p.add_argument("--modes-per-link", metavar="N", type=_int_in(0, MAX_MODES_PER_LINK, reason=N_LIMIT_REASON),
                    default=None, help="assumed modes per link, 0 to %d (0: rigid rig; default: the scenario's)"
                    % MAX_MODES_PER_LINK)
@@ -1143,7 +1146,7 @@ def _load_simulate_scenario(args: argparse.Namespace):
     return _load_scenario(
         args.scenario, plant=args.plant, sensors=args.sensors, noise=False if args.no_noise else None,
         feedforward=args.feedforward, modes_per_link=args.modes_per_link, basis=args.basis,
-        C1=args.C1, mu=args.mu, duration=args.duration, estimator=args.estimator,
+        C1=args.C1, mu=args.mu, duration=args.duration, estimator=args.estimator, model=args.model,
     )
 
 

@@ -13,7 +13,7 @@ sections 11 and 15-18) switched on and off:
   deflections, and the torque chatter (RMS of the sample-to-sample change
   of the joint torques, N m).
 
-A variant is a named set of :data:`PHYSICS` pieces; :func:`variants`
+A variant is a named set of :func:`physics_pieces` pieces; :func:`variants`
 builds the study's: the paper's model, the candidate rig set
 :data:`RIG_SET`, the rig set with each of its pieces off in turn, and with
 each other piece added in turn. The values of the pieces and their
@@ -24,6 +24,7 @@ study examines.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 import time
 from dataclasses import dataclass, field
@@ -32,13 +33,15 @@ import numpy as np
 
 from drake_flexloop.analysis.closed_loop import closed_loop, linearize_plant
 from drake_flexloop.experiments.guard import SimulationFailedError
-from drake_flexloop.experiments.scenario import Scenario, load_scenario, resolve_model_path
+from drake_flexloop.experiments.scenario import Scenario, load_scenario
 from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, manoeuvre_of, run_scenario
-from drake_flexloop.model.params import Actuators, RigParams, StructuralDamping, load_rig
+from drake_flexloop.model.params import RigParams, StructuralDamping, load_rig
 from drake_flexloop.model.rig import Rig, build_rig
+from drake_flexloop.resources import data_dir, default_rig_path
 
-__all__ = ["PHYSICS", "RIG_SET", "PhysicsPiece", "Variant", "variants", "rig_params_of", "study_poses",
-           "linear_growth", "nonlinear_run", "torque_chatter", "StudyRow", "SCENARIOS"]
+__all__ = ["physics_pieces", "paper_params", "rig_file_params", "RIG_MODEL", "RIG_SET", "PhysicsPiece", "Variant",
+           "variants", "rig_params_of", "study_poses", "linear_growth", "nonlinear_run", "torque_chatter", "StudyRow",
+           "SCENARIOS"]
 
 #: The paper's experiments of the study.
 SCENARIOS = ("x_translation_c025", "x_translation_c050", "x_translation_c075", "circle")
@@ -56,29 +59,55 @@ class PhysicsPiece:
     discrete_plant: bool = True  # False: needs the continuous truth plant (a continuous system after the hold)
 
 
-#: The pieces (docs/model.md sections 11, 15-18 for the hardware and the values).
-PHYSICS = {
-    "damping": PhysicsPiece("damping", "structural damping, 1 % on every elastic mode",
-                            damping=StructuralDamping(model="ratio", ratio=0.01)),
-    "amplifier": PhysicsPiece("amplifier", "strain-gauge amplifiers: 2nd-order Butterworth low-pass at 200 Hz",
-                              sensors=dict(gauge_filter_cutoff=200.0, gauge_filter_order=2)),
-    "strain_rate_filter": PhysicsPiece("strain_rate_filter", "50 Hz first-order low-pass on the differenced strains",
-                                       sensors=dict(strain_rate_filter_cutoff=50.0)),
-    "encoder_rate_filter": PhysicsPiece("encoder_rate_filter",
-                                        "50 Hz first-order low-pass on the differenced encoder angles",
-                                        sensors=dict(encoder_rate_filter_cutoff=50.0)),
-    "adc": PhysicsPiece("adc", "16-bit strain ADC, full scale +-2e-3", sensors=dict(adc_bits=16, adc_range=2.0e-3)),
-    "torque_lag": PhysicsPiece("torque_lag", "motor torque loop as a 1 kHz first-order lag",
-                               actuators=dict(torque_loop_bandwidth=1000.0), discrete_plant=False),
-}
+#: The rig file of the experiment files, the paper's rig (testbed.yaml) with the rig set of pieces on.
+RIG_MODEL = "rig.yaml"
+#: The pieces models/rig.yaml switches on: the study's candidate set (its question: do they keep mu = 0.8
+#: stable at N = 4..10?). Their values are that file's, read by :func:`physics_pieces`.
+RIG_SET = ("damping", "amplifier", "strain_rate_filter", "encoder_rate_filter")
 
-#: The candidate rig set: the pieces that, together, keep mu = 0.8 stable at N = 4..10 (the study's question).
-RIG_SET = ("damping", "amplifier", "strain_rate_filter")
+
+def paper_params() -> RigParams:
+    """The paper's rig, ``models/testbed.yaml``: the base the study's variants switch pieces on."""
+    return load_rig(default_rig_path())
+
+
+def rig_file_params() -> RigParams:
+    """The experiment files' rig, ``models/rig.yaml``."""
+    return load_rig(data_dir("models") / RIG_MODEL)
+
+
+@functools.cache
+def physics_pieces() -> dict[str, PhysicsPiece]:
+    """The pieces (docs/model.md sections 11, 15-18 for the hardware and the values).
+
+    Those of :data:`RIG_SET` carry the values of ``models/rig.yaml`` (one
+    home: that file); the others the estimates of docs/model.md.
+    """
+    r = rig_file_params()
+    s, d = r.sensors, r.flexibility.structural_damping()
+    return {
+        "damping": PhysicsPiece("damping", f"structural damping, {100 * d.ratio:g} % on every elastic mode",
+                                damping=d),
+        "amplifier": PhysicsPiece(
+            "amplifier", f"strain-gauge amplifiers: order-{s.gauge_filter_order} low-pass at {s.gauge_filter_cutoff:g} Hz",
+            sensors=dict(gauge_filter_cutoff=s.gauge_filter_cutoff, gauge_filter_order=s.gauge_filter_order,
+                         gauge_filter_damping=s.gauge_filter_damping)),
+        "strain_rate_filter": PhysicsPiece(
+            "strain_rate_filter", f"{s.strain_rate_filter_cutoff:g} Hz first-order low-pass on the differenced strains",
+            sensors=dict(strain_rate_filter_cutoff=s.strain_rate_filter_cutoff)),
+        "encoder_rate_filter": PhysicsPiece(
+            "encoder_rate_filter",
+            f"{s.encoder_rate_filter_cutoff:g} Hz first-order low-pass on the differenced encoder angles",
+            sensors=dict(encoder_rate_filter_cutoff=s.encoder_rate_filter_cutoff)),
+        "adc": PhysicsPiece("adc", "16-bit strain ADC, full scale +-2e-3", sensors=dict(adc_bits=16, adc_range=2.0e-3)),
+        "torque_lag": PhysicsPiece("torque_lag", "motor torque loop as a 1 kHz first-order lag",
+                                   actuators=dict(torque_loop_bandwidth=1000.0)),
+    }
 
 
 @dataclass(frozen=True)
 class Variant:
-    """A named set of physics pieces (a subset of :data:`PHYSICS`)."""
+    """A named set of physics pieces (a subset of :func:`physics_pieces`)."""
 
     name: str
     pieces: tuple[str, ...]
@@ -88,17 +117,18 @@ def variants() -> list[Variant]:
     """The study's variants: the paper's model, the rig set, the rig set less each piece, plus each other piece."""
     out = [Variant("paper", ()), Variant("rig", RIG_SET)]
     out += [Variant(f"rig - {p}", tuple(q for q in RIG_SET if q != p)) for p in RIG_SET]
-    out += [Variant(f"rig + {p}", RIG_SET + (p,)) for p in PHYSICS if p not in RIG_SET]
+    out += [Variant(f"rig + {p}", RIG_SET + (p,)) for p in physics_pieces() if p not in RIG_SET]
     return out
 
 
 def rig_params_of(params: RigParams, pieces, *, encoder_counts: int | None = None) -> RigParams:
-    """``params`` with the named pieces of :data:`PHYSICS` switched on (and, if given, the encoder resolution)."""
+    """``params`` with the named pieces of :func:`physics_pieces` switched on (and, if given, the encoder resolution)."""
     sensors, actuators, flexibility = params.sensors, params.actuators, params.flexibility
+    physics = physics_pieces()
     for name in pieces:
-        if name not in PHYSICS:
-            raise ValueError(f"physics piece {name!r} is unknown; valid: {', '.join(PHYSICS)}")
-        p = PHYSICS[name]
+        if name not in physics:
+            raise ValueError(f"physics piece {name!r} is unknown; valid: {', '.join(physics)}")
+        p = physics[name]
         if p.sensors:
             sensors = dataclasses.replace(sensors, **p.sensors)
         if p.actuators:
@@ -156,12 +186,12 @@ def nonlinear_run(scenario: str, N: int, variant: Variant, *, encoder_counts: in
                   linear: bool = True, duration: float | None = None) -> StudyRow:
     """Run one cell of the study (module docstring); a divergence is a result, not an error."""
     sc = apply_overrides(load_scenario(scenario), plant="truth", modes_per_link=N, duration=duration)
-    params = rig_params_of(load_rig(resolve_model_path(sc)), variant.pieces, encoder_counts=encoder_counts)
+    params = rig_params_of(paper_params(), variant.pieces, encoder_counts=encoder_counts)
     rig = build_rig(params, modes_per_link=N, basis=sc.basis)
     counts = int(params.sensors.encoder_counts_per_rev)
     growth = linear_growth(rig, study_poses(sc, rig), mu=sc.controller.mu, C1=sc.controller.C1) if linear else None
     row = StudyRow(scenario, N, variant.name, variant.pieces, counts, growth, "not run")
-    if not all(PHYSICS[p].discrete_plant for p in variant.pieces):
+    if not all(physics_pieces()[p].discrete_plant for p in variant.pieces):
         row.message = "needs the continuous truth plant (a continuous system after the torque hold)"
         return row
     t0 = time.perf_counter()

@@ -36,6 +36,8 @@ __all__ = [
     "load_scenario_from_string",
     "validate_scenario",
     "resolve_model_path",
+    "model_label",
+    "with_model",
     "find_scenario_file",
     "shipped_scenarios",
 ]
@@ -293,6 +295,29 @@ def load_scenario(path) -> Scenario:
 def resolve_model_path(sc: Scenario) -> Path:
     """The rig file of a scenario: its ``model`` (absolute after loading), else the paper's rig."""
     return default_rig_path() if sc.model is None else Path(sc.model)
+
+
+def model_label(sc: Scenario) -> str:
+    """The scenario's rig file as a summary names it: ``models/<name>`` for a shipped one (wherever the
+    package is installed), else its path."""
+    path = resolve_model_path(sc).resolve()
+    if path.parent == data_dir("models").resolve():
+        return f"models/{path.name}"
+    return str(path)
+
+
+def with_model(sc: Scenario, model) -> Scenario:
+    """``sc`` with its rig file replaced by ``model``: a path (relative to the working directory), or
+    a shipped file by name (``testbed.yaml``, ``models/rig.yaml``) when no such file is there."""
+    p = Path(model).expanduser()
+    shipped = data_dir("models") / p.name
+    if not p.exists() and str(p.parent) in (".", "models") and shipped.is_file():
+        p = shipped
+    if not p.is_file():
+        names = ", ".join(sorted(f.name for f in data_dir("models").glob("*.yaml")))
+        raise ValueError(f"model = {str(model)!r} is not a file; valid: a rig YAML file (relative to the working "
+                         f"directory) or a shipped one: {names}")
+    return _resolve_model(dataclasses.replace(sc, model=str(p)), Path.cwd())
 
 
 def replace(sc: Scenario, **changes) -> Scenario:

@@ -31,7 +31,7 @@ from drake_flexloop.model.modal import modal_analysis
 from drake_flexloop.model.params import StructuralDamping, load_rig, with_modes_per_link
 from drake_flexloop.model.rig import Rig, build_rig
 from drake_flexloop.experiments.guard import Progress, RunMonitor, SimulationDiverged, SimulationFailedError
-from drake_flexloop.experiments.scenario import Scenario, resolve_model_path
+from drake_flexloop.experiments.scenario import Scenario, model_label, resolve_model_path, with_model
 from drake_flexloop.experiments.scenario import replace as replace_scenario
 from drake_flexloop.systems.assembly import add_feedback, add_plant, added_poles, tau_input
 from drake_flexloop.systems.passivity_controller import PassivityController
@@ -77,8 +77,12 @@ class SimulationResult:
 
 
 def apply_overrides(sc: Scenario, *, plant=None, sensors=None, noise=None, feedforward=None,
-                    modes_per_link=None, basis=None, C1=None, mu=None, duration=None, estimator=None) -> Scenario:
+                    modes_per_link=None, basis=None, C1=None, mu=None, duration=None, estimator=None,
+                    model=None) -> Scenario:
     """A copy of the scenario with command-line overrides applied (None keeps a field).
+
+    ``model`` replaces the scenario's rig file (a path; relative to the
+    working directory), e.g. ``models/testbed.yaml`` for the paper's rig.
 
     Raises ValueError for an override the scenario does not use: the
     controller's (``feedforward``, ``C1``, ``mu``), the sensors'
@@ -102,6 +106,8 @@ def apply_overrides(sc: Scenario, *, plant=None, sensors=None, noise=None, feedf
     ctrl = {k: v for k, v in dict(feedforward=feedforward, C1=C1, mu=mu).items() if v is not None}
     if ctrl:
         changes["controller"] = dataclasses.replace(sc.controller, **ctrl)
+    if model is not None:
+        sc = with_model(sc, model)
     return replace_scenario(sc, **changes)
 
 
@@ -501,6 +507,7 @@ def _tip_deflections(rig: Rig, q_e):
 def _summary(sc: Scenario, s: dict, wall: float, build_time: float) -> dict:
     out = {
         "scenario": sc.name,
+        "model": model_label(sc),
         "plant": sc.plant,
         "feedforward": sc.controller.feedforward if sc.manoeuvre != "torque_pulse" else None,
         "sensors": sc.sensors,

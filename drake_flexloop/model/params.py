@@ -702,7 +702,47 @@ def validate_rig(params: RigParams) -> RigParams:
     return checked
 
 
-def load_rig_from_string(text: str, *, source: str = "<string>") -> RigParams:
+#: The key of a rig file that names the file it amends (relative to its own folder).
+EXTENDS_KEY = "extends"
+
+
+def _deep_merge(base: dict, changes: dict) -> dict:
+    """``base`` with ``changes`` applied: mappings merge key by key, anything else (lists too) replaces."""
+    out = dict(base)
+    for key, value in changes.items():
+        if isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = _deep_merge(out[key], value)
+        else:
+            out[key] = value
+    return out
+
+
+def _rig_data(text: str, source: str, base_dir, seen: tuple) -> dict:
+    """The YAML mapping of a rig file, with the file it ``extends`` merged underneath."""
+    try:
+        data = yaml_load_data(text)
+    except Exception as err:  # yaml.YAMLError and its subclasses
+        raise ValueError(f"{source}: malformed YAML: {err}") from err
+    if not isinstance(data, dict) or EXTENDS_KEY not in data:
+        return data
+    data = dict(data)
+    base = data.pop(EXTENDS_KEY)
+    if not isinstance(base, str) or not base:
+        raise ValueError(f"{source}: {EXTENDS_KEY} = {base!r} is not a file name; valid: a rig file's path")
+    if base_dir is None:
+        raise ValueError(f"{source}: {EXTENDS_KEY} = {base!r} needs the file's folder; valid: load it with load_rig(path)")
+    base_path = (Path(base_dir) / base).resolve()
+    if base_path in seen:
+        raise ValueError(f"{source}: {EXTENDS_KEY} = {base!r} makes a cycle; valid: a file that does not extend this one")
+    try:
+        base_text = base_path.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ValueError(f"{source}: {EXTENDS_KEY} = {base!r} cannot be read ({err.strerror}); "
+                         f"valid: a rig file beside it") from None
+    return _deep_merge(_rig_data(base_text, str(base_path), base_path.parent, seen + (base_path,)), data)
+
+
+def load_rig_from_string(text: str, *, source: str = "<string>", base_dir=None) -> RigParams:
     """Parse and validate rig parameters from YAML text.
 
     Top-level keys that start with ``_`` are dropped before validation
@@ -714,6 +754,11 @@ def load_rig_from_string(text: str, *, source: str = "<string>") -> RigParams:
         YAML with the keys of :class:`RigParams` (see ``models/testbed.yaml``).
     source : str, optional
         Name of the text's origin, put at the start of error messages.
+    base_dir : path, optional
+        The folder against which an ``extends: <file>`` key is resolved. A
+        file with that key amends the named file: its mappings are merged
+        into the base key by key, its other values (lists too) replace the
+        base's (``models/rig.yaml`` extends ``models/testbed.yaml`` so).
 
     Returns
     -------
@@ -726,10 +771,7 @@ def load_rig_from_string(text: str, *, source: str = "<string>") -> RigParams:
         the wrong length or a value out of range. The message reads
         ``"<source>: <dotted.path> = <value> ...; valid: <range>"``.
     """
-    try:
-        data = yaml_load_data(text)
-    except Exception as err:  # yaml.YAMLError and its subclasses
-        raise ValueError(f"{source}: malformed YAML: {err}") from err
+    data = _rig_data(text, source, base_dir, ())
     try:
         params = _build(RigParams, data, "")
         _check_rig(params)
@@ -759,7 +801,7 @@ def load_rig(path: str | os.PathLike[str] | None = None) -> RigParams:
         If the file cannot be read.
     """
     path = Path(DEFAULT_RIG_PATH if path is None else path)
-    return load_rig_from_string(path.read_text(encoding="utf-8"), source=str(path))
+    return load_rig_from_string(path.read_text(encoding="utf-8"), source=str(path), base_dir=path.resolve().parent)
 
 
 def effective_b5_stator(params: RigParams) -> RigidSegment:

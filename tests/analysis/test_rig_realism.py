@@ -7,6 +7,12 @@ from drake_flexloop.analysis import rig_realism as rr
 from drake_flexloop.model.params import load_rig
 
 
+def test_rig_set_on_the_paper_rig_is_the_rig_file():
+    """The paper's rig with the pieces of RIG_SET on is models/rig.yaml, field for field (one home: that file)."""
+    assert rr.rig_params_of(rr.paper_params(), rr.RIG_SET) == rr.rig_file_params()
+    assert rr.paper_params() == load_rig()
+
+
 def test_pieces_set_the_model_fields_they_name():
     """Each piece sets its fields and nothing else; the encoder resolution is separate; an unknown name is refused."""
     p0 = load_rig()
@@ -29,7 +35,7 @@ def test_variants_switch_each_piece_off_and_on_in_turn():
     assert sets["paper"] == set() and sets["rig"] == set(rr.RIG_SET)
     for p in rr.RIG_SET:
         assert sets[f"rig - {p}"] == set(rr.RIG_SET) - {p}
-    for p in set(rr.PHYSICS) - set(rr.RIG_SET):
+    for p in set(rr.physics_pieces()) - set(rr.RIG_SET):
         assert sets[f"rig + {p}"] == set(rr.RIG_SET) | {p}
     assert len({frozenset(s) for s in sets.values()}) == len(vs)
 
@@ -45,9 +51,9 @@ def test_torque_chatter_closed_form():
 
 def test_a_cell_at_two_functions_per_link():
     """L1 (C1 = 0.5) at N = 2 with the paper's model for 0.2 s: the linear loop is stable and the run is ok;
-    a variant with the torque lag is not run on the discrete plant."""
+    so is a variant with the torque lag (which the discrete plant integrates itself)."""
     row = rr.nonlinear_run("x_translation_c050", 2, rr.Variant("paper", ()), duration=0.2)
     assert row.status == "ok" and row.linear_growth_per_s < 0.0
     assert row.rms_error_mm > 0.0 and row.torque_chatter_nm > 0.0 and row.encoder_counts == 4096
     lag = rr.nonlinear_run("x_translation_c050", 2, rr.Variant("lag", ("torque_lag",)), linear=False, duration=0.2)
-    assert lag.status == "not run" and "continuous truth plant" in lag.message
+    assert lag.status == "ok" and lag.rms_error_mm != row.rms_error_mm

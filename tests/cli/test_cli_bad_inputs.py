@@ -34,6 +34,7 @@ from drake_flexloop.cli import main
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 TESTBED = REPO_ROOT / "models" / "testbed.yaml"
+RIG = REPO_ROOT / "models" / "rig.yaml"
 C050 = (REPO_ROOT / "diagrams" / "x_translation_c050.yaml").read_text(encoding="utf-8")
 PULSE = (REPO_ROOT / "diagrams" / "s1_torque_pulse.yaml").read_text(encoding="utf-8")
 #: A place where nothing can be written, whoever runs the tests (root too): sysfs refuses new entries.
@@ -49,7 +50,7 @@ def _replace(text: str, old: str, new: str) -> str:
 
 def _line_scenario(*edits: tuple[str, str]) -> str:
     """x_translation_c050.yaml with its model path absolute and ``edits`` (old, new) applied."""
-    text = _replace(C050, "model: ../models/testbed.yaml", f"model: {TESTBED}")
+    text = _replace(C050, "model: ../models/rig.yaml", f"model: {RIG}")
     for old, new in edits:
         text = _replace(text, old, new)
     return text
@@ -97,9 +98,9 @@ def make_inputs(w: Path) -> None:
         "sc_tiny_step.yaml": _line_scenario(("max_step_size: 1.0e-3", "max_step_size: 1.0e-9")),
         "sc_string_seed.yaml": _line_scenario(("seed: 1", "seed: one")),
         "sc_float_modes.yaml": _line_scenario(("modes_per_link: 2 ", "modes_per_link: 2.5 ")),
-        "sc_model_missing.yaml": _line_scenario((f"model: {TESTBED}", "model: no_such_rig.yaml")),
-        "sc_model_dir.yaml": _line_scenario((f"model: {TESTBED}", "model: modeldir")),
-        "sc_model_bad_basis.yaml": _line_scenario((f"model: {TESTBED}", "model: nonsense_basis.yaml"),
+        "sc_model_missing.yaml": _line_scenario((f"model: {RIG}", "model: no_such_rig.yaml")),
+        "sc_model_dir.yaml": _line_scenario((f"model: {RIG}", "model: modeldir")),
+        "sc_model_bad_basis.yaml": _line_scenario((f"model: {RIG}", "model: nonsense_basis.yaml"),
                                                   ("basis: legendre", "basis: null")),
         "sc_bad_basis.yaml": _line_scenario(("basis: legendre", "basis: nonsense")),
         "sc_zeta.yaml": _line_scenario(("zeta: 1.0", "zeta: 0.4")),
@@ -112,12 +113,12 @@ def make_inputs(w: Path) -> None:
         "sc_estimator_kalman.yaml": _line_scenario(("sensors: sampled", "sensors: ideal\nestimator: kalman")),
         "sc_exact_sampled.yaml": _line_scenario(("sensors: sampled", "sensors: sampled\nestimator: exact")),
         "sc_list.yaml": "- 1\n- 2\n",
-        "sc_stepper_negative.yaml": _line_scenario(("plant_stepper: {time_step: 1.0e-3, accuracy: 1.0e-3}",
+        "sc_stepper_negative.yaml": _line_scenario(("plant_stepper: {time_step: 1.0e-3, accuracy: 1.0e-2}",
                                                     "plant_stepper: {time_step: -1.0e-3, accuracy: 1.0e-3}")),
-        "sc_stepper_accuracy.yaml": _line_scenario(("plant_stepper: {time_step: 1.0e-3, accuracy: 1.0e-3}",
+        "sc_stepper_accuracy.yaml": _line_scenario(("plant_stepper: {time_step: 1.0e-3, accuracy: 1.0e-2}",
                                                     "plant_stepper: {time_step: 1.0e-3, accuracy: 0.5}")),
         "sc_stepper_period.yaml": _line_scenario(("plant: design", "plant: truth"),
-                                                 ("plant_stepper: {time_step: 1.0e-3, accuracy: 1.0e-3}",
+                                                 ("plant_stepper: {time_step: 1.0e-3, accuracy: 1.0e-2}",
                                                   "plant_stepper: {time_step: 2.0e-3, accuracy: 1.0e-3}")),
         "sc_pulse_off_grid.yaml": _pulse_scenario(("t_off: 0.5", "t_off: 0.5012")),
         "sc_pulse_joint.yaml": _pulse_scenario(("joint: 1", "joint: 7")),
@@ -282,6 +283,8 @@ CASES = [
     C("scenario-float-modes", "simulate {w}/sc_float_modes.yaml --out {w}/out", 2, "modes_per_link", "2.5"),
     C("scenario-model-missing", "simulate {w}/sc_model_missing.yaml --out {w}/out", 2, "model", "no_such_rig.yaml",
       "does not exist"),
+    C("simulate-model-flag-missing", "simulate x_translation_c050 --model no_such_rig.yaml --out {w}/out", 2,
+      "model = 'no_such_rig.yaml'", "testbed.yaml"),
     C("scenario-model-directory", "simulate {w}/sc_model_dir.yaml --out {w}/out", 2, "model", "modeldir",
       "directory"),
     C("scenario-model-basis-nonsense", "simulate {w}/sc_model_bad_basis.yaml --no-figures --out {w}/out", 2,

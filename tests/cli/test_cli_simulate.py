@@ -36,7 +36,7 @@ def scenario_file(tmp_path, old, new, name="variant.yaml"):
     assert old in C050_TEXT, old
     path = tmp_path / name
     # the shipped file's relative model path is relative to diagrams/: make it absolute
-    text = C050_TEXT.replace("model: ../models/testbed.yaml", f"model: {REPO_ROOT / 'models' / 'testbed.yaml'}")
+    text = C050_TEXT.replace("model: ../models/", f"model: {REPO_ROOT / 'models'}/")
     path.write_text(text.replace(old, new))
     return path
 
@@ -73,6 +73,23 @@ def test_json_is_one_object_with_finite_summary(json_run):
     assert report["samples"]["t"] == [0.5]  # the file's sample_times beyond 0.5 s are dropped
     assert np.all(np.isfinite(report["samples"]["rho"]))
     assert report["closure_error_max_m"] < 1e-9  # the design plant closes the loop exactly
+    assert report["model"] == "models/rig.yaml"  # the experiment files' rig
+
+
+def test_model_flag_replaces_the_rig(capsys, tmp_path):
+    """--model testbed.yaml (a shipped file by name) runs the paper's rig and the summary says so.
+
+    The paper's rig has no 200 Hz amplifier filter, so the estimator reads
+    the strains at once: its first 0.05 s differs from the file's run.
+    """
+    runs = {}
+    for extra in ((), ("--model", "testbed.yaml")):
+        status, out, _ = simulate(capsys, "x_translation_c050", "--json", "--no-figures", "--duration", "0.05",
+                                  "--out", str(tmp_path / str(len(extra))), *extra)
+        assert status == 0
+        runs[extra[-1] if extra else "file"] = json.loads(out)
+    assert runs["testbed.yaml"]["model"] == "models/testbed.yaml" and runs["file"]["model"] == "models/rig.yaml"
+    assert runs["testbed.yaml"]["max_tip_deflection_m"] != runs["file"]["max_tip_deflection_m"]
 
 
 def test_progress_goes_to_stderr(capsys, tmp_path):

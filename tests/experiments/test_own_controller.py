@@ -165,9 +165,8 @@ def test_figures_without_tau_hat_leave_the_static_deflections_out_and_say_so(joi
 def _open_loop_by_hand(sc, rig, tau0):
     """The plant alone under a ConstantVectorSource of tau0, started at rest at the line's start."""
     b = DiagramBuilder()
-    zeta = rig.params.flexibility.modal_damping_ratio
     plant = add_plant(b, rig, sc.plant, mass_matrix=sc.mass_matrix, forward_dynamics=sc.forward_dynamics,
-                      baumgarte_rate=sc.baumgarte_rate, damping_ratio=zeta)
+                      baumgarte_rate=sc.baumgarte_rate, damping=rig.params.flexibility.structural_damping())
     src = b.AddSystem(ConstantVectorSource(np.asarray(tau0, dtype=float)))
     b.Connect(src.get_output_port(), plant.GetInputPort("tau"))
     logs = {name: LogVectorOutput(plant.GetOutputPort(name), b, sc.log_period) for name in ("rho", "theta", "q_e")}

@@ -450,3 +450,61 @@ def test_validate_rig_checks_objects_built_in_code(rig_params):
     with pytest.raises(ValueError, match="options.count_joint6_motor_in_b5_stator"):
         validate_rig(swapped)
     assert validate_rig(rig_params) == rig_params
+
+
+# --- a rig file that amends another (models/rig.yaml extends testbed.yaml) ---------------------------
+
+RIG_PATH = DEFAULT_RIG_PATH.parent / "rig.yaml"
+
+
+def test_rig_file_is_the_testbed_with_only_its_own_fields_changed(rig_params):
+    """models/rig.yaml = testbed.yaml but for the damping and the four sensor fields it names.
+
+    A shallow merge (a whole ``sensors`` mapping replaced by the four
+    fields) would be refused for the missing keys; one that dropped the
+    base's values would change Tables 1 and 2; either fails here.
+    """
+    rig = load_rig(RIG_PATH)
+    assert rig.flexibility.damping.model == "ratio" and rig.flexibility.damping.ratio == 0.01
+    s = rig.sensors
+    assert (s.gauge_filter_cutoff, s.gauge_filter_order, s.strain_rate_filter_cutoff,
+            s.encoder_rate_filter_cutoff) == (200.0, 2, 50.0, 50.0)
+    named = dict(gauge_filter_cutoff=None, strain_rate_filter_cutoff=None, encoder_rate_filter_cutoff=None)
+    back = dataclasses.replace(rig, sensors=dataclasses.replace(s, **named),
+                               flexibility=dataclasses.replace(rig.flexibility, damping=rig_params.flexibility.damping))
+    assert back == rig_params
+
+
+def test_extends_merges_mappings_and_replaces_lists(tmp_path):
+    """Mappings merge key by key; a list replaces the base's list as a whole; the relative path is the file's folder."""
+    (tmp_path / "sub").mkdir()
+    (tmp_path / "base.yaml").write_text(DEFAULT_TEXT, encoding="utf-8")
+    (tmp_path / "sub" / "child.yaml").write_text(
+        "extends: ../base.yaml\nmotors:\n  rotor_inertia: [1, 2, 3, 4, 5, 6]\nsensors:\n  encoder_counts_per_rev: 1024\n",
+        encoding="utf-8")
+    child = load_rig(tmp_path / "sub" / "child.yaml")
+    base = load_rig(tmp_path / "base.yaml")
+    assert child.motors.rotor_inertia == (1.0, 2.0, 3.0, 4.0, 5.0, 6.0)
+    assert child.sensors.encoder_counts_per_rev == 1024
+    assert child.sensors.gauge_positions_link4 == base.sensors.gauge_positions_link4
+    assert dataclasses.replace(child, motors=base.motors,
+                               sensors=dataclasses.replace(child.sensors, encoder_counts_per_rev=4096)) == base
+
+
+@pytest.mark.parametrize("text, needle", [
+    ("extends: nothere.yaml\n", "cannot be read"),
+    ("extends: 3\n", "is not a file name"),
+    ("extends: loop.yaml\n", "makes a cycle"),
+])
+def test_bad_extends_names_the_key_and_the_value(tmp_path, text, needle):
+    (tmp_path / "loop.yaml").write_text("extends: loop.yaml\n", encoding="utf-8")
+    (tmp_path / "f.yaml").write_text(text, encoding="utf-8")
+    with pytest.raises(ValueError, match="extends") as err:
+        load_rig(tmp_path / "f.yaml")
+    assert needle in str(err.value)
+
+
+def test_extends_from_a_string_needs_the_folder():
+    with pytest.raises(ValueError, match="needs the file's folder"):
+        load_rig_from_string("extends: testbed.yaml\n")
+    assert load_rig_from_string("extends: testbed.yaml\n", base_dir=DEFAULT_RIG_PATH.parent) == load_rig()

@@ -85,6 +85,10 @@ def test_scenarios_find_their_model_inside_the_wheel(wheel, names):
             continue  # the scenario uses the default rig, data/models/testbed.yaml (checked above)
         target = posixpath.normpath(posixpath.join(posixpath.dirname(name), model))
         assert target in names, f"{name}: model: {model} points to {target}, which is not in the wheel"
+        base = yaml.safe_load(wheel.read(target)).get("extends")
+        if base is not None:  # a rig file amending another (models/rig.yaml extends testbed.yaml)
+            base_target = posixpath.normpath(posixpath.join(posixpath.dirname(target), base))
+            assert base_target in names, f"{target}: extends: {base} points to {base_target}, which is not in the wheel"
 
 
 def test_wheel_carries_every_subpackage(names):

@@ -274,12 +274,12 @@ def test_zero_phase_low_pass_of_a_step_is_the_symmetric_closed_form():
     assert y[t == 0][0] == pytest.approx(1.0 - a / (1.0 + a), abs=1e-9)  # no lag: about 1/2 at the step
 
 
-def test_filtered_source_is_47_with_tau_hat_through_filtfilt_at_5_hz(sampled_run):
-    """source = filtered: the logged tau_hat through filtfilt of the 5 Hz first-order pole (testbed: no rate filter)."""
-    assert sampled_run.rig.params.sensors.encoder_rate_filter_cutoff is None
-    assert sim_figures.tau_hat_cutoff_hz(sampled_run) == 5.0
+def test_filtered_source_is_47_with_tau_hat_through_filtfilt_at_the_rate_filter(sampled_run):
+    """source = filtered: the logged tau_hat through filtfilt of the rig's 50 Hz encoder rate filter's pole."""
+    assert sampled_run.rig.params.sensors.encoder_rate_filter_cutoff == 50.0  # models/rig.yaml
+    assert sim_figures.tau_hat_cutoff_hz(sampled_run) == 50.0
     dt = sampled_run.scenario.log_period
-    a = math.exp(-2.0 * math.pi * 5.0 * dt)
+    a = math.exp(-2.0 * math.pi * 50.0 * dt)
     tau_f = scipy.signal.filtfilt([1.0 - a], [1.0, -a], sampled_run.signals["tau_hat"], axis=0)
     ref = static_desired_deflections(sampled_run.rig, sampled_run.signals["rho_d"], tau_f, C1=0.5)
     _, tip4, tip5 = sim_figures.desired_tip_deflections(sampled_run, max_points=None, source="filtered")
@@ -288,10 +288,13 @@ def test_filtered_source_is_47_with_tau_hat_through_filtfilt_at_5_hz(sampled_run
 
 
 def test_filter_cutoff_is_the_models_encoder_rate_filter_when_set():
-    """A model with sensors.encoder_rate_filter_cutoff = 40 Hz filters tau_hat at 40 Hz."""
-    fake = SimpleNamespace(rig=SimpleNamespace(params=SimpleNamespace(sensors=SimpleNamespace(
-        encoder_rate_filter_cutoff=40.0))))
-    assert sim_figures.tau_hat_cutoff_hz(fake) == 40.0
+    """A model with sensors.encoder_rate_filter_cutoff = 40 Hz filters tau_hat at 40 Hz; without one (the paper's
+    rig, testbed.yaml) at 5 Hz."""
+    def fake(cutoff):
+        return SimpleNamespace(rig=SimpleNamespace(params=SimpleNamespace(sensors=SimpleNamespace(
+            encoder_rate_filter_cutoff=cutoff))))
+    assert sim_figures.tau_hat_cutoff_hz(fake(40.0)) == 40.0
+    assert sim_figures.tau_hat_cutoff_hz(fake(None)) == 5.0
 
 
 def test_legend_names_the_source(sampled_run, line_run):
@@ -299,7 +302,7 @@ def test_legend_names_the_source(sampled_run, line_run):
     assert "desired (static, eq. 47, from feedforward)" in _legend_texts(sim_figures.tracking_figure(sampled_run).axes[3])
     assert "desired (static, eq. 47, from tau_hat)" in _legend_texts(sim_figures.tracking_figure(line_run).axes[3])
     fig = sim_figures.tracking_figure(sampled_run, source="filtered", max_points=20)
-    assert "desired (static, eq. 47, from tau_hat low-passed at 5 Hz)" in _legend_texts(fig.axes[3])
+    assert "desired (static, eq. 47, from tau_hat low-passed at 50 Hz)" in _legend_texts(fig.axes[3])
     ax = sim_figures.tracking_comparison_figure({"sampled": sampled_run, "ideal": line_run}, max_points=20).axes[3]
     texts = _legend_texts(ax)
     assert "sampled, static, eq. 47, from feedforward" in texts

@@ -135,8 +135,9 @@ def test_controller_on_truth_plant_settles(rig_params, feedforward):
     L = 0.6 m), 2 delta^2 in phi and 2 L delta^2 in x-y. A first-order difference (a wrong
     gain, a phi error that drifts) exceeds that.
     """
+    # the paper's rig: its diagram's state is the plant's (no gauge amplifier states)
     sc = apply_overrides(load_scenario("x_translation_c050"), plant="truth", noise=False, sensors="ideal",
-                         feedforward=feedforward)
+                         feedforward=feedforward, model="testbed.yaml")
     built = build_scenario(sc)
     plant, d = built.plant, built.diagram
 

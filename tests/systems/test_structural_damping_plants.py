@@ -161,8 +161,8 @@ def _same_run(a, b):
 @pytest.mark.parametrize("name, plant, duration", [("s1_torque_pulse", "truth", 0.7),
                                                    ("x_translation_c050", "design", 0.3)])
 def test_default_none_is_bit_identical_to_zero_damping(monkeypatch, name, plant, duration):
-    """The default model file (damping none) runs bit for bit as the zero-damping code path."""
-    sc = simulation.apply_overrides(load_scenario(name), plant=plant, duration=duration)
+    """The paper's model file (damping none) runs bit for bit as the zero-damping code path."""
+    sc = simulation.apply_overrides(load_scenario(name), plant=plant, duration=duration, model="testbed.yaml")
     rig = simulation._rig_for(sc)
     assert rig.params.flexibility.structural_damping().model == "none"
     new = simulation.run_scenario(sc)
