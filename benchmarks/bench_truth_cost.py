@@ -85,7 +85,7 @@ REFERENCE_HALF = dict(REFERENCE, accuracy=5e-11)
 #: Closed-loop integrators (L1, circle): name -> fields of the continuous plant; None: the file's settings
 #: (with the 1 ms sensors the discrete truth plant; with ideal sensors the continuous plant, the file's RK3).
 LOOP_VARIANTS = {
-    "file (discrete, 1 ms, 1e-3)": None,
+    "file (discrete, 1 ms, 1e-2)": None,
     "rk3 fixed 1 ms (continuous)": dict(scheme="runge_kutta3", max_step_size=1e-3, use_error_control=False),
     "radau3 1e-3 (continuous)": dict(scheme="radau3", accuracy=1e-3, max_step_size=1e-3, use_error_control=True),
     # accurate explicit integration, the arbiter of whether a divergence is the loop's or the integrator's;
@@ -93,8 +93,8 @@ LOOP_VARIANTS = {
     "rk3 1e-4 (continuous)": dict(scheme="runge_kutta3", accuracy=1e-4, max_step_size=1e-3, use_error_control=True),
 }
 #: Variants run with the sampled sensors only (with ideal sensors the file's variant is the continuous RK3).
-SAMPLED_ONLY = ("rk3 1e-4 (continuous)", "file (discrete, 1 ms, 1e-3)")
-CIRCLE_VARIANTS = ("file (discrete, 1 ms, 1e-3)", "rk3 fixed 1 ms (continuous)")
+SAMPLED_ONLY = ("rk3 1e-4 (continuous)", "file (discrete, 1 ms, 1e-2)")
+CIRCLE_VARIANTS = ("file (discrete, 1 ms, 1e-2)", "rk3 fixed 1 ms (continuous)")
 
 
 def _log(msg):

@@ -270,3 +270,24 @@ def test_discrete_plant_integrates_the_torque_lag(fine_l1):
     assert d[:, :2].max() < 1e-7, d.max(axis=0)
     plain = run_scenario(disc, built=build_scenario(disc, rig=rig))
     assert np.abs(plain.signals["rho"] - ref.signals["rho"])[:, :2].max() > 1e-6
+
+
+def test_radau3_agrees_with_rk3_on_l1_with_ideal_sensors():
+    """L1 with ideal sensors (a continuous loop: controller, estimator and the gauge amplifiers), N = 2, 0.3 s:
+    Drake's implicit radau3 at 1e-6 and the explicit RK3 at 1e-8 give payload paths within 1e-7 m.
+
+    The two integrate the same continuous closed loop with independent
+    methods (implicit, Jacobian by differences; explicit); both are far
+    inside the bound (radau3 is 5e-10 m off RK5 at 1e-10). A system of the
+    loop that is not a function of its context (hidden state kept on the
+    system between evaluations, which the two integrators call in different
+    patterns) exceeds it: a controller averaging its last output on itself
+    gives 2.4e-6 m.
+    """
+    sc = apply_overrides(load_scenario("x_translation_c050"), plant="truth", modes_per_link=2, sensors="ideal",
+                         duration=0.3)
+    rk3 = run_scenario(_continuous(sc, scheme="runge_kutta3", accuracy=1e-8, max_step_size=1e-3, use_error_control=True))
+    radau = run_scenario(_continuous(sc, scheme="radau3", accuracy=1e-6, max_step_size=1e-3, use_error_control=True))
+    d = np.abs(radau.signals["rho"] - rk3.signals["rho"])
+    assert d[:, :2].max() < 1e-7, d.max(axis=0)
+    assert np.abs(rk3.signals["rho"][-1] - rk3.signals["rho"][0])[:2].max() > 1e-3  # the payload moved
