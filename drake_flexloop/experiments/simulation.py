@@ -195,10 +195,13 @@ def check_fixed_step(sc: Scenario, rig: Rig) -> None:
     omega_max = float(modal_analysis(rig).omega.max())
     limit = _IMAG_AXIS_LIMIT[it.scheme]
     if omega_max * it.max_step_size >= limit:
+        truth = (", or plant: truth (--plant truth: with sampled sensors the discrete truth plant steps any N)"
+                 if sc.plant == "design" and sc.sensors == "sampled" else "")
         raise ValueError(
             f"integrator.max_step_size = {it.max_step_size} s is unstable for {it.scheme} without error control: "
             f"the fastest elastic mode ({omega_max / (2 * np.pi):.1f} Hz at {rig.N} modes per link) needs "
-            f"max_step_size < {limit / omega_max:.3g} s; valid: (0, {limit / omega_max:.3g}) s, or use_error_control: true"
+            f"max_step_size < {limit / omega_max:.3g} s; valid: (0, {limit / omega_max:.3g}) s, or use_error_control: "
+            f"true{truth}"
         )
 
 

@@ -265,6 +265,9 @@ def test_simulator_runs_design_plant_open_loop(rig_params):
 
 
 def test_unstable_fixed_step_raises(line):
-    """A fixed RK3 step too long for the fastest elastic mode (10 modes per link) is refused, naming the field."""
-    with pytest.raises(ValueError, match="integrator.max_step_size"):
+    """A fixed RK3 step too long for the fastest elastic mode (10 modes per link) is refused, naming the field;
+    on the design plant with sampled sensors the message names the truth plant, which steps any N."""
+    with pytest.raises(ValueError, match="integrator.max_step_size") as err:
         build_scenario(apply_overrides(line, modes_per_link=10))
+    assert ("--plant truth" in str(err.value)) == (line.plant == "design" and line.sensors == "sampled")
+    build_scenario(apply_overrides(line, modes_per_link=10, plant="truth", sensors="sampled"))  # no edits needed
