@@ -46,7 +46,7 @@ import numpy as np
 
 from drake_flexloop.model.dynamics_kernel import HAVE_NUMBA, _assemble, _chol_solve, _lilly_orin_factors, _njit
 
-__all__ = ["warm_up", "lagged_torque", "SDIRK_GAMMA", "SDIRK_A", "SDIRK_BHAT", "STATUS_OK", "STATUS_TOO_MANY_STEPS", "STATUS_STEP_TOO_SMALL",
+__all__ = ["warm_up", "lagged_torque", "StepperCarry", "SDIRK_GAMMA", "SDIRK_A", "SDIRK_BHAT", "STATUS_OK", "STATUS_TOO_MANY_STEPS", "STATUS_STEP_TOO_SMALL",
            "STATUS_NOT_FINITE", "integrate_interval"]
 
 #: gamma of Alexander's SDIRK3: the root in (1/6, 1/2) of x^3 - 3 x^2 + 3 x / 2 - 1/6 = 0.
@@ -189,7 +189,7 @@ def _scaled_max_each(dx, ref0, ref1, rtol, atol):
 def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
                Kee, Dee, Im, j1, j6, xP, LP, q0, v0, tau, tau_m0, inv_tc, alpha, H, h_try, eta_in, rtol, atol,
-               max_steps, h_min, kappa, eta_min, Jq, Jv, jac_valid, Af, Bf, z0, z_atol):
+               max_steps, h_min, kappa, eta_min, Jq, Jv, jac_valid, Af, Bf, z0, z_atol, W, piv, hist):
     n = q0.shape[0]
     mz = z0.shape[0]
     z = z0.copy()
@@ -205,8 +205,6 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     e_w = _E
     q = q0.copy()
     v = v0.copy()
-    W = np.empty((n, n))
-    piv = np.empty(n, dtype=np.int64)
     F = np.empty(n)
     dV = np.empty(n)
     fv = np.empty(n)
@@ -216,9 +214,14 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     h = min(h_try, H)
     have_jac = jac_valid
     tau_s = tau.copy()  # the torque at the stage's time (the held command unless the lag is on)
+    # carried from the last call (hist[0]): the step size the factors in W are for (0: none); they go
+    # with the Jacobian
+    hW = hist[0] if jac_valid else 0.0
     A2p = np.zeros(n)
     A3p = np.zeros(n)
     hp = 0.0
+    # the predictor's history is this call's: across the interval's boundary the torque changes, and an
+    # extrapolation of the stage accelerations (dominated by the fast modes) predicts worse than none
     prev_valid = False
     fresh = 0  # Jacobians formed in this call
     steps = 0
@@ -227,6 +230,7 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     h_next = h_try
     while t < H * (1.0 - 1e-12):
         if steps + rejects >= max_steps:
+            hist[0] = hW
             return q, v, z, h_next, eta, steps, evals, rejects, fresh, STATUS_TOO_MANY_STEPS
         last = False
         h_prop = h
@@ -237,12 +241,16 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
         ok = True
         have_W = False
         if have_jac:
-            # the Jacobian of this call, refactored for this substep's h
-            for r in range(n):
-                for c in range(n):
-                    W[r, c] = -hg * Jv[r, c] - hg * hg * Jq[r, c]
-                W[r, r] += 1.0
-            have_W = _lu_factor(W, piv)
+            if hW == h:
+                have_W = True  # the factors of the same Jacobian and step size (the last substep's, or the last call's)
+            else:
+                # the Jacobian, refactored for this substep's h
+                for r in range(n):
+                    for c in range(n):
+                        W[r, c] = -hg * Jv[r, c] - hg * hg * Jq[r, c]
+                    W[r, r] += 1.0
+                have_W = _lu_factor(W, piv)
+                hW = h if have_W else 0.0
         for i in range(3):
             if inv_tc > 0.0:
                 # the torque loop's first-order lag, exact for the held command: tau_m(t) = tau + (tau_m0 - tau) e^(-t / T)
@@ -288,6 +296,7 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                             W[r, c] = -hg * Jv[r, c] - hg * hg * Jq[r, c]
                         W[r, r] += 1.0
                     have_W = _lu_factor(W, piv)
+                    hW = h if have_W else 0.0
                     if not have_W:
                         break
                 for r in range(n):
@@ -314,6 +323,7 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                 ok = False
                 eta = 1.0
                 have_jac = False  # a fresh Jacobian for the retry
+                hW = 0.0
                 break
             Vs[i] = V
             As[i] = (V - vt) / hg
@@ -322,6 +332,7 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
             rejects += 1
             h *= 0.25
             if h < h_min:
+                hist[0] = hW
                 return q, v, z, h, eta, steps, evals, rejects, fresh, STATUS_STEP_TOO_SMALL
             continue
         # stiffly accurate: the last stage is the new state
@@ -361,6 +372,7 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
             _lu_solve(Wz, pivz, ez, ezf)
             err = max(err, _scaled_max_each(ezf, z, z1, rtol, z_atol))
         if not math.isfinite(err):
+            hist[0] = hW
             return q, v, z, h, eta, steps, evals, rejects, fresh, STATUS_NOT_FINITE
         fac = 0.9 * (max(err, 1e-10)) ** (-1.0 / 3.0)
         fac = min(4.0, max(0.2, fac))
@@ -384,7 +396,9 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
             rejects += 1
             h = h * fac
             if h < h_min:
+                hist[0] = hW
                 return q, v, z, h, eta, steps, evals, rejects, fresh, STATUS_STEP_TOO_SMALL
+    hist[0] = hW
     return q, v, z, h_next, eta, steps, evals, rejects, fresh, STATUS_OK
 
 
@@ -401,7 +415,10 @@ def integrate_interval(fast, q0, v0, tau, H: float, h_try: float, *, rtol: float
     last call (1 to start); ``jacobian`` an optional ``(J_q, J_v, valid)``
     of two (n, n) arrays, updated in place, that carries the approximate
     Jacobian from one call to the next (used if ``valid``; formed afresh
-    otherwise, and whenever the iterations fail). Returns ``(q, qdot,
+    otherwise, and whenever the iterations fail), or ``(J_q, J_v, valid,
+    carry)`` with ``carry`` a :class:`StepperCarry` that also carries the
+    iteration matrix's factors (one factorisation per call saved when the
+    Jacobian and the substep stay the same). Returns ``(q, qdot,
     h_next, eta, steps, evaluations, rejected, jacobians, status)``:
     ``jacobians`` the number of Jacobians formed, ``status`` one of the
     ``STATUS_*`` codes (0: reached H).
@@ -427,7 +444,8 @@ def integrate_interval(fast, q0, v0, tau, H: float, h_try: float, *, rtol: float
     if jacobian is None:
         Jq, Jv, valid = np.empty((n, n)), np.empty((n, n)), False
     else:
-        Jq, Jv, valid = jacobian
+        Jq, Jv, valid = jacobian[:3]
+    carry = jacobian[3] if jacobian is not None and len(jacobian) > 3 else StepperCarry.empty(n)
     if output_filter is None:
         Af, Bf, z0, z_atol = np.zeros((0, 0)), np.zeros((0, max(n - 6, 0))), np.zeros(0), np.zeros(0)
     else:
@@ -443,9 +461,43 @@ def integrate_interval(fast, q0, v0, tau, H: float, h_try: float, *, rtol: float
                       float(eta), float(rtol), float(atol), int(max_steps), float(h_min),
                       _NEWTON_KAPPA if kappa is None else float(kappa), _ETA_MIN if eta_min is None else float(eta_min),
                       Jq, Jv, bool(valid), np.ascontiguousarray(Af, dtype=float), np.ascontiguousarray(Bf, dtype=float),
-                      np.ascontiguousarray(z0, dtype=float), z_atol)
+                      np.ascontiguousarray(z0, dtype=float), z_atol, carry.W, carry.piv, carry.hist)
     q, v, z = out[0], out[1], out[2]
     return (z, q, v) + tuple(out[3:]) if output_filter is not None else (q, v) + tuple(out[3:])
+
+
+class StepperCarry:
+    """What :func:`integrate_interval` carries from one call to the next besides J_q, J_v (arrays updated in place).
+
+    ``W`` (n, n) and ``piv`` (n): the LU factors of the iteration matrix
+    ``I - h gamma J_v - (h gamma)^2 J_q``; ``hist`` (1): the step size h they
+    are for (0: none). Valid with the Jacobian it came with.
+    """
+
+    __slots__ = ("W", "piv", "hist")
+
+    def __init__(self, W, piv, hist):
+        self.W, self.piv, self.hist = W, piv, hist
+
+    @classmethod
+    def empty(cls, n: int) -> "StepperCarry":
+        """A carry with nothing to carry (no factors)."""
+        return cls(np.zeros((n, n)), np.zeros(n, dtype=np.int64), np.zeros(1))
+
+    @staticmethod
+    def size(n: int) -> int:
+        """Floats of :meth:`to_vector`."""
+        return n * n + n + 1
+
+    def to_vector(self) -> np.ndarray:
+        """All of it as one float vector (the pivots as floats), for a discrete state."""
+        return np.concatenate([self.W.ravel(), self.piv.astype(float), self.hist])
+
+    @classmethod
+    def from_vector(cls, x, n: int) -> "StepperCarry":
+        """The carry of :meth:`to_vector` (copies)."""
+        x = np.asarray(x, dtype=float)
+        return cls(x[: n * n].reshape(n, n).copy(), x[n * n: n * n + n].astype(np.int64), x[n * n + n:].copy())
 
 
 def lagged_torque(tau, tau_m0, time_constant: float, t: float) -> np.ndarray:

@@ -256,9 +256,11 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
     h, eta, substeps, evaluations, rejected, jacobians, age]`` (the next
     sample time, the integrator's next substep (s) and Newton contraction
     estimate, its counters since the start, and the age in steps of the
-    Jacobian in group 2, ``[J_q, J_v]`` (2 n^2), which serves
-    :data:`JACOBIAN_MAX_AGE` steps unless the iterations fail); with the
-    gauge filter, group 3 its states ``[z_k, z_k+1]``.
+    Jacobian in group 2, ``[J_q, J_v, carry]`` (2 n^2 and the
+    :class:`~drake_flexloop.model.implicit_stepper.StepperCarry`: the
+    iteration matrix's factors), which
+    serves :data:`JACOBIAN_MAX_AGE` steps unless the iterations fail); with
+    the gauge filter, group 3 its states ``[z_k, z_k+1]``.
 
     Parameters: ``rig``; ``time_step`` (s, > 0); ``accuracy`` (in (0, 0.1));
     ``baumgarte_rate`` (1/s); ``damping_ratio`` or ``damping`` as for
@@ -301,7 +303,7 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         self._tau_port = self.DeclareVectorInputPort("tau", 6)
         self._xs_index = self.DeclareDiscreteState(4 * n)
         self._meta_index = self.DeclareDiscreteState(np.array([0.0, self._h / 4.0, 1.0, 0.0, 0.0, 0.0, 0.0, -1.0]))
-        self._jac_index = self.DeclareDiscreteState(2 * n * n)
+        self._jac_index = self.DeclareDiscreteState(2 * n * n + implicit_stepper.StepperCarry.size(n))
         self._filter = _gauge_filter_matrices(rig) if gauge_filter else None
         if gauge_filter and self._filter is None:
             raise ValueError("gauge_filter = True but sensors.gauge_filter_cutoff is null; valid: a cutoff in Hz")
@@ -372,7 +374,9 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         n, m = self._n, 2 * self._n
         xs = context.get_discrete_state(self._xs_index).value()
         meta = context.get_discrete_state(self._meta_index).value()
-        jac = context.get_discrete_state(self._jac_index).value().reshape(2, n, n).copy()
+        jac_state = context.get_discrete_state(self._jac_index).value()
+        jac = jac_state[: 2 * n * n].reshape(2, n, n).copy()
+        carry = implicit_stepper.StepperCarry.from_vector(jac_state[2 * n * n:], n)
         age = meta[7]
         x0 = xs[m:]
         tau = self._tau_port.Eval(context)
@@ -380,7 +384,7 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         if not np.all(np.isfinite(tau)):
             raise TruthPlantStepFailed(f"the truth plant's torque input is not finite at t = {t:.4f} s: {tau}")
         kw = dict(rtol=self._accuracy, atol=self._accuracy, eta=float(meta[2]), max_steps=self._max_substeps,
-                  jacobian=(jac[0], jac[1], 0 <= age < JACOBIAN_MAX_AGE))
+                  jacobian=(jac[0], jac[1], 0 <= age < JACOBIAN_MAX_AGE, carry))
         if self._tc is not None:
             tau_m0 = context.get_discrete_state(self._lag_index).value()[6:]
             kw["torque_lag"] = (tau_m0, self._tc)
@@ -405,8 +409,8 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         discrete_state.get_mutable_vector(self._meta_index).SetFromVector(
             [t + self._h, min(h_next, self._h), eta, meta[3] + steps, meta[4] + evals, meta[5] + rejects,
              meta[6] + fresh, 0.0 if fresh else age + 1.0])
-        if fresh:
-            discrete_state.get_mutable_vector(self._jac_index).SetFromVector(jac.ravel())
+        discrete_state.get_mutable_vector(self._jac_index).SetFromVector(
+            np.concatenate([jac.ravel(), carry.to_vector()]))
         if self._filter is not None:
             discrete_state.get_mutable_vector(self._z_index).SetFromVector(np.concatenate([z0, z]))
         if self._tc is not None:
@@ -435,3 +439,6 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         meta[0] = ctx.get_time()
         meta[7] = -1.0  # no Jacobian yet
         ctx.get_mutable_discrete_state(self._meta_index).SetFromVector(meta)
+        jac = ctx.get_discrete_state(self._jac_index).value().copy()
+        jac[2 * self._n * self._n:] = 0.0  # and no factors
+        ctx.get_mutable_discrete_state(self._jac_index).SetFromVector(jac)
