@@ -507,6 +507,8 @@ def main(argv=None) -> int:
     p.add_argument("--pairs", type=int, default=5, help="alternating N_low/N_high pairs for the S1 cost ratio (default 5)")
     p.add_argument("--l1-repeats", type=int, default=1, help="closed-loop runs per variant (default 1)")
     p.add_argument("--circle-N", type=int, nargs="*", default=[2, 10], help="circle runs (default 2 10; none: skip)")
+    p.add_argument("--loop-variants", nargs="+", choices=list(LOOP_VARIANTS), default=list(LOOP_VARIANTS),
+                   metavar="NAME", help="closed-loop variants to run (default: all of %s)" % ", ".join(LOOP_VARIANTS))
     p.add_argument("--skip-s1", action="store_true")
     p.add_argument("--skip-l1", action="store_true")
     p.add_argument("--fresh-reference", action="store_true", help="recompute the cached S1 references")
@@ -525,9 +527,10 @@ def main(argv=None) -> int:
     ratio_rows = [] if a.skip_s1 or len(a.N) < 2 or a.pairs < 1 else bench_s1_ratio(min(a.N), max(a.N), a.pairs)
     loop_rows = []
     if not a.skip_l1:
-        loop_rows += bench_loop("x_translation_c050", a.N, ("ideal", "sampled"), list(LOOP_VARIANTS), a.l1_repeats)
+        loop_rows += bench_loop("x_translation_c050", a.N, ("ideal", "sampled"), a.loop_variants, a.l1_repeats)
         if a.circle_N:
-            loop_rows += bench_loop("circle", a.circle_N, ("sampled",), list(CIRCLE_VARIANTS), a.l1_repeats)
+            loop_rows += bench_loop("circle", a.circle_N, ("sampled",), [v for v in CIRCLE_VARIANTS if v in a.loop_variants],
+                                    a.l1_repeats)
     print_tables(s1_rows, loop_rows, evals)
     targets = verdict(s1_rows, loop_rows, ratio_rows)
     profiles = {}
