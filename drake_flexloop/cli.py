@@ -46,6 +46,14 @@ Commands (one ``cmd_<name>`` function each, thin over the library):
     as JSON and PNG files and the closed-loop study as JSON into ``--out``
     (default ``docs/passivity``), with ``--workers`` processes.
 
+``realism``
+    The rig-realism study (:mod:`drake_flexloop.analysis.rig_realism`): each
+    scenario at N = 2..10 with each variant of the rig's physics, the sampled
+    loop's linear growth rate and the nonlinear run, and the encoder
+    resolution; writes ``rig_realism.md``, ``rows.json`` and the figures
+    into ``--out`` (default ``build/realism``) as one set, with ``--workers``
+    processes (the repository keeps a copy in ``docs/rig_realism.md``).
+
 ``compare``
     Runs a scenario on the design and the truth plant with both feedforwards
     (:mod:`drake_flexloop.experiments.design_vs_truth`) and writes the overlaid
@@ -70,8 +78,8 @@ through :class:`OutputSet` (a folder of its own) or :class:`FileBatch` (files
 in a shared folder).
 
 Outputs. A command that owns its ``--out`` folder (``simulate``, ``modes``,
-``passivity``) writes the whole set into a temporary folder beside it
-(``.<name>.tmp-<pid>-...``) and swaps it into place at the end, so the folder
+``passivity``, ``realism``) writes the whole set into a temporary folder beside
+it (``.<name>.tmp-<pid>-...``) and swaps it into place at the end, so the folder
 holds either the previous complete set or the new one; an existing folder is
 replaced only if it holds nothing but files the command writes. Commands
 whose folder is shared with other files (``convergence``, ``bases``,
@@ -142,6 +150,7 @@ __all__ = [
     "cmd_animate",
     "cmd_passivity",
     "cmd_passivity_maps",
+    "cmd_realism",
     "cmd_compare",
     "SIMULATE_FIGURES",
     "MODES_FIGURES",
@@ -1517,6 +1526,154 @@ def cmd_passivity_maps(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------------
+# realism
+# ---------------------------------------------------------------------------
+
+#: The study's scenarios, N and encoder resolutions (those of :mod:`drake_flexloop.analysis.rig_realism`,
+#: repeated here so that building the parser does not import that module and its Drake diagrams).
+REALISM_SCENARIOS = ("x_translation_c025", "x_translation_c050", "x_translation_c075", "circle")
+REALISM_N = (2, 4, 6, 10)
+REALISM_COUNTS = (1024, 4096, 16384, 65536)
+#: Largest N of ``realism``: the study's range of the discrete truth plant.
+REALISM_MAX_N = 10
+
+
+def _add_realism_parser(sub) -> None:
+    p = sub.add_parser(
+        "realism",
+        help="the rig-realism study: which high-frequency physics keeps the loop stable at N = 2..10",
+        description=(
+            "Runs the rig-realism study (drake_flexloop.analysis.rig_realism): each scenario at each N with each "
+            "variant of the rig's physics (the paper's model, the rig set of models/rig.yaml, the rig set less "
+            "each piece and plus each other piece), the 1 ms sampled loop's linear growth rate and the nonlinear "
+            "run on the discrete truth plant; and the rig variant at other encoder resolutions. Writes "
+            "rig_realism.md, rows.json and the figures into --out as one set; progress on stderr. The full "
+            "study takes about 20 min on one CPU. A cell that fails is a result in the table; exit 1 only if "
+            "every cell failed."
+        ),
+    )
+    p.add_argument("--out", metavar="DIR", type=Path, default=Path("build/realism"),
+                   help="output folder, replaced as a whole when the study ends (default: build/realism)")
+    p.add_argument("--scenarios", metavar="NAME", nargs="+", choices=REALISM_SCENARIOS,
+                   default=list(REALISM_SCENARIOS),
+                   help=f"scenarios (default: all of {' '.join(REALISM_SCENARIOS)})")
+    p.add_argument("--modes-per-link", metavar="N", nargs="+",
+                   type=_int_in(1, REALISM_MAX_N, reason=": the study's range of the discrete truth plant"),
+                   default=list(REALISM_N),
+                   help=f"shape functions per link, 1 to {REALISM_MAX_N} (default: {' '.join(map(str, REALISM_N))})")
+    p.add_argument("--variants", metavar="NAME", nargs="+", default=None,
+                   help="variants, quoted when they hold spaces (e.g. paper rig 'rig - damping'; default: all)")
+    p.add_argument("--encoder-counts", metavar="K", nargs="+", type=_int_in(2), default=None,
+                   help="encoder counts per revolution of the sensitivity runs, integers >= 2 (default: "
+                        f"{' '.join(map(str, REALISM_COUNTS))}); the rig variant on x_translation_c050 and circle "
+                        "at N = 4 and 10, those of them in --scenarios and --modes-per-link")
+    p.add_argument("--no-sensitivity", action="store_true", help="skip the encoder-resolution runs")
+    p.add_argument("--duration", metavar="T", type=_POSITIVE_DURATION, default=None,
+                   help="simulated time of every run in s (default: each scenario's)")
+    p.add_argument("--workers", metavar="K", type=_int_in(1, MAX_WORKERS), default=max(1, os.cpu_count() or 1),
+                   help="worker processes, 1 to %d (default: the number of CPUs)" % MAX_WORKERS)
+    p.set_defaults(func=cmd_realism)
+
+
+def _realism_owns(name: str) -> bool:
+    """Files of a ``realism`` set."""
+    return name in ("rig_realism.md", "rows.json", "linear_growth_vs_N.png", "encoder_sensitivity.png") or (
+        name.startswith("stability_") and name.endswith(".png"))
+
+
+def _minutes(seconds: float) -> str:
+    return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.1f} min"
+
+
+class _StudyProgress(_StderrProgress):
+    """The study's progress on stderr: cells done, elapsed, the estimate of the time left, the last cell.
+
+    On a terminal the line is rewritten in place; otherwise one line per cell (a study runs for minutes).
+    An interrupt seen while a cell ran (Ctrl-C inside compiled code can surface as the cell's error, which
+    the study records as a failed cell) stops the study here.
+    """
+
+    def __init__(self, label: str, *, default_counts: int, stream=None):
+        super().__init__(label, stream)
+        self.default_counts = default_counts
+
+    def __call__(self, p) -> None:
+        if _Interrupted.seen:
+            raise KeyboardInterrupt
+        from drake_flexloop.analysis.rig_realism_report import verdict_text
+
+        r = p.row
+        counts = "" if r.encoder_counts == self.default_counts else f", {r.encoder_counts} counts"
+        text = (f"{self.label}: {p.done}/{p.total} cells, {_minutes(p.elapsed_s)}, about {_minutes(p.remaining_s)} "
+                f"left ({r.scenario} N = {r.N} {r.variant}{counts}: {verdict_text(r)})")
+        if self.tty:
+            self.stream.write(f"\r\033[K{text}" + ("\n" if p.done == p.total else ""))
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+
+def cmd_realism(args: argparse.Namespace) -> int:
+    """``realism``: the rig-realism study into ``--out``: ``rig_realism.md``, ``rows.json``, the figures."""
+    from drake_flexloop.analysis import rig_realism as rr
+    from drake_flexloop.plots.rig_realism_figures import write_report
+
+    scenarios = list(dict.fromkeys(args.scenarios))
+    Ns = sorted(set(args.modes_per_link))
+    try:
+        vs = [rr.variant_named(n) for n in dict.fromkeys(args.variants)] if args.variants else rr.variants()
+    except ValueError as err:
+        raise CliError(f"argument --variants: {err}") from None
+    sens_scenarios = [s for s in rr.SENSITIVITY_SCENARIOS if s in scenarios]
+    sens_N = [n for n in rr.SENSITIVITY_N if n in Ns]
+    if args.encoder_counts is not None:
+        if args.no_sensitivity:
+            raise CliError(f"argument --encoder-counts {' '.join(map(str, args.encoder_counts))}: the counts of the "
+                           "sensitivity runs, which --no-sensitivity skips; valid: one of the two flags")
+        if not (sens_scenarios and sens_N):
+            raise CliError(f"argument --encoder-counts {' '.join(map(str, args.encoder_counts))}: no sensitivity "
+                           f"cell in --scenarios {' '.join(scenarios)} and --modes-per-link "
+                           f"{' '.join(map(str, Ns))}; valid: with {' or '.join(rr.SENSITIVITY_SCENARIOS)} and "
+                           f"N = {' or '.join(map(str, rr.SENSITIVITY_N))} among them")
+    counts = sorted(set(args.encoder_counts or rr.SENSITIVITY_COUNTS))
+    if args.duration is not None:  # a duration the runs refuse is bad input, not a table of failed cells
+        import io
+
+        from drake_flexloop.experiments.simulation import check_cost
+
+        for s in scenarios:
+            sc = _load_scenario(s, plant="truth", modes_per_link=max(Ns), duration=args.duration)
+            try:
+                check_cost(sc, stream=io.StringIO())  # its long-run warning: the study's progress says it
+            except ValueError as err:
+                raise CliError(f"argument --duration {args.duration:g}: {s}: {err}") from None
+    check_out_folder(args.out, "realism", owns=_realism_owns)
+    cells = rr.study_cells(scenarios, Ns, vs)
+    sens = [] if args.no_sensitivity else rr.sensitivity_cells(counts, sens_scenarios, sens_N)
+    t0 = time.perf_counter()
+    rows = rr.run_cells(cells + sens, workers=args.workers, duration=args.duration,
+                        progress=_StudyProgress("realism", default_counts=rr.default_encoder_counts()))
+    wall = time.perf_counter() - t0
+    if all(r.status == "failed" for r in rows):
+        raise SimulationFailed(f"every one of the {len(rows)} cells failed; the first: {rows[0].scenario} "
+                               f"N = {rows[0].N} {rows[0].variant}: {rows[0].message}")
+    matrix, sensitivity = rows[:len(cells)], rows[len(cells):]
+    command = " ".join([PROG, *args._argv])
+    with _writing(args.out), OutputSet(args.out) as outset:
+        names = write_report(matrix, sensitivity, path_of=outset.path, scenarios=scenarios, wall_time_s=wall,
+                             duration_s=args.duration, command=command, provenance=provenance(args))
+        outset.commit()
+    tally = {}
+    for r in rows:
+        tally[r.status] = tally.get(r.status, 0) + 1
+    print(f"{PROG} realism: {len(rows)} cells ({', '.join(f'{v} {k}' for k, v in tally.items())}) in "
+          f"{_minutes(wall)}")
+    for name in names:
+        print(f"wrote {_display_path(outset.final(name))}")
+    return 0
+
+
+# ---------------------------------------------------------------------------
 # compare
 # ---------------------------------------------------------------------------
 
@@ -1664,6 +1821,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_animate_parser(sub)
     _add_passivity_parser(sub)
     _add_passivity_maps_parser(sub)
+    _add_realism_parser(sub)
     _add_compare_parser(sub)
     _one_line_usage_errors(parser, None)
     for name, p in sub.choices.items():

@@ -19,6 +19,13 @@ builds the study's: the paper's model, the candidate rig set
 each other piece added in turn. The values of the pieces and their
 justification are in docs/model.md; the ones here are the estimates the
 study examines.
+
+:func:`run_cells` runs a list of cells (:func:`study_cells`, the matrix
+:data:`SCENARIOS` x :data:`STUDY_N` x :func:`variants`; :func:`sensitivity_cells`,
+the rig at :data:`SENSITIVITY_COUNTS` encoder counts) in worker processes
+with progress; ``drake-flexloop realism`` runs it and writes the report
+(:mod:`drake_flexloop.analysis.rig_realism_report` for its texts,
+:func:`drake_flexloop.plots.rig_realism_figures.write_report` for the set).
 """
 
 from __future__ import annotations
@@ -41,7 +48,9 @@ from drake_flexloop.resources import data_dir, default_rig_path
 
 __all__ = ["physics_pieces", "paper_params", "rig_file_params", "RIG_MODEL", "RIG_SET", "PhysicsPiece", "Variant",
            "variants", "rig_params_of", "study_poses", "linear_growth", "nonlinear_run", "torque_chatter", "StudyRow",
-           "SCENARIOS"]
+           "SCENARIOS", "STUDY_N", "SENSITIVITY_COUNTS", "SENSITIVITY_SCENARIOS", "SENSITIVITY_N", "StudyCell",
+           "StudyProgress", "variant_named", "default_encoder_counts", "study_cells", "sensitivity_cells", "cell_cost",
+           "run_cells"]
 
 #: The paper's experiments of the study.
 SCENARIOS = ("x_translation_c025", "x_translation_c050", "x_translation_c075", "circle")
@@ -212,3 +221,200 @@ def nonlinear_run(scenario: str, N: int, variant: Variant, *, encoder_counts: in
     row.torque_chatter_nm = torque_chatter(res.signals["tau"])
     row.wall_time_s = s["wall_time_s"]
     return row
+
+
+# ---------------------------------------------------------------------------
+# The study: many cells, in worker processes, with progress
+# ---------------------------------------------------------------------------
+
+#: Shape functions per link of the study's matrix.
+STUDY_N = (2, 4, 6, 10)
+#: The encoder-resolution sensitivity: counts per revolution, with the "rig" variant, on these scenarios and N.
+SENSITIVITY_COUNTS = (1024, 4096, 16384, 65536)
+SENSITIVITY_SCENARIOS = ("x_translation_c050", "circle")
+SENSITIVITY_N = (4, 10)
+
+
+@dataclass(frozen=True)
+class StudyCell:
+    """One cell to run: a scenario at N with a variant and (None: the rig file's) an encoder resolution."""
+
+    scenario: str
+    N: int
+    variant: Variant
+    encoder_counts: int | None = None
+
+
+@dataclass(frozen=True)
+class StudyProgress:
+    """What :func:`run_cells` reports after each cell: the count, the wall time and an estimate of the time left.
+
+    ``remaining_s`` is the elapsed time scaled by the estimated cost of the
+    cells not yet done over that of the cells done (:func:`cell_cost`), 0 at
+    the end; ``row`` is the cell just finished.
+    """
+
+    done: int
+    total: int
+    elapsed_s: float
+    remaining_s: float
+    row: StudyRow
+
+
+def variant_named(name: str) -> Variant:
+    """The variant of :func:`variants` called ``name``; ValueError naming the valid ones if none is."""
+    for v in variants():
+        if v.name == name:
+            return v
+    raise ValueError(f"variant {name!r} is unknown; valid: {', '.join(v.name for v in variants())}")
+
+
+def default_encoder_counts() -> int:
+    """The encoder resolution of the study's rigs (testbed.yaml's; no piece changes it), counts per revolution."""
+    return int(paper_params().sensors.encoder_counts_per_rev)
+
+
+def study_cells(scenarios=SCENARIOS, Ns=STUDY_N, variant_list=None) -> list[StudyCell]:
+    """The matrix: ``scenarios`` x ``Ns`` x ``variant_list`` (default :func:`variants`), the file's encoders."""
+    vs = variants() if variant_list is None else list(variant_list)
+    return [StudyCell(s, int(N), v) for s in scenarios for N in Ns for v in vs]
+
+
+def sensitivity_cells(counts=SENSITIVITY_COUNTS, scenarios=SENSITIVITY_SCENARIOS, Ns=SENSITIVITY_N,
+                      variant: str = "rig") -> list[StudyCell]:
+    """The encoder-resolution sensitivity: ``variant`` at each of ``counts`` for ``scenarios`` x ``Ns``."""
+    v = variant_named(variant)
+    return [StudyCell(s, int(N), v, int(k)) for s in scenarios for N in Ns for k in counts]
+
+
+def _as_cell(cell) -> StudyCell:
+    if isinstance(cell, StudyCell):
+        return cell
+    scenario, N, variant, *rest = cell
+    v = variant if isinstance(variant, Variant) else variant_named(variant)
+    return StudyCell(scenario, int(N), v, rest[0] if rest else None)
+
+
+@functools.cache
+def _scenario_duration(scenario: str) -> float:
+    """The scenario's simulated time, s; 1 s for one that does not load (its cell will fail at once)."""
+    try:
+        return float(load_scenario(scenario).duration)
+    except (OSError, ValueError):
+        return 1.0
+
+
+def cell_cost(cell: StudyCell, duration: float | None = None, *, linear: bool = True) -> float:
+    """A relative cost of a cell for the estimate of the time left (about seconds on one 2020s core).
+
+    The run's simulated time times a per-second cost that grows with N (the
+    discrete plant's step), plus the linear loop at the study's five poses
+    (an eigenproblem growing as N^2 here). A diverging run costs less than
+    this, so the estimate errs long.
+    """
+    t = _scenario_duration(cell.scenario) if duration is None else float(duration)
+    cost = t * (0.4 + 0.04 * cell.N)
+    if linear:
+        cost += 0.05 * cell.N * cell.N
+    return cost
+
+
+def _failed_row(cell: StudyCell, counts: int, err: BaseException) -> StudyRow:
+    text = str(err).splitlines()[0] if str(err) else ""
+    return StudyRow(cell.scenario, cell.N, cell.variant.name, cell.variant.pieces, counts, None, "failed",
+                    message=f"{type(err).__name__}: {text}")
+
+
+def _run_cell(cell: StudyCell, counts: int, linear: bool, duration: float | None) -> StudyRow:
+    """One cell; any error becomes a row with status "failed" (the study goes on)."""
+    t0 = time.perf_counter()
+    try:
+        return nonlinear_run(cell.scenario, cell.N, cell.variant, encoder_counts=cell.encoder_counts,
+                             linear=linear, duration=duration)
+    except Exception as err:  # noqa: BLE001 - a failed cell is a result of the study
+        row = _failed_row(cell, counts, err)
+        row.wall_time_s = time.perf_counter() - t0
+        return row
+
+
+def _call_cell(args) -> StudyRow:
+    return _run_cell(*args)
+
+
+def run_cells(cells, *, workers: int = 1, duration: float | None = None, progress=None,
+              clock=time.perf_counter) -> list[StudyRow]:
+    """Run the study's cells (:class:`StudyCell` or ``(scenario, N, variant, encoder_counts)`` tuples, the
+    variant a :class:`Variant` or a name) and return one :class:`StudyRow` per cell, in order.
+
+    Cells that are the same run (the same scenario, N, pieces and encoder
+    resolution, e.g. a sensitivity cell at the file's 4096 counts and the
+    matrix cell) run once. The encoder resolution does not enter the linear
+    model (``analysis/closed_loop.py`` leaves quantisation out), so the
+    linear growth is computed once per scenario, N and pieces and shared by
+    the cells that differ only in their counts. A cell that raises is a row
+    with status ``"failed"`` and the error as its message.
+
+    ``workers`` > 1 runs the cells in that many spawned processes (fork is
+    unsafe with pydrake's threads). ``progress``, if given, is called with a
+    :class:`StudyProgress` after each run; ``duration`` overrides every
+    scenario's simulated time (s).
+    """
+    cells = [_as_cell(c) for c in cells]
+    default_counts = default_encoder_counts()
+    counts_of = [default_counts if c.encoder_counts is None else int(c.encoder_counts) for c in cells]
+    runs: dict[tuple, int] = {}  # run key -> index into jobs
+    jobs: list[tuple[StudyCell, int, bool]] = []
+    linear_from: dict[tuple, int] = {}  # linear key -> the job that computes the growth
+    job_of_cell = []
+    for c, k in zip(cells, counts_of):
+        key = (c.scenario, c.N, c.variant.pieces, k)
+        lkey = key[:3]
+        if key not in runs:
+            linear = lkey not in linear_from
+            if linear:
+                linear_from[lkey] = len(jobs)
+            runs[key] = len(jobs)
+            jobs.append((c, k, linear))
+        job_of_cell.append(runs[key])
+    costs = [cell_cost(c, duration, linear=lin) for c, _, lin in jobs]
+    total_cost = sum(costs)
+    results: list[StudyRow | None] = [None] * len(jobs)
+    t0 = clock()
+    done_cost = 0.0
+
+    def finished(i: int, row: StudyRow, done: int) -> None:
+        nonlocal done_cost
+        results[i] = row
+        done_cost += costs[i]
+        if progress is not None:
+            elapsed = clock() - t0
+            left = 0.0 if done == len(jobs) else elapsed * max(total_cost - done_cost, 0.0) / max(done_cost, 1e-9)
+            progress(StudyProgress(done, len(jobs), elapsed, left, row))
+
+    if workers <= 1 or len(jobs) <= 1:
+        for i, (c, k, lin) in enumerate(jobs):
+            finished(i, _run_cell(c, k, lin, duration), i + 1)
+    else:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        from drake_flexloop.analysis.passivity_maps import _ignore_sigint  # one home: workers ignore Ctrl-C
+
+        ctx = multiprocessing.get_context("spawn")  # fork is unsafe with pydrake's threads
+        ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint)
+        try:
+            futs = {ex.submit(_call_cell, (c, k, lin, duration)): i for i, (c, k, lin) in enumerate(jobs)}
+            for done, f in enumerate(as_completed(futs), 1):
+                finished(futs[f], f.result(), done)
+        finally:  # on Ctrl-C (or an error) the cells not started are dropped, not waited for
+            ex.shutdown(wait=True, cancel_futures=True)
+    growth = {lkey: results[j].linear_growth_per_s for lkey, j in linear_from.items()}
+    out = []
+    for c, k, j in zip(cells, counts_of, job_of_cell):
+        row = dataclasses.replace(results[j], pieces=tuple(results[j].pieces))
+        if row.linear_growth_per_s is None:  # a run without the linear loop: the shared one
+            row.linear_growth_per_s = growth.get((c.scenario, c.N, c.variant.pieces))
+        row.variant = c.variant.name
+        out.append(row)
+    return out
+

@@ -1,9 +1,12 @@
 """The rig-realism study's building blocks (analysis/rig_realism.py)."""
 
+import dataclasses
+
 import numpy as np
 import pytest
 
 from drake_flexloop.analysis import rig_realism as rr
+from drake_flexloop.analysis import rig_realism_report as rep
 from drake_flexloop.model.params import load_rig
 
 
@@ -57,3 +60,130 @@ def test_a_cell_at_two_functions_per_link():
     assert row.rms_error_mm > 0.0 and row.torque_chatter_nm > 0.0 and row.encoder_counts == 4096
     lag = rr.nonlinear_run("x_translation_c050", 2, rr.Variant("lag", ("torque_lag",)), linear=False, duration=0.2)
     assert lag.status == "ok" and lag.rms_error_mm != row.rms_error_mm
+
+
+# ---------------------------------------------------------------------------
+# The study runner (run_cells) and its report
+# ---------------------------------------------------------------------------
+
+
+class _FakeRuns:
+    """Stands in for nonlinear_run: records each call, returns a row with a growth rate only when asked."""
+
+    def __init__(self, fail=()):
+        self.calls = []
+        self.fail = set(fail)
+
+    def __call__(self, scenario, N, variant, *, encoder_counts=None, linear=True, duration=None):
+        self.calls.append((scenario, N, variant.name, encoder_counts, linear, duration))
+        if (scenario, N, variant.name) in self.fail:
+            raise RuntimeError("the stepper refused\nsecond line")
+        counts = 4096 if encoder_counts is None else encoder_counts
+        return rr.StudyRow(scenario, N, variant.name, variant.pieces, counts, -float(N) if linear else None, "ok",
+                           rms_error_mm=1e-3 * counts, torque_chatter_nm=0.5)
+
+
+def test_run_cells_runs_each_distinct_cell_once_and_the_linear_loop_once_per_pieces(monkeypatch):
+    """A sensitivity cell at the file's 4096 counts is the matrix cell (one run); cells differing only in their
+    counts share one linear growth rate (the linear model has no quantisation); rows come back in order."""
+    fake = _FakeRuns()
+    monkeypatch.setattr(rr, "nonlinear_run", fake)
+    rig, paper = rr.variant_named("rig"), rr.variant_named("paper")
+    cells = [rr.StudyCell("circle", 4, rig), rr.StudyCell("circle", 4, paper),
+             ("circle", 4, "rig", 4096), ("circle", 4, "rig", 1024), rr.StudyCell("circle", 10, rig, 1024)]
+    rows = rr.run_cells(cells, duration=0.5)
+    assert [c[:5] for c in fake.calls] == [("circle", 4, "rig", None, True), ("circle", 4, "paper", None, True),
+                                          ("circle", 4, "rig", 1024, False), ("circle", 10, "rig", 1024, True)]
+    assert all(c[5] == 0.5 for c in fake.calls)
+    assert [(r.variant, r.N, r.encoder_counts) for r in rows] == [("rig", 4, 4096), ("paper", 4, 4096),
+                                                                  ("rig", 4, 4096), ("rig", 4, 1024),
+                                                                  ("rig", 10, 1024)]
+    assert [r.linear_growth_per_s for r in rows] == [-4.0, -4.0, -4.0, -4.0, -10.0]
+    assert rows[3].rms_error_mm == pytest.approx(1.024)
+    assert rows[0] is not rows[2] and rows[0] == rows[2]
+
+
+def test_a_failed_cell_is_a_row_not_an_error(monkeypatch):
+    """A cell that raises is a row with status "failed" and the error's first line; the others run."""
+    monkeypatch.setattr(rr, "nonlinear_run", _FakeRuns(fail={("circle", 4, "paper")}))
+    rows = rr.run_cells([("circle", 4, "paper"), ("circle", 4, "rig")])
+    assert [r.status for r in rows] == ["failed", "ok"]
+    assert rows[0].message == "RuntimeError: the stepper refused" and rows[0].linear_growth_per_s is None
+    assert rows[0].pieces == () and rows[0].encoder_counts == 4096
+
+
+def test_progress_estimate_is_finite_monotone_and_exact_when_the_costs_are(monkeypatch):
+    """With cells that take exactly their cell_cost, the time left is exact after every cell: finite,
+    non-increasing, 0 at the end; done counts up by one and the elapsed time never decreases."""
+    now = [0.0]
+    real_costs = {}
+
+    def timed(scenario, N, variant, **kw):
+        now[0] += real_costs[(scenario, N, variant.name)]
+        return _FakeRuns()(scenario, N, variant, **kw)
+
+    cells = [rr.StudyCell(s, N, rr.variant_named(v)) for s in ("circle", "x_translation_c050") for N in (2, 10)
+             for v in ("paper", "rig")]
+    for c in cells:
+        real_costs[(c.scenario, c.N, c.variant.name)] = 3.0 * rr.cell_cost(c)  # a machine 3x slower
+    monkeypatch.setattr(rr, "nonlinear_run", timed)
+    seen = []
+    rr.run_cells(cells, progress=seen.append, clock=lambda: now[0])
+    assert [p.done for p in seen] == list(range(1, len(cells) + 1)) and {p.total for p in seen} == {len(cells)}
+    elapsed = [p.elapsed_s for p in seen]
+    left = [p.remaining_s for p in seen]
+    assert elapsed == sorted(elapsed) and all(np.isfinite(left)) and left[-1] == 0.0
+    assert all(a >= b for a, b in zip(left, left[1:]))
+    assert all(a + b == pytest.approx(elapsed[-1]) for a, b in zip(elapsed, left))
+    assert len({round(c, 6) for c in real_costs.values()}) > 2  # the cells differ in cost: a count-based estimate fails
+
+
+def test_worker_processes_return_the_rows_in_the_cells_order():
+    """Two spawned workers: one row per cell, in the cells' order, a cell's error a failed row (cells that fail
+    at once, so the test costs only the workers' start)."""
+    cells = [("no_such_scenario_a", 2, "paper"), ("no_such_scenario_b", 2, "rig"), ("no_such_scenario_c", 4, "rig")]
+    rows = rr.run_cells(cells, workers=2)
+    assert [(r.scenario, r.N, r.variant, r.status) for r in rows] == [(s, N, v, "failed") for s, N, v in cells]
+    assert all(r.scenario in r.message for r in rows), [r.message for r in rows]
+
+
+def _row(variant, N, status, g, **kw):
+    return rr.StudyRow("circle", N, variant, rr.variant_named(variant).pieces, kw.pop("counts", 4096), g, status,
+                       **kw)
+
+
+def test_linear_against_nonlinear_counts_each_kind():
+    rows = [_row("paper", 4, "diverged", 3.0, diverged_at_s=0.4), _row("rig", 4, "ok", -0.5, rms_error_mm=9.0,
+                                                                       torque_chatter_nm=4.0),
+            _row("rig - strain_rate_filter", 4, "diverged", -0.4, diverged_at_s=1.2),
+            _row("rig - damping", 4, "ok", 0.2, rms_error_mm=20.0, torque_chatter_nm=5.0),
+            _row("rig + torque_lag", 4, "not run", -0.5), _row("rig + adc", 4, "failed", None)]
+    g = rep.linear_vs_nonlinear(rows)
+    assert {k: [r.variant for r in v] for k, v in g.items()} == {
+        "stable, ok": ["rig"], "unstable, diverged": ["paper"], "stable, diverged": ["rig - strain_rate_filter"],
+        "unstable, ok": ["rig - damping"], "no verdict": ["rig + torque_lag", "rig + adc"]}
+    text = rep.report_markdown(rows, scenarios=["circle"])
+    assert ("Of the 6 cells of the matrix, 4 have both verdicts; they agree in 2 (1 linearly stable and ran to the "
+            "end, 1 linearly unstable and diverged) and disagree in 2: 1 linearly stable but diverged, 1 linearly "
+            "unstable but ran to the end. 2 have no verdict") in text
+    assert "Linearly stable but diverged: circle N = 4 `rig - strain_rate_filter` (diverged 1.2 s, g = -0.4 /s)" in text
+    # the fs/4 hypothesis, tested by the rows: stable without the filter, diverged; the rig ran to the end
+    assert ("Of the 1 cells of `rig - strain_rate_filter` at N >= 4, 1 are linearly stable; of those, 1 diverged "
+            "(at 1.2 s), and in 1 of these the `rig` variant") in text
+    assert "The hypothesis holds in every linearly stable cell." in text
+    assert rep.FS4_HYPOTHESIS in text
+
+
+def test_report_tables_hold_the_rows():
+    """Each scenario table's cell is the row's verdict and growth rate; a cell not in the study is a dash."""
+    rows = [_row("paper", 2, "ok", -0.509, rms_error_mm=1.2468, torque_chatter_nm=10.94),
+            _row("paper", 4, "diverged", 84.04, diverged_at_s=0.803),
+            _row("rig", 2, "not run", -0.547), _row("rig", 4, "failed", None, diverged_at_s=0.25)]
+    text = rep.report_markdown(rows, scenarios=["circle"])
+    lines = text.splitlines()
+    table = lines[lines.index("### circle") + 4:][:2]
+    assert lines[lines.index("### circle") + 2] == "| variant | N = 2 | N = 4 |"
+    assert table == ["| `paper` | ok 1.25 mm / 10.9 N m<br>g = -0.509 /s | diverged 0.803 s<br>g = +84 /s |",
+                         "| `rig` | not run<br>g = -0.547 /s | failed 0.25 s<br>g = n/a |"]
+    assert "![stability map, circle](stability_circle.png)" in text
+    assert "](rig_realism/stability_circle.png)" in rep.report_markdown(rows, figure_dir="rig_realism/")

@@ -215,6 +215,19 @@ CASES = [
     C("bases-max-modes-500", "bases --max-modes-per-link 500", 2, "--max-modes-per-link", "500"),
     C("passivity-maps-workers-zero", "passivity-maps --workers 0", 2, "--workers", "0"),
     C("passivity-maps-modes-nan", "passivity-maps --modes-per-link nan", 2, "--modes-per-link", "nan"),
+    C("realism-modes-zero", "realism --modes-per-link 0 --out {w}/r", 2, "--modes-per-link", "0", "1 to 10"),
+    C("realism-modes-eleven", "realism --modes-per-link 4 11 --out {w}/r", 2, "--modes-per-link", "11",
+      "limit of 10", "1 to 10"),
+    C("realism-modes-fraction", "realism --modes-per-link 2.5 --out {w}/r", 2, "--modes-per-link", "2.5",
+      "not an integer"),
+    C("realism-counts-one", "realism --encoder-counts 1 --out {w}/r", 2, "--encoder-counts", "1", ">= 2"),
+    C("realism-counts-fraction", "realism --encoder-counts 4096.5 --out {w}/r", 2, "--encoder-counts",
+      "4096.5", "not an integer"),
+    C("realism-counts-nan", "realism --encoder-counts nan --out {w}/r", 2, "--encoder-counts", "nan"),
+    C("realism-duration-zero", "realism --duration 0 --out {w}/r", 2, "--duration", "0", "(0, inf)"),
+    C("realism-duration-negative", "realism --duration -1 --out {w}/r", 2, "--duration", "-1"),
+    C("realism-duration-huge", "realism --duration 1e9 --out {w}/r", 2, "duration", "1e+09"),
+    C("realism-workers-zero", "realism --workers 0 --out {w}/r", 2, "--workers", "0"),
     # --- model files ---------------------------------------------------------------------------
     C("model-missing", "modes --json --model {w}/missing.yaml", 2, "--model", "missing.yaml", "No such file"),
     C("model-directory", "modes --json --model {w}/modeldir", 2, "--model", "modeldir", "directory"),
@@ -340,6 +353,8 @@ CASES = [
     C("convergence-out-file", "convergence --out {w}/afile", 2, "--out", "afile", "is a file"),
     C("bases-out-under-file", "bases --out {w}/afile/docs", 2, "--out", "afile/docs", "under"),
     C("passivity-maps-out-file", "passivity-maps --out {w}/afile", 2, "--out", "afile", "is a file"),
+    C("realism-out-file", "realism --out {w}/afile", 2, "--out", "afile", "is a file"),
+    C("realism-out-foreign-folder", "realism --out {w}/foreign", 2, "--out", "foreign", "notes.txt"),
     C("compare-out-unwritable", f"compare {X} --out {UNWRITABLE}", 2, "--out", UNWRITABLE, "cannot write"),
     C("animate-out-directory", f"animate {X} --out {{w}}/adir", 2, "--out", "adir", "is a folder"),
     C("animate-out-under-file", f"animate {X} --out {{w}}/afile/a.html", 2, "--out", "afile/a.html", "under"),
@@ -354,6 +369,14 @@ CASES = [
     C("simulate-sensors-choice", f"simulate {X} --sensors perfect", 2, "--sensors", "perfect"),
     C("passivity-plant-choice", "passivity --plant real", 2, "--plant", "real"),
     C("passivity-maps-only-choice", "passivity-maps --only nothing", 2, "--only", "nothing"),
+    C("realism-scenario-unknown", "realism --scenarios x_translation_c050 nonsense --out {w}/r", 2, "--scenarios",
+      "nonsense", "circle"),
+    C("realism-variant-unknown", ["realism", "--variants", "rig", "rig - gravity", "--out", "{w}/r"], 2,
+      "--variants", "'rig - gravity'", "rig - damping"),
+    C("realism-counts-without-sensitivity", "realism --encoder-counts 1024 --no-sensitivity --out {w}/r", 2,
+      "--encoder-counts", "1024", "--no-sensitivity"),
+    C("realism-counts-without-cells", "realism --encoder-counts 1024 --modes-per-link 2 --out {w}/r", 2,
+      "--encoder-counts", "1024", "no sensitivity cell"),
     # --- the computation fails: exit 1, no summary left ------------------------------------------
     C("guard-trips", "simulate {w}/sc_guard.yaml --no-figures --duration 0.05 --out {w}/out", 1,
       "diverged", "tip deflection", "guard.max_tip_deflection_fraction"),
@@ -485,6 +508,15 @@ def test_ctrl_c_during_simulate_keeps_the_previous_set(tmp_path):
                                     "--out", str(out)], tmp_path, ready=" t = ")
     _assert_interrupted(status, err, "simulate")
     assert tree(tmp_path) == before
+
+
+def test_ctrl_c_during_realism_leaves_no_set(tmp_path):
+    """SIGINT between the study's cells (after the first): exit 130, one line, no --out folder made."""
+    status, err = _interrupt_after(["realism", "--scenarios", X, "--modes-per-link", "2", "--variants", "paper",
+                                    "rig", "rig - damping", "--duration", "2", "--no-sensitivity", "--workers", "1",
+                                    "--out", str(tmp_path / "r")], tmp_path, ready="realism: 1/3 cells")
+    _assert_interrupted(status, err, "realism")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_ctrl_c_during_modes_figures(tmp_path):

@@ -1,0 +1,329 @@
+"""The rig-realism study's report: ``rig_realism.md``, ``rows.json`` and the figures, from the rows.
+
+The texts of the study's set, which
+:func:`drake_flexloop.plots.rig_realism_figures.write_report` writes from the
+:class:`~drake_flexloop.analysis.rig_realism.StudyRow` rows of
+:func:`~drake_flexloop.analysis.rig_realism.run_cells`:
+
+* ``rig_realism.md``: what was run (the machine-independent facts: the
+  scenarios, N, the variants and their pieces, the fixed settings), one table
+  per scenario (rows the variants, columns N, each cell the nonlinear
+  verdict and the linear growth rate, :func:`cell_text`), the hypothesis of
+  the fs/4 amplitude effect with the numbers that test it, the encoder
+  sensitivity table, and the count of agreements of the linear and the
+  nonlinear verdicts. Every number in it is read from the rows.
+* ``rows.json``: every row as a dict (``rows`` the matrix, ``sensitivity``
+  the encoder-resolution cells), the scenarios, N, the variants, the wall
+  time and the provenance given (:func:`rows_document`); :func:`load_rows`
+  reads it back.
+* the figures of :mod:`drake_flexloop.plots.rig_realism_figures`
+  (:func:`figure_files` names them).
+
+``drake-flexloop realism`` runs the study and calls ``write_report``;
+``docs/rig_realism.md`` is the Markdown of that set with ``figure_dir =
+"rig_realism/"`` (the figures and ``rows.json`` in ``docs/rig_realism/``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+import os
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from drake_flexloop.analysis.rig_realism import StudyRow, physics_pieces, variants
+
+__all__ = ["REPORT_FILE", "ROWS_FILE", "REGENERATE", "cell_text", "growth_text", "figure_files", "rows_document",
+           "load_rows", "report_markdown", "linear_vs_nonlinear"]
+
+REPORT_FILE = "rig_realism.md"
+ROWS_FILE = "rows.json"
+#: The command that regenerates the repository's copy (docs/rig_realism.md, docs/rig_realism/).
+REGENERATE = "drake-flexloop realism --out build/realism --workers 1"
+
+#: The fixed paragraph on the fs/4 amplitude effect (the hypothesis the tables test).
+FS4_HYPOTHESIS = (
+    "**The fs/4 amplitude effect (the hypothesis these tables test).** Without the strain-rate filter "
+    "(variant `rig - strain_rate_filter`) the linear loop can be stable, yet the gauge noise, differenced at "
+    "the 1 kHz sample rate, drives torque chatter near a quarter of the sample rate (250 Hz). The hypothesis: "
+    "that chatter, not a linear instability, grows large enough for the nonlinear run to diverge after about "
+    "a second at N >= 4, so the linear verdict is stable and the nonlinear one diverged, while the rig set (with the "
+    "filter) runs to the end. The numbers below, read from the rows, say whether it holds."
+)
+
+
+# ---------------------------------------------------------------------------
+# Cell text
+# ---------------------------------------------------------------------------
+
+
+def _g3(x: float) -> str:
+    return f"{x:.3g}"
+
+
+def growth_text(g: float | None) -> str:
+    """The linear growth rate as printed in the tables, ``"g = -0.547 /s"`` (``"g = n/a"`` if not computed)."""
+    return "g = n/a" if g is None else f"g = {g:+.3g} /s"
+
+
+def verdict_text(row: StudyRow) -> str:
+    """The nonlinear verdict: ``"ok 16.3 mm / 4.36 N m"`` (RMS x-y error, torque chatter), ``"diverged 0.803 s"``,
+    ``"failed"`` (with the time if known) or ``"not run"``."""
+    if row.status == "ok":
+        return f"ok {_g3(row.rms_error_mm)} mm / {_g3(row.torque_chatter_nm)} N m"
+    if row.status == "diverged":
+        return f"diverged {_g3(row.diverged_at_s)} s"
+    if row.status == "failed":
+        return "failed" + (f" {_g3(row.diverged_at_s)} s" if row.diverged_at_s is not None else "")
+    return row.status
+
+
+def cell_text(row: StudyRow | None, *, growth: bool = True) -> str:
+    """A table cell: :func:`verdict_text`, and ``<br>`` :func:`growth_text` (``"–"`` for a cell not in the study)."""
+    if row is None:
+        return "–"
+    return verdict_text(row) + (f"<br>{growth_text(row.linear_growth_per_s)}" if growth else "")
+
+
+# ---------------------------------------------------------------------------
+# Files
+# ---------------------------------------------------------------------------
+
+
+def figure_files(scenarios: Sequence[str], *, sensitivity: bool) -> dict[str, str]:
+    """The figure files of a report: ``{key: file name}``; keys ``"stability <scenario>"``, ``"growth"`` and,
+    with sensitivity rows, ``"sensitivity"``."""
+    out = {f"stability {s}": f"stability_{s}.png" for s in scenarios}
+    out["growth"] = "linear_growth_vs_N.png"
+    if sensitivity:
+        out["sensitivity"] = "encoder_sensitivity.png"
+    return out
+
+
+def _row_dict(row: StudyRow) -> dict[str, Any]:
+    d = dataclasses.asdict(row)
+    d["pieces"] = list(row.pieces)
+    return d
+
+
+def rows_document(rows: Sequence[StudyRow], sensitivity: Sequence[StudyRow] = (), *, scenarios: Sequence[str],
+                  wall_time_s: float, duration_s: float | None = None, provenance: dict | None = None) -> dict:
+    """The JSON document of ``rows.json`` (module docstring)."""
+    Ns = sorted({r.N for r in rows})
+    names = [v for v in _ordered_variants(rows)]
+    return {
+        "study": "rig_realism",
+        "scenarios": list(scenarios),
+        "modes_per_link": Ns,
+        "variants": {n: list(next(r.pieces for r in rows if r.variant == n)) for n in names},
+        "duration_s": duration_s,
+        "wall_time_s": float(wall_time_s),
+        "rows": [_row_dict(r) for r in rows],
+        "sensitivity": [_row_dict(r) for r in sensitivity],
+        "provenance": provenance,
+    }
+
+
+def _row_of(d: dict) -> StudyRow:
+    fields = {f.name for f in dataclasses.fields(StudyRow)}
+    d = {k: v for k, v in d.items() if k in fields}
+    d["pieces"] = tuple(d["pieces"])
+    return StudyRow(**d)
+
+
+def load_rows(path: str | os.PathLike[str]) -> tuple[list[StudyRow], list[StudyRow], dict]:
+    """``(rows, sensitivity, document)`` read back from a ``rows.json``."""
+    doc = json.loads(Path(path).read_text(encoding="utf-8"))
+    return [_row_of(d) for d in doc["rows"]], [_row_of(d) for d in doc["sensitivity"]], doc
+
+
+# ---------------------------------------------------------------------------
+# The Markdown
+# ---------------------------------------------------------------------------
+
+
+def _ordered_variants(rows: Sequence[StudyRow]) -> list[str]:
+    """The variant names of ``rows``: those of :func:`variants` in their order, then any others as met."""
+    present = list(dict.fromkeys(r.variant for r in rows))
+    known = [v.name for v in variants() if v.name in present]
+    return known + [n for n in present if n not in known]
+
+
+def _stable(row: StudyRow) -> bool | None:
+    g = row.linear_growth_per_s
+    return None if g is None or not math.isfinite(g) else g <= 0.0
+
+
+def linear_vs_nonlinear(rows: Sequence[StudyRow]) -> dict[str, list[StudyRow]]:
+    """The rows by agreement of the two verdicts.
+
+    Keys: ``"stable, ok"`` and ``"unstable, diverged"`` (agreements),
+    ``"stable, diverged"`` (linearly stable but diverged), ``"unstable, ok"``
+    (linearly unstable but ran to the end), ``"no verdict"`` (not run,
+    failed, or no linear growth). Linearly stable: growth rate <= 0.
+    """
+    out = {"stable, ok": [], "unstable, diverged": [], "stable, diverged": [], "unstable, ok": [], "no verdict": []}
+    for r in rows:
+        s = _stable(r)
+        if s is None or r.status not in ("ok", "diverged"):
+            out["no verdict"].append(r)
+        else:
+            out[f"{'stable' if s else 'unstable'}, {r.status}"].append(r)
+    return out
+
+
+def _cell_name(r: StudyRow, *, counts: bool = False) -> str:
+    extra = f", {r.encoder_counts} counts" if counts else ""
+    return f"{r.scenario} N = {r.N} `{r.variant}`{extra}"
+
+
+def _list(rs: Sequence[StudyRow], *, counts: bool = False) -> str:
+    return "; ".join(f"{_cell_name(r, counts=counts)} ({verdict_text(r)}, {growth_text(r.linear_growth_per_s)})"
+                     for r in rs)
+
+
+def _agreement_paragraph(rows: Sequence[StudyRow], what: str, *, counts: bool = False) -> list[str]:
+    groups = linear_vs_nonlinear(rows)
+    none = len(groups["no verdict"])
+    agree = len(groups["stable, ok"]) + len(groups["unstable, diverged"])
+    judged = agree + len(groups["stable, diverged"]) + len(groups["unstable, ok"])
+    lines = [
+        f"Of the {len(rows)} {what}, {judged} have both verdicts; they agree in {agree} "
+        f"({len(groups['stable, ok'])} linearly stable and ran to the end, {len(groups['unstable, diverged'])} "
+        f"linearly unstable and diverged) and disagree in {judged - agree}: "
+        f"{len(groups['stable, diverged'])} linearly stable but diverged, {len(groups['unstable, ok'])} linearly "
+        f"unstable but ran to the end. {none} {'has' if none == 1 else 'have'} no verdict to compare (not run, "
+        "failed, or no linear growth rate).",
+        "",
+    ]
+    if groups["stable, diverged"]:
+        lines += [f"Linearly stable but diverged: {_list(groups['stable, diverged'], counts=counts)}.", ""]
+    if groups["unstable, ok"]:
+        lines += [f"Linearly unstable but ran to the end: {_list(groups['unstable, ok'], counts=counts)}.", ""]
+    return lines
+
+
+def _fs4_evidence(rows: Sequence[StudyRow]) -> list[str]:
+    """The numbers that test the fs/4 hypothesis: the variant without the strain-rate filter against the rig."""
+    by = {(r.scenario, r.N, r.variant): r for r in rows}
+    test = [r for r in rows if r.variant == "rig - strain_rate_filter" and r.N >= 4]
+    if not test:
+        return ["(The variant `rig - strain_rate_filter` at N >= 4 is not among the rows: the hypothesis is not "
+                "tested by this set.)", ""]
+    stable = [r for r in test if _stable(r)]
+    stable_div = [r for r in stable if r.status == "diverged"]
+    rig_ok = [r for r in stable_div if (rr := by.get((r.scenario, r.N, "rig"))) is not None and rr.status == "ok"]
+    times = sorted(r.diverged_at_s for r in stable_div)
+    lines = [
+        f"Of the {len(test)} cells of `rig - strain_rate_filter` at N >= 4, {len(stable)} are linearly stable; "
+        f"of those, {len(stable_div)} diverged"
+        + (f" (at {', '.join(_g3(t) + ' s' for t in times)})" if times else "")
+        + f", and in {len(rig_ok)} of these the `rig` variant (the same cell with the filter) ran to the end. "
+        + ("The hypothesis holds in every linearly stable cell." if stable and len(rig_ok) == len(stable)
+           else "The hypothesis holds in none of them." if stable and not rig_ok
+           else "The hypothesis holds in part." if stable
+           else "With no linearly stable cell, the hypothesis is not tested."),
+        "",
+    ]
+    chatter = [(r, by.get((r.scenario, r.N, "rig"))) for r in test if r.status == "ok"]
+    chatter = [(r, q) for r, q in chatter if q is not None and q.status == "ok"]
+    if chatter:
+        lines += ["Cells of `rig - strain_rate_filter` at N >= 4 that ran to the end, torque chatter against "
+                  "the `rig` variant's: " + "; ".join(
+                      f"{r.scenario} N = {r.N}: {_g3(r.torque_chatter_nm)} N m against {_g3(q.torque_chatter_nm)} "
+                      "N m" for r, q in chatter) + ".", ""]
+    return lines
+
+
+def _scenario_facts(scenarios: Sequence[str], duration_s: float | None) -> list[str]:
+    from drake_flexloop.experiments.scenario import load_scenario
+
+    lines = ["| scenario | manoeuvre | C1 | mu | simulated time (s) | noise seed |", "|---|---|---|---|---|---|"]
+    for name in scenarios:
+        sc = load_scenario(name)
+        t = sc.duration if duration_s is None else duration_s
+        lines.append(f"| {name} | {sc.manoeuvre} | {sc.controller.C1:g} | {sc.controller.mu:g} | {t:g} | "
+                     f"{sc.seed} |")
+    return lines
+
+
+def report_markdown(rows: Sequence[StudyRow], sensitivity: Sequence[StudyRow] = (), *,
+                    scenarios: Sequence[str] | None = None, duration_s: float | None = None,
+                    command: str | None = None, figure_dir: str = "", rows_path: str = ROWS_FILE) -> str:
+    """The text of ``rig_realism.md`` (module docstring); ``figure_dir`` prefixes the figure links."""
+    from drake_flexloop.analysis.rig_realism import default_encoder_counts, paper_params
+
+    scenarios = list(dict.fromkeys(r.scenario for r in rows)) if scenarios is None else list(scenarios)
+    Ns = sorted({r.N for r in rows})
+    names = _ordered_variants(rows)
+    pieces = physics_pieces()
+    sens = list(sensitivity)
+    figs = figure_files(scenarios, sensitivity=bool(sens))
+    sensors = paper_params().sensors
+    L = ["# Rig realism: which high-frequency physics keeps the paper's loop stable at N = "
+         f"{', '.join(str(n) for n in Ns)}", ""]
+    L += [f"Generated from the rows in [{rows_path}]({figure_dir}{ROWS_FILE}) by `{command or REGENERATE}`; "
+          f"every number below is read from them. The repository's copy (docs/rig_realism.md, its figures and "
+          f"rows.json in docs/rig_realism/) is regenerated by `{REGENERATE}` and copying that folder's set there "
+          "(the Markdown with its figure links into rig_realism/). The study's code: "
+          "`drake_flexloop/analysis/rig_realism.py`; wall time and provenance in rows.json.", ""]
+    L += ["## What was run", ""]
+    L += [f"Each cell is one scenario at N shape functions per link (basis of the scenario file) with one variant "
+          f"of the rig's physics, on the truth plant (the discrete truth plant, stepped at the 1 ms sample period), "
+          f"with the sampled sensors ({1e3 * sensors.sample_period:g} ms), the strain-gauge estimator and the "
+          f"scenario's noise and seed, {default_encoder_counts()}-count encoders unless stated. Two verdicts per "
+          "cell:", "",
+          "* **linear**: the 1 ms sampled closed loop (`analysis/closed_loop.py`) linearised at rest at five poses "
+          "spread in time along the manoeuvre; `g` is its largest growth rate max log|z|/T over them, in 1/s "
+          "(g > 0: linearly unstable). Quantisation and noise are not in the linear model, so `g` does not depend "
+          "on the encoder resolution.",
+          "* **nonlinear**: the scenario run to its end (`ok`, with the RMS x-y tracking error of the payload in "
+          "mm and the torque chatter, the RMS of the sample-to-sample change of the logged joint torques, in N m) "
+          "or stopped by the divergence guard (`diverged`, at the time given). `not run`: a piece the discrete "
+          "truth plant does not carry; `failed`: any other error (the message is in rows.json).", ""]
+    L += _scenario_facts(scenarios, duration_s) + [""]
+    L += ["Physics pieces (values of models/rig.yaml for the rig set; docs/model.md sections 11, 15-18):", "",
+          "| piece | what |", "|---|---|"]
+    L += [f"| {p.name} | {p.description} |" for p in pieces.values()] + [""]
+    L += ["Variants:", "", "| variant | pieces on |", "|---|---|"]
+    for n in names:
+        ps = next(r.pieces for r in rows if r.variant == n)
+        L.append(f"| `{n}` | {', '.join(ps) if ps else '(none: the paper model, models/testbed.yaml)'} |")
+    L.append("")
+    L += ["## Results by scenario", "",
+          "Each cell: the nonlinear verdict (`ok` RMS error / torque chatter, or `diverged` time) and the linear "
+          "growth rate g.", ""]
+    by = {(r.scenario, r.N, r.variant): r for r in rows}
+    for s in scenarios:
+        L += [f"### {s}", "", "| variant | " + " | ".join(f"N = {n}" for n in Ns) + " |",
+              "|---|" + "---|" * len(Ns)]
+        for v in names:
+            L.append(f"| `{v}` | " + " | ".join(cell_text(by.get((s, n, v))) for n in Ns) + " |")
+        L += ["", f"![stability map, {s}]({figure_dir}{figs[f'stability {s}']})", ""]
+    L += [f"![linear growth rate against N]({figure_dir}{figs['growth']})", ""]
+    L += ["## The fs/4 amplitude effect", "", FS4_HYPOTHESIS, ""]
+    L += _fs4_evidence(rows)
+    if sens:
+        counts = sorted({r.encoder_counts for r in sens})
+        keys = list(dict.fromkeys((r.scenario, r.N, r.variant) for r in sens))
+        sby = {(r.scenario, r.N, r.variant, r.encoder_counts): r for r in sens}
+        L += ["## Encoder resolution", "",
+              "The same cells at other encoder resolutions (counts per revolution). The linear growth rate is one "
+              "per row: the linear model has no quantisation, so it is the same at every resolution.", "",
+              "| cell | g (1/s) | " + " | ".join(f"{k} counts" for k in counts) + " |",
+              "|---|---|" + "---|" * len(counts)]
+        for key in keys:
+            gs = {sby[(*key, k)].linear_growth_per_s for k in counts if (*key, k) in sby}
+            g = next(iter(gs)) if len(gs) == 1 else None
+            L.append(f"| {key[0]} N = {key[1]} `{key[2]}` | {'n/a' if g is None else f'{g:+.3g}'} | "
+                     + " | ".join(cell_text(sby.get((*key, k)), growth=False) for k in counts) + " |")
+        L += ["", f"![tracking error and torque chatter against encoder counts]({figure_dir}{figs['sensitivity']})",
+              ""]
+    L += ["## Linear against nonlinear", ""]
+    L += _agreement_paragraph(rows, "cells of the matrix")
+    if sens:
+        L += _agreement_paragraph(sens, "cells of the encoder-resolution runs", counts=True)
+    return "\n".join(L).rstrip() + "\n"
