@@ -1548,8 +1548,8 @@ def _add_realism_parser(sub) -> None:
             "each piece and plus each other piece), the 1 ms sampled loop's linear growth rate and the nonlinear "
             "run on the discrete truth plant; and the rig variant at other encoder resolutions. Writes "
             "rig_realism.md, rows.json and the figures into --out as one set; progress on stderr. The full "
-            "study takes about 20 min on one CPU. A cell that fails is a result in the table; exit 1 only if "
-            "every cell failed."
+            "study (144 cells) takes about 25 min on one CPU. A cell that fails is a result in the table; exit 1 "
+            "only if every cell failed."
         ),
     )
     p.add_argument("--out", metavar="DIR", type=Path, default=Path("build/realism"),

@@ -199,40 +199,64 @@ def _agreement_paragraph(rows: Sequence[StudyRow], what: str, *, counts: bool = 
         "failed, or no linear growth rate).",
         "",
     ]
-    if groups["stable, diverged"]:
-        lines += [f"Linearly stable but diverged: {_list(groups['stable, diverged'], counts=counts)}.", ""]
-    if groups["unstable, ok"]:
-        lines += [f"Linearly unstable but ran to the end: {_list(groups['unstable, ok'], counts=counts)}.", ""]
+    for key, what in (("stable, diverged", "Linearly stable but diverged"),
+                      ("unstable, ok", "Linearly unstable but ran to the end")):
+        rs = groups[key]
+        if not rs:
+            continue
+        per = {}
+        for r in rs:
+            per.setdefault(r.variant, []).append(r)
+        lines += [f"{what}, by variant: " + "; ".join(
+            f"`{v}` {len(vr)} (g = {_range([r.linear_growth_per_s for r in vr], lambda g: f'{g:+.3g}')} /s)"
+            for v, vr in per.items()) + f". The cells: {_list(rs, counts=counts)}.", ""]
     return lines
+
+
+def _range(values, fmt) -> str:
+    lo, hi = min(values), max(values)
+    return fmt(lo) if lo == hi else f"{fmt(lo)} to {fmt(hi)}"
 
 
 def _fs4_evidence(rows: Sequence[StudyRow]) -> list[str]:
     """The numbers that test the fs/4 hypothesis: the variant without the strain-rate filter against the rig."""
     by = {(r.scenario, r.N, r.variant): r for r in rows}
-    test = [r for r in rows if r.variant == "rig - strain_rate_filter" and r.N >= 4]
+    variant = "rig - strain_rate_filter"
+    test = [r for r in rows if r.variant == variant and r.N >= 4]
     if not test:
-        return ["(The variant `rig - strain_rate_filter` at N >= 4 is not among the rows: the hypothesis is not "
-                "tested by this set.)", ""]
+        return [f"(The variant `{variant}` at N >= 4 is not among the rows: the hypothesis is not tested by this "
+                "set.)", ""]
+    diverged = [r for r in test if r.status == "diverged"]
     stable = [r for r in test if _stable(r)]
+    unstable = [r for r in test if _stable(r) is False]
     stable_div = [r for r in stable if r.status == "diverged"]
-    rig_ok = [r for r in stable_div if (rr := by.get((r.scenario, r.N, "rig"))) is not None and rr.status == "ok"]
-    times = sorted(r.diverged_at_s for r in stable_div)
-    lines = [
-        f"Of the {len(test)} cells of `rig - strain_rate_filter` at N >= 4, {len(stable)} are linearly stable; "
-        f"of those, {len(stable_div)} diverged"
-        + (f" (at {', '.join(_g3(t) + ' s' for t in times)})" if times else "")
-        + f", and in {len(rig_ok)} of these the `rig` variant (the same cell with the filter) ran to the end. "
-        + ("The hypothesis holds in every linearly stable cell." if stable and len(rig_ok) == len(stable)
-           else "The hypothesis holds in none of them." if stable and not rig_ok
-           else "The hypothesis holds in part." if stable
-           else "With no linearly stable cell, the hypothesis is not tested."),
-        "",
-    ]
+    rig_ok = [r for r in stable_div if (q := by.get((r.scenario, r.N, "rig"))) is not None and q.status == "ok"]
+    text = (f"Of the {len(test)} cells of `{variant}` at N >= 4, {len(diverged)} diverged"
+            + (f" (at {_range([r.diverged_at_s for r in diverged], lambda t: _g3(t) + ' s')})" if diverged else "")
+            + f"; {len(stable)} are linearly stable and {len(unstable)} linearly unstable"
+            + (f" (g = {_range([r.linear_growth_per_s for r in unstable], lambda g: f'{g:+.3g}')} /s)"
+               if unstable else "")
+            + f". Linearly stable and diverged, with the `rig` variant's run (the same cell with the filter) ok: "
+            f"{len(rig_ok)}. ")
+    if stable and len(rig_ok) == len(stable):
+        text += "The hypothesis holds in every linearly stable cell."
+    elif stable and rig_ok:
+        text += "The hypothesis holds in part."
+    elif stable:
+        text += "The hypothesis holds in none of the linearly stable cells."
+    else:
+        text += ("No cell is linearly stable: without the strain-rate filter this variant's linear loop is itself "
+                 "unstable, so its divergences do not show the fs/4 amplitude effect (the divergence of a linearly "
+                 "stable loop); these rows neither confirm nor rule it out.")
+    lines = [text, ""]
+    rs = [r for r in rows if r.variant == variant and r.N < 4]
+    if rs:
+        lines += [f"At N < 4 the same variant: {_list(rs)}.", ""]
     chatter = [(r, by.get((r.scenario, r.N, "rig"))) for r in test if r.status == "ok"]
     chatter = [(r, q) for r, q in chatter if q is not None and q.status == "ok"]
     if chatter:
-        lines += ["Cells of `rig - strain_rate_filter` at N >= 4 that ran to the end, torque chatter against "
-                  "the `rig` variant's: " + "; ".join(
+        lines += [f"Cells of `{variant}` at N >= 4 that ran to the end, torque chatter against the `rig` "
+                  "variant's: " + "; ".join(
                       f"{r.scenario} N = {r.N}: {_g3(r.torque_chatter_nm)} N m against {_g3(q.torque_chatter_nm)} "
                       "N m" for r, q in chatter) + ".", ""]
     return lines

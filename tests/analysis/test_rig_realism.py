@@ -166,11 +166,17 @@ def test_linear_against_nonlinear_counts_each_kind():
     assert ("Of the 6 cells of the matrix, 4 have both verdicts; they agree in 2 (1 linearly stable and ran to the "
             "end, 1 linearly unstable and diverged) and disagree in 2: 1 linearly stable but diverged, 1 linearly "
             "unstable but ran to the end. 2 have no verdict") in text
-    assert "Linearly stable but diverged: circle N = 4 `rig - strain_rate_filter` (diverged 1.2 s, g = -0.4 /s)" in text
+    assert ("Linearly stable but diverged, by variant: `rig - strain_rate_filter` 1 (g = -0.4 /s). The cells: "
+            "circle N = 4 `rig - strain_rate_filter` (diverged 1.2 s, g = -0.4 /s).") in text
     # the fs/4 hypothesis, tested by the rows: stable without the filter, diverged; the rig ran to the end
-    assert ("Of the 1 cells of `rig - strain_rate_filter` at N >= 4, 1 are linearly stable; of those, 1 diverged "
-            "(at 1.2 s), and in 1 of these the `rig` variant") in text
-    assert "The hypothesis holds in every linearly stable cell." in text
+    assert ("Of the 1 cells of `rig - strain_rate_filter` at N >= 4, 1 diverged (at 1.2 s); 1 are linearly stable "
+            "and 0 linearly unstable. Linearly stable and diverged, with the `rig` variant's run (the same cell with "
+            "the filter) ok: 1. The hypothesis holds in every linearly stable cell.") in text
+    # the same cell linearly unstable: the rows do not test the hypothesis
+    rows[2] = _row("rig - strain_rate_filter", 4, "diverged", 11.8, diverged_at_s=0.75)
+    assert ("1 diverged (at 0.75 s); 0 are linearly stable and 1 linearly unstable (g = +11.8 /s). Linearly stable "
+            "and diverged, with the `rig` variant's run (the same cell with the filter) ok: 0. No cell is linearly "
+            "stable") in rep.report_markdown(rows, scenarios=["circle"])
     assert rep.FS4_HYPOTHESIS in text
 
 
