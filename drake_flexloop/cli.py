@@ -1650,6 +1650,7 @@ def cmd_realism(args: argparse.Namespace) -> int:
     check_out_folder(args.out, "realism", owns=_realism_owns)
     cells = rr.study_cells(scenarios, Ns, vs)
     sens = [] if args.no_sensitivity else rr.sensitivity_cells(counts, sens_scenarios, sens_N)
+    record = provenance(args)  # the code that runs: taken now, a study lasts long enough for HEAD to move
     t0 = time.perf_counter()
     rows = rr.run_cells(cells + sens, workers=args.workers, duration=args.duration,
                         progress=_StudyProgress("realism", default_counts=rr.default_encoder_counts()))
@@ -1661,7 +1662,7 @@ def cmd_realism(args: argparse.Namespace) -> int:
     command = " ".join([PROG, *args._argv])
     with _writing(args.out), OutputSet(args.out) as outset:
         names = write_report(matrix, sensitivity, path_of=outset.path, scenarios=scenarios, wall_time_s=wall,
-                             duration_s=args.duration, command=command, provenance=provenance(args))
+                             duration_s=args.duration, command=command, provenance=record)
         outset.commit()
     tally = {}
     for r in rows:
