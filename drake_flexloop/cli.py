@@ -1568,6 +1568,9 @@ def _add_realism_parser(sub) -> None:
                         f"{' '.join(map(str, REALISM_COUNTS))}); the rig variant on x_translation_c050 and circle "
                         "at N = 4 and 10, those of them in --scenarios and --modes-per-link")
     p.add_argument("--no-sensitivity", action="store_true", help="skip the encoder-resolution runs")
+    p.add_argument("--no-accuracy-check", action="store_true",
+                   help="skip re-running, at the stepper accuracy 1e-4, the cells that ran to the end although "
+                        "linearly unstable, and the rig variant's cells at N = 4 and 10")
     p.add_argument("--duration", metavar="T", type=_POSITIVE_DURATION, default=None,
                    help="simulated time of every run in s (default: each scenario's)")
     p.add_argument("--workers", metavar="K", type=_int_in(1, MAX_WORKERS), default=max(1, os.cpu_count() or 1),
@@ -1659,10 +1662,19 @@ def cmd_realism(args: argparse.Namespace) -> int:
         raise SimulationFailed(f"every one of the {len(rows)} cells failed; the first: {rows[0].scenario} "
                                f"N = {rows[0].N} {rows[0].variant}: {rows[0].message}")
     matrix, sensitivity = rows[:len(cells)], rows[len(cells):]
+    check = []
+    if not args.no_accuracy_check:
+        check_cells = rr.accuracy_check_cells(matrix, duration=args.duration)
+        if check_cells:
+            check = rr.run_cells(check_cells, workers=args.workers, duration=args.duration, linear=False,
+                                 progress=_StudyProgress("realism, accuracy check",
+                                                         default_counts=rr.default_encoder_counts()))
+            rows = rows + check
+    wall = time.perf_counter() - t0
     command = " ".join([PROG, *args._argv])
     with _writing(args.out), OutputSet(args.out) as outset:
         names = write_report(matrix, sensitivity, path_of=outset.path, scenarios=scenarios, wall_time_s=wall,
-                             duration_s=args.duration, command=command, provenance=record)
+                             duration_s=args.duration, command=command, provenance=record, accuracy_check=check)
         outset.commit()
     tally = {}
     for r in rows:

@@ -46,7 +46,7 @@ from drake_flexloop.model.params import RigParams, StructuralDamping, load_rig
 from drake_flexloop.model.rig import Rig, build_rig
 from drake_flexloop.resources import data_dir, default_rig_path
 
-__all__ = ["physics_pieces", "paper_params", "rig_file_params", "RIG_MODEL", "RIG_SET", "PhysicsPiece", "Variant",
+__all__ = ["CHECK_ACCURACY", "CHECK_GROWTH_EXPONENT", "accuracy_check_cells", "physics_pieces", "paper_params", "rig_file_params", "RIG_MODEL", "RIG_SET", "PhysicsPiece", "Variant",
            "variants", "rig_params_of", "study_poses", "linear_growth", "nonlinear_run", "torque_chatter", "StudyRow",
            "SCENARIOS", "STUDY_N", "SENSITIVITY_COUNTS", "SENSITIVITY_SCENARIOS", "SENSITIVITY_N", "StudyCell",
            "StudyProgress", "variant_named", "default_encoder_counts", "study_cells", "sensitivity_cells", "cell_cost",
@@ -189,17 +189,32 @@ class StudyRow:
     torque_chatter_nm: float | None = None
     wall_time_s: float | None = None
     message: str = ""
+    accuracy: float | None = None  # the discrete truth plant's plant_stepper.accuracy the run used
+
+
+#: The discrete truth plant's accuracy of the study's accuracy check (:func:`accuracy_check_cells`).
+CHECK_ACCURACY = 1.0e-4
+#: A linearly unstable cell whose growth over the run, exp(g T), reaches this factor and still ran to the
+#: end at the file's accuracy is re-run at :data:`CHECK_ACCURACY` (exp(3) = 20).
+CHECK_GROWTH_EXPONENT = 3.0
 
 
 def nonlinear_run(scenario: str, N: int, variant: Variant, *, encoder_counts: int | None = None,
-                  linear: bool = True, duration: float | None = None) -> StudyRow:
-    """Run one cell of the study (module docstring); a divergence is a result, not an error."""
+                  linear: bool = True, duration: float | None = None, accuracy: float | None = None) -> StudyRow:
+    """Run one cell of the study (module docstring); a divergence is a result, not an error.
+
+    ``accuracy`` replaces the scenario file's ``plant_stepper.accuracy`` (the
+    local error tolerance of the discrete truth plant's stepper).
+    """
     sc = apply_overrides(load_scenario(scenario), plant="truth", modes_per_link=N, duration=duration)
+    if accuracy is not None:
+        sc = dataclasses.replace(sc, plant_stepper=dataclasses.replace(sc.plant_stepper, accuracy=float(accuracy)))
     params = rig_params_of(paper_params(), variant.pieces, encoder_counts=encoder_counts)
     rig = build_rig(params, modes_per_link=N, basis=sc.basis)
     counts = int(params.sensors.encoder_counts_per_rev)
     growth = linear_growth(rig, study_poses(sc, rig), mu=sc.controller.mu, C1=sc.controller.C1) if linear else None
-    row = StudyRow(scenario, N, variant.name, variant.pieces, counts, growth, "not run")
+    row = StudyRow(scenario, N, variant.name, variant.pieces, counts, growth, "not run",
+                   accuracy=float(sc.plant_stepper.accuracy))
     if not all(physics_pieces()[p].discrete_plant for p in variant.pieces):
         row.message = "needs the continuous truth plant (a continuous system after the torque hold)"
         return row
@@ -243,6 +258,29 @@ class StudyCell:
     N: int
     variant: Variant
     encoder_counts: int | None = None
+    accuracy: float | None = None  # the discrete truth plant's accuracy; None: the scenario file's
+
+
+def accuracy_check_cells(rows, *, duration: float | None = None, confirm_variant: str = "rig",
+                         confirm_N=(4, 10)) -> list[StudyCell]:
+    """The cells the study re-runs at :data:`CHECK_ACCURACY`.
+
+    The L-stable stepper damps the modes it does not resolve, so at a loose
+    accuracy a linearly unstable loop whose unstable mode is fast can run to
+    the end (docs/design.md, "The truth plant's integration"). Re-run: every
+    cell that ran to the end although its linear growth over the run reaches
+    ``exp(CHECK_GROWTH_EXPONENT)``; and, as a confirmation, the cells of
+    ``confirm_variant`` (the experiment files' rig) at ``confirm_N``.
+    """
+    out = []
+    for r in rows:
+        T = _scenario_duration(r.scenario) if duration is None else float(duration)
+        g = r.linear_growth_per_s
+        suspect = r.status == "ok" and g is not None and math.isfinite(g) and g * T >= CHECK_GROWTH_EXPONENT
+        confirm = r.variant == confirm_variant and r.N in confirm_N and r.status in ("ok", "diverged")
+        if suspect or confirm:
+            out.append(StudyCell(r.scenario, r.N, variant_named(r.variant), None, CHECK_ACCURACY))
+    return list(dict.fromkeys(out))
 
 
 @dataclass(frozen=True)
@@ -292,7 +330,7 @@ def _as_cell(cell) -> StudyCell:
         return cell
     scenario, N, variant, *rest = cell
     v = variant if isinstance(variant, Variant) else variant_named(variant)
-    return StudyCell(scenario, int(N), v, rest[0] if rest else None)
+    return StudyCell(scenario, int(N), v, rest[0] if rest else None, rest[1] if len(rest) > 1 else None)
 
 
 @functools.cache
@@ -313,7 +351,7 @@ def cell_cost(cell: StudyCell, duration: float | None = None, *, linear: bool = 
     this, so the estimate errs long.
     """
     t = _scenario_duration(cell.scenario) if duration is None else float(duration)
-    cost = t * (0.4 + 0.04 * cell.N)
+    cost = t * (0.4 + 0.04 * cell.N) * (3.0 if cell.accuracy is not None and cell.accuracy < 1e-3 else 1.0)
     if linear:
         cost += 0.05 * cell.N * cell.N
     return cost
@@ -330,7 +368,7 @@ def _run_cell(cell: StudyCell, counts: int, linear: bool, duration: float | None
     t0 = time.perf_counter()
     try:
         return nonlinear_run(cell.scenario, cell.N, cell.variant, encoder_counts=cell.encoder_counts,
-                             linear=linear, duration=duration)
+                             linear=linear, duration=duration, accuracy=cell.accuracy)
     except Exception as err:  # noqa: BLE001 - a failed cell is a result of the study
         row = _failed_row(cell, counts, err)
         row.wall_time_s = time.perf_counter() - t0
@@ -342,7 +380,7 @@ def _call_cell(args) -> StudyRow:
 
 
 def run_cells(cells, *, workers: int = 1, duration: float | None = None, progress=None,
-              clock=time.perf_counter) -> list[StudyRow]:
+              clock=time.perf_counter, linear: bool = True) -> list[StudyRow]:
     """Run the study's cells (:class:`StudyCell` or ``(scenario, N, variant, encoder_counts)`` tuples, the
     variant a :class:`Variant` or a name) and return one :class:`StudyRow` per cell, in order.
 
@@ -357,7 +395,9 @@ def run_cells(cells, *, workers: int = 1, duration: float | None = None, progres
     ``workers`` > 1 runs the cells in that many spawned processes (fork is
     unsafe with pydrake's threads). ``progress``, if given, is called with a
     :class:`StudyProgress` after each run; ``duration`` overrides every
-    scenario's simulated time (s).
+    scenario's simulated time (s); ``linear = False`` skips the linear
+    loop (the rows' growth rates are None), e.g. for the accuracy check,
+    whose cells have their growth in the matrix already.
     """
     cells = [_as_cell(c) for c in cells]
     default_counts = default_encoder_counts()
@@ -367,14 +407,14 @@ def run_cells(cells, *, workers: int = 1, duration: float | None = None, progres
     linear_from: dict[tuple, int] = {}  # linear key -> the job that computes the growth
     job_of_cell = []
     for c, k in zip(cells, counts_of):
-        key = (c.scenario, c.N, c.variant.pieces, k)
+        key = (c.scenario, c.N, c.variant.pieces, k, c.accuracy)
         lkey = key[:3]
         if key not in runs:
-            linear = lkey not in linear_from
-            if linear:
+            lin = linear and lkey not in linear_from
+            if lin:
                 linear_from[lkey] = len(jobs)
             runs[key] = len(jobs)
-            jobs.append((c, k, linear))
+            jobs.append((c, k, lin))
         job_of_cell.append(runs[key])
     costs = [cell_cost(c, duration, linear=lin) for c, _, lin in jobs]
     total_cost = sum(costs)

@@ -36,7 +36,7 @@ from typing import Any
 
 from drake_flexloop.analysis.rig_realism import StudyRow, physics_pieces, variants
 
-__all__ = ["REPORT_FILE", "ROWS_FILE", "REGENERATE", "cell_text", "growth_text", "figure_files", "rows_document",
+__all__ = ["REPORT_FILE", "ROWS_FILE", "REGENERATE", "accuracy_check_rows", "cell_text", "growth_text", "figure_files", "rows_document",
            "load_rows", "report_markdown", "linear_vs_nonlinear"]
 
 REPORT_FILE = "rig_realism.md"
@@ -110,7 +110,8 @@ def _row_dict(row: StudyRow) -> dict[str, Any]:
 
 
 def rows_document(rows: Sequence[StudyRow], sensitivity: Sequence[StudyRow] = (), *, scenarios: Sequence[str],
-                  wall_time_s: float, duration_s: float | None = None, provenance: dict | None = None) -> dict:
+                  wall_time_s: float, duration_s: float | None = None, provenance: dict | None = None,
+                  accuracy_check: Sequence[StudyRow] = ()) -> dict:
     """The JSON document of ``rows.json`` (module docstring)."""
     Ns = sorted({r.N for r in rows})
     names = [v for v in _ordered_variants(rows)]
@@ -123,6 +124,7 @@ def rows_document(rows: Sequence[StudyRow], sensitivity: Sequence[StudyRow] = ()
         "wall_time_s": float(wall_time_s),
         "rows": [_row_dict(r) for r in rows],
         "sensitivity": [_row_dict(r) for r in sensitivity],
+        "accuracy_check": [_row_dict(r) for r in accuracy_check],
         "provenance": provenance,
     }
 
@@ -135,9 +137,15 @@ def _row_of(d: dict) -> StudyRow:
 
 
 def load_rows(path: str | os.PathLike[str]) -> tuple[list[StudyRow], list[StudyRow], dict]:
-    """``(rows, sensitivity, document)`` read back from a ``rows.json``."""
+    """``(rows, sensitivity, document)`` read back from a ``rows.json`` (the accuracy check's rows:
+    ``[_row_of(d) for d in document["accuracy_check"]]``, :func:`accuracy_check_rows`)."""
     doc = json.loads(Path(path).read_text(encoding="utf-8"))
     return [_row_of(d) for d in doc["rows"]], [_row_of(d) for d in doc["sensitivity"]], doc
+
+
+def accuracy_check_rows(doc: dict) -> list[StudyRow]:
+    """The accuracy check's rows of a ``rows.json`` document (none in one written without it)."""
+    return [_row_of(d) for d in doc.get("accuracy_check", [])]
 
 
 # ---------------------------------------------------------------------------
@@ -274,9 +282,41 @@ def _scenario_facts(scenarios: Sequence[str], duration_s: float | None) -> list[
     return lines
 
 
+def _accuracy_check_section(rows: Sequence[StudyRow], check: Sequence[StudyRow], duration_s: float | None) -> list[str]:
+    """The accuracy check: each re-run cell at the file's accuracy and at the check's, with g and g T."""
+    from drake_flexloop.analysis.rig_realism import CHECK_GROWTH_EXPONENT, _scenario_duration
+
+    by = {(r.scenario, r.N, r.variant): r for r in rows}
+    acc_file = sorted({r.accuracy for r in rows if r.accuracy is not None})
+    acc_check = sorted({r.accuracy for r in check if r.accuracy is not None})
+    fmt = lambda xs: " and ".join(f"{a:.0e}".replace("e-0", "e-") for a in xs) or "n/a"  # noqa: E731
+    L = ["## Integration accuracy", "",
+         f"The matrix runs the discrete truth plant at the scenario files' accuracy ({fmt(acc_file)}: one substep "
+         "per 1 ms sample). Its L-stable stepper damps a mode it does not resolve, so at that accuracy a loop "
+         "whose instability lives in a fast mode can run to the end (docs/design.md, \"The truth plant's "
+         f"integration\"). The cells below were re-run at {fmt(acc_check)}: every cell that ran to the end "
+         f"although its linear growth over the run, g T, reaches {CHECK_GROWTH_EXPONENT:g} (a factor "
+         f"{math.exp(CHECK_GROWTH_EXPONENT):.0f}), and the `rig` variant's cells at N = 4 and 10 as a "
+         "confirmation of the experiment files' rig. Where the two disagree, the tight run is the verdict.", "",
+         f"| cell | g (1/s) | g T | at {fmt(acc_file)} | at {fmt(acc_check)} |", "|---|---|---|---|---|"]
+    flipped = 0
+    for c in check:
+        m = by.get((c.scenario, c.N, c.variant))
+        g = None if m is None else m.linear_growth_per_s
+        T = _scenario_duration(c.scenario) if duration_s is None else float(duration_s)
+        gT = "n/a" if g is None or not math.isfinite(g) else f"{g * T:+.3g}"
+        L.append(f"| {c.scenario} N = {c.N} `{c.variant}` | {growth_text(g).replace('g = ', '')} | {gT} | "
+                 f"{cell_text(m, growth=False)} | {cell_text(c, growth=False)} |")
+        if m is not None and m.status != c.status:
+            flipped += 1
+    L += ["", f"{flipped} of the {len(check)} re-run cells change their verdict at {fmt(acc_check)}.", ""]
+    return L
+
+
 def report_markdown(rows: Sequence[StudyRow], sensitivity: Sequence[StudyRow] = (), *,
                     scenarios: Sequence[str] | None = None, duration_s: float | None = None,
-                    command: str | None = None, figure_dir: str = "", rows_path: str = ROWS_FILE) -> str:
+                    command: str | None = None, figure_dir: str = "", rows_path: str = ROWS_FILE,
+                    accuracy_check: Sequence[StudyRow] = ()) -> str:
     """The text of ``rig_realism.md`` (module docstring); ``figure_dir`` prefixes the figure links."""
     from drake_flexloop.analysis.rig_realism import default_encoder_counts, paper_params
 
@@ -347,8 +387,10 @@ def report_markdown(rows: Sequence[StudyRow], sensitivity: Sequence[StudyRow] = 
                      + " | ".join(cell_text(sby.get((*key, k)), growth=False) for k in counts) + " |")
         L += ["", f"![tracking error and torque chatter against encoder counts]({figure_dir}{figs['sensitivity']})",
               ""]
+    if accuracy_check:
+        L += _accuracy_check_section(rows, accuracy_check, duration_s)
     L += ["## Linear against nonlinear", ""]
-    L += _agreement_paragraph(rows, "cells of the matrix")
+    L += _agreement_paragraph(rows, "cells of the matrix (at the files' accuracy)")
     if sens:
         L += _agreement_paragraph(sens, "cells of the encoder-resolution runs", counts=True)
     return "\n".join(L).rstrip() + "\n"

@@ -163,7 +163,7 @@ def sensitivity_figure(rows: Sequence) -> Figure:
 def write_report(rows: Sequence[StudyRow], sensitivity: Sequence[StudyRow] = (), *,
                  path_of: Callable[[str], Path] | str | os.PathLike[str], scenarios: Sequence[str] | None = None,
                  wall_time_s: float, duration_s: float | None = None, command: str | None = None,
-                 provenance: dict | None = None) -> list[str]:
+                 provenance: dict | None = None, accuracy_check: Sequence[StudyRow] = ()) -> list[str]:
     """Write ``rig_realism.md``, ``rows.json`` and the figures; returns the file names written.
 
     ``path_of(name)`` is where to write the file ``name`` (e.g.
@@ -181,8 +181,9 @@ def write_report(rows: Sequence[StudyRow], sensitivity: Sequence[StudyRow] = (),
     if sens:
         save(sensitivity_figure(sens), path_of(figs["sensitivity"]), dpi=REALISM_DPI)
     doc = rows_document(rows, sens, scenarios=scenarios, wall_time_s=wall_time_s, duration_s=duration_s,
-                        provenance=provenance)
+                        provenance=provenance, accuracy_check=accuracy_check)
     path_of(ROWS_FILE).write_text(json.dumps(doc, indent=1) + "\n", encoding="utf-8")
     path_of(REPORT_FILE).write_text(report_markdown(rows, sens, scenarios=scenarios, duration_s=duration_s,
-                                                    command=command), encoding="utf-8")
+                                                    command=command, accuracy_check=accuracy_check),
+                                    encoding="utf-8")
     return [REPORT_FILE, ROWS_FILE, *figs.values()]

@@ -193,3 +193,35 @@ def test_report_tables_hold_the_rows():
                          "| `rig` | not run<br>g = -0.547 /s | failed 0.25 s<br>g = n/a |"]
     assert "![stability map, circle](stability_circle.png)" in text
     assert "](rig_realism/stability_circle.png)" in rep.report_markdown(rows, figure_dir="rig_realism/")
+
+
+def _row(variant, N, status, g, scenario="x_translation_c050", accuracy=1e-2):
+    pieces = rr.variant_named(variant).pieces
+    return rr.StudyRow(scenario, N, variant, pieces, 4096, g, status, rms_error_mm=10.0 if status == "ok" else None,
+                       torque_chatter_nm=1.0 if status == "ok" else None,
+                       diverged_at_s=1.0 if status == "diverged" else None, accuracy=accuracy)
+
+
+def test_accuracy_check_reruns_the_suspect_cells_and_confirms_the_rig():
+    """Re-run at 1e-4: an 'ok' cell whose linear growth over its 4 s reaches e^3 (g = +1 /s: g T = 4), and the
+    rig variant at N = 4 and 10; not one that grows too slowly to show (g T = 0.4) or that diverged already."""
+    rows = [_row("rig - amplifier", 4, "ok", 1.0), _row("rig - damping", 4, "ok", 0.1),
+            _row("rig - strain_rate_filter", 4, "diverged", 12.0), _row("rig", 2, "ok", -0.5),
+            _row("rig", 4, "ok", -0.5), _row("rig", 10, "ok", -0.5), _row("paper", 10, "diverged", 80.0)]
+    cells = rr.accuracy_check_cells(rows)
+    assert [(c.variant.name, c.N) for c in cells] == [("rig - amplifier", 4), ("rig", 4), ("rig", 10)]
+    assert all(c.accuracy == rr.CHECK_ACCURACY == 1e-4 for c in cells)
+    # the short run of the same cell grows less than e^3 (g T = 0.75): not suspect
+    assert [c.variant.name for c in rr.accuracy_check_cells(rows[:1], duration=0.75)] == []
+
+
+def test_accuracy_check_section_pairs_each_rerun_with_its_matrix_cell():
+    from drake_flexloop.analysis.rig_realism_report import report_markdown
+
+    rows = [_row("rig - amplifier", 4, "ok", 9.0), _row("rig", 4, "ok", -0.5)]
+    check = [_row("rig - amplifier", 4, "diverged", None, accuracy=1e-4), _row("rig", 4, "ok", None, accuracy=1e-4)]
+    text = report_markdown(rows, accuracy_check=check, scenarios=["x_translation_c050"])
+    section = text.split("## Integration accuracy", 1)[1].split("##", 1)[0]
+    assert "| x_translation_c050 N = 4 `rig - amplifier` | +9 /s | +36 | ok 10 mm / 1 N m | diverged 1 s |" in section
+    assert "| x_translation_c050 N = 4 `rig` | -0.5 /s | -2 | ok 10 mm / 1 N m | ok 10 mm / 1 N m |" in section
+    assert "1 of the 2 re-run cells change their verdict at 1e-4." in section
