@@ -74,8 +74,8 @@ class _FakeRuns:
         self.calls = []
         self.fail = set(fail)
 
-    def __call__(self, scenario, N, variant, *, encoder_counts=None, linear=True, duration=None):
-        self.calls.append((scenario, N, variant.name, encoder_counts, linear, duration))
+    def __call__(self, scenario, N, variant, *, encoder_counts=None, linear=True, duration=None, accuracy=None):
+        self.calls.append((scenario, N, variant.name, encoder_counts, linear, duration, accuracy))
         if (scenario, N, variant.name) in self.fail:
             raise RuntimeError("the stepper refused\nsecond line")
         counts = 4096 if encoder_counts is None else encoder_counts
@@ -163,7 +163,7 @@ def test_linear_against_nonlinear_counts_each_kind():
         "stable, ok": ["rig"], "unstable, diverged": ["paper"], "stable, diverged": ["rig - strain_rate_filter"],
         "unstable, ok": ["rig - damping"], "no verdict": ["rig + torque_lag", "rig + adc"]}
     text = rep.report_markdown(rows, scenarios=["circle"])
-    assert ("Of the 6 cells of the matrix, 4 have both verdicts; they agree in 2 (1 linearly stable and ran to the "
+    assert ("Of the 6 cells of the matrix (at the files' accuracy), 4 have both verdicts; they agree in 2 (1 linearly stable and ran to the "
             "end, 1 linearly unstable and diverged) and disagree in 2: 1 linearly stable but diverged, 1 linearly "
             "unstable but ran to the end. 2 have no verdict") in text
     assert ("Linearly stable but diverged, by variant: `rig - strain_rate_filter` 1 (g = -0.4 /s). The cells: "
@@ -195,7 +195,7 @@ def test_report_tables_hold_the_rows():
     assert "](rig_realism/stability_circle.png)" in rep.report_markdown(rows, figure_dir="rig_realism/")
 
 
-def _row(variant, N, status, g, scenario="x_translation_c050", accuracy=1e-2):
+def _check_row(variant, N, status, g, scenario="x_translation_c050", accuracy=1e-2):
     pieces = rr.variant_named(variant).pieces
     return rr.StudyRow(scenario, N, variant, pieces, 4096, g, status, rms_error_mm=10.0 if status == "ok" else None,
                        torque_chatter_nm=1.0 if status == "ok" else None,
@@ -205,9 +205,9 @@ def _row(variant, N, status, g, scenario="x_translation_c050", accuracy=1e-2):
 def test_accuracy_check_reruns_the_suspect_cells_and_confirms_the_rig():
     """Re-run at 1e-4: an 'ok' cell whose linear growth over its 4 s reaches e^3 (g = +1 /s: g T = 4), and the
     rig variant at N = 4 and 10; not one that grows too slowly to show (g T = 0.4) or that diverged already."""
-    rows = [_row("rig - amplifier", 4, "ok", 1.0), _row("rig - damping", 4, "ok", 0.1),
-            _row("rig - strain_rate_filter", 4, "diverged", 12.0), _row("rig", 2, "ok", -0.5),
-            _row("rig", 4, "ok", -0.5), _row("rig", 10, "ok", -0.5), _row("paper", 10, "diverged", 80.0)]
+    rows = [_check_row("rig - amplifier", 4, "ok", 1.0), _check_row("rig - damping", 4, "ok", 0.1),
+            _check_row("rig - strain_rate_filter", 4, "diverged", 12.0), _check_row("rig", 2, "ok", -0.5),
+            _check_row("rig", 4, "ok", -0.5), _check_row("rig", 10, "ok", -0.5), _check_row("paper", 10, "diverged", 80.0)]
     cells = rr.accuracy_check_cells(rows)
     assert [(c.variant.name, c.N) for c in cells] == [("rig - amplifier", 4), ("rig", 4), ("rig", 10)]
     assert all(c.accuracy == rr.CHECK_ACCURACY == 1e-4 for c in cells)
@@ -218,8 +218,8 @@ def test_accuracy_check_reruns_the_suspect_cells_and_confirms_the_rig():
 def test_accuracy_check_section_pairs_each_rerun_with_its_matrix_cell():
     from drake_flexloop.analysis.rig_realism_report import report_markdown
 
-    rows = [_row("rig - amplifier", 4, "ok", 9.0), _row("rig", 4, "ok", -0.5)]
-    check = [_row("rig - amplifier", 4, "diverged", None, accuracy=1e-4), _row("rig", 4, "ok", None, accuracy=1e-4)]
+    rows = [_check_row("rig - amplifier", 4, "ok", 9.0), _check_row("rig", 4, "ok", -0.5)]
+    check = [_check_row("rig - amplifier", 4, "diverged", None, accuracy=1e-4), _check_row("rig", 4, "ok", None, accuracy=1e-4)]
     text = report_markdown(rows, accuracy_check=check, scenarios=["x_translation_c050"])
     section = text.split("## Integration accuracy", 1)[1].split("##", 1)[0]
     assert "| x_translation_c050 N = 4 `rig - amplifier` | +9 /s | +36 | ok 10 mm / 1 N m | diverged 1 s |" in section
