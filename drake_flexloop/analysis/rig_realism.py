@@ -122,10 +122,16 @@ class Variant:
     pieces: tuple[str, ...]
 
 
+#: The rig set's pieces that are the estimator's choice rather than the rig's hardware (docs/model.md section 18).
+RATE_FILTERS = ("strain_rate_filter", "encoder_rate_filter")
+
+
 def variants() -> list[Variant]:
-    """The study's variants: the paper's model, the rig set, the rig set less each piece, plus each other piece."""
+    """The study's variants: the paper's model, the rig set, the rig set less each piece, the rig's hardware alone
+    (``rig - rate filters``: the rig set less the estimator's :data:`RATE_FILTERS`), plus each other piece."""
     out = [Variant("paper", ()), Variant("rig", RIG_SET)]
     out += [Variant(f"rig - {p}", tuple(q for q in RIG_SET if q != p)) for p in RIG_SET]
+    out += [Variant("rig - rate filters", tuple(q for q in RIG_SET if q not in RATE_FILTERS))]
     out += [Variant(f"rig + {p}", RIG_SET + (p,)) for p in physics_pieces() if p not in RIG_SET]
     return out
 

@@ -46,8 +46,9 @@ REGENERATE = "drake-flexloop realism --out build/realism --workers 1"
 
 #: The fixed paragraph on the fs/4 amplitude effect (the hypothesis the tables test).
 FS4_HYPOTHESIS = (
-    "**The fs/4 amplitude effect (the hypothesis these tables test).** Without the strain-rate filter "
-    "(variant `rig - strain_rate_filter`) the linear loop can be stable, yet the gauge noise, differenced at "
+    "**The fs/4 amplitude effect (the hypothesis these tables test).** Without the rate filters (variant "
+    "`rig - rate filters`: the rig's hardware, damping and the amplifier, and the paper's plain differencing; and "
+    "`rig - strain_rate_filter`) the linear loop can be stable, yet the gauge noise, differenced at "
     "the 1 kHz sample rate, drives torque chatter near a quarter of the sample rate (250 Hz). The hypothesis: "
     "that chatter, not a linear instability, grows large enough for the nonlinear run to diverge after about "
     "a second at N >= 4, so the linear verdict is stable and the nonlinear one diverged, while the rig set (with the "
@@ -227,9 +228,16 @@ def _range(values, fmt) -> str:
 
 
 def _fs4_evidence(rows: Sequence[StudyRow]) -> list[str]:
-    """The numbers that test the fs/4 hypothesis: the variant without the strain-rate filter against the rig."""
+    """The numbers that test the fs/4 hypothesis: the variants without the rate filters against the rig."""
+    out = []
+    if any(r.variant == "rig - rate filters" for r in rows):
+        out += _fs4_variant_evidence(rows, "rig - rate filters")
+    return out + _fs4_variant_evidence(rows, "rig - strain_rate_filter")
+
+
+def _fs4_variant_evidence(rows: Sequence[StudyRow], variant: str) -> list[str]:
+    """The fs/4 numbers of one variant without a rate filter, against the rig."""
     by = {(r.scenario, r.N, r.variant): r for r in rows}
-    variant = "rig - strain_rate_filter"
     test = [r for r in rows if r.variant == variant and r.N >= 4]
     if not test:
         return [f"(The variant `{variant}` at N >= 4 is not among the rows: the hypothesis is not tested by this "
@@ -253,9 +261,9 @@ def _fs4_evidence(rows: Sequence[StudyRow]) -> list[str]:
     elif stable:
         text += "The hypothesis holds in none of the linearly stable cells."
     else:
-        text += ("No cell is linearly stable: without the strain-rate filter this variant's linear loop is itself "
-                 "unstable, so its divergences do not show the fs/4 amplitude effect (the divergence of a linearly "
-                 "stable loop); these rows neither confirm nor rule it out.")
+        text += ("No cell is linearly stable: this variant's linear loop is itself unstable, so its divergences do "
+                 "not show the fs/4 amplitude effect (the divergence of a linearly stable loop); these rows neither "
+                 "confirm nor rule it out.")
     lines = [text, ""]
     rs = [r for r in rows if r.variant == variant and r.N < 4]
     if rs:
