@@ -36,7 +36,7 @@ from typing import Any
 
 from drake_flexloop.analysis.rig_realism import StudyRow, physics_pieces, variants
 
-__all__ = ["REPORT_FILE", "ROWS_FILE", "REGENERATE", "accuracy_check_rows", "cell_text", "growth_text", "figure_files", "rows_document",
+__all__ = ["REPORT_FILE", "ROWS_FILE", "REGENERATE", "accuracy_check_rows", "final_verdicts", "cell_text", "growth_text", "figure_files", "rows_document",
            "load_rows", "report_markdown", "linear_vs_nonlinear"]
 
 REPORT_FILE = "rig_realism.md"
@@ -321,6 +321,52 @@ def _accuracy_check_section(rows: Sequence[StudyRow], check: Sequence[StudyRow],
     return L
 
 
+def final_verdicts(rows: Sequence[StudyRow], check: Sequence[StudyRow] = ()) -> dict[tuple, StudyRow]:
+    """Each matrix cell's nonlinear verdict: the accuracy check's run where there is one, else the matrix's."""
+    out = {(r.scenario, r.N, r.variant): r for r in rows}
+    out.update({(c.scenario, c.N, c.variant): c for c in check})
+    return out
+
+
+def _conclusions(rows: Sequence[StudyRow], check: Sequence[StudyRow]) -> list[str]:
+    """Which pieces the loop needs at N >= 4, read from the final verdicts and the growth rates."""
+    final = final_verdicts(rows, check)
+    growth = {(r.scenario, r.N, r.variant): r.linear_growth_per_s for r in rows}
+    high = sorted({r.N for r in rows if r.N >= 4})
+    if not high:
+        return []
+    L = ["## Conclusions", "",
+         "Read from the rows at N >= 4 (the nonlinear verdict is the accuracy check's where a cell was re-run):", ""]
+    for v in _ordered_variants(rows):
+        keys = [k for k in final if k[2] == v and k[1] >= 4]
+        if not keys:
+            continue
+        ok = [k for k in keys if final[k].status == "ok"]
+        div = [k for k in keys if final[k].status == "diverged"]
+        gs = [growth[k] for k in keys if growth.get(k) is not None and math.isfinite(growth[k])]
+        unstable = [g for g in gs if g > 0.0]
+        text = f"* `{v}`: {len(ok)} of {len(keys)} cells ran to the end"
+        if div:
+            text += f", {len(div)} diverged (at {_range([final[k].diverged_at_s for k in div], lambda t: _g3(t) + ' s')})"
+        text += f"; linearly unstable in {len(unstable)} of {len(gs)}"
+        if unstable:
+            text += f" (g = {_range(unstable, lambda g: f'{g:+.3g}')} /s)"
+        rms = [final[k].rms_error_mm for k in ok if final[k].rms_error_mm is not None]
+        chat = [final[k].torque_chatter_nm for k in ok if final[k].torque_chatter_nm is not None]
+        if rms:
+            text += (f"; RMS x-y error {_range(rms, lambda x: _g3(x))} mm, torque chatter "
+                     f"{_range(chat, lambda x: _g3(x))} N m")
+        L.append(text + ".")
+    low = [(r, final.get((r.scenario, r.N, "rig"))) for r in rows if r.variant == "paper" and r.N < 4
+           and r.status == "ok"]
+    low = [(p, q) for p, q in low if q is not None and q.status == "ok"]
+    if low:
+        L += ["", "The cost in tracking, where the paper's model runs (N < 4): RMS x-y error of `paper` against "
+              "`rig`: " + "; ".join(f"{p.scenario} N = {p.N}: {_g3(p.rms_error_mm)} mm against {_g3(q.rms_error_mm)} mm"
+                                    for p, q in low) + "."]
+    return L + [""]
+
+
 def report_markdown(rows: Sequence[StudyRow], sensitivity: Sequence[StudyRow] = (), *,
                     scenarios: Sequence[str] | None = None, duration_s: float | None = None,
                     command: str | None = None, figure_dir: str = "", rows_path: str = ROWS_FILE,
@@ -397,6 +443,7 @@ def report_markdown(rows: Sequence[StudyRow], sensitivity: Sequence[StudyRow] = 
               ""]
     if accuracy_check:
         L += _accuracy_check_section(rows, accuracy_check, duration_s)
+    L += _conclusions(rows, accuracy_check)
     L += ["## Linear against nonlinear", ""]
     L += _agreement_paragraph(rows, "cells of the matrix (at the files' accuracy)")
     if sens:

@@ -225,3 +225,16 @@ def test_accuracy_check_section_pairs_each_rerun_with_its_matrix_cell():
     assert "| x_translation_c050 N = 4 `rig - amplifier` | +9 /s | +36 | ok 10 mm / 1 N m | diverged 1 s |" in section
     assert "| x_translation_c050 N = 4 `rig` | -0.5 /s | -2 | ok 10 mm / 1 N m | ok 10 mm / 1 N m |" in section
     assert "1 of the 2 re-run cells change their verdict at 1e-4." in section
+
+
+def test_conclusions_take_the_accuracy_checks_verdict():
+    """A cell re-run at 1e-4 counts with the re-run's verdict: 'rig - amplifier' ok at 1e-2 but diverged at 1e-4."""
+    from drake_flexloop.analysis.rig_realism_report import final_verdicts, report_markdown
+
+    rows = [_check_row("rig - amplifier", 4, "ok", 9.0), _check_row("rig", 4, "ok", -0.5)]
+    check = [_check_row("rig - amplifier", 4, "diverged", None, accuracy=1e-4)]
+    assert final_verdicts(rows, check)[("x_translation_c050", 4, "rig - amplifier")].status == "diverged"
+    text = report_markdown(rows, accuracy_check=check, scenarios=["x_translation_c050"])
+    section = text.split("## Conclusions", 1)[1].split("##", 1)[0]
+    assert "* `rig - amplifier`: 0 of 1 cells ran to the end, 1 diverged (at 1 s); linearly unstable in 1 of 1" in section
+    assert "* `rig`: 1 of 1 cells ran to the end; linearly unstable in 0 of 1" in section
