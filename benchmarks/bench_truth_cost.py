@@ -284,6 +284,8 @@ def bench_loop(name, Ns, sensors_list, variants_all, repeats):
         for sensors in sensors_list:
             sc = apply_overrides(base, modes_per_link=N, sensors=sensors)
             variants = [v for v in variants_all if sensors == "sampled" or v not in SAMPLED_ONLY]
+            if not variants:
+                continue
             runs = {v: [] for v in variants}
             for r in range(repeats):
                 order = variants[r % len(variants):] + variants[: r % len(variants)]
