@@ -347,7 +347,9 @@ def desired_joint_angles(result: SimulationResult, manoeuvre: Manoeuvre | None =
 def _title(result: SimulationResult, what: str) -> str:
     """Two title lines: what and which run; the controller settings."""
     sc = result.scenario
-    lines = [f"{what}: {sc.name}", f"{sc.plant} plant, {sc.modes_per_link} modes per link"]
+    model = result.summary.get("model") if isinstance(result.summary, dict) else None
+    lines = [f"{what}: {sc.name}" + (f" ({model})" if model else ""),
+             f"{sc.plant} plant, {sc.modes_per_link} modes per link"]
     if "rho_d" in result.signals:  # closed loop: the sensors and the controller matter
         c = sc.controller
         noise = "" if sc.noise or sc.sensors == "ideal" else ", no noise"

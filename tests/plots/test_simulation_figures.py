@@ -307,3 +307,9 @@ def test_legend_names_the_source(sampled_run, line_run):
     texts = _legend_texts(ax)
     assert "sampled, static, eq. 47, from feedforward" in texts
     assert "ideal, static, eq. 47, from tau_hat" in texts
+
+
+def test_title_names_the_model_file(sampled_run):
+    """The figure's title says which rig file ran (the summary's model): models/rig.yaml for the shipped experiments."""
+    title = sim_figures.tracking_figure(sampled_run)._suptitle.get_text()
+    assert title.splitlines()[0] == "Payload tracking and tip deflections: x_translation_c050 (models/rig.yaml)"
