@@ -81,7 +81,7 @@ from drake_flexloop.systems.assembly import ESTIMATORS, add_feedback, add_plant,
 from drake_flexloop.systems.gauge_filter import gauge_filter_from_params
 from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
 from drake_flexloop.systems.passivity_controller import passivity_controller_from_params
-from drake_flexloop.systems.sensor_model import gauge_strain_matrix, N_GAUGES
+from drake_flexloop.systems.sensor_model import N_GAUGES, gauge_strain_matrix, rate_filter_coefficient
 
 __all__ = [
     "ClosedLoopResult",
@@ -461,9 +461,9 @@ def sampled_loop_matrix(lp: LinearisedPlant, *, mu: float, C1: float, zeta_s: fl
     # channels (0:6) and, with strain_rate_filter_cutoff, on the strain channels (6:12); u_k reads r_{k-1}
     filters = []
     if sensors.encoder_rate_filter_cutoff is not None:
-        filters.append((np.s_[0:6], float(np.exp(-2.0 * np.pi * float(sensors.encoder_rate_filter_cutoff) * T))))
+        filters.append((np.s_[0:6], rate_filter_coefficient(sensors.encoder_rate_filter_cutoff, T)))
     if strain_filter:
-        filters.append((np.s_[6:12], float(np.exp(-2.0 * np.pi * float(sensors.strain_rate_filter_cutoff) * T))))
+        filters.append((np.s_[6:12], rate_filter_coefficient(sensors.strain_rate_filter_cutoff, T)))
     nr = 6 * len(filters)
     Phi = np.zeros((n + 2 * q + nr, n + 2 * q + nr))
     Kr = Kr.copy()

@@ -46,7 +46,7 @@ from drake_flexloop.model.params import RigParams, StructuralDamping, load_rig
 from drake_flexloop.model.rig import Rig, build_rig
 from drake_flexloop.resources import data_dir, default_rig_path
 
-__all__ = ["CHECK_ACCURACY", "CHECK_GROWTH_EXPONENT", "accuracy_check_cells", "physics_pieces", "paper_params", "rig_file_params", "RIG_MODEL", "RIG_SET", "PhysicsPiece", "Variant",
+__all__ = ["CHECK_ACCURACY", "CHECK_GROWTH_EXPONENT", "accuracy_check_cells", "scenario_duration", "physics_pieces", "paper_params", "rig_file_params", "RIG_MODEL", "RIG_SET", "PhysicsPiece", "Variant",
            "variants", "rig_params_of", "study_poses", "linear_growth", "nonlinear_run", "torque_chatter", "StudyRow",
            "SCENARIOS", "STUDY_N", "SENSITIVITY_COUNTS", "SENSITIVITY_SCENARIOS", "SENSITIVITY_N", "StudyCell",
            "StudyProgress", "variant_named", "default_encoder_counts", "study_cells", "sensitivity_cells", "cell_cost",
@@ -280,7 +280,7 @@ def accuracy_check_cells(rows, *, duration: float | None = None, confirm_variant
     """
     out = []
     for r in rows:
-        T = _scenario_duration(r.scenario) if duration is None else float(duration)
+        T = scenario_duration(r.scenario) if duration is None else float(duration)
         g = r.linear_growth_per_s
         suspect = r.status == "ok" and g is not None and math.isfinite(g) and g * T >= CHECK_GROWTH_EXPONENT
         confirm = r.variant == confirm_variant and r.N in confirm_N and r.status in ("ok", "diverged")
@@ -340,7 +340,7 @@ def _as_cell(cell) -> StudyCell:
 
 
 @functools.cache
-def _scenario_duration(scenario: str) -> float:
+def scenario_duration(scenario: str) -> float:
     """The scenario's simulated time, s; 1 s for one that does not load (its cell will fail at once)."""
     try:
         return float(load_scenario(scenario).duration)
@@ -356,7 +356,7 @@ def cell_cost(cell: StudyCell, duration: float | None = None, *, linear: bool = 
     (an eigenproblem growing as N^2 here). A diverging run costs less than
     this, so the estimate errs long.
     """
-    t = _scenario_duration(cell.scenario) if duration is None else float(duration)
+    t = scenario_duration(cell.scenario) if duration is None else float(duration)
     cost = t * (0.4 + 0.04 * cell.N) * (3.0 if cell.accuracy is not None and cell.accuracy < 1e-3 else 1.0)
     if linear:
         cost += 0.05 * cell.N * cell.N

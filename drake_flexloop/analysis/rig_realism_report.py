@@ -292,7 +292,7 @@ def _scenario_facts(scenarios: Sequence[str], duration_s: float | None) -> list[
 
 def _accuracy_check_section(rows: Sequence[StudyRow], check: Sequence[StudyRow], duration_s: float | None) -> list[str]:
     """The accuracy check: each re-run cell at the file's accuracy and at the check's, with g and g T."""
-    from drake_flexloop.analysis.rig_realism import CHECK_GROWTH_EXPONENT, _scenario_duration
+    from drake_flexloop.analysis.rig_realism import CHECK_GROWTH_EXPONENT, scenario_duration
 
     by = {(r.scenario, r.N, r.variant): r for r in rows}
     acc_file = sorted({r.accuracy for r in rows if r.accuracy is not None})
@@ -311,7 +311,7 @@ def _accuracy_check_section(rows: Sequence[StudyRow], check: Sequence[StudyRow],
     for c in check:
         m = by.get((c.scenario, c.N, c.variant))
         g = None if m is None else m.linear_growth_per_s
-        T = _scenario_duration(c.scenario) if duration_s is None else float(duration_s)
+        T = scenario_duration(c.scenario) if duration_s is None else float(duration_s)
         gT = "n/a" if g is None or not math.isfinite(g) else f"{g * T:+.3g}"
         L.append(f"| {c.scenario} N = {c.N} `{c.variant}` | {growth_text(g).replace('g = ', '')} | {gT} | "
                  f"{cell_text(m, growth=False)} | {cell_text(c, growth=False)} |")

@@ -164,18 +164,7 @@ def _accel_and_jacobian(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_c
 
 @_njit
 def _scaled_max(dx, ref0, ref1, rtol, atol):
-    e = 0.0
-    for i in range(dx.shape[0]):
-        s = atol + rtol * max(abs(ref0[i]), abs(ref1[i]))
-        r = abs(dx[i]) / s
-        if r > e:
-            e = r
-    return e
-
-
-@_njit
-def _scaled_max_each(dx, ref0, ref1, rtol, atol):
-    """As :func:`_scaled_max` with one absolute tolerance per component (``atol`` an array)."""
+    """max_i |dx_i| / (atol_i + rtol max(|ref0_i|, |ref1_i|)): the scaled max norm, one absolute tolerance per component."""
     e = 0.0
     for i in range(dx.shape[0]):
         s = atol[i] + rtol * max(abs(ref0[i]), abs(ref1[i]))
@@ -186,11 +175,32 @@ def _scaled_max_each(dx, ref0, ref1, rtol, atol):
 
 
 @_njit
+def _factor_iteration_matrix(W, piv, Jq, Jv, hg):
+    """W = I - h gamma J_v - (h gamma)^2 J_q (the second-order form of I - h gamma J), LU-factored in place."""
+    n = W.shape[0]
+    for r in range(n):
+        for c in range(n):
+            W[r, c] = -hg * Jv[r, c] - hg * hg * Jq[r, c]
+        W[r, r] += 1.0
+    return _lu_factor(W, piv)
+
+
+@_njit
+def _lagged_torque_into(out, tau, tau_m0, inv_tc, t):
+    """out = tau + (tau_m0 - tau) exp(-t / T) (inv_tc = 1 / T): the torque loop's first-order lag of the held
+    command tau, t s after tau_m0 (docs/model.md section 15)."""
+    decay = math.exp(-inv_tc * t)
+    for r in range(tau.shape[0]):
+        out[r] = tau[r] + (tau_m0[r] - tau[r]) * decay
+
+
+@_njit
 def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
                Kee, Dee, Im, j1, j6, xP, LP, q0, v0, tau, tau_m0, inv_tc, alpha, H, h_try, eta_in, rtol, atol,
-               max_steps, h_min, kappa, eta_min, Jq, Jv, jac_valid, Af, Bf, z0, z_atol, W, piv, hist):
+               max_steps, h_min, kappa, eta_min, Jq, Jv, jac_valid, Af, Bf, z0, z_atol, W, piv, h_lu):
     n = q0.shape[0]
+    atol_x = np.full(n, atol)
     mz = z0.shape[0]
     z = z0.copy()
     Qs = np.empty((3, n))
@@ -214,9 +224,10 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     h = min(h_try, H)
     have_jac = jac_valid
     tau_s = tau.copy()  # the torque at the stage's time (the held command unless the lag is on)
-    # carried from the last call (hist[0]): the step size the factors in W are for (0: none); they go
+    # carried from the last call (h_lu[0]): the step size the factors in W are for (0: none); they go
     # with the Jacobian
-    hW = hist[0] if jac_valid else 0.0
+    hW = h_lu[0] if jac_valid else 0.0
+    hWz = 0.0  # the step size the filter's factors in Wz are for
     A2p = np.zeros(n)
     A3p = np.zeros(n)
     hp = 0.0
@@ -230,7 +241,7 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     h_next = h_try
     while t < H * (1.0 - 1e-12):
         if steps + rejects >= max_steps:
-            hist[0] = hW
+            h_lu[0] = hW
             return q, v, z, h_next, eta, steps, evals, rejects, fresh, STATUS_TOO_MANY_STEPS
         last = False
         h_prop = h
@@ -245,18 +256,12 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                 have_W = True  # the factors of the same Jacobian and step size (the last substep's, or the last call's)
             else:
                 # the Jacobian, refactored for this substep's h
-                for r in range(n):
-                    for c in range(n):
-                        W[r, c] = -hg * Jv[r, c] - hg * hg * Jq[r, c]
-                    W[r, r] += 1.0
-                have_W = _lu_factor(W, piv)
+                have_W = _factor_iteration_matrix(W, piv, Jq, Jv, hg)
                 hW = h if have_W else 0.0
         for i in range(3):
             if inv_tc > 0.0:
-                # the torque loop's first-order lag, exact for the held command: tau_m(t) = tau + (tau_m0 - tau) e^(-t / T)
-                decay = math.exp(-inv_tc * (t + SDIRK_C[i] * h))
-                for r in range(6):
-                    tau_s[r] = tau[r] + (tau_m0[r] - tau[r]) * decay
+                # the torque loop's first-order lag, exact for the held command, at the stage's time
+                _lagged_torque_into(tau_s, tau, tau_m0, inv_tc, t + SDIRK_C[i] * h)
             qt = q.copy()
             vt = v.copy()
             for j in range(i):
@@ -291,11 +296,7 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                 if not have_W:
                     have_jac = True
                     fresh += 1
-                    for r in range(n):
-                        for c in range(n):
-                            W[r, c] = -hg * Jv[r, c] - hg * hg * Jq[r, c]
-                        W[r, r] += 1.0
-                    have_W = _lu_factor(W, piv)
+                    have_W = _factor_iteration_matrix(W, piv, Jq, Jv, hg)
                     hW = h if have_W else 0.0
                     if not have_W:
                         break
@@ -303,7 +304,7 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                     F[r] = vt[r] + hg * acc[r] - V[r]
                 _lu_solve(W, piv, F, dV)
                 V = V + dV
-                dnorm = _scaled_max(dV, V, vt, rtol, atol)
+                dnorm = _scaled_max(dV, V, vt, rtol, atol_x)
                 if not math.isfinite(dnorm):
                     ok = False
                     break
@@ -332,7 +333,7 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
             rejects += 1
             h *= 0.25
             if h < h_min:
-                hist[0] = hW
+                h_lu[0] = hW
                 return q, v, z, h, eta, steps, evals, rejects, fresh, STATUS_STEP_TOO_SMALL
             continue
         # stiffly accurate: the last stage is the new state
@@ -349,16 +350,18 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
         # filter through (I - h gamma J)^-1 in the second-order form
         _lu_solve(W, piv, ev + hg * (Jq @ eq), fv)
         fq = eq + hg * fv
-        err = max(_scaled_max(fq, q, q1, rtol, atol), _scaled_max(fv, v, v1, rtol, atol))
+        err = max(_scaled_max(fq, q, q1, rtol, atol_x), _scaled_max(fv, v, v1, rtol, atol_x))
         z1 = z.copy()
         if mz > 0:
             # the linear filter dz/dt = Af z + Bf q_e, driven by the stages' q_e (one-way coupled):
-            # the same SDIRK stages, each a linear solve with I - h gamma Af
-            for r in range(mz):
-                for c in range(mz):
-                    Wz[r, c] = -hg * Af[r, c]
-                Wz[r, r] += 1.0
-            _lu_factor(Wz, pivz)
+            # the same SDIRK stages, each a linear solve with I - h gamma Af (refactored when h changes)
+            if hWz != h:
+                for r in range(mz):
+                    for c in range(mz):
+                        Wz[r, c] = -hg * Af[r, c]
+                    Wz[r, r] += 1.0
+                _lu_factor(Wz, pivz)
+                hWz = h
             for i in range(3):
                 zt = z.copy()
                 for j in range(i):
@@ -370,9 +373,9 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                 z1 += h * a[2, j] * Fz[j]
                 ez += h * e_w[j] * Fz[j]
             _lu_solve(Wz, pivz, ez, ezf)
-            err = max(err, _scaled_max_each(ezf, z, z1, rtol, z_atol))
+            err = max(err, _scaled_max(ezf, z, z1, rtol, z_atol))
         if not math.isfinite(err):
-            hist[0] = hW
+            h_lu[0] = hW
             return q, v, z, h, eta, steps, evals, rejects, fresh, STATUS_NOT_FINITE
         fac = 0.9 * (max(err, 1e-10)) ** (-1.0 / 3.0)
         fac = min(4.0, max(0.2, fac))
@@ -396,9 +399,9 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
             rejects += 1
             h = h * fac
             if h < h_min:
-                hist[0] = hW
+                h_lu[0] = hW
                 return q, v, z, h, eta, steps, evals, rejects, fresh, STATUS_STEP_TOO_SMALL
-    hist[0] = hW
+    h_lu[0] = hW
     return q, v, z, h_next, eta, steps, evals, rejects, fresh, STATUS_OK
 
 
@@ -461,7 +464,7 @@ def integrate_interval(fast, q0, v0, tau, H: float, h_try: float, *, rtol: float
                       float(eta), float(rtol), float(atol), int(max_steps), float(h_min),
                       _NEWTON_KAPPA if kappa is None else float(kappa), _ETA_MIN if eta_min is None else float(eta_min),
                       Jq, Jv, bool(valid), np.ascontiguousarray(Af, dtype=float), np.ascontiguousarray(Bf, dtype=float),
-                      np.ascontiguousarray(z0, dtype=float), z_atol, carry.W, carry.piv, carry.hist)
+                      np.ascontiguousarray(z0, dtype=float), z_atol, carry.W, carry.piv, carry.h_lu)
     q, v, z = out[0], out[1], out[2]
     return (z, q, v) + tuple(out[3:]) if output_filter is not None else (q, v) + tuple(out[3:])
 
@@ -470,14 +473,14 @@ class StepperCarry:
     """What :func:`integrate_interval` carries from one call to the next besides J_q, J_v (arrays updated in place).
 
     ``W`` (n, n) and ``piv`` (n): the LU factors of the iteration matrix
-    ``I - h gamma J_v - (h gamma)^2 J_q``; ``hist`` (1): the step size h they
+    ``I - h gamma J_v - (h gamma)^2 J_q``; ``h_lu`` (1): the step size h they
     are for (0: none). Valid with the Jacobian it came with.
     """
 
-    __slots__ = ("W", "piv", "hist")
+    __slots__ = ("W", "piv", "h_lu")
 
-    def __init__(self, W, piv, hist):
-        self.W, self.piv, self.hist = W, piv, hist
+    def __init__(self, W, piv, h_lu):
+        self.W, self.piv, self.h_lu = W, piv, h_lu
 
     @classmethod
     def empty(cls, n: int) -> "StepperCarry":
@@ -491,7 +494,7 @@ class StepperCarry:
 
     def to_vector(self) -> np.ndarray:
         """All of it as one float vector (the pivots as floats), for a discrete state."""
-        return np.concatenate([self.W.ravel(), self.piv.astype(float), self.hist])
+        return np.concatenate([self.W.ravel(), self.piv.astype(float), self.h_lu])
 
     @classmethod
     def from_vector(cls, x, n: int) -> "StepperCarry":
@@ -503,8 +506,10 @@ class StepperCarry:
 def lagged_torque(tau, tau_m0, time_constant: float, t: float) -> np.ndarray:
     """The torque loop's lagged torque (N m) ``t`` s after ``tau_m0`` under the held command ``tau``: the exact
     solution ``tau + (tau_m0 - tau) exp(-t / T)`` of ``T dtau_m/dt = tau - tau_m`` (docs/model.md section 15)."""
-    tau = np.asarray(tau, dtype=float)
-    return tau + (np.asarray(tau_m0, dtype=float) - tau) * math.exp(-t / time_constant)
+    tau = np.ascontiguousarray(tau, dtype=float)
+    out = np.empty_like(tau)
+    _lagged_torque_into(out, tau, np.ascontiguousarray(tau_m0, dtype=float), 1.0 / float(time_constant), float(t))
+    return out
 
 
 def warm_up(fast, q0) -> None:

@@ -47,6 +47,7 @@ from matplotlib.figure import Figure
 from drake_flexloop.control.trajectories import Manoeuvre, static_desired_deflections
 from drake_flexloop.experiments.simulation import SimulationResult, manoeuvre_of, paper_controller
 from drake_flexloop.model.rig import Rig
+from drake_flexloop.systems.sensor_model import rate_filter_coefficient
 
 __all__ = [
     "DEFAULT_MAX_STATIC_POINTS",
@@ -138,7 +139,7 @@ def low_pass(x, dt: float, cutoff_hz: float, *, zero_phase: bool = True) -> np.n
     x = np.asarray(x, dtype=float)
     if not (dt > 0.0 and cutoff_hz > 0.0 and math.isfinite(dt) and math.isfinite(cutoff_hz)):
         raise ValueError(f"low_pass needs dt > 0 and cutoff_hz > 0, got dt = {dt!r} s, cutoff_hz = {cutoff_hz!r} Hz")
-    a = math.exp(-2.0 * math.pi * cutoff_hz * dt)
+    a = rate_filter_coefficient(cutoff_hz, dt)  # the sensors' sampled first-order low-pass
     b_coef, a_coef = [1.0 - a], [1.0, -a]
     if zero_phase:
         return scipy.signal.filtfilt(b_coef, a_coef, x, axis=0, padlen=min(6, max(x.shape[0] - 1, 0)))

@@ -31,6 +31,7 @@ from drake_flexloop.model.kinematics import arm_kinematics, close_loop, closure_
 from drake_flexloop.model.modal import modal_damping_matrix, structural_damping, structural_damping_matrix
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.model.scalar_math import wrap_angle
+from drake_flexloop.systems.gauge_filter import gauge_filter_from_params
 from drake_flexloop.systems.rigid_loop_plant import DEFAULT_BAUMGARTE_RATE, own_context
 
 __all__ = ["FlexibleLoopPlant_", "FlexibleLoopPlant", "DiscreteFlexibleLoopPlant", "FORWARD_DYNAMICS",
@@ -201,33 +202,22 @@ GAUGE_STRAIN_SCALE = 1.0e-3
 def _gauge_filter_matrices(rig):
     """(A_f, B_f, z_scale) of the strain-gauge amplifiers, dz/dt = A_f z + B_f q_e (docs/model.md section 17); None if off.
 
-    Order 1: z = y (6), dy/dt = omega (S q_e - y). Order 2: z = [y, dy/dt]
-    (12), d2y/dt2 = omega^2 (S q_e - y) - 2 zeta omega dy/dt; the ADC reads y.
-    The same filter as :class:`~drake_flexloop.systems.gauge_filter.GaugeFilter`.
-    ``z_scale`` (per state) is what the integration error of z is measured
+    A_f, B_f are those of the rig's :class:`~drake_flexloop.systems.gauge_filter.GaugeFilter`
+    (:func:`~drake_flexloop.systems.gauge_filter.gauge_filter_matrices`: z = y, or [y, dy/dt]
+    at order 2; the ADC reads y). ``z_scale`` (per state) is what the integration error of z is measured
     against: :data:`GAUGE_STRAIN_SCALE` for y, and ``omega`` times that
     for dy/dt (strain/s), the rate that changes y by the scale in the
     filter's time constant 1/omega. (One scale for both would hold the
     rate state, which the kHz content of the strains drives, a thousand
     times tighter than y, and set every substep.)
     """
-    from drake_flexloop.systems.sensor_model import gauge_strain_matrix
-
-    s = rig.params.sensors
-    if s.gauge_filter_cutoff is None:
+    gf = gauge_filter_from_params(rig)
+    if gf is None:
         return None
-    S = gauge_strain_matrix(rig, s)
-    w = 2.0 * math.pi * float(s.gauge_filter_cutoff)
-    if s.gauge_filter_order == 1:
-        return -w * np.eye(6), w * S, np.full(6, GAUGE_STRAIN_SCALE)
-    z = float(s.gauge_filter_damping)
-    Af = np.zeros((12, 12))
-    Af[:6, 6:] = np.eye(6)
-    Af[6:, :6] = -w * w * np.eye(6)
-    Af[6:, 6:] = -2.0 * z * w * np.eye(6)
-    Bf = np.zeros((12, S.shape[1]))
-    Bf[6:] = w * w * S
-    return Af, Bf, np.concatenate([np.full(6, GAUGE_STRAIN_SCALE), np.full(6, w * GAUGE_STRAIN_SCALE)])
+    Af, Bf = gf.matrices
+    scale = np.full(Af.shape[0], GAUGE_STRAIN_SCALE)
+    scale[6:] *= 2.0 * math.pi * float(rig.params.sensors.gauge_filter_cutoff)  # order 2: dy/dt
+    return Af, Bf, scale
 
 
 class DiscreteFlexibleLoopPlant(LeafSystem):
@@ -389,14 +379,13 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
             tau_m0 = context.get_discrete_state(self._lag_index).value()[6:]
             kw["torque_lag"] = (tau_m0, self._tc)
         if self._filter is not None:
-            zs = context.get_discrete_state(self._z_index).value()
-            z0 = zs[self._mz:]
+            z0 = context.get_discrete_state(self._z_index).value()[self._mz:]
             kw["output_filter"] = (self._filter[0], self._filter[1], z0, self._accuracy * self._filter[2])
-            z, q, v, h_next, eta, steps, evals, rejects, fresh, status = implicit_stepper.integrate_interval(
-                self._fast, x0[:n], x0[n:], tau, self._h, float(meta[1]), **kw)
-        else:
-            q, v, h_next, eta, steps, evals, rejects, fresh, status = implicit_stepper.integrate_interval(
-                self._fast, x0[:n], x0[n:], tau, self._h, float(meta[1]), **kw)
+        h_lu = carry.h_lu[0]
+        out = implicit_stepper.integrate_interval(self._fast, x0[:n], x0[n:], tau, self._h, float(meta[1]), **kw)
+        if self._filter is not None:
+            z, *out = out
+        q, v, h_next, eta, steps, evals, rejects, fresh, status = out
         if status != implicit_stepper.STATUS_OK:
             why = _STATUS_TEXT[status].format(max_steps=self._max_substeps)
             raise TruthPlantStepFailed(f"the truth plant's implicit integrator failed on the step from t = {t:.4f} s: "
@@ -409,8 +398,9 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         discrete_state.get_mutable_vector(self._meta_index).SetFromVector(
             [t + self._h, min(h_next, self._h), eta, meta[3] + steps, meta[4] + evals, meta[5] + rejects,
              meta[6] + fresh, 0.0 if fresh else age + 1.0])
-        discrete_state.get_mutable_vector(self._jac_index).SetFromVector(
-            np.concatenate([jac.ravel(), carry.to_vector()]))
+        if fresh or carry.h_lu[0] != h_lu:  # a new Jacobian, or its factors for another step size
+            discrete_state.get_mutable_vector(self._jac_index).SetFromVector(
+                np.concatenate([jac.ravel(), carry.to_vector()]))
         if self._filter is not None:
             discrete_state.get_mutable_vector(self._z_index).SetFromVector(np.concatenate([z0, z]))
         if self._tc is not None:

@@ -30,7 +30,27 @@ from drake_flexloop.model.params import Sensors
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.systems.sensor_model import N_GAUGES, gauge_strain_matrix
 
-__all__ = ["GaugeFilter_", "GaugeFilter", "gauge_filter_from_params"]
+__all__ = ["GaugeFilter_", "GaugeFilter", "gauge_filter_from_params", "gauge_filter_matrices"]
+
+
+def gauge_filter_matrices(strain_matrix, cutoff: float, order: int, damping: float) -> tuple[np.ndarray, np.ndarray]:
+    """(A_f, B_f) of the amplifiers (module docstring): dz/dt = A_f z + B_f q_e, the one home of their equations.
+
+    Order 1: z = y (6), dy/dt = omega (S q_e - y). Order 2: z = [y, dy/dt]
+    (12), d2y/dt2 = omega^2 (S q_e - y) - 2 zeta omega dy/dt. ``cutoff`` in
+    Hz; ``strain_matrix`` S (6, 4N).
+    """
+    S = np.asarray(strain_matrix, dtype=float)
+    w = 2.0 * math.pi * float(cutoff)
+    if order == 1:
+        return -w * np.eye(N_GAUGES), w * S
+    Af = np.zeros((2 * N_GAUGES, 2 * N_GAUGES))
+    Af[:N_GAUGES, N_GAUGES:] = np.eye(N_GAUGES)
+    Af[N_GAUGES:, :N_GAUGES] = -w * w * np.eye(N_GAUGES)
+    Af[N_GAUGES:, N_GAUGES:] = -2.0 * float(damping) * w * np.eye(N_GAUGES)
+    Bf = np.zeros((2 * N_GAUGES, S.shape[1]))
+    Bf[N_GAUGES:] = w * w * S
+    return Af, Bf
 
 
 @TemplateSystem.define("GaugeFilter_", T_list=[float, AutoDiffXd])
@@ -64,6 +84,7 @@ def GaugeFilter_(T):
             self._S = np.asarray(strain_matrix, dtype=float)
             self._cutoff, self._order, self._zeta = f, int(order), z
             self._w = 2.0 * math.pi * f
+            self._Af, self._Bf = gauge_filter_matrices(self._S, f, self._order, z)
             self._q_e = self.DeclareVectorInputPort("q_e", self._S.shape[1])
             self.DeclareContinuousState(N_GAUGES * self._order)
             xc = {self.xc_ticket()}
@@ -73,6 +94,11 @@ def GaugeFilter_(T):
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._S, other._cutoff, other._order, other._zeta, converter=converter)
+
+        @property
+        def matrices(self) -> tuple[np.ndarray, np.ndarray]:
+            """(A_f, B_f) of :func:`gauge_filter_matrices`: dz/dt = A_f z + B_f q_e (copies)."""
+            return self._Af.copy(), self._Bf.copy()
 
         @property
         def poles(self) -> np.ndarray:
@@ -96,15 +122,7 @@ def GaugeFilter_(T):
                 output.SetFromVector(self._w * (self._S @ self._q_e.Eval(context) - x))
 
         def DoCalcTimeDerivatives(self, context, derivatives):
-            x = self._x(context)
-            eps = self._S @ self._q_e.Eval(context)
-            w = self._w
-            if self._order == 1:
-                xdot = w * (eps - x)
-            else:
-                y, yd = x[:N_GAUGES], x[N_GAUGES:]
-                xdot = np.concatenate([yd, w * w * (eps - y) - 2.0 * self._zeta * w * yd])
-            derivatives.get_mutable_vector().SetFromVector(xdot)
+            derivatives.get_mutable_vector().SetFromVector(self._Af @ self._x(context) + self._Bf @ self._q_e.Eval(context))
 
     return Impl
 

@@ -52,6 +52,7 @@ from drake_flexloop.model.rig import Rig
 __all__ = [
     "N_GAUGES",
     "gauge_strain_matrix",
+    "rate_filter_coefficient",
     "SensorModel_",
     "SensorModel",
     "IdealSensors_",
@@ -102,6 +103,12 @@ def gauge_strain_matrix(rig: Rig, sensors: Sensors | None = None) -> np.ndarray:
 
 def _is_float(T) -> bool:
     return T is float
+
+
+def rate_filter_coefficient(cutoff_hz, period_s: float) -> float | None:
+    """a = exp(-2 pi f T) of the sampled first-order low-pass r_k = a r_{k-1} + (1 - a) d_k on a differenced
+    rate (docs/model.md section 18), cutoff f in Hz, sample period T in s; None for no filter (cutoff None)."""
+    return None if cutoff_hz is None else math.exp(-2.0 * math.pi * float(cutoff_hz) * float(period_s))
 
 
 @TemplateSystem.define("SensorModel_", T_list=[float, AutoDiffXd])
@@ -195,10 +202,8 @@ def SensorModel_(T):
             self._strain_input = bool(strain_input)
             bits, full_scale = getattr(sensors, "adc_bits", None), getattr(sensors, "adc_range", None)
             self._adc = None if bits is None else (2.0 * float(full_scale) / 2.0 ** int(bits), float(full_scale))
-            cutoff = getattr(sensors, "encoder_rate_filter_cutoff", None)
-            self._rate_a = None if cutoff is None else math.exp(-2.0 * math.pi * float(cutoff) * period)
-            cutoff = getattr(sensors, "strain_rate_filter_cutoff", None)
-            self._srate_a = None if cutoff is None else math.exp(-2.0 * math.pi * float(cutoff) * period)
+            self._rate_a = rate_filter_coefficient(getattr(sensors, "encoder_rate_filter_cutoff", None), period)
+            self._srate_a = rate_filter_coefficient(getattr(sensors, "strain_rate_filter_cutoff", None), period)
             # discrete state: samples (12), previous samples (12), then the filtered encoder rates (6)
             # and the filtered strain rates (6) when those filters are on
             self._i_rate = 4 * N_GAUGES
@@ -310,12 +315,9 @@ def SensorModel_(T):
             previous = x[: 2 * N_GAUGES]
             sample = self._sample(context)
             parts = [sample, previous]
-            if self._rate_a is not None:
-                a, i = self._rate_a, self._i_rate
-                parts.append(a * x[i:i + 6] + (1.0 - a) * (sample[0:6] - previous[0:6]) / self._period)
-            if self._srate_a is not None:
-                a, i = self._srate_a, self._i_srate
-                parts.append(a * x[i:i + 6] + (1.0 - a) * (sample[6:12] - previous[6:12]) / self._period)
+            for a, i, ch in ((self._rate_a, self._i_rate, np.s_[0:6]), (self._srate_a, self._i_srate, np.s_[6:12])):
+                if a is not None:  # r_k = a r_{k-1} + (1 - a) (p_k - p_{k-1}) / T on the channels ch
+                    parts.append(a * x[i:i + 6] + (1.0 - a) * (sample[ch] - previous[ch]) / self._period)
             discrete_state.set_value(np.concatenate(parts))
 
         # -- outputs --------------------------------------------------------

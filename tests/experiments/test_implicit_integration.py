@@ -191,6 +191,16 @@ def test_continuous_and_discrete_plants_share_the_outputs():
         [b.get_output_port(i).size() for i in range(b.num_output_ports())]
 
 
+def _held_and_discrete(sc, rig, *, accuracy):
+    """The sampled loop of ``sc`` on ``rig`` twice: the continuous plant behind the torque hold (RK3 at 1e-9,
+    steps of at most 1 ms) and the discrete plant at ``accuracy``: ``((built, result), (built, result), disc)``."""
+    cont = _continuous(sc, scheme="runge_kutta3", accuracy=1e-9, use_error_control=True, max_step_size=1e-3)
+    built_c = build_scenario(cont, rig=rig)
+    disc = dataclasses.replace(sc, plant_stepper=PlantStepperConfig(time_step=1e-3, accuracy=accuracy))
+    built = build_scenario(disc, rig=rig)
+    return (built_c, run_scenario(cont, built=built_c)), (built, run_scenario(disc, built=built)), disc
+
+
 def test_discrete_plant_integrates_the_gauge_amplifiers(fine_l1):
     """With the gauge filter on (2nd order, 200 Hz) the discrete plant's own amplifier states reproduce GaugeFilter.
 
@@ -205,14 +215,9 @@ def test_discrete_plant_integrates_the_gauge_amplifiers(fine_l1):
     p = dataclasses.replace(rig.params, sensors=dataclasses.replace(rig.params.sensors, gauge_filter_cutoff=200.0,
                                                                     gauge_filter_order=2))
     rig_f = build_rig(p, modes_per_link=2, basis="legendre")
-    cont = _continuous(sc, scheme="runge_kutta3", accuracy=1e-9, use_error_control=True, max_step_size=1e-3)
-    built_c = build_scenario(cont, rig=rig_f)
+    (built_c, ref), (built, res), _ = _held_and_discrete(sc, rig_f, accuracy=1e-5)
     assert built_c.diagram.HasSubsystemNamed("gauge_filter")
-    ref = run_scenario(cont, built=built_c)
-    disc = dataclasses.replace(sc, plant_stepper=PlantStepperConfig(time_step=1e-3, accuracy=1e-5))
-    built = build_scenario(disc, rig=rig_f)
     assert not built.diagram.HasSubsystemNamed("gauge_filter") and built.plant.HasOutputPort("strain")
-    res = run_scenario(disc, built=built)
     d = np.abs(res.signals["rho"] - ref.signals["rho"])
     assert d[:, :2].max() < 1e-7, d.max(axis=0)
 
@@ -258,14 +263,9 @@ def test_discrete_plant_integrates_the_torque_lag(fine_l1):
     lag = dataclasses.replace(rig.params, actuators=dataclasses.replace(rig.params.actuators, torque_loop_bandwidth=300.0,
                                                                           torque_limit=(30.0,) * 6))
     rig_l = build_rig(lag, modes_per_link=2, basis="legendre")
-    cont = _continuous(sc, scheme="runge_kutta3", accuracy=1e-9, use_error_control=True, max_step_size=1e-3)
-    built_c = build_scenario(cont, rig=rig_l)
+    (built_c, ref), (built, res), disc = _held_and_discrete(sc, rig_l, accuracy=1e-7)
     assert built_c.diagram.HasSubsystemNamed("actuators")
-    ref = run_scenario(cont, built=built_c)
-    disc = dataclasses.replace(sc, plant_stepper=PlantStepperConfig(time_step=1e-3, accuracy=1e-7))
-    built = build_scenario(disc, rig=rig_l)
     assert built.diagram.HasSubsystemNamed("actuators")  # the saturation stays in front of the plant
-    res = run_scenario(disc, built=built)
     d = np.abs(res.signals["rho"] - ref.signals["rho"])
     assert d[:, :2].max() < 1e-7, d.max(axis=0)
     plain = run_scenario(disc, built=build_scenario(disc, rig=rig))

@@ -34,7 +34,7 @@ def _march(fast, q, *, carry: bool, steps: int = 12):
         H = 5e-4 if k % 3 == 2 else 1e-3
         x_q, x_v, h, eta, *_ = st.integrate_interval(fast, x_q, x_v, tau, H, min(h, H), rtol=1e-2, atol=1e-2,
                                                      eta=eta, jacobian=jac)
-        factors.append(c.hist[0])
+        factors.append(c.h_lu[0])
     return x_q, x_v, factors
 
 
