@@ -22,15 +22,14 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydrake.autodiffutils import AutoDiffXd
-from pydrake.systems.framework import LeafSystem_
-from pydrake.systems.scalar_conversion import TemplateSystem
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import Demultiplexer, LinearSystem
 
 from drake_flexloop.model.params import Sensors
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.systems.sensor_model import N_GAUGES, gauge_strain_matrix
 
-__all__ = ["GaugeFilter_", "GaugeFilter", "gauge_filter_from_params", "gauge_filter_matrices"]
+__all__ = ["GaugeFilter", "gauge_filter_from_params", "gauge_filter_matrices"]
 
 
 def gauge_filter_matrices(strain_matrix, cutoff: float, order: int, damping: float) -> tuple[np.ndarray, np.ndarray]:
@@ -53,81 +52,69 @@ def gauge_filter_matrices(strain_matrix, cutoff: float, order: int, damping: flo
     return Af, Bf
 
 
-@TemplateSystem.define("GaugeFilter_", T_list=[float, AutoDiffXd])
-def GaugeFilter_(T):
-    """First- or second-order low-pass on the six gauge strains (module docstring)."""
+class GaugeFilter(Diagram):
+    """First- or second-order low-pass on the six gauge strains (module docstring).
 
-    class Impl(LeafSystem_[T]):
-        """Input ``q_e`` (4N), outputs ``strain`` (6) and ``strain_rate`` (6, 1/s).
+    Input ``q_e`` (4N), outputs ``strain`` (6) and ``strain_rate`` (6, 1/s).
+    The equations are :func:`gauge_filter_matrices`'; Drake's compiled
+    ``LinearSystem`` integrates them (states z, starting at zero strain) with
+    the outputs ``[strain; strain_rate] = C z + D q_e``: for order 2 ``z``
+    itself, for order 1 ``[y; omega (S q_e - y)]``. A diagram of Drake's
+    primitives, so it converts to AutoDiffXd like one, and costs no Python
+    call per integrator stage.
 
-        Parameters
-        ----------
-        strain_matrix : array (6, 4N)
-            S, strains S q_e.
-        cutoff : float
-            f_c, Hz, > 0.
-        order : {1, 2}
-        damping : float
-            zeta of the second-order filter, > 0 (ignored for order 1).
-        """
+    Parameters
+    ----------
+    strain_matrix : array (6, 4N)
+        S, strains S q_e.
+    cutoff : float
+        f_c, Hz, > 0.
+    order : {1, 2}
+    damping : float
+        zeta of the second-order filter, > 0 (ignored for order 1).
+    """
 
-        def _construct(self, strain_matrix, cutoff, order=2, damping=1.0 / math.sqrt(2.0), converter=None):
-            LeafSystem_[T].__init__(self, converter)
-            f = float(cutoff)
-            if not (math.isfinite(f) and f > 0.0):
-                raise ValueError(f"sensors.gauge_filter_cutoff = {cutoff!r} is out of range; valid: (0, inf) Hz")
-            if order not in (1, 2):
-                raise ValueError(f"sensors.gauge_filter_order = {order!r} is out of range; valid: 1 or 2")
-            z = float(damping)
-            if not (math.isfinite(z) and z > 0.0):
-                raise ValueError(f"sensors.gauge_filter_damping = {damping!r} is out of range; valid: (0, inf)")
-            self._S = np.asarray(strain_matrix, dtype=float)
-            self._cutoff, self._order, self._zeta = f, int(order), z
-            self._w = 2.0 * math.pi * f
-            self._Af, self._Bf = gauge_filter_matrices(self._S, f, self._order, z)
-            self._q_e = self.DeclareVectorInputPort("q_e", self._S.shape[1])
-            self.DeclareContinuousState(N_GAUGES * self._order)
-            xc = {self.xc_ticket()}
-            self.DeclareVectorOutputPort("strain", N_GAUGES, self._calc_strain, prerequisites_of_calc=xc)
-            rate_deps = xc if self._order == 2 else {self.xc_ticket(), self._q_e.ticket()}
-            self.DeclareVectorOutputPort("strain_rate", N_GAUGES, self._calc_rate, prerequisites_of_calc=rate_deps)
+    def __init__(self, strain_matrix, cutoff, order=2, damping=1.0 / math.sqrt(2.0)):
+        Diagram.__init__(self)
+        f = float(cutoff)
+        if not (math.isfinite(f) and f > 0.0):
+            raise ValueError(f"sensors.gauge_filter_cutoff = {cutoff!r} is out of range; valid: (0, inf) Hz")
+        if order not in (1, 2):
+            raise ValueError(f"sensors.gauge_filter_order = {order!r} is out of range; valid: 1 or 2")
+        z = float(damping)
+        if not (math.isfinite(z) and z > 0.0):
+            raise ValueError(f"sensors.gauge_filter_damping = {damping!r} is out of range; valid: (0, inf)")
+        self._S = np.asarray(strain_matrix, dtype=float)
+        self._cutoff, self._order, self._zeta = f, int(order), z
+        self._w = 2.0 * math.pi * f
+        self._Af, self._Bf = gauge_filter_matrices(self._S, f, self._order, z)
+        n_q = self._S.shape[1]
+        if self._order == 2:
+            C, D = np.eye(2 * N_GAUGES), np.zeros((2 * N_GAUGES, n_q))
+        else:
+            C = np.vstack([np.eye(N_GAUGES), -self._w * np.eye(N_GAUGES)])
+            D = np.vstack([np.zeros((N_GAUGES, n_q)), self._w * self._S])
+        b = DiagramBuilder()
+        lin = b.AddNamedSystem("amplifiers", LinearSystem(self._Af, self._Bf, C, D))
+        split = b.AddNamedSystem("split", Demultiplexer([N_GAUGES, N_GAUGES]))
+        b.Connect(lin.get_output_port(), split.get_input_port())
+        b.ExportInput(lin.get_input_port(), "q_e")
+        b.ExportOutput(split.get_output_port(0), "strain")
+        b.ExportOutput(split.get_output_port(1), "strain_rate")
+        b.BuildInto(self)
 
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._S, other._cutoff, other._order, other._zeta, converter=converter)
+    @property
+    def matrices(self) -> tuple[np.ndarray, np.ndarray]:
+        """(A_f, B_f) of :func:`gauge_filter_matrices`: dz/dt = A_f z + B_f q_e (copies)."""
+        return self._Af.copy(), self._Bf.copy()
 
-        @property
-        def matrices(self) -> tuple[np.ndarray, np.ndarray]:
-            """(A_f, B_f) of :func:`gauge_filter_matrices`: dz/dt = A_f z + B_f q_e (copies)."""
-            return self._Af.copy(), self._Bf.copy()
-
-        @property
-        def poles(self) -> np.ndarray:
-            """The filter's poles per gauge, 1/s (complex, ``order`` of them)."""
-            w, z = self._w, self._zeta
-            if self._order == 1:
-                return np.array([-w + 0j])
-            return np.roots([1.0, 2.0 * z * w, w * w]).astype(complex)
-
-        def _x(self, context):
-            return context.get_continuous_state_vector().CopyToVector()
-
-        def _calc_strain(self, context, output):
-            output.SetFromVector(self._x(context)[:N_GAUGES])
-
-        def _calc_rate(self, context, output):
-            x = self._x(context)
-            if self._order == 2:
-                output.SetFromVector(x[N_GAUGES:])
-            else:
-                output.SetFromVector(self._w * (self._S @ self._q_e.Eval(context) - x))
-
-        def DoCalcTimeDerivatives(self, context, derivatives):
-            derivatives.get_mutable_vector().SetFromVector(self._Af @ self._x(context) + self._Bf @ self._q_e.Eval(context))
-
-    return Impl
-
-
-GaugeFilter = GaugeFilter_[None]
+    @property
+    def poles(self) -> np.ndarray:
+        """The filter's poles per gauge, 1/s (complex, ``order`` of them)."""
+        w, z = self._w, self._zeta
+        if self._order == 1:
+            return np.array([-w + 0j])
+        return np.roots([1.0, 2.0 * z * w, w * w]).astype(complex)
 
 
 def gauge_filter_from_params(rig: Rig, sensors: Sensors | None = None):

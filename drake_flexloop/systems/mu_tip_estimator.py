@@ -39,8 +39,10 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from drake_flexloop.control.loop_kernels import mu_tip_poses, mu_tip_rates
 from drake_flexloop.control.mu_tip import mu_tip_blend
 from drake_flexloop.model.kinematics import arm1_pose_rigid, arm2_pose_from_tips
+from drake_flexloop.model.kinematics_kernel import arm_geometry
 from drake_flexloop.model.params import Sensors, check_C1, check_mu
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.systems.sensor_model import N_GAUGES
@@ -134,28 +136,49 @@ def MuTipEstimator_(T):
             self._strain_port = self.DeclareVectorInputPort("strain", N_GAUGES)
             self._strain_rate_port = self.DeclareVectorInputPort("strain_rate", N_GAUGES)
 
-            pose_prereqs = {self._theta_port.ticket(), self._strain_port.ticket()}
-            self._pose_cache = self.DeclareCacheEntry(
-                "poses and Jacobians",
-                ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcPoses),
-                prerequisites_of_calc=pose_prereqs,
-            )
-            rate_prereqs = {
-                self._pose_cache.ticket(),
-                self._theta_dot_port.ticket(),
-                self._strain_rate_port.ticket(),
-            }
-            self._rate_cache = self.DeclareCacheEntry(
-                "rates",
-                ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcRates),
-                prerequisites_of_calc=rate_prereqs,
-            )
-            pose = {self._pose_cache.ticket()}
-            rate = {self._rate_cache.ticket()}
-            self.DeclareVectorOutputPort("rho", 3, self.CalcRho, prerequisites_of_calc=pose)
-            self.DeclareVectorOutputPort("rho_dot", 3, self.CalcRhoDot, prerequisites_of_calc=rate)
-            self.DeclareVectorOutputPort("rho_mu", 3, self.CalcRhoMu, prerequisites_of_calc=pose)
-            self.DeclareVectorOutputPort("rho_mu_dot", 3, self.CalcRhoMuDot, prerequisites_of_calc=rate)
+            if T == float:
+                # Floats: the same two cache entries, each filled by one
+                # compiled call (control.loop_kernels) into its own buffer.
+                self._geometry = arm_geometry(rig)
+                self._pose_cache = self.DeclareCacheEntry(
+                    "rho, rho_mu and the Jacobians",
+                    ValueProducer(allocate=lambda: AbstractValue.Make(_Poses()), calc=self._CalcPosesCompiled),
+                    prerequisites_of_calc={self._theta_port.ticket(), self._strain_port.ticket()},
+                )
+                self._rate_cache = self.DeclareCacheEntry(
+                    "rho_dot, rho_mu_dot",
+                    ValueProducer(allocate=lambda: AbstractValue.Make(_Rates()), calc=self._CalcRatesCompiled),
+                    prerequisites_of_calc={self._pose_cache.ticket(), self._theta_dot_port.ticket(),
+                                           self._strain_rate_port.ticket()},
+                )
+                # the same port order as the AutoDiffXd system's (a converted diagram connects by index)
+                for name, cache, k in (("rho", self._pose_cache, 0), ("rho_dot", self._rate_cache, 0),
+                                       ("rho_mu", self._pose_cache, 3), ("rho_mu_dot", self._rate_cache, 3)):
+                    self.DeclareVectorOutputPort(name, 3, self._slice_output(cache, k),
+                                                 prerequisites_of_calc={cache.ticket()})
+            else:
+                pose_prereqs = {self._theta_port.ticket(), self._strain_port.ticket()}
+                self._pose_cache = self.DeclareCacheEntry(
+                    "poses and Jacobians",
+                    ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcPoses),
+                    prerequisites_of_calc=pose_prereqs,
+                )
+                rate_prereqs = {
+                    self._pose_cache.ticket(),
+                    self._theta_dot_port.ticket(),
+                    self._strain_rate_port.ticket(),
+                }
+                self._rate_cache = self.DeclareCacheEntry(
+                    "rates",
+                    ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcRates),
+                    prerequisites_of_calc=rate_prereqs,
+                )
+                pose = {self._pose_cache.ticket()}
+                rate = {self._rate_cache.ticket()}
+                self.DeclareVectorOutputPort("rho", 3, self.CalcRho, prerequisites_of_calc=pose)
+                self.DeclareVectorOutputPort("rho_dot", 3, self.CalcRhoDot, prerequisites_of_calc=rate)
+                self.DeclareVectorOutputPort("rho_mu", 3, self.CalcRhoMu, prerequisites_of_calc=pose)
+                self.DeclareVectorOutputPort("rho_mu_dot", 3, self.CalcRhoMuDot, prerequisites_of_calc=rate)
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._rig, mu=other._mu, C1=other._C1, sensors=other._sensors, converter=converter)
@@ -176,6 +199,24 @@ def MuTipEstimator_(T):
             return self._T_tip.copy()
 
         # -- cache entries --------------------------------------------------
+
+        def _CalcPosesCompiled(self, context, value):
+            """Floats: [rho, rho_mu] and the Jacobians, by the compiled twin of :meth:`_CalcPoses`."""
+            v = value.get_mutable_value()
+            mu_tip_poses(self._geometry, self._T_tip, self._mu, self._C1, self._theta_port.Eval(context),
+                         self._strain_port.Eval(context), v.out, v.jac)
+
+        def _CalcRatesCompiled(self, context, value):
+            """Floats: [rho_dot, rho_mu_dot], by the compiled twin of :meth:`_CalcRates`."""
+            mu_tip_rates(self._T_tip, self._mu, self._C1, self._pose_cache.Eval(context).jac,
+                         self._theta_dot_port.Eval(context), self._strain_rate_port.Eval(context),
+                         value.get_mutable_value().out)
+
+        @staticmethod
+        def _slice_output(cache, k):
+            def calc(context, output):
+                output.SetFromVector(cache.Eval(context).out[k:k + 3])
+            return calc
 
         def _CalcPoses(self, context, value):
             """(rho, rho_mu, J_2theta, J_2tip, J_1theta(., 0), J_2theta(., 0))."""
@@ -216,6 +257,21 @@ def MuTipEstimator_(T):
             output.SetFromVector(self._rate_cache.Eval(context)[1])
 
     return Impl
+
+
+class _Poses:
+    """Buffer of the float estimator's pose entry: [rho, rho_mu] (6) and the Jacobians (3, 13)."""
+
+    def __init__(self):
+        self.out = np.zeros(6)
+        self.jac = np.zeros((3, 13))
+
+
+class _Rates:
+    """Buffer of the float estimator's rate entry: [rho_dot, rho_mu_dot] (6)."""
+
+    def __init__(self):
+        self.out = np.zeros(6)
 
 
 MuTipEstimator = MuTipEstimator_[None]

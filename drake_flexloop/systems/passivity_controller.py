@@ -38,6 +38,8 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from drake_flexloop.control.gains import gains_from_eq56
 from drake_flexloop.control.load_sharing import load_sharing_torques
+from drake_flexloop.control.loop_kernels import paper_law
+from drake_flexloop.model.kinematics_kernel import arm_geometry
 from drake_flexloop.model.params import ControllerParams, check_C1, check_mu
 from drake_flexloop.model.rig import Rig, build_rig
 from drake_flexloop.model.scalar_math import wrap_angle
@@ -184,6 +186,8 @@ def PassivityController_(T):
                     raise ValueError(f"rig0 must be a drake_flexloop.model.rig.Rig, got {type(self._rig0).__name__}")
                 self._model0 = task_space_model(self._rig0)
             self._M_P_mat = np.diag(self._M_P)
+            self._compiled = T == float and feedforward == "paper"
+            self._geometry = arm_geometry(rig)
 
             ports = {name: self.DeclareVectorInputPort(name, size) for name, size in _INPUTS}
             self._rho_mu_port = ports["rho_mu"]
@@ -277,7 +281,17 @@ def PassivityController_(T):
             """tau = [C1 J_1theta(theta_1), C2 J_2theta(theta_2)]^T tau_hat of eq. (28), (6,)."""
             return load_sharing_torques(self._rig, theta, tau_hat, C1=self._C1)
 
+        def _compiled_law(self, context) -> np.ndarray:
+            """[tau_hat, tau] (9) by the compiled twin of tau_hat_of and torques_of (floats, paper feedforward)."""
+            return paper_law(self._geometry, self._M_P, self._Lambda, self._K_d, self._C1,
+                             self._rho_mu_port.Eval(context), self._rho_mu_dot_port.Eval(context),
+                             self._rho_d_port.Eval(context), self._rhodot_d_port.Eval(context),
+                             self._rhoddot_d_port.Eval(context), self._theta_port.Eval(context), np.empty(9))
+
         def CalcTauHat(self, context, output: BasicVector_[T]):
+            if self._compiled:
+                output.SetFromVector(self._compiled_law(context)[:3])
+                return
             full = self._feedforward == "full"
             tau_hat = self.tau_hat_of(
                 self._rho_mu_port.Eval(context),
@@ -291,6 +305,10 @@ def PassivityController_(T):
             output.SetFromVector(tau_hat)
 
         def CalcTorque(self, context, output: BasicVector_[T]):
+            if self._compiled:
+                # one callback per evaluation: tau_hat is computed here, not pulled from its port
+                output.SetFromVector(self._compiled_law(context)[3:])
+                return
             tau_hat = self._tau_hat_port.Eval(context)
             output.SetFromVector(self.torques_of(self._theta_port.Eval(context), tau_hat))
 

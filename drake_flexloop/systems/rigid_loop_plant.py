@@ -40,6 +40,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 from drake_flexloop.model.dynamics import lilly_orin_multiplier
 from drake_flexloop.model.dynamics_kernel import closure_force
 from drake_flexloop.model.params import effective_b5_stator
+from drake_flexloop.model.rigid_tree_kernel import rigid_tree_terms
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.model.scalar_math import atan2, inv, wrap_angle
 
@@ -165,19 +166,32 @@ def LoopClosure_(T):
             self._x_P = float(rig.payload_com)
             self._state_port = self.DeclareVectorInputPort("state", 12)
             self._tau_port = self.DeclareVectorInputPort("tau", 6)
-            # Scratch data lives in the context: a MultibodyPlant context set to
-            # the input state, and the closure terms computed from it.
-            self._plant_context_cache = self.DeclareCacheEntry(
-                "plant context at the input state",
-                ValueProducer(allocate=self._AllocatePlantContext, calc=self._CalcPlantContext),
-                prerequisites_of_calc={self._state_port.ticket()},
-            )
-            self._terms_cache = self.DeclareCacheEntry(
-                "closure terms (M, C v, J, Jdot v, g, v)",
-                ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcTerms),
-                prerequisites_of_calc={self._plant_context_cache.ticket()},
-            )
-            at_state = {self._plant_context_cache.ticket()}
+            self._float = T == float
+            if self._float:
+                # Floats: the tree's terms from the compiled planar chain
+                # (model.rigid_tree_kernel, checked against this plant), one
+                # kernel call per state into buffers held by the cache entry.
+                self._geometry = rigid_tree_geometry(plant, rig)
+                self._terms_cache = self.DeclareCacheEntry(
+                    "closure terms (M, C v, J, Jdot v, g, rho) at the input state",
+                    ValueProducer(allocate=lambda: AbstractValue.Make(_TreeTerms()), calc=self._CalcTreeTerms),
+                    prerequisites_of_calc={self._state_port.ticket()},
+                )
+                at_state = {self._terms_cache.ticket()}
+            else:
+                # Scratch data lives in the context: a MultibodyPlant context set to
+                # the input state, and the closure terms computed from it.
+                self._plant_context_cache = self.DeclareCacheEntry(
+                    "plant context at the input state",
+                    ValueProducer(allocate=self._AllocatePlantContext, calc=self._CalcPlantContext),
+                    prerequisites_of_calc={self._state_port.ticket()},
+                )
+                self._terms_cache = self.DeclareCacheEntry(
+                    "closure terms (M, C v, J, Jdot v, g, v)",
+                    ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcTerms),
+                    prerequisites_of_calc={self._plant_context_cache.ticket()},
+                )
+                at_state = {self._plant_context_cache.ticket()}
             self.DeclareVectorOutputPort(
                 "generalized_force", 6, self.CalcGeneralizedForce,
                 prerequisites_of_calc={self._terms_cache.ticket(), self._tau_port.ticket()},
@@ -223,15 +237,33 @@ def LoopClosure_(T):
             v = plant.GetVelocities(pc)
             value.set_value((M, Cv, J, Jdv, g, v))
 
+        def _CalcTreeTerms(self, context, value):
+            terms = value.get_mutable_value()
+            x = self._state_port.Eval(context)
+            terms.J = rigid_tree_terms(x, self._geometry, terms.M, terms.v)[2]
+            terms.x = x
+
         def CalcKineticEnergy(self, context, output: BasicVector_[T]):
             """1/2 v^T M v of the cut rigid tree (motor inertias included), J."""
+            if self._float:
+                t = self._terms_cache.Eval(context)
+                v = t.x[6:]
+                output.SetAtIndex(0, 0.5 * (v @ t.M @ v))
+                return
             M, _, _, _, _, v = self._terms_cache.Eval(context)
             output.SetFromVector(np.array([0.5 * (v @ M @ v)]))
 
         def CalcClosureError(self, context, output: BasicVector_[T]):
+            if self._float:
+                g = self._terms_cache.Eval(context).v
+                output.SetFromVector(g[[10, 11, 9]])  # [x, y, angle]
+                return
             output.SetFromVector(self._closure_pose(self._plant_context(context)))
 
         def CalcRho(self, context, output: BasicVector_[T]):
+            if self._float:
+                output.SetFromVector(self._terms_cache.Eval(context).v[12:15])
+                return
             X = self._plant.CalcRelativeTransform(self._plant_context(context), self._world, self._B3)
             Rm = X.rotation().matrix()
             p = X.translation() + Rm[:, 0] * self._x_P
@@ -239,17 +271,54 @@ def LoopClosure_(T):
             output.SetFromVector(np.array([p[0], p[1], wrap_angle(ang - np.pi)]))
 
         def CalcGeneralizedForce(self, context, output: BasicVector_[T]):
-            M, Cv, J, Jdv, g, v = self._terms_cache.Eval(context)
             tau = self._tau_port.Eval(context)
-            if T == float:
-                output.SetFromVector(closure_force(M, Cv, J, Jdv, g, v, tau, self._alpha))
+            if self._float:
+                t = self._terms_cache.Eval(context)
+                output.SetFromVector(closure_force(t.M, t.v[0:6], t.J, t.v[6:9], t.v[9:12], t.x[6:12], tau,
+                                                   self._alpha))
                 return
+            M, Cv, J, Jdv, g, v = self._terms_cache.Eval(context)
             # AutoDiffXd: the numpy reference of eqs. (10)-(12)
             Minv = inv(M)
             lam = lilly_orin_multiplier(J, Minv @ (tau - Cv), Minv @ J.T, Jdv, g, J @ v, baumgarte_rate=self._alpha)
             output.SetFromVector(J.T @ lam)
 
     return Impl
+
+
+class _TreeTerms:
+    """Buffers of :class:`LoopClosure`'s float cache entry: M (6, 6), [C v, Jdot v, g, rho] (15), J (3, 6), state."""
+
+    def __init__(self):
+        self.M = np.zeros((6, 6))
+        self.v = np.zeros(15)
+        self.J = np.zeros((3, 6))
+        self.x = np.zeros(12)
+
+    def __deepcopy__(self, memo):
+        out = _TreeTerms()
+        out.M, out.v, out.J, out.x = self.M.copy(), self.v.copy(), self.J.copy(), self.x.copy()
+        return out
+
+
+def rigid_tree_geometry(plant: MultibodyPlant, rig: Rig):
+    """The arrays :func:`~drake_flexloop.model.rigid_tree_kernel.rigid_tree_terms` needs, read from ``plant``.
+
+    Masses, mass-centre offsets and central inertias of B1..B6 and the rotor
+    inertias come from the MultibodyPlant itself, so the compiled terms
+    describe the very tree the plant integrates.
+    """
+    ctx = plant.CreateDefaultContext()
+    mass, com, inertia, rotor = (np.zeros(6) for _ in range(4))
+    for k in range(6):
+        body = plant.GetBodyByName(f"B{k + 1}")
+        M = body.CalcSpatialInertiaInBodyFrame(ctx)
+        mass[k] = M.get_mass()
+        com[k] = M.get_com()[0]
+        inertia[k] = M.CalcRotationalInertia().ShiftToCenterOfMass(mass[k], M.get_com()).get_moments()[2]
+        rotor[k] = plant.get_joint_actuator(plant.GetJointActuatorByName(f"motor{k + 1}").index()).default_rotor_inertia()
+    return (np.asarray(rig.joint1_position, dtype=float), np.asarray(rig.body_length[:5], dtype=float), mass, com,
+            inertia, rotor, np.asarray(rig.joint6_position, dtype=float), float(rig.payload_com))
 
 
 class _PlantScratch:

@@ -43,7 +43,8 @@ import math
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.systems.framework import BasicVector_, DiagramBuilder, LeafSystem_
+from pydrake.systems.framework import BasicVector_, Diagram, DiagramBuilder, LeafSystem_
+from pydrake.systems.primitives import MatrixGain, PassThrough
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from drake_flexloop.model.params import Sensors
@@ -55,7 +56,6 @@ __all__ = [
     "rate_filter_coefficient",
     "SensorModel_",
     "SensorModel",
-    "IdealSensors_",
     "IdealSensors",
     "add_sensor_model",
     "add_ideal_sensors",
@@ -348,69 +348,42 @@ def SensorModel_(T):
 SensorModel = SensorModel_[None]
 
 
-@TemplateSystem.define("IdealSensors_", T_list=[float, AutoDiffXd])
-def IdealSensors_(T):
-    """Exact sensors: the outputs of :class:`SensorModel` without its imperfections."""
+class IdealSensors(Diagram):
+    """Exact sensors: the outputs of :class:`SensorModel` without its imperfections (no state).
 
-    class Impl(LeafSystem_[T]):
-        """Exact joint angles, rates, gauge strains and strain rates (no state).
+    Inputs ``theta`` (6, rad), ``theta_dot`` (6, rad/s), ``q_e`` (4N) and
+    ``q_e_dot`` (4N). Outputs, the same names as :class:`SensorModel`'s:
+    ``theta`` and ``theta_dot`` passed through, ``strain = S q_e`` and
+    ``strain_rate = S q_e_dot`` (6 each; S of :func:`gauge_strain_matrix`).
+    No quantisation, noise or sampling: the sensor option for linearisation
+    and for checking what the imperfections cost. Each output depends only
+    on its own input (direct feedthrough).
 
-        Inputs ``theta`` (6, rad), ``theta_dot`` (6, rad/s), ``q_e`` (4N) and
-        ``q_e_dot`` (4N). Outputs, the same names as :class:`SensorModel`'s:
-        ``theta`` and ``theta_dot`` passed through, ``strain = S q_e`` and
-        ``strain_rate = S q_e_dot`` (6 each; S of :func:`gauge_strain_matrix`).
-        No quantisation, noise or sampling: the sensor option for
-        linearisation and for checking what the imperfections cost. Each
-        output depends only on its own input (direct feedthrough).
-        """
+    Built of Drake's compiled ``PassThrough`` and ``MatrixGain``: with ideal
+    sensors these run at every integrator stage, and a Python system there
+    costs about 10 us per evaluation. Converts to AutoDiffXd (``ToAutoDiffXd``)
+    like any diagram of Drake's primitives.
+    """
 
-        def _construct(self, rig: Rig, sensors: Sensors | None = None, converter=None):
-            LeafSystem_[T].__init__(self, converter)
-            sensors = rig.params.sensors if sensors is None else sensors
-            self._rig = rig
-            self._sensors = sensors
-            self._S = gauge_strain_matrix(rig, sensors)
-            self._theta_port = self.DeclareVectorInputPort("theta", 6)
-            self._theta_dot_port = self.DeclareVectorInputPort("theta_dot", 6)
-            self._q_e_port = self.DeclareVectorInputPort("q_e", rig.n_e)
-            self._q_e_dot_port = self.DeclareVectorInputPort("q_e_dot", rig.n_e)
-            self.DeclareVectorOutputPort(
-                "theta", 6, self.CalcTheta, prerequisites_of_calc={self._theta_port.ticket()}
-            )
-            self.DeclareVectorOutputPort(
-                "theta_dot", 6, self.CalcThetaDot, prerequisites_of_calc={self._theta_dot_port.ticket()}
-            )
-            self.DeclareVectorOutputPort(
-                "strain", N_GAUGES, self.CalcStrain, prerequisites_of_calc={self._q_e_port.ticket()}
-            )
-            self.DeclareVectorOutputPort(
-                "strain_rate", N_GAUGES, self.CalcStrainRate, prerequisites_of_calc={self._q_e_dot_port.ticket()}
-            )
+    def __init__(self, rig: Rig, sensors: Sensors | None = None):
+        Diagram.__init__(self)
+        sensors = rig.params.sensors if sensors is None else sensors
+        self._S = gauge_strain_matrix(rig, sensors)
+        b = DiagramBuilder()
+        for name, system in (("theta", PassThrough(6)), ("theta_dot", PassThrough(6))):
+            system = b.AddNamedSystem(f"{name}_pass", system)
+            b.ExportInput(system.get_input_port(), name)
+            b.ExportOutput(system.get_output_port(), name)
+        for src, name in (("q_e", "strain"), ("q_e_dot", "strain_rate")):
+            gain = b.AddNamedSystem(f"{name}_gain", MatrixGain(self._S))
+            b.ExportInput(gain.get_input_port(), src)
+            b.ExportOutput(gain.get_output_port(), name)
+        b.BuildInto(self)
 
-        def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._rig, other._sensors, converter=converter)
-
-        @property
-        def strain_matrix(self) -> np.ndarray:
-            """S (6, 4N): strains S q_e (a copy)."""
-            return self._S.copy()
-
-        def CalcTheta(self, context, output):
-            output.SetFromVector(self._theta_port.Eval(context))
-
-        def CalcThetaDot(self, context, output):
-            output.SetFromVector(self._theta_dot_port.Eval(context))
-
-        def CalcStrain(self, context, output):
-            output.SetFromVector(self._S @ self._q_e_port.Eval(context))
-
-        def CalcStrainRate(self, context, output):
-            output.SetFromVector(self._S @ self._q_e_dot_port.Eval(context))
-
-    return Impl
-
-
-IdealSensors = IdealSensors_[None]
+    @property
+    def strain_matrix(self) -> np.ndarray:
+        """S (6, 4N): strains S q_e (a copy)."""
+        return self._S.copy()
 
 
 def add_sensor_model(

@@ -231,9 +231,11 @@ def test_autodiff_gradients_match_finite_differences(rig, theta_ref):
     assert ad.mu == 0.8 and ad.C1 == 0.75
     context = make_context(ad, InitializeAutoDiff(u0).ravel())
     y0 = evaluate(est, u0)
-    # Strains are 1e-4 and their coefficients large (1e3 per unit strain in
-    # the tips), so scale the step per input: h = 1e-6 times the input scale.
-    scale = np.concatenate([np.ones(12), np.full(12, 1e-4)])
+    # Steps h = 1e-6 for angles and rates, 1e-8 for strains and strain rates. Truncation:
+    # h^2 |y'''| / 6; per unit strain the tips move by up to ~40 (the phi column), so
+    # |y'''| <~ 40^3 and the error is 1e-16 * 6e4 / 6 ~ 1e-12. Rounding: eps |y| / h with
+    # |y| <~ 1 is 2e-16 / 1e-8 = 2e-8 per column. Both stay under the 1e-7 of each column.
+    scale = np.concatenate([np.ones(12), np.full(12, 1e-2)])
     for name in OUTPUTS:
         y = ad.GetOutputPort(name).Eval(context)
         np.testing.assert_allclose(ExtractValue(y).ravel(), y0[name], rtol=0, atol=1e-15)

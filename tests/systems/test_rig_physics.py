@@ -22,6 +22,7 @@ from drake_flexloop.systems.actuators import TorqueActuators, torque_loop_time_c
 from drake_flexloop.systems.assembly import actuation_of, add_plant, tau_input
 from drake_flexloop.systems.gauge_filter import GaugeFilter
 from drake_flexloop.systems.joint_friction import JointFriction
+from drake_flexloop.systems.rigid_loop_plant import DEFAULT_BAUMGARTE_RATE
 from drake_flexloop.systems.sensor_model import SensorModel, gauge_strain_matrix
 
 TIGHT = SimulatorConfig(integration_scheme="runge_kutta3", accuracy=1e-10, max_step_size=1e-4)
@@ -258,7 +259,15 @@ def test_linearize_adds_the_gauge_filter_poles(rig_params, order):
     poles = [-w] if order == 1 else [w * complex(-z, math.sqrt(1 - z * z)), w * complex(-z, -math.sqrt(1 - z * z))]
     rest = _match(e, poles * 6, 1e-6)
     e0 = _plant_eigs(build_rig(rig_params, modes_per_link=2, basis="legendre"))
-    _match(rest, e0[np.abs(e0) > 1e-3], 1e-7)
+    big = e0[np.abs(e0) > 1e-3]
+    # The loop closure's Baumgarte pole -alpha is a defective double eigenvalue: a perturbation
+    # delta of A (round-off, delta ~ n eps |A|) splits it by about sqrt(delta alpha), not by delta.
+    alpha = DEFAULT_BAUMGARTE_RATE
+    baumgarte = np.abs(big + alpha) < 1e-2 * alpha
+    A = lin.A()
+    split = math.sqrt(A.shape[0] * np.finfo(float).eps * np.linalg.norm(A) * alpha) / alpha
+    rest = _match(rest, big[baumgarte], split)
+    _match(rest, big[~baumgarte], 1e-7)
 
 
 # --- power balance with friction and the torque lag --------------------------

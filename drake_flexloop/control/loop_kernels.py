@@ -1,0 +1,135 @@
+"""Compiled float twins of the estimator (eqs. 8, 9 with the gauge fit) and the paper's control law (54), (28).
+
+The closed loop evaluates the estimator and the controller at every
+integrator stage with ideal sensors, and once per sample with the sampled
+ones. Their reference forms (:class:`~drake_flexloop.systems.mu_tip_estimator.MuTipEstimator`
+from :func:`~drake_flexloop.model.kinematics.arm2_pose_from_tips`,
+:func:`~drake_flexloop.control.mu_tip.mu_tip_blend`;
+:meth:`PassivityController.tau_hat_of` and
+:func:`~drake_flexloop.control.load_sharing.load_sharing_torques`) run on
+floats and AutoDiffXd alike, through numpy. The kernels here do the same
+arithmetic compiled, in one call per evaluation, for the float systems; the
+test suite checks them against the reference forms to round-off.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drake_flexloop.model.dynamics_kernel import _njit, _wrap
+from drake_flexloop.model.kinematics_kernel import arm1_pose_rigid_into, arm2_pose_from_tips_into
+
+__all__ = ["mu_tip_poses", "mu_tip_rates", "paper_law"]
+
+
+@_njit
+def _mu_tip_poses(g, T_tip, mu, C1, theta, strain, out, jac):
+    """[rho, rho_mu] (6) into ``out``, [J_2theta | J_2tip | J_1theta(., 0) | J_2theta(., 0)] (3, 13) into ``jac``."""
+    tips = T_tip @ strain
+    rho = np.empty(3)
+    J2t = np.empty((3, 3))
+    J2tip = np.empty((3, 4))
+    arm2_pose_from_tips_into(g, theta[3], theta[4], theta[5], tips[0], tips[1], tips[2], tips[3], rho, J2t, J2tip)
+    F1 = np.empty(3)
+    J1t0 = np.empty((3, 3))
+    arm1_pose_rigid_into(g, theta[0], theta[1], theta[2], F1, J1t0)
+    F2 = np.empty(3)
+    J2t0 = np.empty((3, 3))
+    J2tip0 = np.empty((3, 4))
+    arm2_pose_from_tips_into(g, theta[3], theta[4], theta[5], 0.0, 0.0, 0.0, 0.0, F2, J2t0, J2tip0)
+    w1 = (1.0 - mu) * C1
+    w2 = (1.0 - mu) * (1.0 - C1)
+    for i in range(3):
+        out[i] = rho[i]
+        out[3 + i] = mu * rho[i] + w1 * F1[i] + w2 * F2[i]
+        for j in range(3):
+            jac[i, j] = J2t[i, j]
+            jac[i, 7 + j] = J1t0[i, j]
+            jac[i, 10 + j] = J2t0[i, j]
+        for j in range(4):
+            jac[i, 3 + j] = J2tip[i, j]
+
+
+@_njit
+def _mu_tip_rates(T_tip, mu, C1, jac, theta_dot, strain_rate, out):
+    """[rho_dot, rho_mu_dot] (6) into ``out`` from the Jacobians of :func:`_mu_tip_poses`."""
+    tips_dot = T_tip @ strain_rate
+    w1 = (1.0 - mu) * C1
+    w2 = (1.0 - mu) * (1.0 - C1)
+    for i in range(3):
+        rd = 0.0
+        v1 = 0.0
+        v2 = 0.0
+        for j in range(3):
+            rd += jac[i, j] * theta_dot[3 + j]
+            v1 += jac[i, 7 + j] * theta_dot[j]
+            v2 += jac[i, 10 + j] * theta_dot[3 + j]
+        for j in range(4):
+            rd += jac[i, 3 + j] * tips_dot[j]
+        out[i] = rd
+        out[3 + i] = mu * rd + w1 * v1 + w2 * v2
+
+
+def mu_tip_poses(geometry, T_tip, mu: float, C1: float, theta, strain, out, jac):
+    """The estimator's poses from encoders and gauges, compiled: fills ``out`` (6,) and ``jac`` (3, 13).
+
+    ``out = [rho, rho_mu]``: the payload pose of arm 2's kinematics at the
+    fitted link tips ``T_tip strain`` (m, m, rad) and the mu-tip pose (9)
+    with the rigid images ``F_i(theta_i, 0)``. ``jac`` receives
+    ``[J_2theta | J_2tip | J_1theta(theta_1, 0) | J_2theta(theta_2, 0)]`` for
+    :func:`mu_tip_rates`. ``geometry`` is
+    :func:`~drake_flexloop.model.kinematics_kernel.arm_geometry`; ``T_tip``
+    (4, 6) the gauge fit of
+    :func:`~drake_flexloop.systems.mu_tip_estimator.tip_deflection_map`.
+    """
+    _mu_tip_poses(geometry, T_tip, mu, C1, theta, strain, out, jac)
+    return out
+
+
+def mu_tip_rates(T_tip, mu: float, C1: float, jac, theta_dot, strain_rate, out):
+    """``[rho_dot, rho_mu_dot]`` (6,) into ``out``, compiled: the exact rate of the fitted rho and eq. (8).
+
+    ``rho_dot = J_2theta theta_2_dot + J_2tip T_tip strain_rate``;
+    ``rho_mu_dot = mu rho_dot + (1 - mu) [C1 J_1theta(theta_1, 0)
+    theta_1_dot + C2 J_2theta(theta_2, 0) theta_2_dot]``, with ``jac`` from
+    :func:`mu_tip_poses`. m/s, rad/s.
+    """
+    _mu_tip_rates(T_tip, mu, C1, jac, theta_dot, strain_rate, out)
+    return out
+
+
+@_njit
+def _paper_law(g, M_P, Lam, K_d, C1, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d, theta, out):
+    """[tau_hat (3), tau (6)] into ``out``; see :func:`paper_law`."""
+    e = rho_mu - rho_d
+    e[2] = _wrap(e[2])
+    edot = rho_mu_dot - rhodot_d
+    ff = M_P * (rhoddot_d - Lam @ edot)
+    tau_hat = ff - K_d @ (edot + Lam @ e)
+    rho = np.empty(3)
+    J1 = np.empty((3, 3))
+    arm1_pose_rigid_into(g, theta[0], theta[1], theta[2], rho, J1)
+    J2 = np.empty((3, 3))
+    J2tip = np.empty((3, 4))
+    arm2_pose_from_tips_into(g, theta[3], theta[4], theta[5], 0.0, 0.0, 0.0, 0.0, rho, J2, J2tip)
+    t1 = J1.T @ tau_hat
+    t2 = J2.T @ tau_hat
+    for i in range(3):
+        out[i] = tau_hat[i]
+        out[3 + i] = C1 * t1[i]
+        out[6 + i] = (1.0 - C1) * t2[i]
+
+
+def paper_law(geometry, M_P, Lam, K_d, C1: float, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d, theta, out):
+    """Eq. (54) with the paper's feedforward (M_rhorho = M_P, C_rho = O) and the load sharing (28), compiled.
+
+    Fills ``out`` (9,) with ``[tau_hat (N, N, N m), tau (6, N m)]`` and
+    returns it: ``tau_hat = M_P (rhoddot_d - Lambda e_dot) - K_d (e_dot +
+    Lambda e)`` with ``e = rho_mu - rho_d`` (phi wrapped to (-pi, pi]),
+    ``e_dot = rho_mu_dot - rhodot_d``; ``tau = [C1 J_1theta^T, C2 J_2theta^T]
+    tau_hat`` at the measured joint angles. ``M_P`` (3,) the diagonal,
+    ``Lam`` and ``K_d`` (3, 3); ``geometry`` is
+    :func:`~drake_flexloop.model.kinematics_kernel.arm_geometry`.
+    """
+    _paper_law(geometry, M_P, Lam, K_d, C1, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d, theta, out)
+    return out

@@ -1,0 +1,86 @@
+"""The float systems' compiled paths equal their AutoDiffXd reference paths, value for value.
+
+LoopClosure, MuTipEstimator and PassivityController compute in float with
+compiled kernels (model.rigid_tree_kernel, model.kinematics_kernel,
+control.loop_kernels) and in AutoDiffXd with the reference code: the
+MultibodyPlant's own mass matrix, bias term, Jacobian and bias acceleration
+for the loop closure; arm2_pose_from_tips, arm1_pose_rigid, mu_tip_blend,
+tau_hat_of and load_sharing_torques for the estimator and the controller.
+At random inputs the two agree to round-off: 1e-12 of each output's scale
+(each output is a sum of a few dozen products of O(1) factors, so the two
+orders of summation differ by a few 1e-16 relative).
+"""
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import AutoDiffXd
+
+from drake_flexloop.model.rig import build_rig
+from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
+from drake_flexloop.systems.passivity_controller import PassivityController
+from drake_flexloop.systems.rigid_loop_plant import LoopClosure, build_rigid_multibody_plant
+
+import drake_flexloop.model.kinematics as K
+
+TOL = 1e-12
+
+
+@pytest.fixture(scope="module")
+def rig(rig_params):
+    return build_rig(rig_params, modes_per_link=2, basis="legendre")
+
+
+def _outputs(system, inputs):
+    """Every output of ``system`` (float values) with its inputs fixed to ``inputs`` (name -> float array)."""
+    ctx = system.CreateDefaultContext()
+    ad = not isinstance(system, (LoopClosure, MuTipEstimator, PassivityController))
+    for name, value in inputs.items():
+        v = np.array([AutoDiffXd(x) for x in value]) if ad else value
+        system.GetInputPort(name).FixValue(ctx, v)
+    out = {}
+    for i in range(system.num_output_ports()):
+        port = system.get_output_port(i)
+        y = port.Eval(ctx)
+        out[port.get_name()] = np.array([v.value() for v in y]) if ad else np.array(y)
+    return out
+
+
+def _agree(system, inputs):
+    f, a = _outputs(system, inputs), _outputs(system.ToAutoDiffXd(), inputs)
+    assert f.keys() == a.keys()
+    for name in f:
+        scale = max(1.0, float(np.abs(a[name]).max()))
+        assert np.abs(f[name] - a[name]).max() <= TOL * scale, (name, f[name], a[name])
+
+
+def test_loop_closure_compiled_tree_equals_the_multibody_plant(rig):
+    """Generalized force, closure error, rho and kinetic energy: compiled planar chain vs the MultibodyPlant."""
+    lc = LoopClosure(build_rigid_multibody_plant(rig), rig)
+    rng = np.random.default_rng(11)
+    theta0 = K.rigid_inverse_kinematics(rig, rig.reference_pose)
+    for _ in range(5):
+        x = np.concatenate([theta0 + rng.normal(0, 0.3, 6), rng.normal(0, 2.0, 6)])
+        _agree(lc, {"state": x, "tau": rng.normal(0, 5.0, 6)})
+
+
+@pytest.mark.parametrize("mu, C1", [(0.8, 0.5), (0.3, 0.75)])
+def test_estimator_compiled_path_equals_the_reference(rig, mu, C1):
+    est = MuTipEstimator(rig, mu=mu, C1=C1)
+    rng = np.random.default_rng(12)
+    theta0 = K.rigid_inverse_kinematics(rig, rig.reference_pose)
+    for _ in range(5):
+        _agree(est, {"theta": theta0 + rng.normal(0, 0.2, 6), "theta_dot": rng.normal(0, 1.0, 6),
+                     "strain": rng.normal(0, 3e-4, 6), "strain_rate": rng.normal(0, 3e-2, 6)})
+
+
+def test_controller_compiled_path_equals_the_reference(rig):
+    ctl = PassivityController(rig, C1=0.6, mu=0.8, M_P=[7.0, 7.0, 0.5], Omega_c=2.3, zeta=1.0)
+    rng = np.random.default_rng(13)
+    theta0 = K.rigid_inverse_kinematics(rig, rig.reference_pose)
+    for _ in range(5):
+        rho = rig.reference_pose + rng.normal(0, 0.05, 3)
+        inputs = {"rho_mu": rho + [0.0, 0.0, 2 * np.pi * rng.integers(-1, 2)], "rho_mu_dot": rng.normal(0, 0.3, 3),
+                  "rho": rho, "rho_dot": rng.normal(0, 0.3, 3), "theta": theta0 + rng.normal(0, 0.2, 6),
+                  "rho_d": rig.reference_pose + rng.normal(0, 0.05, 3), "rhodot_d": rng.normal(0, 0.3, 3),
+                  "rhoddot_d": rng.normal(0, 1.0, 3)}
+        _agree(ctl, inputs)
