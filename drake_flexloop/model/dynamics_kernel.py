@@ -28,7 +28,7 @@ except ImportError:  # pragma: no cover - exercised only without numba
         return f
 
 
-__all__ = ["HAVE_NUMBA", "FastDynamics", "rest_arm_jacobians", "tip_maps", "flexible_modes_maps", "closure_force", "payload_poses"]
+__all__ = ["HAVE_NUMBA", "FastDynamics", "rest_arm_jacobians", "tip_maps", "flexible_modes_maps", "flexible_modes_joints", "modal_rates", "closure_force", "payload_poses"]
 
 
 @_njit
@@ -673,6 +673,56 @@ def flexible_modes_maps(rig: Rig, theta, tips=None):
         np.asarray(rig.joint1_position, dtype=float), np.asarray(rig.joint6_position, dtype=float),
         np.ascontiguousarray(Psi1), np.ascontiguousarray(Psi2),
     )
+
+
+@_njit
+def _flex_modes_joints(theta_r, theta_dot_r, x, body_length, s_len, xP, LP, j1, j6, Psi1, Psi2, G, joints):
+    """G (N_e, 6) of eq. (46) into ``G``; the encoder angles and rates [theta, theta_dot] (12) into ``joints``."""
+    Gk, H = _flex_modes_kernel(theta_r, body_length, s_len, xP, LP, j1, j6, Psi1, Psi2)
+    n_e = Gk.shape[0]
+    for i in range(n_e):
+        for j in range(6):
+            G[i, j] = Gk[i, j]
+    for i in range(6):
+        a = 0.0
+        b = 0.0
+        for j in range(n_e):
+            a += H[i, j] * x[j]
+            b += H[i, j] * x[n_e + j]
+        joints[i] = theta_r[i] - a
+        joints[6 + i] = theta_dot_r[i] - b
+
+
+def flexible_modes_joints(geometry, Psi, theta_r, theta_dot_r, x, G, joints):
+    """The design plant's elastic maps and encoder readings at one state (float, compiled).
+
+    Fills ``G`` (N_e, 6) with the map of eq. (46), ``G tau`` the generalised
+    force on q_e, and ``joints`` (12) with ``theta = theta_rigid - H q_e``
+    and ``theta_dot = theta_dot_rigid - H qdot_e`` (H of
+    :func:`flexible_modes_maps`); ``x = [q_e, qdot_e]``. ``geometry``:
+    ``(body_length, stator_length, x_P, L_P, j_1, j_6)`` of the rig;
+    ``Psi``: :func:`tip_maps`.
+    """
+    _flex_modes_joints(theta_r, theta_dot_r, x, *geometry, Psi[0], Psi[1], G, joints)
+
+
+@_njit
+def _modal_rates(G, tau, x, Mh_inv, Minv_K, Minv_D, out):
+    """[qdot_e, Mhat^-1 (G tau - K q_e - D qdot_e)] into ``out``."""
+    n_e = G.shape[0]
+    f = G @ tau
+    for i in range(n_e):
+        a = 0.0
+        for j in range(n_e):
+            a += Mh_inv[i, j] * f[j] - Minv_K[i, j] * x[j] - Minv_D[i, j] * x[n_e + j]
+        out[i] = x[n_e + i]
+        out[n_e + i] = a
+
+
+def modal_rates(G, tau, x, Mh_inv, Minv_K, Minv_D, out):
+    """d/dt [q_e, qdot_e] of eq. (46) with the mass matrix held (float, compiled): fills ``out`` (2 N_e)."""
+    _modal_rates(G, tau, x, Mh_inv, Minv_K, Minv_D, out)
+    return out
 
 
 def closure_force(M, Cv, J, Jdv, g, v, tau, alpha: float):

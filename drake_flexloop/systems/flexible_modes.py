@@ -16,7 +16,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from drake_flexloop.model.dynamics_kernel import flexible_modes_maps, tip_maps
+from drake_flexloop.model.dynamics_kernel import flexible_modes_joints, flexible_modes_maps, modal_rates, tip_maps
 from drake_flexloop.model.kinematics import arm_jacobians, arm_kinematics
 from drake_flexloop.model.modal import modal_analysis, structural_damping, structural_damping_matrix
 from drake_flexloop.model.rig import Rig
@@ -87,13 +87,7 @@ def FlexibleModes_(T):
             self._tau_port = self.DeclareVectorInputPort("tau", 6)
             self._theta_port = self.DeclareVectorInputPort("theta_rigid", 6)
             self._theta_dot_port = self.DeclareVectorInputPort("theta_dot_rigid", 6)
-            # The Jacobian maps of eq. (46) at the input rigid configuration,
-            # computed once per change of theta_rigid (a cache entry).
-            self._maps_cache = self.DeclareCacheEntry(
-                "maps G, H of eq. (46) at theta_rigid",
-                ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcMaps),
-                prerequisites_of_calc={self._theta_port.ticket()},
-            )
+            n_e = rig.n_e
             self.DeclareContinuousState(n_e, n_e, 0)
             xt = {self.xc_ticket()}
             self.DeclareVectorOutputPort("q_e", n_e, self.CalcQe, prerequisites_of_calc=xt)
@@ -101,6 +95,30 @@ def FlexibleModes_(T):
             self.DeclareVectorOutputPort("state", 2 * n_e, self.CalcState, prerequisites_of_calc=xt)
             self._Mh = Mh
             self.DeclareVectorOutputPort("energy", 1, self.CalcEnergy, prerequisites_of_calc=xt)
+            self._fast = T == float and mass_matrix == "reference"
+            if self._fast:
+                # Floats, reference Mhat_ee: the maps, the encoder readings and the state from
+                # one compiled call per evaluation, into the buffers of one cache entry.
+                self._geometry = (rig.body_length, rig.stator_length, float(rig.payload_com),
+                                  float(rig.payload_length), np.asarray(rig.joint1_position, dtype=float),
+                                  np.asarray(rig.joint6_position, dtype=float))
+                self._joints_cache = self.DeclareCacheEntry(
+                    "G of eq. (46), [theta, theta_dot] and [q_e, qdot_e]",
+                    ValueProducer(allocate=lambda: AbstractValue.Make(_Joints(n_e)), calc=self._CalcJoints),
+                    prerequisites_of_calc={self.xc_ticket(), self._theta_port.ticket(),
+                                           self._theta_dot_port.ticket()},
+                )
+                at = {self._joints_cache.ticket()}
+                self.DeclareVectorOutputPort("theta", 6, self._CalcThetaFast, prerequisites_of_calc=at)
+                self.DeclareVectorOutputPort("theta_dot", 6, self._CalcThetaDotFast, prerequisites_of_calc=at)
+                return
+            # The Jacobian maps of eq. (46) at the input rigid configuration,
+            # computed once per change of theta_rigid (a cache entry).
+            self._maps_cache = self.DeclareCacheEntry(
+                "maps G, H of eq. (46) at theta_rigid",
+                ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcMaps),
+                prerequisites_of_calc={self._theta_port.ticket()},
+            )
             self.DeclareVectorOutputPort(
                 "theta", 6, self.CalcTheta, prerequisites_of_calc={self.xc_ticket(), self._theta_port.ticket()}
             )
@@ -116,9 +134,24 @@ def FlexibleModes_(T):
                 self, other._rig, other._mass_matrix, other._ref, converter=converter, damping=other._damping
             )
 
+        # --- the compiled float path
+        def _CalcJoints(self, context, value):
+            j = value.get_mutable_value()
+            j.x[:] = context.get_continuous_state_vector().get_value()
+            flexible_modes_joints(self._geometry, self._tips, self._theta_port.Eval(context),
+                                  self._theta_dot_port.Eval(context), j.x, j.G, j.joints)
+
+        def _CalcThetaFast(self, context, output):
+            output.SetFromVector(self._joints_cache.Eval(context).joints[:6])
+
+        def _CalcThetaDotFast(self, context, output):
+            output.SetFromVector(self._joints_cache.Eval(context).joints[6:])
+
         # --- helpers
         def _x(self, context):
-            return context.get_continuous_state_vector().CopyToVector()
+            """[q_e, qdot_e]; for floats a read-only view of the context's state (no copy)."""
+            v = context.get_continuous_state_vector()
+            return v.get_value() if T == float else v.CopyToVector()
 
         def _CalcMaps(self, context, value):
             """(G, H) at theta_rigid: G tau = force on q_e, H q_e = joint correction."""
@@ -167,6 +200,12 @@ def FlexibleModes_(T):
             output.SetFromVector(theta_dot - self._maps_cache.Eval(context)[1] @ qed)
 
         def DoCalcTimeDerivatives(self, context, derivatives):
+            if self._fast:
+                j = self._joints_cache.Eval(context)
+                derivatives.get_mutable_vector().SetFromVector(
+                    modal_rates(j.G, self._tau_port.Eval(context), j.x, self._Mh_inv, self._Minv_K, self._Minv_D,
+                                j.rates))
+                return
             x = self._x(context)
             n_e = self._n_e
             qe, qed = x[:n_e], x[n_e:]
@@ -183,6 +222,16 @@ def FlexibleModes_(T):
             derivatives.get_mutable_vector().SetFromVector(np.concatenate([qed, qedd]))
 
     return Impl
+
+
+class _Joints:
+    """Buffers of the float FlexibleModes' cache entry: G (N_e, 6), [theta, theta_dot] (12), x, its rates."""
+
+    def __init__(self, n_e):
+        self.G = np.zeros((n_e, 6))
+        self.joints = np.zeros(12)
+        self.x = np.zeros(2 * n_e)
+        self.rates = np.zeros(2 * n_e)
 
 
 FlexibleModes = FlexibleModes_[None]

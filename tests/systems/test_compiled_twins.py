@@ -1,8 +1,8 @@
 """The float systems' compiled paths equal their AutoDiffXd reference paths, value for value.
 
-LoopClosure, MuTipEstimator and PassivityController compute in float with
+LoopClosure, FlexibleModes, MuTipEstimator and PassivityController compute in float with
 compiled kernels (model.rigid_tree_kernel, model.kinematics_kernel,
-control.loop_kernels) and in AutoDiffXd with the reference code: the
+control.loop_kernels, the design plant's maps in model.dynamics_kernel) and in AutoDiffXd with the reference code: the
 MultibodyPlant's own mass matrix, bias term, Jacobian and bias acceleration
 for the loop closure; arm2_pose_from_tips, arm1_pose_rigid, mu_tip_blend,
 tau_hat_of and load_sharing_torques for the estimator and the controller.
@@ -16,6 +16,7 @@ import pytest
 from pydrake.autodiffutils import AutoDiffXd
 
 from drake_flexloop.model.rig import build_rig
+from drake_flexloop.systems.flexible_modes import FlexibleModes
 from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
 from drake_flexloop.systems.passivity_controller import PassivityController
 from drake_flexloop.systems.rigid_loop_plant import LoopClosure, build_rigid_multibody_plant
@@ -30,10 +31,15 @@ def rig(rig_params):
     return build_rig(rig_params, modes_per_link=2, basis="legendre")
 
 
-def _outputs(system, inputs):
-    """Every output of ``system`` (float values) with its inputs fixed to ``inputs`` (name -> float array)."""
+def _outputs(system, inputs, state=None):
+    """Every output of ``system`` (float values) with its inputs fixed to ``inputs`` (name -> float array).
+
+    With ``state``, the continuous state is set to it and its time derivatives are returned too (``"xdot"``).
+    """
     ctx = system.CreateDefaultContext()
-    ad = not isinstance(system, (LoopClosure, MuTipEstimator, PassivityController))
+    ad = not isinstance(system, (LoopClosure, MuTipEstimator, PassivityController, FlexibleModes))
+    if state is not None:
+        ctx.SetContinuousState(np.array([AutoDiffXd(x) for x in state]) if ad else state)
     for name, value in inputs.items():
         v = np.array([AutoDiffXd(x) for x in value]) if ad else value
         system.GetInputPort(name).FixValue(ctx, v)
@@ -42,15 +48,29 @@ def _outputs(system, inputs):
         port = system.get_output_port(i)
         y = port.Eval(ctx)
         out[port.get_name()] = np.array([v.value() for v in y]) if ad else np.array(y)
+    if state is not None:
+        xdot = system.EvalTimeDerivatives(ctx).CopyToVector()
+        out["xdot"] = np.array([v.value() for v in xdot]) if ad else xdot
     return out
 
 
-def _agree(system, inputs):
-    f, a = _outputs(system, inputs), _outputs(system.ToAutoDiffXd(), inputs)
+def _agree(system, inputs, state=None):
+    f, a = _outputs(system, inputs, state), _outputs(system.ToAutoDiffXd(), inputs, state)
     assert f.keys() == a.keys()
     for name in f:
         scale = max(1.0, float(np.abs(a[name]).max()))
         assert np.abs(f[name] - a[name]).max() <= TOL * scale, (name, f[name], a[name])
+
+
+def test_flexible_modes_compiled_path_equals_the_reference(rig):
+    """Encoder readings theta, theta_dot and the rates of eq. (46), with 1 % damping."""
+    fm = FlexibleModes(rig, "reference", None, 0.01)
+    rng = np.random.default_rng(10)
+    theta0 = K.rigid_inverse_kinematics(rig, rig.reference_pose)
+    for _ in range(5):
+        x = np.concatenate([rng.normal(0, 1e-3, rig.n_e), rng.normal(0, 0.1, rig.n_e)])
+        _agree(fm, {"tau": rng.normal(0, 5.0, 6), "theta_rigid": theta0 + rng.normal(0, 0.2, 6),
+                    "theta_dot_rigid": rng.normal(0, 1.0, 6)}, x)
 
 
 def test_loop_closure_compiled_tree_equals_the_multibody_plant(rig):
