@@ -12,8 +12,10 @@ BROWSER_DEPS ?= 1
 setup: $(STAMP)
 
 # Create the venv with a Python 3.12 from scripts/find_python.sh (honours
-# $$PYTHON), then install the package editable with its test extra. The stamp
-# makes this rerun only when pyproject.toml changes.
+# $$PYTHON), then install the package editable with its test extra, and
+# compile the simulation kernels into numba's cache (drake-flexloop compile,
+# a minute or two once), so that no run pays for it. The stamp makes this
+# rerun only when pyproject.toml changes.
 $(STAMP): pyproject.toml
 	@if [ ! -x $(VENV)/bin/python ]; then \
 	    py=$$(bash scripts/find_python.sh) || exit 1; \
@@ -21,6 +23,7 @@ $(STAMP): pyproject.toml
 	    "$$py" -m venv $(VENV) || exit 1; \
 	fi
 	$(VENV)/bin/python -m pip install -e '.[test]'
+	$(VENV)/bin/drake-flexloop compile
 	touch $@
 
 # The main job: the paper's x-translation (C1 = 0.5) with its figures, then

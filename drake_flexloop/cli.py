@@ -1316,7 +1316,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     # With --json, stdout carries the JSON object only: anything the library prints goes to stderr.
     quiet = contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext()
     with quiet:
-        built = _run(args.scenario, lambda: simulation.build_scenario(sc))
+        built = _run(args.scenario, lambda: simulation.build_scenario(sc), pose=_initial_pose_field(sc))
         result = _run(args.scenario, lambda: simulation.run_scenario(sc, progress=True, built=built),
                   pose=_initial_pose_field(sc))
         summary = dict(result.summary)
@@ -1788,7 +1788,7 @@ def cmd_animate(args: argparse.Namespace) -> int:
     _scenario_basis(args, sc)
     out = Path("build") / sc.name / "animation.html" if args.out is None else args.out
     check_out_file(out)
-    built = _run(args.scenario, lambda: simulation.build_scenario(sc))
+    built = _run(args.scenario, lambda: simulation.build_scenario(sc), pose=_initial_pose_field(sc))
     result = _run(args.scenario, lambda: simulation.run_scenario(sc, progress=True, built=built),
                   pose=_initial_pose_field(sc))
     with _writing(out), FileBatch(out.parent) as batch:
@@ -1817,6 +1817,36 @@ class _VersionAction(argparse.Action):
         parser.exit(0)
 
 
+def _add_compile_parser(sub) -> None:
+    p = sub.add_parser(
+        "compile",
+        help="compile the simulation kernels into numba's cache (once per install; make setup runs it)",
+        description=(
+            "Builds the x-translation on the design and the truth plant, with ideal and with sampled sensors, "
+            "and runs each for two sample periods: every compiled kernel of the closed loop and of the truth "
+            "plant's stepper is compiled and written to numba's on-disk cache. Later runs load them in a "
+            "fraction of a second, and report that time as compile_time_s, apart from wall_time_s."
+        ),
+    )
+    p.set_defaults(func=cmd_compile)
+
+
+def cmd_compile(args: argparse.Namespace) -> int:
+    """``compile``: build (and so warm up, :func:`~drake_flexloop.experiments.simulation.warm_up`) four diagrams."""
+    from drake_flexloop.experiments.simulation import apply_overrides, build_scenario
+
+    base = _load_scenario("x_translation_c050")
+    t0 = time.perf_counter()
+    for plant in ("design", "truth"):
+        for sensors in ("ideal", "sampled"):
+            t1 = time.perf_counter()
+            built = build_scenario(apply_overrides(base, plant=plant, sensors=sensors))
+            print(f"{PROG} compile: {plant} plant, {sensors} sensors: {time.perf_counter() - t1:.1f} s "
+                  f"(kernels {built.compile_time_s:.1f} s)", flush=True)
+    print(f"{PROG} compile: done in {time.perf_counter() - t0:.1f} s")
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``drake-flexloop`` argument parser with every subcommand; usage errors are one stderr line."""
     parser = argparse.ArgumentParser(
@@ -1836,6 +1866,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_passivity_maps_parser(sub)
     _add_realism_parser(sub)
     _add_compare_parser(sub)
+    _add_compile_parser(sub)
     _one_line_usage_errors(parser, None)
     for name, p in sub.choices.items():
         _one_line_usage_errors(p, name)

@@ -37,6 +37,8 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import EventStatus
 
+from drake_flexloop.model.dynamics_kernel import _njit
+
 __all__ = ["GuardConfig", "SimulationFailedError", "SimulationDiverged", "RunMonitor", "Progress"]
 
 #: Energy slack in J added to the energy bound (a rig at rest has E = 0).
@@ -126,6 +128,26 @@ class Progress:
             self.stream.flush()
 
 
+@_njit
+def _largest_tip_fraction(q_e, tips, inv_lengths):
+    """(k, |v_k(l)| / l_k) of the link whose tip deflection is the largest fraction of its length.
+
+    ``q_e`` (4N) in link order B1, B2, B4, B5; ``tips`` (4, N) the shape functions' tip values.
+    """
+    N = tips.shape[1]
+    best_k, best = 0, -1.0
+    for k in range(4):
+        v = 0.0
+        for i in range(N):
+            v += q_e[k * N + i] * tips[k, i]
+        f = abs(v) * inv_lengths[k]
+        if f > best or f != f:  # a NaN wins, and trips the guard
+            best_k, best = k, f
+            if f != f:
+                break
+    return best_k, best
+
+
 class RunMonitor:
     """The Simulator monitor of a run: divergence guard, per-step maxima and progress.
 
@@ -143,7 +165,7 @@ class RunMonitor:
         self.plant = plant
         self.config = config
         self.progress = progress
-        self._tips = np.stack([bas.tip_values() for bas in rig.bases]) if rig.N else np.zeros((4, 0))
+        self._tips = np.ascontiguousarray(np.stack([bas.tip_values() for bas in rig.bases])) if rig.N else np.zeros((4, 0))
         self._N = rig.N
         self._lengths = np.array([bas.length for bas in rig.bases]) if rig.N else np.ones(4)
         self._inv_lengths = 1.0 / self._lengths
@@ -185,10 +207,7 @@ class RunMonitor:
         if not math.isfinite(float(x @ x)):  # NaN or inf anywhere (or an overflowing state)
             return self._trip(t, "a plant state", float("nan"), 0.0, field="the state must stay finite")
         if self._N:
-            q_e = self._q_e.Eval(pc)
-            frac = np.abs((q_e.reshape(4, self._N) * self._tips).sum(axis=1)) * self._inv_lengths
-            k = int(frac.argmax())
-            f = float(frac[k])
+            k, f = _largest_tip_fraction(self._q_e.Eval(pc), self._tips, self._inv_lengths)
             if f > self.max_tip_deflection_fraction:
                 self.max_tip_deflection_fraction = f
             v = f * float(self._lengths[k])

@@ -40,7 +40,7 @@ from drake_flexloop.control.trajectories import circle_trajectory, line_trajecto
 
 __all__ = ["BuiltScenario", "SimulationResult", "build_scenario", "run_scenario", "apply_overrides", "check_fixed_step",
            "paper_controller", "SimulationDiverged", "SimulationFailedError", "check_cost", "manoeuvre_of",
-           "uses_discrete_plant", "check_plant_stepper"]
+           "uses_discrete_plant", "check_plant_stepper", "warm_up"]
 
 
 @dataclass
@@ -60,6 +60,7 @@ class BuiltScenario:
     hold: object | None = None
     loggers: dict = field(default_factory=dict)
     build_time_s: float = 0.0
+    compile_time_s: float = 0.0
 
 
 @dataclass
@@ -353,8 +354,35 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None) -> 
         loggers[name] = LogVectorOutput(plant.GetOutputPort(name), b, period)
     diagram = b.Build()
     diagram.set_name(sc.name)
-    return BuiltScenario(sc, rig, diagram, plant, ctl, estimator, sensors, source, torque_source,
-                         manoeuvre, built_hold, loggers, time.perf_counter() - t0)
+    built = BuiltScenario(sc, rig, diagram, plant, ctl, estimator, sensors, source, torque_source,
+                          manoeuvre, built_hold, loggers, time.perf_counter() - t0)
+    t1 = time.perf_counter()
+    warm_up(built)
+    built.compile_time_s = time.perf_counter() - t1
+    return built
+
+
+def warm_up(built: BuiltScenario) -> None:
+    """Compile (or load from numba's on-disk cache) every compiled kernel the run will call, before it starts.
+
+    Simulates two sample periods (2 ms) on a context of its own from the
+    start pose, under the scenario's integrator and the divergence guard:
+    every continuous, sampled and monitoring path of the run is called. The first run after an install compiles the
+    kernels (seconds); later runs load them from the cache (a fraction of a
+    second). :func:`build_scenario` calls it and reports its time as
+    ``compile_time_s``, apart from the simulation's ``wall_time_s``.
+    """
+    d, sc = built.diagram, built.scenario
+    sim = Simulator(d)
+    ApplySimulatorConfig(sc.integrator.simulator_config(), sim)
+    ctx = sim.get_mutable_context()
+    built.plant.set_initial_pose(ctx, _initial_pose(sc, built))
+    monitor = RunMonitor(built.plant, built.rig, sc.guard)
+    monitor.start(ctx)
+    sim.set_monitor(monitor)
+    sim.Initialize()
+    # two sample periods: the sensors' periodic sample, the torque hold, the discrete plant's step
+    sim.AdvanceTo(min(sc.duration, 2.0 * float(built.rig.params.sensors.sample_period)))
 
 
 def _initial_pose(sc: Scenario, built: BuiltScenario):
@@ -373,7 +401,9 @@ def run_scenario(sc: Scenario, *, progress=False, built: BuiltScenario | None = 
     the payload mass centre against rho_d), ``rms_error_phi_rad`` /
     ``max_error_phi_rad``, ``max_tip_deflection_m`` (largest |v(l)| of any
     link), ``closure_error_max_m``, ``wall_time_s``, ``sim_time_s``,
-    ``realtime_factor`` and ``build_time_s``; and, if the scenario lists
+    ``realtime_factor``, ``build_time_s`` (building the diagram) and
+    ``compile_time_s`` (:func:`warm_up`: compiling or loading the kernels,
+    outside ``wall_time_s``); and, if the scenario lists
     ``sample_times``, ``samples`` with ``t`` and ``rho`` ([x, y, phi] per
     time). A torque pulse is integrated up to its switch times and restarted
     there, never stepped across.
@@ -468,6 +498,7 @@ def run_scenario(sc: Scenario, *, progress=False, built: BuiltScenario | None = 
         signals["tau"][0] = tau0  # the torque applied from t = 0 (logged before the hold was set)
     signals["tip_deflection"] = _tip_deflections(rig, signals["q_e"])
     summary = _summary(sc, signals, wall, built.build_time_s)
+    summary["compile_time_s"] = float(built.compile_time_s)
     # maxima over every step, not only the logged samples
     summary["max_tip_deflection_m"] = max(summary["max_tip_deflection_m"], monitor.max_tip_deflection_m)
     summary["closure_error_max_m"] = max(summary["closure_error_max_m"], monitor.max_closure_error_m)

@@ -23,7 +23,7 @@ import math
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import Demultiplexer, LinearSystem
+from pydrake.systems.primitives import Demultiplexer, LinearSystem, PassThrough
 
 from drake_flexloop.model.params import Sensors
 from drake_flexloop.model.rig import Rig
@@ -98,7 +98,10 @@ class GaugeFilter(Diagram):
         lin = b.AddNamedSystem("amplifiers", LinearSystem(self._Af, self._Bf, C, D))
         split = b.AddNamedSystem("split", Demultiplexer([N_GAUGES, N_GAUGES]))
         b.Connect(lin.get_output_port(), split.get_input_port())
-        b.ExportInput(lin.get_input_port(), "q_e")
+        if n_q:
+            b.ExportInput(lin.get_input_port(), "q_e")
+        else:  # a rigid rig: no elastic coordinates, strains stay zero; the port stays, of size 0
+            b.ExportInput(b.AddNamedSystem("no_q_e", PassThrough(0)).get_input_port(), "q_e")
         b.ExportOutput(split.get_output_port(0), "strain")
         b.ExportOutput(split.get_output_port(1), "strain_rate")
         b.BuildInto(self)

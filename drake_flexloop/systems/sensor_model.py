@@ -43,10 +43,13 @@ import math
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.systems.framework import BasicVector_, Diagram, DiagramBuilder, LeafSystem_
-from pydrake.systems.primitives import MatrixGain, PassThrough
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import (BasicVector_, Diagram, DiagramBuilder, LeafSystem_, NumericParameterIndex,
+                                       ValueProducer)
+from pydrake.systems.primitives import ConstantVectorSource, MatrixGain, PassThrough
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from drake_flexloop.model.dynamics_kernel import _njit
 from drake_flexloop.model.params import Sensors
 from drake_flexloop.model.rig import Rig
 
@@ -109,6 +112,60 @@ def rate_filter_coefficient(cutoff_hz, period_s: float) -> float | None:
     """a = exp(-2 pi f T) of the sampled first-order low-pass r_k = a r_{k-1} + (1 - a) d_k on a differenced
     rate (docs/model.md section 18), cutoff f in Hz, sample period T in s; None for no filter (cutoff None)."""
     return None if cutoff_hz is None else math.exp(-2.0 * math.pi * float(cutoff_hz) * float(period_s))
+
+
+@_njit
+def _sensor_update(x, theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate,
+                   period, out):
+    """One sample of the float SensorModel into ``out`` (its discrete state): see SensorModel._update.
+
+    The same operations in the same order as the reference path (``np.round`` is round-half-even, as
+    ``np.rint`` here), so both give the same bits.
+    """
+    for i in range(6):
+        out[12 + i] = x[i]
+        out[18 + i] = x[6 + i]
+        out[i] = np.rint(theta[i] / delta) * delta
+        e = strain[i]
+        if std > 0.0:
+            e = e + std * w[i]
+        if adc_step > 0.0:
+            e = np.rint(min(max(e, -adc_full), adc_full) / adc_step) * adc_step
+        out[6 + i] = e
+    if rate_a >= 0.0:
+        for i in range(6):
+            out[i_rate + i] = rate_a * x[i_rate + i] + (1.0 - rate_a) * (out[i] - x[i]) / period
+    if srate_a >= 0.0:
+        for i in range(6):
+            out[i_srate + i] = srate_a * x[i_srate + i] + (1.0 - srate_a) * (out[6 + i] - x[6 + i]) / period
+
+
+class _NoiseSource:
+    """The float SensorModel's Philox generator, held in a cache entry keyed on the seed parameter.
+
+    Each sample resets its counter to the sample's (module docstring, "Randomness"): the draw is a
+    function of (seed, k) alone, the same numbers a fresh ``Philox(key=seed, counter=...)`` gives,
+    without building a generator per sample (30 us).
+    """
+
+    def __init__(self, seed: int = 0):
+        self.bits = np.random.Philox(key=seed)
+        self.key = self.bits.state["state"]["key"].copy()
+        self.generator = np.random.Generator(self.bits)
+
+    def standard_normal(self, k: int) -> np.ndarray:
+        counter = np.zeros(4, dtype=np.uint64)
+        counter[_SAMPLE_COUNTER_WORD] = k % 2**64
+        self.bits.state = {"bit_generator": "Philox", "state": {"counter": counter, "key": self.key},
+                           "buffer": np.zeros(4, dtype=np.uint64), "buffer_pos": 4, "has_uint32": 0, "uinteger": 0}
+        return self.generator.standard_normal(N_GAUGES)
+
+    def __deepcopy__(self, memo):
+        out = _NoiseSource.__new__(_NoiseSource)
+        out.bits = np.random.Philox(key=0)
+        out.key = self.key.copy()
+        out.generator = np.random.Generator(out.bits)
+        return out
 
 
 @TemplateSystem.define("SensorModel_", T_list=[float, AutoDiffXd])
@@ -216,6 +273,18 @@ def SensorModel_(T):
                 self._q_e_port = self.DeclareVectorInputPort("q_e", rig.n_e)
             self.DeclareDiscreteState(self._i_srate + (0 if self._srate_a is None else 6))
             self._seed_index = self.DeclareNumericParameter(BasicVector_[T]([float(self._default_seed)]))
+            if self._float:
+                self._noise_cache = self.DeclareCacheEntry(
+                    "strain-noise generator",
+                    ValueProducer(allocate=lambda: AbstractValue.Make(_NoiseSource()), calc=self._CalcNoiseSource),
+                    prerequisites_of_calc={self.numeric_parameter_ticket(NumericParameterIndex(self._seed_index))},
+                )
+                self._kernel_args = (self._std, self._delta, 0.0 if self._adc is None else self._adc[0],
+                                     0.0 if self._adc is None else self._adc[1],
+                                     -1.0 if self._rate_a is None else self._rate_a,
+                                     -1.0 if self._srate_a is None else self._srate_a, self._i_rate, self._i_srate,
+                                     self._period)
+                self._zero_noise = np.zeros(N_GAUGES)
             self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
             self.DeclarePeriodicDiscreteUpdateEvent(period, period, self._update)
             xd = {self.xd_ticket()}
@@ -264,9 +333,14 @@ def SensorModel_(T):
 
         # -- sampling -------------------------------------------------------
 
+        def _CalcNoiseSource(self, context, value):
+            value.set_value(_NoiseSource(self.get_seed(context)))
+
         def _standard_normal(self, context) -> np.ndarray:
             """w_k (6,): standard normals of the sample at the context's time."""
             k = round(float(context.get_time() if self._float else context.get_time().value()) / self._period)
+            if self._float:
+                return self._noise_cache.Eval(context).standard_normal(k)
             counter = [0, 0, 0, 0]
             counter[_SAMPLE_COUNTER_WORD] = k % 2**64
             bits = np.random.Philox(key=self.get_seed(context), counter=counter)
@@ -312,6 +386,14 @@ def SensorModel_(T):
 
         def _update(self, context, discrete_state):
             x = context.get_discrete_state_vector().value()
+            if self._float:  # one compiled call, the same arithmetic as below
+                q_e = self._q_e_port.Eval(context)
+                strain = q_e if self._strain_input else self._S @ q_e
+                w = self._standard_normal(context) if self._std > 0.0 else self._zero_noise
+                out = np.empty(x.shape[0])
+                _sensor_update(x, self._theta_port.Eval(context), strain, w, *self._kernel_args, out)
+                discrete_state.set_value(out)
+                return
             previous = x[: 2 * N_GAUGES]
             sample = self._sample(context)
             parts = [sample, previous]
@@ -375,9 +457,14 @@ class IdealSensors(Diagram):
             b.ExportInput(system.get_input_port(), name)
             b.ExportOutput(system.get_output_port(), name)
         for src, name in (("q_e", "strain"), ("q_e_dot", "strain_rate")):
-            gain = b.AddNamedSystem(f"{name}_gain", MatrixGain(self._S))
-            b.ExportInput(gain.get_input_port(), src)
-            b.ExportOutput(gain.get_output_port(), name)
+            if self._S.shape[1]:
+                gain = b.AddNamedSystem(f"{name}_gain", MatrixGain(self._S))
+                b.ExportInput(gain.get_input_port(), src)
+                b.ExportOutput(gain.get_output_port(), name)
+            else:  # a rigid rig: the inputs have size 0 and the strains are zero
+                b.ExportInput(b.AddNamedSystem(f"no_{src}", PassThrough(0)).get_input_port(), src)
+                b.ExportOutput(b.AddNamedSystem(f"{name}_zero", ConstantVectorSource(np.zeros(N_GAUGES)))
+                               .get_output_port(), name)
         b.BuildInto(self)
 
     @property

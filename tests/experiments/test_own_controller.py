@@ -24,7 +24,7 @@ from drake_flexloop.systems.assembly import add_plant
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 #: Summary entries that measure the machine, not the run.
-TIMING_KEYS = {"wall_time_s", "realtime_factor", "build_time_s"}
+TIMING_KEYS = {"wall_time_s", "realtime_factor", "build_time_s", "compile_time_s"}
 
 
 @pytest.fixture(scope="module")

@@ -152,7 +152,7 @@ def _same_run(a, b):
     assert set(a.signals) == set(b.signals)
     for name in a.signals:
         assert np.array_equal(a.signals[name], b.signals[name]), name
-    skip = {"wall_time_s", "realtime_factor", "build_time_s"}
+    skip = {"wall_time_s", "realtime_factor", "build_time_s", "compile_time_s"}
     sa = {k: v for k, v in a.summary.items() if k not in skip}
     sb = {k: v for k, v in b.summary.items() if k not in skip}
     assert sa == sb
