@@ -725,18 +725,23 @@ def modal_rates(G, tau, x, Mh_inv, Minv_K, Minv_D, out):
     return out
 
 
+@_njit
+def _closure_force_kernel(M, Cv, J, Jdv, g, v, tau, alpha):
+    """J^T lambda of :func:`closure_force`, all of it in one compiled call."""
+    _, lam = _lilly_orin_kernel(M, tau - Cv, J, Jdv, g, J @ v, alpha)
+    return J.T @ lam
+
+
 def closure_force(M, Cv, J, Jdv, g, v, tau, alpha: float):
     """Lilly-Orin loop-closure generalised force J^T lambda (eqs. 10-12) with Baumgarte rate alpha.
 
     ``lambda = -(J M^-1 J^T)^-1 (J M^-1 (tau - C v) + Jdot v + 2 alpha J v + alpha^2 g)``
-    for a 3-row constraint Jacobian J (float, compiled; :func:`_lilly_orin_kernel`).
+    for a 3-row constraint Jacobian J (float, compiled; :func:`_lilly_orin_kernel`). Float arrays;
+    contiguous ones are used as they are.
     """
-    J = np.ascontiguousarray(J)
-    f = np.ascontiguousarray(tau - Cv)
-    gdot = J @ np.ascontiguousarray(v)
-    _, lam = _lilly_orin_kernel(np.ascontiguousarray(M), f, J, np.ascontiguousarray(Jdv), np.ascontiguousarray(g),
-                                gdot, float(alpha))
-    return J.T @ lam
+    c = np.ascontiguousarray
+    return _closure_force_kernel(c(M, dtype=float), c(Cv, dtype=float), c(J, dtype=float), c(Jdv, dtype=float),
+                                 c(g, dtype=float), c(v, dtype=float), c(tau, dtype=float), float(alpha))
 
 
 @_njit

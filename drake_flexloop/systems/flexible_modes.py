@@ -21,6 +21,7 @@ from drake_flexloop.model.kinematics import arm_jacobians, arm_kinematics
 from drake_flexloop.model.modal import modal_analysis, structural_damping, structural_damping_matrix
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.model.scalar_math import solve
+from drake_flexloop.systems.port_values import vector_value
 
 __all__ = ["FlexibleModes_", "FlexibleModes", "MASS_MATRIX_OPTIONS"]
 
@@ -138,8 +139,8 @@ def FlexibleModes_(T):
         def _CalcJoints(self, context, value):
             j = value.get_mutable_value()
             j.x[:] = context.get_continuous_state_vector().get_value()
-            flexible_modes_joints(self._geometry, self._tips, self._theta_port.Eval(context),
-                                  self._theta_dot_port.Eval(context), j.x, j.G, j.joints)
+            flexible_modes_joints(self._geometry, self._tips, vector_value(self._theta_port, context),
+                                  vector_value(self._theta_dot_port, context), j.x, j.G, j.joints)
 
         def _CalcThetaFast(self, context, output):
             output.SetFromVector(self._joints_cache.Eval(context).joints[:6])
@@ -203,7 +204,7 @@ def FlexibleModes_(T):
             if self._fast:
                 j = self._joints_cache.Eval(context)
                 derivatives.get_mutable_vector().SetFromVector(
-                    modal_rates(j.G, self._tau_port.Eval(context), j.x, self._Mh_inv, self._Minv_K, self._Minv_D,
+                    modal_rates(j.G, vector_value(self._tau_port, context), j.x, self._Mh_inv, self._Minv_K, self._Minv_D,
                                 j.rates))
                 return
             x = self._x(context)

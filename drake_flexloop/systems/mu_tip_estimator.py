@@ -45,6 +45,7 @@ from drake_flexloop.model.kinematics import arm1_pose_rigid, arm2_pose_from_tips
 from drake_flexloop.model.kinematics_kernel import arm_geometry
 from drake_flexloop.model.params import Sensors, check_C1, check_mu
 from drake_flexloop.model.rig import Rig
+from drake_flexloop.systems.port_values import vector_value
 from drake_flexloop.systems.sensor_model import N_GAUGES
 
 __all__ = [
@@ -203,13 +204,13 @@ def MuTipEstimator_(T):
         def _CalcPosesCompiled(self, context, value):
             """Floats: [rho, rho_mu] and the Jacobians, by the compiled twin of :meth:`_CalcPoses`."""
             v = value.get_mutable_value()
-            mu_tip_poses(self._geometry, self._T_tip, self._mu, self._C1, self._theta_port.Eval(context),
-                         self._strain_port.Eval(context), v.out, v.jac)
+            mu_tip_poses(self._geometry, self._T_tip, self._mu, self._C1, vector_value(self._theta_port, context),
+                         vector_value(self._strain_port, context), v.out, v.jac)
 
         def _CalcRatesCompiled(self, context, value):
             """Floats: [rho_dot, rho_mu_dot], by the compiled twin of :meth:`_CalcRates`."""
             mu_tip_rates(self._T_tip, self._mu, self._C1, self._pose_cache.Eval(context).jac,
-                         self._theta_dot_port.Eval(context), self._strain_rate_port.Eval(context),
+                         vector_value(self._theta_dot_port, context), vector_value(self._strain_rate_port, context),
                          value.get_mutable_value().out)
 
         @staticmethod

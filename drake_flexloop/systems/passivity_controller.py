@@ -43,6 +43,7 @@ from drake_flexloop.model.kinematics_kernel import arm_geometry
 from drake_flexloop.model.params import ControllerParams, check_C1, check_mu
 from drake_flexloop.model.rig import Rig, build_rig
 from drake_flexloop.model.scalar_math import wrap_angle
+from drake_flexloop.systems.port_values import vector_value
 from drake_flexloop.model.task_space import task_space_model
 
 __all__ = [
@@ -283,10 +284,11 @@ def PassivityController_(T):
 
         def _compiled_law(self, context) -> np.ndarray:
             """[tau_hat, tau] (9) by the compiled twin of tau_hat_of and torques_of (floats, paper feedforward)."""
+            v = vector_value
             return paper_law(self._geometry, self._M_P, self._Lambda, self._K_d, self._C1,
-                             self._rho_mu_port.Eval(context), self._rho_mu_dot_port.Eval(context),
-                             self._rho_d_port.Eval(context), self._rhodot_d_port.Eval(context),
-                             self._rhoddot_d_port.Eval(context), self._theta_port.Eval(context), np.empty(9))
+                             v(self._rho_mu_port, context), v(self._rho_mu_dot_port, context),
+                             v(self._rho_d_port, context), v(self._rhodot_d_port, context),
+                             v(self._rhoddot_d_port, context), v(self._theta_port, context), np.empty(9))
 
         def CalcTauHat(self, context, output: BasicVector_[T]):
             if self._compiled:

@@ -43,6 +43,7 @@ from drake_flexloop.model.params import effective_b5_stator
 from drake_flexloop.model.rigid_tree_kernel import rigid_tree_terms
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.model.scalar_math import atan2, inv, wrap_angle
+from drake_flexloop.systems.port_values import vector_value
 
 __all__ = [
     "lumped_body_inertias",
@@ -239,9 +240,8 @@ def LoopClosure_(T):
 
         def _CalcTreeTerms(self, context, value):
             terms = value.get_mutable_value()
-            x = self._state_port.Eval(context)
-            terms.J = rigid_tree_terms(x, self._geometry, terms.M, terms.v)[2]
-            terms.x = x
+            terms.x[:] = vector_value(self._state_port, context)
+            terms.J = rigid_tree_terms(terms.x, self._geometry, terms.M, terms.v)[2]
 
         def CalcKineticEnergy(self, context, output: BasicVector_[T]):
             """1/2 v^T M v of the cut rigid tree (motor inertias included), J."""
@@ -271,12 +271,12 @@ def LoopClosure_(T):
             output.SetFromVector(np.array([p[0], p[1], wrap_angle(ang - np.pi)]))
 
         def CalcGeneralizedForce(self, context, output: BasicVector_[T]):
-            tau = self._tau_port.Eval(context)
             if self._float:
                 t = self._terms_cache.Eval(context)
-                output.SetFromVector(closure_force(t.M, t.v[0:6], t.J, t.v[6:9], t.v[9:12], t.x[6:12], tau,
-                                                   self._alpha))
+                output.SetFromVector(closure_force(t.M, t.v[0:6], t.J, t.v[6:9], t.v[9:12], t.x[6:12],
+                                                   vector_value(self._tau_port, context), self._alpha))
                 return
+            tau = self._tau_port.Eval(context)
             M, Cv, J, Jdv, g, v = self._terms_cache.Eval(context)
             # AutoDiffXd: the numpy reference of eqs. (10)-(12)
             Minv = inv(M)

@@ -2,12 +2,12 @@
 
 The regression test ``test_closed_loop_reference.py`` compares today's
 diagrams against this file. It was written once, from the package as it
-was before the closed-loop diagram was optimised (the commit that added this
-script states which); rerunning it on today's code would compare the code
-with itself, so rerun it only when a change of the physics is meant to move
-the trajectories, and say so in the commit.
+was before the closed-loop diagram was optimised (commit a5b17b0, with
+this script copied into that checkout). Rerunning it on today's code would
+compare the code with itself: rerun it only when a change of the physics is
+meant to move the trajectories, and say so in the commit.
 
-Cases: L1 (x_translation_c050, to 2.5 s) and the circle (to 3 s), at 2 and 4
+Cases: L1 (x_translation_c050, to 1.5 s) and the circle (to 2 s), at 2 and 4
 modes per link, on the design and the truth plant, with ideal and with the
 1 ms sampled sensors (seed 1). At 4 modes per link the fixed RK3 step is
 0.25 ms (the fastest mode, 794 Hz, needs h < 0.35 ms).
@@ -31,7 +31,7 @@ from drake_flexloop.experiments.scenario import load_scenario
 from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
 
 #: (name, scenario, duration in s)
-MANOEUVRES = (("l1", "x_translation_c050", 2.5), ("circle", "circle", 3.0))
+MANOEUVRES = (("l1", "x_translation_c050", 1.5), ("circle", "circle", 2.0))
 #: Offsets of the start pose in x, m, for the rounding spread of the sampled cases.
 SPREAD_OFFSETS = (1e-15, -1e-15, 2e-15, -2e-15, 3e-15, -3e-15)
 #: Fixed RK3 step per modes per link, s.

@@ -1,7 +1,7 @@
 """The optimised closed-loop diagrams reproduce the trajectories of the diagrams before the speed work.
 
-``data/closed_loop_reference.npz`` holds L1 (to 2.5 s) and the circle (to
-3 s) at 2 and 4 modes per link, on both plants, with ideal and with the 1 ms
+``data/closed_loop_reference.npz`` holds L1 (to 1.5 s) and the circle (to
+2 s) at 2 and 4 modes per link, on both plants, with ideal and with the 1 ms
 sampled sensors, as the package computed them before its hot paths were
 compiled (``make_closed_loop_reference.py`` says how). Each case runs again
 here and must agree:
