@@ -25,7 +25,7 @@ import numpy as np
 from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
 from drake_flexloop.experiments.scenario import load_scenario
 
-TARGET_RTF = {"ideal": 10.0, "sampled": 1.0}
+TARGET_RTF = {"ideal": 10.0, "sampled": 5.0}
 
 
 def _run(sc, repeats=3):

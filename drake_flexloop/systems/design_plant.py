@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
-from pydrake.systems.primitives import Adder, ConstantVectorSource, Multiplexer
+from pydrake.systems.primitives import Adder, ConstantVectorSource, Demultiplexer, Multiplexer
 
 from drake_flexloop.model.kinematics import rigid_inverse_kinematics
 from drake_flexloop.model.rig import Rig
@@ -61,8 +61,13 @@ class DesignPlant(Diagram):
             b.ConnectInput("tau", fm.GetInputPort("tau"))
             b.Connect(rl.GetOutputPort("theta_rigid"), fm.GetInputPort("theta_rigid"))
             b.Connect(rl.GetOutputPort("theta_dot_rigid"), fm.GetInputPort("theta_dot_rigid"))
-            for name in ("theta", "theta_dot", "q_e", "q_e_dot"):
+            for name in ("theta", "theta_dot"):
                 b.ExportOutput(fm.GetOutputPort(name), name)
+            # q_e and its rate split off the modes' state port by Drake's Demultiplexer: no Python call per stage
+            split = b.AddNamedSystem("modal_state", Demultiplexer([rig.n_e, rig.n_e]))
+            b.Connect(fm.GetOutputPort("state"), split.get_input_port())
+            b.ExportOutput(split.get_output_port(0), "q_e")
+            b.ExportOutput(split.get_output_port(1), "q_e_dot")
             mux = b.AddSystem(Multiplexer([12, 2 * rig.n_e]))
             b.Connect(rl.GetOutputPort("state"), mux.get_input_port(0))
             b.Connect(fm.GetOutputPort("state"), mux.get_input_port(1))

@@ -13,7 +13,7 @@ from __future__ import annotations
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
-from pydrake.systems.framework import BasicVector_, LeafSystem_, ValueProducer
+from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from drake_flexloop.model.dynamics_kernel import flexible_modes_joints, flexible_modes_maps, modal_rates, tip_maps
@@ -93,7 +93,8 @@ def FlexibleModes_(T):
             xt = {self.xc_ticket()}
             self.DeclareVectorOutputPort("q_e", n_e, self.CalcQe, prerequisites_of_calc=xt)
             self.DeclareVectorOutputPort("q_e_dot", n_e, self.CalcQeDot, prerequisites_of_calc=xt)
-            self.DeclareVectorOutputPort("state", 2 * n_e, self.CalcState, prerequisites_of_calc=xt)
+            # the state port is Drake's own (no Python call per evaluation); the design plant reads q_e from it
+            self.DeclareStateOutputPort("state", ContinuousStateIndex(0))
             self._Mh = Mh
             self.DeclareVectorOutputPort("energy", 1, self.CalcEnergy, prerequisites_of_calc=xt)
             self._fast = T == float and mass_matrix == "reference"
@@ -180,9 +181,6 @@ def FlexibleModes_(T):
 
         def CalcQeDot(self, context, output: BasicVector_[T]):
             output.SetFromVector(self._x(context)[self._n_e:])
-
-        def CalcState(self, context, output: BasicVector_[T]):
-            output.SetFromVector(self._x(context))
 
         def CalcEnergy(self, context, output: BasicVector_[T]):
             """Modal energy 1/2 qdot_e^T Mhat_ee qdot_e + 1/2 q_e^T K_ee q_e of eq. (46), J."""
