@@ -157,3 +157,13 @@ def test_usage_error_is_argparse_exit_2(capsys):
     assert info.value.code == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and err.startswith("drake-flexloop modes: error: argument --rho")
+
+
+def test_compile_builds_the_four_diagrams(capsys):
+    """``compile`` warms the kernels of both plants with both sensor models and says how long each took."""
+    assert main(["compile"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    for plant in ("design", "truth"):
+        for sensors in ("ideal", "sampled"):
+            assert any(f"{plant} plant, {sensors} sensors:" in line and "kernels" in line for line in out), out
+    assert out[-1].startswith("drake-flexloop compile: done in")
