@@ -20,6 +20,10 @@ Three measurements, each a median of 5 on this machine:
    difference per system is what each Python block of a diagram costs per
    evaluation, whatever it computes.
 
+With 1., the design plant's whole state derivative in one compiled call
+(``rigid_tree_kernel.design_plant_rates``, the building block of the
+proposed compiled closed loop), timed beside the others.
+
 Also writes the top of a cProfile of L1 (design plant, ideal sensors), by
 cumulative time, to build/bench/closed_loop_profile.txt.
 
@@ -45,7 +49,7 @@ from pydrake.systems.primitives import PassThrough
 from drake_flexloop.experiments.scenario import load_scenario
 from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
 from drake_flexloop.model.dynamics_kernel import closure_force, flexible_modes_joints, modal_rates
-from drake_flexloop.model.rigid_tree_kernel import rigid_tree_terms
+from drake_flexloop.model.rigid_tree_kernel import design_plant_rates, rigid_tree_terms
 
 TARGET_RTF = {"ideal": 10.0, "sampled": 5.0}
 TARGET_EVAL_RATIO = 3.0
@@ -103,11 +107,19 @@ def evaluation_costs(repeats=5, n=2000):
         mctx.SetContinuousState(x_rigid)
         mbp.CalcTimeDerivatives(mctx, mderiv)
 
-    rows = {"diagram": [], "kernel": [], "multibody": []}
+    x_plant = np.concatenate([x_rigid, x_modal])
+    rates = np.empty_like(x_plant)
+
+    def fused():
+        design_plant_rates(x_plant, tau, geom, alpha, fm._geometry, fm._tips, fm._Mh_inv, fm._Minv_K, fm._Minv_D,
+                           rates)
+
+    rows = {"diagram": [], "kernel": [], "multibody": [], "fused_plant": []}
     for _ in range(repeats):
         rows["diagram"].append(_per_call_us(diagram, n))
         rows["kernel"].append(_per_call_us(kernel, 20 * n))
         rows["multibody"].append(_per_call_us(multibody, 5 * n))
+        rows["fused_plant"].append(_per_call_us(fused, 20 * n))
     return {k: statistics.median(v) for k, v in rows.items()}
 
 
@@ -214,6 +226,8 @@ def main(argv=None):
     print(f"  whole diagram {costs['diagram']:.1f} us; compiled plant kernel {costs['kernel']:.1f} us "
           f"(+ MultibodyPlant forward dynamics {costs['multibody']:.1f} us); ratio {ratio:.1f} "
           f"(target <= {TARGET_EVAL_RATIO:g}: {'met' if ratio <= TARGET_EVAL_RATIO else 'MISSED'})")
+    print(f"  the design plant's whole derivative in one compiled call (design_plant_rates): "
+          f"{costs['fused_plant']:.1f} us; the diagram is {costs['diagram'] / costs['fused_plant']:.0f} times that")
     print(f"  one Python LeafSystem in the loop costs {floor:.1f} us per evaluation (pass-through, against C++)")
     print(f"{'scenario':20s}{'plant':8s}{'sensors':9s}{'wall s':>8s}{'RTF':>7s}{'target':>8s}{'evals':>8s}"
           f"{'compile s':>10s}")

@@ -33,9 +33,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_flexloop.model.dynamics_kernel import _njit, _wrap
+from drake_flexloop.model.dynamics_kernel import (_chol_solve, _cholesky, _closure_force_kernel, _flex_modes_joints,
+                                                  _modal_rates, _njit, _wrap)
 
-__all__ = ["rigid_tree_terms"]
+__all__ = ["rigid_tree_terms", "design_plant_rates"]
 
 
 @_njit
@@ -147,3 +148,42 @@ def rigid_tree_terms(x, geometry, out_M=None, out_v=None):
     v = np.empty(15) if out_v is None else out_v
     J = _rigid_tree_terms(np.ascontiguousarray(x, dtype=float), *geometry, M, v)
     return M, v[0:6], J, v[6:9], v[9:12], v[12:15]
+
+
+@_njit
+def _design_plant_rates(x, tau, j1, body_length, mass, com, inertia, rotor, j6, payload_com, alpha,
+                        fm_body_length, s_len, xP, LP, fj1, fj6, Psi1, Psi2, Mh_inv, Minv_K, Minv_D, out):
+    """d/dt of the design plant's state [theta, thetadot (cut tree, 12), q_e, qdot_e] into ``out``."""
+    M = np.empty((6, 6))
+    v = np.empty(15)
+    J = _rigid_tree_terms(x[:12], j1, body_length, mass, com, inertia, rotor, j6, payload_com, M, v)
+    thd = x[6:12]
+    lam_force = _closure_force_kernel(M, v[0:6], J, v[6:9], v[9:12], thd, tau, alpha)
+    rhs = np.empty((6, 1))
+    for i in range(6):
+        rhs[i, 0] = tau[i] - v[i] + lam_force[i]
+    thdd = _chol_solve(_cholesky(M), rhs)
+    n_e = Mh_inv.shape[0]
+    G = np.empty((n_e, 6))
+    joints = np.empty(12)
+    _flex_modes_joints(x[:6], thd, x[12:], fm_body_length, s_len, xP, LP, fj1, fj6, Psi1, Psi2, G, joints)
+    for i in range(6):
+        out[i] = thd[i]
+        out[6 + i] = thdd[i, 0]
+    _modal_rates(G, tau, x[12:], Mh_inv, Minv_K, Minv_D, out[12:])
+
+
+def design_plant_rates(x, tau, tree_geometry, alpha: float, modes_geometry, Psi, Mh_inv, Minv_K, Minv_D, out):
+    """The design plant's whole state derivative in one compiled call (float): fills ``out`` and returns it.
+
+    ``x = [theta, thetadot (12: the cut tree, rad, rad/s), q_e, qdot_e]``, ``tau`` (6, N m). The rigid
+    loop: ``thetaddot = M^-1 (tau - C v + J_c^T lambda)`` with the Lilly-Orin lambda of eqs. (10)-(12) and
+    Baumgarte rate ``alpha`` (what the MultibodyPlant plus LoopClosure integrate); the elastic part:
+    eq. (46) with the held ``Mh_inv`` = Mhat_ee^-1, ``Minv_K``, ``Minv_D``. ``tree_geometry`` is
+    :func:`rigid_tree_terms`' geometry, ``modes_geometry`` and ``Psi`` those of
+    :func:`~drake_flexloop.model.dynamics_kernel.flexible_modes_joints`. A building block of a compiled
+    closed loop (docs/design.md, "The closed loop's speed"); tested against the DesignPlant diagram.
+    """
+    _design_plant_rates(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(tau, dtype=float),
+                        *tree_geometry, float(alpha), *modes_geometry, Psi[0], Psi[1], Mh_inv, Minv_K, Minv_D, out)
+    return out

@@ -104,3 +104,38 @@ def test_controller_compiled_path_equals_the_reference(rig):
                   "rho_d": rig.reference_pose + rng.normal(0, 0.05, 3), "rhodot_d": rng.normal(0, 0.3, 3),
                   "rhoddot_d": rng.normal(0, 1.0, 3)}
         _agree(ctl, inputs)
+
+
+def test_design_plant_rates_in_one_call_equal_the_design_plant_diagram(rig):
+    """design_plant_rates (tree, closure force, Cholesky solve, eq. 46) = the DesignPlant diagram's derivatives.
+
+    The diagram solves for thetaddot with the MultibodyPlant's articulated-body algorithm, the kernel
+    with a Cholesky factor of the compiled M: the two differ by about cond(M) eps relative; the bound is
+    100 cond(M) eps of the derivative's scale.
+    """
+    from pydrake.systems.framework import DiagramBuilder
+
+    from drake_flexloop.model.rigid_tree_kernel import design_plant_rates, rigid_tree_terms
+    from drake_flexloop.systems.assembly import add_plant
+
+    b = DiagramBuilder()
+    plant = add_plant(b, rig, "design", damping_ratio=0.01)
+    b.ExportInput(plant.GetInputPort("tau"), "tau")
+    d = b.Build()
+    ctx = d.CreateDefaultContext()
+    lc, fm = plant.rigid_loop.loop_closure, plant.flexible_modes
+    rng = np.random.default_rng(14)
+    for _ in range(5):
+        plant.set_initial_pose(ctx, rig.reference_pose + rng.normal(0, 0.05, 3))
+        x = ctx.get_continuous_state_vector().CopyToVector()
+        x[6:12] += rng.normal(0, 1.0, 6)
+        x[12:] += rng.normal(0, 1e-3, x.size - 12)
+        ctx.SetContinuousState(x)
+        tau = rng.normal(0, 3.0, 6)
+        d.GetInputPort("tau").FixValue(ctx, tau)
+        ref = d.EvalTimeDerivatives(ctx).CopyToVector()
+        got = design_plant_rates(x, tau, lc._geometry, lc._alpha, fm._geometry, fm._tips, fm._Mh_inv,
+                                 fm._Minv_K, fm._Minv_D, np.empty_like(x))
+        M = rigid_tree_terms(x[:12], lc._geometry)[0]
+        bound = 100 * np.linalg.cond(M) * np.finfo(float).eps * np.abs(ref).max()
+        assert np.abs(got - ref).max() <= bound, (np.abs(got - ref).max(), bound)
