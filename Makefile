@@ -4,6 +4,8 @@
 VENV := .venv
 STAMP := $(VENV)/.installed
 PYTEST_ARGS ?=
+# pytest-xdist workers for `make test` (the suite takes about 10 min on one core, 5-6 on two).
+PYTEST_WORKERS ?= 2
 # BROWSER_DEPS=0 makes browser-deps (and so `make test`) install nothing.
 BROWSER_DEPS ?= 1
 
@@ -35,7 +37,7 @@ run: $(STAMP)
 # The tests install nothing: browser-deps brings the browser that
 # tests/plots/test_browser.py needs (which skips, saying why, without one).
 test: browser-deps $(STAMP)
-	$(VENV)/bin/python -m pytest $(PYTEST_ARGS)
+	$(VENV)/bin/python -m pytest -n $(PYTEST_WORKERS) $(PYTEST_ARGS)
 
 # Debian's chromium for tests/plots/test_browser.py: installed with apt-get
 # when no chromium is on PATH (and DRAKE_FLEXLOOP_BROWSER names no executable).

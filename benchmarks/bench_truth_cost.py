@@ -152,7 +152,7 @@ def physics_fingerprint(sc) -> str:
     the same fingerprint (so a reference survives a faster kernel); a change
     of the physics (or of the rig, the basis, N, the damping) changes it.
     """
-    rig = build_scenario(_continuous(sc)).rig
+    rig = build_scenario(_continuous(sc), warm=False).rig
     fd = FastDynamics(rig, baumgarte_rate=sc.baumgarte_rate)
     rng = np.random.default_rng(12345)
     q = np.zeros(rig.n)

@@ -16,10 +16,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_flexloop.model.dynamics_kernel import _njit, _wrap
-from drake_flexloop.model.kinematics_kernel import arm1_pose_rigid_into, arm2_pose_from_tips_into
+from drake_flexloop.model.dynamics_kernel import _njit, _wrap, check_shapes
+from drake_flexloop.model.kinematics_kernel import _arm1_pose_rigid_into, _arm2_pose_from_tips_into
 
-__all__ = ["mu_tip_poses", "mu_tip_rates", "paper_law"]
+__all__ = ["mu_tip_poses", "mu_tip_rates", "paper_law", "paper_tau_hat"]
 
 
 @_njit
@@ -29,14 +29,14 @@ def _mu_tip_poses(g, T_tip, mu, C1, theta, strain, out, jac):
     rho = np.empty(3)
     J2t = np.empty((3, 3))
     J2tip = np.empty((3, 4))
-    arm2_pose_from_tips_into(g, theta[3], theta[4], theta[5], tips[0], tips[1], tips[2], tips[3], rho, J2t, J2tip)
+    _arm2_pose_from_tips_into(g, theta[3], theta[4], theta[5], tips[0], tips[1], tips[2], tips[3], rho, J2t, J2tip)
     F1 = np.empty(3)
     J1t0 = np.empty((3, 3))
-    arm1_pose_rigid_into(g, theta[0], theta[1], theta[2], F1, J1t0)
+    _arm1_pose_rigid_into(g, theta[0], theta[1], theta[2], F1, J1t0)
     F2 = np.empty(3)
     J2t0 = np.empty((3, 3))
     J2tip0 = np.empty((3, 4))
-    arm2_pose_from_tips_into(g, theta[3], theta[4], theta[5], 0.0, 0.0, 0.0, 0.0, F2, J2t0, J2tip0)
+    _arm2_pose_from_tips_into(g, theta[3], theta[4], theta[5], 0.0, 0.0, 0.0, 0.0, F2, J2t0, J2tip0)
     w1 = (1.0 - mu) * C1
     w2 = (1.0 - mu) * (1.0 - C1)
     for i in range(3):
@@ -82,6 +82,8 @@ def mu_tip_poses(geometry, T_tip, mu: float, C1: float, theta, strain, out, jac)
     (4, 6) the gauge fit of
     :func:`~drake_flexloop.systems.mu_tip_estimator.tip_deflection_map`.
     """
+    check_shapes("mu_tip_poses", geometry=(geometry, (12,)), T_tip=(T_tip, (4, 6)), theta=(theta, (6,)),
+                 strain=(strain, (6,)), out=(out, (6,)), jac=(jac, (3, 13)))
     _mu_tip_poses(geometry, T_tip, mu, C1, theta, strain, out, jac)
     return out
 
@@ -94,24 +96,32 @@ def mu_tip_rates(T_tip, mu: float, C1: float, jac, theta_dot, strain_rate, out):
     theta_1_dot + C2 J_2theta(theta_2, 0) theta_2_dot]``, with ``jac`` from
     :func:`mu_tip_poses`. m/s, rad/s.
     """
+    check_shapes("mu_tip_rates", T_tip=(T_tip, (4, 6)), jac=(jac, (3, 13)), theta_dot=(theta_dot, (6,)),
+                 strain_rate=(strain_rate, (6,)), out=(out, (6,)))
     _mu_tip_rates(T_tip, mu, C1, jac, theta_dot, strain_rate, out)
     return out
 
 
 @_njit
-def _paper_law(g, M_P, Lam, K_d, C1, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d, theta, out):
-    """[tau_hat (3), tau (6)] into ``out``; see :func:`paper_law`."""
+def _paper_tau_hat(M_P, Lam, K_d, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d):
+    """tau_hat (3) of eq. (54) with the paper's feedforward; see :func:`paper_law`."""
     e = rho_mu - rho_d
     e[2] = _wrap(e[2])
     edot = rho_mu_dot - rhodot_d
     ff = M_P * (rhoddot_d - Lam @ edot)
-    tau_hat = ff - K_d @ (edot + Lam @ e)
+    return ff - K_d @ (edot + Lam @ e)
+
+
+@_njit
+def _paper_law(g, M_P, Lam, K_d, C1, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d, theta, out):
+    """[tau_hat (3), tau (6)] into ``out``; see :func:`paper_law`."""
+    tau_hat = _paper_tau_hat(M_P, Lam, K_d, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d)
     rho = np.empty(3)
     J1 = np.empty((3, 3))
-    arm1_pose_rigid_into(g, theta[0], theta[1], theta[2], rho, J1)
+    _arm1_pose_rigid_into(g, theta[0], theta[1], theta[2], rho, J1)
     J2 = np.empty((3, 3))
     J2tip = np.empty((3, 4))
-    arm2_pose_from_tips_into(g, theta[3], theta[4], theta[5], 0.0, 0.0, 0.0, 0.0, rho, J2, J2tip)
+    _arm2_pose_from_tips_into(g, theta[3], theta[4], theta[5], 0.0, 0.0, 0.0, 0.0, rho, J2, J2tip)
     t1 = J1.T @ tau_hat
     t2 = J2.T @ tau_hat
     for i in range(3):
@@ -131,5 +141,16 @@ def paper_law(geometry, M_P, Lam, K_d, C1: float, rho_mu, rho_mu_dot, rho_d, rho
     ``Lam`` and ``K_d`` (3, 3); ``geometry`` is
     :func:`~drake_flexloop.model.kinematics_kernel.arm_geometry`.
     """
+    check_shapes("paper_law", geometry=(geometry, (12,)), M_P=(M_P, (3,)), Lam=(Lam, (3, 3)), K_d=(K_d, (3, 3)),
+                 rho_mu=(rho_mu, (3,)), rho_mu_dot=(rho_mu_dot, (3,)), rho_d=(rho_d, (3,)),
+                 rhodot_d=(rhodot_d, (3,)), rhoddot_d=(rhoddot_d, (3,)), theta=(theta, (6,)), out=(out, (9,)))
     _paper_law(geometry, M_P, Lam, K_d, C1, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d, theta, out)
     return out
+
+
+def paper_tau_hat(M_P, Lam, K_d, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d):
+    """tau_hat (3: N, N, N m) of eq. (54) with the paper's feedforward, compiled: :func:`paper_law` without (28)."""
+    check_shapes("paper_tau_hat", M_P=(M_P, (3,)), Lam=(Lam, (3, 3)), K_d=(K_d, (3, 3)), rho_mu=(rho_mu, (3,)),
+                 rho_mu_dot=(rho_mu_dot, (3,)), rho_d=(rho_d, (3,)), rhodot_d=(rhodot_d, (3,)),
+                 rhoddot_d=(rhoddot_d, (3,)))
+    return _paper_tau_hat(M_P, Lam, K_d, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d)

@@ -284,8 +284,13 @@ def paper_controller(sc: Scenario, rig: Rig):
                                feedforward=c.feedforward, rig0=rig0)
 
 
-def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None) -> BuiltScenario:
-    """Build the Diagram of a scenario (no simulation).
+def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, warm: bool = True) -> BuiltScenario:
+    """Build the Diagram of a scenario and, with ``warm`` (the default), warm its compiled kernels up.
+
+    The warm-up (:func:`warm_up`) simulates a few milliseconds on a context
+    of its own, so that no run compiles inside its timed part; pass
+    ``warm=False`` to build only (for the rig, the diagram's structure, or a
+    linearisation).
 
     ``controller``: the system that closes the loop instead of the paper's
     eq. (54) (:func:`paper_controller`): any Drake System with an output
@@ -299,7 +304,8 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None) -> 
 
     Raises ValueError (or UnreachablePoseError) for an unreachable
     trajectory, infeasible gains, out-of-range parameters or a controller
-    whose ports cannot be fed.
+    whose ports cannot be fed; SimulationFailedError if the warm-up's few
+    milliseconds already fail to integrate.
     """
     t0 = time.perf_counter()
     check_cost(sc)
@@ -356,18 +362,22 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None) -> 
     diagram.set_name(sc.name)
     built = BuiltScenario(sc, rig, diagram, plant, ctl, estimator, sensors, source, torque_source,
                           manoeuvre, built_hold, loggers, time.perf_counter() - t0)
-    t1 = time.perf_counter()
-    warm_up(built)
-    built.compile_time_s = time.perf_counter() - t1
+    if warm:
+        t1 = time.perf_counter()
+        warm_up(built)
+        built.compile_time_s = time.perf_counter() - t1
     return built
 
 
 def warm_up(built: BuiltScenario) -> None:
     """Compile (or load from numba's on-disk cache) every compiled kernel the run will call, before it starts.
 
-    Simulates two sample periods (2 ms) on a context of its own from the
-    start pose, under the scenario's integrator and the divergence guard:
-    every continuous, sampled and monitoring path of the run is called. The first run after an install compiles the
+    Simulates two sensor sample periods (2 ms for the rig), or one step of
+    the discrete truth plant if that is longer, no further than the
+    scenario's duration, on a context of its own from the start pose, under
+    the scenario's integrator and the divergence guard: every continuous,
+    sampled and monitoring path of the run is called. A controller that
+    keeps state on itself (not in its context) sees these calls too. The first run after an install compiles the
     kernels (seconds); later runs load them from the cache (a fraction of a
     second). :func:`build_scenario` calls it and reports its time as
     ``compile_time_s``, apart from the simulation's ``wall_time_s``.
@@ -381,8 +391,16 @@ def warm_up(built: BuiltScenario) -> None:
     monitor.start(ctx)
     sim.set_monitor(monitor)
     sim.Initialize()
-    # two sample periods: the sensors' periodic sample, the torque hold, the discrete plant's step
-    sim.AdvanceTo(min(sc.duration, 2.0 * float(built.rig.params.sensors.sample_period)))
+    # the sensors' periodic sample, the torque hold and the discrete plant's step each happen at least once
+    window = max(2.0 * float(built.rig.params.sensors.sample_period), float(sc.plant_stepper.time_step))
+    try:
+        sim.AdvanceTo(min(sc.duration, window))
+    except (RuntimeError, ArithmeticError, np.linalg.LinAlgError) as err:
+        first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+        raise SimulationFailedError(
+            f"the warm-up before the run failed at t = {ctx.get_time():.4f} s ({type(err).__name__}: {first})",
+            time_s=ctx.get_time(),
+        ) from err
 
 
 def _initial_pose(sc: Scenario, built: BuiltScenario):

@@ -31,6 +31,18 @@ except ImportError:  # pragma: no cover - exercised only without numba
 __all__ = ["HAVE_NUMBA", "FastDynamics", "rest_arm_jacobians", "tip_maps", "flexible_modes_maps", "flexible_modes_joints", "modal_rates", "closure_force", "payload_poses"]
 
 
+def check_shapes(function: str, **arrays) -> None:
+    """Raise ValueError unless each named array has its expected shape: ``name=(array, shape)``.
+
+    The compiled kernels do not bound-check (numba's default), so their public wrappers check the shapes
+    of what they are given, once per call (a few tenths of a microsecond).
+    """
+    for name, (a, shape) in arrays.items():
+        got = np.shape(a)
+        if got != tuple(shape):
+            raise ValueError(f"{function}: {name} has shape {got}; valid: {tuple(shape)}")
+
+
 @_njit
 def _wrap(a):
     """a wrapped to (-pi, pi]: the compiled twin of scalar_math.wrap_angle."""
@@ -703,6 +715,9 @@ def flexible_modes_joints(geometry, Psi, theta_r, theta_dot_r, x, G, joints):
     ``(body_length, stator_length, x_P, L_P, j_1, j_6)`` of the rig;
     ``Psi``: :func:`tip_maps`.
     """
+    n_e = G.shape[0] if np.ndim(G) == 2 else -1
+    check_shapes("flexible_modes_joints", theta_r=(theta_r, (6,)), theta_dot_r=(theta_dot_r, (6,)),
+                 x=(x, (2 * n_e,)), G=(G, (Psi[0].shape[1] + Psi[1].shape[1], 6)), joints=(joints, (12,)))
     _flex_modes_joints(theta_r, theta_dot_r, x, *geometry, Psi[0], Psi[1], G, joints)
 
 
@@ -721,6 +736,9 @@ def _modal_rates(G, tau, x, Mh_inv, Minv_K, Minv_D, out):
 
 def modal_rates(G, tau, x, Mh_inv, Minv_K, Minv_D, out):
     """d/dt [q_e, qdot_e] of eq. (46) with the mass matrix held (float, compiled): fills ``out`` (2 N_e)."""
+    n_e = Mh_inv.shape[0]
+    check_shapes("modal_rates", G=(G, (n_e, 6)), tau=(tau, (6,)), x=(x, (2 * n_e,)), Minv_K=(Minv_K, (n_e, n_e)),
+                 Minv_D=(Minv_D, (n_e, n_e)), out=(out, (2 * n_e,)))
     _modal_rates(G, tau, x, Mh_inv, Minv_K, Minv_D, out)
     return out
 
@@ -739,6 +757,8 @@ def closure_force(M, Cv, J, Jdv, g, v, tau, alpha: float):
     for a 3-row constraint Jacobian J (float, compiled; :func:`_lilly_orin_kernel`). Float arrays;
     contiguous ones are used as they are.
     """
+    check_shapes("closure_force", M=(M, (6, 6)), Cv=(Cv, (6,)), J=(J, (3, 6)), Jdv=(Jdv, (3,)), g=(g, (3,)),
+                 v=(v, (6,)), tau=(tau, (6,)))
     c = np.ascontiguousarray
     return _closure_force_kernel(c(M, dtype=float), c(Cv, dtype=float), c(J, dtype=float), c(Jdv, dtype=float),
                                  c(g, dtype=float), c(v, dtype=float), c(tau, dtype=float), float(alpha))

@@ -5,9 +5,11 @@ eq. 6 from the tip deflections and slopes of links 4 and 5, with its
 Jacobians) and :func:`~drake_flexloop.model.kinematics.arm1_pose_rigid`
 (``F_1(theta_1, 0)`` and ``J_1theta``) are the reference: plain arithmetic
 that also runs on AutoDiffXd. The kernels here are the same arithmetic,
-numba-compiled and writing into caller-owned arrays, for the float systems
-of the closed loop (:mod:`drake_flexloop.control.loop_kernels`); the test
-suite checks that both agree to round-off. :func:`arm_geometry` packs the
+numba-compiled and writing into caller-owned arrays, for the compiled
+callers of the closed loop (:mod:`drake_flexloop.control.loop_kernels`);
+they do not check their arguments (numba does not bound-check), so they are
+private to those callers. The test suite checks that both agree to
+round-off. :func:`arm_geometry` packs the
 rig's lengths the kernels read, once per system.
 """
 
@@ -18,7 +20,7 @@ import numpy as np
 from drake_flexloop.model.dynamics_kernel import _njit, _wrap
 from drake_flexloop.model.rig import Rig
 
-__all__ = ["arm_geometry", "arm1_pose_rigid_into", "arm2_pose_from_tips_into"]
+__all__ = ["arm_geometry"]
 
 #: Slots of :func:`arm_geometry`.
 _X4, _X5, _S4, _S5, _D3, _J6X, _J6Y, _L1, _L2, _XP, _J1X, _J1Y = range(12)
@@ -40,7 +42,7 @@ def arm_geometry(rig: Rig) -> np.ndarray:
 
 
 @_njit
-def arm2_pose_from_tips_into(g, th4, th5, th6, v4, v5, vp4, vp5, rho, J_theta, J_tip):
+def _arm2_pose_from_tips_into(g, th4, th5, th6, v4, v5, vp4, vp5, rho, J_theta, J_tip):
     """F_2 (3) into rho, J_2theta (3, 3) into J_theta and d rho / d tips (3, 4) into J_tip.
 
     The compiled twin of :func:`drake_flexloop.model.kinematics.arm2_pose_from_tips`
@@ -75,7 +77,7 @@ def arm2_pose_from_tips_into(g, th4, th5, th6, v4, v5, vp4, vp5, rho, J_theta, J
 
 
 @_njit
-def arm1_pose_rigid_into(g, t1, t2, t3, rho, J_theta):
+def _arm1_pose_rigid_into(g, t1, t2, t3, rho, J_theta):
     """F_1(theta_1, 0) (3) into rho and J_1theta(theta_1, 0) (3, 3) into J_theta.
 
     The compiled twin of :func:`drake_flexloop.model.kinematics.arm1_pose_rigid`;

@@ -34,7 +34,7 @@ from __future__ import annotations
 import numpy as np
 
 from drake_flexloop.model.dynamics_kernel import (_chol_solve, _cholesky, _closure_force_kernel, _flex_modes_joints,
-                                                  _modal_rates, _njit, _wrap)
+                                                  _modal_rates, _njit, _wrap, check_shapes)
 
 __all__ = ["rigid_tree_terms", "design_plant_rates"]
 
@@ -146,6 +146,7 @@ def rigid_tree_terms(x, geometry, out_M=None, out_v=None):
     """
     M = np.empty((6, 6)) if out_M is None else out_M
     v = np.empty(15) if out_v is None else out_v
+    check_shapes("rigid_tree_terms", x=(x, (12,)), out_M=(M, (6, 6)), out_v=(v, (15,)))
     J = _rigid_tree_terms(np.ascontiguousarray(x, dtype=float), *geometry, M, v)
     return M, v[0:6], J, v[6:9], v[9:12], v[12:15]
 
@@ -184,6 +185,9 @@ def design_plant_rates(x, tau, tree_geometry, alpha: float, modes_geometry, Psi,
     :func:`~drake_flexloop.model.dynamics_kernel.flexible_modes_joints`. A building block of a compiled
     closed loop (docs/design.md, "The closed loop's speed"); tested against the DesignPlant diagram.
     """
+    n_e = Mh_inv.shape[0]
+    check_shapes("design_plant_rates", x=(x, (12 + 2 * n_e,)), tau=(tau, (6,)), out=(out, (12 + 2 * n_e,)),
+                 Psi_1=(Psi[0], (4, n_e // 2)), Psi_2=(Psi[1], (4, n_e // 2)))
     _design_plant_rates(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(tau, dtype=float),
                         *tree_geometry, float(alpha), *modes_geometry, Psi[0], Psi[1], Mh_inv, Minv_K, Minv_D, out)
     return out

@@ -203,7 +203,7 @@ def FlexibleModes_(T):
                 j = self._joints_cache.Eval(context)
                 derivatives.get_mutable_vector().SetFromVector(
                     modal_rates(j.G, vector_value(self._tau_port, context), j.x, self._Mh_inv, self._Minv_K, self._Minv_D,
-                                j.rates))
+                                np.empty(2 * self._n_e)))
                 return
             x = self._x(context)
             n_e = self._n_e
@@ -224,13 +224,12 @@ def FlexibleModes_(T):
 
 
 class _Joints:
-    """Buffers of the float FlexibleModes' cache entry: G (N_e, 6), [theta, theta_dot] (12), x, its rates."""
+    """Buffers of the float FlexibleModes' cache entry: G (N_e, 6), [theta, theta_dot] (12), x = [q_e, qdot_e]."""
 
     def __init__(self, n_e):
         self.G = np.zeros((n_e, 6))
         self.joints = np.zeros(12)
         self.x = np.zeros(2 * n_e)
-        self.rates = np.zeros(2 * n_e)
 
 
 FlexibleModes = FlexibleModes_[None]

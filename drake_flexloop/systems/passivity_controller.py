@@ -38,7 +38,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from drake_flexloop.control.gains import gains_from_eq56
 from drake_flexloop.control.load_sharing import load_sharing_torques
-from drake_flexloop.control.loop_kernels import paper_law
+from drake_flexloop.control.loop_kernels import paper_law, paper_tau_hat
 from drake_flexloop.model.kinematics_kernel import arm_geometry
 from drake_flexloop.model.params import ControllerParams, check_C1, check_mu
 from drake_flexloop.model.rig import Rig, build_rig
@@ -292,7 +292,10 @@ def PassivityController_(T):
 
         def CalcTauHat(self, context, output: BasicVector_[T]):
             if self._compiled:
-                output.SetFromVector(self._compiled_law(context)[:3])
+                v = vector_value
+                output.SetFromVector(paper_tau_hat(self._M_P, self._Lambda, self._K_d, v(self._rho_mu_port, context),
+                                                   v(self._rho_mu_dot_port, context), v(self._rho_d_port, context),
+                                                   v(self._rhodot_d_port, context), v(self._rhoddot_d_port, context)))
                 return
             full = self._feedforward == "full"
             tau_hat = self.tau_hat_of(

@@ -262,7 +262,7 @@ def test_paper_controller_explicitly_is_bit_identical_to_the_default():
     sc = apply_overrides(load_scenario("x_translation_c050"), duration=0.3)
     default = run_scenario(sc)
     by_callable = run_scenario(sc, controller=paper_controller)
-    rig = build_scenario(sc).rig
+    rig = build_scenario(sc, warm=False).rig
     built = build_scenario(sc, rig=rig, controller=paper_controller(sc, rig))
     by_system = run_scenario(sc, built=built)
     for other in (by_callable, by_system):
@@ -288,7 +288,7 @@ def _example():
 def test_example_law_converts_to_autodiff_with_the_ik_derivative(l1_ideal):
     """JointSpacePD as AutoDiffXd: d tau / d rho_d = K_p d theta_d / d rho_d (central differences of the rigid IK)."""
     ex = _example()
-    rig = build_scenario(l1_ideal).rig
+    rig = build_scenario(l1_ideal, warm=False).rig
     kp, kd = 300.0, 10.0
     ctl = ex.JointSpacePD(rig, kp=kp, kd=kd)
     ad = ctl.ToAutoDiffXd()
