@@ -1,4 +1,5 @@
-"""Compiled float twins of the estimator (eqs. 8, 9 with the gauge fit) and the paper's control law (54), (28).
+"""Compiled float twins of the estimator (eqs. 8, 9 with the gauge fit), the paper's control law (54), (28),
+and the desired trajectory's piecewise quintic.
 
 The closed loop evaluates the estimator and the controller at every
 integrator stage with ideal sensors, and once per sample with the sampled
@@ -19,7 +20,7 @@ import numpy as np
 from drake_flexloop.model.dynamics_kernel import _njit, _wrap, check_shapes
 from drake_flexloop.model.kinematics_kernel import _arm1_pose_rigid_into, _arm2_pose_from_tips_into
 
-__all__ = ["mu_tip_poses", "mu_tip_rates", "paper_law", "paper_tau_hat"]
+__all__ = ["mu_tip_poses", "mu_tip_rates", "paper_law", "paper_tau_hat", "reference_at"]
 
 
 @_njit
@@ -154,3 +155,43 @@ def paper_tau_hat(M_P, Lam, K_d, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d)
                  rho_mu_dot=(rho_mu_dot, (3,)), rho_d=(rho_d, (3,)), rhodot_d=(rhodot_d, (3,)),
                  rhoddot_d=(rhoddot_d, (3,)))
     return _paper_tau_hat(M_P, Lam, K_d, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d)
+
+
+@_njit
+def _reference_at(breaks, coeffs, t, out):
+    """[value, first, second derivative] (3 m) of the piecewise quintic at t into ``out``; see :func:`reference_at`."""
+    n_seg, m = coeffs.shape[0], coeffs.shape[1]
+    outside = t < breaks[0] or t > breaks[n_seg]
+    if t <= breaks[0]:
+        i, s = 0, 0.0
+    elif t >= breaks[n_seg]:
+        i, s = n_seg - 1, breaks[n_seg] - breaks[n_seg - 1]
+    else:
+        i = np.searchsorted(breaks, t, side="right") - 1
+        if i > n_seg - 1:
+            i = n_seg - 1
+        s = t - breaks[i]
+    for r in range(m):
+        c = coeffs[i, r]
+        out[r] = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
+        if outside:
+            out[m + r] = 0.0
+            out[2 * m + r] = 0.0
+        else:
+            out[m + r] = c[1] + s * (2.0 * c[2] + s * (3.0 * c[3] + s * (4.0 * c[4] + s * 5.0 * c[5])))
+            out[2 * m + r] = 2.0 * c[2] + s * (6.0 * c[3] + s * (12.0 * c[4] + s * 20.0 * c[5]))
+
+
+def reference_at(breaks, coeffs, t: float, out):
+    """The desired trajectory at time t (s), compiled: fills ``out`` (3 m) with [rho_d, rhodot_d, rhoddot_d].
+
+    The piecewise quintic of :class:`~drake_flexloop.systems.trajectory_source.TrajectorySource`
+    (``quintic_pieces``: ``breaks`` (k,), ``coeffs`` (k - 1, m, 6)) by Horner's rule on the segment that holds
+    t; before the first break and after the last, the end value with zero derivatives, as the source's
+    ``zero_derivatives_beyond_limits``. m, m/s, m/s^2 (rad for phi).
+    """
+    k = np.shape(breaks)[0]
+    m = np.shape(coeffs)[1] if np.ndim(coeffs) == 3 else -1
+    check_shapes("reference_at", coeffs=(coeffs, (k - 1, m, 6)), out=(out, (3 * m,)))
+    _reference_at(breaks, coeffs, float(t), out)
+    return out

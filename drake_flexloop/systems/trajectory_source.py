@@ -39,7 +39,7 @@ from pydrake.trajectories import PiecewisePolynomial
 
 from drake_flexloop.control.trajectories import Manoeuvre
 
-__all__ = ["TrajectorySource", "quintic_hermite", "knot_times", "DEFAULT_KNOT_SPACING"]
+__all__ = ["TrajectorySource", "quintic_hermite", "quintic_hermite_coefficients", "knot_times", "DEFAULT_KNOT_SPACING"]
 
 #: Default knot spacing of the quintic Hermite fit, s.
 DEFAULT_KNOT_SPACING = 0.01
@@ -56,6 +56,26 @@ def knot_times(manoeuvre: Manoeuvre, spacing: float = DEFAULT_KNOT_SPACING) -> n
         parts.append(np.linspace(a, b, n + 1)[:-1])
     parts.append(ends[-1:])
     return np.concatenate(parts)
+
+
+def quintic_hermite_coefficients(breaks, p, v, a) -> np.ndarray:
+    """The coefficients (segments, m, 6) of :func:`quintic_hermite`: segment i is ``sum_k c[i, :, k] s^k``.
+
+    ``s = t - breaks[i]`` in s; p, v, a (k, m) as for :func:`quintic_hermite` (checked there). The one
+    home of the fit, for the PiecewisePolynomial and for compiled evaluators of it.
+    """
+    t = np.asarray(breaks, dtype=float)
+    p, v, a = (np.asarray(x, dtype=float) for x in (p, v, a))
+    h = np.diff(t)[:, None]
+    p0, v0, a0 = p[:-1], v[:-1], a[:-1]
+    # Residuals at the segment end of the Taylor part p0 + v0 s + a0 s^2 / 2.
+    dp = p[1:] - (p0 + h * (v0 + 0.5 * h * a0))
+    dv = v[1:] - (v0 + h * a0)
+    da = a[1:] - a0
+    c3 = (10.0 * dp - 4.0 * h * dv + 0.5 * h**2 * da) / h**3
+    c4 = (-15.0 * dp + 7.0 * h * dv - h**2 * da) / h**4
+    c5 = (6.0 * dp - 3.0 * h * dv + 0.5 * h**2 * da) / h**5
+    return np.stack([p0, v0, 0.5 * a0, c3, c4, c5], axis=-1)
 
 
 def quintic_hermite(breaks, p, v, a) -> PiecewisePolynomial:
@@ -77,16 +97,7 @@ def quintic_hermite(breaks, p, v, a) -> PiecewisePolynomial:
         raise ValueError("breaks must be at least 2 strictly increasing times")
     if not (p.shape == v.shape == a.shape and p.ndim == 2 and p.shape[0] == t.size):
         raise ValueError(f"p, v, a must all be ({t.size}, m), got {p.shape}, {v.shape}, {a.shape}")
-    h = np.diff(t)[:, None]
-    p0, v0, a0 = p[:-1], v[:-1], a[:-1]
-    # Residuals at the segment end of the Taylor part p0 + v0 s + a0 s^2 / 2.
-    dp = p[1:] - (p0 + h * (v0 + 0.5 * h * a0))
-    dv = v[1:] - (v0 + h * a0)
-    da = a[1:] - a0
-    c3 = (10.0 * dp - 4.0 * h * dv + 0.5 * h**2 * da) / h**3
-    c4 = (-15.0 * dp + 7.0 * h * dv - h**2 * da) / h**4
-    c5 = (6.0 * dp - 3.0 * h * dv + 0.5 * h**2 * da) / h**5
-    coeffs = np.stack([p0, v0, 0.5 * a0, c3, c4, c5], axis=-1)  # (segments, m, 6)
+    coeffs = quintic_hermite_coefficients(t, p, v, a)
     polys = [
         np.array([[Polynomial(c)] for c in seg], dtype=object)
         for seg in coeffs
@@ -112,7 +123,10 @@ class TrajectorySource(Diagram):
             raise ValueError(f"manoeuvre must be a drake_flexloop.control.trajectories.Manoeuvre, got {type(manoeuvre).__name__}")
         self._manoeuvre = manoeuvre
         breaks = knot_times(manoeuvre, knot_spacing)
-        self._trajectory = quintic_hermite(breaks, *manoeuvre.eval(breaks))
+        samples = manoeuvre.eval(breaks)
+        self._trajectory = quintic_hermite(breaks, *samples)
+        self._breaks = np.asarray(breaks, dtype=float)
+        self._coefficients = np.ascontiguousarray(quintic_hermite_coefficients(breaks, *samples))
         builder = DiagramBuilder()
         source = builder.AddNamedSystem(
             "piecewise_polynomial",
@@ -135,6 +149,11 @@ class TrajectorySource(Diagram):
     def trajectory(self) -> PiecewisePolynomial:
         """The fitted 3 x 1 PiecewisePolynomial of rho_d (its derivatives give the other ports)."""
         return self._trajectory
+
+    @property
+    def quintic_pieces(self) -> tuple[np.ndarray, np.ndarray]:
+        """(breaks (k,), coefficients (k - 1, 3, 6)) of the fit, as :func:`quintic_hermite_coefficients` (copies)."""
+        return self._breaks.copy(), self._coefficients.copy()
 
     @property
     def duration(self) -> float:

@@ -181,3 +181,54 @@ def test_sensor_sample_compiled_path_equals_the_reference(rig_params, strain_inp
         np.testing.assert_allclose(outs[0], outs[1], rtol=1e-12, atol=1e-15)
         clipped |= bool(np.any(np.abs(outs[0][6:12]) == 2e-4))  # R / step = 2^11: a clipped strain is R exactly
     assert clipped  # the ADC's clipping was exercised
+
+
+@pytest.mark.parametrize("scenario", ["x_translation_c050", "circle"])
+def test_reference_at_equals_the_trajectory_source(scenario):
+    """reference_at (Horner on the quintic pieces) = the TrajectorySource's three outputs, at knots, between
+    them, before the start and after the end (value held, derivatives zero). The two evaluate the same
+    polynomials in a different order: 1e-12 of each signal's scale (values O(1) m, accelerations O(10))."""
+    from drake_flexloop.control.loop_kernels import reference_at
+    from drake_flexloop.experiments.scenario import load_scenario
+    from drake_flexloop.experiments.simulation import _rig_for, manoeuvre_of
+    from drake_flexloop.systems.trajectory_source import TrajectorySource
+
+    sc = load_scenario(scenario)
+    src = TrajectorySource(manoeuvre_of(sc, _rig_for(sc)))
+    breaks, coeffs = src.quintic_pieces
+    ctx = src.CreateDefaultContext()
+    rng = np.random.default_rng(16)
+    times = np.concatenate([breaks[:: max(1, len(breaks) // 40)], rng.uniform(-0.5, breaks[-1] + 0.5, 60),
+                            [breaks[0] - 1.0, breaks[-1], breaks[-1] + 1.0]])
+    out = np.empty(9)
+    for t in times:
+        ctx.SetTime(float(t))
+        ref = np.concatenate([src.GetOutputPort(n).Eval(ctx) for n in ("rho_d", "rhodot_d", "rhoddot_d")])
+        got = reference_at(breaks, coeffs, t, out)
+        for part in range(3):
+            sl = slice(3 * part, 3 * part + 3)
+            scale = max(1.0, float(np.abs(ref[sl]).max()))
+            assert np.abs(got[sl] - ref[sl]).max() <= 1e-12 * scale, (t, part, got[sl], ref[sl])
+
+
+def test_reference_at_holds_the_end_values_with_zero_rates():
+    """On a quintic fit with nonzero end rates, reference_at = Drake's TrajectorySource with
+    zero_derivatives_beyond_limits: outside [first, last break] the end value and zero derivatives."""
+    from pydrake.systems.primitives import TrajectorySource as DrakeTrajectorySource
+
+    from drake_flexloop.control.loop_kernels import reference_at
+    from drake_flexloop.systems.trajectory_source import quintic_hermite, quintic_hermite_coefficients
+
+    rng = np.random.default_rng(17)
+    breaks = np.array([0.0, 0.4, 1.0, 1.7])
+    p, v, a = (rng.normal(0, 1, (4, 3)) for _ in range(3))
+    src = DrakeTrajectorySource(quintic_hermite(breaks, p, v, a), output_derivative_order=2,
+                                zero_derivatives_beyond_limits=True)
+    coeffs = np.ascontiguousarray(quintic_hermite_coefficients(breaks, p, v, a))
+    ctx = src.CreateDefaultContext()
+    out = np.empty(9)
+    for t in (-0.3, 0.0, 0.2, 0.4, 0.9, 1.7, 2.5):
+        ctx.SetTime(t)
+        ref = src.get_output_port().Eval(ctx)
+        scale = max(1.0, float(np.abs(ref).max()))  # the accelerations of this fit reach tens
+        np.testing.assert_allclose(reference_at(breaks, coeffs, t, out), ref, rtol=0, atol=1e-12 * scale)
