@@ -108,11 +108,11 @@ def evaluation_costs(repeats=5, n=2000):
         mbp.CalcTimeDerivatives(mctx, mderiv)
 
     x_plant = np.concatenate([x_rigid, x_modal])
-    rates = np.empty_like(x_plant)
+    plant_rates = np.empty_like(x_plant)
 
     def fused():
         design_plant_rates(x_plant, tau, geom, alpha, fm._geometry, fm._tips, fm._Mh_inv, fm._Minv_K, fm._Minv_D,
-                           rates)
+                           plant_rates)
 
     rows = {"diagram": [], "kernel": [], "multibody": [], "fused_plant": []}
     for _ in range(repeats):

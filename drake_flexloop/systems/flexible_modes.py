@@ -16,7 +16,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from drake_flexloop.model.dynamics_kernel import flexible_modes_joints, flexible_modes_maps, modal_rates, tip_maps
+from drake_flexloop.model.dynamics_kernel import _flex_modes_joints, flexible_modes_maps, tip_maps
+from drake_flexloop.model.dynamics_kernel import _modal_rates as _modal_rates_kernel
 from drake_flexloop.model.kinematics import arm_jacobians, arm_kinematics
 from drake_flexloop.model.modal import modal_analysis, structural_damping, structural_damping_matrix
 from drake_flexloop.model.rig import Rig
@@ -140,8 +141,9 @@ def FlexibleModes_(T):
         def _CalcJoints(self, context, value):
             j = value.get_mutable_value()
             j.x[:] = context.get_continuous_state_vector().get_value()
-            flexible_modes_joints(self._geometry, self._tips, vector_value(self._theta_port, context),
-                                  vector_value(self._theta_dot_port, context), j.x, j.G, j.joints)
+            # the unchecked kernel: every shape is fixed at construction (flexible_modes_joints checks them)
+            _flex_modes_joints(vector_value(self._theta_port, context), vector_value(self._theta_dot_port, context),
+                               j.x, *self._geometry, self._tips[0], self._tips[1], j.G, j.joints)
 
         def _CalcThetaFast(self, context, output):
             output.SetFromVector(self._joints_cache.Eval(context).joints[:6])
@@ -202,8 +204,8 @@ def FlexibleModes_(T):
             if self._fast:
                 j = self._joints_cache.Eval(context)
                 derivatives.get_mutable_vector().SetFromVector(
-                    modal_rates(j.G, vector_value(self._tau_port, context), j.x, self._Mh_inv, self._Minv_K, self._Minv_D,
-                                np.empty(2 * self._n_e)))
+                    _modal_rates_into(j.G, vector_value(self._tau_port, context), j.x, self._Mh_inv, self._Minv_K,
+                                      self._Minv_D, np.empty(2 * self._n_e)))
                 return
             x = self._x(context)
             n_e = self._n_e
@@ -221,6 +223,12 @@ def FlexibleModes_(T):
             derivatives.get_mutable_vector().SetFromVector(np.concatenate([qed, qedd]))
 
     return Impl
+
+
+def _modal_rates_into(G, tau, x, Mh_inv, Minv_K, Minv_D, out):
+    """The unchecked eq. (46) rates kernel into ``out`` (shapes fixed at construction; modal_rates checks them)."""
+    _modal_rates_kernel(G, tau, x, Mh_inv, Minv_K, Minv_D, out)
+    return out
 
 
 class _Joints:

@@ -39,7 +39,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from drake_flexloop.control.loop_kernels import mu_tip_poses, mu_tip_rates
+from drake_flexloop.control.loop_kernels import _mu_tip_poses, _mu_tip_rates
 from drake_flexloop.control.mu_tip import mu_tip_blend
 from drake_flexloop.model.kinematics import arm1_pose_rigid, arm2_pose_from_tips
 from drake_flexloop.model.kinematics_kernel import arm_geometry
@@ -204,14 +204,15 @@ def MuTipEstimator_(T):
         def _CalcPosesCompiled(self, context, value):
             """Floats: [rho, rho_mu] and the Jacobians, by the compiled twin of :meth:`_CalcPoses`."""
             v = value.get_mutable_value()
-            mu_tip_poses(self._geometry, self._T_tip, self._mu, self._C1, vector_value(self._theta_port, context),
-                         vector_value(self._strain_port, context), v.out, v.jac)
+            # the unchecked kernels: every shape is fixed at construction (mu_tip_poses/rates check them)
+            _mu_tip_poses(self._geometry, self._T_tip, self._mu, self._C1, vector_value(self._theta_port, context),
+                          vector_value(self._strain_port, context), v.out, v.jac)
 
         def _CalcRatesCompiled(self, context, value):
             """Floats: [rho_dot, rho_mu_dot], by the compiled twin of :meth:`_CalcRates`."""
-            mu_tip_rates(self._T_tip, self._mu, self._C1, self._pose_cache.Eval(context).jac,
-                         vector_value(self._theta_dot_port, context), vector_value(self._strain_rate_port, context),
-                         value.get_mutable_value().out)
+            _mu_tip_rates(self._T_tip, self._mu, self._C1, self._pose_cache.Eval(context).jac,
+                          vector_value(self._theta_dot_port, context), vector_value(self._strain_rate_port, context),
+                          value.get_mutable_value().out)
 
         @staticmethod
         def _slice_output(cache, k):

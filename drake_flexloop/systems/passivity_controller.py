@@ -38,7 +38,7 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from drake_flexloop.control.gains import gains_from_eq56
 from drake_flexloop.control.load_sharing import load_sharing_torques
-from drake_flexloop.control.loop_kernels import paper_law, paper_tau_hat
+from drake_flexloop.control.loop_kernels import _paper_law, _paper_tau_hat
 from drake_flexloop.model.kinematics_kernel import arm_geometry
 from drake_flexloop.model.params import ControllerParams, check_C1, check_mu
 from drake_flexloop.model.rig import Rig, build_rig
@@ -285,15 +285,18 @@ def PassivityController_(T):
         def _compiled_law(self, context) -> np.ndarray:
             """[tau_hat, tau] (9) by the compiled twin of tau_hat_of and torques_of (floats, paper feedforward)."""
             v = vector_value
-            return paper_law(self._geometry, self._M_P, self._Lambda, self._K_d, self._C1,
-                             v(self._rho_mu_port, context), v(self._rho_mu_dot_port, context),
-                             v(self._rho_d_port, context), v(self._rhodot_d_port, context),
-                             v(self._rhoddot_d_port, context), v(self._theta_port, context), np.empty(9))
+            # the unchecked kernel: every shape is fixed at construction (paper_law checks them)
+            out = np.empty(9)
+            _paper_law(self._geometry, self._M_P, self._Lambda, self._K_d, self._C1,
+                       v(self._rho_mu_port, context), v(self._rho_mu_dot_port, context),
+                       v(self._rho_d_port, context), v(self._rhodot_d_port, context),
+                       v(self._rhoddot_d_port, context), v(self._theta_port, context), out)
+            return out
 
         def CalcTauHat(self, context, output: BasicVector_[T]):
             if self._compiled:
                 v = vector_value
-                output.SetFromVector(paper_tau_hat(self._M_P, self._Lambda, self._K_d, v(self._rho_mu_port, context),
+                output.SetFromVector(_paper_tau_hat(self._M_P, self._Lambda, self._K_d, v(self._rho_mu_port, context),
                                                    v(self._rho_mu_dot_port, context), v(self._rho_d_port, context),
                                                    v(self._rhodot_d_port, context), v(self._rhoddot_d_port, context)))
                 return

@@ -38,9 +38,9 @@ from pydrake.systems.primitives import MatrixGain
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from drake_flexloop.model.dynamics import lilly_orin_multiplier
-from drake_flexloop.model.dynamics_kernel import closure_force
+from drake_flexloop.model.dynamics_kernel import _closure_force_kernel
 from drake_flexloop.model.params import effective_b5_stator
-from drake_flexloop.model.rigid_tree_kernel import rigid_tree_terms
+from drake_flexloop.model.rigid_tree_kernel import _rigid_tree_terms
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.model.scalar_math import atan2, inv, wrap_angle
 from drake_flexloop.systems.port_values import vector_value
@@ -241,7 +241,8 @@ def LoopClosure_(T):
         def _CalcTreeTerms(self, context, value):
             terms = value.get_mutable_value()
             terms.x[:] = vector_value(self._state_port, context)
-            terms.J = rigid_tree_terms(terms.x, self._geometry, terms.M, terms.v)[2]
+            # the unchecked kernels: every shape is fixed at construction (rigid_tree_terms, closure_force check them)
+            terms.J = _rigid_tree_terms(terms.x, *self._geometry, terms.M, terms.v)
 
         def CalcKineticEnergy(self, context, output: BasicVector_[T]):
             """1/2 v^T M v of the cut rigid tree (motor inertias included), J."""
@@ -273,8 +274,8 @@ def LoopClosure_(T):
         def CalcGeneralizedForce(self, context, output: BasicVector_[T]):
             if self._float:
                 t = self._terms_cache.Eval(context)
-                output.SetFromVector(closure_force(t.M, t.v[0:6], t.J, t.v[6:9], t.v[9:12], t.x[6:12],
-                                                   vector_value(self._tau_port, context), self._alpha))
+                output.SetFromVector(_closure_force_kernel(t.M, t.v[0:6], t.J, t.v[6:9], t.v[9:12], t.x[6:12],
+                                                           vector_value(self._tau_port, context), self._alpha))
                 return
             tau = self._tau_port.Eval(context)
             M, Cv, J, Jdv, g, v = self._terms_cache.Eval(context)
