@@ -51,6 +51,8 @@ from drake_flexloop.experiments.simulation import apply_overrides, build_scenari
 from drake_flexloop.model.dynamics_kernel import closure_force, flexible_modes_joints, modal_rates
 from drake_flexloop.model.rigid_tree_kernel import design_plant_rates, rigid_tree_terms
 
+from bench_l1_line import timed_runs  # benchmarks/ is this script's directory, so on sys.path
+
 TARGET_RTF = {"ideal": 10.0, "sampled": 5.0}
 TARGET_EVAL_RATIO = 3.0
 OUT = Path("build/bench")
@@ -132,12 +134,7 @@ def realtime_factors(repeats=5, names=("x_translation_c050", "circle")):
             for sensors in ("ideal", "sampled"):
                 sc = apply_overrides(base, plant=plant, sensors=sensors, modes_per_link=2)
                 print(f"{name}: {plant} plant, {sensors} sensors ...", file=sys.stderr, flush=True)
-                walls, compiles, res = [], [], None
-                for _ in range(repeats):
-                    built = build_scenario(sc)
-                    compiles.append(built.compile_time_s)
-                    res = run_scenario(sc, built=built)
-                    walls.append(res.summary["wall_time_s"])
+                res, walls, _, compiles = timed_runs(sc, repeats)
                 wall = statistics.median(walls)
                 rtf = sc.duration / wall
                 rows.append({"scenario": name, "plant": plant, "sensors": sensors, "duration_s": sc.duration,

@@ -28,13 +28,20 @@ from drake_flexloop.experiments.scenario import load_scenario
 TARGET_RTF = {"ideal": 10.0, "sampled": 5.0}
 
 
-def _run(sc, repeats=3):
-    walls, builds, res = [], [], None
+def timed_runs(sc, repeats=3):
+    """``repeats`` runs of ``sc``, each built afresh: (last result, wall times, build times, compile times), s."""
+    walls, builds, compiles, res = [], [], [], None
     for _ in range(repeats):
         built = build_scenario(sc)
         builds.append(built.build_time_s)
+        compiles.append(built.compile_time_s)
         res = run_scenario(sc, built=built)
         walls.append(res.summary["wall_time_s"])
+    return res, walls, builds, compiles
+
+
+def _run(sc, repeats=3):
+    res, walls, builds, _ = timed_runs(sc, repeats)
     return res, statistics.median(walls), statistics.median(builds)
 
 

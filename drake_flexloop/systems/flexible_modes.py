@@ -16,13 +16,13 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from drake_flexloop.model.dynamics_kernel import _flex_modes_joints, flexible_modes_maps, tip_maps
-from drake_flexloop.model.dynamics_kernel import _modal_rates as _modal_rates_kernel
+from drake_flexloop.model.dynamics_kernel import _flex_modes_joints, _modal_rates, flexible_modes_maps, tip_maps
 from drake_flexloop.model.kinematics import arm_jacobians, arm_kinematics
 from drake_flexloop.model.modal import modal_analysis, structural_damping, structural_damping_matrix
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.model.scalar_math import solve
 from drake_flexloop.systems.port_values import vector_value
+from drake_flexloop.systems.scratch import scratch_value
 
 __all__ = ["FlexibleModes_", "FlexibleModes", "MASS_MATRIX_OPTIONS"]
 
@@ -107,7 +107,7 @@ def FlexibleModes_(T):
                                   np.asarray(rig.joint6_position, dtype=float))
                 self._joints_cache = self.DeclareCacheEntry(
                     "G of eq. (46), [theta, theta_dot] and [q_e, qdot_e]",
-                    ValueProducer(allocate=lambda: AbstractValue.Make(_Joints(n_e)), calc=self._CalcJoints),
+                    ValueProducer(allocate=lambda: scratch_value(G=(n_e, 6), joints=12, x=2 * n_e), calc=self._CalcJoints),
                     prerequisites_of_calc={self.xc_ticket(), self._theta_port.ticket(),
                                            self._theta_dot_port.ticket()},
                 )
@@ -203,9 +203,10 @@ def FlexibleModes_(T):
         def DoCalcTimeDerivatives(self, context, derivatives):
             if self._fast:
                 j = self._joints_cache.Eval(context)
-                derivatives.get_mutable_vector().SetFromVector(
-                    _modal_rates_into(j.G, vector_value(self._tau_port, context), j.x, self._Mh_inv, self._Minv_K,
-                                      self._Minv_D, np.empty(2 * self._n_e)))
+                rates = np.empty(2 * self._n_e)
+                _modal_rates(j.G, vector_value(self._tau_port, context), j.x, self._Mh_inv, self._Minv_K,
+                             self._Minv_D, rates)
+                derivatives.get_mutable_vector().SetFromVector(rates)
                 return
             x = self._x(context)
             n_e = self._n_e
@@ -223,21 +224,6 @@ def FlexibleModes_(T):
             derivatives.get_mutable_vector().SetFromVector(np.concatenate([qed, qedd]))
 
     return Impl
-
-
-def _modal_rates_into(G, tau, x, Mh_inv, Minv_K, Minv_D, out):
-    """The unchecked eq. (46) rates kernel into ``out`` (shapes fixed at construction; modal_rates checks them)."""
-    _modal_rates_kernel(G, tau, x, Mh_inv, Minv_K, Minv_D, out)
-    return out
-
-
-class _Joints:
-    """Buffers of the float FlexibleModes' cache entry: G (N_e, 6), [theta, theta_dot] (12), x = [q_e, qdot_e]."""
-
-    def __init__(self, n_e):
-        self.G = np.zeros((n_e, 6))
-        self.joints = np.zeros(12)
-        self.x = np.zeros(2 * n_e)
 
 
 FlexibleModes = FlexibleModes_[None]

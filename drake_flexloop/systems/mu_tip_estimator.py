@@ -46,6 +46,7 @@ from drake_flexloop.model.kinematics_kernel import arm_geometry
 from drake_flexloop.model.params import Sensors, check_C1, check_mu
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.systems.port_values import vector_value
+from drake_flexloop.systems.scratch import scratch_value
 from drake_flexloop.systems.sensor_model import N_GAUGES
 
 __all__ = [
@@ -143,12 +144,12 @@ def MuTipEstimator_(T):
                 self._geometry = arm_geometry(rig)
                 self._pose_cache = self.DeclareCacheEntry(
                     "rho, rho_mu and the Jacobians",
-                    ValueProducer(allocate=lambda: AbstractValue.Make(_Poses()), calc=self._CalcPosesCompiled),
+                    ValueProducer(allocate=lambda: scratch_value(out=6, jac=(3, 13)), calc=self._CalcPosesCompiled),
                     prerequisites_of_calc={self._theta_port.ticket(), self._strain_port.ticket()},
                 )
                 self._rate_cache = self.DeclareCacheEntry(
                     "rho_dot, rho_mu_dot",
-                    ValueProducer(allocate=lambda: AbstractValue.Make(_Rates()), calc=self._CalcRatesCompiled),
+                    ValueProducer(allocate=lambda: scratch_value(out=6), calc=self._CalcRatesCompiled),
                     prerequisites_of_calc={self._pose_cache.ticket(), self._theta_dot_port.ticket(),
                                            self._strain_rate_port.ticket()},
                 )
@@ -259,21 +260,6 @@ def MuTipEstimator_(T):
             output.SetFromVector(self._rate_cache.Eval(context)[1])
 
     return Impl
-
-
-class _Poses:
-    """Buffer of the float estimator's pose entry: [rho, rho_mu] (6) and the Jacobians (3, 13)."""
-
-    def __init__(self):
-        self.out = np.zeros(6)
-        self.jac = np.zeros((3, 13))
-
-
-class _Rates:
-    """Buffer of the float estimator's rate entry: [rho_dot, rho_mu_dot] (6)."""
-
-    def __init__(self):
-        self.out = np.zeros(6)
 
 
 MuTipEstimator = MuTipEstimator_[None]

@@ -44,6 +44,7 @@ from drake_flexloop.model.rigid_tree_kernel import _rigid_tree_terms
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.model.scalar_math import atan2, inv, wrap_angle
 from drake_flexloop.systems.port_values import vector_value
+from drake_flexloop.systems.scratch import scratch_value
 
 __all__ = [
     "lumped_body_inertias",
@@ -175,7 +176,7 @@ def LoopClosure_(T):
                 self._geometry = rigid_tree_geometry(plant, rig)
                 self._terms_cache = self.DeclareCacheEntry(
                     "closure terms (M, C v, J, Jdot v, g, rho) at the input state",
-                    ValueProducer(allocate=lambda: AbstractValue.Make(_TreeTerms()), calc=self._CalcTreeTerms),
+                    ValueProducer(allocate=lambda: scratch_value(M=(6, 6), v=15, J=(3, 6), x=12), calc=self._CalcTreeTerms),
                     prerequisites_of_calc={self._state_port.ticket()},
                 )
                 at_state = {self._terms_cache.ticket()}
@@ -285,21 +286,6 @@ def LoopClosure_(T):
             output.SetFromVector(J.T @ lam)
 
     return Impl
-
-
-class _TreeTerms:
-    """Buffers of :class:`LoopClosure`'s float cache entry: M (6, 6), [C v, Jdot v, g, rho] (15), J (3, 6), state."""
-
-    def __init__(self):
-        self.M = np.zeros((6, 6))
-        self.v = np.zeros(15)
-        self.J = np.zeros((3, 6))
-        self.x = np.zeros(12)
-
-    def __deepcopy__(self, memo):
-        out = _TreeTerms()
-        out.M, out.v, out.J, out.x = self.M.copy(), self.v.copy(), self.J.copy(), self.x.copy()
-        return out
 
 
 def rigid_tree_geometry(plant: MultibodyPlant, rig: Rig):
