@@ -4,25 +4,25 @@ Three measurements, each a median of 5 on this machine:
 
 1. Per derivative evaluation, design plant, ideal sensors (L1 at N = 2, at
    its start pose): the whole closed-loop diagram (``CalcTimeDerivatives``
-   of the root diagram after its state is set, so every cache recomputes)
-   against the compiled plant kernel alone (the design plant's compiled
-   terms of one evaluation: the rigid tree, the loop-closure force, the
-   elastic maps and rates of eq. 46) and the MultibodyPlant's own forward
-   dynamics (C++), timed in the same run, interleaved. Target: diagram <= 3x
-   the kernel.
+   of the root diagram after its state is set, so every cache recomputes),
+   as run (the compiled loop, systems/compiled_loop.py) and as separate
+   blocks, against the compiled plant kernel alone: the design plant's
+   whole derivative in one compiled call (``design_plant_rates``), and its
+   pieces called one by one (the rigid tree, the loop-closure force, the
+   elastic maps and rates of eq. 46), and the MultibodyPlant's own forward
+   dynamics (C++), timed in the same run, interleaved. Target: the run's
+   diagram <= 3x the plant kernel.
 2. Real-time factors of L1 (4 s) and the circle (12 s) at N = 2 on both
    plants, with ideal and with the 1 ms sampled sensors (wall_time_s of the
    run's summary: the simulation only; building and compiling are reported
-   apart). Targets: >= 10 (ideal), >= 5 (sampled).
+   apart), as ``run_scenario`` runs them (the compiled loop), and the
+   speed-up over the separate blocks: the median of paired ratios, the two
+   forms run alternately. Targets: >= 10 (ideal), >= 5 (sampled).
 3. The floor a Python system sets: an RK3 run at 1 ms of a trivial
    continuous system with k Python pass-through LeafSystems in its loop, and
    the same with Drake's C++ PassThrough, per derivative evaluation; the
    difference per system is what each Python block of a diagram costs per
    evaluation, whatever it computes.
-
-With 1., the design plant's whole state derivative in one compiled call
-(``rigid_tree_kernel.design_plant_rates``, the building block of the
-proposed compiled closed loop), timed beside the others.
 
 Also writes the top of a cProfile of L1 (design plant, ideal sensors), by
 cumulative time, to build/bench/closed_loop_profile.txt.
@@ -67,9 +67,20 @@ def _per_call_us(f, n):
 
 
 def evaluation_costs(repeats=5, n=2000):
-    """(diagram, kernel, multibody) us per derivative evaluation, medians of ``repeats`` interleaved rounds."""
+    """us per derivative evaluation, medians of ``repeats`` interleaved rounds: the compiled loop's diagram, the
+    blocks' diagram, the plant's kernels one by one, the MultibodyPlant, the plant in one compiled call."""
     sc = apply_overrides(load_scenario("x_translation_c050"), plant="design", sensors="ideal")
     built = build_scenario(sc)
+    fast = build_scenario(sc, compiled_loop=True)
+    fctx = fast.diagram.CreateDefaultContext()
+    fast.plant.set_initial_pose(fctx, np.asarray(sc.line.start, dtype=float))
+    fx0 = fctx.get_continuous_state_vector().CopyToVector()
+    fout = fast.diagram.AllocateTimeDerivatives()
+
+    def compiled_loop():
+        fctx.SetContinuousState(fx0)
+        fast.diagram.CalcTimeDerivatives(fctx, fout)
+
     d = built.diagram
     ctx = d.CreateDefaultContext()
     built.plant.set_initial_pose(ctx, np.asarray(sc.line.start, dtype=float))
@@ -116,8 +127,9 @@ def evaluation_costs(repeats=5, n=2000):
         design_plant_rates(x_plant, tau, geom, alpha, fm._geometry, fm._tips, fm._Mh_inv, fm._Minv_K, fm._Minv_D,
                            plant_rates)
 
-    rows = {"diagram": [], "kernel": [], "multibody": [], "fused_plant": []}
+    rows = {"compiled_loop": [], "diagram": [], "kernel": [], "multibody": [], "fused_plant": []}
     for _ in range(repeats):
+        rows["compiled_loop"].append(_per_call_us(compiled_loop, 10 * n))
         rows["diagram"].append(_per_call_us(diagram, n))
         rows["kernel"].append(_per_call_us(kernel, 20 * n))
         rows["multibody"].append(_per_call_us(multibody, 5 * n))
@@ -126,7 +138,8 @@ def evaluation_costs(repeats=5, n=2000):
 
 
 def realtime_factors(repeats=5, names=("x_translation_c050", "circle")):
-    """Rows: scenario, plant, sensors, median wall time (s), real-time factor, evaluations, compile time."""
+    """Rows: scenario, plant, sensors, median wall time (s), real-time factor, evaluations, compile time, and the
+    speed-up over the separate blocks (median of paired ratios, the two run alternately)."""
     rows = []
     for name in names:
         base = load_scenario(name)
@@ -134,13 +147,20 @@ def realtime_factors(repeats=5, names=("x_translation_c050", "circle")):
             for sensors in ("ideal", "sampled"):
                 sc = apply_overrides(base, plant=plant, sensors=sensors, modes_per_link=2)
                 print(f"{name}: {plant} plant, {sensors} sensors ...", file=sys.stderr, flush=True)
-                res, walls, _, compiles = timed_runs(sc, repeats)
+                walls, block_walls, compiles = [], [], []
+                for _ in range(repeats):
+                    res, w, _, c = timed_runs(sc, 1)
+                    walls += w
+                    compiles += c
+                    block_walls += timed_runs(sc, 1, compiled_loop=False)[1]
                 wall = statistics.median(walls)
                 rtf = sc.duration / wall
                 rows.append({"scenario": name, "plant": plant, "sensors": sensors, "duration_s": sc.duration,
                              "wall_time_s_median": wall, "wall_times_s": walls, "realtime_factor": rtf,
                              "target_realtime_factor": TARGET_RTF[sensors],
                              "target_met": rtf >= TARGET_RTF[sensors],
+                             "blocks_wall_times_s": block_walls,
+                             "speedup_over_blocks": statistics.median(b / w for b, w in zip(block_walls, walls)),
                              "derivative_evaluations": res.summary["num_derivative_evaluations"],
                              "steps": res.summary["num_steps"], "compile_time_s_median": statistics.median(compiles),
                              "rms_error_mm": 1e3 * res.summary["rms_error_m"]})
@@ -198,7 +218,7 @@ def python_system_floor(repeats=5, k=8):
 
 def profile_top(n=10):
     sc = apply_overrides(load_scenario("x_translation_c050"), plant="design", sensors="ideal")
-    built = build_scenario(sc)
+    built = build_scenario(sc, compiled_loop=True)
     pr = cProfile.Profile()
     pr.enable()
     run_scenario(sc, built=built)
@@ -218,22 +238,23 @@ def main(argv=None):
     floor = python_system_floor(repeats)
     rows = realtime_factors(repeats, ("x_translation_c050",) if args.quick else ("x_translation_c050", "circle"))
     (OUT / "closed_loop_profile.txt").write_text(profile_top(10))
-    ratio = costs["diagram"] / costs["kernel"]
+    ratio = costs["compiled_loop"] / costs["fused_plant"]
     print(f"per derivative evaluation (design plant, ideal sensors, L1 N = 2; medians of {repeats}):")
-    print(f"  whole diagram {costs['diagram']:.1f} us; compiled plant kernel {costs['kernel']:.1f} us "
-          f"(+ MultibodyPlant forward dynamics {costs['multibody']:.1f} us); ratio {ratio:.1f} "
+    print(f"  the run's diagram (compiled loop) {costs['compiled_loop']:.1f} us; the plant kernel in one call "
+          f"(design_plant_rates) {costs['fused_plant']:.1f} us; ratio {ratio:.2f} "
           f"(target <= {TARGET_EVAL_RATIO:g}: {'met' if ratio <= TARGET_EVAL_RATIO else 'MISSED'})")
-    print(f"  the design plant's whole derivative in one compiled call (design_plant_rates): "
-          f"{costs['fused_plant']:.1f} us; the diagram is {costs['diagram'] / costs['fused_plant']:.0f} times that")
+    print(f"  the separate blocks' diagram {costs['diagram']:.1f} us; the plant's kernels one by one "
+          f"{costs['kernel']:.1f} us; MultibodyPlant forward dynamics {costs['multibody']:.1f} us")
     print(f"  one Python LeafSystem in the loop costs {floor:.1f} us per evaluation (pass-through, against C++)")
-    print(f"{'scenario':20s}{'plant':8s}{'sensors':9s}{'wall s':>8s}{'RTF':>7s}{'target':>8s}{'evals':>8s}"
-          f"{'compile s':>10s}")
+    print(f"{'scenario':20s}{'plant':8s}{'sensors':9s}{'wall s':>8s}{'RTF':>7s}{'target':>9s}{'x blocks':>9s}"
+          f"{'evals':>8s}{'compile s':>10s}")
     for r in rows:
+        target = ('met ' if r['target_met'] else 'MISS ') + format(r['target_realtime_factor'], 'g')
         print(f"{r['scenario']:20s}{r['plant']:8s}{r['sensors']:9s}{r['wall_time_s_median']:8.2f}"
-              f"{r['realtime_factor']:7.2f}{('met ' if r['target_met'] else 'MISS ') + format(r['target_realtime_factor'], 'g'):>8s}"
+              f"{r['realtime_factor']:7.2f}{target:>9s}{r['speedup_over_blocks']:9.2f}"
               f"{r['derivative_evaluations']:8d}{r['compile_time_s_median']:10.2f}")
     (OUT / "closed_loop.json").write_text(json.dumps({
-        "repeats": repeats, "per_evaluation_us": costs, "diagram_over_kernel": ratio,
+        "repeats": repeats, "per_evaluation_us": costs, "compiled_loop_over_plant_kernel": ratio,
         "target_diagram_over_kernel": TARGET_EVAL_RATIO, "python_system_us_per_evaluation": floor,
         "realtime": rows}, indent=2))
     print(f"wrote {OUT / 'closed_loop.json'} and {OUT / 'closed_loop_profile.txt'}")

@@ -28,11 +28,11 @@ from drake_flexloop.experiments.scenario import load_scenario
 TARGET_RTF = {"ideal": 10.0, "sampled": 5.0}
 
 
-def timed_runs(sc, repeats=3):
-    """``repeats`` runs of ``sc``, each built afresh: (last result, wall times, build times, compile times), s."""
+def timed_runs(sc, repeats=3, compiled_loop=True):
+    """``repeats`` runs of ``sc``, each built afresh (the compiled loop where it applies, as ``run_scenario``): (last result, wall times, build times, compile times), s."""
     walls, builds, compiles, res = [], [], [], None
     for _ in range(repeats):
-        built = build_scenario(sc)
+        built = build_scenario(sc, compiled_loop=compiled_loop)
         builds.append(built.build_time_s)
         compiles.append(built.compile_time_s)
         res = run_scenario(sc, built=built)

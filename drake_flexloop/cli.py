@@ -1316,7 +1316,8 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     # With --json, stdout carries the JSON object only: anything the library prints goes to stderr.
     quiet = contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext()
     with quiet:
-        built = _run(args.scenario, lambda: simulation.build_scenario(sc), pose=_initial_pose_field(sc))
+        built = _run(args.scenario, lambda: simulation.build_scenario(sc, compiled_loop=True),
+                     pose=_initial_pose_field(sc))
         result = _run(args.scenario, lambda: simulation.run_scenario(sc, progress=True, built=built),
                   pose=_initial_pose_field(sc))
         summary = dict(result.summary)
@@ -1788,7 +1789,8 @@ def cmd_animate(args: argparse.Namespace) -> int:
     _scenario_basis(args, sc)
     out = Path("build") / sc.name / "animation.html" if args.out is None else args.out
     check_out_file(out)
-    built = _run(args.scenario, lambda: simulation.build_scenario(sc), pose=_initial_pose_field(sc))
+    built = _run(args.scenario, lambda: simulation.build_scenario(sc, compiled_loop=True),
+                 pose=_initial_pose_field(sc))
     result = _run(args.scenario, lambda: simulation.run_scenario(sc, progress=True, built=built),
                   pose=_initial_pose_field(sc))
     with _writing(out), FileBatch(out.parent) as batch:
@@ -1832,7 +1834,8 @@ def _add_compile_parser(sub) -> None:
 
 
 def cmd_compile(args: argparse.Namespace) -> int:
-    """``compile``: build (and so warm up, :func:`~drake_flexloop.experiments.simulation.warm_up`) four diagrams."""
+    """``compile``: build (and so warm up, :func:`~drake_flexloop.experiments.simulation.warm_up`) four diagrams,
+    each as one compiled loop and as separate blocks."""
     from drake_flexloop.experiments.simulation import apply_overrides, build_scenario
 
     base = _load_scenario("x_translation_c050")
@@ -1840,9 +1843,11 @@ def cmd_compile(args: argparse.Namespace) -> int:
     for plant in ("design", "truth"):
         for sensors in ("ideal", "sampled"):
             t1 = time.perf_counter()
-            built = build_scenario(apply_overrides(base, plant=plant, sensors=sensors))
+            for compiled in (True, False):  # the loop as one system (for runs) and as its blocks
+                built = build_scenario(apply_overrides(base, plant=plant, sensors=sensors), compiled_loop=compiled)
+                kernels = built.compile_time_s
             print(f"{PROG} compile: {plant} plant, {sensors} sensors: {time.perf_counter() - t1:.1f} s "
-                  f"(kernels {built.compile_time_s:.1f} s)", flush=True)
+                  f"(kernels {kernels:.1f} s)", flush=True)
     print(f"{PROG} compile: done in {time.perf_counter() - t0:.1f} s")
     return 0
 

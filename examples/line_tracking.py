@@ -35,7 +35,7 @@ def main(argv=None):
     sc = apply_overrides(sc, plant="design", duration=0.5 if args.quick else None)
 
     # 2. The Diagram: trajectory -> controller (eq. 54) -> torque hold -> plant -> sensors -> mu-tip estimator.
-    built = build_scenario(sc)
+    built = build_scenario(sc, compiled_loop=True)  # the loop as one compiled system, for speed
     print(f"diagram {built.diagram.get_name()!r}: {len(built.diagram.GetSystems())} subsystems, "
           f"{built.rig.N} modes per link")
 

@@ -226,7 +226,7 @@ def nonlinear_run(scenario: str, N: int, variant: Variant, *, encoder_counts: in
         return row
     t0 = time.perf_counter()
     try:
-        res = run_scenario(sc, built=build_scenario(sc, rig=rig))
+        res = run_scenario(sc, built=build_scenario(sc, rig=rig, compiled_loop=True))
     except SimulationFailedError as err:
         row.status = "diverged" if "diverged" in str(err) else "failed"
         row.diverged_at_s = float(err.time_s)

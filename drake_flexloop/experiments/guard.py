@@ -174,7 +174,8 @@ class RunMonitor:
         self._energy = plant.GetOutputPort("energy")
         self._theta_dot = plant.GetOutputPort("theta_dot")
         self._state = plant.GetOutputPort("state")
-        self._tau = plant.GetInputPort("tau")
+        # the torque the plant receives: its input, or an output where the plant closes its own loop
+        self._tau = plant.GetInputPort("tau") if plant.HasInputPort("tau") else plant.GetOutputPort("tau")
         self.max_tip_deflection_m = 0.0
         self.max_tip_deflection_fraction = 0.0
         self.max_closure_error_m = 0.0

@@ -33,7 +33,13 @@ from drake_flexloop.model.rig import Rig, build_rig
 from drake_flexloop.experiments.guard import Progress, RunMonitor, SimulationDiverged, SimulationFailedError
 from drake_flexloop.experiments.scenario import Scenario, model_label, resolve_model_path, with_model
 from drake_flexloop.experiments.scenario import replace as replace_scenario
-from drake_flexloop.systems.assembly import add_feedback, add_plant, added_poles, tau_input
+from drake_flexloop.systems.actuators import torque_actuators_from_params
+from drake_flexloop.systems.assembly import add_feedback, add_plant, added_poles, plant_system, tau_input
+from drake_flexloop.systems.compiled_loop import CompiledDigitalLoop, compiled_closed_loop, why_not_compiled
+from drake_flexloop.systems.gauge_filter import gauge_filter_from_params
+from drake_flexloop.systems.joint_friction import joint_friction_from_params
+from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
+from drake_flexloop.systems.sensor_model import SensorModel
 from drake_flexloop.systems.passivity_controller import PassivityController
 from drake_flexloop.systems.trajectory_source import TrajectorySource
 from drake_flexloop.control.trajectories import circle_trajectory, line_trajectory
@@ -61,6 +67,7 @@ class BuiltScenario:
     loggers: dict = field(default_factory=dict)
     build_time_s: float = 0.0
     compile_time_s: float = 0.0
+    compiled_loop: bool = False
 
 
 @dataclass
@@ -284,8 +291,55 @@ def paper_controller(sc: Scenario, rig: Rig):
                                feedforward=c.feedforward, rig0=rig0)
 
 
-def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, warm: bool = True) -> BuiltScenario:
+def _compiled_loop(sc: Scenario, rig: Rig, damping):
+    """The scenario's loop as one :class:`~drake_flexloop.systems.compiled_loop.CompiledClosedLoop` (or, on the
+    discrete truth plant, :class:`~drake_flexloop.systems.compiled_loop.CompiledDigitalLoop`), or None when its
+    blocks are not all the package's own (``why_not_compiled``)."""
+    if sc.manoeuvre == "torque_pulse" or sc.estimator != "gauges":
+        return None
+    discrete = uses_discrete_plant(sc)
+    params = rig.params
+    if (torque_actuators_from_params(params.actuators) is not None
+            or joint_friction_from_params(params.actuators) is not None):
+        return None
+    if sc.plant == "design" and (rig.N == 0 or sc.mass_matrix != "reference"):
+        return None
+    plant = plant_system(rig, sc.plant, mass_matrix=sc.mass_matrix, forward_dynamics=sc.forward_dynamics,
+                         baumgarte_rate=sc.baumgarte_rate, damping=damping,
+                         time_step=sc.plant_stepper.time_step if discrete else 0.0, accuracy=sc.plant_stepper.accuracy)
+    c = sc.controller
+    estimator = MuTipEstimator(rig, mu=c.mu, C1=c.C1, sensors=params.sensors)
+    controller = paper_controller(sc, rig)
+    gauge_filter = gauge_filter_from_params(rig)
+    sensors = None
+    if sc.sensors == "sampled":
+        sensors = SensorModel(rig, params.sensors, noise=sc.noise, seed=sc.seed, strain_input=gauge_filter is not None)
+    if discrete:
+        gauge_filter = None  # the discrete truth plant integrates the amplifiers itself
+    if why_not_compiled(plant, estimator, controller, sensors, gauge_filter) is not None:
+        return None
+    source = TrajectorySource(manoeuvre_of(sc, rig))
+    if discrete:
+        return CompiledDigitalLoop(plant, estimator, controller, source, sensors)
+    return compiled_closed_loop(plant, estimator, controller, source, sensors, gauge_filter)
+
+
+def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, warm: bool = True,
+                   compiled_loop: bool = False) -> BuiltScenario:
     """Build the Diagram of a scenario and, with ``warm`` (the default), warm its compiled kernels up.
+
+    By default the loop is built of separate blocks (plant, sensors,
+    amplifiers, estimator, controller, source, hold), which a user can
+    inspect, replace and linearise. With ``compiled_loop=True``, for running
+    it: a loop made only of the package's own blocks (the paper's controller
+    with its feedforward, the gauge estimator, ideal or sampled sensors, the
+    design plant, the continuous truth plant, or the discrete truth plant
+    with the sampled sensors; no torque lag or friction) is built as one
+    system (:mod:`drake_flexloop.systems.compiled_loop`), the same loop at
+    several times the speed; ``built.plant``, ``.controller`` and
+    ``.estimator`` are then that system and ``built.compiled_loop`` is True.
+    Any other loop is built of blocks as before. The compiled loop is float
+    only: it cannot be linearised.
 
     The warm-up (:func:`warm_up`) simulates a few milliseconds on a context
     of its own, so that no run compiles inside its timed part; pass
@@ -317,6 +371,9 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, war
     check_plant_stepper(sc, rig)
     damping = rig.params.flexibility.structural_damping()
     b = DiagramBuilder()
+    loop = _compiled_loop(sc, rig, damping) if compiled_loop and controller is None else None
+    if loop is not None:
+        return _build_compiled(sc, rig, b, loop, t0, warm)
     plant = add_plant(b, rig, sc.plant, mass_matrix=sc.mass_matrix, forward_dynamics=sc.forward_dynamics,
                       baumgarte_rate=sc.baumgarte_rate, damping=damping,
                       time_step=sc.plant_stepper.time_step if discrete else 0.0, accuracy=sc.plant_stepper.accuracy)
@@ -362,6 +419,26 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, war
     diagram.set_name(sc.name)
     built = BuiltScenario(sc, rig, diagram, plant, ctl, estimator, sensors, source, torque_source,
                           manoeuvre, built_hold, loggers, time.perf_counter() - t0)
+    if warm:
+        t1 = time.perf_counter()
+        warm_up(built)
+        built.compile_time_s = time.perf_counter() - t1
+    return built
+
+
+def _build_compiled(sc: Scenario, rig: Rig, b: DiagramBuilder, loop, t0: float, warm: bool) -> BuiltScenario:
+    """:func:`build_scenario` with the compiled closed loop: the loop and the run's loggers."""
+    loop = b.AddNamedSystem("closed_loop", loop)
+    period = sc.log_period
+    loggers = {name: LogVectorOutput(loop.GetOutputPort(port), b, period)
+               for name, port in (("rho_d", "rho_d"), ("tau", "tau"), ("tau_hat", "tau_hat"), ("rho_mu", "rho_mu"),
+                                  ("rho_est", "rho_est"), ("theta_meas", "theta_meas"))}
+    for name in ("rho", "theta", "q_e", "closure_error"):
+        loggers[name] = LogVectorOutput(loop.GetOutputPort(name), b, period)
+    diagram = b.Build()
+    diagram.set_name(sc.name)
+    built = BuiltScenario(sc, rig, diagram, loop, loop, loop, loop if sc.sensors == "sampled" else None, None, None,
+                          manoeuvre_of(sc, rig), None, loggers, time.perf_counter() - t0, compiled_loop=True)
     if warm:
         t1 = time.perf_counter()
         warm_up(built)
@@ -443,7 +520,7 @@ def run_scenario(sc: Scenario, *, progress=False, built: BuiltScenario | None = 
     SimulationFailedError
         When the integrator fails (a non-finite derivative, a step too small).
     """
-    built = build_scenario(sc, controller=controller) if built is None else built
+    built = build_scenario(sc, controller=controller, compiled_loop=True) if built is None else built
     rig = built.rig
     sim = Simulator(built.diagram)
     ApplySimulatorConfig(sc.integrator.simulator_config(), sim)
@@ -524,7 +601,7 @@ def run_scenario(sc: Scenario, *, progress=False, built: BuiltScenario | None = 
     summary["seed"] = sc.seed
     summary["status"] = "ok"
     if built.controller is not None:
-        summary["controller"] = _system_class_name(built.controller)
+        summary["controller"] = getattr(built.controller, "law_name", None) or _system_class_name(built.controller)
         if summary["controller"] != "PassivityController":
             summary["feedforward"] = None  # the scenario's eq. (54) feedforward is not in the loop
     summary["num_derivative_evaluations"] = int(sim.get_integrator().get_num_derivative_evaluations())

@@ -33,8 +33,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_flexloop.model.dynamics_kernel import (_chol_solve, _cholesky, _closure_force_kernel, _flex_modes_joints,
-                                                  _modal_rates, _njit, _wrap, check_shapes)
+from drake_flexloop.model.dynamics_kernel import (_flex_modes_joints, _lilly_orin_kernel, _modal_rates, _njit, _wrap,
+                                                  check_shapes)
 
 __all__ = ["rigid_tree_terms", "design_plant_rates"]
 
@@ -152,26 +152,45 @@ def rigid_tree_terms(x, geometry, out_M=None, out_v=None):
 
 
 @_njit
-def _design_plant_rates(x, tau, j1, body_length, mass, com, inertia, rotor, j6, payload_com, alpha,
-                        fm_body_length, s_len, xP, LP, fj1, fj6, Psi1, Psi2, Mh_inv, Minv_K, Minv_D, out):
-    """d/dt of the design plant's state [theta, thetadot (cut tree, 12), q_e, qdot_e] into ``out``."""
-    M = np.empty((6, 6))
-    v = np.empty(15)
+def _design_plant_readings(x, tree, modes, M, v, G, joints):
+    """The design plant's terms at state ``x``: M, [C v, Jdot_c v, g, rho] and G of eq. (46) into the buffers,
+    the encoder readings [theta, theta_dot] (12) into ``joints``; returns J_c (3, 6).
+
+    ``tree`` is :func:`rigid_tree_terms`' geometry, ``modes`` that of
+    :func:`~drake_flexloop.model.dynamics_kernel.flexible_modes_joints` followed by its (Psi_1, Psi_2).
+    """
+    j1, body_length, mass, com, inertia, rotor, j6, payload_com = tree
+    fm_body_length, s_len, xP, LP, fj1, fj6, Psi1, Psi2 = modes
+    n_e = G.shape[0]
     J = _rigid_tree_terms(x[:12], j1, body_length, mass, com, inertia, rotor, j6, payload_com, M, v)
-    thd = x[6:12]
-    lam_force = _closure_force_kernel(M, v[0:6], J, v[6:9], v[9:12], thd, tau, alpha)
-    rhs = np.empty((6, 1))
-    for i in range(6):
-        rhs[i, 0] = tau[i] - v[i] + lam_force[i]
-    thdd = _chol_solve(_cholesky(M), rhs)
-    n_e = Mh_inv.shape[0]
-    G = np.empty((n_e, 6))
-    joints = np.empty(12)
-    _flex_modes_joints(x[:6], thd, x[12:], fm_body_length, s_len, xP, LP, fj1, fj6, Psi1, Psi2, G, joints)
+    _flex_modes_joints(x[:6], x[6:12], x[12:12 + 2 * n_e], fm_body_length, s_len, xP, LP, fj1, fj6, Psi1, Psi2,
+                       G, joints)
+    return J
+
+
+@_njit
+def _design_plant_rates_from(x, tau, M, v, J, G, alpha, Mh_inv, Minv_K, Minv_D, out):
+    """d/dt of the design plant's state (12 + 2 N_e) into ``out``, from :func:`_design_plant_readings`' terms."""
+    thd = x[6:12].copy()
+    # Lilly-Orin (10)-(12): thetaddot = M^-1 (tau - C v + J_c^T lambda), one factorisation of M
+    thdd, _ = _lilly_orin_kernel(M, tau - v[0:6], J, v[6:9], v[9:12], J @ thd, alpha)
+    n_e = G.shape[0]
     for i in range(6):
         out[i] = thd[i]
-        out[6 + i] = thdd[i, 0]
-    _modal_rates(G, tau, x[12:], Mh_inv, Minv_K, Minv_D, out[12:])
+        out[6 + i] = thdd[i]
+    _modal_rates(G, tau, x[12:12 + 2 * n_e], Mh_inv, Minv_K, Minv_D, out[12:12 + 2 * n_e])
+
+
+@_njit
+def _design_plant_rates(x, tau, tree, alpha, modes, Mh_inv, Minv_K, Minv_D, out):
+    """d/dt of the design plant's state [theta, thetadot (cut tree, 12), q_e, qdot_e] into ``out``."""
+    n_e = Mh_inv.shape[0]
+    M = np.empty((6, 6))
+    v = np.empty(15)
+    G = np.empty((n_e, 6))
+    joints = np.empty(12)
+    J = _design_plant_readings(x, tree, modes, M, v, G, joints)
+    _design_plant_rates_from(x, tau, M, v, J, G, alpha, Mh_inv, Minv_K, Minv_D, out)
 
 
 def design_plant_rates(x, tau, tree_geometry, alpha: float, modes_geometry, Psi, Mh_inv, Minv_K, Minv_D, out):
@@ -189,5 +208,6 @@ def design_plant_rates(x, tau, tree_geometry, alpha: float, modes_geometry, Psi,
     check_shapes("design_plant_rates", x=(x, (12 + 2 * n_e,)), tau=(tau, (6,)), out=(out, (12 + 2 * n_e,)),
                  Psi_1=(Psi[0], (4, n_e // 2)), Psi_2=(Psi[1], (4, n_e // 2)))
     _design_plant_rates(np.ascontiguousarray(x, dtype=float), np.ascontiguousarray(tau, dtype=float),
-                        *tree_geometry, float(alpha), *modes_geometry, Psi[0], Psi[1], Mh_inv, Minv_K, Minv_D, out)
+                        tuple(tree_geometry), float(alpha), (*modes_geometry, Psi[0], Psi[1]), Mh_inv, Minv_K,
+                        Minv_D, out)
     return out

@@ -82,6 +82,7 @@ __all__ = [
     "Feedback",
     "Actuation",
     "add_plant",
+    "plant_system",
     "check_discrete_plant_physics",
     "actuation_of",
     "tau_input",
@@ -104,6 +105,30 @@ REFERENCE_SIGNALS = ("rho_d", "rhodot_d", "rhoddot_d")
 def _choice(name: str, value, valid) -> None:
     if value not in valid:
         raise ValueError(f"{name} = {value!r} is not a valid choice; valid: {', '.join(valid)}")
+
+
+def plant_system(rig: Rig, plant: str, *, mass_matrix: str = "reference", forward_dynamics: str = "lilly_orin",
+                 baumgarte_rate: float | None = None, damping_ratio: float = 0.0, damping=None,
+                 time_step: float = 0.0, accuracy: float = 1.0e-4):
+    """The plant system :func:`add_plant` adds (not in a builder); the same parameters."""
+    _choice("plant", plant, PLANTS)
+    kw = {} if baumgarte_rate is None else {"baumgarte_rate": baumgarte_rate}
+    if plant == "truth" and time_step > 0:
+        check_discrete_plant_physics(rig)
+        if forward_dynamics != "lilly_orin":
+            raise ValueError(f"forward_dynamics = {forward_dynamics!r} with the discrete truth plant (time step "
+                             f"{time_step} s); valid: 'lilly_orin' (the null-space form runs on the continuous plant)")
+        bw = rig.params.actuators.torque_loop_bandwidth
+        system = DiscreteFlexibleLoopPlant(rig, time_step, accuracy=accuracy, damping_ratio=damping_ratio,
+                                           damping=damping, gauge_filter=rig.params.sensors.gauge_filter_cutoff
+                                           is not None,
+                                           torque_time_constant=None if bw is None else torque_loop_time_constant(bw),
+                                           **kw)
+    elif plant == "truth":
+        system = FlexibleLoopPlant(rig, forward_dynamics, damping_ratio=damping_ratio, damping=damping, **kw)
+    else:
+        system = DesignPlant(rig, mass_matrix=mass_matrix, damping_ratio=damping_ratio, damping=damping, **kw)
+    return system
 
 
 def add_plant(builder: DiagramBuilder, rig: Rig, plant: str, *, mass_matrix: str = "reference",
@@ -136,23 +161,9 @@ def add_plant(builder: DiagramBuilder, rig: Rig, plant: str, *, mass_matrix: str
         (outputs ``strain``, ``strain_rate``; :func:`add_feedback` with
         ``plant_strains=True``).
     """
-    _choice("plant", plant, PLANTS)
-    kw = {} if baumgarte_rate is None else {"baumgarte_rate": baumgarte_rate}
-    if plant == "truth" and time_step > 0:
-        check_discrete_plant_physics(rig)
-        if forward_dynamics != "lilly_orin":
-            raise ValueError(f"forward_dynamics = {forward_dynamics!r} with the discrete truth plant (time step "
-                             f"{time_step} s); valid: 'lilly_orin' (the null-space form runs on the continuous plant)")
-        bw = rig.params.actuators.torque_loop_bandwidth
-        system = DiscreteFlexibleLoopPlant(rig, time_step, accuracy=accuracy, damping_ratio=damping_ratio,
-                                           damping=damping, gauge_filter=rig.params.sensors.gauge_filter_cutoff
-                                           is not None,
-                                           torque_time_constant=None if bw is None else torque_loop_time_constant(bw),
-                                           **kw)
-    elif plant == "truth":
-        system = FlexibleLoopPlant(rig, forward_dynamics, damping_ratio=damping_ratio, damping=damping, **kw)
-    else:
-        system = DesignPlant(rig, mass_matrix=mass_matrix, damping_ratio=damping_ratio, damping=damping, **kw)
+    system = plant_system(rig, plant, mass_matrix=mass_matrix, forward_dynamics=forward_dynamics,
+                          baumgarte_rate=baumgarte_rate, damping_ratio=damping_ratio, damping=damping,
+                          time_step=time_step, accuracy=accuracy)
     system = builder.AddNamedSystem("plant", system)
     system._flexloop_actuation = _add_actuation(builder, rig, system)
     return system

@@ -261,12 +261,15 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
     first-order lag of the sampled command (docs/model.md section 15),
     integrated exactly inside the step (discrete state group ``[tau_m(t_k),
     tau_m(t_k+1)]``, from zero as :class:`TorqueActuators`'s state); None:
-    the command is the joint torque.
+    the command is the joint torque. ``tau_input=False`` declares no input:
+    a subclass then gives each step's torque by overriding
+    ``_step_torque(context, discrete_state)``, which may also write its own
+    discrete state groups (:class:`~drake_flexloop.systems.compiled_loop.CompiledDigitalLoop`).
     """
 
     def __init__(self, rig, time_step: float, *, accuracy: float = 1.0e-4, baumgarte_rate=DEFAULT_BAUMGARTE_RATE,
                  damping_ratio=0.0, damping=None, max_substeps: int = 100_000, gauge_filter: bool = False,
-                 torque_time_constant: float | None = None):
+                 torque_time_constant: float | None = None, tau_input: bool = True):
         LeafSystem.__init__(self)
         if not (isinstance(time_step, (int, float)) and math.isfinite(time_step) and time_step > 0):
             raise ValueError(f"time_step = {time_step!r} is out of range; valid: (0, inf) s")
@@ -290,7 +293,8 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         q_rest = np.zeros(n)
         q_rest[:6] = rigid_inverse_kinematics(rig, rig.reference_pose)
         implicit_stepper.warm_up(self._fast, q_rest)
-        self._tau_port = self.DeclareVectorInputPort("tau", 6)
+        # without the input a subclass supplies each step's torque (_step_torque): a loop closed inside
+        self._tau_port = self.DeclareVectorInputPort("tau", 6) if tau_input else None
         self._xs_index = self.DeclareDiscreteState(4 * n)
         self._meta_index = self.DeclareDiscreteState(np.array([0.0, self._h / 4.0, 1.0, 0.0, 0.0, 0.0, 0.0, -1.0]))
         self._jac_index = self.DeclareDiscreteState(2 * n * n + implicit_stepper.StepperCarry.size(n))
@@ -360,6 +364,10 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         x = self._x(context)
         output.SetFromVector(_energy(self._rig, x[: self._n], x[self._n:]))
 
+    def _step_torque(self, context, discrete_state):
+        """The torque (6, N m) held over the step from the context's time: the ``tau`` input."""
+        return self._tau_port.Eval(context)
+
     def _step(self, context, discrete_state):
         n, m = self._n, 2 * self._n
         xs = context.get_discrete_state(self._xs_index).value()
@@ -369,7 +377,7 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         carry = implicit_stepper.StepperCarry.from_vector(jac_state[2 * n * n:], n)
         age = meta[7]
         x0 = xs[m:]
-        tau = self._tau_port.Eval(context)
+        tau = self._step_torque(context, discrete_state)
         t = context.get_time()
         if not np.all(np.isfinite(tau)):
             raise TruthPlantStepFailed(f"the truth plant's torque input is not finite at t = {t:.4f} s: {tau}")

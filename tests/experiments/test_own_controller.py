@@ -260,7 +260,8 @@ def _untimed(summary):
 def test_paper_controller_explicitly_is_bit_identical_to_the_default():
     """Both the callable and a System built on the run's rig; L1 as published (sampled, noisy)."""
     sc = apply_overrides(load_scenario("x_translation_c050"), duration=0.3)
-    default = run_scenario(sc)
+    # the default loop of separate blocks (run_scenario's compiled loop is held to it in test_compiled_loop.py)
+    default = run_scenario(sc, built=build_scenario(sc))
     by_callable = run_scenario(sc, controller=paper_controller)
     rig = build_scenario(sc, warm=False).rig
     built = build_scenario(sc, rig=rig, controller=paper_controller(sc, rig))

@@ -1,0 +1,680 @@
+"""CompiledClosedLoop: the paper's closed loop as one float LeafSystem, for simulation speed.
+
+The scenario diagram of :mod:`drake_flexloop.experiments.simulation` keeps
+the loop's blocks apart (plant, sensors, gauge amplifiers, estimator,
+controller, trajectory source, torque hold), as users build their own loops
+from them and ``Linearize`` converts them to AutoDiffXd. Each Python block
+costs about 10 us per evaluation whatever it computes (Drake's call into
+Python and its port reads; docs/design.md, "The closed loop's speed"), and
+the loop has five of them, so the blocks alone cap L1 near 1x real time.
+
+This system is the same loop with one Python call per evaluation: its
+derivative is one compiled function made of the blocks' own compiled
+kernels (``design_plant_rates``' pieces or the truth plant's Lilly-Orin
+kernel, the gauge amplifiers' ``gauge_filter_matrices``, the estimator's
+``mu_tip_poses``/``mu_tip_rates`` of eqs. (8), (9), the law ``paper_law``
+of eqs. (54), (28), the reference ``reference_at``) and, with sampled
+sensors, one discrete update per sample does the sample, the estimate, the
+law and the hold (``_sensor_update``, the SensorModel's own kernel). Every
+parameter is read from the blocks it replaces (:func:`compiled_closed_loop`),
+so there is one home for each equation and each number.
+
+Timing is the separate diagram's. With sampled sensors, sample 0 is taken
+by an initialization event at t_0 and the held torque starts at the law's
+value from it; at ``t_k = k T`` the torque switches to the law evaluated on
+the previous sample at the reference's ``t_k`` (the ZeroOrderHold samples
+the controller before the sensors' update is seen: one sample of delay),
+then the sensors take sample k.
+
+Ports: outputs only, the plant interface (``theta``, ``theta_dot``, ``q_e``,
+``q_e_dot``, ``rho``, ``state``, ``closure_error``, ``energy``; the plant's
+state without the amplifiers' states) and the loop's signals ``theta_meas``
+(the encoder readings the estimator sees), ``rho_est`` (the estimator's
+``rho``), ``rho_mu``, ``rho_d``, ``tau_hat`` and ``tau`` (the torque the
+plant receives). Float only; for linearisation use the separate blocks.
+The reference test (tests/experiments/test_closed_loop_reference.py) holds
+it to the separate blocks' recorded trajectories.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import ContinuousStateIndex, Diagram, DiagramBuilder, LeafSystem, ValueProducer
+from pydrake.systems.primitives import Demultiplexer, Multiplexer
+
+from drake_flexloop.control.loop_kernels import _mu_tip_poses, _mu_tip_rates, _paper_law, _reference_at
+from drake_flexloop.model.dynamics_kernel import HAVE_NUMBA, _flex_modes_joints, _kernel, _njit, payload_poses
+from drake_flexloop.model.kinematics import rigid_inverse_kinematics
+from drake_flexloop.model.rigid_tree_kernel import _design_plant_rates_from, _design_plant_readings
+from drake_flexloop.systems.design_plant import DesignPlant
+from drake_flexloop.systems.flexible_loop_plant import (DiscreteFlexibleLoopPlant, FlexibleLoopPlant, _closure_error,
+                                                        _energy, truth_state_at)
+from drake_flexloop.systems.gauge_filter import GaugeFilter
+from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
+from drake_flexloop.systems.passivity_controller import PassivityController
+from drake_flexloop.systems.rigid_loop_plant import own_context
+from drake_flexloop.systems.scratch import scratch_value
+from drake_flexloop.systems.sensor_model import (N_GAUGES, SensorModel, _NoiseSource, _sensor_update,
+                                                 gauge_strain_matrix)
+from drake_flexloop.systems.trajectory_source import TrajectorySource
+
+__all__ = ["CompiledClosedLoop", "CompiledDigitalLoop", "compiled_closed_loop", "why_not_compiled", "OUTPUTS"]
+
+#: Output ports and their slices of the outputs vector (module docstring).
+OUTPUTS = {"theta": (0, 6), "theta_dot": (6, 12), "rho": (12, 15), "closure_error": (15, 18), "energy": (18, 19),
+           "theta_meas": (19, 25), "rho_est": (25, 28), "rho_mu": (28, 31), "rho_d": (31, 34), "tau_hat": (34, 37),
+           "tau": (37, 43)}
+_N_OUT = 43
+
+
+# ---------------------------------------------------------------- the compiled pieces
+
+@_njit
+def _strains(q_e, qd_e, z, S, Af, Bf, strain, strain_rate):
+    """The ideal strain readings: ``S q_e``, ``S qdot_e``; with the amplifiers (``Af`` not empty) their
+    output y = z[:6] and its rate (A_f z + B_f q_e)[:6] (gauge_filter_matrices)."""
+    n_e = q_e.shape[0]
+    if Af.shape[0] == 0:
+        for i in range(N_GAUGES):
+            a = 0.0
+            b = 0.0
+            for j in range(n_e):
+                a += S[i, j] * q_e[j]
+                b += S[i, j] * qd_e[j]
+            strain[i] = a
+            strain_rate[i] = b
+        return
+    m = Af.shape[0]
+    for i in range(N_GAUGES):
+        r = 0.0
+        for j in range(m):
+            r += Af[i, j] * z[j]
+        for j in range(n_e):
+            r += Bf[i, j] * q_e[j]
+        strain[i] = z[i]
+        strain_rate[i] = r
+
+
+@_njit
+def _filter_rates(q_e, z, Af, Bf, out):
+    """dz/dt = A_f z + B_f q_e of the gauge amplifiers into ``out`` (nothing when they are off)."""
+    m = Af.shape[0]
+    n_e = q_e.shape[0]
+    for i in range(m):
+        r = 0.0
+        for j in range(m):
+            r += Af[i, j] * z[j]
+        for j in range(n_e):
+            r += Bf[i, j] * q_e[j]
+        out[i] = r
+
+
+@_njit
+def _control(t, theta, theta_dot, strain, strain_rate, ctl, est, jac, ref, law):
+    """Estimator (8), (9), reference and law (54), (28): est = [rho, rho_mu, rho_dot, rho_mu_dot] (12),
+    ref = [rho_d, rhodot_d, rhoddot_d] (9), law = [tau_hat (3), tau (6)]."""
+    g, T_tip, mu, C1, M_P, Lam, K_d, breaks, coeffs = ctl
+    _mu_tip_poses(g, T_tip, mu, C1, theta, strain, est[0:6], jac)
+    _mu_tip_rates(T_tip, mu, C1, jac, theta_dot, strain_rate, est[6:12])
+    _reference_at(breaks, coeffs, t, ref)
+    _paper_law(g, M_P, Lam, K_d, C1, est[3:6], est[9:12], ref[0:3], ref[3:6], ref[6:9], theta, law)
+
+
+@_njit
+def _sampled_readings(s, period, rate_a, srate_a, i_rate, i_srate, theta, theta_dot, strain, strain_rate):
+    """The sampled sensors' outputs held in their state ``s`` (SensorModel's CalcTheta.. CalcStrainRate)."""
+    for i in range(6):
+        theta[i] = s[i]
+        strain[i] = s[6 + i]
+        theta_dot[i] = s[i_rate + i] if rate_a >= 0.0 else (s[i] - s[12 + i]) / period
+        strain_rate[i] = s[i_srate + i] if srate_a >= 0.0 else (s[6 + i] - s[18 + i]) / period
+
+
+@_njit
+def _design_sense(x, n_e, modes, theta, theta_dot, G, joints):
+    """Encoder angles and rates of the design plant at ``x`` (theta_rigid - H q_e, eq. 46) into ``theta``..."""
+    fm_body_length, s_len, xP, LP, fj1, fj6, Psi1, Psi2 = modes
+    _flex_modes_joints(x[:6], x[6:12], x[12:12 + 2 * n_e], fm_body_length, s_len, xP, LP, fj1, fj6, Psi1, Psi2,
+                       G, joints)
+    for i in range(6):
+        theta[i] = joints[i]
+        theta_dot[i] = joints[6 + i]
+
+
+@_njit
+def _design_rates(t, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, out):
+    """d/dt of [design plant (12 + 2 N_e), amplifiers] into ``out``; ``tau_held`` empty: ideal sensors and the
+    law at (t, x), else the held torque."""
+    n_e = Mh_inv.shape[0]
+    n_p = 12 + 2 * n_e
+    S, Af, Bf = filt
+    M = np.empty((6, 6))
+    v = np.empty(15)
+    G = np.empty((n_e, 6))
+    joints = np.empty(12)
+    J = _design_plant_readings(x, tree, modes, M, v, G, joints)
+    z = x[n_p:]
+    if tau_held.shape[0] == 0:
+        strain = np.empty(6)
+        strain_rate = np.empty(6)
+        _strains(x[12:12 + n_e], x[12 + n_e:n_p], z, S, Af, Bf, strain, strain_rate)
+        est = np.empty(12)
+        jac = np.empty((3, 13))
+        ref = np.empty(9)
+        law = np.empty(9)
+        _control(t, joints[0:6], joints[6:12], strain, strain_rate, ctl, est, jac, ref, law)
+        tau = law[3:9].copy()
+    else:
+        tau = tau_held.copy()
+    _design_plant_rates_from(x, tau, M, v, J, G, alpha, Mh_inv, Minv_K, Minv_D, out)
+    _filter_rates(x[12:12 + n_e], z, Af, Bf, out[n_p:])
+
+
+@_njit
+def _truth_rates(t, x, tau_held, targs, alpha, n, filt, ctl, out):
+    """d/dt of [truth plant (2n), amplifiers] into ``out`` (Lilly-Orin, eqs. 10-12); ``tau_held`` as
+    :func:`_design_rates`'."""
+    S, Af, Bf = filt
+    z = x[2 * n:]
+    if tau_held.shape[0] == 0:
+        strain = np.empty(6)
+        strain_rate = np.empty(6)
+        _strains(x[6:n], x[n + 6:2 * n], z, S, Af, Bf, strain, strain_rate)
+        est = np.empty(12)
+        jac = np.empty((3, 13))
+        ref = np.empty(9)
+        law = np.empty(9)
+        _control(t, x[0:6], x[n:n + 6], strain, strain_rate, ctl, est, jac, ref, law)
+        tau = law[3:9].copy()
+    else:
+        tau = tau_held.copy()
+    q = x[:n].copy()
+    qd = x[n:2 * n].copy()
+    qdd = _kernel(*targs, q, qd, tau, alpha)[0]
+    for i in range(n):
+        out[i] = qd[i]
+        out[n + i] = qdd[i]
+    _filter_rates(x[6:n], z, Af, Bf, out[2 * n:])
+
+
+@_njit
+def _signals(t, theta, theta_dot, strain, strain_rate, s, sens, ctl, held, y):
+    """The loop's signals into y (theta_meas .. tau, OUTPUTS): from the plant's readings with ideal sensors
+    (``s`` empty), else from the sensors' state ``s``; ``tau`` the torque held in ``s`` if ``held``, else the
+    law's value now."""
+    est = np.empty(12)
+    jac = np.empty((3, 13))
+    ref = np.empty(9)
+    law = np.empty(9)
+    if s.shape[0] == 0:
+        tm, tdm, sm, srm = theta, theta_dot, strain, strain_rate
+    else:
+        period, rate_a, srate_a, i_rate, i_srate = sens
+        tm = np.empty(6)
+        tdm = np.empty(6)
+        sm = np.empty(6)
+        srm = np.empty(6)
+        _sampled_readings(s, period, rate_a, srate_a, i_rate, i_srate, tm, tdm, sm, srm)
+    _control(t, tm, tdm, sm, srm, ctl, est, jac, ref, law)
+    for i in range(6):
+        y[19 + i] = tm[i]
+    for i in range(3):
+        y[25 + i] = est[i]
+        y[28 + i] = est[3 + i]
+        y[31 + i] = ref[i]
+        y[34 + i] = law[i]
+    n_s = s.shape[0]
+    for i in range(6):
+        y[37 + i] = s[n_s - 6 + i] if held else law[3 + i]
+
+
+@_njit
+def _design_outputs(t, x, s, tree, modes, Mh, K_ee, filt, sens, ctl, y):
+    """Every output of the design-plant loop into ``y`` (OUTPUTS)."""
+    n_e = Mh.shape[0]
+    n_p = 12 + 2 * n_e
+    S, Af, Bf = filt
+    M = np.empty((6, 6))
+    v = np.empty(15)
+    G = np.empty((n_e, 6))
+    joints = np.empty(12)
+    _design_plant_readings(x, tree, modes, M, v, G, joints)
+    strain = np.empty(6)
+    strain_rate = np.empty(6)
+    _strains(x[12:12 + n_e], x[12 + n_e:n_p], x[n_p:], S, Af, Bf, strain, strain_rate)
+    for i in range(12):
+        y[i] = joints[i]
+    for i in range(3):
+        y[12 + i] = v[12 + i]
+    y[15] = v[10]  # closure error [x, y, angle], as RigidLoopPlant's
+    y[16] = v[11]
+    y[17] = v[9]
+    e = 0.0
+    for i in range(6):
+        for j in range(6):
+            e += x[6 + i] * M[i, j] * x[6 + j]
+    for i in range(n_e):
+        for j in range(n_e):
+            e += x[12 + n_e + i] * Mh[i, j] * x[12 + n_e + j] + x[12 + i] * K_ee[i, j] * x[12 + j]
+    y[18] = 0.5 * e
+    _signals(t, joints[0:6], joints[6:12], strain, strain_rate, s, sens, ctl, s.shape[0] > 0, y)
+
+
+@_njit
+def _sample_update(t, s, theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate,
+                   period, ctl, out):
+    """One sample period's discrete update into ``out``: the held torque becomes the law on the previous
+    sample (s) at t, then the sensors take this sample (SensorModel's kernel)."""
+    n_s = s.shape[0] - 6
+    est = np.empty(12)
+    jac = np.empty((3, 13))
+    ref = np.empty(9)
+    law = np.empty(9)
+    tm = np.empty(6)
+    tdm = np.empty(6)
+    sm = np.empty(6)
+    srm = np.empty(6)
+    _sampled_readings(s, period, rate_a, srate_a, i_rate, i_srate, tm, tdm, sm, srm)
+    _control(t, tm, tdm, sm, srm, ctl, est, jac, ref, law)
+    _sensor_update(s[:n_s], theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate,
+                   period, out[:n_s])
+    for i in range(6):
+        out[n_s + i] = law[3 + i]
+
+
+# ---------------------------------------------------------------- the system
+
+def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=None, actuation=None) -> str | None:
+    """Why these blocks cannot become one :class:`CompiledClosedLoop` (a sentence), or None when they can.
+
+    It takes the package's own float blocks with nothing else in the loop: the design plant with the
+    reference Mhat_ee and N >= 1, or the continuous truth plant with Lilly-Orin; the gauge estimator; the
+    paper's controller with the paper's feedforward; ideal or sampled sensors, with or without the
+    amplifiers; no torque lag or joint friction; numba present.
+    """
+    if not HAVE_NUMBA:
+        return "numba is not installed"
+    if isinstance(plant, DesignPlant):
+        if plant.flexible_modes is None:
+            return "a rigid rig (modes_per_link 0)"
+        if not plant.flexible_modes._fast:
+            return "the design plant with mass_matrix 'current'"
+    elif type(plant) is FlexibleLoopPlant:
+        if plant._fd_name != "lilly_orin":
+            return "the truth plant's null-space forward dynamics"
+    elif type(plant) is DiscreteFlexibleLoopPlant:
+        if sensors is None:
+            return "the discrete truth plant with ideal sensors"
+        if plant._tc is not None:
+            return "the torque loop's lag"
+        if abs(plant.time_step - sensors.sample_period) > 1e-12 * sensors.sample_period:
+            return "a discrete truth plant whose time step is not the sensors' sample period"
+        if sensors._strain_input != (plant._filter is not None):
+            return "sampled sensors that do not read the plant's amplifiers"
+        gauge_filter = None  # the discrete plant integrates the amplifiers itself
+    else:
+        return f"the plant {type(plant).__name__}"
+    if not isinstance(estimator, MuTipEstimator):
+        return f"the estimator {type(estimator).__name__}"
+    if not isinstance(controller, PassivityController) or not controller._compiled:
+        return "a controller other than the paper's with the paper's feedforward"
+    if sensors is not None and not isinstance(sensors, SensorModel):
+        return f"the sensors {type(sensors).__name__}"
+    if (sensors is not None and type(plant) is not DiscreteFlexibleLoopPlant
+            and sensors._strain_input != (gauge_filter is not None)):
+        return "sampled sensors that do not read the amplifiers"
+    if actuation is not None and (actuation.actuators is not None or actuation.friction is not None):
+        return "the torque loop's lag or joint friction"
+    return None
+
+
+def _control_params(estimator, controller, source):
+    """The argument ``ctl`` of :func:`_control`, read from the blocks it replaces."""
+    if estimator._mu != controller._mu or estimator._C1 != controller._C1:
+        raise ValueError(f"the estimator's mu, C1 = {estimator._mu}, {estimator._C1} differ from the "
+                         f"controller's {controller._mu}, {controller._C1}; valid: the same values")
+    breaks, coeffs = source.quintic_pieces
+    return (estimator._geometry, estimator._T_tip, float(estimator._mu), float(estimator._C1), controller._M_P,
+            controller._Lambda, controller._K_d, breaks, coeffs)
+
+
+class _LoopLeaf(LeafSystem):
+    """The one Python system of :class:`CompiledClosedLoop`: its state, derivative, sampling and signals.
+
+    Continuous state: the plant's (design: the cut tree's [theta, thetadot] (12) then [q_e, qdot_e]; truth:
+    [q, qdot] (2n)) then the gauge amplifiers' z (0, 6 or 12), on Drake's state port ``x``. With sampled
+    sensors, discrete state: the SensorModel's state then the held torque (6, N m). Outputs :data:`OUTPUTS`.
+    """
+
+    def __init__(self, plant, estimator, controller, source, sensors=None, gauge_filter=None):
+        LeafSystem.__init__(self)
+        why = why_not_compiled(plant, estimator, controller, sensors, gauge_filter)
+        if why is not None:
+            raise ValueError(f"these blocks cannot be compiled into one closed loop: {why}")
+        self._rig = rig = plant.rig if isinstance(plant, DesignPlant) else plant._rig
+        self._design = isinstance(plant, DesignPlant)
+        self._plant_block = plant
+        self._ctl = _control_params(estimator, controller, source)
+        n_e = rig.n_e
+        S = sensors._S if sensors is not None else gauge_strain_matrix(rig, estimator._sensors)
+        if gauge_filter is not None:
+            Af, Bf = gauge_filter.matrices
+        else:
+            Af, Bf = np.zeros((0, 0)), np.zeros((0, n_e))
+        self._filt = (np.ascontiguousarray(S), np.ascontiguousarray(Af), np.ascontiguousarray(Bf))
+        self._m_z = Af.shape[0]
+        if self._design:
+            lc, fm = plant.rigid_loop.loop_closure, plant.flexible_modes
+            self._tree = tuple(lc._geometry)
+            self._modes = (*fm._geometry, fm._tips[0], fm._tips[1])
+            self._alpha = float(lc._alpha)
+            self._Mh_inv, self._Minv_K, self._Minv_D = fm._Mh_inv, fm._Minv_K, fm._Minv_D
+            self._Mh, self._K_ee = fm._Mh, np.ascontiguousarray(rig.K_ee)
+            self._n_p = 12 + 2 * n_e
+        else:
+            self._targs = plant._fast._args
+            self._alpha = float(plant._fast.alpha)
+            self._n = rig.n
+            self._n_p = 2 * rig.n
+        self._sampled = sensors is not None
+        self.DeclareContinuousState(self._n_p + self._m_z)
+        self._none = np.zeros(0)
+        if self._sampled:
+            self._sensors_block = sensors
+            self._kernel_args = sensors._kernel_args  # std, delta, adc step, adc range, a, b, i_rate, i_srate, T
+            self._period = float(sensors._period)
+            a = self._kernel_args
+            self._sens = (self._period, a[4], a[5], a[6], a[7])
+            self._n_s = sensors.CreateDefaultContext().get_discrete_state_vector().size()
+            self._seed = int(sensors._default_seed)
+            self._zero_noise = np.zeros(N_GAUGES)
+            self._noise_cache = self.DeclareCacheEntry(
+                "strain-noise generator",
+                ValueProducer(allocate=lambda: AbstractValue.Make(_NoiseSource(self._seed)),
+                              calc=lambda context, value: None),
+                prerequisites_of_calc={self.nothing_ticket()},
+            )
+            self.DeclareDiscreteState(self._n_s + 6)
+            self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
+            self.DeclarePeriodicDiscreteUpdateEvent(self._period, self._period, self._update)
+        else:
+            self._sens = (1.0, -1.0, -1.0, 0, 0)
+        deps = {self.time_ticket(), self.xc_ticket(), self.xd_ticket()}
+        self._outputs = self.DeclareCacheEntry(
+            "the loop's outputs (OUTPUTS)", ValueProducer(allocate=lambda: scratch_value(y=_N_OUT),
+                                                          calc=self._CalcOutputs),
+            prerequisites_of_calc=deps)
+        at = {self._outputs.ticket()}
+        for name, (i, j) in OUTPUTS.items():
+            if name == "energy" and not self._design:  # the truth plant's energy is costly: only when asked
+                self.DeclareVectorOutputPort(name, 1, self._CalcTruthEnergy, prerequisites_of_calc={self.xc_ticket()})
+                continue
+            self.DeclareVectorOutputPort(name, j - i, lambda c, o, i=i, j=j: o.SetFromVector(
+                self._outputs.Eval(c).y[i:j]), prerequisites_of_calc=at)
+        self.DeclareStateOutputPort("x", ContinuousStateIndex(0))
+
+    @property
+    def rig(self):
+        """The rig of the loop's plant."""
+        return self._rig
+
+    # ---------------------------------------------------------------- dynamics
+
+    def DoCalcTimeDerivatives(self, context, derivatives):
+        x = context.get_continuous_state_vector().get_value()
+        tau = context.get_discrete_state_vector().get_value()[self._n_s:] if self._sampled else self._none
+        out = derivatives.get_mutable_vector().get_mutable_value()
+        t = context.get_time()
+        if self._design:
+            _design_rates(t, x, tau, self._tree, self._modes, self._alpha, self._Mh_inv, self._Minv_K,
+                          self._Minv_D, self._filt, self._ctl, out)
+        else:
+            _truth_rates(t, x, tau, self._targs, self._alpha, self._n, self._filt, self._ctl, out)
+
+    def _CalcOutputs(self, context, value):
+        y = value.get_mutable_value().y
+        x = context.get_continuous_state_vector().get_value()
+        s = context.get_discrete_state_vector().get_value() if self._sampled else self._none
+        t = context.get_time()
+        if self._design:
+            _design_outputs(t, x, s, self._tree, self._modes, self._Mh, self._K_ee, self._filt, self._sens,
+                            self._ctl, y)
+            return
+        n, rig = self._n, self._rig
+        y[0:6] = x[0:6]
+        y[6:12] = x[n:n + 6]
+        q, qd = x[:n], x[n:2 * n]
+        y[12:15] = payload_poses(rig, q)[0]
+        y[15:18] = _closure_error(rig, q)
+        y[18] = 0.0  # the energy port computes it (_CalcTruthEnergy)
+        strain, strain_rate = np.empty(6), np.empty(6)
+        S, Af, Bf = self._filt
+        _strains(x[6:n], x[n + 6:2 * n], x[2 * n:], S, Af, Bf, strain, strain_rate)
+        _signals(t, y[0:6].copy(), y[6:12].copy(), strain, strain_rate, s, self._sens, self._ctl, self._sampled, y)
+
+    def _CalcTruthEnergy(self, context, output):
+        x = context.get_continuous_state_vector().get_value()
+        output.SetFromVector(_energy(self._rig, x[:self._n], x[self._n:2 * self._n]))
+
+    # ---------------------------------------------------------------- the sampled sensors and the hold
+
+    def _readings(self, x):
+        """(theta (6), strain (6)) the sensors sample from the continuous state ``x``."""
+        n_e = self._rig.n_e
+        theta = np.empty(6)
+        if self._design:
+            theta_dot, G, joints = np.empty(6), np.empty((n_e, 6)), np.empty(12)
+            _design_sense(x, n_e, self._modes, theta, theta_dot, G, joints)
+            q_e = x[12:12 + n_e]
+        else:
+            theta[:] = x[:6]
+            q_e = x[6:self._n]
+        S, Af, _ = self._filt
+        strain = x[self._n_p:self._n_p + N_GAUGES].copy() if Af.shape[0] else S @ q_e
+        return theta, strain
+
+    def _noise(self, context):
+        if self._kernel_args[0] <= 0.0:
+            return self._zero_noise
+        k = round(float(context.get_time()) / self._period)
+        return self._noise_cache.Eval(context).standard_normal(k)
+
+    def _initialize(self, context, discrete_state):
+        theta, strain = self._readings(context.get_continuous_state_vector().get_value())
+        n_s = self._n_s
+        first = np.zeros(n_s)
+        _sensor_update(np.zeros(n_s), theta, strain, self._noise(context), *self._kernel_args, first)
+        s = np.zeros(n_s + 6)
+        s[0:12] = first[0:12]
+        s[12:24] = first[0:12]  # sample 0 is also the previous sample: zero rates until t_0 + T
+        est, jac, ref, law = np.empty(12), np.empty((3, 13)), np.empty(9), np.empty(9)
+        tm, tdm, sm, srm = (np.empty(6) for _ in range(4))
+        period, rate_a, srate_a, i_rate, i_srate = self._sens
+        _sampled_readings(s, period, rate_a, srate_a, i_rate, i_srate, tm, tdm, sm, srm)
+        _control(float(context.get_time()), tm, tdm, sm, srm, self._ctl, est, jac, ref, law)
+        s[n_s:] = law[3:9]
+        discrete_state.set_value(s)
+
+    def _update(self, context, discrete_state):
+        theta, strain = self._readings(context.get_continuous_state_vector().get_value())
+        s = context.get_discrete_state_vector().get_value()
+        out = discrete_state.get_mutable_vector().get_mutable_value()
+        _sample_update(float(context.get_time()), s, theta, strain, self._noise(context), *self._kernel_args,
+                       self._ctl, out)
+
+    # ---------------------------------------------------------------- the start
+
+    def initial_state(self, rho, q_e=None, q_e_dot=None) -> np.ndarray:
+        """The continuous state at payload pose rho (m, m, rad) at rest, the amplifiers at zero strain."""
+        rig = self._rig
+        x = np.zeros(self._n_p + self._m_z)
+        if self._design:
+            x[:6] = rigid_inverse_kinematics(rig, rho)
+            n_e = rig.n_e
+            if q_e is not None:
+                x[12:12 + n_e] = q_e
+            if q_e_dot is not None:
+                x[12 + n_e:12 + 2 * n_e] = q_e_dot
+        else:
+            x[:self._n_p] = truth_state_at(rig, rho, q_e, q_e_dot)
+        return x
+
+
+class CompiledClosedLoop(Diagram):
+    """The paper's closed loop in one float system (module docstring); build it with :func:`compiled_closed_loop`.
+
+    A Diagram of the one Python system (:class:`_LoopLeaf`, ``loop``) and Drake's Demultiplexer and
+    Multiplexer, which cut the plant's ``q_e``, ``q_e_dot`` and ``state`` out of the state port with no
+    Python call. Outputs: :data:`OUTPUTS`, ``q_e``, ``q_e_dot`` and ``state`` (the replaced plant's
+    state: design [theta, thetadot of the cut tree, q_e, qdot_e], truth [q, qdot]); no inputs.
+    """
+
+    #: The law the loop runs, for the run's summary.
+    law_name = "PassivityController"
+
+    def __init__(self, plant, estimator, controller, source, sensors=None, gauge_filter=None):
+        Diagram.__init__(self)
+        b = DiagramBuilder()
+        leaf = b.AddNamedSystem("loop", _LoopLeaf(plant, estimator, controller, source, sensors, gauge_filter))
+        rig = leaf.rig
+        n_e, m_z = rig.n_e, leaf._m_z
+        parts = [12, n_e, n_e] if leaf._design else [6, n_e, 6, n_e]
+        split = b.AddNamedSystem("split", Demultiplexer(parts + ([m_z] if m_z else [])))
+        b.Connect(leaf.GetOutputPort("x"), split.get_input_port())
+        q_e, q_e_dot = (1, 2) if leaf._design else (1, 3)
+        b.ExportOutput(split.get_output_port(q_e), "q_e")
+        b.ExportOutput(split.get_output_port(q_e_dot), "q_e_dot")
+        join = b.AddNamedSystem("plant_state", Multiplexer(parts))
+        for k in range(len(parts)):
+            b.Connect(split.get_output_port(k), join.get_input_port(k))
+        b.ExportOutput(join.get_output_port(), "state")
+        for name in OUTPUTS:
+            b.ExportOutput(leaf.GetOutputPort(name), name)
+        b.BuildInto(self)
+        self.loop = leaf
+
+    @property
+    def rig(self):
+        """The rig of the loop's plant."""
+        return self.loop.rig
+
+    def set_initial_pose(self, root_context, rho, q_e=None, q_e_dot=None):
+        """Start at payload pose rho (m, m, rad) at rest, as the replaced plant's ``set_initial_pose``.
+
+        ``root_context`` is the root diagram's context or this system's own.
+        The amplifiers start at zero strain, as :class:`GaugeFilter`'s state.
+        """
+        ctx = self.GetMutableSubsystemContext(self.loop, own_context(self, root_context))
+        ctx.SetContinuousState(self.loop.initial_state(rho, q_e, q_e_dot))
+
+
+class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
+    """The paper's digital loop on the discrete truth plant, in the plant's own step (module docstring).
+
+    A :class:`DiscreteFlexibleLoopPlant` (the same model, stepper, outputs and ``set_initial_pose``) with
+    no torque input: at each ``t_k`` its step takes the torque from the law on the sensors' previous sample
+    at the reference's ``t_k``, then the sensors sample ``x_k`` (from ``t_1`` on; sample 0 is the
+    initialization's), as the separate blocks do with the plant sampling the controller. Two more discrete
+    groups: the SensorModel's state with the step's torque, and the start time. More outputs, as
+    :class:`CompiledClosedLoop`'s: ``theta_meas``, ``rho_est``, ``rho_mu``, ``rho_d``, ``tau_hat``, ``tau``
+    (the law's value now, as the controller's port the separate blocks log).
+    """
+
+    #: The law the loop runs, for the run's summary.
+    law_name = "PassivityController"
+
+    def __init__(self, plant, estimator, controller, source, sensors):
+        why = why_not_compiled(plant, estimator, controller, sensors)
+        if why is not None or type(plant) is not DiscreteFlexibleLoopPlant:
+            raise ValueError(f"these blocks cannot be compiled into one digital loop: {why or 'not the discrete truth plant'}")
+        DiscreteFlexibleLoopPlant.__init__(self, plant._rig, plant.time_step, accuracy=plant.accuracy,
+                                           baumgarte_rate=plant._alpha, damping=plant._damping,
+                                           max_substeps=plant._max_substeps, gauge_filter=plant._filter is not None,
+                                           tau_input=False)
+        self._ctl = _control_params(estimator, controller, source)
+        self._S = np.ascontiguousarray(sensors._S)
+        self._kernel_args = sensors._kernel_args
+        self._period = float(sensors._period)
+        a = self._kernel_args
+        self._sens = (self._period, a[4], a[5], a[6], a[7])
+        self._n_s = sensors.CreateDefaultContext().get_discrete_state_vector().size()
+        seed = int(sensors._default_seed)
+        self._zero_noise = np.zeros(N_GAUGES)
+        self._noise_cache = self.DeclareCacheEntry(
+            "strain-noise generator", ValueProducer(allocate=lambda: AbstractValue.Make(_NoiseSource(seed)),
+                                                    calc=lambda context, value: None),
+            prerequisites_of_calc={self.nothing_ticket()})
+        self._s_index = self.DeclareDiscreteState(self._n_s + 6)
+        self._t0_index = self.DeclareDiscreteState(1)
+        self.DeclareInitializationDiscreteUpdateEvent(self._initialize_loop)
+        self._signals_cache = self.DeclareCacheEntry(
+            "the loop's signals (OUTPUTS)", ValueProducer(allocate=lambda: scratch_value(y=_N_OUT),
+                                                          calc=self._CalcSignals),
+            prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+        at = {self._signals_cache.ticket()}
+        for name in ("theta_meas", "rho_est", "rho_mu", "rho_d", "tau_hat", "tau"):
+            i, j = OUTPUTS[name]
+            self.DeclareVectorOutputPort(name, j - i, lambda c, o, i=i, j=j: o.SetFromVector(
+                self._signals_cache.Eval(c).y[i:j]), prerequisites_of_calc=at)
+
+    def _readings(self, context):
+        """(theta (6), strain (6)) the sensors sample: the held state and the amplifiers' output (or S q_e)."""
+        x = self._x(context)
+        strain = self._z(context)[:N_GAUGES].copy() if self._filter is not None else self._S @ x[6:self._n]
+        return x[:6].copy(), strain
+
+    def _noise(self, context):
+        if self._kernel_args[0] <= 0.0:
+            return self._zero_noise
+        return self._noise_cache.Eval(context).standard_normal(round(float(context.get_time()) / self._period))
+
+    def _initialize_loop(self, context, discrete_state):
+        theta, strain = self._readings(context)
+        n_s = self._n_s
+        first = np.zeros(n_s)
+        _sensor_update(np.zeros(n_s), theta, strain, self._noise(context), *self._kernel_args, first)
+        s = np.zeros(n_s + 6)
+        s[0:12] = first[0:12]
+        s[12:24] = first[0:12]  # sample 0 is also the previous sample: zero rates until t_0 + T
+        est, jac, ref, law = np.empty(12), np.empty((3, 13)), np.empty(9), np.empty(9)
+        tm, tdm, sm, srm = (np.empty(6) for _ in range(4))
+        _sampled_readings(s, *self._sens, tm, tdm, sm, srm)
+        _control(float(context.get_time()), tm, tdm, sm, srm, self._ctl, est, jac, ref, law)
+        s[n_s:] = law[3:9]
+        discrete_state.get_mutable_vector(self._s_index).SetFromVector(s)
+        discrete_state.get_mutable_vector(self._t0_index).SetFromVector([float(context.get_time())])
+
+    def _step_torque(self, context, discrete_state):
+        t = float(context.get_time())
+        s = context.get_discrete_state(self._s_index).get_value()
+        if t <= context.get_discrete_state(self._t0_index).get_value()[0] + 1e-9 * self._period:
+            return s[self._n_s:].copy()  # t_0: the initialization's torque, from sample 0
+        theta, strain = self._readings(context)
+        out = discrete_state.get_mutable_vector(self._s_index).get_mutable_value()
+        _sample_update(t, s, theta, strain, self._noise(context), *self._kernel_args, self._ctl, out)
+        return out[self._n_s:].copy()
+
+    def _CalcSignals(self, context, value):
+        y = value.get_mutable_value().y
+        s = context.get_discrete_state(self._s_index).get_value()
+        z = np.zeros(6)
+        _signals(float(context.get_time()), z, z, z, z, s, self._sens, self._ctl, False, y)
+
+
+def compiled_closed_loop(plant, estimator, controller, source, sensors=None, gauge_filter=None):
+    """A :class:`CompiledClosedLoop` from the blocks it replaces (none of them in a diagram).
+
+    ``plant``: a :class:`DesignPlant` or :class:`FlexibleLoopPlant`; ``estimator`` the
+    :class:`MuTipEstimator`; ``controller`` the :class:`PassivityController` (paper feedforward);
+    ``source`` the :class:`TrajectorySource`; ``sensors`` a :class:`SensorModel` (sampled) or None
+    (ideal); ``gauge_filter`` the :class:`GaugeFilter` or None. Raises ValueError (with
+    :func:`why_not_compiled`'s reason) for blocks it cannot take.
+    """
+    if not isinstance(source, TrajectorySource):
+        raise ValueError(f"the reference {type(source).__name__} is not a TrajectorySource")
+    if gauge_filter is not None and not isinstance(gauge_filter, GaugeFilter):
+        raise ValueError(f"the amplifiers {type(gauge_filter).__name__} are not a GaugeFilter")
+    return CompiledClosedLoop(plant, estimator, controller, source, sensors, gauge_filter)

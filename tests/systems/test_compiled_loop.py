@@ -1,0 +1,85 @@
+"""The compiled closed loop (systems/compiled_loop.py) is the separate blocks' loop, and is used only where it may be.
+
+Each case builds one scenario twice, ``compiled_loop=True`` (the one-system
+loop) and ``compiled_loop=False`` (the plant, sensors, amplifiers,
+estimator, controller, source and hold as separate Drake systems), and runs
+both under the same fixed-step RK3:
+
+* ideal sensors: every logged signal within 1e-9 of its largest magnitude
+  over 0.5 s of L1. The two integrate the same equations; they differ only
+  in the order of floating-point sums (1e-16 relative per operation), which
+  the contracting loop keeps at that level, while a wrong term moves the
+  signals at the size of the term.
+* sampled sensors: the first 0.1 s (100 samples) to the same 1e-9. Until a
+  reading lands within round-off of an encoder or ADC step (a chance of
+  about 1e-16 / 1e-3 per reading), both take the same counts, so a wrong
+  sample time, hold or noise index shows as a difference of a whole torque
+  step. (Over seconds the quantised loop amplifies round-off into counts:
+  the reference test bounds those runs by their spread.)
+"""
+
+import numpy as np
+import pytest
+
+from drake_flexloop.experiments.scenario import load_scenario, with_model
+from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
+
+SIGNALS = ("rho", "theta", "q_e", "tau", "tau_hat", "rho_mu", "rho_est", "theta_meas", "rho_d")
+
+
+def _both(sc):
+    fast = build_scenario(sc, compiled_loop=True)
+    blocks = build_scenario(sc)
+    assert fast.compiled_loop and not blocks.compiled_loop
+    return run_scenario(sc, built=fast), run_scenario(sc, built=blocks)
+
+
+def _assert_same(a, b, tol=1e-9):
+    np.testing.assert_array_equal(a.t, b.t)
+    for name in SIGNALS:
+        scale = max(float(np.abs(b[name]).max()), 1e-300)
+        err = float(np.abs(a[name] - b[name]).max())
+        assert err <= tol * scale, f"{name}: differs by {err:.3g}, {err / scale:.3g} of its largest magnitude"
+
+
+def _line(**kw):
+    return apply_overrides(load_scenario("x_translation_c050"), modes_per_link=2, **kw)
+
+
+@pytest.mark.parametrize("plant", ["design", "truth"])
+@pytest.mark.parametrize("model", ["rig.yaml", "testbed.yaml"])  # with and without the gauge amplifiers
+def test_ideal_sensors_match_the_separate_blocks(plant, model):
+    sc = _line(plant=plant, sensors="ideal", duration=0.5)
+    sc = with_model(sc, model)  # a shipped rig file by name
+    a, b = _both(sc)
+    _assert_same(a, b)
+    for name in ("rms_error_m", "max_tip_deflection_m", "max_energy_j"):
+        assert a.summary[name] == pytest.approx(b.summary[name], rel=1e-9), name
+    assert a.summary["controller"] == "PassivityController" and a.summary["feedforward"] == "paper"
+
+
+@pytest.mark.parametrize("plant", ["design", "truth"])
+def test_sampled_sensors_match_the_separate_blocks_sample_for_sample(plant):
+    # the truth plant runs its discrete form here (plant_stepper.time_step = the sample period)
+    a, b = _both(_line(plant=plant, sensors="sampled", duration=0.1))
+    _assert_same(a, b)
+
+
+@pytest.mark.parametrize("change", [
+    dict(estimator="exact", sensors="ideal"),
+    dict(feedforward="full"),
+    dict(modes_per_link=0),
+])
+def test_other_loops_keep_the_separate_blocks(change):
+    sc = apply_overrides(load_scenario("x_translation_c050"), duration=0.01, **change)
+    assert not build_scenario(sc, warm=False, compiled_loop=True).compiled_loop
+
+
+def test_a_users_controller_keeps_the_separate_blocks():
+    from drake_flexloop.experiments.simulation import paper_controller
+
+    sc = _line(duration=0.01)
+    built = build_scenario(sc, controller=paper_controller, warm=False, compiled_loop=True)
+    assert not built.compiled_loop
+    assert build_scenario(sc, warm=False, compiled_loop=True).compiled_loop
+    assert not build_scenario(sc, warm=False).compiled_loop  # the default: blocks
