@@ -321,7 +321,31 @@ def _compiled_loop(sc: Scenario, rig: Rig, damping):
     source = TrajectorySource(manoeuvre_of(sc, rig))
     if discrete:
         return CompiledDigitalLoop(plant, estimator, controller, source, sensors)
-    return compiled_closed_loop(plant, estimator, controller, source, sensors, gauge_filter)
+    return compiled_closed_loop(plant, estimator, controller, source, sensors, gauge_filter, step=_own_step(sc, rig))
+
+
+def _own_step(sc: Scenario, rig: Rig) -> float | None:
+    """The step h (s) with which the compiled loop steps itself, or None (Drake's integrator steps it).
+
+    When the scenario asks for Drake's fixed-step RK3 (``runge_kutta3`` without error control), the
+    loop takes the very steps of h = ``max_step_size`` that integrator would, by the same formulas,
+    inside one discrete update per step: one Python call per step instead of three derivative
+    evaluations, and the sensors' sample in the same update. It needs every time a run reads the
+    state on the step grid: the sample period (sampled sensors), the log period, the duration and the
+    sample times; otherwise None.
+    """
+    it = sc.integrator
+    if it.scheme != "runge_kutta3" or it.use_error_control:
+        return None
+    h = float(it.max_step_size)
+    times = [sc.duration, sc.log_period, *(sc.sample_times or ())]
+    if sc.sensors == "sampled":
+        T = float(rig.params.sensors.sample_period)
+        if abs(T - h) > 1e-12 * h:
+            return None
+    if not all(_on_grid(t, h) for t in times):
+        return None
+    return h
 
 
 def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, warm: bool = True,

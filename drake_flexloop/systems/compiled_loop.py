@@ -201,6 +201,55 @@ def _truth_rates(t, x, tau_held, targs, alpha, n, filt, ctl, out):
 
 
 @_njit
+def _rk3_combine(x, h, k1, k2, k3, stage, out, which):
+    """Kutta's third-order stages as Drake's RungeKutta3Integrator forms them: ``which`` 1: x + h/2 k1;
+    2: x - h k1 + 2 h k2; 3: the step, x + h/6 k1 + 4 h/6 k2 + h/6 k3."""
+    nx = x.shape[0]
+    if which == 1:
+        for i in range(nx):
+            stage[i] = x[i] + 0.5 * h * k1[i]
+    elif which == 2:
+        for i in range(nx):
+            stage[i] = x[i] + (-h * k1[i] + 2.0 * h * k2[i])
+    else:
+        h6 = h / 6.0
+        for i in range(nx):
+            out[i] = x[i] + (h6 * k1[i] + 4.0 * h6 * k2[i] + h6 * k3[i])
+
+
+@_njit
+def _design_rk3(t, h, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, out):
+    """One RK3 step of h seconds of :func:`_design_rates` from (t, x) into ``out``."""
+    nx = x.shape[0]
+    k1 = np.empty(nx)
+    k2 = np.empty(nx)
+    k3 = np.empty(nx)
+    xs = np.empty(nx)
+    _design_rates(t, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, k1)
+    _rk3_combine(x, h, k1, k2, k3, xs, out, 1)
+    _design_rates(t + 0.5 * h, xs, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, k2)
+    _rk3_combine(x, h, k1, k2, k3, xs, out, 2)
+    _design_rates(t + h, xs, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, k3)
+    _rk3_combine(x, h, k1, k2, k3, xs, out, 3)
+
+
+@_njit
+def _truth_rk3(t, h, x, tau_held, targs, alpha, n, filt, ctl, out):
+    """One RK3 step of h seconds of :func:`_truth_rates` from (t, x) into ``out``."""
+    nx = x.shape[0]
+    k1 = np.empty(nx)
+    k2 = np.empty(nx)
+    k3 = np.empty(nx)
+    xs = np.empty(nx)
+    _truth_rates(t, x, tau_held, targs, alpha, n, filt, ctl, k1)
+    _rk3_combine(x, h, k1, k2, k3, xs, out, 1)
+    _truth_rates(t + 0.5 * h, xs, tau_held, targs, alpha, n, filt, ctl, k2)
+    _rk3_combine(x, h, k1, k2, k3, xs, out, 2)
+    _truth_rates(t + h, xs, tau_held, targs, alpha, n, filt, ctl, k3)
+    _rk3_combine(x, h, k1, k2, k3, xs, out, 3)
+
+
+@_njit
 def _signals(t, theta, theta_dot, strain, strain_rate, s, sens, ctl, held, y):
     """The loop's signals into y (theta_meas .. tau, OUTPUTS): from the plant's readings with ideal sensors
     (``s`` empty), else from the sensors' state ``s``; ``tau`` the torque held in ``s`` if ``held``, else the
@@ -349,7 +398,7 @@ class _LoopLeaf(LeafSystem):
     sensors, discrete state: the SensorModel's state then the held torque (6, N m). Outputs :data:`OUTPUTS`.
     """
 
-    def __init__(self, plant, estimator, controller, source, sensors=None, gauge_filter=None):
+    def __init__(self, plant, estimator, controller, source, sensors=None, gauge_filter=None, step=None):
         LeafSystem.__init__(self)
         why = why_not_compiled(plant, estimator, controller, sensors, gauge_filter)
         if why is not None:
@@ -380,7 +429,19 @@ class _LoopLeaf(LeafSystem):
             self._n = rig.n
             self._n_p = 2 * rig.n
         self._sampled = sensors is not None
-        self.DeclareContinuousState(self._n_p + self._m_z)
+        self._nx = nx = self._n_p + self._m_z
+        self._h = None if step is None else float(step)
+        if self._h is None:
+            self.DeclareContinuousState(nx)
+        else:
+            if not (math.isfinite(self._h) and self._h > 0.0):
+                raise ValueError(f"step = {step!r} is out of range; valid: (0, inf) s")
+            if self._sampled and abs(self._h - sensors._period) > 1e-12 * sensors._period:
+                raise ValueError(f"step = {step!r} s with the sampled sensors; valid: their sample period "
+                                 f"{sensors._period!r} s")
+            # [x_k, x_k+1, t_k+1]: the state held over [t_k, t_k+1) and the next one (module docstring)
+            self._xs_index = self.DeclareDiscreteState(2 * nx + 1)
+            self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._step)
         self._none = np.zeros(0)
         if self._sampled:
             self._sensors_block = sensors
@@ -397,11 +458,20 @@ class _LoopLeaf(LeafSystem):
                               calc=lambda context, value: None),
                 prerequisites_of_calc={self.nothing_ticket()},
             )
-            self.DeclareDiscreteState(self._n_s + 6)
+            self._s_index = self.DeclareDiscreteState(self._n_s + 6)
+            self._t0_index = self.DeclareDiscreteState(1)  # the start time (sample 0's)
             self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
-            self.DeclarePeriodicDiscreteUpdateEvent(self._period, self._period, self._update)
+            if self._h is None:  # stepping itself, the loop samples inside its step
+                self.DeclarePeriodicDiscreteUpdateEvent(self._period, self._period, self._update)
         else:
             self._sens = (1.0, -1.0, -1.0, 0, 0)
+        # Writable copies of the context's state for the compiled calls: numba's dispatcher takes the
+        # read-only views Drake gives through its slow path, about 10 us per call.
+        n_sd = self._n_s + 6 if self._sampled else 0
+        self._work = self.DeclareCacheEntry(
+            "scratch: writable copies of the state", ValueProducer(
+                allocate=lambda: scratch_value(x=nx, s=n_sd), calc=lambda context, value: None),
+            prerequisites_of_calc={self.nothing_ticket()})
         deps = {self.time_ticket(), self.xc_ticket(), self.xd_ticket()}
         self._outputs = self.DeclareCacheEntry(
             "the loop's outputs (OUTPUTS)", ValueProducer(allocate=lambda: scratch_value(y=_N_OUT),
@@ -410,11 +480,15 @@ class _LoopLeaf(LeafSystem):
         at = {self._outputs.ticket()}
         for name, (i, j) in OUTPUTS.items():
             if name == "energy" and not self._design:  # the truth plant's energy is costly: only when asked
-                self.DeclareVectorOutputPort(name, 1, self._CalcTruthEnergy, prerequisites_of_calc={self.xc_ticket()})
+                self.DeclareVectorOutputPort(name, 1, self._CalcTruthEnergy, prerequisites_of_calc=deps)
                 continue
             self.DeclareVectorOutputPort(name, j - i, lambda c, o, i=i, j=j: o.SetFromVector(
                 self._outputs.Eval(c).y[i:j]), prerequisites_of_calc=at)
-        self.DeclareStateOutputPort("x", ContinuousStateIndex(0))
+        if self._h is None:
+            self.DeclareStateOutputPort("x", ContinuousStateIndex(0))
+        else:
+            self.DeclareVectorOutputPort("x", nx, lambda c, o: o.SetFromVector(self._x_now(c)),
+                                         prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
 
     @property
     def rig(self):
@@ -423,9 +497,62 @@ class _LoopLeaf(LeafSystem):
 
     # ---------------------------------------------------------------- dynamics
 
+    def _x_now(self, context):
+        """The plant's (and amplifiers') state at the context's time, a writable copy: the continuous state;
+        stepping itself, x_k+1 at (or after) its time t_k+1, else x_k (as DiscreteFlexibleLoopPlant's outputs)."""
+        x = self._work.Eval(context).x
+        if self._h is None:
+            np.copyto(x, context.get_continuous_state_vector().get_value())
+            return x
+        xs = context.get_discrete_state(self._xs_index).get_value()
+        nx = self._nx
+        np.copyto(x, xs[nx:2 * nx] if context.get_time() >= xs[2 * nx] - 1e-9 * self._h else xs[:nx])
+        return x
+
+    def _s_now(self, context):
+        """The sensors' state and the held torque, a writable copy (empty with ideal sensors)."""
+        if not self._sampled:
+            return self._none
+        s = self._work.Eval(context).s
+        np.copyto(s, context.get_discrete_state(self._s_index).get_value())
+        return s
+
+    def _held(self, context):
+        return self._s_now(context)[self._n_s:] if self._sampled else self._none
+
+    def _step(self, context, discrete_state):
+        """One step of h: the sample and the hold (sampled sensors, from t_1 on), then Kutta's RK3."""
+        t = float(context.get_time())
+        x = self._x_now(context)
+        tau = self._none
+        if self._sampled:
+            if t > self._t0(context) + 1e-9 * self._h:
+                theta, strain = self._readings(x)
+                s = self._s_now(context)
+                new = discrete_state.get_mutable_vector(self._s_index).get_mutable_value()
+                _sample_update(t, s, theta, strain, self._noise(context), *self._kernel_args, self._ctl, new)
+                tau = new[self._n_s:].copy()
+            else:
+                tau = self._held(context).copy()
+        xs = discrete_state.get_mutable_vector(self._xs_index).get_mutable_value()
+        nx = self._nx
+        xs[:nx] = x
+        if self._design:
+            _design_rk3(t, self._h, x, tau, self._tree, self._modes, self._alpha, self._Mh_inv, self._Minv_K,
+                        self._Minv_D, self._filt, self._ctl, xs[nx:2 * nx])
+        else:
+            _truth_rk3(t, self._h, x, tau, self._targs, self._alpha, self._n, self._filt, self._ctl,
+                       xs[nx:2 * nx])
+        xs[2 * nx] = t + self._h
+        if not math.isfinite(float(xs[nx:2 * nx] @ xs[nx:2 * nx])):
+            raise RuntimeError(f"the compiled loop's state is not finite after the step from t = {t:.4f} s")
+
+    def _t0(self, context):
+        return context.get_discrete_state(self._t0_index).get_value()[0]
+
     def DoCalcTimeDerivatives(self, context, derivatives):
-        x = context.get_continuous_state_vector().get_value()
-        tau = context.get_discrete_state_vector().get_value()[self._n_s:] if self._sampled else self._none
+        x = self._x_now(context)
+        tau = self._held(context)
         out = derivatives.get_mutable_vector().get_mutable_value()
         t = context.get_time()
         if self._design:
@@ -436,8 +563,8 @@ class _LoopLeaf(LeafSystem):
 
     def _CalcOutputs(self, context, value):
         y = value.get_mutable_value().y
-        x = context.get_continuous_state_vector().get_value()
-        s = context.get_discrete_state_vector().get_value() if self._sampled else self._none
+        x = self._x_now(context)
+        s = self._s_now(context)
         t = context.get_time()
         if self._design:
             _design_outputs(t, x, s, self._tree, self._modes, self._Mh, self._K_ee, self._filt, self._sens,
@@ -456,7 +583,7 @@ class _LoopLeaf(LeafSystem):
         _signals(t, y[0:6].copy(), y[6:12].copy(), strain, strain_rate, s, self._sens, self._ctl, self._sampled, y)
 
     def _CalcTruthEnergy(self, context, output):
-        x = context.get_continuous_state_vector().get_value()
+        x = self._x_now(context)
         output.SetFromVector(_energy(self._rig, x[:self._n], x[self._n:2 * self._n]))
 
     # ---------------------------------------------------------------- the sampled sensors and the hold
@@ -483,7 +610,7 @@ class _LoopLeaf(LeafSystem):
         return self._noise_cache.Eval(context).standard_normal(k)
 
     def _initialize(self, context, discrete_state):
-        theta, strain = self._readings(context.get_continuous_state_vector().get_value())
+        theta, strain = self._readings(self._x_now(context))
         n_s = self._n_s
         first = np.zeros(n_s)
         _sensor_update(np.zeros(n_s), theta, strain, self._noise(context), *self._kernel_args, first)
@@ -496,12 +623,13 @@ class _LoopLeaf(LeafSystem):
         _sampled_readings(s, period, rate_a, srate_a, i_rate, i_srate, tm, tdm, sm, srm)
         _control(float(context.get_time()), tm, tdm, sm, srm, self._ctl, est, jac, ref, law)
         s[n_s:] = law[3:9]
-        discrete_state.set_value(s)
+        discrete_state.get_mutable_vector(self._s_index).SetFromVector(s)
+        discrete_state.get_mutable_vector(self._t0_index).SetFromVector([float(context.get_time())])
 
     def _update(self, context, discrete_state):
-        theta, strain = self._readings(context.get_continuous_state_vector().get_value())
-        s = context.get_discrete_state_vector().get_value()
-        out = discrete_state.get_mutable_vector().get_mutable_value()
+        theta, strain = self._readings(self._x_now(context))
+        s = self._s_now(context)
+        out = discrete_state.get_mutable_vector(self._s_index).get_mutable_value()
         _sample_update(float(context.get_time()), s, theta, strain, self._noise(context), *self._kernel_args,
                        self._ctl, out)
 
@@ -535,10 +663,11 @@ class CompiledClosedLoop(Diagram):
     #: The law the loop runs, for the run's summary.
     law_name = "PassivityController"
 
-    def __init__(self, plant, estimator, controller, source, sensors=None, gauge_filter=None):
+    def __init__(self, plant, estimator, controller, source, sensors=None, gauge_filter=None, step=None):
         Diagram.__init__(self)
         b = DiagramBuilder()
-        leaf = b.AddNamedSystem("loop", _LoopLeaf(plant, estimator, controller, source, sensors, gauge_filter))
+        leaf = b.AddNamedSystem("loop", _LoopLeaf(plant, estimator, controller, source, sensors, gauge_filter,
+                                                  step))
         rig = leaf.rig
         n_e, m_z = rig.n_e, leaf._m_z
         parts = [12, n_e, n_e] if leaf._design else [6, n_e, 6, n_e]
@@ -568,7 +697,17 @@ class CompiledClosedLoop(Diagram):
         The amplifiers start at zero strain, as :class:`GaugeFilter`'s state.
         """
         ctx = self.GetMutableSubsystemContext(self.loop, own_context(self, root_context))
-        ctx.SetContinuousState(self.loop.initial_state(rho, q_e, q_e_dot))
+        x = self.loop.initial_state(rho, q_e, q_e_dot)
+        if self.loop._h is None:
+            ctx.SetContinuousState(x)
+        else:  # the held and the next state, due now
+            ctx.get_mutable_discrete_state(self.loop._xs_index).SetFromVector(
+                np.concatenate([x, x, [float(ctx.get_time())]]))
+
+    @property
+    def step(self) -> float | None:
+        """The loop's own step (s) when it steps itself with RK3, None when Drake's integrator does."""
+        return self.loop._h
 
 
 class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
@@ -649,7 +788,7 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
 
     def _step_torque(self, context, discrete_state):
         t = float(context.get_time())
-        s = context.get_discrete_state(self._s_index).get_value()
+        s = context.get_discrete_state(self._s_index).get_value().copy()  # writable: numba's fast dispatch
         if t <= context.get_discrete_state(self._t0_index).get_value()[0] + 1e-9 * self._period:
             return s[self._n_s:].copy()  # t_0: the initialization's torque, from sample 0
         theta, strain = self._readings(context)
@@ -659,12 +798,12 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
 
     def _CalcSignals(self, context, value):
         y = value.get_mutable_value().y
-        s = context.get_discrete_state(self._s_index).get_value()
+        s = context.get_discrete_state(self._s_index).get_value().copy()
         z = np.zeros(6)
         _signals(float(context.get_time()), z, z, z, z, s, self._sens, self._ctl, False, y)
 
 
-def compiled_closed_loop(plant, estimator, controller, source, sensors=None, gauge_filter=None):
+def compiled_closed_loop(plant, estimator, controller, source, sensors=None, gauge_filter=None, step=None):
     """A :class:`CompiledClosedLoop` from the blocks it replaces (none of them in a diagram).
 
     ``plant``: a :class:`DesignPlant` or :class:`FlexibleLoopPlant`; ``estimator`` the
@@ -677,4 +816,4 @@ def compiled_closed_loop(plant, estimator, controller, source, sensors=None, gau
         raise ValueError(f"the reference {type(source).__name__} is not a TrajectorySource")
     if gauge_filter is not None and not isinstance(gauge_filter, GaugeFilter):
         raise ValueError(f"the amplifiers {type(gauge_filter).__name__} are not a GaugeFilter")
-    return CompiledClosedLoop(plant, estimator, controller, source, sensors, gauge_filter)
+    return CompiledClosedLoop(plant, estimator, controller, source, sensors, gauge_filter, step)

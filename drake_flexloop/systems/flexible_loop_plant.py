@@ -376,7 +376,7 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         jac = jac_state[: 2 * n * n].reshape(2, n, n).copy()
         carry = implicit_stepper.StepperCarry.from_vector(jac_state[2 * n * n:], n)
         age = meta[7]
-        x0 = xs[m:]
+        x0 = xs[m:].copy()  # writable: numba's dispatcher takes Drake's read-only views by a slow path
         tau = self._step_torque(context, discrete_state)
         t = context.get_time()
         if not np.all(np.isfinite(tau)):

@@ -18,6 +18,8 @@ both under the same fixed-step RK3:
   the reference test bounds those runs by their spread.)
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -27,10 +29,12 @@ from drake_flexloop.experiments.simulation import apply_overrides, build_scenari
 SIGNALS = ("rho", "theta", "q_e", "tau", "tau_hat", "rho_mu", "rho_est", "theta_meas", "rho_d")
 
 
-def _both(sc):
+def _both(sc, own_step=True):
     fast = build_scenario(sc, compiled_loop=True)
     blocks = build_scenario(sc)
     assert fast.compiled_loop and not blocks.compiled_loop
+    if hasattr(fast.plant, "step"):  # CompiledClosedLoop: its own RK3 steps, or Drake's integrator
+        assert (fast.plant.step is not None) == own_step
     return run_scenario(sc, built=fast), run_scenario(sc, built=blocks)
 
 
@@ -44,6 +48,11 @@ def _assert_same(a, b, tol=1e-9):
 
 def _line(**kw):
     return apply_overrides(load_scenario("x_translation_c050"), modes_per_link=2, **kw)
+
+
+def _drakes_integrator(sc):
+    """The scenario under Drake's fixed-step RK5: the compiled loop is then a continuous system Drake integrates."""
+    return dataclasses.replace(sc, integrator=dataclasses.replace(sc.integrator, scheme="runge_kutta5"))
 
 
 @pytest.mark.parametrize("plant", ["design", "truth"])
@@ -62,6 +71,14 @@ def test_ideal_sensors_match_the_separate_blocks(plant, model):
 def test_sampled_sensors_match_the_separate_blocks_sample_for_sample(plant):
     # the truth plant runs its discrete form here (plant_stepper.time_step = the sample period)
     a, b = _both(_line(plant=plant, sensors="sampled", duration=0.1))
+    _assert_same(a, b)
+
+
+@pytest.mark.parametrize("plant, sensors", [("design", "ideal"), ("truth", "ideal"), ("design", "sampled")])
+def test_under_drakes_integrator_too(plant, sensors):
+    """Not the fixed-step RK3 it can take itself: the loop is continuous, Drake's RK5 integrates it."""
+    sc = _drakes_integrator(_line(plant=plant, sensors=sensors, duration=0.5 if sensors == "ideal" else 0.1))
+    a, b = _both(sc, own_step=False)
     _assert_same(a, b)
 
 
