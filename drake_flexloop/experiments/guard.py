@@ -148,6 +148,17 @@ def _largest_tip_fraction(q_e, tips, inv_lengths):
     return best_k, best
 
 
+@_njit
+def _state_check(x, start, tips, inv_lengths):
+    """(x . x, k, f): the state's squared norm (not finite if any entry is not) and :func:`_largest_tip_fraction`
+    of the q_e that starts at ``x[start]``, in one compiled call."""
+    ss = 0.0
+    for i in range(x.shape[0]):
+        ss += x[i] * x[i]
+    k, f = _largest_tip_fraction(x[start:start + 4 * tips.shape[1]], tips, inv_lengths)
+    return ss, k, f
+
+
 class RunMonitor:
     """The Simulator monitor of a run: divergence guard, per-step maxima and progress.
 
@@ -174,6 +185,8 @@ class RunMonitor:
         self._energy = plant.GetOutputPort("energy")
         self._theta_dot = plant.GetOutputPort("theta_dot")
         self._state = plant.GetOutputPort("state")
+        # where q_e sits in the plant's state, if the plant says: then one port read per check, not two
+        self._q_e_start = getattr(plant, "q_e_in_state", None)
         # the torque the plant receives: its input, or an output where the plant closes its own loop
         self._tau = plant.GetInputPort("tau") if plant.HasInputPort("tau") else plant.GetOutputPort("tau")
         self.max_tip_deflection_m = 0.0
@@ -205,10 +218,14 @@ class RunMonitor:
         """Finite state and tip deflections; the closure error too if ``closure``."""
         cfg = self.config
         x = self._state.Eval(pc)
-        if not math.isfinite(float(x @ x)):  # NaN or inf anywhere (or an overflowing state)
+        if self._q_e_start is not None and self._N:
+            ss, k, f = _state_check(x, self._q_e_start, self._tips, self._inv_lengths)
+        else:
+            ss = float(x @ x)
+            k, f = _largest_tip_fraction(self._q_e.Eval(pc), self._tips, self._inv_lengths) if self._N else (0, 0.0)
+        if not math.isfinite(ss):  # NaN or inf anywhere (or an overflowing state)
             return self._trip(t, "a plant state", float("nan"), 0.0, field="the state must stay finite")
         if self._N:
-            k, f = _largest_tip_fraction(self._q_e.Eval(pc), self._tips, self._inv_lengths)
             if f > self.max_tip_deflection_fraction:
                 self.max_tip_deflection_fraction = f
             v = f * float(self._lengths[k])

@@ -684,6 +684,8 @@ class CompiledClosedLoop(Diagram):
             b.ExportOutput(leaf.GetOutputPort(name), name)
         b.BuildInto(self)
         self.loop = leaf
+        #: Where q_e starts in the ``state`` port (the replaced plant's layout).
+        self.q_e_in_state = 12 if leaf._design else 6
 
     @property
     def rig(self):

@@ -93,6 +93,9 @@ class DesignPlant(Diagram):
         self.rigid_loop = rl
         self.rig = rig
 
+    #: Where q_e starts in the ``state`` port ([theta, thetadot of the cut tree (12), q_e, qdot_e]).
+    q_e_in_state = 12
+
     def set_initial_pose(self, root_context, rho, q_e=None, q_e_dot=None):
         """Start at payload pose rho (m, m, rad; rigid IK, joints at rest), with optional elastic state.
 

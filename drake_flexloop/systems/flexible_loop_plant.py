@@ -162,6 +162,9 @@ def FlexibleLoopPlant_(T):
                 ).qddot
             derivatives.get_mutable_vector().SetFromVector(np.concatenate([qd, qdd]))
 
+        #: Where q_e starts in the ``state`` port ([q = (theta, q_e), qdot]).
+        q_e_in_state = 6
+
         # --- convenience
         def set_initial_pose(self, root_context, rho, q_e=None, q_e_dot=None):
             """Set the state at payload pose rho (m, m, rad): rigid IK, then close the loop for q_e.
@@ -325,6 +328,9 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
             self.DeclareVectorOutputPort("strain", 6, lambda c, o: o.SetFromVector(self._z(c)[:6]),
                                          prerequisites_of_calc=deps)
             self.DeclareVectorOutputPort("strain_rate", 6, self._calc_strain_rate, prerequisites_of_calc=deps)
+
+    #: Where q_e starts in the ``state`` port ([q = (theta, q_e), qdot]).
+    q_e_in_state = 6
 
     @property
     def time_step(self) -> float:
