@@ -405,6 +405,14 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     return q, v, z, h_next, eta, steps, evals, rejects, fresh, STATUS_OK
 
 
+def _writable(a) -> np.ndarray:
+    """``a`` as a C-contiguous, writable float array (itself when it is one): numba's dispatcher takes
+    read-only arrays (Drake's state views, broadcasts) by a slow path, about 10 us per call."""
+    if isinstance(a, np.ndarray) and a.dtype == np.float64 and a.flags.c_contiguous and a.flags.writeable:
+        return a
+    return np.array(a, dtype=float)
+
+
 def integrate_interval(fast, q0, v0, tau, H: float, h_try: float, *, rtol: float, atol: float, eta: float = 1.0,
                        max_steps: int = 100_000, h_min: float = 1e-12, kappa: float | None = None,
                        eta_min: float | None = None, jacobian=None, output_filter=None, torque_lag=None):
@@ -453,18 +461,19 @@ def integrate_interval(fast, q0, v0, tau, H: float, h_try: float, *, rtol: float
         Af, Bf, z0, z_atol = np.zeros((0, 0)), np.zeros((0, max(n - 6, 0))), np.zeros(0), np.zeros(0)
     else:
         Af, Bf, z0, z_atol = output_filter
-        z_atol = np.ascontiguousarray(np.broadcast_to(np.asarray(z_atol, dtype=float), np.shape(z0)))
-    tau = np.ascontiguousarray(tau, dtype=float)
+        z_atol = np.asarray(z_atol, dtype=float)
+        if z_atol.shape != np.shape(z0):
+            z_atol = np.array(np.broadcast_to(z_atol, np.shape(z0)))
+    tau = _writable(tau)
     if torque_lag is None:
         tau_m0, inv_tc = tau, 0.0
     else:
-        tau_m0, inv_tc = np.ascontiguousarray(torque_lag[0], dtype=float), 1.0 / float(torque_lag[1])
-    out = _integrate(*args, np.ascontiguousarray(q0, dtype=float), np.ascontiguousarray(v0, dtype=float),
-                      tau, tau_m0, inv_tc, float(fast.alpha), float(H), float(h_try),
-                      float(eta), float(rtol), float(atol), int(max_steps), float(h_min),
-                      _NEWTON_KAPPA if kappa is None else float(kappa), _ETA_MIN if eta_min is None else float(eta_min),
-                      Jq, Jv, bool(valid), np.ascontiguousarray(Af, dtype=float), np.ascontiguousarray(Bf, dtype=float),
-                      np.ascontiguousarray(z0, dtype=float), z_atol, carry.W, carry.piv, carry.h_lu)
+        tau_m0, inv_tc = _writable(torque_lag[0]), 1.0 / float(torque_lag[1])
+    out = _integrate(*args, _writable(q0), _writable(v0), tau, tau_m0, inv_tc, float(fast.alpha), float(H),
+                     float(h_try), float(eta), float(rtol), float(atol), int(max_steps), float(h_min),
+                     _NEWTON_KAPPA if kappa is None else float(kappa), _ETA_MIN if eta_min is None else float(eta_min),
+                     Jq, Jv, bool(valid), _writable(Af), _writable(Bf), _writable(z0), _writable(z_atol), carry.W,
+                     carry.piv, carry.h_lu)
     q, v, z = out[0], out[1], out[2]
     return (z, q, v) + tuple(out[3:]) if output_filter is not None else (q, v) + tuple(out[3:])
 

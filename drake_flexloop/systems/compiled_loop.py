@@ -439,8 +439,9 @@ class _LoopLeaf(LeafSystem):
             if self._sampled and abs(self._h - sensors._period) > 1e-12 * sensors._period:
                 raise ValueError(f"step = {step!r} s with the sampled sensors; valid: their sample period "
                                  f"{sensors._period!r} s")
-            # [x_k, x_k+1, t_k+1]: the state held over [t_k, t_k+1) and the next one (module docstring)
-            self._xs_index = self.DeclareDiscreteState(2 * nx + 1)
+            # x(t_k), set by the update at t_k-1: what the loggers, the guard and the next update read at
+            # t_k (all on the step grid, see experiments.simulation._own_step), as a discrete system's state
+            self._xs_index = self.DeclareDiscreteState(nx)
             self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._step)
         self._none = np.zeros(0)
         if self._sampled:
@@ -484,11 +485,7 @@ class _LoopLeaf(LeafSystem):
                 continue
             self.DeclareVectorOutputPort(name, j - i, lambda c, o, i=i, j=j: o.SetFromVector(
                 self._outputs.Eval(c).y[i:j]), prerequisites_of_calc=at)
-        if self._h is None:
-            self.DeclareStateOutputPort("x", ContinuousStateIndex(0))
-        else:
-            self.DeclareVectorOutputPort("x", nx, lambda c, o: o.SetFromVector(self._x_now(c)),
-                                         prerequisites_of_calc={self.xd_ticket(), self.time_ticket()})
+        self.DeclareStateOutputPort("x", ContinuousStateIndex(0) if self._h is None else self._xs_index)
 
     @property
     def rig(self):
@@ -498,15 +495,13 @@ class _LoopLeaf(LeafSystem):
     # ---------------------------------------------------------------- dynamics
 
     def _x_now(self, context):
-        """The plant's (and amplifiers') state at the context's time, a writable copy: the continuous state;
-        stepping itself, x_k+1 at (or after) its time t_k+1, else x_k (as DiscreteFlexibleLoopPlant's outputs)."""
+        """The plant's (and amplifiers') state, a writable copy: the continuous state, or stepping itself, the
+        discrete state x(t_k) the update at t_k-1 set."""
         x = self._work.Eval(context).x
         if self._h is None:
             np.copyto(x, context.get_continuous_state_vector().get_value())
-            return x
-        xs = context.get_discrete_state(self._xs_index).get_value()
-        nx = self._nx
-        np.copyto(x, xs[nx:2 * nx] if context.get_time() >= xs[2 * nx] - 1e-9 * self._h else xs[:nx])
+        else:
+            np.copyto(x, context.get_discrete_state(self._xs_index).get_value())
         return x
 
     def _s_now(self, context):
@@ -535,16 +530,12 @@ class _LoopLeaf(LeafSystem):
             else:
                 tau = self._held(context).copy()
         xs = discrete_state.get_mutable_vector(self._xs_index).get_mutable_value()
-        nx = self._nx
-        xs[:nx] = x
         if self._design:
             _design_rk3(t, self._h, x, tau, self._tree, self._modes, self._alpha, self._Mh_inv, self._Minv_K,
-                        self._Minv_D, self._filt, self._ctl, xs[nx:2 * nx])
+                        self._Minv_D, self._filt, self._ctl, xs)
         else:
-            _truth_rk3(t, self._h, x, tau, self._targs, self._alpha, self._n, self._filt, self._ctl,
-                       xs[nx:2 * nx])
-        xs[2 * nx] = t + self._h
-        if not math.isfinite(float(xs[nx:2 * nx] @ xs[nx:2 * nx])):
+            _truth_rk3(t, self._h, x, tau, self._targs, self._alpha, self._n, self._filt, self._ctl, xs)
+        if not math.isfinite(float(xs @ xs)):
             raise RuntimeError(f"the compiled loop's state is not finite after the step from t = {t:.4f} s")
 
     def _t0(self, context):
@@ -702,9 +693,8 @@ class CompiledClosedLoop(Diagram):
         x = self.loop.initial_state(rho, q_e, q_e_dot)
         if self.loop._h is None:
             ctx.SetContinuousState(x)
-        else:  # the held and the next state, due now
-            ctx.get_mutable_discrete_state(self.loop._xs_index).SetFromVector(
-                np.concatenate([x, x, [float(ctx.get_time())]]))
+        else:
+            ctx.get_mutable_discrete_state(self.loop._xs_index).SetFromVector(x)
 
     @property
     def step(self) -> float | None:

@@ -306,6 +306,7 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
             raise ValueError("gauge_filter = True but sensors.gauge_filter_cutoff is null; valid: a cutoff in Hz")
         if self._filter is not None:
             self._mz = self._filter[0].shape[0]
+            self._z_atol = np.ascontiguousarray(self._accuracy * self._filter[2], dtype=float)
             self._z_index = self.DeclareDiscreteState(2 * self._mz)
         if self._tc is not None:
             # the torque loop's lagged torque [tau_m(t_k), tau_m(t_k+1)], from rest as TorqueActuators' state
@@ -375,12 +376,16 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         return self._tau_port.Eval(context)
 
     def _step(self, context, discrete_state):
+        # Every group is written through the update's own buffers (which start as the current values): the
+        # Jacobian and its factors are updated there in place by the stepper; no arrays are rebuilt.
         n, m = self._n, 2 * self._n
-        xs = context.get_discrete_state(self._xs_index).value()
-        meta = context.get_discrete_state(self._meta_index).value()
-        jac_state = context.get_discrete_state(self._jac_index).value()
-        jac = jac_state[: 2 * n * n].reshape(2, n, n).copy()
-        carry = implicit_stepper.StepperCarry.from_vector(jac_state[2 * n * n:], n)
+        xs = context.get_discrete_state(self._xs_index).get_value()
+        meta = context.get_discrete_state(self._meta_index).get_value()
+        jac = discrete_state.get_mutable_vector(self._jac_index).get_mutable_value()
+        nn = n * n
+        Jq, Jv = jac[:nn].reshape(n, n), jac[nn:2 * nn].reshape(n, n)
+        piv = jac[3 * nn:3 * nn + n].astype(np.int64)
+        carry = implicit_stepper.StepperCarry(jac[2 * nn:3 * nn].reshape(n, n), piv, jac[3 * nn + n:3 * nn + n + 1])
         age = meta[7]
         x0 = xs[m:].copy()  # writable: numba's dispatcher takes Drake's read-only views by a slow path
         tau = self._step_torque(context, discrete_state)
@@ -388,14 +393,13 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         if not np.all(np.isfinite(tau)):
             raise TruthPlantStepFailed(f"the truth plant's torque input is not finite at t = {t:.4f} s: {tau}")
         kw = dict(rtol=self._accuracy, atol=self._accuracy, eta=float(meta[2]), max_steps=self._max_substeps,
-                  jacobian=(jac[0], jac[1], 0 <= age < JACOBIAN_MAX_AGE, carry))
+                  jacobian=(Jq, Jv, 0 <= age < JACOBIAN_MAX_AGE, carry))
         if self._tc is not None:
-            tau_m0 = context.get_discrete_state(self._lag_index).value()[6:]
+            tau_m0 = context.get_discrete_state(self._lag_index).get_value()[6:].copy()
             kw["torque_lag"] = (tau_m0, self._tc)
         if self._filter is not None:
-            z0 = context.get_discrete_state(self._z_index).value()[self._mz:]
-            kw["output_filter"] = (self._filter[0], self._filter[1], z0, self._accuracy * self._filter[2])
-        h_lu = carry.h_lu[0]
+            z0 = context.get_discrete_state(self._z_index).get_value()[self._mz:].copy()
+            kw["output_filter"] = (self._filter[0], self._filter[1], z0, self._z_atol)
         out = implicit_stepper.integrate_interval(self._fast, x0[:n], x0[n:], tau, self._h, float(meta[1]), **kw)
         if self._filter is not None:
             z, *out = out
@@ -404,19 +408,18 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
             why = _STATUS_TEXT[status].format(max_steps=self._max_substeps)
             raise TruthPlantStepFailed(f"the truth plant's implicit integrator failed on the step from t = {t:.4f} s: "
                                        f"{why}")
-        new_xs = np.empty(2 * m)
+        jac[3 * nn:3 * nn + n] = piv
+        new_xs = discrete_state.get_mutable_vector(self._xs_index).get_mutable_value()
         new_xs[:m] = x0
         new_xs[m:n + m] = q
         new_xs[n + m:] = v
-        discrete_state.get_mutable_vector(self._xs_index).SetFromVector(new_xs)
-        discrete_state.get_mutable_vector(self._meta_index).SetFromVector(
-            [t + self._h, min(h_next, self._h), eta, meta[3] + steps, meta[4] + evals, meta[5] + rejects,
-             meta[6] + fresh, 0.0 if fresh else age + 1.0])
-        if fresh or carry.h_lu[0] != h_lu:  # a new Jacobian, or its factors for another step size
-            discrete_state.get_mutable_vector(self._jac_index).SetFromVector(
-                np.concatenate([jac.ravel(), carry.to_vector()]))
+        new_meta = discrete_state.get_mutable_vector(self._meta_index).get_mutable_value()
+        new_meta[:] = (t + self._h, min(h_next, self._h), eta, meta[3] + steps, meta[4] + evals, meta[5] + rejects,
+                       meta[6] + fresh, 0.0 if fresh else age + 1.0)
         if self._filter is not None:
-            discrete_state.get_mutable_vector(self._z_index).SetFromVector(np.concatenate([z0, z]))
+            new_z = discrete_state.get_mutable_vector(self._z_index).get_mutable_value()
+            new_z[:self._mz] = z0
+            new_z[self._mz:] = z
         if self._tc is not None:
             discrete_state.get_mutable_vector(self._lag_index).SetFromVector(
                 np.concatenate([tau_m0, implicit_stepper.lagged_torque(tau, tau_m0, self._tc, self._h)]))
