@@ -19,6 +19,17 @@ law and the hold (``_sensor_update``, the SensorModel's own kernel). Every
 parameter is read from the blocks it replaces (:func:`compiled_closed_loop`),
 so there is one home for each equation and each number.
 
+Two ways to integrate it. Under the scenarios' fixed-step RK3 (Drake's
+``runge_kutta3`` without error control) it steps itself: one discrete update
+per step h takes the sample and the hold, then Kutta's three stages exactly
+as Drake's RungeKutta3Integrator forms them (``_rk3_combine``), so a step
+costs one Python call instead of three derivative evaluations. Its discrete
+state is then x(t_k), set by the update at t_(k-1): every reader of a run
+(the loggers, the guard, the next sample, the stop times) reads it on the
+step grid, which :func:`~drake_flexloop.experiments.simulation.build_scenario`
+checks before it chooses this form. Under any other integrator it is a
+continuous system whose derivative Drake's integrator evaluates.
+
 Timing is the separate diagram's. With sampled sensors, sample 0 is taken
 by an initialization event at t_0 and the held torque starts at the law's
 value from it; at ``t_k = k T`` the torque switches to the law evaluated on
