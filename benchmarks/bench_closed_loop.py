@@ -5,8 +5,10 @@ Three measurements, each a median of 5 on this machine:
 1. Per derivative evaluation, design plant, ideal sensors (L1 at N = 2, at
    its start pose): the whole closed-loop diagram (``CalcTimeDerivatives``
    of the root diagram after its state is set, so every cache recomputes),
-   as run (the compiled loop, systems/compiled_loop.py) and as separate
-   blocks, against the compiled plant kernel alone: the design plant's
+   as run (the compiled loop, systems/compiled_loop.py: its RK3 step, a
+   discrete update of three evaluations, divided by three; and the same loop
+   as a continuous system) and as separate blocks, against the compiled
+   plant kernel alone: the design plant's
    whole derivative in one compiled call (``design_plant_rates``), and its
    pieces called one by one (the rigid tree, the loop-closure force, the
    elastic maps and rates of eq. 46), and the MultibodyPlant's own forward
@@ -33,6 +35,7 @@ Writes build/bench/closed_loop.json.
 
 import argparse
 import cProfile
+import dataclasses
 import io
 import json
 import pstats
@@ -71,15 +74,27 @@ def evaluation_costs(repeats=5, n=2000):
     blocks' diagram, the plant's kernels one by one, the MultibodyPlant, the plant in one compiled call."""
     sc = apply_overrides(load_scenario("x_translation_c050"), plant="design", sensors="ideal")
     built = build_scenario(sc)
+    # the compiled loop as the runs take it: its own RK3 step, three evaluations per discrete update
     fast = build_scenario(sc, compiled_loop=True)
     fctx = fast.diagram.CreateDefaultContext()
     fast.plant.set_initial_pose(fctx, np.asarray(sc.line.start, dtype=float))
-    fx0 = fctx.get_continuous_state_vector().CopyToVector()
-    fout = fast.diagram.AllocateTimeDerivatives()
+    fx0 = fctx.get_discrete_state_vector().CopyToVector()
+
+    def compiled_step():
+        fctx.SetDiscreteState(fx0)  # invalidates the cached update
+        fast.diagram.EvalUniquePeriodicDiscreteUpdate(fctx)
+
+    # and as a continuous system (under any integrator but the fixed-step RK3)
+    rk5 = dataclasses.replace(sc, integrator=dataclasses.replace(sc.integrator, scheme="runge_kutta5"))
+    cont = build_scenario(rk5, compiled_loop=True)
+    cctx = cont.diagram.CreateDefaultContext()
+    cont.plant.set_initial_pose(cctx, np.asarray(sc.line.start, dtype=float))
+    cx0 = cctx.get_continuous_state_vector().CopyToVector()
+    cout = cont.diagram.AllocateTimeDerivatives()
 
     def compiled_loop():
-        fctx.SetContinuousState(fx0)
-        fast.diagram.CalcTimeDerivatives(fctx, fout)
+        cctx.SetContinuousState(cx0)
+        cont.diagram.CalcTimeDerivatives(cctx, cout)
 
     d = built.diagram
     ctx = d.CreateDefaultContext()
@@ -127,8 +142,10 @@ def evaluation_costs(repeats=5, n=2000):
         design_plant_rates(x_plant, tau, geom, alpha, fm._geometry, fm._tips, fm._Mh_inv, fm._Minv_K, fm._Minv_D,
                            plant_rates)
 
-    rows = {"compiled_loop": [], "diagram": [], "kernel": [], "multibody": [], "fused_plant": []}
+    rows = {"compiled_step_per_evaluation": [], "compiled_loop": [], "diagram": [], "kernel": [], "multibody": [],
+            "fused_plant": []}
     for _ in range(repeats):
+        rows["compiled_step_per_evaluation"].append(_per_call_us(compiled_step, 5 * n) / 3.0)
         rows["compiled_loop"].append(_per_call_us(compiled_loop, 10 * n))
         rows["diagram"].append(_per_call_us(diagram, n))
         rows["kernel"].append(_per_call_us(kernel, 20 * n))
@@ -238,11 +255,13 @@ def main(argv=None):
     floor = python_system_floor(repeats)
     rows = realtime_factors(repeats, ("x_translation_c050",) if args.quick else ("x_translation_c050", "circle"))
     (OUT / "closed_loop_profile.txt").write_text(profile_top(10))
-    ratio = costs["compiled_loop"] / costs["fused_plant"]
+    ratio = costs["compiled_step_per_evaluation"] / costs["fused_plant"]
     print(f"per derivative evaluation (design plant, ideal sensors, L1 N = 2; medians of {repeats}):")
-    print(f"  the run's diagram (compiled loop) {costs['compiled_loop']:.1f} us; the plant kernel in one call "
-          f"(design_plant_rates) {costs['fused_plant']:.1f} us; ratio {ratio:.2f} "
+    print(f"  the run's diagram (the compiled loop's RK3 step / 3) {costs['compiled_step_per_evaluation']:.1f} us; "
+          f"the plant kernel in one call (design_plant_rates) {costs['fused_plant']:.1f} us; ratio {ratio:.2f} "
           f"(target <= {TARGET_EVAL_RATIO:g}: {'met' if ratio <= TARGET_EVAL_RATIO else 'MISSED'})")
+    print(f"  the compiled loop as a continuous system (under Drake's integrators): {costs['compiled_loop']:.1f} us "
+          f"per evaluation, {costs['compiled_loop'] / costs['fused_plant']:.2f} times the plant kernel")
     print(f"  the separate blocks' diagram {costs['diagram']:.1f} us; the plant's kernels one by one "
           f"{costs['kernel']:.1f} us; MultibodyPlant forward dynamics {costs['multibody']:.1f} us")
     print(f"  one Python LeafSystem in the loop costs {floor:.1f} us per evaluation (pass-through, against C++)")

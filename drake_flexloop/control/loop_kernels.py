@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_flexloop.model.dynamics_kernel import _njit, _wrap, check_shapes
+from drake_flexloop.model.dynamics_kernel import _mtv, _mv, _njit, _wrap, check_shapes
 from drake_flexloop.model.kinematics_kernel import _arm1_pose_rigid_into, _arm2_pose_from_tips_into
 
 __all__ = ["mu_tip_poses", "mu_tip_rates", "paper_law", "paper_tau_hat", "reference_at"]
@@ -26,7 +26,7 @@ __all__ = ["mu_tip_poses", "mu_tip_rates", "paper_law", "paper_tau_hat", "refere
 @_njit
 def _mu_tip_poses(g, T_tip, mu, C1, theta, strain, out, jac):
     """[rho, rho_mu] (6) into ``out``, [J_2theta | J_2tip | J_1theta(., 0) | J_2theta(., 0)] (3, 13) into ``jac``."""
-    tips = T_tip @ strain
+    tips = _mv(T_tip, strain)
     rho = np.empty(3)
     J2t = np.empty((3, 3))
     J2tip = np.empty((3, 4))
@@ -54,7 +54,7 @@ def _mu_tip_poses(g, T_tip, mu, C1, theta, strain, out, jac):
 @_njit
 def _mu_tip_rates(T_tip, mu, C1, jac, theta_dot, strain_rate, out):
     """[rho_dot, rho_mu_dot] (6) into ``out`` from the Jacobians of :func:`_mu_tip_poses`."""
-    tips_dot = T_tip @ strain_rate
+    tips_dot = _mv(T_tip, strain_rate)
     w1 = (1.0 - mu) * C1
     w2 = (1.0 - mu) * (1.0 - C1)
     for i in range(3):
@@ -109,8 +109,8 @@ def _paper_tau_hat(M_P, Lam, K_d, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d
     e = rho_mu - rho_d
     e[2] = _wrap(e[2])
     edot = rho_mu_dot - rhodot_d
-    ff = M_P * (rhoddot_d - Lam @ edot)
-    return ff - K_d @ (edot + Lam @ e)
+    ff = M_P * (rhoddot_d - _mv(Lam, edot))
+    return ff - _mv(K_d, edot + _mv(Lam, e))
 
 
 @_njit
@@ -123,8 +123,8 @@ def _paper_law(g, M_P, Lam, K_d, C1, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddo
     J2 = np.empty((3, 3))
     J2tip = np.empty((3, 4))
     _arm2_pose_from_tips_into(g, theta[3], theta[4], theta[5], 0.0, 0.0, 0.0, 0.0, rho, J2, J2tip)
-    t1 = J1.T @ tau_hat
-    t2 = J2.T @ tau_hat
+    t1 = _mtv(J1, tau_hat)
+    t2 = _mtv(J2, tau_hat)
     for i in range(3):
         out[i] = tau_hat[i]
         out[3 + i] = C1 * t1[i]

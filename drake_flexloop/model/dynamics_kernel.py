@@ -28,6 +28,46 @@ except ImportError:  # pragma: no cover - exercised only without numba
         return f
 
 
+@_njit
+def _mv(A, x):
+    """A x by loops: at the kernels' sizes (3 to 14) numba's BLAS call costs more than the arithmetic."""
+    m, k = A.shape
+    y = np.empty(m)
+    for i in range(m):
+        acc = 0.0
+        for j in range(k):
+            acc += A[i, j] * x[j]
+        y[i] = acc
+    return y
+
+
+@_njit
+def _mtv(A, x):
+    """A^T x by loops (see :func:`_mv`)."""
+    m, k = A.shape
+    y = np.zeros(k)
+    for i in range(m):
+        xi = x[i]
+        for j in range(k):
+            y[j] += A[i, j] * xi
+    return y
+
+
+@_njit
+def _mm(A, B):
+    """A B by loops (see :func:`_mv`)."""
+    m, k = A.shape
+    n = B.shape[1]
+    C = np.zeros((m, n))
+    for i in range(m):
+        for p in range(k):
+            a = A[i, p]
+            for j in range(n):
+                C[i, j] += a * B[p, j]
+    return C
+
+
+
 __all__ = ["HAVE_NUMBA", "FastDynamics", "rest_arm_jacobians", "tip_maps", "flexible_modes_maps", "flexible_modes_joints", "modal_rates", "closure_force", "payload_poses"]
 
 
@@ -211,8 +251,8 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
         for i in range(N):
             Q[b, i] = qp[6 + b * N + i]
             Qd[b, i] = qdp[6 + b * N + i]
-    beta = A @ qp
-    bdot = A @ qdp
+    beta = _mv(A, qp)
+    bdot = _mv(A, qdp)
     Mp = np.zeros((npad, npad))
     fp = np.zeros(npad)
     Jp = np.zeros((2, npad))
@@ -301,8 +341,8 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     zeroJ = np.zeros((2, npad))
     zero2 = np.zeros(2)
     pos2 = j6.copy()
-    beta_b = A_back @ qp
-    bdot_b = A_back @ qdp
+    beta_b = _mv(A_back, qp)
+    bdot_b = _mv(A_back, qdp)
     for b in (2, 3, 4):
         c = np.cos(beta_b[b])
         s = np.sin(beta_b[b])
@@ -345,7 +385,7 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     if N > 0:
         qe = q[6:]
         qed = qd[6:]
-        f[6:] -= Kee @ qe + Dee @ qed
+        f[6:] -= _mv(Kee, qe) + _mv(Dee, qed)
     # closure residual g = F_1 - F_2 (angle wrapped) and its rate; the payload
     # mass centre through arm 1 is joint 3 + R(beta_3) (x_P, 0)
     g = np.zeros(3)
@@ -364,7 +404,7 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     g[1] = p[1] + s * xP - pos2[1]
     dphi = beta[2] - beta_b[2]
     g[2] = _wrap(dphi)
-    gdot = Jc @ qd
+    gdot = _mv(Jc, qd)
     Jdqd = a1 - a2
     return M, f, Jc, Jdqd, g, gdot
 
@@ -448,10 +488,10 @@ def _lilly_orin_factors(M, f, J, Jdv, g, gdot, alpha):
     X = _chol_solve(L, rhs)
     qdd_op = np.ascontiguousarray(X[:, 0])
     MinvJt = np.ascontiguousarray(X[:, 1:])
-    Sinv = _inv3(J @ MinvJt)
-    rhodd = J @ qdd_op + Jdv + 2.0 * alpha * gdot + alpha * alpha * g
-    lam = -(Sinv @ rhodd)
-    qdd = qdd_op + MinvJt @ lam
+    Sinv = _inv3(_mm(J, MinvJt))
+    rhodd = _mv(J, qdd_op) + Jdv + 2.0 * alpha * gdot + alpha * alpha * g
+    lam = -_mv(Sinv, rhodd)
+    qdd = qdd_op + _mv(MinvJt, lam)
     return qdd, lam, L, MinvJt, Sinv
 
 
@@ -601,7 +641,7 @@ def rest_arm_jacobians(rig: Rig, theta, tips=None):
         np.asarray(rig.joint1_position, dtype=float), np.asarray(rig.joint6_position, dtype=float),
     )
     Psi1, Psi2 = tip_maps(rig) if tips is None else tips
-    return J1t, J1tip @ Psi1, J2t, J2tip @ Psi2
+    return J1t, _mm(J1tip, Psi1), J2t, _mm(J2tip, Psi2)
 
 
 def tip_maps(rig: Rig):
@@ -656,18 +696,18 @@ def _flex_modes_kernel(theta, body_length, s_len, xP, LP, j1, j6, Psi1, Psi2):
     correction J_itheta^-1 J_ie q_ie.
     """
     J1t, J1tip, J2t, J2tip = _rigid_jac_kernel(theta, body_length, s_len, xP, LP, j1, j6)
-    J1e = J1tip @ Psi1
-    J2e = J2tip @ Psi2
+    J1e = _mm(J1tip, Psi1)
+    J2e = _mm(J2tip, Psi2)
     A1 = _inv3(J1t)
     A2 = _inv3(J2t)
     n1 = J1e.shape[1]
     n2 = J2e.shape[1]
     G = np.zeros((n1 + n2, 6))
     H = np.zeros((6, n1 + n2))
-    G[:n1, 0:3] = -(J1e.T @ A1.T)
-    G[n1:, 3:6] = -(J2e.T @ A2.T)
-    H[0:3, :n1] = A1 @ J1e
-    H[3:6, n1:] = A2 @ J2e
+    G[:n1, 0:3] = -_mm(J1e.T, A1.T)
+    G[n1:, 3:6] = -_mm(J2e.T, A2.T)
+    H[0:3, :n1] = _mm(A1, J1e)
+    H[3:6, n1:] = _mm(A2, J2e)
     return G, H
 
 
@@ -725,7 +765,7 @@ def flexible_modes_joints(geometry, Psi, theta_r, theta_dot_r, x, G, joints):
 def _modal_rates(G, tau, x, Mh_inv, Minv_K, Minv_D, out):
     """[qdot_e, Mhat^-1 (G tau - K q_e - D qdot_e)] into ``out``."""
     n_e = G.shape[0]
-    f = G @ tau
+    f = _mv(G, tau)
     for i in range(n_e):
         a = 0.0
         for j in range(n_e):
@@ -746,8 +786,8 @@ def modal_rates(G, tau, x, Mh_inv, Minv_K, Minv_D, out):
 @_njit
 def _closure_force_kernel(M, Cv, J, Jdv, g, v, tau, alpha):
     """J^T lambda of :func:`closure_force`, all of it in one compiled call."""
-    _, lam = _lilly_orin_kernel(M, tau - Cv, J, Jdv, g, J @ v, alpha)
-    return J.T @ lam
+    _, lam = _lilly_orin_kernel(M, tau - Cv, J, Jdv, g, _mv(J, v), alpha)
+    return _mtv(J, lam)
 
 
 def closure_force(M, Cv, J, Jdv, g, v, tau, alpha: float):

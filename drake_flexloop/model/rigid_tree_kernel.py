@@ -33,8 +33,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_flexloop.model.dynamics_kernel import (_flex_modes_joints, _lilly_orin_kernel, _modal_rates, _njit, _wrap,
-                                                  check_shapes)
+from drake_flexloop.model.dynamics_kernel import (_flex_modes_joints, _lilly_orin_kernel, _modal_rates, _mv, _njit,
+                                                  _wrap, check_shapes)
 
 __all__ = ["rigid_tree_terms", "design_plant_rates"]
 
@@ -173,7 +173,7 @@ def _design_plant_rates_from(x, tau, M, v, J, G, alpha, Mh_inv, Minv_K, Minv_D, 
     """d/dt of the design plant's state (12 + 2 N_e) into ``out``, from :func:`_design_plant_readings`' terms."""
     thd = x[6:12].copy()
     # Lilly-Orin (10)-(12): thetaddot = M^-1 (tau - C v + J_c^T lambda), one factorisation of M
-    thdd, _ = _lilly_orin_kernel(M, tau - v[0:6], J, v[6:9], v[9:12], J @ thd, alpha)
+    thdd, _ = _lilly_orin_kernel(M, tau - v[0:6], J, v[6:9], v[9:12], _mv(J, thd), alpha)
     n_e = G.shape[0]
     for i in range(6):
         out[i] = thd[i]

@@ -553,6 +553,8 @@ class _LoopLeaf(LeafSystem):
         return context.get_discrete_state(self._t0_index).get_value()[0]
 
     def DoCalcTimeDerivatives(self, context, derivatives):
+        if self._h is not None:  # stepping itself: no continuous state (and the kernel must not write)
+            return
         x = self._x_now(context)
         tau = self._held(context)
         out = derivatives.get_mutable_vector().get_mutable_value()
