@@ -1843,9 +1843,10 @@ def cmd_compile(args: argparse.Namespace) -> int:
     for plant in ("design", "truth"):
         for sensors in ("ideal", "sampled"):
             t1 = time.perf_counter()
+            kernels = 0.0
             for compiled in (True, False):  # the loop as one system (for runs) and as its blocks
                 built = build_scenario(apply_overrides(base, plant=plant, sensors=sensors), compiled_loop=compiled)
-                kernels = built.compile_time_s
+                kernels += built.compile_time_s
             print(f"{PROG} compile: {plant} plant, {sensors} sensors: {time.perf_counter() - t1:.1f} s "
                   f"(kernels {kernels:.1f} s)", flush=True)
     print(f"{PROG} compile: done in {time.perf_counter() - t0:.1f} s")
