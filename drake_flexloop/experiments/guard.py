@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import EventStatus
 
-from drake_flexloop.model.dynamics_kernel import _njit
+from drake_flexloop.model.dynamics_kernel import _largest_tip_fraction, _state_check
 
 __all__ = ["GuardConfig", "SimulationFailedError", "SimulationDiverged", "RunMonitor", "Progress"]
 
@@ -128,37 +128,6 @@ class Progress:
             self.stream.flush()
 
 
-@_njit
-def _largest_tip_fraction(q_e, tips, inv_lengths):
-    """(k, |v_k(l)| / l_k) of the link whose tip deflection is the largest fraction of its length.
-
-    ``q_e`` (4N) in link order B1, B2, B4, B5; ``tips`` (4, N) the shape functions' tip values.
-    """
-    N = tips.shape[1]
-    best_k, best = 0, -1.0
-    for k in range(4):
-        v = 0.0
-        for i in range(N):
-            v += q_e[k * N + i] * tips[k, i]
-        f = abs(v) * inv_lengths[k]
-        if f > best or f != f:  # a NaN wins, and trips the guard
-            best_k, best = k, f
-            if f != f:
-                break
-    return best_k, best
-
-
-@_njit
-def _state_check(x, start, tips, inv_lengths):
-    """(x . x, k, f): the state's squared norm (not finite if any entry is not) and :func:`_largest_tip_fraction`
-    of the q_e that starts at ``x[start]``, in one compiled call."""
-    ss = 0.0
-    for i in range(x.shape[0]):
-        ss += x[i] * x[i]
-    k, f = _largest_tip_fraction(x[start:start + 4 * tips.shape[1]], tips, inv_lengths)
-    return ss, k, f
-
-
 class RunMonitor:
     """The Simulator monitor of a run: divergence guard, per-step maxima and progress.
 
@@ -187,6 +156,8 @@ class RunMonitor:
         self._state = plant.GetOutputPort("state")
         # where q_e sits in the plant's state, if the plant says: then one port read per check, not two
         self._q_e_start = getattr(plant, "q_e_in_state", None)
+        # or the check itself, [x . x, k, f], if the plant computes it with each state (the compiled loop)
+        self._check_port = plant.GetOutputPort("state_check") if plant.HasOutputPort("state_check") else None
         # the torque the plant receives: its input, or an output where the plant closes its own loop
         self._tau = plant.GetInputPort("tau") if plant.HasInputPort("tau") else plant.GetOutputPort("tau")
         self.max_tip_deflection_m = 0.0
@@ -217,10 +188,14 @@ class RunMonitor:
     def _check_state(self, t, pc, closure: bool = True):
         """Finite state and tip deflections; the closure error too if ``closure``."""
         cfg = self.config
-        x = self._state.Eval(pc)
-        if self._q_e_start is not None and self._N:
+        if self._check_port is not None:
+            c = self._check_port.Eval(pc)
+            ss, k, f = float(c[0]), int(c[1]), float(c[2])
+        elif self._q_e_start is not None and self._N:
+            x = self._state.Eval(pc)
             ss, k, f = _state_check(x, self._q_e_start, self._tips, self._inv_lengths)
         else:
+            x = self._state.Eval(pc)
             ss = float(x @ x)
             k, f = _largest_tip_fraction(self._q_e.Eval(pc), self._tips, self._inv_lengths) if self._N else (0, 0.0)
         if not math.isfinite(ss):  # NaN or inf anywhere (or an overflowing state)

@@ -57,7 +57,8 @@ from pydrake.systems.framework import ContinuousStateIndex, Diagram, DiagramBuil
 from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
 from drake_flexloop.control.loop_kernels import _mu_tip_poses, _mu_tip_rates, _paper_law, _reference_at
-from drake_flexloop.model.dynamics_kernel import HAVE_NUMBA, _flex_modes_joints, _kernel, _njit, payload_poses
+from drake_flexloop.model.dynamics_kernel import (HAVE_NUMBA, _flex_modes_joints, _kernel, _njit, _state_check,
+                                                  payload_poses)
 from drake_flexloop.model.kinematics import rigid_inverse_kinematics
 from drake_flexloop.model.rigid_tree_kernel import _design_plant_rates_from, _design_plant_readings
 from drake_flexloop.systems.design_plant import DesignPlant
@@ -453,6 +454,12 @@ class _LoopLeaf(LeafSystem):
             # x(t_k), set by the update at t_k-1: what the loggers, the guard and the next update read at
             # t_k (all on the step grid, see experiments.simulation._own_step), as a discrete system's state
             self._xs_index = self.DeclareDiscreteState(nx)
+            # [x . x, k, f] of x(t_k) (dynamics_kernel._state_check: the divergence guard's per-step check),
+            # computed in the step that makes x(t_k), read by the guard through Drake's state port
+            self._check_index = self.DeclareDiscreteState(3)
+            self._q_e_start = 12 if self._design else 6
+            self._tips = np.ascontiguousarray(np.stack([bas.tip_values() for bas in rig.bases]))
+            self._inv_lengths = 1.0 / np.array([bas.length for bas in rig.bases])
             self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._step)
         self._none = np.zeros(0)
         if self._sampled:
@@ -497,6 +504,8 @@ class _LoopLeaf(LeafSystem):
             self.DeclareVectorOutputPort(name, j - i, lambda c, o, i=i, j=j: o.SetFromVector(
                 self._outputs.Eval(c).y[i:j]), prerequisites_of_calc=at)
         self.DeclareStateOutputPort("x", ContinuousStateIndex(0) if self._h is None else self._xs_index)
+        if self._h is not None:
+            self.DeclareStateOutputPort("state_check", self._check_index)
 
     @property
     def rig(self):
@@ -546,8 +555,8 @@ class _LoopLeaf(LeafSystem):
                         self._Minv_D, self._filt, self._ctl, xs)
         else:
             _truth_rk3(t, self._h, x, tau, self._targs, self._alpha, self._n, self._filt, self._ctl, xs)
-        if not math.isfinite(float(xs @ xs)):
-            raise RuntimeError(f"the compiled loop's state is not finite after the step from t = {t:.4f} s")
+        check = discrete_state.get_mutable_vector(self._check_index).get_mutable_value()
+        check[0], check[1], check[2] = _state_check(xs, self._q_e_start, self._tips, self._inv_lengths)
 
     def _t0(self, context):
         return context.get_discrete_state(self._t0_index).get_value()[0]
@@ -661,7 +670,9 @@ class CompiledClosedLoop(Diagram):
     A Diagram of the one Python system (:class:`_LoopLeaf`, ``loop``) and Drake's Demultiplexer and
     Multiplexer, which cut the plant's ``q_e``, ``q_e_dot`` and ``state`` out of the state port with no
     Python call. Outputs: :data:`OUTPUTS`, ``q_e``, ``q_e_dot`` and ``state`` (the replaced plant's
-    state: design [theta, thetadot of the cut tree, q_e, qdot_e], truth [q, qdot]); no inputs.
+    state: design [theta, thetadot of the cut tree, q_e, qdot_e], truth [q, qdot]); stepping itself,
+    also ``state_check`` ([x . x, k, f] of the current state, ``dynamics_kernel._state_check``, which
+    the divergence guard reads instead of the state); no inputs.
     """
 
     #: The law the loop runs, for the run's summary.
@@ -686,6 +697,8 @@ class CompiledClosedLoop(Diagram):
         b.ExportOutput(join.get_output_port(), "state")
         for name in OUTPUTS:
             b.ExportOutput(leaf.GetOutputPort(name), name)
+        if leaf._h is not None:
+            b.ExportOutput(leaf.GetOutputPort("state_check"), "state_check")
         b.BuildInto(self)
         self.loop = leaf
         #: Where q_e starts in the ``state`` port (the replaced plant's layout).
@@ -707,7 +720,10 @@ class CompiledClosedLoop(Diagram):
         if self.loop._h is None:
             ctx.SetContinuousState(x)
         else:
-            ctx.get_mutable_discrete_state(self.loop._xs_index).SetFromVector(x)
+            leaf = self.loop
+            ctx.get_mutable_discrete_state(leaf._xs_index).SetFromVector(x)
+            ctx.get_mutable_discrete_state(leaf._check_index).SetFromVector(
+                _state_check(x, leaf._q_e_start, leaf._tips, leaf._inv_lengths))
 
     @property
     def step(self) -> float | None:
