@@ -346,6 +346,122 @@ def _sample_update(t, s, theta, strain, w, std, delta, adc_step, adc_full, rate_
         out[n_s + i] = law[3 + i]
 
 
+# ---------------------------------------------------------------- one flat parameter array per loop
+
+#: The kinds of the design loop's parameter leaves, in order (``_design_params``): 0 a float, k a k-d array.
+_DESIGN_LEAVES = (1, 1, 1, 1, 1, 1, 1, 0,  # tree: j1, body lengths, masses, mass centres, inertias, rotors, j6, x_P
+                  1, 1, 0, 0, 1, 1, 2, 2,  # modes: body lengths, stator lengths, x_P, L_P, j1, j6, Psi_1, Psi_2
+                  0, 2, 2, 2,  # alpha, Mhat^-1, Mhat^-1 K, Mhat^-1 D
+                  2, 2, 2,  # S, A_f, B_f
+                  1, 2, 0, 0, 1, 2, 2, 1, 3)  # g, T_tip, mu, C1, M_P, Lambda, K_d, breaks, coefficients
+
+
+def _pack(leaves, kinds):
+    """(P, T): the float leaves (floats and float arrays) in one array P, and T (k, 5) int rows
+    [offset, ndim, d0, d1, d2] to find them; ``kinds`` the expected ndim of each (0 for a float). One array
+    instead of a tuple of some thirty: numba unboxes each array argument of a call from Python (about 0.5 us
+    each), and the loop calls once per step."""
+    if len(leaves) != len(kinds):
+        raise ValueError(f"{len(leaves)} parameters, {len(kinds)} expected")
+    parts, rows, offset = [], [], 0
+    for leaf, kind in zip(leaves, kinds):
+        a = np.asarray(leaf, dtype=float)
+        if a.ndim != kind:
+            raise ValueError(f"a parameter of {a.ndim} dimensions where {kind} are expected")
+        dims = list(a.shape) + [1] * (3 - a.ndim)
+        rows.append([offset, a.ndim, *dims])
+        parts.append(a.ravel())
+        offset += a.size
+    return np.concatenate(parts), np.array(rows, dtype=np.int64)
+
+
+def _leaves(tree):
+    out = []
+    for item in tree:
+        if isinstance(item, tuple):
+            out.extend(_leaves(item))
+        else:
+            out.append(item)
+    return out
+
+
+@_njit
+def _f(P, T, i):
+    return P[T[i, 0]]
+
+
+@_njit
+def _a1(P, T, i):
+    return P[T[i, 0]:T[i, 0] + T[i, 2]]
+
+
+@_njit
+def _a2(P, T, i):
+    return P[T[i, 0]:T[i, 0] + T[i, 2] * T[i, 3]].reshape((T[i, 2], T[i, 3]))
+
+
+@_njit
+def _a3(P, T, i):
+    return P[T[i, 0]:T[i, 0] + T[i, 2] * T[i, 3] * T[i, 4]].reshape((T[i, 2], T[i, 3], T[i, 4]))
+
+
+@_njit
+def _ctl_params(P, T, i):
+    """The ``ctl`` tuple of :func:`_control` from the leaves at i.. of :func:`_pack`."""
+    return (_a1(P, T, i), _a2(P, T, i + 1), _f(P, T, i + 2), _f(P, T, i + 3), _a1(P, T, i + 4), _a2(P, T, i + 5),
+            _a2(P, T, i + 6), _a1(P, T, i + 7), _a3(P, T, i + 8))
+
+
+#: The truth loop's float leaves (``_truth_rk3_packed``): FastDynamics' arguments without N and keep (ints,
+#: held apart), then alpha, the amplifiers (S, A_f, B_f) and ctl.
+_TRUTH_LEAVES = (1, 1, 1, 1, 1, 1, 1, 1,  # tip_x, s_len, rotor com/mass/inertia, stator mass/com/inertia
+                 2, 2, 3, 2, 2, 2, 2, 2, 2,  # link quadrature (u0, ux, upsi, w), psi_tip, dpsi_tip, A, A_tip, A_back
+                 2, 2, 1, 1, 1, 0, 0,  # K_ee, D_ee, motor inertias, j1, j6, x_P, L_P
+                 0, 2, 2, 2,  # alpha, S, A_f, B_f
+                 1, 2, 0, 0, 1, 2, 2, 1, 3)  # ctl
+
+
+@_njit
+def _truth_rk3_packed(t, h, x, tau_held, P, T, I, out):
+    """:func:`_truth_rk3` with its parameters from one flat array (:data:`_TRUTH_LEAVES`) and the ints
+    ``I = [N, n, keep (n)]``."""
+    n = I[1]
+    targs = (I[0], _a1(P, T, 0), _a1(P, T, 1), _a1(P, T, 2), _a1(P, T, 3), _a1(P, T, 4), _a1(P, T, 5), _a1(P, T, 6),
+             _a1(P, T, 7), _a2(P, T, 8), _a2(P, T, 9), _a3(P, T, 10), _a2(P, T, 11), _a2(P, T, 12), _a2(P, T, 13),
+             _a2(P, T, 14), _a2(P, T, 15), _a2(P, T, 16), I[2:2 + n], _a2(P, T, 17), _a2(P, T, 18), _a1(P, T, 19),
+             _a1(P, T, 20), _a1(P, T, 21), _f(P, T, 22), _f(P, T, 23))
+    filt = (_a2(P, T, 25), _a2(P, T, 26), _a2(P, T, 27))
+    _truth_rk3(t, h, x, tau_held, targs, _f(P, T, 24), n, filt, _ctl_params(P, T, 28), out)
+
+
+@_njit
+def _sample_update_packed(t, s, theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate,
+                          period, P, T, i_ctl, out):
+    """:func:`_sample_update` with ctl from the flat parameters (leaves from ``i_ctl``)."""
+    _sample_update(t, s, theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate, period,
+                   _ctl_params(P, T, i_ctl), out)
+
+
+@_njit
+def _design_sense_packed(x, n_e, P, T, theta, theta_dot, G, joints):
+    """:func:`_design_sense` with the modes' geometry from the flat parameters (leaves 8-15)."""
+    modes = (_a1(P, T, 8), _a1(P, T, 9), _f(P, T, 10), _f(P, T, 11), _a1(P, T, 12), _a1(P, T, 13), _a2(P, T, 14),
+             _a2(P, T, 15))
+    _design_sense(x, n_e, modes, theta, theta_dot, G, joints)
+
+
+@_njit
+def _design_rk3_packed(t, h, x, tau_held, P, T, out):
+    """:func:`_design_rk3` with its parameters from one flat array (:data:`_DESIGN_LEAVES`)."""
+    tree = (_a1(P, T, 0), _a1(P, T, 1), _a1(P, T, 2), _a1(P, T, 3), _a1(P, T, 4), _a1(P, T, 5), _a1(P, T, 6),
+            _f(P, T, 7))
+    modes = (_a1(P, T, 8), _a1(P, T, 9), _f(P, T, 10), _f(P, T, 11), _a1(P, T, 12), _a1(P, T, 13), _a2(P, T, 14),
+             _a2(P, T, 15))
+    filt = (_a2(P, T, 20), _a2(P, T, 21), _a2(P, T, 22))
+    _design_rk3(t, h, x, tau_held, tree, modes, _f(P, T, 16), _a2(P, T, 17), _a2(P, T, 18), _a2(P, T, 19), filt,
+                _ctl_params(P, T, 23), out)
+
+
 # ---------------------------------------------------------------- the system
 
 def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=None, actuation=None) -> str | None:
@@ -435,11 +551,18 @@ class _LoopLeaf(LeafSystem):
             self._Mh_inv, self._Minv_K, self._Minv_D = fm._Mh_inv, fm._Minv_K, fm._Minv_D
             self._Mh, self._K_ee = fm._Mh, np.ascontiguousarray(rig.K_ee)
             self._n_p = 12 + 2 * n_e
+            self._packed = _pack(_leaves((self._tree, self._modes, self._alpha, self._Mh_inv, self._Minv_K,
+                                          self._Minv_D, self._filt, self._ctl)), _DESIGN_LEAVES)
         else:
             self._targs = plant._fast._args
             self._alpha = float(plant._fast.alpha)
             self._n = rig.n
             self._n_p = 2 * rig.n
+            ta = self._targs
+            floats = [a for k, a in enumerate(ta) if k not in (0, 18)]
+            self._packed = _pack(_leaves((tuple(floats), self._alpha, self._filt, self._ctl)), _TRUTH_LEAVES)
+            self._ints = np.concatenate([[int(ta[0]), rig.n], np.asarray(ta[18], dtype=np.int64)]).astype(np.int64)
+        self._ctl_at = 23 if self._design else 28
         self._sampled = sensors is not None
         self._nx = nx = self._n_p + self._m_z
         self._h = None if step is None else float(step)
@@ -545,16 +668,16 @@ class _LoopLeaf(LeafSystem):
                 theta, strain = self._readings(x)
                 s = self._s_now(context)
                 new = discrete_state.get_mutable_vector(self._s_index).get_mutable_value()
-                _sample_update(t, s, theta, strain, self._noise(context), *self._kernel_args, self._ctl, new)
+                _sample_update_packed(t, s, theta, strain, self._noise(context), *self._kernel_args, *self._packed,
+                                      self._ctl_at, new)
                 tau = new[self._n_s:].copy()
             else:
                 tau = self._held(context).copy()
         xs = discrete_state.get_mutable_vector(self._xs_index).get_mutable_value()
         if self._design:
-            _design_rk3(t, self._h, x, tau, self._tree, self._modes, self._alpha, self._Mh_inv, self._Minv_K,
-                        self._Minv_D, self._filt, self._ctl, xs)
+            _design_rk3_packed(t, self._h, x, tau, *self._packed, xs)
         else:
-            _truth_rk3(t, self._h, x, tau, self._targs, self._alpha, self._n, self._filt, self._ctl, xs)
+            _truth_rk3_packed(t, self._h, x, tau, *self._packed, self._ints, xs)
         check = discrete_state.get_mutable_vector(self._check_index).get_mutable_value()
         check[0], check[1], check[2] = _state_check(xs, self._q_e_start, self._tips, self._inv_lengths)
 
@@ -607,7 +730,7 @@ class _LoopLeaf(LeafSystem):
         theta = np.empty(6)
         if self._design:
             theta_dot, G, joints = np.empty(6), np.empty((n_e, 6)), np.empty(12)
-            _design_sense(x, n_e, self._modes, theta, theta_dot, G, joints)
+            _design_sense_packed(x, n_e, *self._packed, theta, theta_dot, G, joints)
             q_e = x[12:12 + n_e]
         else:
             theta[:] = x[:6]
