@@ -100,3 +100,16 @@ def test_a_users_controller_keeps_the_separate_blocks():
     assert not built.compiled_loop
     assert build_scenario(sc, warm=False, compiled_loop=True).compiled_loop
     assert not build_scenario(sc, warm=False).compiled_loop  # the default: blocks
+
+
+def test_packed_parameters_refuse_a_changed_layout():
+    """The flat parameter array checks each leaf's dimensions against the layout its kernel unpacks."""
+    from drake_flexloop.systems.compiled_loop import _pack
+
+    P, T = _pack([np.arange(3.0), 2.5, np.ones((2, 2))], (1, 0, 2))
+    np.testing.assert_array_equal(P, [0.0, 1.0, 2.0, 2.5, 1.0, 1.0, 1.0, 1.0])
+    np.testing.assert_array_equal(T[:, :3], [[0, 1, 3], [3, 0, 1], [4, 2, 2]])
+    with pytest.raises(ValueError, match="2 dimensions where 1"):
+        _pack([np.ones((2, 2))], (1,))
+    with pytest.raises(ValueError, match="1 parameters, 2 expected"):
+        _pack([1.0], (0, 0))
