@@ -78,10 +78,10 @@ def evaluation_costs(repeats=5, n=2000):
     fast = build_scenario(sc, compiled_loop=True)
     fctx = fast.diagram.CreateDefaultContext()
     fast.plant.set_initial_pose(fctx, np.asarray(sc.line.start, dtype=float))
-    fx0 = fctx.get_discrete_state_vector().CopyToVector()
+    fx0 = fctx.get_discrete_state(0).CopyToVector()  # group 0: the loop's state
 
     def compiled_step():
-        fctx.SetDiscreteState(fx0)  # invalidates the cached update
+        fctx.get_mutable_discrete_state(0).SetFromVector(fx0)  # invalidates the cached update
         fast.diagram.EvalUniquePeriodicDiscreteUpdate(fctx)
 
     # and as a continuous system (under any integrator but the fixed-step RK3)
