@@ -872,7 +872,8 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
     def __init__(self, plant, estimator, controller, source, sensors):
         why = why_not_compiled(plant, estimator, controller, sensors)
         if why is not None or type(plant) is not DiscreteFlexibleLoopPlant:
-            raise ValueError(f"these blocks cannot be compiled into one digital loop: {why or 'not the discrete truth plant'}")
+            raise ValueError("these blocks cannot be compiled into one digital loop: "
+                             f"{why or 'not the discrete truth plant'}")
         DiscreteFlexibleLoopPlant.__init__(self, plant._rig, plant.time_step, accuracy=plant.accuracy,
                                            baumgarte_rate=plant._alpha, damping=plant._damping,
                                            max_substeps=plant._max_substeps, gauge_filter=plant._filter is not None,
