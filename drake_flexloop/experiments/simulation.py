@@ -302,7 +302,7 @@ def _compiled_loop(sc: Scenario, rig: Rig, damping):
     if (torque_actuators_from_params(params.actuators) is not None
             or joint_friction_from_params(params.actuators) is not None):
         return None
-    if sc.plant == "design" and (rig.N == 0 or sc.mass_matrix != "reference"):
+    if rig.N == 0 or (sc.plant == "design" and sc.mass_matrix != "reference"):
         return None
     plant = plant_system(rig, sc.plant, mass_matrix=sc.mass_matrix, forward_dynamics=sc.forward_dynamics,
                          baumgarte_rate=sc.baumgarte_rate, damping=damping,
@@ -331,8 +331,9 @@ def _own_step(sc: Scenario, rig: Rig) -> float | None:
     loop takes the very steps of h = ``max_step_size`` that integrator would, by the same formulas,
     inside one discrete update per step: one Python call per step instead of three derivative
     evaluations, and the sensors' sample in the same update. It needs every time a run reads the
-    state on the step grid: the sample period (sampled sensors), the log period, the duration and the
-    sample times; otherwise None.
+    state on the step grid (to a billionth of a step): the sample period (sampled sensors), the log
+    period, the duration and the sample times; otherwise None. (Drake may order an event on the grid a
+    rounding error after the step's; the loop's outputs then still show the state due at that time.)
     """
     it = sc.integrator
     if it.scheme != "runge_kutta3" or it.use_error_control:

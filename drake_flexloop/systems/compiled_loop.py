@@ -467,16 +467,19 @@ def _design_rk3_packed(t, h, x, tau_held, P, T, out):
 def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=None, actuation=None) -> str | None:
     """Why these blocks cannot become one :class:`CompiledClosedLoop` (a sentence), or None when they can.
 
-    It takes the package's own float blocks with nothing else in the loop: the design plant with the
-    reference Mhat_ee and N >= 1, or the continuous truth plant with Lilly-Orin; the gauge estimator; the
-    paper's controller with the paper's feedforward; ideal or sampled sensors, with or without the
-    amplifiers; no torque lag or joint friction; numba present.
+    It takes the package's own float blocks (their very classes) with nothing else in the loop, N >= 1:
+    the design plant with the reference Mhat_ee, the continuous truth plant with Lilly-Orin
+    (:class:`CompiledClosedLoop`), or the discrete truth plant with the sampled sensors at its time step
+    (:class:`CompiledDigitalLoop`); the gauge estimator; the paper's controller with the paper's
+    feedforward; ideal or sampled sensors, with or without the amplifiers; no torque lag or joint friction;
+    numba present.
     """
     if not HAVE_NUMBA:
         return "numba is not installed"
-    if isinstance(plant, DesignPlant):
-        if plant.flexible_modes is None:
-            return "a rigid rig (modes_per_link 0)"
+    rig = plant.rig if type(plant) is DesignPlant else getattr(plant, "_rig", None)
+    if rig is None or rig.N == 0:
+        return "a rigid rig (modes_per_link 0)"
+    if type(plant) is DesignPlant:
         if not plant.flexible_modes._fast:
             return "the design plant with mass_matrix 'current'"
     elif type(plant) is FlexibleLoopPlant:
@@ -494,11 +497,11 @@ def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=No
         gauge_filter = None  # the discrete plant integrates the amplifiers itself
     else:
         return f"the plant {type(plant).__name__}"
-    if not isinstance(estimator, MuTipEstimator):
+    if type(estimator) is not MuTipEstimator:
         return f"the estimator {type(estimator).__name__}"
-    if not isinstance(controller, PassivityController) or not controller._compiled:
+    if type(controller) is not PassivityController or not controller._compiled:
         return "a controller other than the paper's with the paper's feedforward"
-    if sensors is not None and not isinstance(sensors, SensorModel):
+    if sensors is not None and type(sensors) is not SensorModel:
         return f"the sensors {type(sensors).__name__}"
     if (sensors is not None and type(plant) is not DiscreteFlexibleLoopPlant
             and sensors._strain_input != (gauge_filter is not None)):
@@ -518,6 +521,13 @@ def _control_params(estimator, controller, source):
             controller._Lambda, controller._K_d, breaks, coeffs)
 
 
+def _context_check(leaf, context) -> np.ndarray:
+    """The guard's check [x . x, k, f] of the self-stepping loop's state at the context's time (c_k or c_k+1)."""
+    xs = context.get_discrete_state(leaf._xs_index).get_value()
+    c = context.get_discrete_state(leaf._check_index).get_value()
+    return c[3:6] if leaf._due(context, xs[2 * leaf._nx]) else c[0:3]
+
+
 class _LoopLeaf(LeafSystem):
     """The one Python system of :class:`CompiledClosedLoop`: its state, derivative, sampling and signals.
 
@@ -529,6 +539,8 @@ class _LoopLeaf(LeafSystem):
     def __init__(self, plant, estimator, controller, source, sensors=None, gauge_filter=None, step=None):
         LeafSystem.__init__(self)
         why = why_not_compiled(plant, estimator, controller, sensors, gauge_filter)
+        if why is None and type(plant) is DiscreteFlexibleLoopPlant:
+            why = "the discrete truth plant (its loop is CompiledDigitalLoop)"
         if why is not None:
             raise ValueError(f"these blocks cannot be compiled into one closed loop: {why}")
         self._rig = rig = plant.rig if isinstance(plant, DesignPlant) else plant._rig
@@ -574,12 +586,13 @@ class _LoopLeaf(LeafSystem):
             if self._sampled and abs(self._h - sensors._period) > 1e-12 * sensors._period:
                 raise ValueError(f"step = {step!r} s with the sampled sensors; valid: their sample period "
                                  f"{sensors._period!r} s")
-            # x(t_k), set by the update at t_k-1: what the loggers, the guard and the next update read at
-            # t_k (all on the step grid, see experiments.simulation._own_step), as a discrete system's state
-            self._xs_index = self.DeclareDiscreteState(nx)
-            # [x . x, k, f] of x(t_k) (dynamics_kernel._state_check: the divergence guard's per-step check),
-            # computed in the step that makes x(t_k), read by the guard through Drake's state port
-            self._check_index = self.DeclareDiscreteState(3)
+            # [x_k, x_k+1, t_k+1]: the state over [t_k, t_k+1) and the one due at t_k+1, as
+            # DiscreteFlexibleLoopPlant holds them: a reader at t_k+1 gets x_k+1 even when Drake orders its
+            # event at t_k+1 (a logger's, a stop) one rounding error after the step's
+            self._xs_index = self.DeclareDiscreteState(2 * nx + 1)
+            # [c_k, c_k+1], c = [x . x, k, f] (dynamics_kernel._state_check: the divergence guard's per-step
+            # check), computed in the step that makes the state, selected as the state is
+            self._check_index = self.DeclareDiscreteState(6)
             self._q_e_start = 12 if self._design else 6
             self._tips = np.ascontiguousarray(np.stack([bas.tip_values() for bas in rig.bases]))
             self._inv_lengths = 1.0 / np.array([bas.length for bas in rig.bases])
@@ -626,9 +639,14 @@ class _LoopLeaf(LeafSystem):
                 continue
             self.DeclareVectorOutputPort(name, j - i, lambda c, o, i=i, j=j: o.SetFromVector(
                 self._outputs.Eval(c).y[i:j]), prerequisites_of_calc=at)
-        self.DeclareStateOutputPort("x", ContinuousStateIndex(0) if self._h is None else self._xs_index)
-        if self._h is not None:
-            self.DeclareStateOutputPort("state_check", self._check_index)
+        if self._h is None:
+            self.DeclareStateOutputPort("x", ContinuousStateIndex(0))
+        else:
+            at_t = {self.xd_ticket(), self.time_ticket()}
+            self.DeclareVectorOutputPort("x", nx, lambda c, o: o.SetFromVector(self._x_now(c)),
+                                         prerequisites_of_calc=at_t)
+            self.DeclareVectorOutputPort("state_check", 3, lambda c, o: o.SetFromVector(
+                _context_check(self, c)), prerequisites_of_calc=at_t)
 
     @property
     def rig(self):
@@ -643,9 +661,15 @@ class _LoopLeaf(LeafSystem):
         x = self._work.Eval(context).x
         if self._h is None:
             np.copyto(x, context.get_continuous_state_vector().get_value())
-        else:
-            np.copyto(x, context.get_discrete_state(self._xs_index).get_value())
+            return x
+        xs = context.get_discrete_state(self._xs_index).get_value()
+        nx = self._nx
+        np.copyto(x, xs[nx:2 * nx] if self._due(context, xs[2 * nx]) else xs[:nx])
         return x
+
+    def _due(self, context, t_next) -> bool:
+        """Whether the context's time has reached t_k+1 (to a billionth of a step)."""
+        return context.get_time() >= t_next - 1e-9 * self._h
 
     def _s_now(self, context):
         """The sensors' state and the held torque, a writable copy (empty with ideal sensors)."""
@@ -674,12 +698,16 @@ class _LoopLeaf(LeafSystem):
             else:
                 tau = self._held(context).copy()
         xs = discrete_state.get_mutable_vector(self._xs_index).get_mutable_value()
+        nx = self._nx
+        xs[:nx] = x
         if self._design:
-            _design_rk3_packed(t, self._h, x, tau, *self._packed, xs)
+            _design_rk3_packed(t, self._h, x, tau, *self._packed, xs[nx:2 * nx])
         else:
-            _truth_rk3_packed(t, self._h, x, tau, *self._packed, self._ints, xs)
+            _truth_rk3_packed(t, self._h, x, tau, *self._packed, self._ints, xs[nx:2 * nx])
+        xs[2 * nx] = t + self._h
         check = discrete_state.get_mutable_vector(self._check_index).get_mutable_value()
-        check[0], check[1], check[2] = _state_check(xs, self._q_e_start, self._tips, self._inv_lengths)
+        check[0:3] = _context_check(self, context)
+        check[3], check[4], check[5] = _state_check(xs[nx:2 * nx], self._q_e_start, self._tips, self._inv_lengths)
 
     def _t0(self, context):
         return context.get_discrete_state(self._t0_index).get_value()[0]
@@ -794,8 +822,8 @@ class CompiledClosedLoop(Diagram):
     Multiplexer, which cut the plant's ``q_e``, ``q_e_dot`` and ``state`` out of the state port with no
     Python call. Outputs: :data:`OUTPUTS`, ``q_e``, ``q_e_dot`` and ``state`` (the replaced plant's
     state: design [theta, thetadot of the cut tree, q_e, qdot_e], truth [q, qdot]); stepping itself,
-    also ``state_check`` ([x . x, k, f] of the current state, ``dynamics_kernel._state_check``, which
-    the divergence guard reads instead of the state); no inputs.
+    also ``state_check`` ([x . x, k, f] of the current state, amplifiers included,
+    ``dynamics_kernel._state_check``, which the divergence guard reads instead of the state); no inputs.
     """
 
     #: The law the loop runs, for the run's summary.
@@ -844,9 +872,9 @@ class CompiledClosedLoop(Diagram):
             ctx.SetContinuousState(x)
         else:
             leaf = self.loop
-            ctx.get_mutable_discrete_state(leaf._xs_index).SetFromVector(x)
-            ctx.get_mutable_discrete_state(leaf._check_index).SetFromVector(
-                _state_check(x, leaf._q_e_start, leaf._tips, leaf._inv_lengths))
+            ctx.get_mutable_discrete_state(leaf._xs_index).SetFromVector(np.concatenate([x, x, [ctx.get_time()]]))
+            c = np.array(_state_check(x, leaf._q_e_start, leaf._tips, leaf._inv_lengths), dtype=float)
+            ctx.get_mutable_discrete_state(leaf._check_index).SetFromVector(np.concatenate([c, c]))
 
     @property
     def step(self) -> float | None:

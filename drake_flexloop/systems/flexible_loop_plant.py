@@ -376,8 +376,8 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         return self._tau_port.Eval(context)
 
     def _step(self, context, discrete_state):
-        # Every group is written through the update's own buffers (which start as the current values): the
-        # Jacobian and its factors are updated there in place by the stepper; no arrays are rebuilt.
+        # The groups are written through the update's own buffers, which Drake fills with the current values
+        # before the handler runs: the stepper updates the Jacobian and its factors there in place.
         n, m = self._n, 2 * self._n
         xs = context.get_discrete_state(self._xs_index).get_value()
         meta = context.get_discrete_state(self._meta_index).get_value()

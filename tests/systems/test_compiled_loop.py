@@ -86,10 +86,21 @@ def test_under_drakes_integrator_too(plant, sensors):
     dict(estimator="exact", sensors="ideal"),
     dict(feedforward="full"),
     dict(modes_per_link=0),
+    dict(modes_per_link=0, plant="truth", sensors="ideal"),
 ])
 def test_other_loops_keep_the_separate_blocks(change):
     sc = apply_overrides(load_scenario("x_translation_c050"), duration=0.01, **change)
     assert not build_scenario(sc, warm=False, compiled_loop=True).compiled_loop
+
+
+def test_log_times_a_rounding_error_off_the_step_grid():
+    """A log period of 10 steps of 0.3 ms: Drake orders some log events a rounding error after the loop's
+    step at the same time; the logs must still show the state due then (not the next one, 0.3 ms early)."""
+    sc = dataclasses.replace(_line(plant="design", sensors="ideal", duration=0.03), log_period=3e-3,
+                             sample_times=None)
+    sc = dataclasses.replace(sc, integrator=dataclasses.replace(sc.integrator, max_step_size=3e-4))
+    a, b = _both(sc)
+    _assert_same(a, b)
 
 
 def test_a_users_controller_keeps_the_separate_blocks():
