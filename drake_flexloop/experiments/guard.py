@@ -156,7 +156,8 @@ class RunMonitor:
         self._state = plant.GetOutputPort("state")
         # where q_e sits in the plant's state, if the plant says: then one port read per check, not two
         self._q_e_start = getattr(plant, "q_e_in_state", None)
-        # or the check itself, [x . x, k, f], if the plant computes it with each state (the compiled loop)
+        # or the check itself if the plant computes it with each state (the compiled loop's [c_k, c_k+1,
+        # t_k+1, tolerance], c = [x . x, k, f]: c_k+1 from t_k+1 - tolerance on)
         self._check_port = plant.GetOutputPort("state_check") if plant.HasOutputPort("state_check") else None
         # the torque the plant receives: its input, or an output where the plant closes its own loop
         self._tau = plant.GetInputPort("tau") if plant.HasInputPort("tau") else plant.GetOutputPort("tau")
@@ -190,7 +191,8 @@ class RunMonitor:
         cfg = self.config
         if self._check_port is not None:
             c = self._check_port.Eval(pc)
-            ss, k, f = float(c[0]), int(c[1]), float(c[2])
+            i = 3 if t >= c[6] - c[7] else 0
+            ss, k, f = float(c[i]), int(c[i + 1]), float(c[i + 2])
         elif self._q_e_start is not None and self._N:
             x = self._state.Eval(pc)
             ss, k, f = _state_check(x, self._q_e_start, self._tips, self._inv_lengths)

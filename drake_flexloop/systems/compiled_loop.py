@@ -523,9 +523,8 @@ def _control_params(estimator, controller, source):
 
 def _context_check(leaf, context) -> np.ndarray:
     """The guard's check [x . x, k, f] of the self-stepping loop's state at the context's time (c_k or c_k+1)."""
-    xs = context.get_discrete_state(leaf._xs_index).get_value()
     c = context.get_discrete_state(leaf._check_index).get_value()
-    return c[3:6] if leaf._due(context, xs[2 * leaf._nx]) else c[0:3]
+    return c[3:6] if leaf._due(context, c[6]) else c[0:3]
 
 
 class _LoopLeaf(LeafSystem):
@@ -590,9 +589,10 @@ class _LoopLeaf(LeafSystem):
             # DiscreteFlexibleLoopPlant holds them: a reader at t_k+1 gets x_k+1 even when Drake orders its
             # event at t_k+1 (a logger's, a stop) one rounding error after the step's
             self._xs_index = self.DeclareDiscreteState(2 * nx + 1)
-            # [c_k, c_k+1], c = [x . x, k, f] (dynamics_kernel._state_check: the divergence guard's per-step
-            # check), computed in the step that makes the state, selected as the state is
-            self._check_index = self.DeclareDiscreteState(6)
+            # [c_k, c_k+1, t_k+1, tolerance], c = [x . x, k, f] (dynamics_kernel._state_check: the divergence
+            # guard's per-step check), computed in the step that makes the state; on Drake's state port, the
+            # guard selects c as the state is selected (c_k+1 from t_k+1 - tolerance on)
+            self._check_index = self.DeclareDiscreteState(8)
             self._q_e_start = 12 if self._design else 6
             self._tips = np.ascontiguousarray(np.stack([bas.tip_values() for bas in rig.bases]))
             self._inv_lengths = 1.0 / np.array([bas.length for bas in rig.bases])
@@ -645,8 +645,7 @@ class _LoopLeaf(LeafSystem):
             at_t = {self.xd_ticket(), self.time_ticket()}
             self.DeclareVectorOutputPort("x", nx, lambda c, o: o.SetFromVector(self._x_now(c)),
                                          prerequisites_of_calc=at_t)
-            self.DeclareVectorOutputPort("state_check", 3, lambda c, o: o.SetFromVector(
-                _context_check(self, c)), prerequisites_of_calc=at_t)
+            self.DeclareStateOutputPort("state_check", self._check_index)
 
     @property
     def rig(self):
@@ -708,6 +707,7 @@ class _LoopLeaf(LeafSystem):
         check = discrete_state.get_mutable_vector(self._check_index).get_mutable_value()
         check[0:3] = _context_check(self, context)
         check[3], check[4], check[5] = _state_check(xs[nx:2 * nx], self._q_e_start, self._tips, self._inv_lengths)
+        check[6] = t + self._h
 
     def _t0(self, context):
         return context.get_discrete_state(self._t0_index).get_value()[0]
@@ -822,8 +822,9 @@ class CompiledClosedLoop(Diagram):
     Multiplexer, which cut the plant's ``q_e``, ``q_e_dot`` and ``state`` out of the state port with no
     Python call. Outputs: :data:`OUTPUTS`, ``q_e``, ``q_e_dot`` and ``state`` (the replaced plant's
     state: design [theta, thetadot of the cut tree, q_e, qdot_e], truth [q, qdot]); stepping itself,
-    also ``state_check`` ([x . x, k, f] of the current state, amplifiers included,
-    ``dynamics_kernel._state_check``, which the divergence guard reads instead of the state); no inputs.
+    also ``state_check``: ``[c_k, c_k+1, t_k+1, tolerance]`` with c = [x . x, k, f] of the state
+    (amplifiers included, ``dynamics_kernel._state_check``), c_k+1 being the one due from
+    t_k+1 - tolerance on; the divergence guard reads it instead of the state. No inputs.
     """
 
     #: The law the loop runs, for the run's summary.
@@ -874,7 +875,8 @@ class CompiledClosedLoop(Diagram):
             leaf = self.loop
             ctx.get_mutable_discrete_state(leaf._xs_index).SetFromVector(np.concatenate([x, x, [ctx.get_time()]]))
             c = np.array(_state_check(x, leaf._q_e_start, leaf._tips, leaf._inv_lengths), dtype=float)
-            ctx.get_mutable_discrete_state(leaf._check_index).SetFromVector(np.concatenate([c, c]))
+            ctx.get_mutable_discrete_state(leaf._check_index).SetFromVector(
+                np.concatenate([c, c, [ctx.get_time(), 1e-9 * leaf._h]]))
 
     @property
     def step(self) -> float | None:

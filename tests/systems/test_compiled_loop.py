@@ -124,3 +124,34 @@ def test_packed_parameters_refuse_a_changed_layout():
         _pack([np.ones((2, 2))], (1,))
     with pytest.raises(ValueError, match="1 parameters, 2 expected"):
         _pack([1.0], (0, 0))
+
+
+def test_the_guard_checks_the_state_of_its_time():
+    """The self-stepping loop's state_check, as the guard selects it after a step, is the check of the state
+    the plant ports show then (not of the state a step before)."""
+    from pydrake.systems.analysis import Simulator
+
+    from drake_flexloop.experiments.guard import RunMonitor
+    from drake_flexloop.model.dynamics_kernel import _state_check
+
+    sc = _line(plant="design", sensors="ideal", duration=0.02)
+    built = build_scenario(sc, compiled_loop=True, warm=False)
+    loop = built.plant
+    sim = Simulator(built.diagram)
+    ctx = sim.get_mutable_context()
+    loop.set_initial_pose(ctx, np.asarray(sc.line.start, dtype=float))
+    sim.AdvanceTo(0.0105)  # mid-step: the state of t = 0.010 s is shown
+    monitor = RunMonitor(loop, built.rig, sc.guard)
+    pc = loop.GetMyContextFromRoot(ctx)
+    x = loop.GetOutputPort("state").Eval(pc)
+    leaf = loop.loop
+    ss, k, f = _state_check(x, loop.q_e_in_state, leaf._tips, leaf._inv_lengths)
+    assert f > 0.0
+    monitor._check_state(ctx.get_time(), pc, closure=False)
+    assert monitor.max_tip_deflection_fraction >= f  # at least this state's
+    sim.AdvanceTo(0.011)  # on the grid: the guard must see the state of 0.011 s
+    x = loop.GetOutputPort("state").Eval(pc)
+    _, _, f1 = _state_check(x, loop.q_e_in_state, leaf._tips, leaf._inv_lengths)
+    fresh = RunMonitor(loop, built.rig, sc.guard)
+    fresh._check_state(ctx.get_time(), pc, closure=False)
+    assert fresh.max_tip_deflection_fraction == pytest.approx(f1, rel=1e-12) and f1 != pytest.approx(f, rel=1e-6)
