@@ -33,11 +33,9 @@ from drake_flexloop.model.rig import Rig, build_rig
 from drake_flexloop.experiments.guard import Progress, RunMonitor, SimulationDiverged, SimulationFailedError
 from drake_flexloop.experiments.scenario import Scenario, model_label, resolve_model_path, with_model
 from drake_flexloop.experiments.scenario import replace as replace_scenario
-from drake_flexloop.systems.actuators import torque_actuators_from_params
 from drake_flexloop.systems.assembly import add_feedback, add_plant, added_poles, plant_system, tau_input
 from drake_flexloop.systems.compiled_loop import CompiledDigitalLoop, compiled_closed_loop, why_not_compiled
 from drake_flexloop.systems.gauge_filter import gauge_filter_from_params
-from drake_flexloop.systems.joint_friction import joint_friction_from_params
 from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
 from drake_flexloop.systems.sensor_model import SensorModel
 from drake_flexloop.systems.passivity_controller import PassivityController
@@ -299,9 +297,6 @@ def _compiled_loop(sc: Scenario, rig: Rig, damping):
         return None
     discrete = uses_discrete_plant(sc)
     params = rig.params
-    if (torque_actuators_from_params(params.actuators) is not None
-            or joint_friction_from_params(params.actuators) is not None):
-        return None
     if rig.N == 0 or (sc.plant == "design" and sc.mass_matrix != "reference"):
         return None
     plant = plant_system(rig, sc.plant, mass_matrix=sc.mass_matrix, forward_dynamics=sc.forward_dynamics,

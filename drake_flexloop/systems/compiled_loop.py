@@ -61,10 +61,12 @@ from drake_flexloop.model.dynamics_kernel import (HAVE_NUMBA, _flex_modes_joints
                                                   payload_poses)
 from drake_flexloop.model.kinematics import rigid_inverse_kinematics
 from drake_flexloop.model.rigid_tree_kernel import _design_plant_rates_from, _design_plant_readings
+from drake_flexloop.systems.actuators import torque_actuators_from_params
 from drake_flexloop.systems.design_plant import DesignPlant
 from drake_flexloop.systems.flexible_loop_plant import (DiscreteFlexibleLoopPlant, FlexibleLoopPlant, _closure_error,
                                                         _energy, truth_state_at)
 from drake_flexloop.systems.gauge_filter import GaugeFilter
+from drake_flexloop.systems.joint_friction import joint_friction_from_params
 from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
 from drake_flexloop.systems.passivity_controller import PassivityController
 from drake_flexloop.systems.rigid_loop_plant import own_context
@@ -143,6 +145,23 @@ def _sampled_readings(s, period, rate_a, srate_a, i_rate, i_srate, theta, theta_
         strain[i] = s[6 + i]
         theta_dot[i] = s[i_rate + i] if rate_a >= 0.0 else (s[i] - s[12 + i]) / period
         strain_rate[i] = s[i_srate + i] if srate_a >= 0.0 else (s[6 + i] - s[18 + i]) / period
+
+
+@_njit
+def _law_on_sample(t, s, sens, ctl):
+    """[tau_hat, tau] (9) of the law at t on the sensors' state ``s`` (:func:`_sampled_readings`, :func:`_control`)."""
+    period, rate_a, srate_a, i_rate, i_srate = sens
+    tm = np.empty(6)
+    tdm = np.empty(6)
+    sm = np.empty(6)
+    srm = np.empty(6)
+    _sampled_readings(s, period, rate_a, srate_a, i_rate, i_srate, tm, tdm, sm, srm)
+    est = np.empty(12)
+    jac = np.empty((3, 13))
+    ref = np.empty(9)
+    law = np.empty(9)
+    _control(t, tm, tdm, sm, srm, ctl, est, jac, ref, law)
+    return law
 
 
 @_njit
@@ -330,16 +349,7 @@ def _sample_update(t, s, theta, strain, w, std, delta, adc_step, adc_full, rate_
     """One sample period's discrete update into ``out``: the held torque becomes the law on the previous
     sample (s) at t, then the sensors take this sample (SensorModel's kernel)."""
     n_s = s.shape[0] - 6
-    est = np.empty(12)
-    jac = np.empty((3, 13))
-    ref = np.empty(9)
-    law = np.empty(9)
-    tm = np.empty(6)
-    tdm = np.empty(6)
-    sm = np.empty(6)
-    srm = np.empty(6)
-    _sampled_readings(s, period, rate_a, srate_a, i_rate, i_srate, tm, tdm, sm, srm)
-    _control(t, tm, tdm, sm, srm, ctl, est, jac, ref, law)
+    law = _law_on_sample(t, s, (period, rate_a, srate_a, i_rate, i_srate), ctl)
     _sensor_update(s[:n_s], theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate,
                    period, out[:n_s])
     for i in range(6):
@@ -464,7 +474,7 @@ def _design_rk3_packed(t, h, x, tau_held, P, T, out):
 
 # ---------------------------------------------------------------- the system
 
-def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=None, actuation=None) -> str | None:
+def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=None) -> str | None:
     """Why these blocks cannot become one :class:`CompiledClosedLoop` (a sentence), or None when they can.
 
     It takes the package's own float blocks (their very classes) with nothing else in the loop, N >= 1:
@@ -488,8 +498,6 @@ def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=No
     elif type(plant) is DiscreteFlexibleLoopPlant:
         if sensors is None:
             return "the discrete truth plant with ideal sensors"
-        if plant._tc is not None:
-            return "the torque loop's lag"
         if abs(plant.time_step - sensors.sample_period) > 1e-12 * sensors.sample_period:
             return "a discrete truth plant whose time step is not the sensors' sample period"
         if sensors._strain_input != (plant._filter is not None):
@@ -506,9 +514,29 @@ def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=No
     if (sensors is not None and type(plant) is not DiscreteFlexibleLoopPlant
             and sensors._strain_input != (gauge_filter is not None)):
         return "sampled sensors that do not read the amplifiers"
-    if actuation is not None and (actuation.actuators is not None or actuation.friction is not None):
-        return "the torque loop's lag or joint friction"
+    acts = rig.params.actuators
+    if torque_actuators_from_params(acts) is not None or joint_friction_from_params(acts) is not None:
+        return "the torque loop's lag, its saturation or joint friction"
     return None
+
+
+def _first_sample(t, theta, strain, w, kernel_args, sens, ctl, n_s) -> np.ndarray:
+    """The sensors' state at sample 0 with its held torque (n_s + 6): the SensorModel's initialization (sample
+    0 is also the previous sample, so the rates start at zero; the filtered rates at zero) and the law on it."""
+    first = np.zeros(n_s)
+    _sensor_update(np.zeros(n_s), theta, strain, w, *kernel_args, first)
+    s = np.zeros(n_s + 6)
+    s[0:12] = first[0:12]
+    s[12:24] = first[0:12]
+    s[n_s:] = _law_on_sample(float(t), s, sens, ctl)[3:9]
+    return s
+
+
+def _noise_of(cache, context, kernel_args, period, zero):
+    """The strain noise w_k of the sample at the context's time (SensorModel's draw), or ``zero`` without noise."""
+    if kernel_args[0] <= 0.0:
+        return zero
+    return cache.Eval(context).standard_normal(round(float(context.get_time()) / period))
 
 
 def _control_params(estimator, controller, source):
@@ -544,7 +572,6 @@ class _LoopLeaf(LeafSystem):
             raise ValueError(f"these blocks cannot be compiled into one closed loop: {why}")
         self._rig = rig = plant.rig if isinstance(plant, DesignPlant) else plant._rig
         self._design = isinstance(plant, DesignPlant)
-        self._plant_block = plant
         self._ctl = _control_params(estimator, controller, source)
         n_e = rig.n_e
         S = sensors._S if sensors is not None else gauge_strain_matrix(rig, estimator._sensors)
@@ -599,17 +626,16 @@ class _LoopLeaf(LeafSystem):
             self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._step)
         self._none = np.zeros(0)
         if self._sampled:
-            self._sensors_block = sensors
             self._kernel_args = sensors._kernel_args  # std, delta, adc step, adc range, a, b, i_rate, i_srate, T
             self._period = float(sensors._period)
             a = self._kernel_args
             self._sens = (self._period, a[4], a[5], a[6], a[7])
             self._n_s = sensors.CreateDefaultContext().get_discrete_state_vector().size()
-            self._seed = int(sensors._default_seed)
+            seed = int(sensors._default_seed)
             self._zero_noise = np.zeros(N_GAUGES)
             self._noise_cache = self.DeclareCacheEntry(
                 "strain-noise generator",
-                ValueProducer(allocate=lambda: AbstractValue.Make(_NoiseSource(self._seed)),
+                ValueProducer(allocate=lambda: AbstractValue.Make(_NoiseSource(seed)),
                               calc=lambda context, value: None),
                 prerequisites_of_calc={self.nothing_ticket()},
             )
@@ -768,25 +794,12 @@ class _LoopLeaf(LeafSystem):
         return theta, strain
 
     def _noise(self, context):
-        if self._kernel_args[0] <= 0.0:
-            return self._zero_noise
-        k = round(float(context.get_time()) / self._period)
-        return self._noise_cache.Eval(context).standard_normal(k)
+        return _noise_of(self._noise_cache, context, self._kernel_args, self._period, self._zero_noise)
 
     def _initialize(self, context, discrete_state):
         theta, strain = self._readings(self._x_now(context))
-        n_s = self._n_s
-        first = np.zeros(n_s)
-        _sensor_update(np.zeros(n_s), theta, strain, self._noise(context), *self._kernel_args, first)
-        s = np.zeros(n_s + 6)
-        s[0:12] = first[0:12]
-        s[12:24] = first[0:12]  # sample 0 is also the previous sample: zero rates until t_0 + T
-        est, jac, ref, law = np.empty(12), np.empty((3, 13)), np.empty(9), np.empty(9)
-        tm, tdm, sm, srm = (np.empty(6) for _ in range(4))
-        period, rate_a, srate_a, i_rate, i_srate = self._sens
-        _sampled_readings(s, period, rate_a, srate_a, i_rate, i_srate, tm, tdm, sm, srm)
-        _control(float(context.get_time()), tm, tdm, sm, srm, self._ctl, est, jac, ref, law)
-        s[n_s:] = law[3:9]
+        s = _first_sample(context.get_time(), theta, strain, self._noise(context), self._kernel_args, self._sens,
+                          self._ctl, self._n_s)
         discrete_state.get_mutable_vector(self._s_index).SetFromVector(s)
         discrete_state.get_mutable_vector(self._t0_index).SetFromVector([float(context.get_time())])
 
@@ -941,23 +954,12 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         return x[:6].copy(), strain
 
     def _noise(self, context):
-        if self._kernel_args[0] <= 0.0:
-            return self._zero_noise
-        return self._noise_cache.Eval(context).standard_normal(round(float(context.get_time()) / self._period))
+        return _noise_of(self._noise_cache, context, self._kernel_args, self._period, self._zero_noise)
 
     def _initialize_loop(self, context, discrete_state):
         theta, strain = self._readings(context)
-        n_s = self._n_s
-        first = np.zeros(n_s)
-        _sensor_update(np.zeros(n_s), theta, strain, self._noise(context), *self._kernel_args, first)
-        s = np.zeros(n_s + 6)
-        s[0:12] = first[0:12]
-        s[12:24] = first[0:12]  # sample 0 is also the previous sample: zero rates until t_0 + T
-        est, jac, ref, law = np.empty(12), np.empty((3, 13)), np.empty(9), np.empty(9)
-        tm, tdm, sm, srm = (np.empty(6) for _ in range(4))
-        _sampled_readings(s, *self._sens, tm, tdm, sm, srm)
-        _control(float(context.get_time()), tm, tdm, sm, srm, self._ctl, est, jac, ref, law)
-        s[n_s:] = law[3:9]
+        s = _first_sample(context.get_time(), theta, strain, self._noise(context), self._kernel_args, self._sens,
+                          self._ctl, self._n_s)
         discrete_state.get_mutable_vector(self._s_index).SetFromVector(s)
         discrete_state.get_mutable_vector(self._t0_index).SetFromVector([float(context.get_time())])
 

@@ -155,3 +155,15 @@ def test_the_guard_checks_the_state_of_its_time():
     fresh = RunMonitor(loop, built.rig, sc.guard)
     fresh._check_state(ctx.get_time(), pc, closure=False)
     assert fresh.max_tip_deflection_fraction == pytest.approx(f1, rel=1e-12) and f1 != pytest.approx(f, rel=1e-6)
+
+
+def test_joint_friction_keeps_the_separate_blocks():
+    """The compiled loop has no torque loop and no friction: a rig with either must run on the blocks."""
+    from drake_flexloop.model.rig import build_rig
+
+    sc = _line(duration=0.01)
+    rig = build_scenario(sc, warm=False).rig
+    acts = dataclasses.replace(rig.params.actuators, viscous_friction=(0.01,) * 6)
+    lagged = build_rig(dataclasses.replace(rig.params, actuators=acts), modes_per_link=2, basis=sc.basis)
+    built = build_scenario(sc, rig=lagged, warm=False, compiled_loop=True)
+    assert not built.compiled_loop and built.diagram.HasSubsystemNamed("joint_friction")
