@@ -128,6 +128,13 @@ class Progress:
             self.stream.flush()
 
 
+def _elapsed(t: float, since: float, period: float, scale: float | None = None) -> bool:
+    """Whether ``period`` s have passed from ``since`` to ``t``, to a billionth of the period (``scale`` when
+    given): a check every 0.1 s on a 1 ms step grid falls on the 100th step, whatever the rounding of the
+    step times."""
+    return t - since >= period - 1e-9 * (period if scale is None else scale)
+
+
 class RunMonitor:
     """The Simulator monitor of a run: divergence guard, per-step maxima and progress.
 
@@ -156,8 +163,9 @@ class RunMonitor:
         self._state = plant.GetOutputPort("state")
         # where q_e sits in the plant's state, if the plant says: then one port read per check, not two
         self._q_e_start = getattr(plant, "q_e_in_state", None)
-        # or the check itself if the plant computes it with each state (the compiled loop's [c_k, c_k+1,
-        # t_k+1, tolerance], c = [x . x, k, f]: c_k+1 from t_k+1 - tolerance on)
+        # or the check itself if the plant computes it with each state (the compiled loop's [c_j, c_j+K,
+        # t_j+K, tolerance], c = [x . x, k, f, t_c] of the state at t_c, c_j+K summing up the K steps of
+        # its update: the first beyond the tip bound, else the largest; c_j+K from t_j+K - tolerance on)
         self._check_port = plant.GetOutputPort("state_check") if plant.HasOutputPort("state_check") else None
         # the torque the plant receives: its input, or an output where the plant closes its own loop
         self._tau = plant.GetInputPort("tau") if plant.HasInputPort("tau") else plant.GetOutputPort("tau")
@@ -189,10 +197,11 @@ class RunMonitor:
     def _check_state(self, t, pc, closure: bool = True):
         """Finite state and tip deflections; the closure error too if ``closure``."""
         cfg = self.config
+        t_c = t  # the time of the state checked
         if self._check_port is not None:
             c = self._check_port.Eval(pc)
-            i = 3 if t >= c[6] - c[7] else 0
-            ss, k, f = float(c[i]), int(c[i + 1]), float(c[i + 2])
+            i = 4 if t >= c[8] - c[9] else 0
+            ss, k, f, t_c = float(c[i]), int(c[i + 1]), float(c[i + 2]), float(c[i + 3])
         elif self._q_e_start is not None and self._N:
             x = self._state.Eval(pc)
             ss, k, f = _state_check(x, self._q_e_start, self._tips, self._inv_lengths)
@@ -201,7 +210,7 @@ class RunMonitor:
             ss = float(x @ x)
             k, f = _largest_tip_fraction(self._q_e.Eval(pc), self._tips, self._inv_lengths) if self._N else (0, 0.0)
         if not math.isfinite(ss):  # NaN or inf anywhere (or an overflowing state)
-            return self._trip(t, "a plant state", float("nan"), 0.0, field="the state must stay finite")
+            return self._trip(t_c, "a plant state", float("nan"), 0.0, field="the state must stay finite")
         if self._N:
             if f > self.max_tip_deflection_fraction:
                 self.max_tip_deflection_fraction = f
@@ -210,7 +219,7 @@ class RunMonitor:
                 self.max_tip_deflection_m = v
             if f > cfg.max_tip_deflection_fraction:
                 name = ("B1", "B2", "B4", "B5")[k]
-                return self._trip(t, f"the tip deflection of link {name}", v,
+                return self._trip(t_c, f"the tip deflection of link {name}", v,
                                   cfg.max_tip_deflection_fraction * self._lengths[k], "m",
                                   f"guard.max_tip_deflection_fraction = {cfg.max_tip_deflection_fraction:g} "
                                   f"of its length {self._lengths[k]:g} m")
@@ -244,14 +253,15 @@ class RunMonitor:
         self.steps += 1
         t = root_context.get_time()
         status = None
-        if self.config.enabled and t >= self._next_check_t:
-            self._next_check_t = t + self.config.check_period_s
+        cfg = self.config
+        if cfg.enabled and _elapsed(t, self._next_check_t, 0.0, cfg.check_period_s):
+            self._next_check_t = t + cfg.check_period_s
             pc = self.plant.GetMyContextFromRoot(root_context)
-            closure = t - self._last_closure_t >= self.config.closure_check_period_s
+            closure = _elapsed(t, self._last_closure_t, cfg.closure_check_period_s)
             if closure:
                 self._last_closure_t = t
             status = self._check_state(t, pc, closure)
-            if status is None and t - self._last_energy_t >= self.config.energy_check_period_s:
+            if status is None and _elapsed(t, self._last_energy_t, cfg.energy_check_period_s):
                 status = self._check_energy(t, pc)
         if self.progress is not None:
             self.progress.update(t)

@@ -18,6 +18,7 @@ summary of the tracking errors.
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -316,7 +317,33 @@ def _compiled_loop(sc: Scenario, rig: Rig, damping):
     source = TrajectorySource(manoeuvre_of(sc, rig))
     if discrete:
         return CompiledDigitalLoop(plant, estimator, controller, source, sensors)
-    return compiled_closed_loop(plant, estimator, controller, source, sensors, gauge_filter, step=_own_step(sc, rig))
+    h = _own_step(sc, rig)
+    g = sc.guard
+    return compiled_closed_loop(plant, estimator, controller, source, sensors, gauge_filter, step=h,
+                                substeps=1 if h is None else _substeps(sc, h),
+                                tip_bound=g.max_tip_deflection_fraction if g.enabled else math.inf)
+
+
+#: The most steps the self-stepping loop takes per discrete update: a diverging run stops at most
+#: (MAX_SUBSTEPS - 1) steps after the guard's check trips.
+MAX_SUBSTEPS = 10
+
+
+def _substeps(sc: Scenario, h: float) -> int:
+    """Steps of h per discrete update of the self-stepping loop: the largest K <= MAX_SUBSTEPS whose grid K h
+    holds every time the run reads the loop's state (the duration, the log period, the sample times) and
+    every multiple of the guard's closure and energy periods it checks at (their counts of steps, rounded up as
+    the guard rounds them), so that K changes none of what a run reads. Each step's state is still checked
+    (the loop's ``state_check`` sums up the K steps)."""
+    counts = [round(t / h) for t in (sc.duration, sc.log_period, *(sc.sample_times or ()))]
+    if sc.guard.enabled:
+        counts += [max(1, math.ceil(p / h - 1e-9)) for p in (sc.guard.closure_check_period_s,
+                                                           sc.guard.energy_check_period_s)]
+    k = 0
+    for c in counts:
+        k = math.gcd(k, int(c))
+    k = max(k, 1)
+    return max(d for d in range(1, MAX_SUBSTEPS + 1) if k % d == 0)
 
 
 def _own_step(sc: Scenario, rig: Rig) -> float | None:

@@ -472,6 +472,111 @@ def _design_rk3_packed(t, h, x, tau_held, P, T, out):
                 _ctl_params(P, T, 23), out)
 
 
+@_njit
+def _loop_readings(design, x, n_e, n_p, m_z, P, T, S_at, theta, strain):
+    """(theta, strain) the sampled sensors read from the loop's state ``x``: the encoder angles (the design
+    plant's theta_rigid - H q_e of eq. 46, or the truth plant's theta) and the gauges' signal (the amplifiers'
+    outputs, or S q_e without them)."""
+    if design:
+        theta_dot = np.empty(6)
+        G = np.empty((n_e, 6))
+        joints = np.empty(12)
+        _design_sense_packed(x, n_e, P, T, theta, theta_dot, G, joints)
+        q0 = 12
+    else:
+        for i in range(6):
+            theta[i] = x[i]
+        q0 = 6
+    if m_z > 0:
+        for i in range(6):
+            strain[i] = x[n_p + i]
+    else:
+        S = _a2(P, T, S_at)
+        for i in range(6):
+            acc = 0.0
+            for j in range(n_e):
+                acc += S[i, j] * x[q0 + j]
+            strain[i] = acc
+
+
+@_njit
+def _substeps(design, t, h, K, t0, noise, ka, P, T, I, ctl_at, n_e, n_p, m_z, q_e_start, tips, inv_lengths,
+              bound, xs, s, check):
+    """One discrete update of the self-stepping loop: K steps of h from t, in Drake's update buffers.
+
+    ``xs`` = [x_j, x_j+K, t_j+K] (2 nx + 1), ``s`` the sensors' state with the held torque (n_s + 6, empty
+    with ideal sensors), ``check`` = [c_j, c_j+K, t_j+K, tolerance] with c = [x . x, k, f, t_c] (10): each holds the values at
+    the update's time on entry (Drake fills the buffers so) and the new ones on return. Step i at
+    t_i = t + i h: with sampled sensors (from just after t0 on) the sample and the hold (:func:`_sample_update`,
+    noise row i), then Kutta's RK3 (:func:`_design_rk3_packed` or :func:`_truth_rk3_packed`), then the
+    guard's check of the new state (``dynamics_kernel._state_check``). c_j+K is the check of the first new
+    state that is not finite or whose tip fraction exceeds ``bound``, else of the one with the largest tip
+    fraction; t_c its time.
+    """
+    nx = (xs.shape[0] - 1) // 2
+    tol = 1e-9 * h
+    x = np.empty(nx)
+    if t >= xs[2 * nx] - tol:
+        for i in range(nx):
+            x[i] = xs[nx + i]
+    else:
+        for i in range(nx):
+            x[i] = xs[i]
+    if t >= check[8] - check[9]:
+        for i in range(4):
+            check[i] = check[4 + i]
+    for i in range(nx):
+        xs[i] = x[i]
+    sampled = s.shape[0] > 0
+    m = s.shape[0]
+    n_s = m - 6
+    carry = np.empty(m)
+    new = np.empty(m)
+    for i in range(m):
+        carry[i] = s[i]
+    tau = np.empty(6 if sampled else 0)
+    theta = np.empty(6)
+    strain = np.empty(6)
+    xn = np.empty(nx)
+    std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate, period = ka
+    ctl = _ctl_params(P, T, ctl_at)
+    locked = False
+    best_f = -1.0
+    for k in range(K):
+        tk = t + k * h
+        if sampled:
+            if tk > t0 + tol:
+                _loop_readings(design, x, n_e, n_p, m_z, P, T, 20 if design else 25, theta, strain)
+                _sample_update(tk, carry, theta, strain, noise[k], std, delta, adc_step, adc_full, rate_a, srate_a,
+                               i_rate, i_srate, period, ctl, new)
+                for i in range(m):
+                    carry[i] = new[i]
+            for i in range(6):
+                tau[i] = carry[n_s + i]
+        if design:
+            _design_rk3_packed(tk, h, x, tau, P, T, xn)
+        else:
+            _truth_rk3_packed(tk, h, x, tau, P, T, I, xn)
+        for i in range(nx):
+            x[i] = xn[i]
+        if not locked:
+            ss, kk, f = _state_check(x, q_e_start, tips, inv_lengths)
+            if not np.isfinite(ss) or f > bound or f > best_f:
+                best_f = f
+                check[4] = ss
+                check[5] = kk
+                check[6] = f
+                check[7] = tk + h
+                locked = not np.isfinite(ss) or f > bound
+    for i in range(nx):
+        xs[nx + i] = x[i]
+    xs[2 * nx] = t + K * h
+    for i in range(m):
+        s[i] = carry[i]
+    check[8] = t + K * h
+    check[9] = tol
+
+
 # ---------------------------------------------------------------- the system
 
 def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=None) -> str | None:
@@ -549,12 +654,6 @@ def _control_params(estimator, controller, source):
             controller._Lambda, controller._K_d, breaks, coeffs)
 
 
-def _context_check(leaf, context) -> np.ndarray:
-    """The guard's check [x . x, k, f] of the self-stepping loop's state at the context's time (c_k or c_k+1)."""
-    c = context.get_discrete_state(leaf._check_index).get_value()
-    return c[3:6] if leaf._due(context, c[6]) else c[0:3]
-
-
 class _LoopLeaf(LeafSystem):
     """The one Python system of :class:`CompiledClosedLoop`: its state, derivative, sampling and signals.
 
@@ -563,7 +662,8 @@ class _LoopLeaf(LeafSystem):
     sensors, discrete state: the SensorModel's state then the held torque (6, N m). Outputs :data:`OUTPUTS`.
     """
 
-    def __init__(self, plant, estimator, controller, source, sensors=None, gauge_filter=None, step=None):
+    def __init__(self, plant, estimator, controller, source, sensors=None, gauge_filter=None, step=None,
+                 substeps=1, tip_bound=math.inf):
         LeafSystem.__init__(self)
         why = why_not_compiled(plant, estimator, controller, sensors, gauge_filter)
         if why is None and type(plant) is DiscreteFlexibleLoopPlant:
@@ -601,6 +701,8 @@ class _LoopLeaf(LeafSystem):
             self._packed = _pack(_leaves((tuple(floats), self._alpha, self._filt, self._ctl)), _TRUTH_LEAVES)
             self._ints = np.concatenate([[int(ta[0]), rig.n], np.asarray(ta[18], dtype=np.int64)]).astype(np.int64)
         self._ctl_at = 23 if self._design else 28
+        if self._design:
+            self._ints = np.zeros(0, dtype=np.int64)
         self._sampled = sensors is not None
         self._nx = nx = self._n_p + self._m_z
         self._h = None if step is None else float(step)
@@ -612,18 +714,24 @@ class _LoopLeaf(LeafSystem):
             if self._sampled and abs(self._h - sensors._period) > 1e-12 * sensors._period:
                 raise ValueError(f"step = {step!r} s with the sampled sensors; valid: their sample period "
                                  f"{sensors._period!r} s")
+            if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+                raise ValueError(f"substeps = {substeps!r} is out of range; valid: an integer >= 1")
+            if not tip_bound > 0.0:
+                raise ValueError(f"tip_bound = {tip_bound!r} is out of range; valid: (0, inf]")
             # [x_k, x_k+1, t_k+1]: the state over [t_k, t_k+1) and the one due at t_k+1, as
             # DiscreteFlexibleLoopPlant holds them: a reader at t_k+1 gets x_k+1 even when Drake orders its
             # event at t_k+1 (a logger's, a stop) one rounding error after the step's
             self._xs_index = self.DeclareDiscreteState(2 * nx + 1)
-            # [c_k, c_k+1, t_k+1, tolerance], c = [x . x, k, f] (dynamics_kernel._state_check: the divergence
-            # guard's per-step check), computed in the step that makes the state; on Drake's state port, the
-            # guard selects c as the state is selected (c_k+1 from t_k+1 - tolerance on)
-            self._check_index = self.DeclareDiscreteState(8)
+            # [c_j, c_j+K, t_j+K, tolerance], c = [x . x, k, f, t_c] (dynamics_kernel._state_check, the
+            # divergence guard's check, of the state at t_c): c_j+K sums up the update's K steps (_substeps); on
+            # Drake's state port, the guard selects c as the state is selected (c_j+K from t_j+K - tolerance on)
+            self._check_index = self.DeclareDiscreteState(10)
+            self._K = int(substeps)
+            self._tip_bound = float(tip_bound)
             self._q_e_start = 12 if self._design else 6
             self._tips = np.ascontiguousarray(np.stack([bas.tip_values() for bas in rig.bases]))
             self._inv_lengths = 1.0 / np.array([bas.length for bas in rig.bases])
-            self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._step)
+            self.DeclarePeriodicDiscreteUpdateEvent(self._K * self._h, 0.0, self._step)
         self._none = np.zeros(0)
         if self._sampled:
             self._kernel_args = sensors._kernel_args  # std, delta, adc step, adc range, a, b, i_rate, i_srate, T
@@ -646,6 +754,16 @@ class _LoopLeaf(LeafSystem):
                 self.DeclarePeriodicDiscreteUpdateEvent(self._period, self._period, self._update)
         else:
             self._sens = (1.0, -1.0, -1.0, 0, 0)
+        if self._h is not None:
+            K = self._K
+            if self._sampled:
+                a = self._kernel_args
+                self._sens_args = (float(a[0]), float(a[1]), float(a[2]), float(a[3]), float(a[4]), float(a[5]),
+                                   int(a[6]), int(a[7]), float(a[8]))
+                self._noise_rows = np.zeros((K, N_GAUGES))
+            else:
+                self._sens_args = (0.0, 0.0, 0.0, 0.0, -1.0, -1.0, 0, 0, 1.0)
+            self._no_noise = np.zeros((K, N_GAUGES))
         # Writable copies of the context's state for the compiled calls: numba's dispatcher takes the
         # read-only views Drake gives through its slow path, about 10 us per call.
         n_sd = self._n_s + 6 if self._sampled else 0
@@ -708,32 +826,19 @@ class _LoopLeaf(LeafSystem):
         return self._s_now(context)[self._n_s:] if self._sampled else self._none
 
     def _step(self, context, discrete_state):
-        """One step of h: the sample and the hold (sampled sensors, from t_1 on), then Kutta's RK3."""
+        """One update: K steps of h, each the sample and the hold (sampled sensors, from t_1 on), then Kutta's
+        RK3 (:func:`_substeps`)."""
         t = float(context.get_time())
-        x = self._x_now(context)
-        tau = self._none
-        if self._sampled:
-            if t > self._t0(context) + 1e-9 * self._h:
-                theta, strain = self._readings(x)
-                s = self._s_now(context)
-                new = discrete_state.get_mutable_vector(self._s_index).get_mutable_value()
-                _sample_update_packed(t, s, theta, strain, self._noise(context), *self._kernel_args, *self._packed,
-                                      self._ctl_at, new)
-                tau = new[self._n_s:].copy()
-            else:
-                tau = self._held(context).copy()
         xs = discrete_state.get_mutable_vector(self._xs_index).get_mutable_value()
-        nx = self._nx
-        xs[:nx] = x
-        if self._design:
-            _design_rk3_packed(t, self._h, x, tau, *self._packed, xs[nx:2 * nx])
-        else:
-            _truth_rk3_packed(t, self._h, x, tau, *self._packed, self._ints, xs[nx:2 * nx])
-        xs[2 * nx] = t + self._h
         check = discrete_state.get_mutable_vector(self._check_index).get_mutable_value()
-        check[0:3] = _context_check(self, context)
-        check[3], check[4], check[5] = _state_check(xs[nx:2 * nx], self._q_e_start, self._tips, self._inv_lengths)
-        check[6] = t + self._h
+        if self._sampled:
+            s = discrete_state.get_mutable_vector(self._s_index).get_mutable_value()
+            noise, t0 = self._noises(context, t), self._t0(context)
+        else:
+            s, noise, t0 = self._none, self._no_noise, t
+        _substeps(self._design, t, self._h, self._K, t0, noise, self._sens_args, *self._packed, self._ints,
+                  self._ctl_at, self._rig.n_e, self._n_p, self._m_z, self._q_e_start, self._tips, self._inv_lengths,
+                  self._tip_bound, xs, s, check)
 
     def _t0(self, context):
         return context.get_discrete_state(self._t0_index).get_value()[0]
@@ -796,6 +901,15 @@ class _LoopLeaf(LeafSystem):
     def _noise(self, context):
         return _noise_of(self._noise_cache, context, self._kernel_args, self._period, self._zero_noise)
 
+    def _noises(self, context, t):
+        """The strain noise (K, 6) of the samples at t, t + h, .. t + (K - 1) h (zero without noise)."""
+        w = self._noise_rows
+        if self._kernel_args[0] > 0.0:
+            source = self._noise_cache.Eval(context)
+            for i in range(self._K):
+                w[i] = source.standard_normal(round((t + i * self._h) / self._period))
+        return w
+
     def _initialize(self, context, discrete_state):
         theta, strain = self._readings(self._x_now(context))
         s = _first_sample(context.get_time(), theta, strain, self._noise(context), self._kernel_args, self._sens,
@@ -835,19 +949,27 @@ class CompiledClosedLoop(Diagram):
     Multiplexer, which cut the plant's ``q_e``, ``q_e_dot`` and ``state`` out of the state port with no
     Python call. Outputs: :data:`OUTPUTS`, ``q_e``, ``q_e_dot`` and ``state`` (the replaced plant's
     state: design [theta, thetadot of the cut tree, q_e, qdot_e], truth [q, qdot]); stepping itself,
-    also ``state_check``: ``[c_k, c_k+1, t_k+1, tolerance]`` with c = [x . x, k, f] of the state
-    (amplifiers included, ``dynamics_kernel._state_check``), c_k+1 being the one due from
-    t_k+1 - tolerance on; the divergence guard reads it instead of the state. No inputs.
+    also ``state_check``: ``[c_j, c_j+K, t_j+K, tolerance]`` with c = [x . x, k, f, t_c] of the state at
+    t_c (amplifiers included, ``dynamics_kernel._state_check``), c_j+K being the one due from
+    t_j+K - tolerance on and summing up the K steps of the update that ends there (:func:`_substeps`: the
+    first state that is not finite or beyond ``tip_bound``, else the one with the largest tip fraction);
+    the divergence guard reads it instead of the state. No inputs.
+
+    Stepping itself, the loop takes ``substeps`` = K steps of h per discrete update: its state, signals
+    and check change every K h only, so every time a run reads them must be on that grid
+    (:func:`~drake_flexloop.experiments.simulation.build_scenario` chooses K so). One Python call per K
+    steps.
     """
 
     #: The law the loop runs, for the run's summary.
     law_name = "PassivityController"
 
-    def __init__(self, plant, estimator, controller, source, sensors=None, gauge_filter=None, step=None):
+    def __init__(self, plant, estimator, controller, source, sensors=None, gauge_filter=None, step=None,
+                 substeps=1, tip_bound=math.inf):
         Diagram.__init__(self)
         b = DiagramBuilder()
         leaf = b.AddNamedSystem("loop", _LoopLeaf(plant, estimator, controller, source, sensors, gauge_filter,
-                                                  step))
+                                                  step, substeps, tip_bound))
         rig = leaf.rig
         n_e, m_z = rig.n_e, leaf._m_z
         parts = [12, n_e, n_e] if leaf._design else [6, n_e, 6, n_e]
@@ -887,14 +1009,19 @@ class CompiledClosedLoop(Diagram):
         else:
             leaf = self.loop
             ctx.get_mutable_discrete_state(leaf._xs_index).SetFromVector(np.concatenate([x, x, [ctx.get_time()]]))
-            c = np.array(_state_check(x, leaf._q_e_start, leaf._tips, leaf._inv_lengths), dtype=float)
-            ctx.get_mutable_discrete_state(leaf._check_index).SetFromVector(
-                np.concatenate([c, c, [ctx.get_time(), 1e-9 * leaf._h]]))
+            t = ctx.get_time()
+            c = np.array([*_state_check(x, leaf._q_e_start, leaf._tips, leaf._inv_lengths), t], dtype=float)
+            ctx.get_mutable_discrete_state(leaf._check_index).SetFromVector(np.concatenate([c, c, [t, 1e-9 * leaf._h]]))
 
     @property
     def step(self) -> float | None:
         """The loop's own step (s) when it steps itself with RK3, None when Drake's integrator does."""
         return self.loop._h
+
+    @property
+    def substeps(self) -> int:
+        """Steps of h per discrete update when it steps itself (1 otherwise)."""
+        return self.loop._K if self.loop._h is not None else 1
 
 
 class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
@@ -980,17 +1107,20 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         _signals(float(context.get_time()), z, z, z, z, s, self._sens, self._ctl, False, y)
 
 
-def compiled_closed_loop(plant, estimator, controller, source, sensors=None, gauge_filter=None, step=None):
+def compiled_closed_loop(plant, estimator, controller, source, sensors=None, gauge_filter=None, step=None,
+                         substeps=1, tip_bound=math.inf):
     """A :class:`CompiledClosedLoop` from the blocks it replaces (none of them in a diagram).
 
     ``plant``: a :class:`DesignPlant` or :class:`FlexibleLoopPlant`; ``estimator`` the
     :class:`MuTipEstimator`; ``controller`` the :class:`PassivityController` (paper feedforward);
     ``source`` the :class:`TrajectorySource`; ``sensors`` a :class:`SensorModel` (sampled) or None
-    (ideal); ``gauge_filter`` the :class:`GaugeFilter` or None. Raises ValueError (with
-    :func:`why_not_compiled`'s reason) for blocks it cannot take.
+    (ideal); ``gauge_filter`` the :class:`GaugeFilter` or None. ``step`` h (s): the loop steps itself
+    with Drake's RK3 formulas, ``substeps`` steps per discrete update, its guard check ``state_check``
+    reporting the first state beyond the tip fraction ``tip_bound``; None: a continuous system. Raises
+    ValueError (with :func:`why_not_compiled`'s reason) for blocks it cannot take.
     """
     if not isinstance(source, TrajectorySource):
         raise ValueError(f"the reference {type(source).__name__} is not a TrajectorySource")
     if gauge_filter is not None and not isinstance(gauge_filter, GaugeFilter):
         raise ValueError(f"the amplifiers {type(gauge_filter).__name__} are not a GaugeFilter")
-    return CompiledClosedLoop(plant, estimator, controller, source, sensors, gauge_filter, step)
+    return CompiledClosedLoop(plant, estimator, controller, source, sensors, gauge_filter, step, substeps, tip_bound)

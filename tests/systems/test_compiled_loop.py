@@ -126,35 +126,75 @@ def test_packed_parameters_refuse_a_changed_layout():
         _pack([1.0], (0, 0))
 
 
-def test_the_guard_checks_the_state_of_its_time():
-    """The self-stepping loop's state_check, as the guard selects it after a step, is the check of the state
-    the plant ports show then (not of the state a step before)."""
+def _tip_fractions(built, sc, times):
+    """The largest tip fraction f of the plant's state at each of ``times`` (on the loop's update grid)."""
     from pydrake.systems.analysis import Simulator
 
-    from drake_flexloop.experiments.guard import RunMonitor
     from drake_flexloop.model.dynamics_kernel import _state_check
 
-    sc = _line(plant="design", sensors="ideal", duration=0.02)
-    built = build_scenario(sc, compiled_loop=True, warm=False)
-    loop = built.plant
+    loop, leaf = built.plant, built.plant.loop
     sim = Simulator(built.diagram)
     ctx = sim.get_mutable_context()
     loop.set_initial_pose(ctx, np.asarray(sc.line.start, dtype=float))
-    sim.AdvanceTo(0.0105)  # mid-step: the state of t = 0.010 s is shown
-    monitor = RunMonitor(loop, built.rig, sc.guard)
     pc = loop.GetMyContextFromRoot(ctx)
-    x = loop.GetOutputPort("state").Eval(pc)
-    leaf = loop.loop
-    ss, k, f = _state_check(x, loop.q_e_in_state, leaf._tips, leaf._inv_lengths)
-    assert f > 0.0
-    monitor._check_state(ctx.get_time(), pc, closure=False)
-    assert monitor.max_tip_deflection_fraction >= f  # at least this state's
-    sim.AdvanceTo(0.011)  # on the grid: the guard must see the state of 0.011 s
-    x = loop.GetOutputPort("state").Eval(pc)
-    _, _, f1 = _state_check(x, loop.q_e_in_state, leaf._tips, leaf._inv_lengths)
-    fresh = RunMonitor(loop, built.rig, sc.guard)
-    fresh._check_state(ctx.get_time(), pc, closure=False)
-    assert fresh.max_tip_deflection_fraction == pytest.approx(f1, rel=1e-12) and f1 != pytest.approx(f, rel=1e-6)
+    out = []
+    for t in times:
+        sim.AdvanceTo(t)
+        x = loop.GetOutputPort("state").Eval(pc)
+        out.append(_state_check(x, loop.q_e_in_state, leaf._tips, leaf._inv_lengths)[2])
+    return np.array(out), sim, pc
+
+
+def test_the_guard_checks_every_step_of_an_update():
+    """With K = 5 steps per update the loop's state_check, as the guard selects it at the update's end, is
+    the largest tip fraction of the five states of those steps (each one-step loop's), at its own time; and
+    with a tip bound, the first state beyond it. The update ending at 0.490 s of L1 holds a peak: its
+    largest state (0.487 s) is neither its first nor its last, and a bound halfway between its smallest and
+    largest is first passed a step before the peak."""
+    from drake_flexloop.experiments.guard import RunMonitor
+
+    sc = _line(plant="design", sensors="ideal", duration=0.5)
+    five = build_scenario(sc, compiled_loop=True, warm=False)
+    one = build_scenario(dataclasses.replace(sc, log_period=1e-3), compiled_loop=True, warm=False)
+    assert five.plant.substeps == 5 and one.plant.substeps == 1
+    times = [0.485, 0.486, 0.487, 0.488, 0.489, 0.490]
+    f_one, _, _ = _tip_fractions(one, sc, times)
+    steps = f_one[1:]
+    peak = int(np.argmax(steps))
+    assert 0 < peak < 4  # the window does hold a peak (else the test cannot tell the largest from the last)
+    f_five, sim, pc = _tip_fractions(five, sc, [0.485, 0.490])
+    np.testing.assert_allclose(f_five, f_one[[0, 5]], rtol=1e-12)  # the same states at the updates' ends
+    fresh = RunMonitor(five.plant, five.rig, sc.guard)
+    fresh._check_state(sim.get_context().get_time(), pc, closure=False)
+    assert fresh.max_tip_deflection_fraction == pytest.approx(steps[peak], rel=1e-12)
+    c = five.plant.GetOutputPort("state_check").Eval(pc)
+    assert c[7] == pytest.approx(times[1 + peak], abs=1e-12)  # at its time
+    # a tip bound: the check names the first state beyond it, not the peak
+    bound = 0.5 * (steps.min() + steps.max())
+    first = 1 + int(np.argmax(steps > bound))
+    assert first != 1 + peak
+    five.plant.loop._tip_bound = bound  # as if built with it (build_scenario passes the guard's)
+    _, sim, pc = _tip_fractions(five, sc, [0.490])
+    c = five.plant.GetOutputPort("state_check").Eval(pc)
+    assert c[7] == pytest.approx(times[first], abs=1e-12) and c[6] == pytest.approx(f_one[first], rel=1e-12)
+
+
+def test_a_diverging_run_trips_at_the_same_time_whatever_the_steps_per_update():
+    """The clamped-free truth plant diverges (test_guard): the guard stops it at the first 1 ms state beyond
+    the tip bound, whether the loop takes 1 or 5 steps per update."""
+    from drake_flexloop.experiments.guard import SimulationDiverged
+
+    sc = _line(plant="truth", sensors="ideal", basis="clamped_free")
+    trips = []
+    for log in (1e-3, 5e-3):
+        run = dataclasses.replace(sc, log_period=log)
+        assert build_scenario(run, compiled_loop=True, warm=False).plant.substeps == round(log / 1e-3)
+        with pytest.raises(SimulationDiverged) as info:
+            run_scenario(run)
+        trips.append(info.value)
+    assert trips[0].time_s == pytest.approx(trips[1].time_s, abs=1e-12)
+    # the step times differ by round-off (t + k h against Drake's), which the diverging state amplifies
+    assert trips[0].value == pytest.approx(trips[1].value, rel=1e-9)
 
 
 def test_joint_friction_keeps_the_separate_blocks():
