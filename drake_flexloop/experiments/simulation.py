@@ -315,13 +315,14 @@ def _compiled_loop(sc: Scenario, rig: Rig, damping):
     if why_not_compiled(plant, estimator, controller, sensors, gauge_filter) is not None:
         return None
     source = TrajectorySource(manoeuvre_of(sc, rig))
-    if discrete:
-        return CompiledDigitalLoop(plant, estimator, controller, source, sensors)
-    h = _own_step(sc, rig)
     g = sc.guard
+    tip_bound = g.max_tip_deflection_fraction if g.enabled else math.inf
+    if discrete:
+        return CompiledDigitalLoop(plant, estimator, controller, source, sensors,
+                                   substeps=_substeps(sc, plant.time_step), tip_bound=tip_bound)
+    h = _own_step(sc, rig)
     return compiled_closed_loop(plant, estimator, controller, source, sensors, gauge_filter, step=h,
-                                substeps=1 if h is None else _substeps(sc, h),
-                                tip_bound=g.max_tip_deflection_fraction if g.enabled else math.inf)
+                                substeps=1 if h is None else _substeps(sc, h), tip_bound=tip_bound)
 
 
 #: The most steps the self-stepping loop takes per discrete update: a diverging run stops at most
@@ -330,12 +331,16 @@ MAX_SUBSTEPS = 10
 
 
 def _substeps(sc: Scenario, h: float) -> int:
-    """Steps of h per discrete update of the self-stepping loop: the largest K <= MAX_SUBSTEPS whose grid K h
+    """Steps of h per discrete update of the self-stepping loop (or samples per update of the digital loop on
+    the discrete truth plant): the largest K <= MAX_SUBSTEPS whose grid K h
     holds every time the run reads the loop's state (the duration, the log period, the sample times) and
     every multiple of the guard's closure and energy periods it checks at (their counts of steps, rounded up as
     the guard rounds them), so that K changes none of what a run reads. Each step's state is still checked
     (the loop's ``state_check`` sums up the K steps)."""
-    counts = [round(t / h) for t in (sc.duration, sc.log_period, *(sc.sample_times or ()))]
+    times = (sc.duration, sc.log_period, *(sc.sample_times or ()))
+    if not all(_on_grid(t, h) for t in times):
+        return 1
+    counts = [round(t / h) for t in times]
     if sc.guard.enabled:
         counts += [max(1, math.ceil(p / h - 1e-9)) for p in (sc.guard.closure_check_period_s,
                                                            sc.guard.energy_check_period_s)]

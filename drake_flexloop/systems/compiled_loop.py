@@ -59,11 +59,13 @@ from pydrake.systems.primitives import Demultiplexer, Multiplexer
 from drake_flexloop.control.loop_kernels import _mu_tip_poses, _mu_tip_rates, _paper_law, _reference_at
 from drake_flexloop.model.dynamics_kernel import (HAVE_NUMBA, _flex_modes_joints, _kernel, _njit, _state_check,
                                                   payload_poses)
+from drake_flexloop.model.implicit_stepper import _ETA_MIN, _NEWTON_KAPPA, STATUS_OK, _integrate
 from drake_flexloop.model.kinematics import rigid_inverse_kinematics
 from drake_flexloop.model.rigid_tree_kernel import _design_plant_rates_from, _design_plant_readings
 from drake_flexloop.systems.actuators import torque_actuators_from_params
 from drake_flexloop.systems.design_plant import DesignPlant
-from drake_flexloop.systems.flexible_loop_plant import (DiscreteFlexibleLoopPlant, FlexibleLoopPlant, _closure_error,
+from drake_flexloop.systems.flexible_loop_plant import (_STATUS_TEXT, JACOBIAN_MAX_AGE, DiscreteFlexibleLoopPlant,
+                                                        FlexibleLoopPlant, TruthPlantStepFailed, _closure_error,
                                                         _energy, truth_state_at)
 from drake_flexloop.systems.gauge_filter import GaugeFilter
 from drake_flexloop.systems.joint_friction import joint_friction_from_params
@@ -432,14 +434,22 @@ _TRUTH_LEAVES = (1, 1, 1, 1, 1, 1, 1, 1,  # tip_x, s_len, rotor com/mass/inertia
 
 
 @_njit
+def _truth_args(P, T, I):
+    """FastDynamics' arguments (the truth kernel's) from the flat parameters (:data:`_TRUTH_LEAVES`) and the
+    ints ``I = [N, n, keep (n)]``."""
+    n = I[1]
+    return (I[0], _a1(P, T, 0), _a1(P, T, 1), _a1(P, T, 2), _a1(P, T, 3), _a1(P, T, 4), _a1(P, T, 5), _a1(P, T, 6),
+            _a1(P, T, 7), _a2(P, T, 8), _a2(P, T, 9), _a3(P, T, 10), _a2(P, T, 11), _a2(P, T, 12), _a2(P, T, 13),
+            _a2(P, T, 14), _a2(P, T, 15), _a2(P, T, 16), I[2:2 + n], _a2(P, T, 17), _a2(P, T, 18), _a1(P, T, 19),
+            _a1(P, T, 20), _a1(P, T, 21), _f(P, T, 22), _f(P, T, 23))
+
+
+@_njit
 def _truth_rk3_packed(t, h, x, tau_held, P, T, I, out):
     """:func:`_truth_rk3` with its parameters from one flat array (:data:`_TRUTH_LEAVES`) and the ints
     ``I = [N, n, keep (n)]``."""
     n = I[1]
-    targs = (I[0], _a1(P, T, 0), _a1(P, T, 1), _a1(P, T, 2), _a1(P, T, 3), _a1(P, T, 4), _a1(P, T, 5), _a1(P, T, 6),
-             _a1(P, T, 7), _a2(P, T, 8), _a2(P, T, 9), _a3(P, T, 10), _a2(P, T, 11), _a2(P, T, 12), _a2(P, T, 13),
-             _a2(P, T, 14), _a2(P, T, 15), _a2(P, T, 16), I[2:2 + n], _a2(P, T, 17), _a2(P, T, 18), _a1(P, T, 19),
-             _a1(P, T, 20), _a1(P, T, 21), _f(P, T, 22), _f(P, T, 23))
+    targs = _truth_args(P, T, I)
     filt = (_a2(P, T, 25), _a2(P, T, 26), _a2(P, T, 27))
     _truth_rk3(t, h, x, tau_held, targs, _f(P, T, 24), n, filt, _ctl_params(P, T, 28), out)
 
@@ -540,8 +550,8 @@ def _substeps(design, t, h, K, t0, noise, ka, P, T, I, ctl_at, n_e, n_p, m_z, q_
     xn = np.empty(nx)
     std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate, period = ka
     ctl = _ctl_params(P, T, ctl_at)
-    locked = False
-    best_f = -1.0
+    state = np.zeros(2)  # [locked, largest tip fraction so far] (_check_step)
+    state[1] = -1.0
     for k in range(K):
         tk = t + k * h
         if sampled:
@@ -559,15 +569,7 @@ def _substeps(design, t, h, K, t0, noise, ka, P, T, I, ctl_at, n_e, n_p, m_z, q_
             _truth_rk3_packed(tk, h, x, tau, P, T, I, xn)
         for i in range(nx):
             x[i] = xn[i]
-        if not locked:
-            ss, kk, f = _state_check(x, q_e_start, tips, inv_lengths)
-            if not np.isfinite(ss) or f > bound or f > best_f:
-                best_f = f
-                check[4] = ss
-                check[5] = kk
-                check[6] = f
-                check[7] = tk + h
-                locked = not np.isfinite(ss) or f > bound
+        _check_step(x, tk + h, q_e_start, tips, inv_lengths, bound, check, state)
     for i in range(nx):
         xs[nx + i] = x[i]
     xs[2 * nx] = t + K * h
@@ -575,6 +577,131 @@ def _substeps(design, t, h, K, t0, noise, ka, P, T, I, ctl_at, n_e, n_p, m_z, q_
         s[i] = carry[i]
     check[8] = t + K * h
     check[9] = tol
+
+
+@_njit
+def _check_step(x, tk, q_e_start, tips, inv_lengths, bound, check, state):
+    """The guard's check of a step's new state x at tk into ``check[4:8]`` (:func:`_substeps`' rule);
+    ``state`` = [locked, largest f so far] carried across the update's steps."""
+    if state[0] != 0.0:
+        return
+    ss, kk, f = _state_check(x, q_e_start, tips, inv_lengths)
+    if not np.isfinite(ss) or f > bound or f > state[1]:
+        state[1] = f
+        check[4] = ss
+        check[5] = kk
+        check[6] = f
+        check[7] = tk
+        if not np.isfinite(ss) or f > bound:
+            state[0] = 1.0
+
+
+@_njit
+def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, rtol, atol, max_steps, h_min, kappa, eta_min,
+                      max_age, z_atol, tips, inv_lengths, bound, xs, meta, jac, z, s, check):
+    """One discrete update of :class:`CompiledDigitalLoop`: K samples of H from t, in Drake's update buffers.
+
+    Sample k at t_k = t + k H (from just after t0 on): the torque becomes the law on the previous sample
+    and the sensors take this one (:func:`_sample_update`, noise row k), then the truth plant integrates
+    [t_k, t_k + H] with it held (``implicit_stepper._integrate``, as DiscreteFlexibleLoopPlant's step does
+    it), then the guard's check of the new state (:func:`_check_step`). The groups as the plant's: ``xs``
+    [x_j, x_j+K], ``meta`` [t_j+K, h, eta, counters, age], ``jac`` [J_q, J_v, W, pivots, h_lu], ``z``
+    [z_j, z_j+K] (empty without the amplifiers), ``s`` the sensors' state with the held torque, ``check``
+    :func:`_substeps`'. Returns (status, t_k): ``implicit_stepper.STATUS_OK`` or the failed sample's
+    status and time (the buffers then hold the samples before it).
+    """
+    n = I[1]
+    m = 2 * n
+    nn = n * n
+    mz = z.shape[0] // 2
+    tol = 1e-9 * H
+    due = t >= meta[0] - tol
+    x = np.empty(m)
+    zc = np.empty(mz)
+    for i in range(m):
+        x[i] = xs[m + i] if due else xs[i]
+    for i in range(mz):
+        zc[i] = z[mz + i] if due else z[i]
+    if t >= check[8] - check[9]:
+        for i in range(4):
+            check[i] = check[4 + i]
+    for i in range(m):
+        xs[i] = x[i]
+    for i in range(mz):
+        z[i] = zc[i]
+    targs = _truth_args(P, T, I)
+    alpha = _f(P, T, 24)
+    S = _a2(P, T, 25)
+    Af = _a2(P, T, 26)
+    Bf = _a2(P, T, 27)
+    ctl = _ctl_params(P, T, ctl_at)
+    std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate, period = ka
+    n_s = s.shape[0] - 6
+    new = np.empty(s.shape[0])
+    theta = np.empty(6)
+    strain = np.empty(6)
+    Jq = jac[0:nn].reshape((n, n))
+    Jv = jac[nn:2 * nn].reshape((n, n))
+    W = jac[2 * nn:3 * nn].reshape((n, n))
+    piv = np.empty(n, dtype=np.int64)
+    h_lu = jac[3 * nn + n:3 * nn + n + 1]
+    state = np.zeros(2)
+    state[1] = -1.0
+    for k in range(K):
+        tk = t + k * H
+        if tk > t0 + tol:
+            for i in range(6):
+                theta[i] = x[i]
+            if mz > 0:
+                for i in range(6):
+                    strain[i] = zc[i]
+            else:
+                for i in range(6):
+                    acc = 0.0
+                    for j in range(n - 6):
+                        acc += S[i, j] * x[6 + j]
+                    strain[i] = acc
+            _sample_update(tk, s, theta, strain, noise[k], std, delta, adc_step, adc_full, rate_a, srate_a,
+                           i_rate, i_srate, period, ctl, new)
+            for i in range(s.shape[0]):
+                s[i] = new[i]
+        tau = s[n_s:n_s + 6].copy()
+        if not np.all(np.isfinite(tau)):
+            return -1, tk
+        for i in range(n):
+            piv[i] = int(jac[3 * nn + i])
+        age = meta[7]
+        valid = age >= 0.0 and age < max_age
+        q0 = x[:n].copy()
+        v0 = x[n:].copy()
+        z0 = zc.copy()
+        q, v, zn, h_next, eta, steps, evals, rejects, fresh, status = _integrate(
+            *targs, q0, v0, tau, tau, 0.0, alpha, H, meta[1], meta[2], rtol, atol, max_steps, h_min, kappa, eta_min,
+            Jq, Jv, valid, Af, Bf, z0, z_atol, W, piv, h_lu)
+        if status != STATUS_OK:
+            return status, tk
+        for i in range(n):
+            jac[3 * nn + i] = piv[i]
+            x[i] = q[i]
+            x[n + i] = v[i]
+        for i in range(mz):
+            zc[i] = zn[i]
+        meta[1] = min(h_next, H)
+        meta[2] = eta
+        meta[3] += steps
+        meta[4] += evals
+        meta[5] += rejects
+        meta[6] += fresh
+        meta[7] = 0.0 if fresh else age + 1.0
+        _check_step(x, tk + H, 6, tips, inv_lengths, bound, check, state)
+    for i in range(m):
+        xs[m + i] = x[i]
+    for i in range(mz):
+        z[mz + i] = zc[i]
+    meta[0] = t + K * H
+    check[8] = t + K * H
+    check[9] = tol
+    return STATUS_OK, t
 
 
 # ---------------------------------------------------------------- the system
@@ -1039,7 +1166,7 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
     #: The law the loop runs, for the run's summary.
     law_name = "PassivityController"
 
-    def __init__(self, plant, estimator, controller, source, sensors):
+    def __init__(self, plant, estimator, controller, source, sensors, substeps=1, tip_bound=math.inf):
         why = why_not_compiled(plant, estimator, controller, sensors)
         if why is not None or type(plant) is not DiscreteFlexibleLoopPlant:
             raise ValueError("these blocks cannot be compiled into one digital loop: "
@@ -1047,7 +1174,11 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         DiscreteFlexibleLoopPlant.__init__(self, plant._rig, plant.time_step, accuracy=plant.accuracy,
                                            baumgarte_rate=plant._alpha, damping=plant._damping,
                                            max_substeps=plant._max_substeps, gauge_filter=plant._filter is not None,
-                                           tau_input=False)
+                                           tau_input=False, update_steps=substeps)
+        if not tip_bound > 0.0:
+            raise ValueError(f"tip_bound = {tip_bound!r} is out of range; valid: (0, inf]")
+        self._K = int(substeps)
+        self._tip_bound = float(tip_bound)
         self._ctl = _control_params(estimator, controller, source)
         self._S = np.ascontiguousarray(sensors._S)
         self._kernel_args = sensors._kernel_args
@@ -1055,6 +1186,27 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         a = self._kernel_args
         self._sens = (self._period, a[4], a[5], a[6], a[7])
         self._n_s = sensors.CreateDefaultContext().get_discrete_state_vector().size()
+        # one flat parameter array, as CompiledClosedLoop's truth loop (_TRUTH_LEAVES)
+        rig, n = self._rig, self._n
+        ta = self._fast._args
+        if self._filter is not None:
+            Af, Bf = self._filter[0], self._filter[1]
+        else:
+            Af, Bf = np.zeros((0, 0)), np.zeros((0, rig.n_e))
+        filt = (self._S, np.ascontiguousarray(Af), np.ascontiguousarray(Bf))
+        floats = [x for k, x in enumerate(ta) if k not in (0, 18)]
+        self._packed = _pack(_leaves((tuple(floats), float(self._fast.alpha), filt, self._ctl)), _TRUTH_LEAVES)
+        self._ints = np.concatenate([[int(ta[0]), n], np.asarray(ta[18], dtype=np.int64)]).astype(np.int64)
+        self._z_tol = self._z_atol if self._filter is not None else np.zeros(0)
+        self._none = np.zeros(0)
+        self._sens_args = (float(a[0]), float(a[1]), float(a[2]), float(a[3]), float(a[4]), float(a[5]), int(a[6]),
+                           int(a[7]), float(a[8]))
+        self._noise_rows = np.zeros((self._K, N_GAUGES))
+        self._tips = np.ascontiguousarray(np.stack([bas.tip_values() for bas in rig.bases]))
+        self._inv_lengths = 1.0 / np.array([bas.length for bas in rig.bases])
+        # [c_j, c_j+K, t_j+K, tolerance] as CompiledClosedLoop's state_check
+        self._check_index = self.DeclareDiscreteState(10)
+        self.DeclareStateOutputPort("state_check", self._check_index)
         seed = int(sensors._default_seed)
         self._zero_noise = np.zeros(N_GAUGES)
         self._noise_cache = self.DeclareCacheEntry(
@@ -1090,15 +1242,46 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         discrete_state.get_mutable_vector(self._s_index).SetFromVector(s)
         discrete_state.get_mutable_vector(self._t0_index).SetFromVector([float(context.get_time())])
 
-    def _step_torque(self, context, discrete_state):
+    @property
+    def substeps(self) -> int:
+        """Samples per discrete update."""
+        return self._K
+
+    def _noises(self, context, t):
+        """The strain noise (K, 6) of the samples at t, t + h, .. (zero without noise)."""
+        w = self._noise_rows
+        if self._kernel_args[0] > 0.0:
+            source = self._noise_cache.Eval(context)
+            for i in range(self._K):
+                w[i] = source.standard_normal(round((t + i * self._h) / self._period))
+        return w
+
+    def _step(self, context, discrete_state):
+        """One update: K samples, each the law, the sample and the plant's step (:func:`_digital_substeps`)."""
         t = float(context.get_time())
-        s = context.get_discrete_state(self._s_index).get_value().copy()  # writable: numba's fast dispatch
-        if t <= context.get_discrete_state(self._t0_index).get_value()[0] + 1e-9 * self._period:
-            return s[self._n_s:].copy()  # t_0: the initialization's torque, from sample 0
-        theta, strain = self._readings(context)
-        out = discrete_state.get_mutable_vector(self._s_index).get_mutable_value()
-        _sample_update(t, s, theta, strain, self._noise(context), *self._kernel_args, self._ctl, out)
-        return out[self._n_s:].copy()
+        v = discrete_state.get_mutable_vector
+        z = v(self._z_index).get_mutable_value() if self._filter is not None else self._none
+        t0 = context.get_discrete_state(self._t0_index).get_value()[0]
+        status, tk = _digital_substeps(
+            t, self._h, self._K, t0, self._noises(context, t), self._sens_args, *self._packed, self._ints, 28,
+            self._accuracy, self._accuracy, self._max_substeps, 1e-12, _NEWTON_KAPPA, _ETA_MIN, JACOBIAN_MAX_AGE,
+            self._z_tol, self._tips, self._inv_lengths, self._tip_bound, v(self._xs_index).get_mutable_value(),
+            v(self._meta_index).get_mutable_value(), v(self._jac_index).get_mutable_value(), z,
+            v(self._s_index).get_mutable_value(), v(self._check_index).get_mutable_value())
+        if status == -1:
+            raise TruthPlantStepFailed(f"the truth plant's torque input is not finite at t = {tk:.4f} s")
+        if status != STATUS_OK:
+            why = _STATUS_TEXT[status].format(max_steps=self._max_substeps)
+            raise TruthPlantStepFailed(f"the truth plant's implicit integrator failed on the step from t = {tk:.4f} s: "
+                                       f"{why}")
+
+    def set_state(self, root_context, x):
+        """Set the state ``x = [q, qdot]`` (2n) at the context's time, and the guard's check of it."""
+        DiscreteFlexibleLoopPlant.set_state(self, root_context, x)
+        ctx = own_context(self, root_context)
+        t = ctx.get_time()
+        c = np.array([*_state_check(np.asarray(x, dtype=float), 6, self._tips, self._inv_lengths), t])
+        ctx.get_mutable_discrete_state(self._check_index).SetFromVector(np.concatenate([c, c, [t, 1e-9 * self._h]]))
 
     def _CalcSignals(self, context, value):
         y = value.get_mutable_value().y

@@ -267,12 +267,14 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
     the command is the joint torque. ``tau_input=False`` declares no input:
     a subclass then gives each step's torque by overriding
     ``_step_torque(context, discrete_state)``, which may also write its own
-    discrete state groups (:class:`~drake_flexloop.systems.compiled_loop.CompiledDigitalLoop`).
+    discrete state groups, or replaces ``_step`` with one that takes
+    ``update_steps`` steps per discrete update (the groups then hold
+    ``[x_j, x_j+K]`` and ``t_j+K``: :class:`~drake_flexloop.systems.compiled_loop.CompiledDigitalLoop`).
     """
 
     def __init__(self, rig, time_step: float, *, accuracy: float = 1.0e-4, baumgarte_rate=DEFAULT_BAUMGARTE_RATE,
                  damping_ratio=0.0, damping=None, max_substeps: int = 100_000, gauge_filter: bool = False,
-                 torque_time_constant: float | None = None, tau_input: bool = True):
+                 torque_time_constant: float | None = None, tau_input: bool = True, update_steps: int = 1):
         LeafSystem.__init__(self)
         if not (isinstance(time_step, (int, float)) and math.isfinite(time_step) and time_step > 0):
             raise ValueError(f"time_step = {time_step!r} is out of range; valid: (0, inf) s")
@@ -311,7 +313,9 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         if self._tc is not None:
             # the torque loop's lagged torque [tau_m(t_k), tau_m(t_k+1)], from rest as TorqueActuators' state
             self._lag_index = self.DeclareDiscreteState(12)
-        self.DeclarePeriodicDiscreteUpdateEvent(self._h, 0.0, self._step)
+        if isinstance(update_steps, bool) or not isinstance(update_steps, (int, np.integer)) or update_steps < 1:
+            raise ValueError(f"update_steps = {update_steps!r} is out of range; valid: an integer >= 1")
+        self.DeclarePeriodicDiscreteUpdateEvent(update_steps * self._h, 0.0, self._step)
         deps = {self.xd_ticket(), self.time_ticket()}
         ne = rig.n_e
         self.DeclareVectorOutputPort("theta", 6, lambda c, o: o.SetFromVector(self._x(c)[:6]), prerequisites_of_calc=deps)

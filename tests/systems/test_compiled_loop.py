@@ -132,7 +132,8 @@ def _tip_fractions(built, sc, times):
 
     from drake_flexloop.model.dynamics_kernel import _state_check
 
-    loop, leaf = built.plant, built.plant.loop
+    loop = built.plant
+    leaf = getattr(loop, "loop", loop)  # CompiledClosedLoop's leaf, or the CompiledDigitalLoop
     sim = Simulator(built.diagram)
     ctx = sim.get_mutable_context()
     loop.set_initial_pose(ctx, np.asarray(sc.line.start, dtype=float))
@@ -145,24 +146,26 @@ def _tip_fractions(built, sc, times):
     return np.array(out), sim, pc
 
 
-def test_the_guard_checks_every_step_of_an_update():
-    """With K = 5 steps per update the loop's state_check, as the guard selects it at the update's end, is
-    the largest tip fraction of the five states of those steps (each one-step loop's), at its own time; and
-    with a tip bound, the first state beyond it. The update ending at 0.490 s of L1 holds a peak: its
-    largest state (0.487 s) is neither its first nor its last, and a bound halfway between its smallest and
-    largest is first passed a step before the peak."""
+@pytest.mark.parametrize("plant, sensors, start", [("design", "ideal", 0.485), ("truth", "sampled", 0.020)])
+def test_the_guard_checks_every_step_of_an_update(plant, sensors, start):
+    """With K = 5 steps (or samples, on the discrete truth plant) per update the loop's state_check, as the
+    guard selects it at the update's end, is the largest tip fraction of the five states of those steps
+    (each one-step loop's), at its own time; and with a tip bound, the first state beyond it. The update
+    ending 5 ms after ``start`` holds a peak (L1: 0.487 s on the design plant, 0.022 s on the truth plant
+    with the 1 ms sensors): its largest state is neither its first nor its last, and a bound halfway
+    between its smallest and largest is first passed a step before the peak."""
     from drake_flexloop.experiments.guard import RunMonitor
 
-    sc = _line(plant="design", sensors="ideal", duration=0.5)
+    sc = _line(plant=plant, sensors=sensors, duration=0.5)
     five = build_scenario(sc, compiled_loop=True, warm=False)
     one = build_scenario(dataclasses.replace(sc, log_period=1e-3), compiled_loop=True, warm=False)
     assert five.plant.substeps == 5 and one.plant.substeps == 1
-    times = [0.485, 0.486, 0.487, 0.488, 0.489, 0.490]
+    times = [round(start + 1e-3 * i, 6) for i in range(6)]
     f_one, _, _ = _tip_fractions(one, sc, times)
     steps = f_one[1:]
     peak = int(np.argmax(steps))
     assert 0 < peak < 4  # the window does hold a peak (else the test cannot tell the largest from the last)
-    f_five, sim, pc = _tip_fractions(five, sc, [0.485, 0.490])
+    f_five, sim, pc = _tip_fractions(five, sc, [times[0], times[5]])
     np.testing.assert_allclose(f_five, f_one[[0, 5]], rtol=1e-12)  # the same states at the updates' ends
     fresh = RunMonitor(five.plant, five.rig, sc.guard)
     fresh._check_state(sim.get_context().get_time(), pc, closure=False)
@@ -173,18 +176,19 @@ def test_the_guard_checks_every_step_of_an_update():
     bound = 0.5 * (steps.min() + steps.max())
     first = 1 + int(np.argmax(steps > bound))
     assert first != 1 + peak
-    five.plant.loop._tip_bound = bound  # as if built with it (build_scenario passes the guard's)
-    _, sim, pc = _tip_fractions(five, sc, [0.490])
+    getattr(five.plant, "loop", five.plant)._tip_bound = bound  # as if built with it (build_scenario: the guard's)
+    _, sim, pc = _tip_fractions(five, sc, [times[5]])
     c = five.plant.GetOutputPort("state_check").Eval(pc)
     assert c[7] == pytest.approx(times[first], abs=1e-12) and c[6] == pytest.approx(f_one[first], rel=1e-12)
 
 
-def test_a_diverging_run_trips_at_the_same_time_whatever_the_steps_per_update():
+@pytest.mark.parametrize("sensors", ["ideal", "sampled"])  # the self-stepping loop, the digital loop
+def test_a_diverging_run_trips_at_the_same_time_whatever_the_steps_per_update(sensors):
     """The clamped-free truth plant diverges (test_guard): the guard stops it at the first 1 ms state beyond
-    the tip bound, whether the loop takes 1 or 5 steps per update."""
+    the tip bound, whether the loop takes 1 or 5 steps (or samples) per update."""
     from drake_flexloop.experiments.guard import SimulationDiverged
 
-    sc = _line(plant="truth", sensors="ideal", basis="clamped_free")
+    sc = _line(plant="truth", sensors=sensors, basis="clamped_free")
     trips = []
     for log in (1e-3, 5e-3):
         run = dataclasses.replace(sc, log_period=log)
@@ -193,8 +197,11 @@ def test_a_diverging_run_trips_at_the_same_time_whatever_the_steps_per_update():
             run_scenario(run)
         trips.append(info.value)
     assert trips[0].time_s == pytest.approx(trips[1].time_s, abs=1e-12)
-    # the step times differ by round-off (t + k h against Drake's), which the diverging state amplifies
-    assert trips[0].value == pytest.approx(trips[1].value, rel=1e-9)
+    assert all(trip.value > trip.bound for trip in trips)
+    if sensors == "ideal":
+        # the step times differ by round-off (t + k h against Drake's), which the diverging state amplifies;
+        # the quantised loop amplifies it into whole counts, so with sampled sensors only the time is the same
+        assert trips[0].value == pytest.approx(trips[1].value, rel=1e-9)
 
 
 def test_joint_friction_keeps_the_separate_blocks():
