@@ -422,6 +422,27 @@ def _kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
 
 
 @_njit
+def _energy_kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
+                   lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
+                   Kee, Dee, Im, j1, j6, xP, LP, q, qd):
+    """Kinetic plus elastic energy (J): 1/2 qdot^T M(q) qdot (M of eq. 2 with the motor inertias, of
+    :func:`_assemble`) + 1/2 q_e^T K_ee q_e, the compiled twin of ``dynamics.kinetic_energy`` +
+    ``dynamics.potential_energy``."""
+    n = q.shape[0]
+    M = _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
+                  lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
+                  Kee, Dee, Im, j1, j6, xP, LP, q, qd, np.zeros(6))[0]
+    e = 0.0
+    for i in range(n):
+        for j in range(n):
+            e += qd[i] * M[i, j] * qd[j]
+    for i in range(n - 6):
+        for j in range(n - 6):
+            e += q[6 + i] * Kee[i, j] * q[6 + j]
+    return 0.5 * e
+
+
+@_njit
 def _cholesky(M):
     """Lower-triangular L with L L^T = M for a symmetric positive definite M (raises if it is not)."""
     n = M.shape[0]
@@ -534,6 +555,11 @@ class FastDynamics:
             np.asarray(r.joint1_position, dtype=float), np.asarray(r.joint6_position, dtype=float),
             float(r.payload_com), float(r.payload_length),
         )
+
+    def energy(self, q, qdot) -> float:
+        """Kinetic plus elastic energy (J) at (q, qdot), compiled (:func:`_energy_kernel`)."""
+        return float(_energy_kernel(*self._args, np.ascontiguousarray(q, dtype=float),
+                                    np.ascontiguousarray(qdot, dtype=float)))
 
     def accel(self, q, qdot, tau):
         """Constrained accelerations (Lilly-Orin with Baumgarte), float arrays."""

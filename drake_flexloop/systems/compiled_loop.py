@@ -57,16 +57,15 @@ from pydrake.systems.framework import ContinuousStateIndex, Diagram, DiagramBuil
 from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
 from drake_flexloop.control.loop_kernels import _mu_tip_poses, _mu_tip_rates, _paper_law, _reference_at
-from drake_flexloop.model.dynamics_kernel import (HAVE_NUMBA, _flex_modes_joints, _kernel, _njit, _state_check,
-                                                  payload_poses)
+from drake_flexloop.model.dynamics_kernel import (HAVE_NUMBA, _energy_kernel, _flex_modes_joints, _kernel, _njit,
+                                                  _pose_kernel, _state_check, _wrap)
 from drake_flexloop.model.implicit_stepper import _ETA_MIN, _NEWTON_KAPPA, STATUS_OK, _integrate
 from drake_flexloop.model.kinematics import rigid_inverse_kinematics
 from drake_flexloop.model.rigid_tree_kernel import _design_plant_rates_from, _design_plant_readings
 from drake_flexloop.systems.actuators import torque_actuators_from_params
 from drake_flexloop.systems.design_plant import DesignPlant
 from drake_flexloop.systems.flexible_loop_plant import (_STATUS_TEXT, JACOBIAN_MAX_AGE, DiscreteFlexibleLoopPlant,
-                                                        FlexibleLoopPlant, TruthPlantStepFailed, _closure_error,
-                                                        _energy, truth_state_at)
+                                                        FlexibleLoopPlant, TruthPlantStepFailed, truth_state_at)
 from drake_flexloop.systems.gauge_filter import GaugeFilter
 from drake_flexloop.systems.joint_friction import joint_friction_from_params
 from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
@@ -704,6 +703,42 @@ def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, rtol, atol, max_s
     return STATUS_OK, t
 
 
+@_njit
+def _truth_outputs(t, x, s, P, T, I, sens, y):
+    """The truth loop's outputs into y (OUTPUTS, the energy aside: :func:`_truth_energy`): theta, its rate,
+    the payload pose through arm 1 (rho) and the closure error F_1 - F_2 (angle wrapped), of
+    ``dynamics_kernel._pose_kernel``, and the signals (:func:`_signals`)."""
+    n = I[1]
+    ta = _truth_args(P, T, I)
+    N, tip_x, s_len, psi_tip, dpsi_tip = ta[0], ta[1], ta[2], ta[13], ta[14]
+    j1, j6, xP, LP = ta[22], ta[23], ta[24], ta[25]
+    q = x[:n].copy()
+    rho1, rho2 = _pose_kernel(q, N, tip_x, s_len, psi_tip, dpsi_tip, xP, LP, j1, j6)
+    theta = np.empty(6)
+    theta_dot = np.empty(6)
+    for i in range(6):
+        theta[i] = x[i]
+        theta_dot[i] = x[n + i]
+        y[i] = x[i]
+        y[6 + i] = x[n + i]
+    for i in range(3):
+        y[12 + i] = rho1[i]
+        y[15 + i] = rho1[i] - rho2[i]
+    y[17] = _wrap(y[17])
+    y[18] = 0.0
+    strain = np.empty(6)
+    strain_rate = np.empty(6)
+    _strains(x[6:n], x[n + 6:2 * n], x[2 * n:], _a2(P, T, 25), _a2(P, T, 26), _a2(P, T, 27), strain, strain_rate)
+    _signals(t, theta, theta_dot, strain, strain_rate, s, sens, _ctl_params(P, T, 28), s.shape[0] > 0, y)
+
+
+@_njit
+def _truth_energy(x, P, T, I):
+    """The truth plant's energy (J) at its state x (``dynamics_kernel._energy_kernel``)."""
+    n = I[1]
+    return _energy_kernel(*_truth_args(P, T, I), x[:n].copy(), x[n:2 * n].copy())
+
+
 # ---------------------------------------------------------------- the system
 
 def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=None) -> str | None:
@@ -992,21 +1027,10 @@ class _LoopLeaf(LeafSystem):
             _design_outputs(t, x, s, self._tree, self._modes, self._Mh, self._K_ee, self._filt, self._sens,
                             self._ctl, y)
             return
-        n, rig = self._n, self._rig
-        y[0:6] = x[0:6]
-        y[6:12] = x[n:n + 6]
-        q, qd = x[:n], x[n:2 * n]
-        y[12:15] = payload_poses(rig, q)[0]
-        y[15:18] = _closure_error(rig, q)
-        y[18] = 0.0  # the energy port computes it (_CalcTruthEnergy)
-        strain, strain_rate = np.empty(6), np.empty(6)
-        S, Af, Bf = self._filt
-        _strains(x[6:n], x[n + 6:2 * n], x[2 * n:], S, Af, Bf, strain, strain_rate)
-        _signals(t, y[0:6].copy(), y[6:12].copy(), strain, strain_rate, s, self._sens, self._ctl, self._sampled, y)
+        _truth_outputs(t, x, s, *self._packed, self._ints, self._sens, y)  # the energy port: _CalcTruthEnergy
 
     def _CalcTruthEnergy(self, context, output):
-        x = self._x_now(context)
-        output.SetFromVector(_energy(self._rig, x[:self._n], x[self._n:2 * self._n]))
+        output.SetAtIndex(0, _truth_energy(self._x_now(context), *self._packed, self._ints))
 
     # ---------------------------------------------------------------- the sampled sensors and the hold
 

@@ -373,7 +373,7 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
 
     def _calc_energy(self, context, output):
         x = self._x(context)
-        output.SetFromVector(_energy(self._rig, x[: self._n], x[self._n:]))
+        output.SetAtIndex(0, self._fast.energy(x[: self._n], x[self._n:]))  # compiled: float only
 
     def _step_torque(self, context, discrete_state):
         """The torque (6, N m) held over the step from the context's time: the ``tau`` input."""

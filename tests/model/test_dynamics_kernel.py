@@ -35,3 +35,19 @@ def test_negative_baumgarte_rate_raises(rig_params):
     """A negative Baumgarte rate is rejected with a message naming it."""
     with pytest.raises(ValueError, match="baumgarte_rate"):
         FastDynamics(build_rig(rig_params, modes_per_link=1), baumgarte_rate=-1.0)
+
+
+@pytest.mark.parametrize("N", [1, 3])
+def test_compiled_energy_matches_numpy(rig_params, N):
+    """FastDynamics.energy is dynamics' 1/2 qdot^T M qdot + 1/2 q_e^T K_ee q_e: the same sums in another order
+    (round-off, 1e-12 relative)."""
+    rig = build_rig(rig_params, modes_per_link=N)
+    rng = np.random.default_rng(40 + N)
+    fd = FastDynamics(rig)
+    for _ in range(3):
+        q = reference_configuration(rig, [-0.3, 0.75, 0.1 * rng.uniform(-1, 1)])
+        q[6:] = 0.01 * rng.standard_normal(rig.n_e)
+        qdot = rng.standard_normal(rig.n)
+        ref = dyn.kinetic_energy(rig, q, qdot) + dyn.potential_energy(rig, q)
+        assert dyn.potential_energy(rig, q) > 1e-6 * ref  # the elastic term counts
+        assert fd.energy(q, qdot) == pytest.approx(ref, rel=1e-12)

@@ -62,7 +62,7 @@ def test_ideal_sensors_match_the_separate_blocks(plant, model):
     sc = with_model(sc, model)  # a shipped rig file by name
     a, b = _both(sc)
     _assert_same(a, b)
-    for name in ("rms_error_m", "max_tip_deflection_m", "max_energy_j"):
+    for name in ("rms_error_m", "max_tip_deflection_m", "max_energy_j", "closure_error_max_m"):
         assert a.summary[name] == pytest.approx(b.summary[name], rel=1e-9), name
     assert a.summary["controller"] == "PassivityController" and a.summary["feedforward"] == "paper"
 
