@@ -5,9 +5,9 @@ Three measurements, each a median of 5 on this machine:
 1. Per derivative evaluation, design plant, ideal sensors (L1 at N = 2, at
    its start pose): the whole closed-loop diagram (``CalcTimeDerivatives``
    of the root diagram after its state is set, so every cache recomputes),
-   as run (the compiled loop, systems/compiled_loop.py: its RK3 step, a
-   discrete update of three evaluations, divided by three; and the same loop
-   as a continuous system) and as separate blocks, against the compiled
+   as run (the compiled loop, systems/compiled_loop.py: its discrete update
+   of K RK3 steps, 3 K evaluations, divided by 3 K; and the same loop as a
+   continuous system) and as separate blocks, against the compiled
    plant kernel alone: the design plant's
    whole derivative in one compiled call (``design_plant_rates``), and its
    pieces called one by one (the rigid tree, the loop-closure force, the
@@ -79,6 +79,7 @@ def evaluation_costs(repeats=5, n=2000):
     fctx = fast.diagram.CreateDefaultContext()
     fast.plant.set_initial_pose(fctx, np.asarray(sc.line.start, dtype=float))
     fx0 = fctx.get_discrete_state(0).CopyToVector()  # group 0: the loop's state
+    evals_per_update = 3 * fast.plant.substeps  # K RK3 steps per update
 
     def compiled_step():
         fctx.get_mutable_discrete_state(0).SetFromVector(fx0)  # invalidates the cached update
@@ -145,7 +146,7 @@ def evaluation_costs(repeats=5, n=2000):
     rows = {"compiled_step_per_evaluation": [], "compiled_loop": [], "diagram": [], "kernel": [], "multibody": [],
             "fused_plant": []}
     for _ in range(repeats):
-        rows["compiled_step_per_evaluation"].append(_per_call_us(compiled_step, 5 * n) / 3.0)
+        rows["compiled_step_per_evaluation"].append(_per_call_us(compiled_step, n) / evals_per_update)
         rows["compiled_loop"].append(_per_call_us(compiled_loop, 10 * n))
         rows["diagram"].append(_per_call_us(diagram, n))
         rows["kernel"].append(_per_call_us(kernel, 20 * n))

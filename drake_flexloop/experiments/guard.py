@@ -19,6 +19,11 @@ Simulator monitor (called after every integrator step) that checks:
   every ``energy_check_period_s``, 0.1 s, the work integrated at the same
   instants).
 
+A plant that steps itself several steps per discrete update (the compiled
+loops of :mod:`drake_flexloop.systems.compiled_loop`) gives the check of
+each update's steps on a ``state_check`` port; the guard reads that, and
+reports the time of the state it names.
+
 The bounds are scenario parameters (``guard:`` in a scenario file) with
 defaults that a correct run never reaches: the paper's experiments stay
 below 15 % of link length in tip deflection and 1e-9 m in closure error.

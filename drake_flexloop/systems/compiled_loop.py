@@ -21,14 +21,20 @@ so there is one home for each equation and each number.
 
 Two ways to integrate it. Under the scenarios' fixed-step RK3 (Drake's
 ``runge_kutta3`` without error control) it steps itself: one discrete update
-per step h takes the sample and the hold, then Kutta's three stages exactly
-as Drake's RungeKutta3Integrator forms them (``_rk3_combine``), so a step
-costs one Python call instead of three derivative evaluations. Its discrete
-state is then x(t_k), set by the update at t_(k-1): every reader of a run
-(the loggers, the guard, the next sample, the stop times) reads it on the
-step grid, which :func:`~drake_flexloop.experiments.simulation.build_scenario`
-checks before it chooses this form. Under any other integrator it is a
-continuous system whose derivative Drake's integrator evaluates.
+takes K steps of h (``_substeps``), each the sample and the hold, then
+Kutta's three stages exactly as Drake's RungeKutta3Integrator forms them
+(``_rk3_combine``), so K steps cost one Python call instead of 3 K
+derivative evaluations. Its discrete state is then x(t_j), set by the update
+at t_(j-K): every reader of a run (the loggers, the guard, the stop times)
+reads it on the grid of K h, which
+:func:`~drake_flexloop.experiments.simulation.build_scenario` checks before
+it chooses this form and K. The guard still checks every step: the update's
+``state_check`` sums up its K states (the first beyond the guard's tip
+bound or not finite, else the one with the largest tip fraction, with its
+time). Under any other integrator it is a continuous system whose
+derivative Drake's integrator evaluates. :class:`CompiledDigitalLoop` does
+the same on the discrete truth plant: K samples per update, each the law,
+the sample and the plant's implicit step (``_digital_substeps``).
 
 Timing is the separate diagram's. With sampled sensors, sample 0 is taken
 by an initialization event at t_0 and the held torque starts at the law's
@@ -806,6 +812,16 @@ def _noise_of(cache, context, kernel_args, period, zero):
     return cache.Eval(context).standard_normal(round(float(context.get_time()) / period))
 
 
+def _noises_of(cache, context, kernel_args, period, t, h, rows):
+    """The strain noise of the samples at t, t + h, .. into ``rows`` (K, 6) (SensorModel's draws, as
+    :func:`_noise_of`'s), or ``rows`` as they are (zero) without noise."""
+    if kernel_args[0] > 0.0:
+        source = cache.Eval(context)
+        for i in range(rows.shape[0]):
+            rows[i] = source.standard_normal(round((t + i * h) / period))
+    return rows
+
+
 def _control_params(estimator, controller, source):
     """The argument ``ctl`` of :func:`_control`, read from the blocks it replaces."""
     if estimator._mu != controller._mu or estimator._C1 != controller._C1:
@@ -1053,13 +1069,7 @@ class _LoopLeaf(LeafSystem):
         return _noise_of(self._noise_cache, context, self._kernel_args, self._period, self._zero_noise)
 
     def _noises(self, context, t):
-        """The strain noise (K, 6) of the samples at t, t + h, .. t + (K - 1) h (zero without noise)."""
-        w = self._noise_rows
-        if self._kernel_args[0] > 0.0:
-            source = self._noise_cache.Eval(context)
-            for i in range(self._K):
-                w[i] = source.standard_normal(round((t + i * self._h) / self._period))
-        return w
+        return _noises_of(self._noise_cache, context, self._kernel_args, self._period, t, self._h, self._noise_rows)
 
     def _initialize(self, context, discrete_state):
         theta, strain = self._readings(self._x_now(context))
@@ -1181,10 +1191,13 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
     A :class:`DiscreteFlexibleLoopPlant` (the same model, stepper, outputs and ``set_initial_pose``) with
     no torque input: at each ``t_k`` its step takes the torque from the law on the sensors' previous sample
     at the reference's ``t_k``, then the sensors sample ``x_k`` (from ``t_1`` on; sample 0 is the
-    initialization's), as the separate blocks do with the plant sampling the controller. Two more discrete
-    groups: the SensorModel's state with the step's torque, and the start time. More outputs, as
-    :class:`CompiledClosedLoop`'s: ``theta_meas``, ``rho_est``, ``rho_mu``, ``rho_d``, ``tau_hat``, ``tau``
-    (the law's value now, as the controller's port the separate blocks log).
+    initialization's), as the separate blocks do with the plant sampling the controller. One discrete
+    update takes ``substeps`` = K samples (:func:`_digital_substeps`, one compiled call), so every time a
+    run reads the loop must be on the grid of K sample periods. Three more discrete groups: the
+    SensorModel's state with the step's torque, the start time, and the guard's check of the update's K
+    states (``state_check``, as :class:`CompiledClosedLoop`'s, with the tip bound ``tip_bound``). More
+    outputs, as :class:`CompiledClosedLoop`'s: ``theta_meas``, ``rho_est``, ``rho_mu``, ``rho_d``,
+    ``tau_hat``, ``tau`` (the law's value now, as the controller's port the separate blocks log).
     """
 
     #: The law the loop runs, for the run's summary.
@@ -1272,13 +1285,7 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         return self._K
 
     def _noises(self, context, t):
-        """The strain noise (K, 6) of the samples at t, t + h, .. (zero without noise)."""
-        w = self._noise_rows
-        if self._kernel_args[0] > 0.0:
-            source = self._noise_cache.Eval(context)
-            for i in range(self._K):
-                w[i] = source.standard_normal(round((t + i * self._h) / self._period))
-        return w
+        return _noises_of(self._noise_cache, context, self._kernel_args, self._period, t, self._h, self._noise_rows)
 
     def _step(self, context, discrete_state):
         """One update: K samples, each the law, the sample and the plant's step (:func:`_digital_substeps`)."""
