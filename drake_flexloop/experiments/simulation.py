@@ -356,8 +356,8 @@ def _own_step(sc: Scenario, rig: Rig) -> float | None:
 
     When the scenario asks for Drake's fixed-step RK3 (``runge_kutta3`` without error control), the
     loop takes the very steps of h = ``max_step_size`` that integrator would, by the same formulas,
-    inside one discrete update per step: one Python call per step instead of three derivative
-    evaluations, and the sensors' sample in the same update. It needs every time a run reads the
+    K steps per discrete update (:func:`_substeps`): one Python call per K steps instead of 3 K derivative
+    evaluations, and the sensors' samples in the same update. It needs every time a run reads the
     state on the step grid (to a billionth of a step): the sample period (sampled sensors), the log
     period, the duration and the sample times; otherwise None. (Drake may order an event on the grid a
     rounding error after the step's; the loop's outputs then still show the state due at that time.)
