@@ -1,5 +1,5 @@
-"""Where the shipped data files live: the rig file(s) of ``models/`` and the
-scenario files of ``diagrams/``.
+"""Where the shipped data files live: the rig file(s) of ``models/``, the
+scenario files of ``diagrams/`` and the sweep files of ``sweeps/``.
 
 In a source checkout they are the folders ``models/`` and ``diagrams/`` at
 the top of the repository; in an installed wheel they are inside the
@@ -14,14 +14,14 @@ from pathlib import Path
 
 __all__ = ["DATA_KINDS", "data_dir", "default_rig_path"]
 
-#: The two folders of shipped data.
-DATA_KINDS = ("models", "diagrams")
+#: The folders of shipped data.
+DATA_KINDS = ("models", "diagrams", "sweeps")
 
 _PACKAGE_DIR = Path(__file__).resolve().parent
 
 
 def data_dir(kind: str) -> Path:
-    """The folder of shipped ``kind`` files ("models" or "diagrams").
+    """The folder of shipped ``kind`` files ("models", "diagrams" or "sweeps").
 
     The installed copy (inside the package) is preferred; a source checkout
     falls back to the repository's top-level folder.

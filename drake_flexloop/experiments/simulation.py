@@ -43,7 +43,7 @@ from drake_flexloop.systems.passivity_controller import PassivityController
 from drake_flexloop.systems.trajectory_source import TrajectorySource
 from drake_flexloop.control.trajectories import circle_trajectory, line_trajectory
 
-__all__ = ["BuiltScenario", "SimulationResult", "build_scenario", "run_scenario", "apply_overrides", "check_fixed_step",
+__all__ = ["BuiltScenario", "SimulationResult", "build_scenario", "run_scenario", "apply_overrides", "scenario_rig", "check_fixed_step",
            "paper_controller", "SimulationDiverged", "SimulationFailedError", "check_cost", "manoeuvre_of",
            "uses_discrete_plant", "check_plant_stepper", "warm_up"]
 
@@ -118,8 +118,12 @@ def apply_overrides(sc: Scenario, *, plant=None, sensors=None, noise=None, feedf
     return replace_scenario(sc, **changes)
 
 
-def _rig_for(sc: Scenario) -> Rig:
+def scenario_rig(sc: Scenario, adjust=None) -> Rig:
+    """The scenario's rig: its model file at its modes per link and basis, with its modal damping ratio;
+    ``adjust`` (RigParams -> RigParams) changes the file's parameters first (a sweep's parameter errors)."""
     params = load_rig(resolve_model_path(sc))
+    if adjust is not None:
+        params = adjust(params)
     params = with_modes_per_link(params, sc.modes_per_link)
     if sc.modal_damping_ratio is not None:
         # the scenario's constant ratio replaces the model file's damping description (docs/model.md section 11)
@@ -415,7 +419,7 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, war
     """
     t0 = time.perf_counter()
     check_cost(sc)
-    rig = _rig_for(sc) if rig is None else rig
+    rig = scenario_rig(sc) if rig is None else rig
     check_fixed_step(sc, rig)
     discrete = uses_discrete_plant(sc)
     if not discrete:

@@ -190,11 +190,11 @@ def test_reference_at_equals_the_trajectory_source(scenario):
     polynomials in a different order: 1e-12 of each signal's scale (values O(1) m, accelerations O(10))."""
     from drake_flexloop.control.loop_kernels import reference_at
     from drake_flexloop.experiments.scenario import load_scenario
-    from drake_flexloop.experiments.simulation import _rig_for, manoeuvre_of
+    from drake_flexloop.experiments.simulation import scenario_rig, manoeuvre_of
     from drake_flexloop.systems.trajectory_source import TrajectorySource
 
     sc = load_scenario(scenario)
-    src = TrajectorySource(manoeuvre_of(sc, _rig_for(sc)))
+    src = TrajectorySource(manoeuvre_of(sc, scenario_rig(sc)))
     breaks, coeffs = src.quintic_pieces
     ctx = src.CreateDefaultContext()
     rng = np.random.default_rng(16)

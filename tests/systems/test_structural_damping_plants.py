@@ -163,7 +163,7 @@ def _same_run(a, b):
 def test_default_none_is_bit_identical_to_zero_damping(monkeypatch, name, plant, duration):
     """The paper's model file (damping none) runs bit for bit as the zero-damping code path."""
     sc = simulation.apply_overrides(load_scenario(name), plant=plant, duration=duration, model="testbed.yaml")
-    rig = simulation._rig_for(sc)
+    rig = simulation.scenario_rig(sc)
     assert rig.params.flexibility.structural_damping().model == "none"
     new = simulation.run_scenario(sc)
     monkeypatch.setattr(flexible_loop_plant, "structural_damping_matrix", _zero_damping)

@@ -1,0 +1,120 @@
+"""What one point of a sweep computes: a flat row of its summary figures (:mod:`drake_flexloop.sweeps.spec`).
+
+:func:`compute_point` runs one point and never raises for the point's own
+failure: the row's ``status`` is ``ok``, ``failed`` (with ``error``, the
+exception's message) or ``diverged`` (a simulation the divergence guard
+stopped, with the time and quantity in ``error``); ``wall_time_s`` is the
+point's own time. Every figure is a float, int, bool or string, so that the
+rows make one table.
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+__all__ = ["compute_point", "rig_params_of", "OUTPUT_COLUMNS"]
+
+#: The figures each computation adds to its rows (besides the inputs, ``status``, ``error``, ``wall_time_s``).
+OUTPUT_COLUMNS = {
+    "passivity": ("nu", "nu_frequency_hz", "confirmed", "positive_real", "asymmetry", "min_eig",
+                  "first_frequency_hz"),
+    "simulate": ("rms_error_m", "max_error_m", "rms_error_phi_rad", "max_error_phi_rad", "final_error_m",
+                 "final_error_phi_rad", "max_tip_deflection_m", "closure_error_max_m", "max_energy_j",
+                 "sim_wall_time_s", "realtime_factor"),
+    "closed_loop": ("stable", "max_real", "largest_stable_mu", "monotone"),
+}
+
+
+def _adjusted(params, point: dict):
+    """``params`` with the payload scaled by ``payload_scale`` and the links' EI by ``EI_scale``
+    (``model.params.scale_payload``, ``scale_EI``), where the point has them."""
+    from drake_flexloop.model.params import scale_EI, scale_payload
+
+    if point.get("payload_scale", 1.0) != 1.0:
+        params = scale_payload(params, point["payload_scale"])
+    if point.get("EI_scale", 1.0) != 1.0:
+        params = scale_EI(params, point["EI_scale"])
+    return params
+
+
+def rig_params_of(point: dict):
+    """The rig parameters of a passivity or closed-loop point: its ``model`` file (default the paper's rig)
+    with its parameter errors (:func:`_adjusted`)."""
+    from drake_flexloop.model.params import load_rig
+
+    return _adjusted(load_rig(point.get("model")), point)
+
+
+def _pose(point: dict):
+    return np.array([point["x"], point["y"], point["phi"]], dtype=float) if "x" in point else None
+
+
+def _passivity(point: dict) -> dict:
+    from drake_flexloop.analysis.passivity_maps import map_point
+
+    r = map_point(rig_params_of(point), point["modes_per_link"], rho=_pose(point), mu=point["mu"], C1=point["C1"],
+                  zetas=(point["zeta_s"],))
+    if not r["ok"]:
+        raise ValueError(r["error"])
+    if r["error"]:
+        raise RuntimeError(r["error"])
+    nu = r["nu"][0]
+    return {"nu": float("-inf") if nu is None else float(nu), "nu_frequency_hz": r["frequency_hz"][0],
+            "confirmed": r["confirmed"][0], "positive_real": r["positive_real"][0], "asymmetry": r["asymmetry"],
+            "min_eig": r["min_eig"], "first_frequency_hz": r["first_frequency_hz"]}
+
+
+def _simulate(point: dict) -> dict:
+    import dataclasses
+
+    from drake_flexloop.experiments.scenario import load_scenario
+    from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario, scenario_rig
+
+    over = {k: point[k] for k in ("plant", "sensors", "noise", "feedforward", "modes_per_link", "basis", "C1", "mu",
+                                  "duration", "estimator", "model") if k in point}
+    sc = apply_overrides(load_scenario(point["scenario"]), **over)
+    if "seed" in point:
+        sc = dataclasses.replace(sc, seed=int(point["seed"]))
+    built = None
+    if point.get("payload_scale", 1.0) != 1.0 or point.get("EI_scale", 1.0) != 1.0:
+        built = build_scenario(sc, rig=scenario_rig(sc, lambda params: _adjusted(params, point)), compiled_loop=True)
+    result = run_scenario(sc, built=built) if built is not None else run_scenario(sc)
+    s = result.summary
+    row = {k: s.get(k) for k in OUTPUT_COLUMNS["simulate"] if k in s}
+    row["sim_wall_time_s"] = s["wall_time_s"]
+    return row
+
+
+def _closed_loop(point: dict) -> dict:
+    from drake_flexloop.analysis.passivity_maps import closed_loop_case
+
+    r = closed_loop_case(rig_params_of(point), point["modes_per_link"], plant=point["plant"], zeta_s=point["zeta_s"],
+                         sampled=point["sampled"], estimator=point["estimator"], mu=point["mu"], C1=point["C1"],
+                         rho=_pose(point))
+    at = r["at_mu"]
+    return {"stable": bool(at["stable"]), "max_real": float(at["max_real_eig"]),
+            "largest_stable_mu": None if r["largest_stable_mu"] is None else float(r["largest_stable_mu"]),
+            "monotone": bool(r["monotone"])}
+
+
+_COMPUTE = {"passivity": _passivity, "simulate": _simulate, "closed_loop": _closed_loop}
+
+
+def compute_point(compute: str, point: dict) -> dict:
+    """One row: the point's settings, its figures (:data:`OUTPUT_COLUMNS`), ``status``, ``error`` and
+    ``wall_time_s`` (s). A point that raises is ``failed``, one the divergence guard stops ``diverged``."""
+    from drake_flexloop.experiments.guard import SimulationDiverged
+
+    row = dict(point)
+    t0 = time.perf_counter()
+    try:
+        row.update(_COMPUTE[compute](point))
+        row["status"], row["error"] = "ok", None
+    except SimulationDiverged as err:
+        row["status"], row["error"] = "diverged", str(err)
+    except Exception as err:  # the point's failure is recorded; the sweep goes on
+        row["status"], row["error"] = "failed", f"{type(err).__name__}: {' '.join(str(err).split())}"
+    row["wall_time_s"] = time.perf_counter() - t0
+    return row

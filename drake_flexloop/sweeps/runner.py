@@ -1,0 +1,221 @@
+"""Running a sweep on Dask: an embedded LocalCluster by default, or a cluster by its scheduler's address.
+
+:func:`run_sweep` cuts the sweep's points into batches (tasks of several
+points, so that scheduling costs little against the work), submits them to a
+``dask.distributed`` Client, and writes each finished batch at once as a
+part of the table (``DIR/parts/part-<first point>.parquet``, written beside
+and renamed into place). When every point is done it writes the one table,
+``DIR/results.parquet`` (pandas, pyarrow): one row per point in the sweep's
+order, with its settings, its figures, ``status`` (``ok``, ``failed``,
+``diverged``), ``error`` and ``wall_time_s``, and its ``point_id``.
+
+Resuming: the folder keeps the sweep it belongs to (``DIR/sweep.yaml`` and
+``DIR/manifest.json`` with the points' ids); a rerun into it skips every
+point of its parts and table, so a sweep killed halfway finishes with each
+point once. A folder of another sweep is refused. A batch whose worker dies
+is retried (``retries``); a point that raises is a ``failed`` row and the
+others go on.
+
+The workers need nothing but the package: the points' settings go to them,
+their rows come back, and only this process writes files.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import math
+import os
+import sys
+import time
+from pathlib import Path
+
+from drake_flexloop.sweeps.points import compute_point
+from drake_flexloop.sweeps.spec import Sweep, load_sweep, point_id
+
+__all__ = ["run_sweep", "SweepOutError", "batches_of", "RESULTS", "read_results"]
+
+#: The table's file name inside the output folder.
+RESULTS = "results.parquet"
+#: Points per task when the sweep says ``batch_size: auto``: a task of this many seconds of work at least
+#: (the scheduler's cost per task is a few milliseconds), and about this many tasks per worker at least.
+AUTO_TASK_S = 0.5
+AUTO_TASKS_PER_WORKER = 8
+#: What one point costs, roughly (s), for ``batch_size: auto``.
+POINT_COST_S = {"passivity": 0.02, "closed_loop": 0.5, "simulate": 1.0}
+
+
+class SweepOutError(ValueError):
+    """An output folder that cannot hold this sweep (it holds another sweep's results, or is not a folder)."""
+
+
+def _run_batch(compute: str, points: list) -> list:
+    """The rows of a batch of points (on a worker): :func:`~drake_flexloop.sweeps.points.compute_point` each."""
+    rows = []
+    for p in points:
+        row = compute_point(compute, p)
+        row["point_id"] = point_id(p)
+        rows.append(row)
+    return rows
+
+
+def batches_of(sweep: Sweep, todo: list, workers: int) -> list:
+    """The points ``todo`` cut into batches: the sweep's ``batch_size``, or (auto) enough points for
+    :data:`AUTO_TASK_S` of work each but at least :data:`AUTO_TASKS_PER_WORKER` tasks per worker."""
+    if not todo:
+        return []
+    if sweep.batch_size is not None:
+        size = sweep.batch_size
+    else:
+        by_cost = math.ceil(AUTO_TASK_S / POINT_COST_S[sweep.compute])
+        by_spread = math.ceil(len(todo) / (AUTO_TASKS_PER_WORKER * max(workers, 1)))
+        size = max(1, min(by_cost, by_spread))
+    return [todo[i:i + size] for i in range(0, len(todo), size)]
+
+
+def _manifest(sweep: Sweep) -> dict:
+    ids = [point_id(p) for p in sweep.points]
+    return {"name": sweep.name, "compute": sweep.compute, "points": len(ids), "point_ids": ids}
+
+
+def _prepare(sweep: Sweep, out: Path) -> None:
+    """Make ``out`` this sweep's folder, or check that it already is (SweepOutError if it holds another's)."""
+    if out.exists() and not out.is_dir():
+        raise SweepOutError(f"--out {out}: not a folder")
+    manifest = _manifest(sweep)
+    mpath = out / "manifest.json"
+    if mpath.exists():
+        try:
+            old = json.loads(mpath.read_text())
+        except (OSError, ValueError):
+            raise SweepOutError(f"--out {out}: its manifest.json cannot be read; valid: this sweep's folder "
+                                "or a new one") from None
+        if old.get("point_ids") != manifest["point_ids"] or old.get("compute") != manifest["compute"]:
+            raise SweepOutError(f"--out {out}: holds the results of another sweep ({old.get('name')!r}, "
+                                f"{old.get('points')} points); valid: this sweep's folder or a new one")
+        return
+    if out.exists() and any(out.iterdir()):
+        raise SweepOutError(f"--out {out}: not empty and not a sweep's folder; valid: a new or empty folder")
+    (out / "parts").mkdir(parents=True, exist_ok=True)
+    _write_atomic(out / "sweep.yaml", sweep.text.encode())
+    _write_atomic(mpath, json.dumps(manifest).encode())
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    tmp.write_bytes(data)
+    os.replace(tmp, path)
+
+
+def _write_table(frame, path: Path) -> None:
+    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
+    frame.to_parquet(tmp, index=False)
+    os.replace(tmp, path)
+
+
+def _frame(rows: list):
+    import pandas as pd
+
+    return pd.DataFrame.from_records(rows)
+
+
+def read_results(out) -> "pandas.DataFrame":
+    """Every row written so far into the sweep folder ``out``: its table, or its parts (one row per point)."""
+    import pandas as pd
+
+    out = Path(out)
+    frames = []
+    if (out / RESULTS).exists():
+        frames.append(pd.read_parquet(out / RESULTS))
+    parts = out / "parts"
+    if parts.is_dir():
+        frames += [pd.read_parquet(p) for p in sorted(parts.glob("part-*.parquet"))]
+    if not frames:
+        return pd.DataFrame()
+    table = pd.concat(frames, ignore_index=True)
+    return table.drop_duplicates("point_id", keep="first").reset_index(drop=True)
+
+
+class _Progress:
+    """A progress line on stderr: points done of the total, the rate and the time left."""
+
+    def __init__(self, total: int, done: int, stream=sys.stderr):
+        self.total, self.done0, self.done = total, done, done
+        self.t0 = time.perf_counter()
+        self.stream = stream
+        self.last = 0.0
+
+    def update(self, n: int) -> None:
+        self.done += n
+        now = time.perf_counter()
+        if now - self.last < 0.5 and self.done < self.total:
+            return
+        self.last = now
+        ran = self.done - self.done0
+        rate = ran / max(now - self.t0, 1e-9)
+        left = (self.total - self.done) / rate if rate > 0 else float("inf")
+        eta = f"{left:.0f} s left" if math.isfinite(left) else "time left unknown"
+        end = "\n" if self.done >= self.total else ""
+        cr = "\r" if self.stream.isatty() else ""
+        self.stream.write(f"{cr}sweep: {self.done}/{self.total} points, {rate:.3g} points/s, {eta}"
+                          f"{end if cr else chr(10)}")
+        self.stream.flush()
+
+
+def _client(scheduler: str | None, workers: int):
+    from distributed import Client, LocalCluster
+
+    if scheduler:
+        return Client(scheduler, timeout="10s"), None
+    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                           silence_logs=logging.ERROR)
+    return Client(cluster), cluster
+
+
+def run_sweep(sweep, out, *, scheduler: str | None = None, workers: int | None = None, progress: bool = True,
+              retries: int = 2, client=None):
+    """Run the sweep (a :class:`~drake_flexloop.sweeps.spec.Sweep` or a sweep file) into the folder ``out``
+    and return its table (pandas DataFrame, one row per point in the sweep's order).
+
+    ``scheduler``: a Dask scheduler's address (``tcp://host:8786``) to run on; None: an embedded
+    LocalCluster of ``workers`` processes (default: one per core). ``client``: an existing
+    ``distributed.Client`` instead of either. Points already in ``out`` are not run again.
+    """
+    if not isinstance(sweep, Sweep):
+        sweep = load_sweep(sweep)
+    out = Path(out)
+    _prepare(sweep, out)
+    done = read_results(out)
+    done_ids = set(done["point_id"]) if len(done) else set()
+    todo = [p for p in sweep.points if point_id(p) not in done_ids]
+    if todo:
+        own = client is None
+        cluster = None
+        if own:
+            workers = workers or os.cpu_count() or 1
+            client, cluster = _client(scheduler, workers)
+        n_workers = workers if cluster is not None else max(1, len(client.scheduler_info().get("workers", {})))
+        bar = _Progress(len(sweep.points), len(sweep.points) - len(todo)) if progress else None
+        try:
+            from distributed import as_completed
+
+            batches = batches_of(sweep, todo, n_workers)
+            futures = [client.submit(_run_batch, sweep.compute, b, retries=retries, pure=False) for b in batches]
+            for fut in as_completed(futures):
+                rows = fut.result()
+                _write_table(_frame(rows), out / "parts" / f"part-{rows[0]['point_id']}.parquet")
+                if bar:
+                    bar.update(len(rows))
+        finally:
+            if own:
+                client.close()
+                if cluster is not None:
+                    cluster.close()
+    table = read_results(out)
+    order = {point_id(p): i for i, p in enumerate(sweep.points)}
+    table = table.assign(_order=table["point_id"].map(order)).sort_values("_order").drop(columns="_order")
+    table = table.reset_index(drop=True)
+    _write_table(table, out / RESULTS)
+    for p in (out / "parts").glob("part-*.parquet"):
+        p.unlink()
+    return table

@@ -1,0 +1,295 @@
+"""Sweep files: what each point of a sweep computes, over which axes, as a grid or as random samples.
+
+A sweep file (YAML, loaded strictly: an unknown key, an empty range, an
+override the computation does not take is an error naming the field)::
+
+    name: smoke
+    compute: passivity        # passivity | simulate | closed_loop
+    fixed:                    # the settings every point shares
+      modes_per_link: 2
+      zeta_s: 0.01
+    axes:                     # what varies
+      mu: {start: 0.5, stop: 1.0, num: 5}   # num values, ends included
+      x: [-0.35, -0.25]                     # a list
+    sampling: grid            # grid: every combination; random: ``samples`` draws
+    samples: 200              # random only: how many points
+    seed: 1                   # random only: the draws' seed
+    batch_size: auto          # points per task (auto: from the point's cost)
+
+With ``sampling: random`` an axis is a distribution: ``{uniform: [low,
+high]}``, ``{normal: [mean, std]}``, ``{choice: [a, b, ...]}`` (or a plain
+list, drawn from with equal weights), or a range (drawn from its values).
+``seed`` fixes the draws, so the same file gives the same points.
+
+The settings each computation takes (:data:`OVERRIDES`; units SI):
+
+* ``passivity``: the passivity index of the truth plant's mu-tip output at
+  a pose (:func:`drake_flexloop.analysis.passivity_maps.map_point`):
+  ``model``, ``modes_per_link``, ``basis``, ``mu``, ``C1``, ``zeta_s`` (the
+  modal damping added), the payload pose ``x``, ``y`` (m), ``phi`` (rad),
+  ``payload_scale`` (eps_P of Lemma 3) and ``EI_scale`` (the links' bending
+  stiffness factor).
+* ``simulate``: one run of a scenario (:func:`~drake_flexloop.experiments.simulation.run_scenario`)
+  with its overrides: ``scenario`` (a name or file), ``plant``,
+  ``sensors``, ``noise``, ``seed`` (the noise seed), ``feedforward``,
+  ``modes_per_link``, ``basis``, ``C1``, ``mu``, ``duration``,
+  ``estimator``, ``model``, and the parameter errors ``payload_scale`` and
+  ``EI_scale``.
+* ``closed_loop``: the linearised closed loop's verdict at mu and the
+  largest stable mu (:func:`~drake_flexloop.analysis.passivity_maps.closed_loop_case`):
+  ``model``, ``modes_per_link``, ``basis``, ``plant``, ``zeta_s``,
+  ``sampled``, ``estimator``, ``mu``, ``C1``, ``x``, ``y``, ``phi``,
+  ``payload_scale``, ``EI_scale``.
+
+A point is the dict of every setting (the fixed ones and one value per
+axis); its ``point_id`` is a hash of that dict, so that a rerun knows the
+points it has done.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import numbers
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import yaml
+
+__all__ = ["SweepFileError", "Sweep", "OVERRIDES", "COMPUTES", "load_sweep", "load_sweep_text", "point_id"]
+
+_POSE = {"x": float, "y": float, "phi": float}
+_RIG = {"model": str, "modes_per_link": int, "basis": str, "payload_scale": float, "EI_scale": float}
+#: The settings each computation takes, with their types.
+OVERRIDES = {
+    "passivity": {**_RIG, **_POSE, "mu": float, "C1": float, "zeta_s": float},
+    "simulate": {"scenario": str, "plant": str, "sensors": str, "noise": bool, "seed": int, "feedforward": str,
+                 "modes_per_link": int, "basis": str, "C1": float, "mu": float, "duration": float,
+                 "estimator": str, "model": str, "payload_scale": float, "EI_scale": float},
+    "closed_loop": {**_RIG, **_POSE, "plant": str, "zeta_s": float, "sampled": bool, "estimator": str, "mu": float,
+                    "C1": float},
+}
+COMPUTES = tuple(OVERRIDES)
+#: Defaults of a point's settings where the file gives none.
+DEFAULTS = {
+    "passivity": {"modes_per_link": 2, "mu": 0.8, "C1": 0.5, "zeta_s": 0.01, "x": -0.3, "y": 0.75, "phi": 0.0},
+    "simulate": {"scenario": "x_translation_c050"},
+    "closed_loop": {"modes_per_link": 2, "plant": "truth", "zeta_s": 0.01, "sampled": False, "estimator": "gauges",
+                    "mu": 0.8, "C1": 0.5},
+}
+_TOP = ("name", "compute", "description", "fixed", "axes", "sampling", "samples", "seed", "batch_size")
+_MAX_POINTS = 10_000_000
+
+
+class SweepFileError(ValueError):
+    """A sweep file that cannot be run: the message names the file, the field, its value and what is valid."""
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A loaded sweep: ``points`` (list of dicts, each every setting of one point) and what made them."""
+
+    name: str
+    compute: str
+    description: str
+    fixed: dict
+    axes: dict
+    sampling: str
+    samples: int | None
+    seed: int | None
+    batch_size: int | None  # None: auto
+    points: tuple
+    source: str
+    text: str
+
+    @property
+    def axis_names(self) -> list[str]:
+        """The names of the varied settings, in the file's order."""
+        return list(self.axes)
+
+
+def point_id(point: dict) -> str:
+    """A stable 16-hex-digit id of a point's settings (sorted JSON, SHA-256)."""
+    text = json.dumps(point, sort_keys=True, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _err(source: str, field: str, message: str) -> SweepFileError:
+    return SweepFileError(f"{source}: {field}: {message}")
+
+
+def _typed(source, field, value, kind):
+    """``value`` as ``kind`` (float, int, str, bool), or SweepFileError naming the field."""
+    if kind is bool:
+        if isinstance(value, bool):
+            return value
+        raise _err(source, field, f"{value!r} is not true or false")
+    if kind is str:
+        if isinstance(value, str) and value:
+            return value
+        raise _err(source, field, f"{value!r} is not a non-empty string")
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise _err(source, field, f"{value!r} is not a number")
+    if kind is int:
+        if float(value) != int(value):
+            raise _err(source, field, f"{value!r} is not an integer")
+        return int(value)
+    value = float(value)
+    if not math.isfinite(value):
+        raise _err(source, field, f"{value!r} is not finite")
+    return value
+
+
+def _range_values(source, field, spec, kind):
+    keys = set(spec)
+    if keys != {"start", "stop", "num"}:
+        raise _err(source, field, f"a range has the keys start, stop, num; got {sorted(keys)}")
+    start = _typed(source, f"{field}.start", spec["start"], float)
+    stop = _typed(source, f"{field}.stop", spec["stop"], float)
+    num = _typed(source, f"{field}.num", spec["num"], int)
+    if num < 1:
+        raise _err(source, f"{field}.num", f"{num} is out of range; valid: an integer >= 1")
+    if kind not in (float, int):
+        raise _err(source, field, "a range needs a number setting")
+    values = np.linspace(start, stop, num) if num > 1 else np.array([start])
+    if kind is int:
+        if not np.allclose(values, np.round(values)):
+            raise _err(source, field, f"the range {start:g} to {stop:g} in {num} is not integers")
+        return [int(round(v)) for v in values]
+    return [float(v) for v in values]
+
+
+def _axis_values(source, field, spec, kind):
+    """The values of a grid axis (a list or a range)."""
+    if isinstance(spec, list):
+        if not spec:
+            raise _err(source, field, "the list is empty; valid: at least one value")
+        return [_typed(source, f"{field}[{i}]", v, kind) for i, v in enumerate(spec)]
+    if isinstance(spec, dict):
+        return _range_values(source, field, spec, kind)
+    return [_typed(source, field, spec, kind)]
+
+
+def _draw(source, field, spec, kind, rng, n):
+    """n draws of a random axis (a distribution, a list or a range)."""
+    if isinstance(spec, dict) and len(spec) == 1 and next(iter(spec)) in ("uniform", "normal", "choice"):
+        (dist, args), = spec.items()
+        if dist == "choice":
+            values = _axis_values(source, f"{field}.choice", args, kind)
+            return [values[i] for i in rng.integers(0, len(values), n)]
+        if kind is not float:
+            raise _err(source, field, f"{dist} draws need a real-valued setting; {field.split('.')[-1]} is "
+                                      f"{kind.__name__}")
+        if not (isinstance(args, list) and len(args) == 2):
+            raise _err(source, f"{field}.{dist}", f"{args!r} is not [a, b]")
+        a = _typed(source, f"{field}.{dist}[0]", args[0], float)
+        b = _typed(source, f"{field}.{dist}[1]", args[1], float)
+        if dist == "uniform":
+            if not a < b:
+                raise _err(source, f"{field}.uniform", f"[{a:g}, {b:g}] is empty; valid: low < high")
+            return [float(v) for v in rng.uniform(a, b, n)]
+        if not b > 0:
+            raise _err(source, f"{field}.normal", f"std = {b:g} is out of range; valid: > 0")
+        return [float(v) for v in rng.normal(a, b, n)]
+    values = _axis_values(source, field, spec, kind)
+    return [values[i] for i in rng.integers(0, len(values), n)]
+
+
+def load_sweep_text(text: str, *, source: str = "<sweep>") -> Sweep:
+    """A :class:`Sweep` from the YAML ``text`` (module docstring); SweepFileError for anything wrong."""
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as err:
+        raise SweepFileError(f"{source}: not valid YAML: {' '.join(str(err).split())}") from None
+    if not isinstance(data, dict):
+        raise SweepFileError(f"{source}: a sweep file is a mapping of {', '.join(_TOP)}")
+    unknown = [k for k in data if k not in _TOP]
+    if unknown:
+        raise _err(source, str(unknown[0]), f"unknown field; valid: {', '.join(_TOP)}")
+    compute = data.get("compute")
+    if compute not in OVERRIDES:
+        raise _err(source, "compute", f"{compute!r} is not one of {', '.join(COMPUTES)}")
+    kinds = OVERRIDES[compute]
+    name = _typed(source, "name", data.get("name", Path(source).stem or "sweep"), str)
+    fixed_in = data.get("fixed") or {}
+    axes_in = data.get("axes") or {}
+    for field, block in (("fixed", fixed_in), ("axes", axes_in)):
+        if not isinstance(block, dict):
+            raise _err(source, field, "not a mapping of settings")
+        for key in block:
+            if key not in kinds:
+                raise _err(source, f"{field}.{key}", f"unknown override for compute: {compute}; valid: "
+                                                     f"{', '.join(kinds)}")
+    both = set(fixed_in) & set(axes_in)
+    if both:
+        key = sorted(both)[0]
+        raise _err(source, f"axes.{key}", "also in fixed; valid: one of the two")
+    if not axes_in:
+        raise _err(source, "axes", "no axis; valid: at least one setting to vary")
+    sampling = data.get("sampling", "grid")
+    if sampling not in ("grid", "random"):
+        raise _err(source, "sampling", f"{sampling!r} is not grid or random")
+    samples = seed = None
+    if sampling == "random":
+        if "samples" not in data:
+            raise _err(source, "samples", "missing; random sampling needs the number of points")
+        samples = _typed(source, "samples", data["samples"], int)
+        if not 1 <= samples <= _MAX_POINTS:
+            raise _err(source, "samples", f"{samples} is out of range; valid: 1 to {_MAX_POINTS}")
+        seed = _typed(source, "seed", data.get("seed", 0), int)
+        if seed < 0:
+            raise _err(source, "seed", f"{seed} is out of range; valid: >= 0")
+    else:
+        for key in ("samples", "seed"):
+            if key in data:
+                raise _err(source, key, "only for sampling: random")
+    batch = data.get("batch_size", "auto")
+    batch_size = None
+    if batch != "auto":
+        batch_size = _typed(source, "batch_size", batch, int)
+        if batch_size < 1:
+            raise _err(source, "batch_size", f"{batch_size} is out of range; valid: auto or an integer >= 1")
+    fixed = dict(DEFAULTS[compute])
+    for key, value in fixed_in.items():
+        fixed[key] = _typed(source, f"fixed.{key}", value, kinds[key])
+    for key in axes_in:
+        fixed.pop(key, None)
+    if sampling == "grid":
+        values = {k: _axis_values(source, f"axes.{k}", v, kinds[k]) for k, v in axes_in.items()}
+        count = math.prod(len(v) for v in values.values())
+        if count > _MAX_POINTS:
+            raise _err(source, "axes", f"{count} points; valid: at most {_MAX_POINTS}")
+        grids = np.meshgrid(*[np.arange(len(v)) for v in values.values()], indexing="ij")
+        index = np.stack([g.ravel() for g in grids], axis=1)
+        names = list(values)
+        points = tuple({**fixed, **{k: values[k][i] for k, i in zip(names, row)}} for row in index)
+    else:
+        rng = np.random.default_rng(seed)
+        draws = {k: _draw(source, f"axes.{k}", v, kinds[k], rng, samples) for k, v in axes_in.items()}
+        points = tuple({**fixed, **{k: draws[k][i] for k in draws}} for i in range(samples))
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise _err(source, "description", "not a string")
+    return Sweep(name=name, compute=compute, description=description, fixed=fixed, axes=dict(axes_in),
+                 sampling=sampling, samples=samples, seed=seed, batch_size=batch_size, points=points,
+                 source=source, text=text)
+
+
+def load_sweep(path) -> Sweep:
+    """:func:`load_sweep_text` of the file ``path`` (a path, or the name of a shipped sweep in ``sweeps/``)."""
+    from drake_flexloop.resources import data_dir
+
+    p = Path(path)
+    if not p.exists() and p.suffix == "" and (data_dir("sweeps") / f"{p.name}.yaml").exists():
+        p = data_dir("sweeps") / f"{p.name}.yaml"
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise SweepFileError(f"{path}: no such sweep file") from None
+    except UnicodeDecodeError:
+        raise SweepFileError(f"{path}: not a text file") from None
+    except OSError as err:
+        raise SweepFileError(f"{path}: cannot be read: {err.strerror}") from None
+    return load_sweep_text(text, source=str(path))
