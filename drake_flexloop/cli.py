@@ -1527,6 +1527,61 @@ def cmd_passivity_maps(args: argparse.Namespace) -> int:
 
 
 # ---------------------------------------------------------------------------
+# sweep
+# ---------------------------------------------------------------------------
+
+
+def _add_sweep_parser(sub) -> None:
+    p = sub.add_parser(
+        "sweep",
+        help="a sweep file's points (simulations, passivity points, closed-loop verdicts) on Dask, into one table",
+        description=(
+            "Runs every point of the sweep file SWEEP (a path, or the name of a shipped sweep: smoke, ...) on Dask "
+            "and writes DIR/results.parquet, one row per point with its settings, its figures, status (ok, failed, "
+            "diverged), error and wall time. Without --scheduler an embedded cluster of --workers processes runs "
+            "it; with it, the cluster of that scheduler. Rerun into the same --out, a sweep skips the points it "
+            "has done; progress on stderr."
+        ),
+    )
+    p.add_argument("sweep", metavar="SWEEP", help="sweep file (YAML), or a shipped sweep's name")
+    p.add_argument("--out", metavar="DIR", type=Path, default=None,
+                   help="output folder, this sweep's alone (default: build/sweeps/<name>)")
+    p.add_argument("--scheduler", metavar="ADDRESS", default=None,
+                   help="a Dask scheduler's address, e.g. tcp://host:8786 (default: an embedded cluster)")
+    p.add_argument("--workers", metavar="K", type=_int_in(1, MAX_WORKERS), default=None,
+                   help="worker processes of the embedded cluster, 1 to %d (default: the number of CPUs)"
+                        % MAX_WORKERS)
+    p.set_defaults(func=cmd_sweep)
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    """``sweep``: every point of the sweep file into ``--out``/results.parquet."""
+    from drake_flexloop.sweeps.runner import RESULTS, SweepOutError, run_sweep
+    from drake_flexloop.sweeps.spec import SweepFileError, load_sweep
+
+    if args.scheduler is not None and args.workers is not None:
+        raise CliError("--workers is for the embedded cluster; with --scheduler the cluster's workers run it")
+    try:
+        sweep = load_sweep(args.sweep)
+    except SweepFileError as err:
+        raise CliError(str(err)) from None
+    out = args.out if args.out is not None else Path("build") / "sweeps" / sweep.name
+    t0 = time.perf_counter()
+    try:
+        table = run_sweep(sweep, out, scheduler=args.scheduler, workers=args.workers)
+    except SweepOutError as err:
+        raise CliError(str(err)) from None
+    except OSError as err:  # a scheduler that does not answer
+        if args.scheduler is not None:
+            raise CliError(f"--scheduler {args.scheduler}: {_one_line(str(err))}") from None
+        raise
+    counts = table["status"].value_counts().to_dict()
+    text = ", ".join(f"{counts.get(k, 0)} {k}" for k in ("ok", "failed", "diverged"))
+    print(f"{sweep.name}: {len(table)} points ({text}) in {time.perf_counter() - t0:.1f} s: {out / RESULTS}")
+    return 0
+
+
+# ---------------------------------------------------------------------------
 # realism
 # ---------------------------------------------------------------------------
 
@@ -1870,6 +1925,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_animate_parser(sub)
     _add_passivity_parser(sub)
     _add_passivity_maps_parser(sub)
+    _add_sweep_parser(sub)
     _add_realism_parser(sub)
     _add_compare_parser(sub)
     _add_compile_parser(sub)

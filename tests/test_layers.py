@@ -8,7 +8,8 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "drake_flexloop"
 
 #: Rank of each layer: a module may import only from layers of lower or equal rank.
-RANK = {"resources": 0, "model": 1, "control": 2, "systems": 3, "experiments": 4, "analysis": 5, "plots": 6, "cli": 7}
+RANK = {"resources": 0, "model": 1, "control": 2, "systems": 3, "experiments": 4, "analysis": 5, "sweeps": 6, "plots": 7,
+        "cli": 8}
 
 
 def _layer(module: str) -> str:
@@ -48,7 +49,8 @@ def test_every_module_is_in_a_layer():
 
 @pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(PACKAGE)))
 def test_imports_point_down(path):
-    """No module imports from a layer above its own (model <- control <- systems <- experiments <- analysis <- plots <- cli)."""
+    """No module imports from a layer above its own (model <- control <- systems <- experiments <- analysis <- sweeps <- plots
+    <- cli)."""
     rel = path.relative_to(PACKAGE)
     own = rel.parts[0].removesuffix(".py")
     if own not in RANK:

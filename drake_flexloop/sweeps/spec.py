@@ -72,6 +72,14 @@ OVERRIDES = {
                     "C1": float},
 }
 COMPUTES = tuple(OVERRIDES)
+#: The valid values of settings that have a range: (low, high, low open, high open) or a tuple of choices.
+RANGES = {
+    "mu": (0.0, 1.0, False, False), "C1": (0.0, 1.0, True, True), "zeta_s": (0.0, 1.0, False, True),
+    "modes_per_link": (0, 200, False, False), "payload_scale": (0.0, math.inf, True, True),
+    "EI_scale": (0.0, math.inf, True, True), "duration": (0.0, math.inf, True, True), "seed": (0, 2**63 - 1, False, False),
+    "plant": ("design", "truth"), "sensors": ("ideal", "sampled"), "feedforward": ("paper", "full"),
+    "estimator": ("gauges", "exact"),
+}
 #: Defaults of a point's settings where the file gives none.
 DEFAULTS = {
     "passivity": {"modes_per_link": 2, "mu": 0.8, "C1": 0.5, "zeta_s": 0.01, "x": -0.3, "y": 0.75, "phi": 0.0},
@@ -139,6 +147,22 @@ def _typed(source, field, value, kind):
     value = float(value)
     if not math.isfinite(value):
         raise _err(source, field, f"{value!r} is not finite")
+    return value
+
+
+def _checked(source, field, value, key):
+    """``value`` of the setting ``key``, or SweepFileError naming the field, the value and the valid range."""
+    valid = RANGES.get(key)
+    if valid is None:
+        return value
+    if isinstance(valid[0], str):
+        if value not in valid:
+            raise _err(source, field, f"{value!r} is not one of {', '.join(valid)}")
+        return value
+    lo, hi, lo_open, hi_open = valid
+    if (value <= lo if lo_open else value < lo) or (value >= hi if hi_open else value > hi):
+        text = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
+        raise _err(source, field, f"{value!r} is out of range; valid: {text}")
     return value
 
 
@@ -253,11 +277,12 @@ def load_sweep_text(text: str, *, source: str = "<sweep>") -> Sweep:
             raise _err(source, "batch_size", f"{batch_size} is out of range; valid: auto or an integer >= 1")
     fixed = dict(DEFAULTS[compute])
     for key, value in fixed_in.items():
-        fixed[key] = _typed(source, f"fixed.{key}", value, kinds[key])
+        fixed[key] = _checked(source, f"fixed.{key}", _typed(source, f"fixed.{key}", value, kinds[key]), key)
     for key in axes_in:
         fixed.pop(key, None)
     if sampling == "grid":
-        values = {k: _axis_values(source, f"axes.{k}", v, kinds[k]) for k, v in axes_in.items()}
+        values = {k: [_checked(source, f"axes.{k}", x, k) for x in _axis_values(source, f"axes.{k}", v, kinds[k])]
+                  for k, v in axes_in.items()}
         count = math.prod(len(v) for v in values.values())
         if count > _MAX_POINTS:
             raise _err(source, "axes", f"{count} points; valid: at most {_MAX_POINTS}")
@@ -267,7 +292,8 @@ def load_sweep_text(text: str, *, source: str = "<sweep>") -> Sweep:
         points = tuple({**fixed, **{k: values[k][i] for k, i in zip(names, row)}} for row in index)
     else:
         rng = np.random.default_rng(seed)
-        draws = {k: _draw(source, f"axes.{k}", v, kinds[k], rng, samples) for k, v in axes_in.items()}
+        draws = {k: [_checked(source, f"axes.{k}", x, k) for x in _draw(source, f"axes.{k}", v, kinds[k], rng, samples)]
+                 for k, v in axes_in.items()}
         points = tuple({**fixed, **{k: draws[k][i] for k in draws}} for i in range(samples))
     description = data.get("description", "")
     if not isinstance(description, str):

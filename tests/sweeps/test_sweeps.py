@@ -1,0 +1,167 @@
+"""Sweeps (drake_flexloop.sweeps): strict sweep files, the Dask runner, its one table, resuming, failed points.
+
+The runs use the shipped smoke sweep (24 passivity points at N = 2) on two
+worker processes: embedded (a LocalCluster of the runner's own) and on a
+scheduler given by its address, with the same table; a sweep killed after
+its first batch and rerun into the same folder holds each point once, the
+first run's rows untouched.
+"""
+
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from drake_flexloop import cli
+from drake_flexloop.sweeps import load_sweep, load_sweep_text, read_results, run_sweep
+from drake_flexloop.sweeps.runner import SweepOutError, batches_of
+from drake_flexloop.sweeps.spec import SweepFileError, point_id
+
+FIGURES = ["nu", "nu_frequency_hz", "asymmetry", "first_frequency_hz"]
+
+
+@pytest.fixture(scope="module")
+def smoke():
+    return load_sweep("smoke")
+
+
+@pytest.fixture(scope="module")
+def embedded(smoke, tmp_path_factory):
+    """The smoke sweep's table from the embedded cluster of two workers."""
+    return run_sweep(smoke, tmp_path_factory.mktemp("embedded") / "smoke", workers=2, progress=False)
+
+
+def test_smoke_sweep_is_a_grid_of_at_least_20_points(smoke):
+    assert smoke.compute == "passivity" and len(smoke.points) >= 20
+    assert len({point_id(p) for p in smoke.points}) == len(smoke.points)
+    mus = sorted({p["mu"] for p in smoke.points})
+    np.testing.assert_allclose(mus, np.linspace(0.5, 1.0, 6))  # the range's num values, ends included
+    assert all(p["modes_per_link"] == 2 for p in smoke.points)
+
+
+def test_embedded_cluster_gives_one_row_per_point_in_order(smoke, embedded):
+    assert len(embedded) == len(smoke.points)
+    assert list(embedded["point_id"]) == [point_id(p) for p in smoke.points]
+    assert (embedded["status"] == "ok").all()
+    np.testing.assert_allclose(embedded["mu"], [p["mu"] for p in smoke.points])
+    # nu < 0 for mu < 1 at zeta_s = 0.01 is not asserted here (that is the passivity tests'); the rows are finite
+    assert np.isfinite(embedded["nu"]).all() and (embedded["wall_time_s"] > 0).all()
+
+
+def test_a_scheduler_by_address_gives_the_same_table(smoke, embedded, tmp_path):
+    """A scheduler and two worker processes started here, reached by the runner through the address alone."""
+    from distributed import LocalCluster
+
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                      scheduler_port=0) as cluster:
+        table = run_sweep(smoke, tmp_path / "smoke", scheduler=cluster.scheduler_address, progress=False)
+    assert list(table["point_id"]) == list(embedded["point_id"])
+    for col in FIGURES:  # the same computation on another process: the same floats
+        np.testing.assert_array_equal(table[col].to_numpy(), embedded[col].to_numpy())
+
+
+def test_a_sweep_killed_after_a_batch_resumes_with_each_point_once(smoke, tmp_path):
+    """The command killed (SIGKILL, its workers too) once it has written a part; the rerun keeps that part's
+    rows as they were (their wall times, which a rerun would change) and runs the rest."""
+    out = tmp_path / "smoke"
+    proc = subprocess.Popen([sys.executable, "-m", "drake_flexloop.cli", "sweep", "smoke", "--out", str(out),
+                             "--workers", "1"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while not list((out / "parts").glob("part-*.parquet")) if (out / "parts").is_dir() else True:
+            assert proc.poll() is None, "the sweep ended before it was killed"
+            assert time.monotonic() < deadline, "no batch written in 240 s"
+            time.sleep(0.2)
+    finally:
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    first = read_results(out)
+    assert 0 < len(first) < len(smoke.points) and not (out / "results.parquet").exists()
+    table = run_sweep(smoke, out, workers=2, progress=False)
+    assert len(table) == len(smoke.points) and table["point_id"].is_unique
+    kept = table.set_index("point_id").loc[first["point_id"], "wall_time_s"]
+    np.testing.assert_array_equal(kept.to_numpy(), first["wall_time_s"].to_numpy())
+    assert not list((out / "parts").glob("part-*.parquet"))  # one table, no parts left beside it
+
+
+def test_a_point_that_raises_is_recorded_and_the_others_finish(tmp_path):
+    sweep = load_sweep_text("""
+compute: passivity
+fixed: {modes_per_link: 2, y: 0.75}
+axes:
+  x: [-0.3, 5.0, -0.2]   # 5 m: beyond the arms' reach
+""", source="reach.yaml")
+    table = run_sweep(sweep, tmp_path / "reach", workers=2, progress=False)
+    assert list(table["status"]) == ["ok", "failed", "ok"]
+    assert "reach" in table["error"][1] and table["error"].isna()[[0, 2]].all()
+    assert np.isfinite(table["nu"][[0, 2]]).all()
+
+
+def test_a_folder_of_another_sweep_is_refused(tmp_path):
+    """A folder holds one sweep's results: another sweep (or a folder of other files) is refused, not mixed in."""
+    one = load_sweep_text("compute: passivity\nfixed: {modes_per_link: 1}\naxes:\n  mu: [0.7]\n", source="one.yaml")
+    two = load_sweep_text("compute: passivity\nfixed: {modes_per_link: 1}\naxes:\n  mu: [0.8]\n", source="two.yaml")
+    out = tmp_path / "sweep"
+    run_sweep(one, out, workers=1, progress=False)
+    with pytest.raises(SweepOutError, match="holds the results of another sweep"):
+        run_sweep(two, out, workers=1, progress=False)
+    assert len(pd.read_parquet(out / "results.parquet")) == 1
+    mine = tmp_path / "mine"
+    mine.mkdir()
+    (mine / "notes.txt").write_text("mine")
+    with pytest.raises(SweepOutError, match="not empty"):
+        run_sweep(two, mine, workers=1, progress=False)
+
+
+def test_batches_cover_every_point_once(smoke):
+    for workers in (1, 2, 7):
+        batches = batches_of(smoke, list(smoke.points), workers)
+        flat = [point_id(p) for b in batches for p in b]
+        assert flat == [point_id(p) for p in smoke.points]
+        assert len(batches) >= min(len(smoke.points), 2 * workers)  # every worker gets work
+
+
+@pytest.mark.parametrize("text, field", [
+    ("compute: passivity\naxes:\n  muu: [0.5]\n", "axes.muu: unknown override"),
+    ("compute: passivity\naxes:\n  mu: []\n", "axes.mu: the list is empty"),
+    ("compute: passivity\naxes:\n  mu: {start: 0.5, stop: 1.0, num: 0}\n", "axes.mu.num: 0 is out of range"),
+    ("compute: passivity\nfixed:\n  plant: truth\naxes:\n  mu: [0.5]\n", "fixed.plant: unknown override"),
+    ("compute: passivity\naxis:\n  mu: [0.5]\n", "axis: unknown field"),
+    ("compute: passivity\naxes:\n  mu: [1.5]\n", "axes.mu: 1.5 is out of range; valid: [0, 1]"),
+    ("compute: simulate\naxes:\n  plant: [truth, rigid]\n", "axes.plant: 'rigid' is not one of design, truth"),
+    ("compute: passivity\nsampling: random\naxes:\n  mu: {uniform: [0.9, 0.5]}\nsamples: 3\n",
+     "axes.mu.uniform: [0.9, 0.5] is empty"),
+    ("compute: stepping\naxes:\n  mu: [0.5]\n", "compute: 'stepping' is not one of"),
+])
+def test_bad_sweep_files_exit_2_naming_the_field(tmp_path, capsys, text, field):
+    path = tmp_path / "bad.yaml"
+    path.write_text(text)
+    with pytest.raises(SweepFileError, match=field.replace("[", r"\[").replace("]", r"\]").replace("(", r"\(")):
+        load_sweep(path)
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and field in err[0] and not (tmp_path / "out").exists()
+
+
+def test_random_samples_are_the_seeds(tmp_path):
+    text = """
+compute: simulate
+sampling: random
+samples: 50
+seed: 7
+axes:
+  payload_scale: {uniform: [0.95, 1.05]}
+  seed: [1, 2, 3]
+"""
+    a, b = load_sweep_text(text), load_sweep_text(text)
+    assert [point_id(p) for p in a.points] == [point_id(p) for p in b.points]
+    scales = np.array([p["payload_scale"] for p in a.points])
+    assert scales.min() >= 0.95 and scales.max() <= 1.05 and scales.std() > 0.01
+    c = load_sweep_text(text.replace("seed: 7", "seed: 8"))
+    assert [p["payload_scale"] for p in c.points] != list(scales)
