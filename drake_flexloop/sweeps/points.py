@@ -10,6 +10,7 @@ rows make one table.
 
 from __future__ import annotations
 
+import functools
 import time
 
 import numpy as np
@@ -39,12 +40,18 @@ def _adjusted(params, point: dict):
     return params
 
 
-def rig_params_of(point: dict):
-    """The rig parameters of a passivity or closed-loop point: its ``model`` file (default the paper's rig)
-    with its parameter errors (:func:`_adjusted`)."""
+@functools.lru_cache(maxsize=64)
+def _params_of(model, payload_scale, EI_scale):
     from drake_flexloop.model.params import load_rig
 
-    return _adjusted(load_rig(point.get("model")), point)
+    return _adjusted(load_rig(model), {"payload_scale": payload_scale, "EI_scale": EI_scale})
+
+
+def rig_params_of(point: dict):
+    """The rig parameters of a passivity or closed-loop point: its ``model`` file (default the paper's rig)
+    with its parameter errors (:func:`_adjusted`). Kept per process (a worker reads a file once, not once per
+    point: 40 ms of a 0.16 s passivity point)."""
+    return _params_of(point.get("model"), point.get("payload_scale", 1.0), point.get("EI_scale", 1.0))
 
 
 def _pose(point: dict):
