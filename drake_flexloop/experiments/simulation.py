@@ -322,11 +322,13 @@ def _compiled_loop(sc: Scenario, rig: Rig, damping):
     g = sc.guard
     tip_bound = g.max_tip_deflection_fraction if g.enabled else math.inf
     if discrete:
-        return CompiledDigitalLoop(plant, estimator, controller, source, sensors,
-                                   substeps=_substeps(sc, plant.time_step), tip_bound=tip_bound)
+        K, every = _substeps(sc, plant.time_step)
+        return CompiledDigitalLoop(plant, estimator, controller, source, sensors, substeps=K, tip_bound=tip_bound,
+                                   check_each_step=every)
     h = _own_step(sc, rig)
-    return compiled_closed_loop(plant, estimator, controller, source, sensors, gauge_filter, step=h,
-                                substeps=1 if h is None else _substeps(sc, h), tip_bound=tip_bound)
+    K, every = (1, True) if h is None else _substeps(sc, h)
+    return compiled_closed_loop(plant, estimator, controller, source, sensors, gauge_filter, step=h, substeps=K,
+                                tip_bound=tip_bound, check_each_step=every)
 
 
 #: The most steps the self-stepping loop takes per discrete update: a diverging run stops at most
@@ -334,25 +336,33 @@ def _compiled_loop(sc: Scenario, rig: Rig, damping):
 MAX_SUBSTEPS = 10
 
 
-def _substeps(sc: Scenario, h: float) -> int:
-    """Steps of h per discrete update of the self-stepping loop (or samples per update of the digital loop on
-    the discrete truth plant): the largest K <= MAX_SUBSTEPS whose grid K h
-    holds every time the run reads the loop's state (the duration, the log period, the sample times) and
-    every multiple of the guard's closure and energy periods it checks at (their counts of steps, rounded up as
-    the guard rounds them), so that K changes none of what a run reads. Each step's state is still checked
-    (the loop's ``state_check`` sums up the K steps)."""
+def _substeps(sc: Scenario, h: float) -> tuple[int, bool]:
+    """(K, every): steps of h per discrete update of the self-stepping loop (or samples per update of the
+    digital loop on the discrete truth plant), and whether the loop's ``state_check`` covers every step.
+
+    K is the largest K <= MAX_SUBSTEPS whose grid K h holds every time the run reads the loop (the
+    duration, the log period, the sample times) and every time the guard checks it, as the guard counts
+    them on the h grid: its state check every ``check_period_s`` (m steps, rounded up), its closure and
+    energy checks. So K changes none of what a run reads. With m = 1 the guard checks every step, and the
+    loop's check sums up all K steps of an update; with m > 1 the guard checks every m-th step, K divides
+    m, and the loop's check is of the update's last step, the one the guard checks at its end.
+    """
     times = (sc.duration, sc.log_period, *(sc.sample_times or ()))
     if not all(_on_grid(t, h) for t in times):
-        return 1
+        return 1, True
     counts = [round(t / h) for t in times]
+    every = True
     if sc.guard.enabled:
+        m = max(1, math.ceil(sc.guard.check_period_s / h - 1e-9))
+        every = m == 1
+        counts += [m] if m > 1 else []  # m = 1: every step checked, whatever K
         counts += [max(1, math.ceil(p / h - 1e-9)) for p in (sc.guard.closure_check_period_s,
                                                            sc.guard.energy_check_period_s)]
     k = 0
     for c in counts:
         k = math.gcd(k, int(c))
     k = max(k, 1)
-    return max(d for d in range(1, MAX_SUBSTEPS + 1) if k % d == 0)
+    return max(d for d in range(1, MAX_SUBSTEPS + 1) if k % d == 0), every
 
 
 def _own_step(sc: Scenario, rig: Rig) -> float | None:
@@ -613,10 +623,12 @@ def run_scenario(sc: Scenario, *, progress=False, built: BuiltScenario | None = 
             if prog is not None:
                 prog.done(ctx.get_time())
             first = str(err).strip().splitlines()[0] if str(err).strip() else type(err).__name__
+            t_fail = getattr(err, "time_s", None)  # a plant that steps several steps per update says which failed
+            t_fail = ctx.get_time() if t_fail is None else t_fail
             raise SimulationFailedError(
-                f"the integration failed at t = {ctx.get_time():.4f} s ({type(err).__name__}: {first}); "
+                f"the integration failed at t = {t_fail:.4f} s ({type(err).__name__}: {first}); "
                 "a diverging run usually ends so",
-                time_s=ctx.get_time(),
+                time_s=t_fail,
             ) from err
         if monitor.tripped is not None:
             if prog is not None:

@@ -516,22 +516,28 @@ def _loop_readings(design, x, n_e, n_p, m_z, P, T, S_at, theta, strain):
 
 @_njit
 def _substeps(design, t, h, K, t0, noise, ka, P, T, I, ctl_at, n_e, n_p, m_z, q_e_start, tips, inv_lengths,
-              bound, xs, s, check):
+              bound, every, xs, s, check):
     """One discrete update of the self-stepping loop: K steps of h from t, in Drake's update buffers.
 
-    ``xs`` = [x_j, x_j+K, t_j+K] (2 nx + 1), ``s`` the sensors' state with the held torque (n_s + 6, empty
-    with ideal sensors), ``check`` = [c_j, c_j+K, t_j+K, tolerance] with c = [x . x, k, f, t_c] (10): each holds the values at
-    the update's time on entry (Drake fills the buffers so) and the new ones on return. Step i at
-    t_i = t + i h: with sampled sensors (from just after t0 on) the sample and the hold (:func:`_sample_update`,
-    noise row i), then Kutta's RK3 (:func:`_design_rk3_packed` or :func:`_truth_rk3_packed`), then the
-    guard's check of the new state (``dynamics_kernel._state_check``). c_j+K is the check of the first new
-    state that is not finite or whose tip fraction exceeds ``bound``, else of the one with the largest tip
-    fraction; t_c its time.
+    ``xs`` = [x_j, x_j+K, t_j+K] (2 nx + 1); ``s`` = [s_j, s_j+K-1] (2 (n_s + 6), empty with ideal sensors):
+    the sensors' state with the held torque after the update's first sample (what a reader sees from t_j
+    on) and after its last (seen from t_j+K - tolerance on, and carried to the next update); ``check`` =
+    [c_j, c_j+K, t_j+K, tolerance] with c = [x . x, k, f, t_c] (10). Each holds the values at the update's
+    time on entry (Drake fills the buffers so) and the new ones on return. Step i at t_i = (t / h + i) h
+    (Drake's grid): with sampled sensors (from just after t0 on) the sample and the hold
+    (:func:`_sample_update`, noise row i), then Kutta's RK3 (:func:`_design_rk3_packed` or
+    :func:`_truth_rk3_packed`), then the guard's check of the new state (:func:`_check_step`): of every
+    step's if ``every``, else of the last (the guard then checks less often than every step, and at the
+    updates' ends). c_j+K is the check of the first new state that is not finite or whose tip fraction
+    exceeds ``bound`` (the steps stop there: the guard ends the run at t_j+K), else of the one with the
+    largest tip fraction; t_c its time.
     """
     nx = (xs.shape[0] - 1) // 2
     tol = 1e-9 * h
     x = np.empty(nx)
-    if t >= xs[2 * nx] - tol:
+    xs_t_next = xs[2 * nx]
+    j = round(t / h)  # the update's step on Drake's grid
+    if t >= xs_t_next - tol:
         for i in range(nx):
             x[i] = xs[nx + i]
     else:
@@ -543,12 +549,12 @@ def _substeps(design, t, h, K, t0, noise, ka, P, T, I, ctl_at, n_e, n_p, m_z, q_
     for i in range(nx):
         xs[i] = x[i]
     sampled = s.shape[0] > 0
-    m = s.shape[0]
+    m = s.shape[0] // 2
     n_s = m - 6
     carry = np.empty(m)
     new = np.empty(m)
     for i in range(m):
-        carry[i] = s[i]
+        carry[i] = s[m + i] if sampled and t >= xs_t_next - tol else s[i]
     tau = np.empty(6 if sampled else 0)
     theta = np.empty(6)
     strain = np.empty(6)
@@ -558,7 +564,7 @@ def _substeps(design, t, h, K, t0, noise, ka, P, T, I, ctl_at, n_e, n_p, m_z, q_
     state = np.zeros(2)  # [locked, largest tip fraction so far] (_check_step)
     state[1] = -1.0
     for k in range(K):
-        tk = t + k * h
+        tk = (j + k) * h if abs(t - j * h) <= tol else t + k * h
         if sampled:
             if tk > t0 + tol:
                 _loop_readings(design, x, n_e, n_p, m_z, P, T, 20 if design else 25, theta, strain)
@@ -566,6 +572,9 @@ def _substeps(design, t, h, K, t0, noise, ka, P, T, I, ctl_at, n_e, n_p, m_z, q_
                                i_rate, i_srate, period, ctl, new)
                 for i in range(m):
                     carry[i] = new[i]
+            if k == 0:
+                for i in range(m):
+                    s[i] = carry[i]
             for i in range(6):
                 tau[i] = carry[n_s + i]
         if design:
@@ -574,12 +583,15 @@ def _substeps(design, t, h, K, t0, noise, ka, P, T, I, ctl_at, n_e, n_p, m_z, q_
             _truth_rk3_packed(tk, h, x, tau, P, T, I, xn)
         for i in range(nx):
             x[i] = xn[i]
-        _check_step(x, tk + h, q_e_start, tips, inv_lengths, bound, check, state)
+        if every or k == K - 1:
+            _check_step(x, tk + h, q_e_start, tips, inv_lengths, bound, check, state)
+            if state[0] != 0.0:
+                break
     for i in range(nx):
         xs[nx + i] = x[i]
     xs[2 * nx] = t + K * h
     for i in range(m):
-        s[i] = carry[i]
+        s[m + i] = carry[i]
     check[8] = t + K * h
     check[9] = tol
 
@@ -603,7 +615,7 @@ def _check_step(x, tk, q_e_start, tips, inv_lengths, bound, check, state):
 
 @_njit
 def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, rtol, atol, max_steps, h_min, kappa, eta_min,
-                      max_age, z_atol, tips, inv_lengths, bound, xs, meta, jac, z, s, check):
+                      max_age, z_atol, tips, inv_lengths, bound, every, xs, meta, jac, z, s, check):
     """One discrete update of :class:`CompiledDigitalLoop`: K samples of H from t, in Drake's update buffers.
 
     Sample k at t_k = t + k H (from just after t0 on): the torque becomes the law on the previous sample
@@ -611,8 +623,9 @@ def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, rtol, atol, max_s
     [t_k, t_k + H] with it held (``implicit_stepper._integrate``, as DiscreteFlexibleLoopPlant's step does
     it), then the guard's check of the new state (:func:`_check_step`). The groups as the plant's: ``xs``
     [x_j, x_j+K], ``meta`` [t_j+K, h, eta, counters, age], ``jac`` [J_q, J_v, W, pivots, h_lu], ``z``
-    [z_j, z_j+K] (empty without the amplifiers), ``s`` the sensors' state with the held torque, ``check``
-    :func:`_substeps`'. Returns (status, t_k): ``implicit_stepper.STATUS_OK`` or the failed sample's
+    [z_j, z_j+K] (empty without the amplifiers), ``s`` the sensors' state with the held torque after the
+    first and the last sample, and ``check``, as :func:`_substeps`' (``every``, ``bound`` and the stop at a
+    state beyond it likewise). Returns (status, t_k): ``implicit_stepper.STATUS_OK`` or the failed sample's
     status and time (the buffers then hold the samples before it).
     """
     n = I[1]
@@ -621,6 +634,7 @@ def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, rtol, atol, max_s
     mz = z.shape[0] // 2
     tol = 1e-9 * H
     due = t >= meta[0] - tol
+    j = round(t / H)  # the update's sample on Drake's grid
     x = np.empty(m)
     zc = np.empty(mz)
     for i in range(m):
@@ -641,8 +655,12 @@ def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, rtol, atol, max_s
     Bf = _a2(P, T, 27)
     ctl = _ctl_params(P, T, ctl_at)
     std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate, period = ka
-    n_s = s.shape[0] - 6
-    new = np.empty(s.shape[0])
+    ms = s.shape[0] // 2
+    n_s = ms - 6
+    carry = np.empty(ms)
+    for i in range(ms):
+        carry[i] = s[ms + i] if due else s[i]
+    new = np.empty(ms)
     theta = np.empty(6)
     strain = np.empty(6)
     Jq = jac[0:nn].reshape((n, n))
@@ -653,7 +671,7 @@ def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, rtol, atol, max_s
     state = np.zeros(2)
     state[1] = -1.0
     for k in range(K):
-        tk = t + k * H
+        tk = (j + k) * H if abs(t - j * H) <= tol else t + k * H
         if tk > t0 + tol:
             for i in range(6):
                 theta[i] = x[i]
@@ -663,14 +681,17 @@ def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, rtol, atol, max_s
             else:
                 for i in range(6):
                     acc = 0.0
-                    for j in range(n - 6):
-                        acc += S[i, j] * x[6 + j]
+                    for c in range(n - 6):
+                        acc += S[i, c] * x[6 + c]
                     strain[i] = acc
-            _sample_update(tk, s, theta, strain, noise[k], std, delta, adc_step, adc_full, rate_a, srate_a,
+            _sample_update(tk, carry, theta, strain, noise[k], std, delta, adc_step, adc_full, rate_a, srate_a,
                            i_rate, i_srate, period, ctl, new)
-            for i in range(s.shape[0]):
-                s[i] = new[i]
-        tau = s[n_s:n_s + 6].copy()
+            for i in range(ms):
+                carry[i] = new[i]
+        if k == 0:
+            for i in range(ms):
+                s[i] = carry[i]
+        tau = carry[n_s:n_s + 6].copy()
         if not np.all(np.isfinite(tau)):
             return -1, tk
         for i in range(n):
@@ -698,11 +719,16 @@ def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, rtol, atol, max_s
         meta[5] += rejects
         meta[6] += fresh
         meta[7] = 0.0 if fresh else age + 1.0
-        _check_step(x, tk + H, 6, tips, inv_lengths, bound, check, state)
+        if every or k == K - 1:
+            _check_step(x, tk + H, 6, tips, inv_lengths, bound, check, state)
+            if state[0] != 0.0:
+                break
     for i in range(m):
         xs[m + i] = x[i]
     for i in range(mz):
         z[mz + i] = zc[i]
+    for i in range(ms):
+        s[ms + i] = carry[i]
     meta[0] = t + K * H
     check[8] = t + K * H
     check[9] = tol
@@ -841,7 +867,7 @@ class _LoopLeaf(LeafSystem):
     """
 
     def __init__(self, plant, estimator, controller, source, sensors=None, gauge_filter=None, step=None,
-                 substeps=1, tip_bound=math.inf):
+                 substeps=1, tip_bound=math.inf, check_each_step=True):
         LeafSystem.__init__(self)
         why = why_not_compiled(plant, estimator, controller, sensors, gauge_filter)
         if why is None and type(plant) is DiscreteFlexibleLoopPlant:
@@ -906,6 +932,7 @@ class _LoopLeaf(LeafSystem):
             self._check_index = self.DeclareDiscreteState(10)
             self._K = int(substeps)
             self._tip_bound = float(tip_bound)
+            self._every = bool(check_each_step)
             self._q_e_start = 12 if self._design else 6
             self._tips = np.ascontiguousarray(np.stack([bas.tip_values() for bas in rig.bases]))
             self._inv_lengths = 1.0 / np.array([bas.length for bas in rig.bases])
@@ -925,7 +952,9 @@ class _LoopLeaf(LeafSystem):
                               calc=lambda context, value: None),
                 prerequisites_of_calc={self.nothing_ticket()},
             )
-            self._s_index = self.DeclareDiscreteState(self._n_s + 6)
+            # [s_j, s_j+K-1]: the sensors' state with the held torque after an update's first sample and after
+            # its last, selected as the state is (_substeps); the same twice when Drake integrates the loop
+            self._s_index = self.DeclareDiscreteState(2 * (self._n_s + 6))
             self._t0_index = self.DeclareDiscreteState(1)  # the start time (sample 0's)
             self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
             if self._h is None:  # stepping itself, the loop samples inside its step
@@ -944,7 +973,7 @@ class _LoopLeaf(LeafSystem):
             self._no_noise = np.zeros((K, N_GAUGES))
         # Writable copies of the context's state for the compiled calls: numba's dispatcher takes the
         # read-only views Drake gives through its slow path, about 10 us per call.
-        n_sd = self._n_s + 6 if self._sampled else 0
+        n_sd = 2 * (self._n_s + 6) if self._sampled else 0
         self._work = self.DeclareCacheEntry(
             "scratch: writable copies of the state", ValueProducer(
                 allocate=lambda: scratch_value(x=nx, s=n_sd), calc=lambda context, value: None),
@@ -998,7 +1027,10 @@ class _LoopLeaf(LeafSystem):
             return self._none
         s = self._work.Eval(context).s
         np.copyto(s, context.get_discrete_state(self._s_index).get_value())
-        return s
+        m = self._n_s + 6
+        if self._h is not None and self._due(context, context.get_discrete_state(self._xs_index).get_value()[-1]):
+            return s[m:]
+        return s[:m]
 
     def _held(self, context):
         return self._s_now(context)[self._n_s:] if self._sampled else self._none
@@ -1016,7 +1048,7 @@ class _LoopLeaf(LeafSystem):
             s, noise, t0 = self._none, self._no_noise, t
         _substeps(self._design, t, self._h, self._K, t0, noise, self._sens_args, *self._packed, self._ints,
                   self._ctl_at, self._rig.n_e, self._n_p, self._m_z, self._q_e_start, self._tips, self._inv_lengths,
-                  self._tip_bound, xs, s, check)
+                  self._tip_bound, self._every, xs, s, check)
 
     def _t0(self, context):
         return context.get_discrete_state(self._t0_index).get_value()[0]
@@ -1075,15 +1107,17 @@ class _LoopLeaf(LeafSystem):
         theta, strain = self._readings(self._x_now(context))
         s = _first_sample(context.get_time(), theta, strain, self._noise(context), self._kernel_args, self._sens,
                           self._ctl, self._n_s)
-        discrete_state.get_mutable_vector(self._s_index).SetFromVector(s)
+        discrete_state.get_mutable_vector(self._s_index).SetFromVector(np.concatenate([s, s]))
         discrete_state.get_mutable_vector(self._t0_index).SetFromVector([float(context.get_time())])
 
     def _update(self, context, discrete_state):
         theta, strain = self._readings(self._x_now(context))
         s = self._s_now(context)
         out = discrete_state.get_mutable_vector(self._s_index).get_mutable_value()
+        m = self._n_s + 6
         _sample_update(float(context.get_time()), s, theta, strain, self._noise(context), *self._kernel_args,
-                       self._ctl, out)
+                       self._ctl, out[:m])
+        out[m:] = out[:m]
 
     # ---------------------------------------------------------------- the start
 
@@ -1126,11 +1160,11 @@ class CompiledClosedLoop(Diagram):
     law_name = "PassivityController"
 
     def __init__(self, plant, estimator, controller, source, sensors=None, gauge_filter=None, step=None,
-                 substeps=1, tip_bound=math.inf):
+                 substeps=1, tip_bound=math.inf, check_each_step=True):
         Diagram.__init__(self)
         b = DiagramBuilder()
         leaf = b.AddNamedSystem("loop", _LoopLeaf(plant, estimator, controller, source, sensors, gauge_filter,
-                                                  step, substeps, tip_bound))
+                                                  step, substeps, tip_bound, check_each_step))
         rig = leaf.rig
         n_e, m_z = rig.n_e, leaf._m_z
         parts = [12, n_e, n_e] if leaf._design else [6, n_e, 6, n_e]
@@ -1203,7 +1237,8 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
     #: The law the loop runs, for the run's summary.
     law_name = "PassivityController"
 
-    def __init__(self, plant, estimator, controller, source, sensors, substeps=1, tip_bound=math.inf):
+    def __init__(self, plant, estimator, controller, source, sensors, substeps=1, tip_bound=math.inf,
+                 check_each_step=True):
         why = why_not_compiled(plant, estimator, controller, sensors)
         if why is not None or type(plant) is not DiscreteFlexibleLoopPlant:
             raise ValueError("these blocks cannot be compiled into one digital loop: "
@@ -1216,6 +1251,7 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
             raise ValueError(f"tip_bound = {tip_bound!r} is out of range; valid: (0, inf]")
         self._K = int(substeps)
         self._tip_bound = float(tip_bound)
+        self._every = bool(check_each_step)
         self._ctl = _control_params(estimator, controller, source)
         self._S = np.ascontiguousarray(sensors._S)
         self._kernel_args = sensors._kernel_args
@@ -1250,7 +1286,8 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
             "strain-noise generator", ValueProducer(allocate=lambda: AbstractValue.Make(_NoiseSource(seed)),
                                                     calc=lambda context, value: None),
             prerequisites_of_calc={self.nothing_ticket()})
-        self._s_index = self.DeclareDiscreteState(self._n_s + 6)
+        # [s_j, s_j+K-1] as CompiledClosedLoop's: after the update's first sample and after its last
+        self._s_index = self.DeclareDiscreteState(2 * (self._n_s + 6))
         self._t0_index = self.DeclareDiscreteState(1)
         self.DeclareInitializationDiscreteUpdateEvent(self._initialize_loop)
         self._signals_cache = self.DeclareCacheEntry(
@@ -1276,7 +1313,7 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         theta, strain = self._readings(context)
         s = _first_sample(context.get_time(), theta, strain, self._noise(context), self._kernel_args, self._sens,
                           self._ctl, self._n_s)
-        discrete_state.get_mutable_vector(self._s_index).SetFromVector(s)
+        discrete_state.get_mutable_vector(self._s_index).SetFromVector(np.concatenate([s, s]))
         discrete_state.get_mutable_vector(self._t0_index).SetFromVector([float(context.get_time())])
 
     @property
@@ -1296,15 +1333,16 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         status, tk = _digital_substeps(
             t, self._h, self._K, t0, self._noises(context, t), self._sens_args, *self._packed, self._ints, 28,
             self._accuracy, self._accuracy, self._max_substeps, 1e-12, _NEWTON_KAPPA, _ETA_MIN, JACOBIAN_MAX_AGE,
-            self._z_tol, self._tips, self._inv_lengths, self._tip_bound, v(self._xs_index).get_mutable_value(),
+            self._z_tol, self._tips, self._inv_lengths, self._tip_bound, self._every,
+            v(self._xs_index).get_mutable_value(),
             v(self._meta_index).get_mutable_value(), v(self._jac_index).get_mutable_value(), z,
             v(self._s_index).get_mutable_value(), v(self._check_index).get_mutable_value())
         if status == -1:
-            raise TruthPlantStepFailed(f"the truth plant's torque input is not finite at t = {tk:.4f} s")
+            raise TruthPlantStepFailed(f"the truth plant's torque input is not finite at t = {tk:.4f} s", time_s=tk)
         if status != STATUS_OK:
             why = _STATUS_TEXT[status].format(max_steps=self._max_substeps)
             raise TruthPlantStepFailed(f"the truth plant's implicit integrator failed on the step from t = {tk:.4f} s: "
-                                       f"{why}")
+                                       f"{why}", time_s=tk)
 
     def set_state(self, root_context, x):
         """Set the state ``x = [q, qdot]`` (2n) at the context's time, and the guard's check of it."""
@@ -1314,15 +1352,23 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         c = np.array([*_state_check(np.asarray(x, dtype=float), 6, self._tips, self._inv_lengths), t])
         ctx.get_mutable_discrete_state(self._check_index).SetFromVector(np.concatenate([c, c, [t, 1e-9 * self._h]]))
 
+    def _s(self, context):
+        """The sensors' state with the held torque at the context's time, a writable copy (selected as
+        :meth:`_x` selects the plant's state)."""
+        both = context.get_discrete_state(self._s_index).get_value()
+        m = self._n_s + 6
+        t_next = context.get_discrete_state(self._meta_index).value()[0]
+        return (both[m:] if context.get_time() >= t_next - 1e-9 * self._h else both[:m]).copy()
+
     def _CalcSignals(self, context, value):
         y = value.get_mutable_value().y
-        s = context.get_discrete_state(self._s_index).get_value().copy()
+        s = self._s(context)
         z = np.zeros(6)
         _signals(float(context.get_time()), z, z, z, z, s, self._sens, self._ctl, False, y)
 
 
 def compiled_closed_loop(plant, estimator, controller, source, sensors=None, gauge_filter=None, step=None,
-                         substeps=1, tip_bound=math.inf):
+                         substeps=1, tip_bound=math.inf, check_each_step=True):
     """A :class:`CompiledClosedLoop` from the blocks it replaces (none of them in a diagram).
 
     ``plant``: a :class:`DesignPlant` or :class:`FlexibleLoopPlant`; ``estimator`` the
@@ -1330,11 +1376,13 @@ def compiled_closed_loop(plant, estimator, controller, source, sensors=None, gau
     ``source`` the :class:`TrajectorySource`; ``sensors`` a :class:`SensorModel` (sampled) or None
     (ideal); ``gauge_filter`` the :class:`GaugeFilter` or None. ``step`` h (s): the loop steps itself
     with Drake's RK3 formulas, ``substeps`` steps per discrete update, its guard check ``state_check``
-    reporting the first state beyond the tip fraction ``tip_bound``; None: a continuous system. Raises
+    reporting the first state beyond the tip fraction ``tip_bound`` among every step's
+    (``check_each_step``) or the update's last; None: a continuous system. Raises
     ValueError (with :func:`why_not_compiled`'s reason) for blocks it cannot take.
     """
     if not isinstance(source, TrajectorySource):
         raise ValueError(f"the reference {type(source).__name__} is not a TrajectorySource")
     if gauge_filter is not None and not isinstance(gauge_filter, GaugeFilter):
         raise ValueError(f"the amplifiers {type(gauge_filter).__name__} are not a GaugeFilter")
-    return CompiledClosedLoop(plant, estimator, controller, source, sensors, gauge_filter, step, substeps, tip_bound)
+    return CompiledClosedLoop(plant, estimator, controller, source, sensors, gauge_filter, step, substeps, tip_bound,
+                              check_each_step)

@@ -185,7 +185,12 @@ FlexibleLoopPlant = FlexibleLoopPlant_[None]
 
 
 class TruthPlantStepFailed(RuntimeError):
-    """The discrete truth plant's implicit integrator could not complete a step (its message says why and when)."""
+    """The discrete truth plant's implicit integrator could not complete a step (its message says why and when;
+    ``time_s`` the step's start, s)."""
+
+    def __init__(self, message: str, *, time_s: float | None = None):
+        super().__init__(message)
+        self.time_s = time_s
 
 
 _STATUS_TEXT = {
@@ -315,6 +320,9 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
             self._lag_index = self.DeclareDiscreteState(12)
         if isinstance(update_steps, bool) or not isinstance(update_steps, (int, np.integer)) or update_steps < 1:
             raise ValueError(f"update_steps = {update_steps!r} is out of range; valid: an integer >= 1")
+        if update_steps != 1 and type(self)._step is DiscreteFlexibleLoopPlant._step:
+            raise ValueError(f"update_steps = {update_steps!r}: this plant's step takes one step per update; valid: 1 "
+                             "(or a subclass whose _step takes several)")
         self.DeclarePeriodicDiscreteUpdateEvent(update_steps * self._h, 0.0, self._step)
         deps = {self.xd_ticket(), self.time_ticket()}
         ne = rig.n_e
@@ -395,7 +403,7 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         tau = self._step_torque(context, discrete_state)
         t = context.get_time()
         if not np.all(np.isfinite(tau)):
-            raise TruthPlantStepFailed(f"the truth plant's torque input is not finite at t = {t:.4f} s: {tau}")
+            raise TruthPlantStepFailed(f"the truth plant's torque input is not finite at t = {t:.4f} s: {tau}", time_s=t)
         kw = dict(rtol=self._accuracy, atol=self._accuracy, eta=float(meta[2]), max_steps=self._max_substeps,
                   jacobian=(Jq, Jv, 0 <= age < JACOBIAN_MAX_AGE, carry))
         if self._tc is not None:
@@ -411,7 +419,7 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         if status != implicit_stepper.STATUS_OK:
             why = _STATUS_TEXT[status].format(max_steps=self._max_substeps)
             raise TruthPlantStepFailed(f"the truth plant's implicit integrator failed on the step from t = {t:.4f} s: "
-                                       f"{why}")
+                                       f"{why}", time_s=t)
         jac[3 * nn:3 * nn + n] = piv
         new_xs = discrete_state.get_mutable_vector(self._xs_index).get_mutable_value()
         new_xs[:m] = x0

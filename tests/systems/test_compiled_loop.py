@@ -214,3 +214,95 @@ def test_joint_friction_keeps_the_separate_blocks():
     lagged = build_rig(dataclasses.replace(rig.params, actuators=acts), modes_per_link=2, basis=sc.basis)
     built = build_scenario(sc, rig=lagged, warm=False, compiled_loop=True)
     assert not built.compiled_loop and built.diagram.HasSubsystemNamed("joint_friction")
+
+
+def _fine_steps(sc, h, log):
+    return dataclasses.replace(sc, log_period=log, sample_times=None,
+                               integrator=dataclasses.replace(sc.integrator, max_step_size=h))
+
+
+def test_steps_finer_than_the_guards_check_period_are_checked_as_the_blocks_check_them():
+    """With h = 0.5 ms the guard checks every other step (check_period_s = 1 ms), and its closure and energy
+    checks at 10 ms and 0.1 s: the loop takes K = 2 steps per update, checks the update's last state, and the
+    summary's maxima are the blocks' (their energy at 0.1 s and 0.2 s, not at 0.1005 s)."""
+    sc = _fine_steps(_line(plant="design", sensors="ideal", duration=0.25), 5e-4, 5e-3)
+    fast = build_scenario(sc, compiled_loop=True)
+    assert fast.plant.substeps == 2 and not fast.plant.loop._every
+    a, b = run_scenario(sc, built=fast), run_scenario(sc, built=build_scenario(sc))
+    _assert_same(a, b)
+    for name in ("max_tip_deflection_m", "max_energy_j", "closure_error_max_m"):
+        assert a.summary[name] == pytest.approx(b.summary[name], rel=1e-9), name
+
+
+def test_a_diverging_run_on_fine_steps_trips_when_the_blocks_do():
+    """The clamped-free truth plant at h = 0.5 ms: the guard checks every other state (1 ms), so the compiled
+    loop takes K = 2 steps per update and checks each update's last state: it trips at the blocks' time with
+    the blocks' value (checking every state, it would trip half a millisecond earlier)."""
+    from drake_flexloop.experiments.guard import SimulationDiverged
+
+    sc = _fine_steps(_line(plant="truth", sensors="ideal", basis="clamped_free"), 5e-4, 5e-3)
+    trips = []
+    for compiled in (True, False):
+        built = build_scenario(sc, compiled_loop=compiled)
+        with pytest.raises(SimulationDiverged) as info:
+            run_scenario(sc, built=built)
+        trips.append(info.value)
+    assert trips[0].time_s == pytest.approx(trips[1].time_s, abs=1e-12)
+    assert trips[0].value == pytest.approx(trips[1].value, rel=1e-9)
+
+
+@pytest.mark.parametrize("plant", ["design", "truth"])  # the self-stepping loop, the digital loop
+def test_a_reader_just_after_an_update_of_several_samples_sees_its_first(plant):
+    """Drake may order a log event a rounding error after the loop's update at the same time (0.3 ms periods
+    do): that reader must see what a one-sample loop shows after its update then, the update's first sample
+    and the state due, not the update's last sample. Both loops are advanced to t = 20 ms (an update of
+    either), their pending update applied with the time kept, and their signals compared."""
+    from pydrake.systems.analysis import Simulator
+
+    sc = _line(plant=plant, sensors="sampled", duration=0.1)
+    seen = []
+    for log in (1e-3, 5e-3):
+        built = build_scenario(dataclasses.replace(sc, log_period=log), compiled_loop=True, warm=False)
+        assert built.plant.substeps == round(log / 1e-3)
+        sim = Simulator(built.diagram)
+        ctx = sim.get_mutable_context()
+        built.plant.set_initial_pose(ctx, np.asarray(sc.line.start, dtype=float))
+        sim.Initialize()
+        sim.AdvanceTo(0.02)
+        update = built.diagram.EvalUniquePeriodicDiscreteUpdate(ctx)  # the update due at 20 ms, not yet applied
+        ctx.SetDiscreteState(update)
+        pc = built.plant.GetMyContextFromRoot(ctx)
+        seen.append({name: built.plant.GetOutputPort(name).Eval(pc).copy()
+                     for name in ("theta", "theta_meas", "rho_est", "rho_mu", "tau_hat", "tau")})
+    for name in seen[0]:
+        np.testing.assert_allclose(seen[1][name], seen[0][name], rtol=1e-12, atol=1e-15, err_msg=name)
+
+
+def test_a_failing_step_inside_an_update_is_reported_at_its_own_time():
+    """The clamped-free truth plant with the 1 ms sensors and the guard off runs until its implicit stepper
+    fails: with 5 samples per update the failure is reported at the failing sample's time, the one-sample
+    loop's, not at the update's start."""
+    from drake_flexloop.experiments.guard import GuardConfig
+    from drake_flexloop.experiments.simulation import SimulationFailedError
+
+    sc = dataclasses.replace(_line(plant="truth", sensors="sampled", basis="clamped_free"),
+                             guard=GuardConfig(enabled=False))
+    times = []
+    for log in (1e-3, 5e-3):
+        run = dataclasses.replace(sc, log_period=log)
+        assert build_scenario(run, compiled_loop=True, warm=False).plant.substeps == round(log / 1e-3)
+        with pytest.raises(SimulationFailedError) as info:
+            run_scenario(run)
+        times.append(info.value.time_s)
+    assert times[1] == pytest.approx(times[0], abs=1e-12)
+    assert round(times[0] / 1e-3) % 5 != 0  # a sample inside an update: the test can tell the two apart
+
+
+def test_the_plant_of_one_step_per_update_refuses_several():
+    """DiscreteFlexibleLoopPlant's own step integrates one step: asked for several per update it refuses
+    (it would integrate h of every K h), and only a subclass that replaces the step may take them."""
+    from drake_flexloop.systems.flexible_loop_plant import DiscreteFlexibleLoopPlant
+
+    rig = build_scenario(_line(duration=0.01), warm=False).rig
+    with pytest.raises(ValueError, match="update_steps = 5"):
+        DiscreteFlexibleLoopPlant(rig, 1e-3, update_steps=5)
