@@ -520,10 +520,55 @@ def _lilly_orin_factors(M, f, J, Jdv, g, gdot, alpha):
 def _lilly_orin_kernel(M, f, J, Jdv, g, gdot, alpha):
     """Lilly-Orin (eqs. 10-12) with Baumgarte rate alpha, compiled: (qddot, lambda).
 
-    The compiled twin of :func:`drake_flexloop.model.dynamics.lilly_orin_multiplier`
-    (:func:`_lilly_orin_factors` without the factors).
+    The compiled twin of :func:`drake_flexloop.model.dynamics.lilly_orin_multiplier`:
+    :func:`_lilly_orin_factors`' arithmetic in the same order, without keeping the factors and without
+    its copies (the per-evaluation path of the truth plant).
     """
-    qdd, lam, _, _, _ = _lilly_orin_factors(M, f, J, Jdv, g, gdot, alpha)
+    n = M.shape[0]
+    L = _cholesky(M)
+    # X (4, n): the rows of M^-1 [f, J^T]^T, each by a forward and a backward sweep
+    X = np.empty((4, n))
+    for i in range(n):
+        X[0, i] = f[i]
+        for r in range(3):
+            X[1 + r, i] = J[r, i]
+    for c in range(4):
+        x = X[c]
+        for i in range(n):
+            acc = x[i]
+            for j in range(i):
+                acc -= L[i, j] * x[j]
+            x[i] = acc / L[i, i]
+        for i in range(n - 1, -1, -1):
+            acc = x[i]
+            for j in range(i + 1, n):
+                acc -= L[j, i] * x[j]
+            x[i] = acc / L[i, i]
+    S = np.zeros((3, 3))
+    for a in range(3):
+        for p in range(n):
+            ja = J[a, p]
+            for b in range(3):
+                S[a, b] += ja * X[1 + b, p]
+    Sinv = _inv3(S)
+    rhodd = np.empty(3)
+    for a in range(3):
+        acc = 0.0
+        for p in range(n):
+            acc += J[a, p] * X[0, p]
+        rhodd[a] = acc + Jdv[a] + 2.0 * alpha * gdot[a] + alpha * alpha * g[a]
+    lam = np.empty(3)
+    for a in range(3):
+        acc = 0.0
+        for b in range(3):
+            acc += Sinv[a, b] * rhodd[b]
+        lam[a] = -acc
+    qdd = np.empty(n)
+    for i in range(n):
+        acc = 0.0
+        for b in range(3):
+            acc += X[1 + b, i] * lam[b]
+        qdd[i] = X[0, i] + acc
     return qdd, lam
 
 

@@ -983,13 +983,12 @@ class _LoopLeaf(LeafSystem):
             "the loop's outputs (OUTPUTS)", ValueProducer(allocate=lambda: scratch_value(y=_N_OUT),
                                                           calc=self._CalcOutputs),
             prerequisites_of_calc=deps)
-        at = {self._outputs.ticket()}
-        for name, (i, j) in OUTPUTS.items():
-            if name == "energy" and not self._design:  # the truth plant's energy is costly: only when asked
-                self.DeclareVectorOutputPort(name, 1, self._CalcTruthEnergy, prerequisites_of_calc=deps)
-                continue
-            self.DeclareVectorOutputPort(name, j - i, lambda c, o, i=i, j=j: o.SetFromVector(
-                self._outputs.Eval(c).y[i:j]), prerequisites_of_calc=at)
+        # all of OUTPUTS on one port, which CompiledClosedLoop's Demultiplexer cuts (C++): one Python call per
+        # read time for all the loggers
+        self.DeclareVectorOutputPort("signals", _N_OUT, lambda c, o: o.SetFromVector(self._outputs.Eval(c).y),
+                                     prerequisites_of_calc={self._outputs.ticket()})
+        if not self._design:  # the truth plant's energy is costly: only when asked
+            self.DeclareVectorOutputPort("energy", 1, self._CalcTruthEnergy, prerequisites_of_calc=deps)
         if self._h is None:
             self.DeclareStateOutputPort("x", ContinuousStateIndex(0))
         else:
@@ -1177,8 +1176,14 @@ class CompiledClosedLoop(Diagram):
         for k in range(len(parts)):
             b.Connect(split.get_output_port(k), join.get_input_port(k))
         b.ExportOutput(join.get_output_port(), "state")
-        for name in OUTPUTS:
-            b.ExportOutput(leaf.GetOutputPort(name), name)
+        names = list(OUTPUTS)
+        cut = b.AddNamedSystem("signals", Demultiplexer([j - i for i, j in OUTPUTS.values()]))
+        b.Connect(leaf.GetOutputPort("signals"), cut.get_input_port())
+        for k, name in enumerate(names):
+            if name == "energy" and not leaf._design:
+                b.ExportOutput(leaf.GetOutputPort("energy"), name)
+            else:
+                b.ExportOutput(cut.get_output_port(k), name)
         if leaf._h is not None:
             b.ExportOutput(leaf.GetOutputPort("state_check"), "state_check")
         b.BuildInto(self)
