@@ -57,7 +57,7 @@ def test_a_scheduler_by_address_gives_the_same_table(smoke, embedded, tmp_path):
     """A scheduler and two worker processes started here, reached by the runner through the address alone."""
     from distributed import LocalCluster
 
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0",
                       scheduler_port=0) as cluster:
         table = run_sweep(smoke, tmp_path / "smoke", scheduler=cluster.scheduler_address, progress=False)
     assert list(table["point_id"]) == list(embedded["point_id"])

@@ -278,24 +278,28 @@ def test_a_reader_just_after_an_update_of_several_samples_sees_its_first(plant):
         np.testing.assert_allclose(seen[1][name], seen[0][name], rtol=1e-12, atol=1e-15, err_msg=name)
 
 
-def test_a_failing_step_inside_an_update_is_reported_at_its_own_time():
-    """The clamped-free truth plant with the 1 ms sensors and the guard off runs until its implicit stepper
-    fails: with 5 samples per update the failure is reported at the failing sample's time, the one-sample
-    loop's, not at the update's start."""
-    from drake_flexloop.experiments.guard import GuardConfig
+def test_a_failing_step_inside_an_update_is_reported_at_its_own_time(monkeypatch):
+    """A stepper failure at the fourth sample of an update (injected into the digital loop's compiled step:
+    a diverging run's failure time depends on round-off) is reported at that sample's time, 13 ms, not at
+    the update's start."""
     from drake_flexloop.experiments.simulation import SimulationFailedError
+    from drake_flexloop.model.implicit_stepper import STATUS_STEP_TOO_SMALL
+    from drake_flexloop.systems import compiled_loop
 
-    sc = dataclasses.replace(_line(plant="truth", sensors="sampled", basis="clamped_free"),
-                             guard=GuardConfig(enabled=False))
-    times = []
-    for log in (1e-3, 5e-3):
-        run = dataclasses.replace(sc, log_period=log)
-        assert build_scenario(run, compiled_loop=True, warm=False).plant.substeps == round(log / 1e-3)
-        with pytest.raises(SimulationFailedError) as info:
-            run_scenario(run)
-        times.append(info.value.time_s)
-    assert times[1] == pytest.approx(times[0], abs=1e-12)
-    assert round(times[0] / 1e-3) % 5 != 0  # a sample inside an update: the test can tell the two apart
+    real = compiled_loop._digital_substeps
+
+    def failing(t, H, *rest):
+        if t >= 0.01 - 1e-9:
+            return STATUS_STEP_TOO_SMALL, t + 3 * H
+        return real(t, H, *rest)
+
+    monkeypatch.setattr(compiled_loop, "_digital_substeps", failing)
+    sc = _line(plant="truth", sensors="sampled", duration=0.05)
+    built = build_scenario(sc, compiled_loop=True, warm=False)
+    assert built.plant.substeps == 5
+    with pytest.raises(SimulationFailedError, match="t = 0.0130 s") as info:
+        run_scenario(sc, built=built)
+    assert info.value.time_s == pytest.approx(0.013, abs=1e-12)
 
 
 def test_the_plant_of_one_step_per_update_refuses_several():
