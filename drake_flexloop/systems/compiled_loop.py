@@ -515,6 +515,34 @@ def _loop_readings(design, x, n_e, n_p, m_z, P, T, S_at, theta, strain):
 
 
 @_njit
+def _grid_time(t, k, h, tol):
+    """The time of step k of an update at t: (t / h + k) h on Drake's grid when t is on it, else t + k h."""
+    j = round(t / h)
+    return (j + k) * h if abs(t - j * h) <= tol else t + k * h
+
+
+@_njit
+def _roll_check(t, check):
+    """At an update's time the check due then (c_j+K of the last update) becomes c_j (``check`` of
+    :func:`_substeps`)."""
+    if t >= check[8] - check[9]:
+        for i in range(4):
+            check[i] = check[4 + i]
+
+
+@_njit
+def _sample_step(tk, t0, tol, carry, new, theta, strain, w, ka, ctl):
+    """The sensors' sample at tk into ``carry`` (the held torque becomes the law on the previous sample,
+    :func:`_sample_update`), except at t0, whose sample the initialization took."""
+    if tk > t0 + tol:
+        std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate, period = ka
+        _sample_update(tk, carry, theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate,
+                       i_srate, period, ctl, new)
+        for i in range(carry.shape[0]):
+            carry[i] = new[i]
+
+
+@_njit
 def _substeps(design, t, h, K, t0, noise, ka, P, T, I, ctl_at, n_e, n_p, m_z, q_e_start, tips, inv_lengths,
               bound, every, xs, s, check):
     """One discrete update of the self-stepping loop: K steps of h from t, in Drake's update buffers.
@@ -536,16 +564,13 @@ def _substeps(design, t, h, K, t0, noise, ka, P, T, I, ctl_at, n_e, n_p, m_z, q_
     tol = 1e-9 * h
     x = np.empty(nx)
     xs_t_next = xs[2 * nx]
-    j = round(t / h)  # the update's step on Drake's grid
     if t >= xs_t_next - tol:
         for i in range(nx):
             x[i] = xs[nx + i]
     else:
         for i in range(nx):
             x[i] = xs[i]
-    if t >= check[8] - check[9]:
-        for i in range(4):
-            check[i] = check[4 + i]
+    _roll_check(t, check)
     for i in range(nx):
         xs[i] = x[i]
     sampled = s.shape[0] > 0
@@ -559,19 +584,14 @@ def _substeps(design, t, h, K, t0, noise, ka, P, T, I, ctl_at, n_e, n_p, m_z, q_
     theta = np.empty(6)
     strain = np.empty(6)
     xn = np.empty(nx)
-    std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate, period = ka
     ctl = _ctl_params(P, T, ctl_at)
     state = np.zeros(2)  # [locked, largest tip fraction so far] (_check_step)
     state[1] = -1.0
     for k in range(K):
-        tk = (j + k) * h if abs(t - j * h) <= tol else t + k * h
+        tk = _grid_time(t, k, h, tol)
         if sampled:
-            if tk > t0 + tol:
-                _loop_readings(design, x, n_e, n_p, m_z, P, T, 20 if design else 25, theta, strain)
-                _sample_update(tk, carry, theta, strain, noise[k], std, delta, adc_step, adc_full, rate_a, srate_a,
-                               i_rate, i_srate, period, ctl, new)
-                for i in range(m):
-                    carry[i] = new[i]
+            _loop_readings(design, x, n_e, n_p, m_z, P, T, 20 if design else 25, theta, strain)
+            _sample_step(tk, t0, tol, carry, new, theta, strain, noise[k], ka, ctl)
             if k == 0:
                 for i in range(m):
                     s[i] = carry[i]
@@ -634,27 +654,22 @@ def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, rtol, atol, max_s
     mz = z.shape[0] // 2
     tol = 1e-9 * H
     due = t >= meta[0] - tol
-    j = round(t / H)  # the update's sample on Drake's grid
     x = np.empty(m)
     zc = np.empty(mz)
     for i in range(m):
         x[i] = xs[m + i] if due else xs[i]
     for i in range(mz):
         zc[i] = z[mz + i] if due else z[i]
-    if t >= check[8] - check[9]:
-        for i in range(4):
-            check[i] = check[4 + i]
+    _roll_check(t, check)
     for i in range(m):
         xs[i] = x[i]
     for i in range(mz):
         z[i] = zc[i]
     targs = _truth_args(P, T, I)
     alpha = _f(P, T, 24)
-    S = _a2(P, T, 25)
     Af = _a2(P, T, 26)
     Bf = _a2(P, T, 27)
     ctl = _ctl_params(P, T, ctl_at)
-    std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate, period = ka
     ms = s.shape[0] // 2
     n_s = ms - 6
     carry = np.empty(ms)
@@ -671,23 +686,12 @@ def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, rtol, atol, max_s
     state = np.zeros(2)
     state[1] = -1.0
     for k in range(K):
-        tk = (j + k) * H if abs(t - j * H) <= tol else t + k * H
-        if tk > t0 + tol:
-            for i in range(6):
-                theta[i] = x[i]
-            if mz > 0:
-                for i in range(6):
-                    strain[i] = zc[i]
-            else:
-                for i in range(6):
-                    acc = 0.0
-                    for c in range(n - 6):
-                        acc += S[i, c] * x[6 + c]
-                    strain[i] = acc
-            _sample_update(tk, carry, theta, strain, noise[k], std, delta, adc_step, adc_full, rate_a, srate_a,
-                           i_rate, i_srate, period, ctl, new)
-            for i in range(ms):
-                carry[i] = new[i]
+        tk = _grid_time(t, k, H, tol)
+        # the readings as the self-stepping truth loop's (_loop_readings), the amplifiers' output from z
+        _loop_readings(False, x, n - 6, 0, 0, P, T, 25, theta, strain)
+        for i in range(min(mz, 6)):
+            strain[i] = zc[i]
+        _sample_step(tk, t0, tol, carry, new, theta, strain, noise[k], ka, ctl)
         if k == 0:
             for i in range(ms):
                 s[i] = carry[i]
