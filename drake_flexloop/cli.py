@@ -1470,10 +1470,11 @@ def _passivity_table(r: dict[str, Any]) -> str:
 # passivity-maps
 # ---------------------------------------------------------------------------
 
-#: The studies of ``passivity-maps --only``, in run order: the names of
-#: :data:`drake_flexloop.analysis.passivity_maps.STUDIES` (repeated here so that
-#: building the parser does not import that module and its Drake diagrams).
-PASSIVITY_MAP_STUDIES = ("mu", "payload", "workspace", "C1", "closed_loop")
+#: The studies of ``passivity-maps --only``, in run order, and the shipped sweep (``sweeps/<name>.yaml``) each
+#: runs.
+PASSIVITY_MAP_SWEEPS = {"mu": "passivity_mu", "payload": "passivity_payload", "workspace": "passivity_workspace",
+                        "C1": "passivity_C1", "closed_loop": "closed_loop_study"}
+PASSIVITY_MAP_STUDIES = tuple(PASSIVITY_MAP_SWEEPS)
 
 
 def _add_passivity_maps_parser(sub) -> None:
@@ -1481,17 +1482,18 @@ def _add_passivity_maps_parser(sub) -> None:
         "passivity-maps",
         help="the truth plant's passivity index across mu, payload, workspace and C1, and the closed-loop study",
         description=(
-            "Regenerates the passivity maps of the truth plant (nu against mu, payload scale, workspace and C1, "
-            "with the undamped residue asymmetry) as JSON and PNG files, and the closed-loop study of eq. (54) "
-            "as JSON, into --out; progress on stderr. The full set takes about 15 min on 2 CPUs."
+            "Runs the shipped sweeps of the passivity maps of the truth plant (nu against mu, payload scale, "
+            "workspace and C1, with the undamped residue asymmetry) and of the closed-loop study of eq. (54), each "
+            "into --out/<sweep>/ (results.parquet and its figure), as 'drake-flexloop sweep' does. A study whose "
+            "folder holds part of its points resumes. The full set takes about 15 min on 2 CPUs."
         ),
     )
     p.add_argument("--model", metavar="PATH", type=Path, default=None,
                    help="rig parameter file (default: models/testbed.yaml of the package)")
     p.add_argument("--out", metavar="DIR", type=Path, default=Path("docs/passivity"),
-                   help="output folder; only each study's files are replaced, when the study ends (default: docs/passivity)")
-    p.add_argument("--modes-per-link", metavar="N", type=_MODES_PER_LINK, default=10,
-                   help="assumed modes per link, 1 to %d (default: 10)" % MAX_MODES_PER_LINK)
+                   help="output folder; each study writes its own sub-folder (default: docs/passivity)")
+    p.add_argument("--modes-per-link", metavar="N", type=_MODES_PER_LINK, default=None,
+                   help="assumed modes per link, 1 to %d (default: the sweep files', 10)" % MAX_MODES_PER_LINK)
     p.add_argument("--workers", metavar="K", type=_int_in(1, MAX_WORKERS), default=max(1, os.cpu_count() or 1),
                    help="worker processes, 1 to %d (default: the number of CPUs)" % MAX_WORKERS)
     p.add_argument("--only", metavar="NAME", nargs="+", choices=PASSIVITY_MAP_STUDIES,
@@ -1501,29 +1503,47 @@ def _add_passivity_maps_parser(sub) -> None:
 
 
 def cmd_passivity_maps(args: argparse.Namespace) -> int:
-    """``passivity-maps``: each study of ``--only`` as ``<name>.json`` (a map also ``<name>.png``) in ``--out``."""
-    from drake_flexloop.analysis.passivity_maps import MAP_FILES, run_map
-    from drake_flexloop.plots import save
-    from drake_flexloop.plots.passivity_figures import MAP_FIGURES, PASSIVITY_DPI
+    """``passivity-maps``: the sweep of each study of ``--only`` into ``--out``/<sweep>/ with its figure."""
+    from drake_flexloop.sweeps.spec import SweepFileError, load_sweep, with_fixed
 
-    params, model = _load_params(args)
-    _check_basis(params.flexibility.basis, f"{model}: flexibility.basis")
     check_out_folder(args.out, "passivity-maps")
+    model = None
+    if args.model is not None:
+        params, model = _load_params(args)
+        _check_basis(params.flexibility.basis, f"{model}: flexibility.basis")
+        model = str(Path(model).resolve())
     for key in args.only:
-        progress = _StderrProgress(key, unit="points", elapsed=True)
         try:
-            data = run_map(key, params, modes_per_link=args.modes_per_link, workers=args.workers, progress=progress)
-        except ValueError as err:  # an ill-conditioned basis, an unreachable pose of the model file
-            raise CliError(f"{key}: {err}") from None
-        with _writing(args.out), FileBatch(args.out) as batch:
-            names = [f"{MAP_FILES[key]}.json"]
-            batch.path(names[0]).write_text(json.dumps(data, indent=1), encoding="utf-8")
-            if key in MAP_FIGURES:
-                names.append(f"{MAP_FILES[key]}.png")
-                save(MAP_FIGURES[key](data), batch.path(names[1]), dpi=PASSIVITY_DPI)
-            batch.commit()
-        print(f"{key}: {', '.join(str(batch.final(n)) for n in names)} ({data['wall_time_s']:.1f} s)")
+            sweep = with_fixed(load_sweep(PASSIVITY_MAP_SWEEPS[key]), modes_per_link=args.modes_per_link, model=model)
+        except SweepFileError as err:
+            raise CliError(str(err)) from None
+        _run_sweep_cli(sweep, args.out / sweep.name, scheduler=None, workers=args.workers, label=key)
     return 0
+
+
+def _run_sweep_cli(sweep, out: Path, *, scheduler, workers, label: str) -> None:
+    """Run ``sweep`` into ``out`` (:func:`drake_flexloop.sweeps.runner.run_sweep`), draw its figure from the
+    table, print one line; CliError for a folder of another sweep or a scheduler that does not answer."""
+    from drake_flexloop.plots import save
+    from drake_flexloop.plots.sweep_figures import SWEEP_DPI, SWEEP_FIGURES
+    from drake_flexloop.sweeps.runner import RESULTS, SweepOutError, run_sweep
+
+    t0 = time.perf_counter()
+    try:
+        table = run_sweep(sweep, out, scheduler=scheduler, workers=workers)
+    except SweepOutError as err:
+        raise CliError(str(err)) from None
+    except OSError as err:  # a scheduler that does not answer
+        if scheduler is not None:
+            raise CliError(f"--scheduler {scheduler}: {_one_line(str(err))}") from None
+        raise
+    written = [out / RESULTS]
+    if sweep.figure is not None:
+        written.append(save(SWEEP_FIGURES[sweep.figure](table), out / f"{sweep.figure}.png", dpi=SWEEP_DPI))
+    counts = table["status"].value_counts().to_dict()
+    text = ", ".join(f"{counts.get(k, 0)} {k}" for k in ("ok", "failed", "diverged"))
+    print(f"{label}: {len(table)} points ({text}) in {time.perf_counter() - t0:.1f} s: "
+          f"{', '.join(str(p) for p in written)}")
 
 
 # ---------------------------------------------------------------------------
@@ -1556,7 +1576,6 @@ def _add_sweep_parser(sub) -> None:
 
 def cmd_sweep(args: argparse.Namespace) -> int:
     """``sweep``: every point of the sweep file into ``--out``/results.parquet."""
-    from drake_flexloop.sweeps.runner import RESULTS, SweepOutError, run_sweep
     from drake_flexloop.sweeps.spec import SweepFileError, load_sweep
 
     if args.scheduler is not None and args.workers is not None:
@@ -1566,18 +1585,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except SweepFileError as err:
         raise CliError(str(err)) from None
     out = args.out if args.out is not None else Path("build") / "sweeps" / sweep.name
-    t0 = time.perf_counter()
-    try:
-        table = run_sweep(sweep, out, scheduler=args.scheduler, workers=args.workers)
-    except SweepOutError as err:
-        raise CliError(str(err)) from None
-    except OSError as err:  # a scheduler that does not answer
-        if args.scheduler is not None:
-            raise CliError(f"--scheduler {args.scheduler}: {_one_line(str(err))}") from None
-        raise
-    counts = table["status"].value_counts().to_dict()
-    text = ", ".join(f"{counts.get(k, 0)} {k}" for k in ("ok", "failed", "diverged"))
-    print(f"{sweep.name}: {len(table)} points ({text}) in {time.perf_counter() - t0:.1f} s: {out / RESULTS}")
+    _run_sweep_cli(sweep, out, scheduler=args.scheduler, workers=args.workers, label=sweep.name)
     return 0
 
 

@@ -8,7 +8,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "drake_flexloop"
 
 #: Rank of each layer: a module may import only from layers of lower or equal rank.
-RANK = {"resources": 0, "model": 1, "control": 2, "systems": 3, "experiments": 4, "analysis": 5, "sweeps": 6, "plots": 7,
+RANK = {"resources": 0, "parallel": 0, "model": 1, "control": 2, "systems": 3, "experiments": 4, "analysis": 5, "sweeps": 6, "plots": 7,
         "cli": 8}
 
 

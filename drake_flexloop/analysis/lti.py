@@ -33,6 +33,7 @@ and frequency responses come per block, and :func:`add_modal_damping` adds
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -238,12 +239,42 @@ class ModalRealization:
         """Eigenvalues of all blocks, 1/s."""
         return np.concatenate([b.poles for b in self.blocks]) if self.blocks else np.zeros(0, dtype=complex)
 
+    @functools.cached_property
+    def _stacks(self):
+        """The blocks grouped by size for :meth:`evaluate`: per size k, (their indices, then for k = 2 the
+        coefficients (P, Q, tr A_k, det A_k) of ``C_k (sI - A_k)^-1 B_k = (s P + Q) / (s^2 - tr A_k s + det A_k)``
+        with ``P = C_k B_k``, ``Q = C_k (A_k - tr A_k I) B_k`` (``adj(sI - A_k) = sI + A_k - tr A_k I``), else the
+        stacked A's, B's and C's)."""
+        out = []
+        for k in sorted({b.dim for b in self.blocks if b.dim}):
+            idx = [i for i, b in enumerate(self.blocks) if b.dim == k]
+            A = np.stack([self.blocks[i].A for i in idx])
+            B = np.stack([self.blocks[i].B for i in idx])
+            C = np.stack([self.blocks[i].C for i in idx])
+            if k == 2:
+                tr = A[:, 0, 0] + A[:, 1, 1]
+                det = A[:, 0, 0] * A[:, 1, 1] - A[:, 0, 1] * A[:, 1, 0]
+                Q = C @ (A - tr[:, None, None] * np.eye(2)) @ B
+                out.append((idx, 2, (C @ B, Q, tr, det)))
+            else:
+                out.append((idx, k, (A, B.astype(complex), C)))
+        return out
+
     def evaluate(self, s) -> np.ndarray:
-        """G(s) at complex s, (len(s), p, m), summed block by block."""
+        """G(s) at complex s, (len(s), p, m): D plus each block's ``C_k (sI - A_k)^-1 B_k``
+        (:meth:`ModeBlock.evaluate`), a pair block by its closed form, the others of one size solved together."""
         s = np.atleast_1d(np.asarray(s, dtype=complex))
         out = np.broadcast_to(self.D.astype(complex), (len(s),) + self.D.shape).copy()
-        for b in self.blocks:
-            out += b.evaluate(s)
+        for idx, k, data in self._stacks:
+            if k == 2:
+                P, Q, tr, det = data
+                inv_den = 1.0 / ((s[:, None] - tr) * s[:, None] + det)  # (len(s), nb)
+                out += np.einsum("sk,kpm->spm", s[:, None] * inv_den, P) + np.einsum("sk,kpm->spm", inv_den, Q)
+            else:
+                A, B, C = data
+                M = s[:, None, None, None] * np.eye(k) - A[None]
+                X = np.linalg.solve(M, np.broadcast_to(B, (len(s),) + B.shape))
+                out += (C[None] @ X).sum(axis=1)
         return out
 
 

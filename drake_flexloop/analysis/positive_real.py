@@ -56,6 +56,8 @@ of 1e-8; a returned P is accepted if the LMI's largest eigenvalue is below
 
 from __future__ import annotations
 
+import functools
+
 import time
 from dataclasses import dataclass, field
 
@@ -169,6 +171,7 @@ def _sub(real: ModalRealization, blocks, D=None) -> ModalRealization:
     return ModalRealization(tuple(blocks), real.D if D is None else D)
 
 
+@functools.lru_cache(maxsize=4096)  # blocks are immutable and hash by identity; a test asks for each a few times
 def _block_gain(b: ModeBlock) -> float:
     """Size of a block's transfer function numerator: max(||residue||, ||C_k|| ||B_k||).
 
@@ -209,13 +212,17 @@ def rounding_scale(real: ModalRealization, w) -> np.ndarray:
     return np.linalg.norm(real.D, 2) + rmax * acc
 
 
-def _hermitian_min(real: ModalRealization, w, shift: float = 0.0):
-    """lambda_min(G(jw) + G^H(jw)) - 2 shift, its eigenvector and ||G(jw)||, for an array w."""
+def _hermitian_min(real: ModalRealization, w, shift: float = 0.0, norms: bool = True, vectors: bool = True):
+    """lambda_min(G(jw) + G^H(jw)) - 2 shift, its eigenvector (None with ``vectors=False``) and ||G(jw)|| (None
+    with ``norms=False``), for an array w."""
     G = real.evaluate(1j * np.asarray(w, dtype=float))
     H = G + np.conj(np.swapaxes(G, 1, 2))
-    lam, vec = np.linalg.eigh(H)
-    norms = np.linalg.norm(G, ord=2, axis=(1, 2))
-    return lam[:, 0] - 2.0 * shift, vec[:, :, 0], norms
+    if vectors:
+        lam, vec = np.linalg.eigh(H)
+        vec = vec[:, :, 0]
+    else:
+        lam, vec = np.linalg.eigvalsh(H), None
+    return lam[:, 0] - 2.0 * shift, vec, np.linalg.norm(G, ord=2, axis=(1, 2)) if norms else None
 
 
 def default_grid(real: ModalRealization, points_per_decade: int = 200, local_points: int = 24) -> np.ndarray:
@@ -267,8 +274,10 @@ def default_grid(real: ModalRealization, points_per_decade: int = 200, local_poi
     return g
 
 
-def _grid_values(real: ModalRealization, w, max_extra_decades: int = 8, points_per_decade: int = 100):
-    """lambda_min(G + G^H) on ``w``, the grid extended a decade at a time below its first point while the
+def _grid_values(real: ModalRealization, w, max_extra_decades: int = 8, points_per_decade: int = 100,
+                 norms: bool = True):
+    """lambda_min(G + G^H) on ``w`` (with its eigenvectors and ||G||, or with ``norms=False`` without), the grid
+    extended a decade at a time below its first point while the
     minimum sits there.
 
     Below the first mode the Hermitian part of a nearly nodal G dips like
@@ -277,14 +286,15 @@ def _grid_values(real: ModalRealization, w, max_extra_decades: int = 8, points_p
     any fixed grid.
     """
     w = np.asarray(w, dtype=float)
-    vals, vec, norms = _hermitian_min(real, w)
+    want = norms  # the norms and the eigenvectors, or neither (the index needs only the values)
+    vals, vec, norms = _hermitian_min(real, w, norms=want, vectors=want)
     for _ in range(max_extra_decades):
         if int(np.argmin(vals)) != 0:
             break
         lo = np.logspace(np.log10(w[0]) - 1, np.log10(w[0]), points_per_decade + 1)[:-1]
-        v2, e2, n2 = _hermitian_min(real, lo)
-        w, vals, vec, norms = (np.concatenate([lo, w]), np.concatenate([v2, vals]),
-                               np.concatenate([e2, vec]), np.concatenate([n2, norms]))
+        v2, e2, n2 = _hermitian_min(real, lo, norms=want, vectors=want)
+        w, vals = np.concatenate([lo, w]), np.concatenate([v2, vals])
+        vec, norms = (np.concatenate([e2, vec]), np.concatenate([n2, norms])) if want else (None, None)
     return w, vals, vec, norms
 
 
@@ -305,7 +315,7 @@ def _refine_minima(real: ModalRealization, w, vals, n_candidates: int = 6, shift
         a, b = np.log(lo), np.log(hi)
         if b <= a:
             continue
-        f = lambda lw: float(_hermitian_min(real, [np.exp(lw)], shift)[0][0])  # noqa: E731
+        f = lambda lw: float(_hermitian_min(real, [np.exp(lw)], shift, norms=False, vectors=False)[0][0])  # noqa: E731
         r = scipy.optimize.minimize_scalar(f, bounds=(a, b), method="bounded", options={"xatol": 1e-12})
         if r.fun < best_v:
             best_v, best_w = float(r.fun), float(np.exp(r.x))
@@ -842,8 +852,9 @@ class PassivityIndexResult:
         }
 
 
-def passivity_index(sys, *, confirm: bool = True, solver: str = "clarabel", hermitian_rtol: float = HERMITIAN_RTOL,
-                    max_full_states: int = KYP_MAX_FULL_STATES, delta_rel: float = 1e-6) -> PassivityIndexResult:
+def passivity_index(sys, *, confirm: bool = True, lmi: bool = True, solver: str = "clarabel",
+                    hermitian_rtol: float = HERMITIAN_RTOL, max_full_states: int = KYP_MAX_FULL_STATES,
+                    delta_rel: float = 1e-6) -> PassivityIndexResult:
     """(d) The passivity index (module docstring).
 
     Parameters
@@ -851,6 +862,10 @@ def passivity_index(sys, *, confirm: bool = True, solver: str = "clarabel", herm
     confirm : bool
         Also run the LMI on G - nu I (max nu) and the Hamiltonian test at
         ``nu -+ delta`` with ``delta = delta_rel max(|nu|, gain scale)``.
+    lmi : bool
+        With ``confirm``, run the LMI (default); False confirms by the
+        Hamiltonian test alone (``lmi`` is then None in the result), for
+        sweeps where the SDP would cost most of a point.
     """
     real = as_modal(sys)
     _square(real)
@@ -863,13 +878,13 @@ def passivity_index(sys, *, confirm: bool = True, solver: str = "clarabel", herm
         why = ("an imaginary-axis pole is not simple" if not rt.all_simple else
                f"the residue at {rt.worst_frequency_hz:.6g} Hz is not Hermitian PSD (asymmetry "
                f"{rt.worst_asymmetry_rel:.3g} of the largest): near it lambda_min(G + G^H) ~ -|R - R^H| / |w - w_alpha|")
-        lmi = kyp_test(real, solver=solver, max_full_states=max_full_states) if confirm else None
-        return PassivityIndexResult(-np.inf, rt.worst_frequency_hz, why, lmi, None, None,
-                                    None if lmi is None else (lmi.status == "infeasible"), 0.0)
+        kyp = kyp_test(real, solver=solver, max_full_states=max_full_states) if confirm and lmi else None
+        return PassivityIndexResult(-np.inf, rt.worst_frequency_hz, why, kyp, None, None,
+                                    None if kyp is None else (kyp.status == "infeasible"), 0.0)
     off = _sub(real, stable)
     dmin = float(np.linalg.eigvalsh(real.D + real.D.T)[0])
     if stable:
-        w, vals, _, _ = _grid_values(off, default_grid(off))
+        w, vals, _, _ = _grid_values(off, default_grid(off), norms=False)
         wb, vb = _refine_minima(off, w, vals)
     else:
         wb, vb = None, np.inf
@@ -883,8 +898,8 @@ def passivity_index(sys, *, confirm: bool = True, solver: str = "clarabel", herm
     fhz = None if wmin is None else float(wmin / (2 * np.pi))
     if not confirm:
         return PassivityIndexResult(float(nu), fhz, why, None, None, None, None, tol)
-    lmi = kyp_test(real, solver=solver, nu_test=nu, max_full_states=max_full_states)
-    gap = None if lmi.nu_max is None else float(nu - lmi.nu_max)
+    kyp = kyp_test(real, solver=solver, nu_test=nu, max_full_states=max_full_states) if lmi else None
+    gap = None if kyp is None or kyp.nu_max is None else float(nu - kyp.nu_max)
     delta = delta_rel * max(abs(nu), gain_scale(real))
     ham = None
     if stable and wmin is not None:
@@ -896,11 +911,12 @@ def passivity_index(sys, *, confirm: bool = True, solver: str = "clarabel", herm
         ham = {"delta": float(delta), "n_imaginary_below": int(len(below)),
                "n_imaginary_above": None if above is None else int(len(above)),
                "crossings_above_hz": None if above is None else (above / (2 * np.pi)).tolist()}
-    ok_lmi = lmi.status == "feasible" and gap is not None and abs(gap) <= delta
+    ok_lmi = kyp is None or kyp.status == "skipped" or (kyp.status == "feasible" and gap is not None
+                                                         and abs(gap) <= delta)
     ok_ham = ham is None or (ham["n_imaginary_below"] == 0 and (ham["n_imaginary_above"] is None
                                                                  or ham["n_imaginary_above"] > 0))
-    confirmed = (ok_lmi or lmi.status == "skipped") and ok_ham
-    return PassivityIndexResult(float(nu), fhz, why, lmi, gap, ham, bool(confirmed), tol)
+    confirmed = None if kyp is None and ham is None else bool(ok_lmi and ok_ham)  # None: nothing ran to confirm
+    return PassivityIndexResult(float(nu), fhz, why, kyp, gap, ham, confirmed, tol)
 
 
 # ---------------------------------------------------------------------------

@@ -381,10 +381,6 @@ def _run_cell(cell: StudyCell, counts: int, linear: bool, duration: float | None
         return row
 
 
-def _call_cell(args) -> StudyRow:
-    return _run_cell(*args)
-
-
 def run_cells(cells, *, workers: int = 1, duration: float | None = None, progress=None,
               clock=time.perf_counter, linear: bool = True) -> list[StudyRow]:
     """Run the study's cells (:class:`StudyCell` or ``(scenario, N, variant, encoder_counts)`` tuples, the
@@ -398,8 +394,8 @@ def run_cells(cells, *, workers: int = 1, duration: float | None = None, progres
     the cells that differ only in their counts. A cell that raises is a row
     with status ``"failed"`` and the error as its message.
 
-    ``workers`` > 1 runs the cells in that many spawned processes (fork is
-    unsafe with pydrake's threads). ``progress``, if given, is called with a
+    ``workers`` > 1 runs the cells on an embedded Dask cluster of that many
+    worker processes (:func:`drake_flexloop.parallel.map_unordered`). ``progress``, if given, is called with a
     :class:`StudyProgress` after each run; ``duration`` overrides every
     scenario's simulated time (s); ``linear = False`` skips the linear
     loop (the rows' growth rates are None), e.g. for the accuracy check,
@@ -441,19 +437,11 @@ def run_cells(cells, *, workers: int = 1, duration: float | None = None, progres
         for i, (c, k, lin) in enumerate(jobs):
             finished(i, _run_cell(c, k, lin, duration), i + 1)
     else:
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
+        from drake_flexloop.parallel import map_unordered
 
-        from drake_flexloop.analysis.passivity_maps import _ignore_sigint  # one home: workers ignore Ctrl-C
-
-        ctx = multiprocessing.get_context("spawn")  # fork is unsafe with pydrake's threads
-        ex = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=_ignore_sigint)
-        try:
-            futs = {ex.submit(_call_cell, (c, k, lin, duration)): i for i, (c, k, lin) in enumerate(jobs)}
-            for done, f in enumerate(as_completed(futs), 1):
-                finished(futs[f], f.result(), done)
-        finally:  # on Ctrl-C (or an error) the cells not started are dropped, not waited for
-            ex.shutdown(wait=True, cancel_futures=True)
+        tasks = [(c, k, lin, duration) for c, k, lin in jobs]
+        for done, (i, row) in enumerate(map_unordered(_run_cell, tasks, workers=workers), 1):
+            finished(i, row, done)
     growth = {lkey: results[j].linear_growth_per_s for lkey, j in linear_from.items()}
     out = []
     for c, k, j in zip(cells, counts_of, job_of_cell):

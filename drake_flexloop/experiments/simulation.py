@@ -45,7 +45,7 @@ from drake_flexloop.control.trajectories import circle_trajectory, line_trajecto
 
 __all__ = ["BuiltScenario", "SimulationResult", "build_scenario", "run_scenario", "apply_overrides", "scenario_rig", "check_fixed_step",
            "paper_controller", "SimulationDiverged", "SimulationFailedError", "check_cost", "manoeuvre_of",
-           "uses_discrete_plant", "check_plant_stepper", "warm_up"]
+           "uses_discrete_plant", "check_plant_stepper", "warm_up", "initial_pose"]
 
 
 @dataclass
@@ -529,7 +529,7 @@ def warm_up(built: BuiltScenario) -> None:
     sim = Simulator(d)
     ApplySimulatorConfig(sc.integrator.simulator_config(), sim)
     ctx = sim.get_mutable_context()
-    built.plant.set_initial_pose(ctx, _initial_pose(sc, built))
+    built.plant.set_initial_pose(ctx, initial_pose(sc, built))
     monitor = RunMonitor(built.plant, built.rig, sc.guard)
     monitor.start(ctx)
     sim.set_monitor(monitor)
@@ -546,7 +546,9 @@ def warm_up(built: BuiltScenario) -> None:
         ) from err
 
 
-def _initial_pose(sc: Scenario, built: BuiltScenario):
+def initial_pose(sc: Scenario, built: BuiltScenario) -> np.ndarray:
+    """The payload pose [x, y, phi] (m, m, rad) a run of ``sc`` starts from: the scenario's ``initial_pose``, else
+    its manoeuvre's at t = 0, else the rig's reference pose."""
     if sc.initial_pose is not None:
         return np.asarray(sc.initial_pose, dtype=float)
     if built.manoeuvre is not None:
@@ -592,7 +594,7 @@ def run_scenario(sc: Scenario, *, progress=False, built: BuiltScenario | None = 
     ApplySimulatorConfig(sc.integrator.simulator_config(), sim)
     ctx = sim.get_mutable_context()
     pc = built.plant.GetMyMutableContextFromRoot(ctx)
-    built.plant.set_initial_pose(ctx, _initial_pose(sc, built))
+    built.plant.set_initial_pose(ctx, initial_pose(sc, built))
     prog = progress if isinstance(progress, Progress) else (Progress(sc.duration, sc.name) if progress else None)
     monitor = RunMonitor(built.plant, rig, sc.guard, prog)
     monitor.start(ctx)

@@ -1,27 +1,19 @@
-"""Figures of the passivity analysis: the maps of the truth plant and one configuration's report.
+"""Figures of the passivity analysis of one configuration (:mod:`drake_flexloop.analysis.passivity_report`).
 
 =========================================  ==========================================
-figure                                     data
+figure                                     function
 =========================================  ==========================================
-nu against mu                              :func:`nu_vs_mu_figure`
-                                           (:func:`~drake_flexloop.analysis.passivity_maps.nu_vs_mu`)
-nu against payload size (Lemma 3)          :func:`nu_vs_payload_figure`
-                                           (:func:`~drake_flexloop.analysis.passivity_maps.nu_vs_payload`)
-nu over the workspace                      :func:`workspace_figure`
-                                           (:func:`~drake_flexloop.analysis.passivity_maps.nu_over_workspace`)
-nu against C1                              :func:`nu_vs_C1_figure`
-                                           (:func:`~drake_flexloop.analysis.passivity_maps.nu_vs_C1`)
 Hermitian part of G(jw), eq. (29)          :func:`hermitian_part_figure`
 residue asymmetry, eq. (29)                :func:`residue_asymmetry_figure`
 closed-loop eigenvalues, eq. (54)          :func:`closed_loop_figure`
-                                           (the last three:
-                                           :func:`~drake_flexloop.analysis.passivity_report.passivity_report`)
 =========================================  ==========================================
 
-:data:`MAP_FIGURES` and :data:`REPORT_FIGURE_FUNCTIONS` name the figure of
-each map and of each report file. Figures are built without pyplot;
-:func:`drake_flexloop.plots.save` writes them at :data:`PASSIVITY_DPI`.
-nu, the passivity index, is in m/(N s) (the units of G(s)).
+The maps across mu, payload, workspace and C1 are sweeps, drawn from their
+tables by :mod:`drake_flexloop.plots.sweep_figures`.
+:data:`REPORT_FIGURE_FUNCTIONS` names the figure of each report file.
+Figures are built without pyplot; :func:`drake_flexloop.plots.save` writes
+them at :data:`PASSIVITY_DPI`. nu, the passivity index, is in m/(N s) (the
+units of G(s)).
 """
 
 from __future__ import annotations
@@ -33,12 +25,7 @@ from drake_flexloop.analysis.passivity_report import hermitian_part_sweep
 
 __all__ = [
     "PASSIVITY_DPI",
-    "MAP_FIGURES",
     "REPORT_FIGURE_FUNCTIONS",
-    "nu_vs_mu_figure",
-    "nu_vs_payload_figure",
-    "workspace_figure",
-    "nu_vs_C1_figure",
     "hermitian_part_figure",
     "residue_asymmetry_figure",
     "closed_loop_figure",
@@ -46,174 +33,6 @@ __all__ = [
 
 #: Resolution of the passivity figures' PNG files, dots per inch.
 PASSIVITY_DPI = 150
-
-
-# ---------------------------------------------------------------------------
-# Maps (drake_flexloop.analysis.passivity_maps)
-# ---------------------------------------------------------------------------
-
-
-def _nu(pt: dict, k: int = 0) -> float:
-    """nu of a point, NaN if -inf or failed, and 0 if positive real to rounding (|nu| below its tolerance)."""
-    v = pt["nu"][k] if pt["ok"] else None
-    if v is None:
-        return np.nan
-    if pt.get("positive_real") and pt["positive_real"][k]:
-        return 0.0
-    return v
-
-
-def nu_vs_mu_figure(data: dict) -> Figure:
-    """-nu (log) against mu, one curve per zeta_s; and the undamped residue asymmetry.
-
-    Left: the shortage of passivity -nu (m/(N s)) of the truth plant's
-    tau_hat -> rhodot_mu map (eqs. 7, 28, 29) against the mu-tip parameter
-    mu, one curve per modal damping ratio zeta_s. Right: the worst relative
-    residue asymmetry ||R - R^H|| / max ||R|| at zeta_s = 0 (zero for a
-    positive-real G(s)).
-
-    Parameters
-    ----------
-    data : dict
-        Output of :func:`drake_flexloop.analysis.passivity_maps.nu_vs_mu`.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-    mus = np.array(data["mus"])
-    fig = Figure(figsize=(11, 4.2))
-    a1, a2 = fig.subplots(1, 2)
-    for k, z in enumerate(data["zetas"]):
-        nu = np.array([_nu(p, k) for p in data["points"]])
-        a1.semilogy(mus, np.where(nu < 0, -nu, np.nan), "o-", ms=3, label=f"zeta_s = {z:g}")
-    a1.set_xlabel("mu")
-    a1.set_ylabel("-nu (m/(N s)): shortage of passivity")
-    a1.set_title("passivity index of the truth plant", fontsize=9)
-    a1.legend(fontsize=8)
-    asym = np.array([p["asymmetry"] if p["ok"] else np.nan for p in data["points"]])
-    a2.semilogy(mus, np.maximum(asym, 1e-16), "s-", ms=3, color="C4")
-    a2.set_xlabel("mu")
-    a2.set_ylabel("worst residue asymmetry (zeta_s = 0)")
-    a2.set_title("||R - R^H|| / max ||R||: zero means positive real", fontsize=9)
-    rho = data["rho"]
-    fig.suptitle(f"truth plant, rho = [{rho[0]:g}, {rho[1]:g}, {rho[2]:g}], C1 = {data['C1']:g}, "
-                 f"N = {data['modes_per_link']}", fontsize=10)
-    fig.tight_layout()
-    return fig
-
-
-def nu_vs_payload_figure(data: dict) -> Figure:
-    """Lemma 3: -nu and the residue asymmetry against eps_P (log-log).
-
-    Left: -nu (m/(N s)) against the payload scale eps_P, with the points
-    that are positive real to rounding marked; right: the undamped residue
-    asymmetry with a 1 / eps_P reference slope (Lemma 3: a heavy payload
-    makes every mode nodal, eqs. 35-37).
-
-    Parameters
-    ----------
-    data : dict
-        Output of :func:`drake_flexloop.analysis.passivity_maps.nu_vs_payload`.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-    eps = np.array(data["eps_P"])
-    fig = Figure(figsize=(11, 4.2))
-    a1, a2 = fig.subplots(1, 2)
-    for k, z in enumerate(data["zetas"]):
-        nu = np.array([_nu(p, k) for p in data["points"]])
-        a1.loglog(eps, np.where(nu < 0, -nu, np.nan), "o-", ms=3, label=f"zeta_s = {z:g}")
-        pos = nu >= 0
-        if np.any(pos):
-            a1.plot(eps[pos], np.full(pos.sum(), np.nanmin(np.where(nu < 0, -nu, np.nan))), "v", color="C2",
-                    label="nu >= 0 to rounding (positive real)")
-    a1.set_xlabel("payload scale eps_P")
-    a1.set_ylabel("-nu (m/(N s))")
-    a1.set_title(f"mu = {data['mu']:g}: the shortage vanishes as eps_P grows (Lemma 3)", fontsize=9)
-    a1.legend(fontsize=8)
-    asym = np.array([p["asymmetry"] if p["ok"] else np.nan for p in data["points"]])
-    a2.loglog(eps, asym, "s-", ms=3, color="C4", label="computed")
-    ref = asym[-1] * eps[-1] / eps
-    a2.loglog(eps, ref, "k--", lw=0.7, label="slope 1 / eps_P")
-    a2.set_xlabel("payload scale eps_P")
-    a2.set_ylabel("worst residue asymmetry (zeta_s = 0)")
-    a2.legend(fontsize=8)
-    fig.suptitle(f"truth plant, N = {data['modes_per_link']}, C1 = {data['C1']:g}", fontsize=10)
-    fig.tight_layout()
-    return fig
-
-
-def workspace_figure(data: dict) -> Figure:
-    """nu (zeta_s of the map) and the residue asymmetry over the x-y workspace.
-
-    Left: log10(-nu) (nu in m/(N s)) at the map's first zeta_s over the grid
-    of payload positions x, y (m); right: log10 of the undamped residue
-    asymmetry.
-
-    Parameters
-    ----------
-    data : dict
-        Output of :func:`drake_flexloop.analysis.passivity_maps.nu_over_workspace`.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-    xs, ys = np.array(data["xs"]), np.array(data["ys"])
-    nu = np.array([_nu(p) for p in data["points"]]).reshape(len(ys), len(xs))
-    asym = np.array([p["asymmetry"] if p["ok"] else np.nan for p in data["points"]]).reshape(len(ys), len(xs))
-    fig = Figure(figsize=(12, 4.2))
-    a1, a2 = fig.subplots(1, 2)
-    im = a1.pcolormesh(xs, ys, np.log10(np.where(nu < 0, -nu, np.nan)), shading="nearest")
-    fig.colorbar(im, ax=a1, label="log10(-nu)")
-    a1.set_title(f"passivity shortage, mu = {data['mu']:g}, zeta_s = {data['zetas'][0]:g}", fontsize=9)
-    im2 = a2.pcolormesh(xs, ys, np.log10(asym), shading="nearest", cmap="magma")
-    fig.colorbar(im2, ax=a2, label="log10(residue asymmetry)")
-    a2.set_title("worst residue asymmetry, zeta_s = 0", fontsize=9)
-    for a in (a1, a2):
-        a.set_xlabel("payload x (m)")
-        a.set_ylabel("payload y (m)")
-        a.set_aspect("equal")
-    fig.suptitle(f"truth plant over the workspace, phi = {data['phi']:g}, C1 = {data['C1']:g}, "
-                 f"N = {data['modes_per_link']}", fontsize=10)
-    fig.tight_layout()
-    return fig
-
-
-def nu_vs_C1_figure(data: dict) -> Figure:
-    """-nu and the residue asymmetry against C1.
-
-    Left: -nu (m/(N s)) against the load share C1 of arm 1 (eq. 28), one
-    curve per zeta_s; right: the undamped residue asymmetry.
-
-    Parameters
-    ----------
-    data : dict
-        Output of :func:`drake_flexloop.analysis.passivity_maps.nu_vs_C1`.
-
-    Returns
-    -------
-    matplotlib.figure.Figure
-    """
-    c = np.array(data["C1s"])
-    fig = Figure(figsize=(11, 4.2))
-    a1, a2 = fig.subplots(1, 2)
-    for k, z in enumerate(data["zetas"]):
-        nu = np.array([_nu(p, k) for p in data["points"]])
-        a1.semilogy(c, np.where(nu < 0, -nu, np.nan), "o-", ms=3, label=f"zeta_s = {z:g}")
-    a1.set_xlabel("C1")
-    a1.set_ylabel("-nu (m/(N s))")
-    a1.legend(fontsize=8)
-    asym = np.array([p["asymmetry"] if p["ok"] else np.nan for p in data["points"]])
-    a2.semilogy(c, asym, "s-", ms=3, color="C4")
-    a2.set_xlabel("C1")
-    a2.set_ylabel("worst residue asymmetry (zeta_s = 0)")
-    fig.suptitle(f"truth plant, mu = {data['mu']:g}, N = {data['modes_per_link']}", fontsize=10)
-    fig.tight_layout()
-    return fig
 
 
 # ---------------------------------------------------------------------------
@@ -349,14 +168,6 @@ def closed_loop_figure(report: dict) -> Figure:
     fig.tight_layout()
     return fig
 
-
-#: The figure of each map of :data:`drake_flexloop.analysis.passivity_maps.MAP_FILES`.
-MAP_FIGURES = {
-    "mu": nu_vs_mu_figure,
-    "payload": nu_vs_payload_figure,
-    "workspace": workspace_figure,
-    "C1": nu_vs_C1_figure,
-}
 
 #: The figure of each file of :data:`drake_flexloop.analysis.passivity_report.REPORT_FIGURES`.
 REPORT_FIGURE_FUNCTIONS = {

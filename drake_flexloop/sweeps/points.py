@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-__all__ = ["compute_point", "rig_params_of", "OUTPUT_COLUMNS"]
+__all__ = ["compute_point", "rig_params_of", "rig_of", "OUTPUT_COLUMNS"]
 
 #: The figures each computation adds to its rows (besides the inputs, ``status``, ``error``, ``wall_time_s``).
 OUTPUT_COLUMNS = {
@@ -23,7 +23,7 @@ OUTPUT_COLUMNS = {
                   "first_frequency_hz"),
     "simulate": ("rms_error_m", "max_error_m", "rms_error_phi_rad", "max_error_phi_rad", "final_error_m",
                  "final_error_phi_rad", "max_tip_deflection_m", "closure_error_max_m", "max_energy_j",
-                 "sim_wall_time_s", "realtime_factor"),
+                 "sim_wall_time_s", "realtime_factor", "nu"),
     "closed_loop": ("stable", "max_real", "largest_stable_mu", "monotone"),
 }
 
@@ -54,6 +54,21 @@ def rig_params_of(point: dict):
     return _params_of(point.get("model"), point.get("payload_scale", 1.0), point.get("EI_scale", 1.0))
 
 
+@functools.lru_cache(maxsize=64)
+def _rig_of(model, payload_scale, EI_scale, modes_per_link, basis):
+    from drake_flexloop.model.rig import build_rig
+
+    return build_rig(_params_of(model, payload_scale, EI_scale), modes_per_link=modes_per_link, basis=basis)
+
+
+def rig_of(point: dict):
+    """The compiled rig (:func:`drake_flexloop.model.rig.build_rig`) of a passivity or closed-loop point: its
+    parameters (:func:`rig_params_of`) with its ``modes_per_link`` and ``basis`` (default the model file's).
+    Kept per process: building it is 12 ms of a 50 ms passivity point at N = 2."""
+    return _rig_of(point.get("model"), point.get("payload_scale", 1.0), point.get("EI_scale", 1.0),
+                   point.get("modes_per_link"), point.get("basis"))
+
+
 def _pose(point: dict):
     return np.array([point["x"], point["y"], point["phi"]], dtype=float) if "x" in point else None
 
@@ -61,8 +76,8 @@ def _pose(point: dict):
 def _passivity(point: dict) -> dict:
     from drake_flexloop.analysis.passivity_maps import map_point
 
-    r = map_point(rig_params_of(point), point["modes_per_link"], rho=_pose(point), mu=point["mu"], C1=point["C1"],
-                  zetas=(point["zeta_s"],))
+    r = map_point(rig_of(point), rho=_pose(point), mu=point["mu"], C1=point["C1"], zetas=(point["zeta_s"],),
+                  lmi=point.get("confirm", "lmi") == "lmi")
     if not r["ok"]:
         raise ValueError(r["error"])
     if r["error"]:
@@ -76,28 +91,34 @@ def _passivity(point: dict) -> dict:
 def _simulate(point: dict) -> dict:
     import dataclasses
 
+    from drake_flexloop.analysis.passivity_maps import map_point
     from drake_flexloop.experiments.scenario import load_scenario
-    from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario, scenario_rig
+    from drake_flexloop.experiments.simulation import (apply_overrides, build_scenario, initial_pose, run_scenario,
+                                                       scenario_rig)
 
     over = {k: point[k] for k in ("plant", "sensors", "noise", "feedforward", "modes_per_link", "basis", "C1", "mu",
                                   "duration", "estimator", "model") if k in point}
     sc = apply_overrides(load_scenario(point["scenario"]), **over)
     if "seed" in point:
         sc = dataclasses.replace(sc, seed=int(point["seed"]))
-    built = None
-    if point.get("payload_scale", 1.0) != 1.0 or point.get("EI_scale", 1.0) != 1.0:
-        built = build_scenario(sc, rig=scenario_rig(sc, lambda params: _adjusted(params, point)), compiled_loop=True)
-    result = run_scenario(sc, built=built) if built is not None else run_scenario(sc)
-    s = result.summary
+    rig = scenario_rig(sc, lambda params: _adjusted(params, point))
+    built = build_scenario(sc, rig=rig, compiled_loop=True)
+    s = run_scenario(sc, built=built).summary
     row = {k: s.get(k) for k in OUTPUT_COLUMNS["simulate"] if k in s}
     row["sim_wall_time_s"] = s["wall_time_s"]
+    if "nu_zeta_s" in point:
+        c = sc.controller
+        r = map_point(rig, rho=initial_pose(sc, built), mu=c.mu, C1=c.C1, zetas=(point["nu_zeta_s"],), lmi=False)
+        if not r["ok"] or r["nu"][0] is None and r["error"]:
+            raise RuntimeError(f"the passivity index at the start pose: {r['error']}")
+        row["nu"] = float("-inf") if r["nu"][0] is None else float(r["nu"][0])
     return row
 
 
 def _closed_loop(point: dict) -> dict:
     from drake_flexloop.analysis.passivity_maps import closed_loop_case
 
-    r = closed_loop_case(rig_params_of(point), point["modes_per_link"], plant=point["plant"], zeta_s=point["zeta_s"],
+    r = closed_loop_case(rig_of(point), plant=point["plant"], zeta_s=point["zeta_s"],
                          sampled=point["sampled"], estimator=point["estimator"], mu=point["mu"], C1=point["C1"],
                          rho=_pose(point))
     at = r["at_mu"]

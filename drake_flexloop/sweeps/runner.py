@@ -23,7 +23,6 @@ their rows come back, and only this process writes files.
 from __future__ import annotations
 
 import json
-import logging
 import math
 import os
 import sys
@@ -162,16 +161,6 @@ class _Progress:
         self.stream.flush()
 
 
-def _client(scheduler: str | None, workers: int):
-    from distributed import Client, LocalCluster
-
-    if scheduler:
-        return Client(scheduler, timeout="10s"), None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
-                           silence_logs=logging.ERROR)
-    return Client(cluster), cluster
-
-
 def run_sweep(sweep, out, *, scheduler: str | None = None, workers: int | None = None, progress: bool = True,
               retries: int = 2, client=None):
     """Run the sweep (a :class:`~drake_flexloop.sweeps.spec.Sweep` or a sweep file) into the folder ``out``
@@ -189,28 +178,19 @@ def run_sweep(sweep, out, *, scheduler: str | None = None, workers: int | None =
     done_ids = set(done["point_id"]) if len(done) else set()
     todo = [p for p in sweep.points if point_id(p) not in done_ids]
     if todo:
-        own = client is None
-        cluster = None
-        if own:
-            workers = workers or os.cpu_count() or 1
-            client, cluster = _client(scheduler, workers)
-        n_workers = workers if cluster is not None else max(1, len(client.scheduler_info().get("workers", {})))
-        bar = _Progress(len(sweep.points), len(sweep.points) - len(todo)) if progress else None
-        try:
-            from distributed import as_completed
+        from distributed import as_completed
 
+        from drake_flexloop.parallel import dask_session
+
+        with dask_session(scheduler, workers, client) as (c, n_workers):
+            bar = _Progress(len(sweep.points), len(sweep.points) - len(todo)) if progress else None
             batches = batches_of(sweep, todo, n_workers)
-            futures = [client.submit(_run_batch, sweep.compute, b, retries=retries, pure=False) for b in batches]
+            futures = [c.submit(_run_batch, sweep.compute, b, retries=retries, pure=False) for b in batches]
             for fut in as_completed(futures):
                 rows = fut.result()
                 _write_table(_frame(rows), out / "parts" / f"part-{rows[0]['point_id']}.parquet")
                 if bar:
                     bar.update(len(rows))
-        finally:
-            if own:
-                client.close()
-                if cluster is not None:
-                    cluster.close()
     table = read_results(out)
     order = {point_id(p): i for i, p in enumerate(sweep.points)}
     table = table.assign(_order=table["point_id"].map(order)).sort_values("_order").drop(columns="_order")

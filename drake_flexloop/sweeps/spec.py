@@ -9,12 +9,13 @@ override the computation does not take is an error naming the field)::
       modes_per_link: 2
       zeta_s: 0.01
     axes:                     # what varies
-      mu: {start: 0.5, stop: 1.0, num: 5}   # num values, ends included
+      mu: {start: 0.5, stop: 1.0, num: 5}   # num values, ends included (spacing: log for geometric)
       x: [-0.35, -0.25]                     # a list
     sampling: grid            # grid: every combination; random: ``samples`` draws
     samples: 200              # random only: how many points
     seed: 1                   # random only: the draws' seed
     batch_size: auto          # points per task (auto: from the point's cost)
+    figure: nu_vs_mu          # optional, drawn from the table (FIGURES)
 
 With ``sampling: random`` an axis is a distribution: ``{uniform: [low,
 high]}``, ``{normal: [mean, std]}``, ``{choice: [a, b, ...]}`` (or a plain
@@ -27,14 +28,20 @@ The settings each computation takes (:data:`OVERRIDES`; units SI):
   a pose (:func:`drake_flexloop.analysis.passivity_maps.map_point`):
   ``model``, ``modes_per_link``, ``basis``, ``mu``, ``C1``, ``zeta_s`` (the
   modal damping added), the payload pose ``x``, ``y`` (m), ``phi`` (rad),
-  ``payload_scale`` (eps_P of Lemma 3) and ``EI_scale`` (the links' bending
-  stiffness factor).
+  ``payload_scale`` (eps_P of Lemma 3), ``EI_scale`` (the links' bending
+  stiffness factor) and ``confirm``: ``lmi`` (the KYP LMI and the
+  Hamiltonian test confirm the index; the default) or ``hamiltonian`` (the
+  Hamiltonian test alone, for large maps: the SDP is half of a point at N = 2).
 * ``simulate``: one run of a scenario (:func:`~drake_flexloop.experiments.simulation.run_scenario`)
   with its overrides: ``scenario`` (a name or file), ``plant``,
   ``sensors``, ``noise``, ``seed`` (the noise seed), ``feedforward``,
   ``modes_per_link``, ``basis``, ``C1``, ``mu``, ``duration``,
-  ``estimator``, ``model``, and the parameter errors ``payload_scale`` and
-  ``EI_scale``.
+  ``estimator``, ``model``, and the parameter errors ``payload_scale`` (the
+  payload's mass and moments) and ``EI_scale``: errors of the plant alone,
+  the controller keeps its nominal ``M_P`` (the model file's
+  ``controller.M_P``). ``nu_zeta_s`` adds each run's passivity index ``nu``:
+  that of the truth plant of the point's rig at the run's start pose, mu
+  and C1, with that modal damping ratio.
 * ``closed_loop``: the linearised closed loop's verdict at mu and the
   largest stable mu (:func:`~drake_flexloop.analysis.passivity_maps.closed_loop_case`):
   ``model``, ``modes_per_link``, ``basis``, ``plant``, ``zeta_s``,
@@ -58,27 +65,28 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-__all__ = ["SweepFileError", "Sweep", "OVERRIDES", "COMPUTES", "load_sweep", "load_sweep_text", "point_id"]
+__all__ = ["SweepFileError", "Sweep", "OVERRIDES", "COMPUTES", "FIGURES", "load_sweep", "load_sweep_text", "with_fixed",
+           "point_id"]
 
 _POSE = {"x": float, "y": float, "phi": float}
 _RIG = {"model": str, "modes_per_link": int, "basis": str, "payload_scale": float, "EI_scale": float}
 #: The settings each computation takes, with their types.
 OVERRIDES = {
-    "passivity": {**_RIG, **_POSE, "mu": float, "C1": float, "zeta_s": float},
+    "passivity": {**_RIG, **_POSE, "mu": float, "C1": float, "zeta_s": float, "confirm": str},
     "simulate": {"scenario": str, "plant": str, "sensors": str, "noise": bool, "seed": int, "feedforward": str,
                  "modes_per_link": int, "basis": str, "C1": float, "mu": float, "duration": float,
-                 "estimator": str, "model": str, "payload_scale": float, "EI_scale": float},
+                 "estimator": str, "model": str, "payload_scale": float, "EI_scale": float, "nu_zeta_s": float},
     "closed_loop": {**_RIG, **_POSE, "plant": str, "zeta_s": float, "sampled": bool, "estimator": str, "mu": float,
                     "C1": float},
 }
 COMPUTES = tuple(OVERRIDES)
 #: The valid values of settings that have a range: (low, high, low open, high open) or a tuple of choices.
 RANGES = {
-    "mu": (0.0, 1.0, False, False), "C1": (0.0, 1.0, True, True), "zeta_s": (0.0, 1.0, False, True),
+    "mu": (0.0, 1.0, False, False), "C1": (0.0, 1.0, True, True), "zeta_s": (0.0, 1.0, False, True), "nu_zeta_s": (0.0, 1.0, True, True),
     "modes_per_link": (0, 200, False, False), "payload_scale": (0.0, math.inf, True, True),
     "EI_scale": (0.0, math.inf, True, True), "duration": (0.0, math.inf, True, True), "seed": (0, 2**63 - 1, False, False),
     "plant": ("design", "truth"), "sensors": ("ideal", "sampled"), "feedforward": ("paper", "full"),
-    "estimator": ("gauges", "exact"),
+    "estimator": ("gauges", "exact"), "confirm": ("lmi", "hamiltonian"),
 }
 #: Defaults of a point's settings where the file gives none.
 DEFAULTS = {
@@ -87,7 +95,12 @@ DEFAULTS = {
     "closed_loop": {"modes_per_link": 2, "plant": "truth", "zeta_s": 0.01, "sampled": False, "estimator": "gauges",
                     "mu": 0.8, "C1": 0.5},
 }
-_TOP = ("name", "compute", "description", "fixed", "axes", "sampling", "samples", "seed", "batch_size")
+_TOP = ("name", "compute", "description", "fixed", "axes", "sampling", "samples", "seed", "batch_size", "figure")
+#: The figures a sweep file can ask for (``figure:``), drawn from its table when every point is done
+#: (:mod:`drake_flexloop.plots.sweep_figures`): nu against mu, the payload scale or C1 (one curve per
+#: zeta_s), nu over the payload's x-y workspace, the closed-loop study's largest stable mu per case, and a
+#: Monte Carlo's error distribution and passivity indices.
+FIGURES = ("nu_vs_mu", "nu_vs_payload", "nu_workspace", "nu_vs_C1", "closed_loop_study", "monte_carlo")
 _MAX_POINTS = 10_000_000
 
 
@@ -108,6 +121,7 @@ class Sweep:
     samples: int | None
     seed: int | None
     batch_size: int | None  # None: auto
+    figure: str | None  # one of FIGURES, or None
     points: tuple
     source: str
     text: str
@@ -168,16 +182,26 @@ def _checked(source, field, value, key):
 
 def _range_values(source, field, spec, kind):
     keys = set(spec)
-    if keys != {"start", "stop", "num"}:
-        raise _err(source, field, f"a range has the keys start, stop, num; got {sorted(keys)}")
+    if not {"start", "stop", "num"} <= keys <= {"start", "stop", "num", "spacing"}:
+        raise _err(source, field, f"a range has the keys start, stop, num (and spacing); got {sorted(keys)}")
     start = _typed(source, f"{field}.start", spec["start"], float)
     stop = _typed(source, f"{field}.stop", spec["stop"], float)
     num = _typed(source, f"{field}.num", spec["num"], int)
+    spacing = spec.get("spacing", "linear")
     if num < 1:
         raise _err(source, f"{field}.num", f"{num} is out of range; valid: an integer >= 1")
     if kind not in (float, int):
         raise _err(source, field, "a range needs a number setting")
-    values = np.linspace(start, stop, num) if num > 1 else np.array([start])
+    if spacing not in ("linear", "log"):
+        raise _err(source, f"{field}.spacing", f"{spacing!r} is not linear or log")
+    if spacing == "log" and not (start > 0 and stop > 0):
+        raise _err(source, field, f"a log range from {start:g} to {stop:g}; valid: start > 0 and stop > 0")
+    if num == 1:
+        values = np.array([start])
+    elif spacing == "log":
+        values = np.geomspace(start, stop, num)
+    else:
+        values = np.linspace(start, stop, num)
     if kind is int:
         if not np.allclose(values, np.round(values)):
             raise _err(source, field, f"the range {start:g} to {stop:g} in {num} is not integers")
@@ -298,9 +322,24 @@ def load_sweep_text(text: str, *, source: str = "<sweep>") -> Sweep:
     description = data.get("description", "")
     if not isinstance(description, str):
         raise _err(source, "description", "not a string")
+    figure = data.get("figure")
+    if figure is not None and figure not in FIGURES:
+        raise _err(source, "figure", f"{figure!r} is not one of {', '.join(FIGURES)}")
     return Sweep(name=name, compute=compute, description=description, fixed=fixed, axes=dict(axes_in),
-                 sampling=sampling, samples=samples, seed=seed, batch_size=batch_size, points=points,
+                 sampling=sampling, samples=samples, seed=seed, batch_size=batch_size, figure=figure, points=points,
                  source=source, text=text)
+
+
+def with_fixed(sweep: Sweep, **settings) -> Sweep:
+    """The sweep with ``settings`` added to (or replacing) its fixed settings, loaded as strictly as a file
+    (SweepFileError naming the setting); an axis of that name stays an axis. ``None`` values are left out."""
+    data = yaml.safe_load(sweep.text)
+    fixed = dict(data.get("fixed") or {})
+    for key, value in settings.items():
+        if value is not None and key not in (data.get("axes") or {}):
+            fixed[key] = value
+    data["fixed"] = fixed
+    return load_sweep_text(yaml.safe_dump(data, sort_keys=False), source=sweep.source)
 
 
 def load_sweep(path) -> Sweep:

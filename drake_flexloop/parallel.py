@@ -1,0 +1,59 @@
+"""The package's one parallel mechanism: Dask (``dask.distributed``), embedded or on a cluster.
+
+:func:`dask_session` opens a client on an embedded ``LocalCluster`` (worker
+processes, one thread each: pydrake and numba run one point per process)
+or on an existing cluster given by its scheduler's address, and closes
+what it opened. :func:`map_unordered` runs a function on a list of
+arguments there and yields each result as it finishes; a task whose worker
+dies is retried on another (``retries``). The sweeps
+(:mod:`drake_flexloop.sweeps.runner`) and the rig-realism study
+(:mod:`drake_flexloop.analysis.rig_realism`) run on it.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from contextlib import contextmanager
+
+__all__ = ["dask_session", "map_unordered"]
+
+
+@contextmanager
+def dask_session(scheduler: str | None = None, workers: int | None = None, client=None):
+    """A ``(client, n_workers)`` pair for the block: ``client`` as given, else a client of the scheduler at
+    ``scheduler`` (``tcp://host:port``), else of an embedded LocalCluster of ``workers`` processes (default:
+    one per core). What the block opened is closed after it, also on an error or Ctrl-C."""
+    if client is not None:
+        yield client, max(1, len(client.scheduler_info().get("workers", {})))
+        return
+    from distributed import Client, LocalCluster
+
+    cluster = None
+    if scheduler:
+        client = Client(scheduler, timeout="10s")
+        n = max(1, len(client.scheduler_info().get("workers", {})))
+    else:
+        n = workers or os.cpu_count() or 1
+        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                               silence_logs=logging.ERROR)
+        client = Client(cluster)
+    try:
+        yield client, n
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
+
+
+def map_unordered(fn, args_list, *, workers: int | None = None, scheduler: str | None = None, client=None,
+                  retries: int = 2):
+    """Yield ``(i, fn(*args_list[i]))`` for every i, in the order they finish, computed on Dask
+    (:func:`dask_session`). A task that raises re-raises here; one whose worker dies is retried ``retries``
+    times."""
+    from distributed import as_completed
+
+    with dask_session(scheduler, workers, client) as (c, _):
+        futures = {c.submit(fn, *args, retries=retries, pure=False): i for i, args in enumerate(args_list)}
+        for fut in as_completed(futures):
+            yield futures[fut], fut.result()

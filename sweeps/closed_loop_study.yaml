@@ -1,0 +1,16 @@
+# The closed-loop study of docs/passivity.md: the linearised loop of eq. (54) at the reference pose on both
+# plants, undamped and with zeta_s = 0.01, continuous and 1 ms sampled, with the gauge estimator and with the
+# exact mu-tip: its verdict at mu = 0.8 and the largest stable mu (16 cases, N = 10).
+name: closed_loop_study
+description: closed-loop verdict at mu = 0.8 and the largest stable mu per plant, damping, sampling and estimator
+compute: closed_loop
+fixed:
+  modes_per_link: 10
+  mu: 0.8
+  C1: 0.5
+axes:
+  plant: [design, truth]
+  zeta_s: [0.0, 0.01]
+  sampled: [false, true]
+  estimator: [gauges, exact]
+figure: closed_loop_study
