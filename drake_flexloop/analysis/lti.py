@@ -64,6 +64,16 @@ def _as2d(x, name):
     return a
 
 
+def norm2(X) -> float:
+    """The spectral norm ||X||_2 of a matrix (0 for an empty one): ``np.linalg.norm(X, 2)``, the same
+    number (its largest singular value), without that function's axis handling, a third of its cost on the
+    3 x 3 matrices of the passivity tests."""
+    X = np.asarray(X)
+    if X.ndim != 2:
+        raise ValueError(f"norm2 takes a matrix; got an array of shape {X.shape}")
+    return float(np.linalg.svd(X, compute_uv=False)[0]) if X.size else 0.0
+
+
 @dataclass(frozen=True, eq=False)
 class StateSpace:
     """A continuous-time state-space model ``xdot = A x + B u``, ``y = C x + D u``."""
@@ -183,8 +193,8 @@ class ModeBlock:
         I = np.eye(self.dim)
         if self.is_pair:
             X = (self.A - c * I) @ (self.A - np.conj(c) * I)
-            return float(np.linalg.norm(X, 2) / (2.0 * abs(c) * self.scale))
-        return float(np.linalg.norm(self.A - c.real * I, 2) / self.scale)
+            return float(norm2(X) / (2.0 * abs(c) * self.scale))
+        return float(norm2(self.A - c.real * I) / self.scale)
 
     def residue(self) -> np.ndarray:
         """Residue of the block's transfer function at ``center`` (p, m), complex.
@@ -359,9 +369,9 @@ def modal_decomposition(sys: StateSpace, *, cluster_atol: float | None = None,
     atol = _default_cluster_tol(A) if cluster_atol is None else float(cluster_atol)
     lam = np.linalg.eigvals(A)
     clusters = _clusters(lam, atol, cluster_rtol)
-    scale = max(float(np.linalg.norm(A, 2)), 1e-300)
-    nB = float(np.linalg.norm(B, 2)) if B.size else 0.0
-    nC = float(np.linalg.norm(C, 2)) if C.size else 0.0
+    scale = max(float(norm2(A)), 1e-300)
+    nB = float(norm2(B)) if B.size else 0.0
+    nC = float(norm2(C)) if C.size else 0.0
     T, Z = scipy.linalg.schur(A, output="real")
     W, Winv, Trem = Z, Z.T, T
     blocks = []
@@ -411,7 +421,7 @@ def modal_decomposition(sys: StateSpace, *, cluster_atol: float | None = None,
         # back to the caller's coordinates: x = Tb x_bal
         blocks.append(ModeBlock(A=Ak, B=F @ B, C=C @ E, E=tb[:, None] * E, F=F / tb[None, :],
                                 center=complex(center), scale=scale,
-                                b_scale=float(np.linalg.norm(F, 2)) * nB, c_scale=nC))
+                                b_scale=float(norm2(F)) * nB, c_scale=nC))
         idx += 1
     return ModalRealization(tuple(blocks), sys.D)
 
@@ -452,7 +462,7 @@ def minimal_realization(sys: StateSpace, *, rtol: float = DEFAULT_RTOL, cluster_
     total = 0
     for blk in modal.blocks:
         k = blk.dim
-        sA = max(np.linalg.norm(blk.A, 2), 1e-300)
+        sA = max(norm2(blk.A), 1e-300)
         As = blk.A / sA
         # controllable part
         Kc = [blk.B]

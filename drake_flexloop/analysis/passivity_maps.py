@@ -28,40 +28,58 @@ import dataclasses
 import numpy as np
 import scipy.linalg
 
-from drake_flexloop.analysis.analysis_diagram import linearize_analysis
-from drake_flexloop.model.kinematics import UnreachablePoseError, SingularConfigurationError
-from drake_flexloop.analysis.lti import add_modal_damping
-from drake_flexloop.model.modal import ModalAnalysis
+from drake_flexloop.analysis.analysis_diagram import eq29_state_space, linearize_analysis
+from drake_flexloop.analysis.lti import add_modal_damping, minimal_realization
+from drake_flexloop.model.kinematics import SingularConfigurationError, UnreachablePoseError
+from drake_flexloop.model.modal import ModalAnalysis, modal_analysis
 from drake_flexloop.analysis.positive_real import as_modal, passivity_index, residue_test
 from drake_flexloop.model.rig import PAYLOAD, Rig
 
-__all__ = ["map_point", "closed_loop_case", "payload_only_coupling"]
+__all__ = ["METHODS", "map_point", "closed_loop_case", "payload_only_coupling"]
 
-def map_point(rig: Rig, *, rho, mu: float, C1: float, zetas, lmi: bool = True) -> dict:
+#: How :func:`map_point` forms G(s): Drake's linearisation of the analysis diagram, or eq. (29) from the modes.
+METHODS = ("linearize", "modal")
+
+
+def map_point(rig: Rig, *, rho, mu: float, C1: float, zetas, lmi: bool = True, method: str = "linearize") -> dict:
     """One point of a map: residue asymmetry (zeta_s = 0) and the index for each zeta_s.
 
-    The truth plant of ``rig`` (:func:`drake_flexloop.model.rig.build_rig`) is
-    linearised at rest at the payload pose ``rho`` (m, m, rad) with the
-    mu-tip output of eq. (7) and the load sharing C1 of eq. (28); the index
-    is :func:`~drake_flexloop.analysis.positive_real.passivity_index`,
-    confirmed by the KYP LMI and the Hamiltonian test (``lmi=False``: by the
-    Hamiltonian test alone, a sixth of the cost at N = 2).
+    G(s) is the truth plant's tau_hat -> rhodot_mu map of ``rig``
+    (:func:`drake_flexloop.model.rig.build_rig`) at rest at the payload pose
+    ``rho`` (m, m, rad), with the mu-tip output of eq. (7) and the load
+    sharing C1 of eq. (28). ``method="linearize"`` (the default) takes it
+    from Drake's ``Linearize`` of the analysis diagram, reduced to a minimal
+    realisation (:func:`~drake_flexloop.analysis.analysis_diagram.linearize_analysis`);
+    ``"modal"`` builds eq. (29) from the eigenproblem (22)
+    (:func:`~drake_flexloop.model.modal.modal_analysis`,
+    :func:`~drake_flexloop.analysis.analysis_diagram.eq29_state_space`), the
+    same G(s) (``compare_with_modal``: 1e-12 relative at N = 2) at a tenth of
+    the cost. The index is
+    :func:`~drake_flexloop.analysis.positive_real.passivity_index`, confirmed
+    by the KYP LMI and the Hamiltonian test (``lmi=False``: by the
+    Hamiltonian test alone, a third of the cost at N = 2).
 
     Returns ``{"rho", "mu", "C1", "asymmetry", "min_eig", "nu": [...], "frequency_hz": [...],
     "confirmed": [...], "ok": bool, "error": str or None}``; nu (m/(N s)) is None for -inf.
     """
+    if method not in METHODS:
+        raise ValueError(f"method = {method!r} is not one of {', '.join(METHODS)}")
     out = {"rho": [float(v) for v in rho], "mu": float(mu), "C1": float(C1), "zetas": [float(z) for z in zetas]}
     try:
-        lin = linearize_analysis(rig, "truth", mu=mu, C1=C1, rho=rho)
+        if method == "linearize":
+            minimal = linearize_analysis(rig, "truth", mu=mu, C1=C1, rho=rho).minimal
+        else:
+            ma = modal_analysis(rig, np.asarray(rho, dtype=float))
+            minimal = minimal_realization(eq29_state_space(ma, C1=C1, mu=mu))
     except (UnreachablePoseError, SingularConfigurationError) as err:
         out.update(ok=False, error=str(err), asymmetry=None, min_eig=None, nu=[None] * len(zetas),
                    frequency_hz=[None] * len(zetas), confirmed=[None] * len(zetas))
         return out
-    rt = residue_test(lin.minimal)
+    rt = residue_test(minimal)
     nus, freqs, conf, errors, tols, prs = [], [], [], [], [], []
     for z in zetas:
         try:
-            model = add_modal_damping(lin.minimal, z) if z > 0 else lin.minimal
+            model = add_modal_damping(minimal, z) if z > 0 else minimal
             ix = passivity_index(as_modal(model), confirm=True, lmi=lmi)
         except (ValueError, RuntimeError, np.linalg.LinAlgError) as err:  # recorded, the map goes on
             nus.append(None)
@@ -76,7 +94,7 @@ def map_point(rig: Rig, *, rho, mu: float, C1: float, zetas, lmi: bool = True) -
         conf.append(ix.confirmed)
         tols.append(float(ix.tolerance))
         prs.append(ix.positive_real)
-    f1 = min((b.frequency / (2 * np.pi) for b in lin.minimal.blocks if b.is_pair), default=None)
+    f1 = min((b.frequency / (2 * np.pi) for b in minimal.blocks if b.is_pair), default=None)
     out.update(ok=True, error="; ".join(errors) or None, asymmetry=rt.worst_asymmetry_rel,
                asymmetry_frequency_hz=rt.worst_frequency_hz, min_eig=rt.worst_min_eig_rel, nu=nus, frequency_hz=freqs,
                confirmed=conf, tolerance=tols, positive_real=prs, first_frequency_hz=f1)

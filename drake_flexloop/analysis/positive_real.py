@@ -66,7 +66,7 @@ import scipy.linalg
 import scipy.optimize
 from pydrake.solvers import ClarabelSolver, CsdpSolver, MathematicalProgram, ScsSolver, SolverOptions
 
-from drake_flexloop.analysis.lti import ModalRealization, ModeBlock, StateSpace, minimal_realization
+from drake_flexloop.analysis.lti import ModalRealization, ModeBlock, StateSpace, minimal_realization, norm2
 
 __all__ = [
     "HERMITIAN_RTOL",
@@ -178,7 +178,7 @@ def _block_gain(b: ModeBlock) -> float:
     The second covers a defective block, whose residue at the cluster
     centre can vanish (1/(s+1)^2) while the block is not small.
     """
-    return float(max(np.linalg.norm(b.residue(), 2), np.linalg.norm(b.C, 2) * np.linalg.norm(b.B, 2)))
+    return float(max(norm2(b.residue()), norm2(b.C) * norm2(b.B)))
 
 
 def gain_scale(real: ModalRealization) -> float:
@@ -189,7 +189,7 @@ def gain_scale(real: ModalRealization) -> float:
     """
     freqs = [abs(b.center) for b in real.blocks if abs(b.center) > _rigid_tol(b)]
     w_min = min(freqs) if freqs else 1.0
-    vals = [np.linalg.norm(real.D, 2)]
+    vals = [norm2(real.D)]
     for b in real.blocks:
         r = _block_gain(b)
         vals.append(r / max(abs(b.center), w_min if abs(b.center) <= _rigid_tol(b) else abs(b.center)))
@@ -209,7 +209,7 @@ def rounding_scale(real: ModalRealization, w) -> np.ndarray:
     for b in real.blocks:
         for p in b.poles:
             acc += 1.0 / np.maximum(np.abs(1j * w - p), 1e-300)
-    return np.linalg.norm(real.D, 2) + rmax * acc
+    return norm2(real.D) + rmax * acc
 
 
 def _hermitian_min(real: ModalRealization, w, shift: float = 0.0, norms: bool = True, vectors: bool = True):
@@ -251,7 +251,7 @@ def default_grid(real: ModalRealization, points_per_decade: int = 200, local_poi
         X2 = np.linalg.solve(off.A, X1)
         X3 = np.linalg.solve(off.A, X2)
         M1, M2 = -off.C @ X2, -off.C @ X3
-        S1, P2 = np.linalg.norm(M1 - M1.T, 2), np.linalg.norm(M2 + M2.T, 2)
+        S1, P2 = norm2(M1 - M1.T), norm2(M2 + M2.T)
         if S1 > 0 and P2 > 0:
             ws = S1 / P2
             grid.append(np.logspace(np.log10(ws) - 2, np.log10(ws) + 2, 4 * points_per_decade // 2))
@@ -388,11 +388,11 @@ def residue_test(sys, *, hermitian_rtol: float = HERMITIAN_RTOL, simple_tol: flo
     res = [b.residue() for b in axis]
     # residue at +jw of a pair block; a real cluster at 0 has a real residue
     rmax = residue_scale if residue_scale is not None else max(
-        [np.linalg.norm(b.residue(), 2) for b in real.blocks] + [1e-300])
+        [norm2(b.residue()) for b in real.blocks] + [1e-300])
     rows = []
     worst_asym, worst_f, worst_eig = 0.0, None, np.inf
     for b, r in zip(axis, res):
-        asym = float(np.linalg.norm(r - r.conj().T, 2) / rmax)
+        asym = float(norm2(r - r.conj().T) / rmax)
         eig = float(np.linalg.eigvalsh(0.5 * (r + r.conj().T))[0] / rmax)
         simple = b.nilpotency() <= simple_tol
         f = abs(b.center) / (2 * np.pi)
@@ -403,7 +403,7 @@ def residue_test(sys, *, hermitian_rtol: float = HERMITIAN_RTOL, simple_tol: flo
     all_simple = all(r[1] for r in rows)
     Dsym = real.D + real.D.T
     dmin = float(np.linalg.eigvalsh(Dsym)[0]) if Dsym.size else 0.0
-    dtol = frequency_rtol * max(np.linalg.norm(real.D, 2), gain_scale(real))
+    dtol = frequency_rtol * max(norm2(real.D), gain_scale(real))
     lossless = not stable and not rhp
     off_min = off_f = None
     ok_off = dmin >= -dtol
@@ -640,12 +640,12 @@ def _farkas_certificate(real: ModalRealization, nu_test: float, w: float, u: np.
     adj = A @ Z11 + Z11 @ A.T + B @ Z12.T + Z12 @ B.T  # <Z, LMI(P)> = <adj, P> + <Z, L0>
     L0 = _lmi_matrix(A, B, C, D, np.zeros((n, n)), nu_test)
     inner0 = float(np.sum(Z * L0))
-    scale = max(np.linalg.norm(A, 2) * np.linalg.norm(Z11, 2), np.linalg.norm(B, 2) * np.linalg.norm(Z12, 2), 1e-300)
-    adj_rel = float(np.linalg.norm(adj, 2) / scale)
+    scale = max(norm2(A) * norm2(Z11), norm2(B) * norm2(Z12), 1e-300)
+    adj_rel = float(norm2(adj) / scale)
     # <Z, L0> = 2 nu |u|^2 - u^H (G + G^H) u; its rounding is ~ eps (||C|| ||x|| ||u|| + ||D|| |u|^2)
     nu_ = np.linalg.norm(u)
-    inner_scale = (2 * np.linalg.norm(C, 2) * np.linalg.norm(x) * nu_
-                   + (np.linalg.norm(D + D.T, 2) + 2 * abs(nu_test)) * nu_**2)
+    inner_scale = (2 * norm2(C) * np.linalg.norm(x) * nu_
+                   + (norm2(D + D.T) + 2 * abs(nu_test)) * nu_**2)
     valid = inner0 > 1e-8 * inner_scale and adj_rel <= 1e-8
     return {"frequency_hz": float(w / (2 * np.pi)), "inner_product": inner0,
             "inner_product_rel": float(inner0 / max(inner_scale, 1e-300)), "adjoint_rel": adj_rel, "valid": bool(valid)}
@@ -730,7 +730,7 @@ def kyp_test(sys, *, solver: str = "clarabel", nu_test: float = 0.0, lmi_rtol: f
         # least-squares residual is projected out (exactly inconsistent equalities
         # would stall the solver); the check of the assembled P against the full LMI
         # below sees the true C.
-        rscale = max([np.linalg.norm(b.residue(), 2) for b in real.blocks] + [1e-300])
+        rscale = max([norm2(b.residue()) for b in real.blocks] + [1e-300])
         k = 0
         for (o, d, Sb), blk in zip(ax_basis, axis):
             Bk, Ck = B[o:o + d], C[:, o:o + d]
@@ -744,7 +744,7 @@ def kyp_test(sys, *, solver: str = "clarabel", nu_test: float = 0.0, lmi_rtol: f
             rhs = Ck.T.ravel()
             x_ls = np.linalg.lstsq(Aeq, rhs, rcond=None)[0]
             Rk = blk.residue()
-            if np.linalg.norm(Rk - Rk.conj().T, 2) <= hermitian_rtol * rscale:
+            if norm2(Rk - Rk.conj().T) <= hermitian_rtol * rscale:
                 rhs = Aeq @ x_ls
             prog.AddLinearEqualityConstraint(Aeq, rhs, x[k:k + len(Sb)])
             prog.AddLinearMatrixInequalityConstraint([np.zeros((d, d))] + Sb, x[k:k + len(Sb)])
@@ -784,11 +784,11 @@ def kyp_test(sys, *, solver: str = "clarabel", nu_test: float = 0.0, lmi_rtol: f
     # check against the full LMI (not the reduced one that was solved)
     M = _lmi_matrix(A, B, C, D, P, nus)
     lmax = float(np.linalg.eigvalsh(0.5 * (M + M.T))[-1])
-    terms = max(2 * np.linalg.norm(A.T @ P, 2), np.linalg.norm(P @ B, 2) + np.linalg.norm(C, 2),
-                np.linalg.norm(D + D.T, 2), 2 * abs(nus), 1e-300)
+    terms = max(2 * norm2(A.T @ P), norm2(P @ B) + norm2(C),
+                norm2(D + D.T), 2 * abs(nus), 1e-300)
     tol = lmi_rtol * terms
     pmin = float(np.linalg.eigvalsh(P)[0]) if n else 0.0
-    ptol = lmi_rtol * max(np.linalg.norm(P, 2), 1e-300)
+    ptol = lmi_rtol * max(norm2(P), 1e-300)
     if not (lmax <= tol and pmin >= -ptol):
         return KypResult(None, "unverified", solver, nus, lmax, tol, pmin, None, param, n_var, t_solve, nu_test,
                          note=f"solver status {status}: the returned P does not satisfy the LMI", P=P)
@@ -872,7 +872,7 @@ def passivity_index(sys, *, confirm: bool = True, lmi: bool = True, solver: str 
     axis, stable, rhp = _split(real)
     if rhp:
         return PassivityIndexResult(-np.inf, None, "a pole in Re s > 0", None, None, None, True, 0.0)
-    rscale = max([np.linalg.norm(b.residue(), 2) for b in real.blocks] + [1e-300])
+    rscale = max([norm2(b.residue()) for b in real.blocks] + [1e-300])
     rt = residue_test(_sub(real, axis, D=np.zeros_like(real.D)), hermitian_rtol=hermitian_rtol, residue_scale=rscale)
     if not (rt.all_simple and rt.worst_asymmetry_rel <= hermitian_rtol and rt.worst_min_eig_rel >= -hermitian_rtol):
         why = ("an imaginary-axis pole is not simple" if not rt.all_simple else
@@ -890,7 +890,7 @@ def passivity_index(sys, *, confirm: bool = True, lmi: bool = True, solver: str 
         wb, vb = None, np.inf
     if vb >= dmin:
         nu2, wmin, why = dmin, None, "minimum at w -> infinity: lambda_min(D + D^T)"
-        tol = 0.5 * FREQUENCY_RTOL * max(np.linalg.norm(real.D, 2), gain_scale(real))
+        tol = 0.5 * FREQUENCY_RTOL * max(norm2(real.D), gain_scale(real))
     else:
         nu2, wmin, why = vb, wb, "minimum of lambda_min(G + G^H) on the axis"
         tol = 0.5 * FREQUENCY_RTOL * float(rounding_scale(off, [wb])[0])

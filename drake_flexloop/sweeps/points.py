@@ -24,7 +24,8 @@ OUTPUT_COLUMNS = {
     "simulate": ("rms_error_m", "max_error_m", "rms_error_phi_rad", "max_error_phi_rad", "final_error_m",
                  "final_error_phi_rad", "max_tip_deflection_m", "closure_error_max_m", "max_energy_j",
                  "sim_wall_time_s", "realtime_factor", "nu"),
-    "closed_loop": ("stable", "max_real", "largest_stable_mu", "monotone"),
+    "closed_loop": ("stable", "verdict", "max_real", "max_modulus", "rightmost_frequency_hz", "largest_stable_mu",
+                    "monotone"),
 }
 
 
@@ -77,7 +78,7 @@ def _passivity(point: dict) -> dict:
     from drake_flexloop.analysis.passivity_maps import map_point
 
     r = map_point(rig_of(point), rho=_pose(point), mu=point["mu"], C1=point["C1"], zetas=(point["zeta_s"],),
-                  lmi=point.get("confirm", "lmi") == "lmi")
+                  lmi=point.get("confirm", "lmi") == "lmi", method=point.get("method", "linearize"))
     if not r["ok"]:
         raise ValueError(r["error"])
     if r["error"]:
@@ -122,7 +123,14 @@ def _closed_loop(point: dict) -> dict:
                          sampled=point["sampled"], estimator=point["estimator"], mu=point["mu"], C1=point["C1"],
                          rho=_pose(point))
     at = r["at_mu"]
-    return {"stable": bool(at["stable"]), "max_real": float(at["max_real_eig"]),
+    re, im = at["rightmost_eigenvalues"][0]
+    if at["sampled"]:  # the eigenvalue of largest |z|: its frequency is arg(z) / (2 pi T)
+        f = abs(np.angle(complex(re, im))) / (2 * np.pi * at["sample_period_s"])
+    else:
+        f = abs(im) / (2 * np.pi)
+    return {"stable": bool(at["stable"]), "verdict": at["verdict"], "max_real": float(at["max_real_eig"]),
+            "max_modulus": None if at["max_modulus"] is None else float(at["max_modulus"]),
+            "rightmost_frequency_hz": float(f),
             "largest_stable_mu": None if r["largest_stable_mu"] is None else float(r["largest_stable_mu"]),
             "monotone": bool(r["monotone"])}
 

@@ -36,12 +36,14 @@ __all__ = ["run_sweep", "SweepOutError", "batches_of", "RESULTS", "read_results"
 
 #: The table's file name inside the output folder.
 RESULTS = "results.parquet"
-#: Points per task when the sweep says ``batch_size: auto``: a task of this many seconds of work at least
-#: (the scheduler's cost per task is a few milliseconds), and about this many tasks per worker at least.
-AUTO_TASK_S = 0.5
-AUTO_TASKS_PER_WORKER = 8
+#: Points per task when the sweep says ``batch_size: auto``: at most this many seconds of work per task (the
+#: scheduler's cost per task is a few milliseconds, the client writes one part file per task), and smaller
+#: tasks as the sweep nears its end, each about 1 / AUTO_TASKS_PER_WORKER of what is left per worker, down to
+#: one point, so that the workers finish together (guided self-scheduling).
+AUTO_TASK_S = 1.0
+AUTO_TASKS_PER_WORKER = 4
 #: What one point costs, roughly (s), for ``batch_size: auto``.
-POINT_COST_S = {"passivity": 0.02, "closed_loop": 0.5, "simulate": 1.0}
+POINT_COST_S = {"passivity": 0.03, "closed_loop": 0.5, "simulate": 1.0}
 
 
 class SweepOutError(ValueError):
@@ -59,17 +61,20 @@ def _run_batch(compute: str, points: list) -> list:
 
 
 def batches_of(sweep: Sweep, todo: list, workers: int) -> list:
-    """The points ``todo`` cut into batches: the sweep's ``batch_size``, or (auto) enough points for
-    :data:`AUTO_TASK_S` of work each but at least :data:`AUTO_TASKS_PER_WORKER` tasks per worker."""
+    """The points ``todo`` cut into batches, in order: the sweep's ``batch_size``, or (auto) batches of at most
+    :data:`AUTO_TASK_S` of work that shrink towards the end (:data:`AUTO_TASKS_PER_WORKER`)."""
     if not todo:
         return []
     if sweep.batch_size is not None:
         size = sweep.batch_size
-    else:
-        by_cost = math.ceil(AUTO_TASK_S / POINT_COST_S[sweep.compute])
-        by_spread = math.ceil(len(todo) / (AUTO_TASKS_PER_WORKER * max(workers, 1)))
-        size = max(1, min(by_cost, by_spread))
-    return [todo[i:i + size] for i in range(0, len(todo), size)]
+        return [todo[i:i + size] for i in range(0, len(todo), size)]
+    cap = max(1, math.ceil(AUTO_TASK_S / POINT_COST_S[sweep.compute]))
+    out, i, n = [], 0, len(todo)
+    while i < n:
+        size = max(1, min(cap, math.ceil((n - i) / (AUTO_TASKS_PER_WORKER * max(workers, 1)))))
+        out.append(todo[i:i + size])
+        i += size
+    return out
 
 
 def _manifest(sweep: Sweep) -> dict:
@@ -177,6 +182,7 @@ def run_sweep(sweep, out, *, scheduler: str | None = None, workers: int | None =
     done = read_results(out)
     done_ids = set(done["point_id"]) if len(done) else set()
     todo = [p for p in sweep.points if point_id(p) not in done_ids]
+    new_rows = []  # this run's rows, kept: the table is the rows found at the start and these
     if todo:
         from distributed import as_completed
 
@@ -189,9 +195,13 @@ def run_sweep(sweep, out, *, scheduler: str | None = None, workers: int | None =
             for fut in as_completed(futures):
                 rows = fut.result()
                 _write_table(_frame(rows), out / "parts" / f"part-{rows[0]['point_id']}.parquet")
+                new_rows += rows
                 if bar:
                     bar.update(len(rows))
-    table = read_results(out)
+    import pandas as pd
+
+    frames = [f for f in (done, _frame(new_rows)) if len(f)]
+    table = pd.concat(frames, ignore_index=True) if frames else _frame([])
     order = {point_id(p): i for i, p in enumerate(sweep.points)}
     table = table.assign(_order=table["point_id"].map(order)).sort_values("_order").drop(columns="_order")
     table = table.reset_index(drop=True)

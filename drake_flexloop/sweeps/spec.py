@@ -31,7 +31,10 @@ The settings each computation takes (:data:`OVERRIDES`; units SI):
   ``payload_scale`` (eps_P of Lemma 3), ``EI_scale`` (the links' bending
   stiffness factor) and ``confirm``: ``lmi`` (the KYP LMI and the
   Hamiltonian test confirm the index; the default) or ``hamiltonian`` (the
-  Hamiltonian test alone, for large maps: the SDP is half of a point at N = 2).
+  Hamiltonian test alone, for large maps: the SDP is half of a point at N = 2),
+  and ``method``: ``linearize`` (G(s) from Drake's linearisation of the
+  analysis diagram; the default) or ``modal`` (eq. 29 from the modes of
+  eq. 22: the same G(s) at a tenth of the cost).
 * ``simulate``: one run of a scenario (:func:`~drake_flexloop.experiments.simulation.run_scenario`)
   with its overrides: ``scenario`` (a name or file), ``plant``,
   ``sensors``, ``noise``, ``seed`` (the noise seed), ``feedforward``,
@@ -72,7 +75,8 @@ _POSE = {"x": float, "y": float, "phi": float}
 _RIG = {"model": str, "modes_per_link": int, "basis": str, "payload_scale": float, "EI_scale": float}
 #: The settings each computation takes, with their types.
 OVERRIDES = {
-    "passivity": {**_RIG, **_POSE, "mu": float, "C1": float, "zeta_s": float, "confirm": str},
+    "passivity": {**_RIG, **_POSE, "mu": float, "C1": float, "zeta_s": float, "confirm": str,
+                  "method": str},
     "simulate": {"scenario": str, "plant": str, "sensors": str, "noise": bool, "seed": int, "feedforward": str,
                  "modes_per_link": int, "basis": str, "C1": float, "mu": float, "duration": float,
                  "estimator": str, "model": str, "payload_scale": float, "EI_scale": float, "nu_zeta_s": float},
@@ -87,6 +91,7 @@ RANGES = {
     "EI_scale": (0.0, math.inf, True, True), "duration": (0.0, math.inf, True, True), "seed": (0, 2**63 - 1, False, False),
     "plant": ("design", "truth"), "sensors": ("ideal", "sampled"), "feedforward": ("paper", "full"),
     "estimator": ("gauges", "exact"), "confirm": ("lmi", "hamiltonian"),
+    "method": ("linearize", "modal"),
 }
 #: Defaults of a point's settings where the file gives none.
 DEFAULTS = {

@@ -127,6 +127,32 @@ def test_batches_cover_every_point_once(smoke):
         assert len(batches) >= min(len(smoke.points), 2 * workers)  # every worker gets work
 
 
+def test_batches_shrink_towards_the_end_so_the_workers_finish_together():
+    """Guided sizes on 10,000 points: capped at the task length, never growing, and ending in single points,
+    so the last tasks are short (the tail a worker waits for is one point, not a full batch)."""
+    from drake_flexloop.sweeps.runner import AUTO_TASK_S, POINT_COST_S
+
+    big = load_sweep("passivity_10k")
+    sizes = [len(b) for b in batches_of(big, list(big.points), 2)]
+    assert sum(sizes) == 10_000 and sizes[0] == int(np.ceil(AUTO_TASK_S / POINT_COST_S["passivity"]))
+    assert all(a >= b for a, b in zip(sizes, sizes[1:])) and sizes[-1] == 1
+
+
+def test_log_ranges_figures_and_fixed_settings_load_as_written():
+    """spacing: log is a geometric range (ends included); a figure is kept; with_fixed re-loads the file with
+    a setting added, checked as strictly (an out-of-range value names its field)."""
+    from drake_flexloop.sweeps.spec import with_fixed
+
+    sw = load_sweep_text("compute: passivity\naxes:\n  payload_scale: {start: 0.1, stop: 1000, num: 5, "
+                         "spacing: log}\nfigure: nu_vs_payload\n")
+    np.testing.assert_allclose([p["payload_scale"] for p in sw.points], [0.1, 1.0, 10.0, 100.0, 1000.0], rtol=1e-12)
+    assert sw.figure == "nu_vs_payload"
+    n5 = with_fixed(sw, modes_per_link=5, model=None)
+    assert {p["modes_per_link"] for p in n5.points} == {5} and n5.figure == "nu_vs_payload"
+    with pytest.raises(SweepFileError, match="fixed.mu: 2.0 is out of range"):
+        with_fixed(sw, mu=2.0)
+
+
 @pytest.mark.parametrize("text, field", [
     ("compute: passivity\naxes:\n  muu: [0.5]\n", "axes.muu: unknown override"),
     ("compute: passivity\naxes:\n  mu: []\n", "axes.mu: the list is empty"),
@@ -138,6 +164,12 @@ def test_batches_cover_every_point_once(smoke):
     ("compute: passivity\nsampling: random\naxes:\n  mu: {uniform: [0.9, 0.5]}\nsamples: 3\n",
      "axes.mu.uniform: [0.9, 0.5] is empty"),
     ("compute: stepping\naxes:\n  mu: [0.5]\n", "compute: 'stepping' is not one of"),
+    ("compute: passivity\naxes:\n  payload_scale: {start: 0, stop: 10, num: 3, spacing: log}\n",
+     "axes.payload_scale: a log range from 0 to 10; valid: start > 0"),
+    ("compute: passivity\naxes:\n  mu: {start: 0.1, stop: 1, num: 3, spacing: cubic}\n",
+     "axes.mu.spacing: 'cubic' is not linear or log"),
+    ("compute: passivity\naxes:\n  mu: [0.5]\nfigure: bode\n", "figure: 'bode' is not one of"),
+    ("compute: passivity\naxes:\n  method: [bode]\n", "axes.method: 'bode' is not one of linearize, modal"),
 ])
 def test_bad_sweep_files_exit_2_naming_the_field(tmp_path, capsys, text, field):
     path = tmp_path / "bad.yaml"
