@@ -28,6 +28,7 @@ Writes build/bench/sweeps.json.
 import argparse
 import json
 import logging
+import shutil
 import statistics
 import sys
 import tempfile
@@ -53,6 +54,13 @@ def _subset(sweep, n):
     import dataclasses
 
     return dataclasses.replace(sweep, points=sweep.points[:n], name=f"{sweep.name}_first_{n}")
+
+
+def _quiet() -> None:
+    """Dask's INFO lines (clusters closing) off: the bench prints its own figures."""
+    for name in ("distributed", "distributed.scheduler", "distributed.nanny", "distributed.core",
+                 "distributed.worker"):
+        logging.getLogger(name).setLevel(logging.ERROR)
 
 
 def _cluster(n):
@@ -81,7 +89,15 @@ def main() -> int:
     ap.add_argument("--no-monte-carlo", action="store_true", help="skip the Monte Carlo of L1")
     args = ap.parse_args()
     OUT.mkdir(parents=True, exist_ok=True)
+    _quiet()
     root = Path(tempfile.mkdtemp(prefix="bench-sweeps-"))
+    try:
+        return _bench(args, root)
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
+
+
+def _bench(args, root: Path) -> int:
     result = {}
     sweep = load_sweep("passivity_10k")
     big = _subset(sweep, 1000) if args.quick else sweep
@@ -109,7 +125,7 @@ def main() -> int:
     finally:
         for k, c in ((k1, c1), (k2, c2)):
             k.close()
-            c.close()
+            c.close(timeout=30)
     eff = statistics.median(ratios)
     ovh = statistics.median(overheads)
     result["efficiency"] = {

@@ -1485,7 +1485,7 @@ def _add_passivity_maps_parser(sub) -> None:
             "Runs the shipped sweeps of the passivity maps of the truth plant (nu against mu, payload scale, "
             "workspace and C1, with the undamped residue asymmetry) and of the closed-loop study of eq. (54), each "
             "into --out/<sweep>/ (results.parquet and its figure), as 'drake-flexloop sweep' does. A study whose "
-            "folder holds part of its points resumes. The full set takes about 15 min on 2 CPUs."
+            "folder holds part of its points resumes. The full set takes about 5 min on 2 CPUs."
         ),
     )
     p.add_argument("--model", metavar="PATH", type=Path, default=None,

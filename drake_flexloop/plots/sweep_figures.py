@@ -159,6 +159,10 @@ def workspace_figure(table) -> Figure:
     fig = Figure(figsize=(5.6 * len(panels), 4.4))
     axes = np.atleast_1d(fig.subplots(1, len(panels)))
     z = _setting(table, "zeta_s")
+    short = np.log10(np.where(nu < 0, -nu, np.nan))
+    sel_all = np.isin(table["mu"].to_numpy(), mus)
+    finite = short[sel_all & np.isfinite(short)]
+    vmin, vmax = (float(finite.min()), float(finite.max())) if len(finite) else (None, None)
     for ax, (kind, m) in zip(axes, panels):
         sel = (table["mu"] == m).to_numpy()
         xs, ys = np.unique(table["x"][sel]), np.unique(table["y"][sel])
@@ -170,8 +174,15 @@ def workspace_figure(table) -> Figure:
         grid[iy, ix] = vals
         failed[iy, ix] = (table["status"].to_numpy()[sel] != "ok")
         ax.pcolormesh(xs, ys, np.where(failed, 0.0, np.nan), shading="nearest", cmap="Greys", vmin=0, vmax=4)
-        im = ax.pcolormesh(xs, ys, grid, shading="nearest", cmap="viridis" if kind == "nu" else "magma")
-        fig.colorbar(im, ax=ax, label="log10(-nu)" if kind == "nu" else "log10(residue asymmetry)")
+        if kind == "nu":
+            im = ax.pcolormesh(xs, ys, grid, shading="nearest", cmap="viridis", vmin=vmin, vmax=vmax)
+            if not np.any(np.isfinite(grid)) and not np.all(failed):
+                ax.text(0.5, 0.5, "positive real at every point\n(nu >= 0 to rounding)", ha="center", va="center",
+                        transform=ax.transAxes, fontsize=9)
+        else:
+            im = ax.pcolormesh(xs, ys, grid, shading="nearest", cmap="magma")
+        fig.colorbar(im, ax=ax, label="log10(-nu), one scale for every mu" if kind == "nu"
+                     else "log10(residue asymmetry)")
         ax.set_title(f"shortage, mu = {m:g}, zeta_s = {z}" if kind == "nu" else "worst residue asymmetry, zeta_s = 0",
                      fontsize=9)
         ax.set_xlabel("payload x (m)")
@@ -201,9 +212,13 @@ def closed_loop_study_figure(table) -> Figure:
     y = np.arange(len(table))
     ax.barh(y, np.nan_to_num(lsm, nan=0.0), color=["C0" if p == "design" else "C1" for p in table["plant"]])
     mu = table["mu"].to_numpy(dtype=float)
-    for yi, m, ok, st in zip(y, mu, table["stable"], table["status"]):
+    for yi, m, ok, st, l in zip(y, mu, table["stable"], table["status"], lsm):
         if st == "ok":
             ax.plot(m, yi, "o", color="k", mfc="k" if ok else "none", ms=6)
+            if not np.isfinite(l):
+                ax.text(0.01, yi, "unstable at every mu of the grid", va="center", fontsize=7, color="0.3")
+            elif l == 0.0:
+                ax.text(0.01, yi, "stable at mu = 0 only", va="center", fontsize=7, color="0.3")
         else:
             ax.text(0.02, yi, "failed", va="center", fontsize=8, color="C3")
     ax.set_yticks(y, labels, fontsize=8)
@@ -222,7 +237,7 @@ def monte_carlo_figure(table) -> Figure:
 
     Left: histograms of each run's RMS and largest x-y error of the payload
     (mm); middle: the RMS error against the payload-mass and EI errors (%),
-    where the table has them; right: the histogram of nu (m/(N s)) when the
+    where the table has them; right: the histogram of nu (1e-3 m/(N s)) when the
     sweep computed it (``nu_zeta_s``). Runs that diverged or failed are
     counted in the title, not drawn.
     """
@@ -232,7 +247,8 @@ def monte_carlo_figure(table) -> Figure:
     a1, a2, a3 = fig.subplots(1, 3)
     rms, mx = 1e3 * t["rms_error_m"].to_numpy(dtype=float), 1e3 * t["max_error_m"].to_numpy(dtype=float)
     if len(t):
-        bins = np.linspace(0.0, max(float(np.max(mx)), 1e-9) * 1.05, 30)
+        lo, hi = float(min(rms.min(), mx.min())), float(max(rms.max(), mx.max()))
+        bins = np.linspace(lo - 0.02 * (hi - lo + 1e-9), hi + 0.02 * (hi - lo + 1e-9), 40)
         a1.hist(rms, bins=bins, alpha=0.7, label=f"RMS: median {np.median(rms):.3g} mm")
         a1.hist(mx, bins=bins, alpha=0.7, label=f"max: median {np.median(mx):.3g} mm")
         a1.legend(fontsize=8)
@@ -250,13 +266,15 @@ def monte_carlo_figure(table) -> Figure:
     a2.set_ylabel("RMS error (mm)")
     a2.set_title("RMS error against the plant's parameter errors", fontsize=9)
     if "nu" in t and t["nu"].notna().any():
-        nu = t["nu"].to_numpy(dtype=float)
-        a3.hist(nu[np.isfinite(nu)], bins=30, color="C2")
-        a3.axvline(0.0, color="k", lw=0.6)
-        a3.set_title(f"passivity index nu of the drawn plants, zeta_s = {_setting(t, 'nu_zeta_s')}", fontsize=9)
+        nu = 1e3 * t["nu"].to_numpy(dtype=float)
+        fin = nu[np.isfinite(nu)]
+        a3.hist(fin, bins=30, color="C2", label=f"median {np.median(fin):.4g}" if len(fin) else None)
+        if len(fin):
+            a3.legend(fontsize=8)
+        a3.set_title(f"nu of the drawn plants (start pose, zeta_s = {_setting(t, 'nu_zeta_s')})", fontsize=9)
     else:
         a3.text(0.5, 0.5, "no nu in the table (nu_zeta_s not set)", ha="center", transform=a3.transAxes)
-    a3.set_xlabel("nu (m/(N s))")
+    a3.set_xlabel("nu (1e-3 m/(N s))")
     a3.set_ylabel("runs")
     n_div = int((table["status"] == "diverged").sum())
     n_fail = int((table["status"] == "failed").sum())

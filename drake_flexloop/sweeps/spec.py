@@ -44,7 +44,8 @@ The settings each computation takes (:data:`OVERRIDES`; units SI):
   the controller keeps its nominal ``M_P`` (the model file's
   ``controller.M_P``). ``nu_zeta_s`` adds each run's passivity index ``nu``:
   that of the truth plant of the point's rig at the run's start pose, mu
-  and C1, with that modal damping ratio.
+  and C1, linearised undamped (as every passivity point) with that modal
+  damping ratio added: it stands for the rig's own damping.
 * ``closed_loop``: the linearised closed loop's verdict at mu and the
   largest stable mu (:func:`~drake_flexloop.analysis.passivity_maps.closed_loop_case`):
   ``model``, ``modes_per_link``, ``basis``, ``plant``, ``zeta_s``,
