@@ -14,9 +14,26 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
+import threading
 from contextlib import contextmanager
 
 __all__ = ["dask_session", "map_unordered"]
+
+
+def _local_cluster(LocalCluster, n: int):
+    """A LocalCluster of n worker processes that ignore SIGINT: a Ctrl-C reaches every process of the
+    terminal's group, and only this one should answer it (by closing the cluster), not each worker with a
+    traceback. The workers inherit the ignored signal from this process while they start; it is restored
+    here afterwards (a Ctrl-C in those 1 to 2 s is lost)."""
+    main = threading.current_thread() is threading.main_thread()
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    try:
+        return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                            silence_logs=logging.ERROR)
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, old)
 
 
 @contextmanager
@@ -35,11 +52,15 @@ def dask_session(scheduler: str | None = None, workers: int | None = None, clien
         n = max(1, len(client.scheduler_info().get("workers", {})))
     else:
         n = workers or os.cpu_count() or 1
-        cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                               silence_logs=logging.ERROR)
+        cluster = _local_cluster(LocalCluster, n)
         client = Client(cluster)
     try:
         yield client, n
+    except BaseException:
+        # an error or Ctrl-C here: the tasks in flight are dropped on purpose, so the scheduler's complaints
+        # about them (keys it can no longer gather) are noise over the one line the caller prints
+        logging.getLogger("distributed").setLevel(logging.CRITICAL)
+        raise
     finally:
         client.close()
         if cluster is not None:

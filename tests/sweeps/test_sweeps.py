@@ -90,6 +90,32 @@ def test_a_sweep_killed_after_a_batch_resumes_with_each_point_once(smoke, tmp_pa
     assert not list((out / "parts").glob("part-*.parquet"))  # one table, no parts left beside it
 
 
+def test_ctrl_c_exits_130_with_one_line_and_no_worker_traceback(tmp_path):
+    """SIGINT to the command's whole process group (a terminal's Ctrl-C reaches the workers too) once a part is
+    written: exit 130, the one line of the command, no traceback from a worker or the scheduler, the parts
+    kept for a rerun."""
+    out = tmp_path / "smoke"
+    proc = subprocess.Popen([sys.executable, "-m", "drake_flexloop.cli", "sweep", "smoke", "--out", str(out),
+                             "--workers", "2"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+    try:
+        deadline = time.monotonic() + 240
+        while not list((out / "parts").glob("part-*.parquet")) if (out / "parts").is_dir() else True:
+            assert proc.poll() is None, "the sweep ended before the interrupt"
+            assert time.monotonic() < deadline, "no batch written in 240 s"
+            time.sleep(0.2)
+        os.killpg(proc.pid, signal.SIGINT)
+        _, err = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    lines = [ln for ln in err.splitlines() if ln.strip() and not ln.startswith("sweep: ")]
+    assert proc.returncode == 130, err
+    assert lines == ["drake-flexloop sweep: interrupted"], err
+    assert list((out / "parts").glob("part-*.parquet"))
+
+
 def test_a_point_that_raises_is_recorded_and_the_others_finish(tmp_path):
     sweep = load_sweep_text("""
 compute: passivity
