@@ -1523,7 +1523,9 @@ def cmd_passivity_maps(args: argparse.Namespace) -> int:
 
 def _run_sweep_cli(sweep, out: Path, *, scheduler, workers, label: str) -> None:
     """Run ``sweep`` into ``out`` (:func:`drake_flexloop.sweeps.runner.run_sweep`), draw its figure from the
-    table, print one line; CliError for a folder of another sweep or a scheduler that does not answer."""
+    table, print one line. CliError (exit 2) for a folder of another sweep or a scheduler that cannot be
+    used; SimulationFailed (exit 1) if the figure cannot be drawn from the table."""
+    from drake_flexloop.parallel import SchedulerError
     from drake_flexloop.plots import save
     from drake_flexloop.plots.sweep_figures import SWEEP_DPI, SWEEP_FIGURES
     from drake_flexloop.sweeps.runner import RESULTS, SweepOutError, run_sweep
@@ -1531,19 +1533,23 @@ def _run_sweep_cli(sweep, out: Path, *, scheduler, workers, label: str) -> None:
     t0 = time.perf_counter()
     try:
         table = run_sweep(sweep, out, scheduler=scheduler, workers=workers)
-    except SweepOutError as err:
+    except (SweepOutError, SchedulerError) as err:
         raise CliError(str(err)) from None
-    except OSError as err:  # a scheduler that does not answer
-        if scheduler is not None:
-            raise CliError(f"--scheduler {scheduler}: {_one_line(str(err))}") from None
-        raise
     written = [out / RESULTS]
-    if sweep.figure is not None:
-        written.append(save(SWEEP_FIGURES[sweep.figure](table), out / f"{sweep.figure}.png", dpi=SWEEP_DPI))
     counts = table["status"].value_counts().to_dict()
     text = ", ".join(f"{counts.get(k, 0)} {k}" for k in ("ok", "failed", "diverged"))
+    note = ""
+    if sweep.figure is not None and counts.get("ok", 0) == 0:
+        note = f"; no point ok, so no {sweep.figure}.png"
+    elif sweep.figure is not None:
+        try:
+            fig = SWEEP_FIGURES[sweep.figure](table)
+        except Exception as err:  # the table is written; the figure of it failed
+            raise SimulationFailed(f"{label}: the table {out / RESULTS} is written, but drawing {sweep.figure} "
+                                   f"from it failed: {type(err).__name__}: {err}") from None
+        written.append(save(fig, out / f"{sweep.figure}.png", dpi=SWEEP_DPI))
     print(f"{label}: {len(table)} points ({text}) in {time.perf_counter() - t0:.1f} s: "
-          f"{', '.join(str(p) for p in written)}")
+          f"{', '.join(str(p) for p in written)}{note}")
 
 
 # ---------------------------------------------------------------------------
@@ -1585,6 +1591,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     except SweepFileError as err:
         raise CliError(str(err)) from None
     out = args.out if args.out is not None else Path("build") / "sweeps" / sweep.name
+    check_out_folder(out, "sweep")
     _run_sweep_cli(sweep, out, scheduler=args.scheduler, workers=args.workers, label=sweep.name)
     return 0
 

@@ -5,7 +5,7 @@ processes, one thread each: pydrake and numba run one point per process)
 or on an existing cluster given by its scheduler's address, and closes
 what it opened. :func:`map_unordered` runs a function on a list of
 arguments there and yields each result as it finishes; a task whose worker
-dies is retried on another (``retries``). The sweeps
+dies (or that raises) is retried (``retries``). The sweeps
 (:mod:`drake_flexloop.sweeps.runner`) and the rig-realism study
 (:mod:`drake_flexloop.analysis.rig_realism`) run on it.
 """
@@ -18,7 +18,7 @@ import signal
 import threading
 from contextlib import contextmanager
 
-__all__ = ["dask_session", "map_unordered"]
+__all__ = ["SchedulerError", "SCHEDULER_WAIT_S", "dask_session", "map_unordered"]
 
 
 def _local_cluster(LocalCluster, n: int):
@@ -36,25 +36,51 @@ def _local_cluster(LocalCluster, n: int):
             signal.signal(signal.SIGINT, old)
 
 
+class SchedulerError(ValueError):
+    """A scheduler address that cannot be used: malformed, not answering, or with no worker joining."""
+
+
+#: How long a scheduler given by address has to answer and to have a worker (s).
+SCHEDULER_WAIT_S = 30.0
+
+
+def _remote_client(scheduler: str):
+    from distributed import Client
+
+    try:
+        client = Client(scheduler, timeout=f"{SCHEDULER_WAIT_S:g}s")
+    except (OSError, ValueError, TypeError) as err:  # TimeoutError is an OSError
+        raise SchedulerError(f"--scheduler {scheduler}: {' '.join(str(err).split()) or type(err).__name__}; "
+                             "valid: the address a running 'dask scheduler' prints, tcp://host:port") from None
+    try:
+        client.wait_for_workers(1, timeout=SCHEDULER_WAIT_S)
+    except (OSError, TimeoutError):
+        client.close()
+        raise SchedulerError(f"--scheduler {scheduler}: no worker joined in {SCHEDULER_WAIT_S:g} s; start one with "
+                             f"'dask worker {scheduler}'") from None
+    return client
+
+
 @contextmanager
 def dask_session(scheduler: str | None = None, workers: int | None = None, client=None):
     """A ``(client, n_workers)`` pair for the block: ``client`` as given, else a client of the scheduler at
-    ``scheduler`` (``tcp://host:port``), else of an embedded LocalCluster of ``workers`` processes (default:
-    one per core). What the block opened is closed after it, also on an error or Ctrl-C."""
+    ``scheduler`` (``tcp://host:port``; SchedulerError if it does not answer or has no worker within
+    :data:`SCHEDULER_WAIT_S`), else of an embedded LocalCluster of ``workers`` processes (default: one per
+    core). What the block opened is closed after it, also on an error or Ctrl-C."""
     if client is not None:
         yield client, max(1, len(client.scheduler_info().get("workers", {})))
         return
     from distributed import Client, LocalCluster
 
     cluster = None
-    if scheduler:
-        client = Client(scheduler, timeout="10s")
-        n = max(1, len(client.scheduler_info().get("workers", {})))
-    else:
-        n = workers or os.cpu_count() or 1
-        cluster = _local_cluster(LocalCluster, n)
-        client = Client(cluster)
     try:
+        if scheduler:
+            client = _remote_client(scheduler)
+            n = max(1, len(client.scheduler_info().get("workers", {})))
+        else:
+            n = workers or os.cpu_count() or 1
+            cluster = _local_cluster(LocalCluster, n)
+            client = Client(cluster)
         yield client, n
     except BaseException:
         # an error or Ctrl-C here: the tasks in flight are dropped on purpose, so the scheduler's complaints
@@ -62,7 +88,8 @@ def dask_session(scheduler: str | None = None, workers: int | None = None, clien
         logging.getLogger("distributed").setLevel(logging.CRITICAL)
         raise
     finally:
-        client.close()
+        if client is not None:
+            client.close()
         if cluster is not None:
             cluster.close()
 
@@ -70,8 +97,8 @@ def dask_session(scheduler: str | None = None, workers: int | None = None, clien
 def map_unordered(fn, args_list, *, workers: int | None = None, scheduler: str | None = None, client=None,
                   retries: int = 2):
     """Yield ``(i, fn(*args_list[i]))`` for every i, in the order they finish, computed on Dask
-    (:func:`dask_session`). A task that raises re-raises here; one whose worker dies is retried ``retries``
-    times."""
+    (:func:`dask_session`). A task that fails, because its worker dies or because it raises, is run again up
+    to ``retries`` times; then its error re-raises here."""
     from distributed import as_completed
 
     with dask_session(scheduler, workers, client) as (c, _):

@@ -212,14 +212,8 @@ class ModeBlock:
         return (self.C @ self.B).astype(complex)
 
     def evaluate(self, s) -> np.ndarray:
-        """C_k (sI - A_k)^-1 B_k at s, (len(s), p, m)."""
-        s = np.atleast_1d(np.asarray(s, dtype=complex))
-        k = self.dim
-        if k == 0:
-            return np.zeros((len(s), self.C.shape[0], self.B.shape[1]), dtype=complex)
-        M = s[:, None, None] * np.eye(k)[None] - self.A[None]
-        X = np.linalg.solve(M, np.broadcast_to(self.B.astype(complex), (len(s),) + self.B.shape))
-        return self.C[None] @ X
+        """C_k (sI - A_k)^-1 B_k at s, (len(s), p, m): :meth:`ModalRealization.evaluate` of this block alone."""
+        return ModalRealization((self,), np.zeros((self.C.shape[0], self.B.shape[1]))).evaluate(s)
 
 
 @dataclass(frozen=True, eq=False)
@@ -271,8 +265,8 @@ class ModalRealization:
         return out
 
     def evaluate(self, s) -> np.ndarray:
-        """G(s) at complex s, (len(s), p, m): D plus each block's ``C_k (sI - A_k)^-1 B_k``
-        (:meth:`ModeBlock.evaluate`), a pair block by its closed form, the others of one size solved together."""
+        """G(s) at complex s, (len(s), p, m): D plus each block's ``C_k (sI - A_k)^-1 B_k``, a 2 x 2 block by
+        its closed form, the others of one size solved together."""
         s = np.atleast_1d(np.asarray(s, dtype=complex))
         out = np.broadcast_to(self.D.astype(complex), (len(s),) + self.D.shape).copy()
         for idx, k, data in self._stacks:

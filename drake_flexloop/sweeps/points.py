@@ -70,14 +70,18 @@ def rig_of(point: dict):
                    point.get("modes_per_link"), point.get("basis"))
 
 
-def _pose(point: dict):
-    return np.array([point["x"], point["y"], point["phi"]], dtype=float) if "x" in point else None
+def _pose(point: dict, rig) -> np.ndarray:
+    """The point's payload pose [x, y, phi] (m, m, rad), a component it does not give from the rig's reference
+    pose."""
+    ref = rig.reference_pose
+    return np.array([point.get("x", ref[0]), point.get("y", ref[1]), point.get("phi", ref[2])], dtype=float)
 
 
 def _passivity(point: dict) -> dict:
     from drake_flexloop.analysis.passivity_maps import map_point
 
-    r = map_point(rig_of(point), rho=_pose(point), mu=point["mu"], C1=point["C1"], zetas=(point["zeta_s"],),
+    rig = rig_of(point)
+    r = map_point(rig, rho=_pose(point, rig), mu=point["mu"], C1=point["C1"], zetas=(point["zeta_s"],),
                   lmi=point.get("confirm", "lmi") == "lmi", method=point.get("method", "linearize"))
     if not r["ok"]:
         raise ValueError(r["error"])
@@ -119,9 +123,10 @@ def _simulate(point: dict) -> dict:
 def _closed_loop(point: dict) -> dict:
     from drake_flexloop.analysis.passivity_maps import closed_loop_case
 
-    r = closed_loop_case(rig_of(point), plant=point["plant"], zeta_s=point["zeta_s"],
+    rig = rig_of(point)
+    r = closed_loop_case(rig, plant=point["plant"], zeta_s=point["zeta_s"],
                          sampled=point["sampled"], estimator=point["estimator"], mu=point["mu"], C1=point["C1"],
-                         rho=_pose(point))
+                         rho=_pose(point, rig))
     at = r["at_mu"]
     re, im = at["rightmost_eigenvalues"][0]
     if at["sampled"]:  # the eigenvalue of largest |z|: its frequency is arg(z) / (2 pi T)

@@ -13,8 +13,9 @@ Resuming: the folder keeps the sweep it belongs to (``DIR/sweep.yaml`` and
 ``DIR/manifest.json`` with the points' ids); a rerun into it skips every
 point of its parts and table, so a sweep killed halfway finishes with each
 point once. A folder of another sweep is refused. A batch whose worker dies
-is retried (``retries``); a point that raises is a ``failed`` row and the
-others go on.
+is retried (``retries``, as is one that raises, which only an error outside
+the points can do); a point that raises is a ``failed`` row and the others
+go on.
 
 The workers need nothing but the package: the points' settings go to them,
 their rows come back, and only this process writes files.
@@ -32,7 +33,7 @@ from pathlib import Path
 from drake_flexloop.sweeps.points import compute_point
 from drake_flexloop.sweeps.spec import Sweep, load_sweep, point_id
 
-__all__ = ["run_sweep", "SweepOutError", "batches_of", "RESULTS", "read_results"]
+__all__ = ["run_sweep", "SweepOutError", "batches_of", "point_cost_s", "RESULTS", "read_results"]
 
 #: The table's file name inside the output folder.
 RESULTS = "results.parquet"
@@ -42,8 +43,23 @@ RESULTS = "results.parquet"
 #: one point, so that the workers finish together (guided self-scheduling).
 AUTO_TASK_S = 1.0
 AUTO_TASKS_PER_WORKER = 4
-#: What one point costs, roughly (s), for ``batch_size: auto``.
+#: What one point costs, roughly (s), for ``batch_size: auto``: the cheapest kind of each computation (a
+#: passivity point by eq. 29 at N = 2; :func:`point_cost_s` scales it with the point's settings).
 POINT_COST_S = {"passivity": 0.03, "closed_loop": 0.5, "simulate": 1.0}
+
+
+def point_cost_s(compute: str, point: dict) -> float:
+    """A rough cost (s, on one core of the 2-core machine) of one point, for the batch sizes: a passivity
+    point by linearisation grows like N^2 (0.06 s at N = 2, 0.3 s at N = 10) and its KYP LMI adds 0.07 s
+    where it runs (40 off-axis states at most, N <= 4); a closed-loop case grows like N^2 too (about 10 s at
+    N = 10)."""
+    N = int(point.get("modes_per_link") or 2)
+    if compute == "passivity":
+        base = POINT_COST_S["passivity"] if point.get("method") == "modal" else 0.05 + 0.0025 * N * N
+        return base + (0.07 if point.get("confirm", "lmi") == "lmi" and N <= 4 else 0.0)
+    if compute == "closed_loop":
+        return POINT_COST_S["closed_loop"] + 0.1 * N * N
+    return POINT_COST_S[compute]
 
 
 class SweepOutError(ValueError):
@@ -62,13 +78,15 @@ def _run_batch(compute: str, points: list) -> list:
 
 def batches_of(sweep: Sweep, todo: list, workers: int) -> list:
     """The points ``todo`` cut into batches, in order: the sweep's ``batch_size``, or (auto) batches of at most
-    :data:`AUTO_TASK_S` of work that shrink towards the end (:data:`AUTO_TASKS_PER_WORKER`)."""
+    :data:`AUTO_TASK_S` of work (:func:`point_cost_s` of the first, middle and last point, the dearest) that
+    shrink towards the end (:data:`AUTO_TASKS_PER_WORKER`)."""
     if not todo:
         return []
     if sweep.batch_size is not None:
         size = sweep.batch_size
         return [todo[i:i + size] for i in range(0, len(todo), size)]
-    cap = max(1, math.ceil(AUTO_TASK_S / POINT_COST_S[sweep.compute]))
+    cost = max(point_cost_s(sweep.compute, p) for p in (todo[0], todo[len(todo) // 2], todo[-1]))
+    cap = max(1, math.ceil(AUTO_TASK_S / cost))
     out, i, n = [], 0, len(todo)
     while i < n:
         size = max(1, min(cap, math.ceil((n - i) / (AUTO_TASKS_PER_WORKER * max(workers, 1)))))
@@ -82,11 +100,11 @@ def _manifest(sweep: Sweep) -> dict:
     return {"name": sweep.name, "compute": sweep.compute, "points": len(ids), "point_ids": ids}
 
 
-def _prepare(sweep: Sweep, out: Path) -> None:
-    """Make ``out`` this sweep's folder, or check that it already is (SweepOutError if it holds another's)."""
+def _check_out(sweep: Sweep, out: Path) -> bool:
+    """Whether ``out`` is already this sweep's folder (False: a new or empty one); SweepOutError if it is a
+    file, holds another sweep's results, or holds other files. Creates nothing."""
     if out.exists() and not out.is_dir():
-        raise SweepOutError(f"--out {out}: not a folder")
-    manifest = _manifest(sweep)
+        raise SweepOutError(f"--out {out}: is a file; valid: a new folder or this sweep's")
     mpath = out / "manifest.json"
     if mpath.exists():
         try:
@@ -94,15 +112,25 @@ def _prepare(sweep: Sweep, out: Path) -> None:
         except (OSError, ValueError):
             raise SweepOutError(f"--out {out}: its manifest.json cannot be read; valid: this sweep's folder "
                                 "or a new one") from None
+        manifest = _manifest(sweep)
         if old.get("point_ids") != manifest["point_ids"] or old.get("compute") != manifest["compute"]:
             raise SweepOutError(f"--out {out}: holds the results of another sweep ({old.get('name')!r}, "
                                 f"{old.get('points')} points); valid: this sweep's folder or a new one")
-        return
+        return True
     if out.exists() and any(out.iterdir()):
         raise SweepOutError(f"--out {out}: not empty and not a sweep's folder; valid: a new or empty folder")
-    (out / "parts").mkdir(parents=True, exist_ok=True)
-    _write_atomic(out / "sweep.yaml", sweep.text.encode())
-    _write_atomic(mpath, json.dumps(manifest).encode())
+    return False
+
+
+def _prepare(sweep: Sweep, out: Path) -> None:
+    """Make ``out`` this sweep's folder (:func:`_check_out` first): the manifest first, so that a folder with
+    anything of the sweep in it is known as its own, then the sweep file and ``parts/``."""
+    if not _check_out(sweep, out):
+        out.mkdir(parents=True, exist_ok=True)
+        _write_atomic(out / "manifest.json", json.dumps(_manifest(sweep)).encode())
+    if not (out / "sweep.yaml").exists():
+        _write_atomic(out / "sweep.yaml", sweep.text.encode())
+    (out / "parts").mkdir(exist_ok=True)
 
 
 def _write_atomic(path: Path, data: bytes) -> None:
@@ -178,7 +206,7 @@ def run_sweep(sweep, out, *, scheduler: str | None = None, workers: int | None =
     if not isinstance(sweep, Sweep):
         sweep = load_sweep(sweep)
     out = Path(out)
-    _prepare(sweep, out)
+    _check_out(sweep, out)  # before connecting: a folder that cannot be this sweep's is refused at once
     done = read_results(out)
     done_ids = set(done["point_id"]) if len(done) else set()
     todo = [p for p in sweep.points if point_id(p) not in done_ids]
@@ -189,6 +217,7 @@ def run_sweep(sweep, out, *, scheduler: str | None = None, workers: int | None =
         from drake_flexloop.parallel import dask_session
 
         with dask_session(scheduler, workers, client) as (c, n_workers):
+            _prepare(sweep, out)  # after connecting: a scheduler that does not answer leaves no folder
             bar = _Progress(len(sweep.points), len(sweep.points) - len(todo)) if progress else None
             batches = batches_of(sweep, todo, n_workers)
             futures = [c.submit(_run_batch, sweep.compute, b, retries=retries, pure=False) for b in batches]
@@ -200,6 +229,7 @@ def run_sweep(sweep, out, *, scheduler: str | None = None, workers: int | None =
                     bar.update(len(rows))
     import pandas as pd
 
+    _prepare(sweep, out)
     frames = [f for f in (done, _frame(new_rows)) if len(f)]
     table = pd.concat(frames, ignore_index=True) if frames else _frame([])
     order = {point_id(p): i for i, p in enumerate(sweep.points)}

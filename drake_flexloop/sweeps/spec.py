@@ -27,7 +27,8 @@ The settings each computation takes (:data:`OVERRIDES`; units SI):
 * ``passivity``: the passivity index of the truth plant's mu-tip output at
   a pose (:func:`drake_flexloop.analysis.passivity_maps.map_point`):
   ``model``, ``modes_per_link``, ``basis``, ``mu``, ``C1``, ``zeta_s`` (the
-  modal damping added), the payload pose ``x``, ``y`` (m), ``phi`` (rad),
+  modal damping added), the payload pose ``x``, ``y`` (m), ``phi`` (rad; a
+  component not given is the model's reference pose, Table 3's [-0.3, 0.8, 0]),
   ``payload_scale`` (eps_P of Lemma 3), ``EI_scale`` (the links' bending
   stiffness factor) and ``confirm``: ``lmi`` (the KYP LMI and the
   Hamiltonian test confirm the index; the default) or ``hamiltonian`` (the
@@ -96,7 +97,7 @@ RANGES = {
 }
 #: Defaults of a point's settings where the file gives none.
 DEFAULTS = {
-    "passivity": {"modes_per_link": 2, "mu": 0.8, "C1": 0.5, "zeta_s": 0.01, "x": -0.3, "y": 0.75, "phi": 0.0},
+    "passivity": {"modes_per_link": 2, "mu": 0.8, "C1": 0.5, "zeta_s": 0.01},
     "simulate": {"scenario": "x_translation_c050"},
     "closed_loop": {"modes_per_link": 2, "plant": "truth", "zeta_s": 0.01, "sampled": False, "estimator": "gauges",
                     "mu": 0.8, "C1": 0.5},
@@ -107,6 +108,11 @@ _TOP = ("name", "compute", "description", "fixed", "axes", "sampling", "samples"
 #: zeta_s), nu over the payload's x-y workspace, the closed-loop study's largest stable mu per case, and a
 #: Monte Carlo's error distribution and passivity indices.
 FIGURES = ("nu_vs_mu", "nu_vs_payload", "nu_workspace", "nu_vs_C1", "closed_loop_study", "monte_carlo")
+#: The computation each figure draws, and the settings it needs among the points' (an axis or a fixed value).
+FIGURE_NEEDS = {"nu_vs_mu": ("passivity", ("mu", "zeta_s")), "nu_vs_payload": ("passivity", ("payload_scale", "zeta_s")),
+                "nu_workspace": ("passivity", ("x", "y", "mu", "zeta_s")), "nu_vs_C1": ("passivity", ("C1", "zeta_s")),
+                "closed_loop_study": ("closed_loop", ("plant", "zeta_s", "sampled", "estimator", "mu")),
+                "monte_carlo": ("simulate", ("scenario",))}
 _MAX_POINTS = 10_000_000
 
 
@@ -159,9 +165,16 @@ def _typed(source, field, value, kind):
             return value
         raise _err(source, field, f"{value!r} is not a non-empty string")
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise _err(source, field, f"{value!r} is not a number")
+        hint = ""
+        if isinstance(value, str):
+            try:
+                float(value)
+                hint = " (YAML reads an exponent without a point as text: write 1.0e-3, not 1e-3)"
+            except ValueError:
+                pass
+        raise _err(source, field, f"{value!r} is not a number{hint}")
     if kind is int:
-        if float(value) != int(value):
+        if not math.isfinite(float(value)) or float(value) != int(value):
             raise _err(source, field, f"{value!r} is not an integer")
         return int(value)
     value = float(value)
@@ -209,7 +222,7 @@ def _range_values(source, field, spec, kind):
     else:
         values = np.linspace(start, stop, num)
     if kind is int:
-        if not np.allclose(values, np.round(values)):
+        if not np.all(np.abs(values - np.round(values)) <= 1e-9 * np.maximum(1.0, np.abs(values))):
             raise _err(source, field, f"the range {start:g} to {stop:g} in {num} is not integers")
         return [int(round(v)) for v in values]
     return [float(v) for v in values]
@@ -331,6 +344,28 @@ def load_sweep_text(text: str, *, source: str = "<sweep>") -> Sweep:
     figure = data.get("figure")
     if figure is not None and figure not in FIGURES:
         raise _err(source, "figure", f"{figure!r} is not one of {', '.join(FIGURES)}")
+    if figure is not None:
+        kind, needs = FIGURE_NEEDS[figure]
+        valid = ", ".join(f for f, (k, _) in FIGURE_NEEDS.items() if k == compute) or "none"
+        if kind != compute:
+            raise _err(source, "figure", f"{figure} draws {kind} points, not {compute}; valid for compute: "
+                                         f"{compute}: {valid}")
+        missing = [k for k in needs if any(k not in p for p in points)]
+        if missing:
+            raise _err(source, "figure", f"{figure} needs the setting {missing[0]} (an axis or fixed)")
+    seen, repeat = set(), None
+    for p in points:
+        pid = point_id(p)
+        if pid in seen and repeat is None:
+            repeat = p
+        seen.add(pid)
+    if repeat is not None:
+        varied = {k: repeat[k] for k in axes_in}
+        ids = [None] * len(points)
+        n = len(ids) - len(seen)
+        raise _err(source, "axes", f"{n} point{'s repeat' if n > 1 else ' repeats'} another (e.g. {varied}); valid: "
+                                   "distinct points (a repeated list value, a range of equal ends, or random draws "
+                                   "from few values)")
     return Sweep(name=name, compute=compute, description=description, fixed=fixed, axes=dict(axes_in),
                  sampling=sampling, samples=samples, seed=seed, batch_size=batch_size, figure=figure, points=points,
                  source=source, text=text)
@@ -353,7 +388,7 @@ def load_sweep(path) -> Sweep:
     from drake_flexloop.resources import data_dir
 
     p = Path(path)
-    if not p.exists() and p.suffix == "" and (data_dir("sweeps") / f"{p.name}.yaml").exists():
+    if not p.is_file() and p.suffix == "" and (data_dir("sweeps") / f"{p.name}.yaml").exists():
         p = data_dir("sweeps") / f"{p.name}.yaml"
     try:
         text = p.read_text(encoding="utf-8")

@@ -27,13 +27,30 @@ def test_map_point_zeta_monotone(rig2):
     assert pt["asymmetry"] > 0.05
 
 
-def test_hamiltonian_confirmation_alone_gives_the_same_index(rig2):
-    """lmi=False skips the SDP but not the index: the same nu and frequency, still confirmed (by the Hamiltonian
-    test at nu -+ delta)."""
-    kw = dict(rho=(-0.3, 0.8, 0.0), mu=0.8, C1=0.5, zetas=(0.01,))
-    full, ham = map_point(rig2, **kw), map_point(rig2, **kw, lmi=False)
-    assert ham["nu"] == full["nu"] and ham["frequency_hz"] == full["frequency_hz"]
-    assert ham["confirmed"] == [True] and full["confirmed"] == [True]
+def test_hamiltonian_confirmation_alone(rig2):
+    """lmi=False runs no SDP and confirms by the Hamiltonian test: at mu = 0.8 (a minimum on the axis) it has no
+    imaginary eigenvalue just below nu and some just above, so confirmed; with the minimum at w -> infinity
+    nothing is left to confirm it, so confirmed is None, where the LMI confirms it."""
+    from drake_flexloop.analysis.analysis_diagram import linearize_analysis
+    from drake_flexloop.analysis.lti import add_modal_damping
+    from drake_flexloop.analysis.positive_real import passivity_index
+
+    def index(mu, lmi):
+        lin = linearize_analysis(rig2, "truth", mu=mu, C1=0.5, rho=(-0.3, 0.8, 0.0))
+        return passivity_index(add_modal_damping(lin.minimal, 0.01), confirm=True, lmi=lmi)
+
+    ham, full = index(0.8, False), index(0.8, True)
+    assert ham.lmi is None and full.lmi is not None and ham.nu == full.nu
+    assert ham.hamiltonian["n_imaginary_below"] == 0 and ham.hamiltonian["n_imaginary_above"] > 0
+    assert ham.confirmed is True
+    # G(s) = 1 + 1/(s + 1): Re G(jw) = 1 + 1/(1 + w^2) falls to its infimum 1 as w -> infinity, so nu = 1
+    # at no finite frequency; the Hamiltonian test has no crossing to check there, only the LMI confirms
+    from drake_flexloop.analysis.lti import StateSpace
+
+    g = StateSpace(np.array([[-1.0]]), np.array([[1.0]]), np.array([[1.0]]), np.array([[1.0]]))
+    at_inf_ham, at_inf_full = passivity_index(g, lmi=False), passivity_index(g, lmi=True)
+    assert at_inf_ham.nu == pytest.approx(1.0, rel=1e-12) and at_inf_ham.frequency_hz is None
+    assert at_inf_ham.hamiltonian is None and at_inf_ham.confirmed is None and at_inf_full.confirmed is True
 
 
 def test_map_point_unreachable_is_reported(rig2):

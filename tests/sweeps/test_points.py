@@ -68,3 +68,14 @@ def test_a_monte_carlo_row_and_its_figure():
         assert r["rms_error_m"] >= 0 and np.isfinite(r["nu"]) and r["nu"] < 0
     assert rows[0]["nu"] != rows[1]["nu"]  # the drawn plants differ
     assert monte_carlo_figure(pd.DataFrame.from_records(rows)).axes
+
+
+def test_a_pose_component_not_given_is_the_reference_poses():
+    """A closed-loop point with y alone is at [x_ref, y, phi_ref]: different y, different loop (the payload's
+    position moves the modes); no y at all is the reference pose [-0.3, 0.8, 0] of Table 3."""
+    base = dict(modes_per_link=1, plant="truth", zeta_s=0.01, sampled=False, estimator="exact", mu=0.8, C1=0.5)
+    low, high = (compute_point("closed_loop", dict(base, y=y)) for y in (0.6, 0.85))
+    ref, ref_explicit = compute_point("closed_loop", base), compute_point("closed_loop", dict(base, x=-0.3, y=0.8,
+                                                                                             phi=0.0))
+    assert low["status"] == high["status"] == "ok" and low["max_real"] != high["max_real"]
+    assert ref["max_real"] == ref_explicit["max_real"]

@@ -8,6 +8,7 @@ first run's rows untouched.
 """
 
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -196,15 +197,60 @@ def test_log_ranges_figures_and_fixed_settings_load_as_written():
      "axes.mu.spacing: 'cubic' is not linear or log"),
     ("compute: passivity\naxes:\n  mu: [0.5]\nfigure: bode\n", "figure: 'bode' is not one of"),
     ("compute: passivity\naxes:\n  method: [bode]\n", "axes.method: 'bode' is not one of linearize, modal"),
+    ("compute: passivity\naxes:\n  mu: [0.5, 0.6, 0.5]\n", "axes: 1 point repeats another (e.g. {'mu': 0.5})"),
+    ("compute: passivity\nsampling: random\nsamples: 10\naxes:\n  mu: [0.5, 0.6]\n", "axes: 8 points repeat"),
+    ("compute: passivity\naxes:\n  mu: [0.5]\nfigure: monte_carlo\n",
+     "figure: monte_carlo draws simulate points, not passivity"),
+    ("compute: passivity\naxes:\n  mu: [0.5]\nfigure: nu_workspace\n", "figure: nu_workspace needs the setting x"),
+    ("compute: passivity\nfixed:\n  modes_per_link: .nan\naxes:\n  mu: [0.5]\n",
+     "fixed.modes_per_link: nan is not an integer"),
+    ("compute: simulate\naxes:\n  seed: {start: 1, stop: 1000000, num: 3}\n",
+     "axes.seed: the range 1 to 1e+06 in 3 is not integers"),
+    ("compute: passivity\naxes:\n  zeta_s: [1e-3]\n", "axes.zeta_s[0]: '1e-3' is not a number (YAML reads"),
 ])
 def test_bad_sweep_files_exit_2_naming_the_field(tmp_path, capsys, text, field):
     path = tmp_path / "bad.yaml"
     path.write_text(text)
-    with pytest.raises(SweepFileError, match=field.replace("[", r"\[").replace("]", r"\]").replace("(", r"\(")):
+    with pytest.raises(SweepFileError, match=re.escape(field)):
         load_sweep(path)
     assert cli.main(["sweep", str(path), "--out", str(tmp_path / "out")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and field in err[0] and not (tmp_path / "out").exists()
+
+
+def test_bad_out_and_scheduler_exit_2_with_one_line_and_no_folder(tmp_path, capsys):
+    """An --out that is a file or under one, and a scheduler address that is malformed or does not answer:
+    exit 2, one line naming the flag, and no sweep folder left behind."""
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    cases = [(["--out", str(afile)], "--out"), (["--out", str(afile / "sub")], "--out"),
+             (["--out", str(tmp_path / "s1"), "--scheduler", "nonsense"], "--scheduler nonsense"),
+             (["--out", str(tmp_path / "s2"), "--scheduler", "tcp://127.0.0.1:1"], "--scheduler tcp://127.0.0.1:1")]
+    for flags, named in cases:
+        assert cli.main(["sweep", "smoke", *flags]) == 2, flags
+        err = capsys.readouterr().err.strip().splitlines()
+        assert len(err) == 1 and named in err[0], err
+    assert not (tmp_path / "s1").exists() and not (tmp_path / "s2").exists()
+
+
+def test_a_folder_named_like_a_shipped_sweep_does_not_hide_it(tmp_path, monkeypatch):
+    """'sweep smoke --out smoke' run from the folder holding ./smoke resumes the shipped sweep, not the folder."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "smoke").mkdir()
+    assert load_sweep("smoke").name == "smoke" and len(load_sweep("smoke").points) == 24
+
+
+def test_a_sweep_whose_points_all_fail_writes_its_table_and_no_figure(tmp_path, capsys):
+    """Every point unreachable: the table holds them as failed, the command exits 0 and says why there is no
+    figure (nothing to draw), instead of a traceback."""
+    path = tmp_path / "far.yaml"
+    path.write_text("name: far\ncompute: passivity\nfixed:\n  x: 5.0\n  y: 5.0\naxes:\n  mu: [0.5, 0.6]\n"
+                    "figure: nu_vs_mu\n")
+    assert cli.main(["sweep", str(path), "--out", str(tmp_path / "far"), "--workers", "1"]) == 0
+    out = capsys.readouterr().out
+    assert "2 points (0 ok, 2 failed" in out and "no point ok, so no nu_vs_mu.png" in out
+    assert not (tmp_path / "far" / "nu_vs_mu.png").exists()
+    assert (read_results(tmp_path / "far")["status"] == "failed").all()
 
 
 def test_random_samples_are_the_seeds(tmp_path):
