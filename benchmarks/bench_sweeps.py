@@ -8,8 +8,9 @@
 2. Parallel efficiency at 2 workers against 1, in one run: the first
    ``--subset`` points of the same sweep on an open cluster of 1 worker and
    on one of 2 (clusters started beforehand, their start-up timed apart),
-   alternately, ``--repeats`` times, each into a fresh folder. Efficiency =
-   T1 / (2 T2), the median of the paired ratios (target >= 0.8).
+   alternately (the order swapped every repeat), ``--repeats`` times, each
+   into a fresh folder. Efficiency = T1 / (2 T2), the median of the paired
+   ratios (target >= 0.8).
 3. Scheduling overhead per point, from the same 2-worker runs: (T2 x 2 -
    the points' own wall times) / points: what a point costs beyond its own
    computation (batching, the scheduler, moving rows, writing the parts and
@@ -21,7 +22,7 @@
    and its figure to build/bench/monte_carlo_l1.png (``--no-monte-carlo``
    skips it).
 
-Run: .venv/bin/python benchmarks/bench_sweeps.py [--quick]  (or make bench)
+Run: .venv/bin/python benchmarks/bench_sweeps.py [--quick] [--no-map] [--no-monte-carlo]  (or make bench)
 Writes build/bench/sweeps.json.
 """
 
@@ -84,8 +85,9 @@ def _timed(sweep, client, root: Path, tag: str):
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--quick", action="store_true", help="a 1,000-point map instead of 10,000, fewer repeats")
-    ap.add_argument("--subset", type=int, default=2000, help="points of the efficiency runs (default 2000)")
-    ap.add_argument("--repeats", type=int, default=2, help="paired 1- and 2-worker runs (default 2)")
+    ap.add_argument("--subset", type=int, default=1000, help="points of the efficiency runs (default 1000)")
+    ap.add_argument("--repeats", type=int, default=5, help="paired 1- and 2-worker runs (default 5)")
+    ap.add_argument("--no-map", action="store_true", help="skip the 10,000-point map")
     ap.add_argument("--no-monte-carlo", action="store_true", help="skip the Monte Carlo of L1")
     args = ap.parse_args()
     OUT.mkdir(parents=True, exist_ok=True)
@@ -112,8 +114,12 @@ def _bench(args, root: Path) -> int:
         _timed(_subset(sweep, 40), k2, root, "warm2")
         t1s, t2s, ratios, overheads, point_s = [], [], [], [], []
         for r in range(repeats):
-            t1, _ = _timed(sub, k1, root, "w1")
-            t2, table = _timed(sub, k2, root, "w2")
+            if r % 2 == 0:  # the order alternates, so that a drift of the machine's load hits both alike
+                t1, _ = _timed(sub, k1, root, "w1")
+                t2, table = _timed(sub, k2, root, "w2")
+            else:
+                t2, table = _timed(sub, k2, root, "w2")
+                t1, _ = _timed(sub, k1, root, "w1")
             own = float(table["wall_time_s"].sum())
             t1s.append(t1)
             t2s.append(t2)
@@ -140,6 +146,8 @@ def _bench(args, root: Path) -> int:
     }
 
     # 1: the 10k map as the command runs it (its own embedded cluster)
+    if args.no_map:
+        return _report(result)
     t0 = time.perf_counter()
     table = run_sweep(big, root / "map", workers=2, progress=True)
     wall = time.perf_counter() - t0
@@ -175,9 +183,16 @@ def _bench(args, root: Path) -> int:
         print(f"Monte Carlo: {len(table)} runs in {wall:.1f} s, RMS error median {np.median(rms):.3f} mm "
               f"(5-95 %: {np.percentile(rms, 5):.3f} to {np.percentile(rms, 95):.3f})", flush=True)
 
+    return _report(result)
+
+
+def _report(result: dict) -> int:
     (OUT / "sweeps.json").write_text(json.dumps(result, indent=1))
-    e, o, m = result["efficiency"], result["overhead"], result["passivity_10k"]
-    print(f"SW: 10k map {m['wall_time_s']:.1f} s (target < {m['target_s']:.0f} s: {'met' if m['met'] else 'MISSED'}); "
+    e, o = result["efficiency"], result["overhead"]
+    m = result.get("passivity_10k")
+    mtext = (f"10k map {m['wall_time_s']:.1f} s (target < {m['target_s']:.0f} s: {'met' if m['met'] else 'MISSED'}); "
+             if m else "")
+    print(f"SW: {mtext}"
           f"efficiency {e['efficiency_median']:.3f} (target >= {TARGET_EFFICIENCY}: {'met' if e['met'] else 'MISSED'}); "
           f"overhead {1e3 * o['median_per_point_s']:.2f} ms/point = {100 * o['fraction_of_20ms_point']:.1f} % of "
           f"a 20 ms point (target <= 10 %: {'met' if o['met'] else 'MISSED'})")
