@@ -18,6 +18,7 @@
 #      scenario that names it:
 #        drake-flexloop modes --model my_rig.yaml --json
 #        drake-flexloop simulate s1_torque_pulse --modes-per-link 6 --no-figures --duration 0.5 --out DIR
+#        drake-flexloop sweep smoke --workers 2 --out DIR
 #        drake-flexloop simulate my_scenario.yaml --no-figures --duration 0.2 --out DIR
 #      checking each exit status and the files each one writes.
 #
@@ -148,6 +149,10 @@ expect_files "$cwd/sim/summary.json" "$cwd/sim/x_translation_c050.npz" \
 step "drake-flexloop simulate s1_torque_pulse --modes-per-link 6 (the discrete truth plant, compiled in the install)"
 run "$cli" simulate s1_torque_pulse --modes-per-link 6 --no-figures --duration 0.5 --out "$cwd/s1"
 expect_files "$cwd/s1/summary.json" "$cwd/s1/s1_torque_pulse.npz"
+
+step "drake-flexloop sweep smoke (a shipped sweep file from the wheel, on an embedded Dask cluster)"
+run "$cli" sweep smoke --workers 2 --out "$cwd/smoke"
+expect_files "$cwd/smoke/results.parquet" "$cwd/smoke/manifest.json"
 
 step "a user's own rig and scenario, by path"
 run cp "$repo/models/testbed.yaml" "$cwd/my_rig.yaml"
