@@ -1562,7 +1562,9 @@ def _add_sweep_parser(sub) -> None:
         "sweep",
         help="a sweep file's points (simulations, passivity points, closed-loop verdicts) on Dask, into one table",
         description=(
-            "Runs every point of the sweep file SWEEP (a path, or the name of a shipped sweep: smoke, ...) on Dask "
+            "Runs every point of the sweep file SWEEP (a path, or the name of a shipped sweep: smoke, passivity_10k, "
+            "monte_carlo_l1, passivity_mu, passivity_payload, passivity_workspace, passivity_C1, closed_loop_study) "
+            "on Dask "
             "and writes DIR/results.parquet, one row per point with its settings, its figures, status (ok, failed, "
             "diverged), error and wall time. Without --scheduler an embedded cluster of --workers processes runs "
             "it; with it, the cluster of that scheduler. Rerun into the same --out, a sweep skips the points it "

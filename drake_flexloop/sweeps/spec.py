@@ -71,7 +71,7 @@ import numpy as np
 import yaml
 
 __all__ = ["SweepFileError", "Sweep", "OVERRIDES", "COMPUTES", "FIGURES", "load_sweep", "load_sweep_text", "with_fixed",
-           "point_id"]
+           "point_id", "shipped_sweeps"]
 
 _POSE = {"x": float, "y": float, "phi": float}
 _RIG = {"model": str, "modes_per_link": int, "basis": str, "payload_scale": float, "EI_scale": float}
@@ -383,6 +383,13 @@ def with_fixed(sweep: Sweep, **settings) -> Sweep:
     return load_sweep_text(yaml.safe_dump(data, sort_keys=False), source=sweep.source)
 
 
+def shipped_sweeps() -> list[str]:
+    """The names of the sweep files shipped in ``sweeps/`` (run by name)."""
+    from drake_flexloop.resources import data_dir
+
+    return sorted(p.stem for p in data_dir("sweeps").glob("*.yaml"))
+
+
 def load_sweep(path) -> Sweep:
     """:func:`load_sweep_text` of the file ``path`` (a path, or the name of a shipped sweep in ``sweeps/``)."""
     from drake_flexloop.resources import data_dir
@@ -393,7 +400,8 @@ def load_sweep(path) -> Sweep:
     try:
         text = p.read_text(encoding="utf-8")
     except FileNotFoundError:
-        raise SweepFileError(f"{path}: no such sweep file") from None
+        raise SweepFileError(f"{path}: no such sweep file; valid: a path, or a shipped sweep: "
+                             f"{', '.join(shipped_sweeps())}") from None
     except UnicodeDecodeError:
         raise SweepFileError(f"{path}: not a text file") from None
     except OSError as err:

@@ -269,3 +269,22 @@ axes:
     assert scales.min() >= 0.95 and scales.max() <= 1.05 and scales.std() > 0.01
     c = load_sweep_text(text.replace("seed: 7", "seed: 8"))
     assert [p["payload_scale"] for p in c.points] != list(scales)
+
+
+def test_every_shipped_sweep_loads_and_the_help_and_errors_name_them(capsys):
+    """Each file of sweeps/ loads strictly (the shipped maps, the 10k map, the Monte Carlo); `sweep --help` and
+    the error for an unknown name list every one of them."""
+    from drake_flexloop.sweeps.spec import shipped_sweeps
+
+    names = shipped_sweeps()
+    assert {"smoke", "passivity_10k", "monte_carlo_l1", "closed_loop_study"} <= set(names)
+    assert len(load_sweep("passivity_10k").points) == 10_000 and len(load_sweep("monte_carlo_l1").points) == 200
+    for name in names:
+        load_sweep(name)
+    with pytest.raises(SystemExit):
+        cli.main(["sweep", "--help"])
+    helptext = " ".join(capsys.readouterr().out.split())
+    assert all(name in helptext for name in names), [n for n in names if n not in helptext]
+    assert cli.main(["sweep", "no_such_sweep"]) == 2
+    err = capsys.readouterr().err
+    assert all(name in err for name in names)
