@@ -27,6 +27,7 @@ Writes build/bench/sweeps.json.
 """
 
 import argparse
+import contextlib
 import json
 import logging
 import shutil
@@ -38,6 +39,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_flexloop.parallel import dask_session
 from drake_flexloop.plots import save
 from drake_flexloop.plots.sweep_figures import SWEEP_DPI, SWEEP_FIGURES
 from drake_flexloop.sweeps.runner import run_sweep
@@ -64,15 +66,12 @@ def _quiet() -> None:
         logging.getLogger(name).setLevel(logging.ERROR)
 
 
-def _cluster(n):
-    from distributed import Client, LocalCluster
-
+def _cluster(stack: contextlib.ExitStack, n: int):
+    """An embedded cluster of n workers as the sweeps open it (drake_flexloop.parallel), closed with ``stack``:
+    its client and its start-up time (s)."""
     t0 = time.perf_counter()
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                           silence_logs=logging.ERROR)
-    client = Client(cluster)
-    client.wait_for_workers(n)
-    return cluster, client, time.perf_counter() - t0
+    client, _ = stack.enter_context(dask_session(workers=n))
+    return client, time.perf_counter() - t0
 
 
 def _timed(sweep, client, root: Path, tag: str):
@@ -107,9 +106,9 @@ def _bench(args, root: Path) -> int:
 
     # 2 and 3: efficiency and overhead on open clusters
     sub = _subset(sweep, args.subset)
-    c1, k1, start1 = _cluster(1)
-    c2, k2, start2 = _cluster(2)
-    try:
+    with contextlib.ExitStack() as stack:
+        k1, start1 = _cluster(stack, 1)
+        k2, start2 = _cluster(stack, 2)
         _timed(_subset(sweep, 20), k1, root, "warm1")  # imports and first compilations on each worker
         _timed(_subset(sweep, 40), k2, root, "warm2")
         t1s, t2s, ratios, overheads, point_s = [], [], [], [], []
@@ -128,10 +127,6 @@ def _bench(args, root: Path) -> int:
             point_s.append(float(table["wall_time_s"].median()))
             print(f"efficiency run {r + 1}/{repeats}: 1 worker {t1:.1f} s, 2 workers {t2:.1f} s, "
                   f"efficiency {ratios[-1]:.3f}, overhead {1e3 * overheads[-1]:.2f} ms/point", flush=True)
-    finally:
-        for k, c in ((k1, c1), (k2, c2)):
-            k.close()
-            c.close(timeout=30)
     eff = statistics.median(ratios)
     ovh = statistics.median(overheads)
     result["efficiency"] = {

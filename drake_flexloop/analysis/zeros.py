@@ -69,9 +69,8 @@ def mu_tip_zeros(rig: Rig, plant: str = "truth", *, mu: float, C1: float = 0.5, 
     ``sqrt(rtol)`` times the realisation's size, as in the right half plane above that (the zeros of the
     undamped plant come in pairs on or near the imaginary axis, so their real parts carry that much rounding).
     """
-    lin = linearize_analysis(rig, plant, mu=check_mu(mu), C1=C1, rho=rho)
-    z = transmission_zeros(lin.minimal, rtol=rtol)
-    ss = lin.minimal.state_space()
+    ss = linearize_analysis(rig, plant, mu=check_mu(mu), C1=C1, rho=rho).minimal.state_space()
+    z = transmission_zeros(ss, rtol=rtol)
     tol = np.sqrt(rtol) * max(norm2(ss.A), 1.0)
     origin = np.abs(z) <= tol
     off = z[~origin]

@@ -15,7 +15,7 @@ import time
 
 import numpy as np
 
-__all__ = ["compute_point", "rig_params_of", "rig_of", "OUTPUT_COLUMNS"]
+__all__ = ["compute_point", "rig_of", "OUTPUT_COLUMNS"]
 
 #: The figures each computation adds to its rows (besides the inputs, ``status``, ``error``, ``wall_time_s``).
 OUTPUT_COLUMNS = {
@@ -48,13 +48,6 @@ def _params_of(model, payload_scale, EI_scale):
     return _adjusted(load_rig(model), {"payload_scale": payload_scale, "EI_scale": EI_scale})
 
 
-def rig_params_of(point: dict):
-    """The rig parameters of a passivity or closed-loop point: its ``model`` file (default the paper's rig)
-    with its parameter errors (:func:`_adjusted`). Kept per process (a worker reads a file once, not once per
-    point: 40 ms of a 0.16 s passivity point)."""
-    return _params_of(point.get("model"), point.get("payload_scale", 1.0), point.get("EI_scale", 1.0))
-
-
 @functools.lru_cache(maxsize=64)
 def _rig_of(model, payload_scale, EI_scale, modes_per_link, basis):
     from drake_flexloop.model.rig import build_rig
@@ -64,8 +57,9 @@ def _rig_of(model, payload_scale, EI_scale, modes_per_link, basis):
 
 def rig_of(point: dict):
     """The compiled rig (:func:`drake_flexloop.model.rig.build_rig`) of a passivity or closed-loop point: its
-    parameters (:func:`rig_params_of`) with its ``modes_per_link`` and ``basis`` (default the model file's).
-    Kept per process: building it is 12 ms of a 50 ms passivity point at N = 2."""
+    ``model`` file (default the paper's rig) with its parameter errors (:func:`_adjusted`), at its
+    ``modes_per_link`` and ``basis`` (default the model file's). Kept per process: reading the file and
+    building the rig are 50 ms, more than a passivity point by eq. (29) at N = 2."""
     return _rig_of(point.get("model"), point.get("payload_scale", 1.0), point.get("EI_scale", 1.0),
                    point.get("modes_per_link"), point.get("basis"))
 

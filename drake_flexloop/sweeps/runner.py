@@ -122,10 +122,10 @@ def _check_out(sweep: Sweep, out: Path) -> bool:
     return False
 
 
-def _prepare(sweep: Sweep, out: Path) -> None:
-    """Make ``out`` this sweep's folder (:func:`_check_out` first): the manifest first, so that a folder with
-    anything of the sweep in it is known as its own, then the sweep file and ``parts/``."""
-    if not _check_out(sweep, out):
+def _prepare(sweep: Sweep, out: Path, known: bool) -> None:
+    """Make ``out`` this sweep's folder, ``known`` being :func:`_check_out`'s answer: the manifest first, so that
+    a folder with anything of the sweep in it is known as its own, then the sweep file and ``parts/``."""
+    if not known:
         out.mkdir(parents=True, exist_ok=True)
         _write_atomic(out / "manifest.json", json.dumps(_manifest(sweep)).encode())
     if not (out / "sweep.yaml").exists():
@@ -206,30 +206,25 @@ def run_sweep(sweep, out, *, scheduler: str | None = None, workers: int | None =
     if not isinstance(sweep, Sweep):
         sweep = load_sweep(sweep)
     out = Path(out)
-    _check_out(sweep, out)  # before connecting: a folder that cannot be this sweep's is refused at once
+    known = _check_out(sweep, out)  # before connecting: a folder that cannot be this sweep's is refused at once
     done = read_results(out)
     done_ids = set(done["point_id"]) if len(done) else set()
     todo = [p for p in sweep.points if point_id(p) not in done_ids]
     new_rows = []  # this run's rows, kept: the table is the rows found at the start and these
     if todo:
-        from distributed import as_completed
-
-        from drake_flexloop.parallel import dask_session
+        from drake_flexloop.parallel import dask_session, map_unordered
 
         with dask_session(scheduler, workers, client) as (c, n_workers):
-            _prepare(sweep, out)  # after connecting: a scheduler that does not answer leaves no folder
+            _prepare(sweep, out, known)  # after connecting: a scheduler that does not answer leaves no folder
             bar = _Progress(len(sweep.points), len(sweep.points) - len(todo)) if progress else None
-            batches = batches_of(sweep, todo, n_workers)
-            futures = [c.submit(_run_batch, sweep.compute, b, retries=retries, pure=False) for b in batches]
-            for fut in as_completed(futures):
-                rows = fut.result()
+            tasks = [(sweep.compute, b) for b in batches_of(sweep, todo, n_workers)]
+            for _, rows in map_unordered(_run_batch, tasks, client=c, retries=retries):
                 _write_table(_frame(rows), out / "parts" / f"part-{rows[0]['point_id']}.parquet")
                 new_rows += rows
                 if bar:
                     bar.update(len(rows))
     import pandas as pd
 
-    _prepare(sweep, out)
     frames = [f for f in (done, _frame(new_rows)) if len(f)]
     table = pd.concat(frames, ignore_index=True) if frames else _frame([])
     order = {point_id(p): i for i, p in enumerate(sweep.points)}

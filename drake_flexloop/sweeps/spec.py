@@ -361,8 +361,7 @@ def load_sweep_text(text: str, *, source: str = "<sweep>") -> Sweep:
         seen.add(pid)
     if repeat is not None:
         varied = {k: repeat[k] for k in axes_in}
-        ids = [None] * len(points)
-        n = len(ids) - len(seen)
+        n = len(points) - len(seen)
         raise _err(source, "axes", f"{n} point{'s repeat' if n > 1 else ' repeats'} another (e.g. {varied}); valid: "
                                    "distinct points (a repeated list value, a range of equal ends, or random draws "
                                    "from few values)")

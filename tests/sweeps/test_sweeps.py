@@ -66,22 +66,34 @@ def test_a_scheduler_by_address_gives_the_same_table(smoke, embedded, tmp_path):
         np.testing.assert_array_equal(table[col].to_numpy(), embedded[col].to_numpy())
 
 
-def test_a_sweep_killed_after_a_batch_resumes_with_each_point_once(smoke, tmp_path):
-    """The command killed (SIGKILL, its workers too) once it has written a part; the rerun keeps that part's
-    rows as they were (their wall times, which a rerun would change) and runs the rest."""
-    out = tmp_path / "smoke"
+def _command_after_its_first_part(out, *, workers: int, stderr):
+    """``drake-flexloop sweep smoke --out out`` started in a session of its own (so a signal to its group reaches
+    its workers too), returned once it has written a part; killed (the group) if it ends before or writes none
+    in 240 s."""
     proc = subprocess.Popen([sys.executable, "-m", "drake_flexloop.cli", "sweep", "smoke", "--out", str(out),
-                             "--workers", "1"], stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                             "--workers", str(workers)], stdout=subprocess.DEVNULL, stderr=stderr, text=True,
                             start_new_session=True)
     try:
         deadline = time.monotonic() + 240
         while not list((out / "parts").glob("part-*.parquet")) if (out / "parts").is_dir() else True:
-            assert proc.poll() is None, "the sweep ended before it was killed"
+            assert proc.poll() is None, "the sweep ended before its first part was seen"
             assert time.monotonic() < deadline, "no batch written in 240 s"
             time.sleep(0.2)
-    finally:
-        os.killpg(proc.pid, signal.SIGKILL)
+    except BaseException:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
+        raise
+    return proc
+
+
+def test_a_sweep_killed_after_a_batch_resumes_with_each_point_once(smoke, tmp_path):
+    """The command killed (SIGKILL, its workers too) once it has written a part; the rerun keeps that part's
+    rows as they were (their wall times, which a rerun would change) and runs the rest."""
+    out = tmp_path / "smoke"
+    proc = _command_after_its_first_part(out, workers=1, stderr=subprocess.DEVNULL)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
     first = read_results(out)
     assert 0 < len(first) < len(smoke.points) and not (out / "results.parquet").exists()
     table = run_sweep(smoke, out, workers=2, progress=False)
@@ -96,15 +108,8 @@ def test_ctrl_c_exits_130_with_one_line_and_no_worker_traceback(tmp_path):
     written: exit 130, the one line of the command, no traceback from a worker or the scheduler, the parts
     kept for a rerun."""
     out = tmp_path / "smoke"
-    proc = subprocess.Popen([sys.executable, "-m", "drake_flexloop.cli", "sweep", "smoke", "--out", str(out),
-                             "--workers", "2"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+    proc = _command_after_its_first_part(out, workers=2, stderr=subprocess.PIPE)
     try:
-        deadline = time.monotonic() + 240
-        while not list((out / "parts").glob("part-*.parquet")) if (out / "parts").is_dir() else True:
-            assert proc.poll() is None, "the sweep ended before the interrupt"
-            assert time.monotonic() < deadline, "no batch written in 240 s"
-            time.sleep(0.2)
         os.killpg(proc.pid, signal.SIGINT)
         _, err = proc.communicate(timeout=120)
     finally:
