@@ -54,6 +54,15 @@ Commands (one ``cmd_<name>`` function each, thin over the library):
     into ``--out`` (default ``build/realism``) as one set, with ``--workers``
     processes (the repository keeps a copy in ``docs/rig_realism.md``).
 
+``tracking``
+    The tracking study (:mod:`drake_flexloop.experiments.tracking`): every
+    feedforward and reference option (the paper's, the full rigid one, the
+    complete reference of eq. 47, the flexible inverse) on the design plant
+    and the truth plant at N = 2 and 10, ideal and 1 ms sensors, L1 and the
+    circle; writes ``tracking.md``, ``rows.json`` and the figures into
+    ``--out`` (default ``build/tracking``) as one set, with ``--workers``
+    processes (the repository keeps a copy in ``docs/tracking/``).
+
 ``compare``
     Runs a scenario on the design and the truth plant with both feedforwards
     (:mod:`drake_flexloop.experiments.design_vs_truth`) and writes the overlaid
@@ -151,6 +160,7 @@ __all__ = [
     "cmd_passivity",
     "cmd_passivity_maps",
     "cmd_realism",
+    "cmd_tracking",
     "cmd_compare",
     "SIMULATE_FIGURES",
     "MODES_FIGURES",
@@ -1059,8 +1069,17 @@ def _one_line_usage_errors(parser: argparse.ArgumentParser, command: str | None)
 
 
 #: Flags of ``simulate`` that only a closed loop uses: refused on the open-loop torque pulse.
-CLOSED_LOOP_FLAGS = {"mu": "--mu", "C1": "--C1", "feedforward": "--feedforward", "sensors": "--sensors",
-                     "no_noise": "--no-noise", "estimator": "--estimator"}
+CLOSED_LOOP_FLAGS = {"mu": "--mu", "C1": "--C1", "feedforward": "--feedforward", "reference": "--reference",
+                     "sensors": "--sensors", "no_noise": "--no-noise", "estimator": "--estimator"}
+#: The feedforwards and references of ``--feedforward`` and ``--reference`` (PassivityController's and the
+#: scenario's, repeated so that building the parser does not import Drake).
+FEEDFORWARD_CHOICES = ("paper", "full", "flexible")
+FEEDFORWARD_HELP = ("paper: M_rhorho = M_P, C_rho = 0; full: rigid eqs. (39) and (45); flexible: the design plant's "
+                    "exact inverse along the path, elastic motion included (docs/tracking.md)")
+REFERENCE_CHOICES = ("rigid", "static", "dynamic")
+REFERENCE_HELP = ("the mu-tip reference rho_mud: rigid = rho_d (the paper's experiments); static, dynamic: with the "
+                  "desired elastic motion of eq. (47), Mhat_ee = O or not (default: the scenario's; rigid, or "
+                  "dynamic with --feedforward flexible)")
 #: The estimators of ``--estimator`` (those of drake_flexloop.systems.assembly.ESTIMATORS, repeated so that
 #: building the parser does not import Drake).
 ESTIMATOR_CHOICES = ("gauges", "exact")
@@ -1092,8 +1111,9 @@ def _add_simulate_parser(sub) -> None:
                    help="ideal: true states; sampled: encoders and strain gauges at the sample period; closed loop only")
     p.add_argument("--estimator", choices=ESTIMATOR_CHOICES, default=None,
                    help=ESTIMATOR_HELP + " (--sensors ideal only); default: the scenario's; closed loop only")
-    p.add_argument("--feedforward", choices=("paper", "full"), default=None,
-                   help="paper: M_rhorho = M_P, C_rho = 0; full: rigid eqs. (39) and (45); closed loop only")
+    p.add_argument("--feedforward", choices=FEEDFORWARD_CHOICES, default=None,
+                   help=FEEDFORWARD_HELP + "; closed loop only")
+    p.add_argument("--reference", choices=REFERENCE_CHOICES, default=None, help=REFERENCE_HELP + "; closed loop only")
     p.add_argument("--plant", choices=("design", "truth"), default=None,
                    help="design: rigid loop plus eq. (46); truth: the full flexible loop")
     p.add_argument("--model", metavar="PATH", type=Path, default=None,
@@ -1156,6 +1176,7 @@ def _load_simulate_scenario(args: argparse.Namespace):
         args.scenario, plant=args.plant, sensors=args.sensors, noise=False if args.no_noise else None,
         feedforward=args.feedforward, modes_per_link=args.modes_per_link, basis=args.basis,
         C1=args.C1, mu=args.mu, duration=args.duration, estimator=args.estimator, model=args.model,
+        reference=args.reference,
     )
 
 
@@ -1764,6 +1785,141 @@ def cmd_realism(args: argparse.Namespace) -> int:
 # ---------------------------------------------------------------------------
 
 
+# ---------------------------------------------------------------------------
+# tracking
+
+#: The study's scenarios, plants, sensors and options (those of :mod:`drake_flexloop.experiments.tracking`,
+#: repeated so that building the parser does not import Drake).
+TRACKING_SCENARIOS = ("x_translation_c050", "circle")
+TRACKING_PLANTS = ("design:2", "truth:2", "truth:10")
+TRACKING_OPTIONS = ("paper", "paper+static", "paper+dynamic", "full", "full+static", "full+dynamic", "flexible")
+
+
+def _plant_case(text: str) -> tuple[str, int]:
+    plant, _, n = text.partition(":")
+    if plant not in ("design", "truth") or not n.isdigit() or not 1 <= int(n) <= MAX_MODES_PER_LINK:
+        raise argparse.ArgumentTypeError(f"invalid plant {text!r}; valid: design:N or truth:N with N from 1 to "
+                                         f"{MAX_MODES_PER_LINK} (e.g. truth:10)")
+    return plant, int(n)
+
+
+def _option(text: str) -> tuple[str, str]:
+    if text not in TRACKING_OPTIONS:
+        raise argparse.ArgumentTypeError(f"invalid option {text!r}; valid: {', '.join(TRACKING_OPTIONS)}")
+    ff, _, ref = text.partition("+")
+    return ff, ref or ("dynamic" if ff == "flexible" else "rigid")
+
+
+def _add_tracking_parser(sub) -> None:
+    p = sub.add_parser(
+        "tracking",
+        help="the tracking study: every feedforward and reference against plant, N and sensors",
+        description=(
+            "Runs the tracking study (drake_flexloop.experiments.tracking): each scenario on each plant with each "
+            "sensor model under each feedforward and reference option of eq. (54): paper and full with the "
+            "rigid reference (the paper's rho_mud = rho_d) or the complete reference of eq. (47), static or "
+            "dynamic, and the flexible feedforward (the design plant's exact inverse). Writes tracking.md (the "
+            "errors and their ratios to the paper's option), rows.json and the figures (the ratios; the payload "
+            "paths after Fig. 8) into --out as one set; progress on stderr. The full study (84 runs) takes about "
+            "25 min on 2 CPUs. A run that fails is a result in the table; exit 1 only if every run failed."
+        ),
+    )
+    p.add_argument("--out", metavar="DIR", type=Path, default=Path("build/tracking"),
+                   help="output folder, replaced as a whole when the study ends (default: build/tracking)")
+    p.add_argument("--scenarios", metavar="NAME", nargs="+", choices=TRACKING_SCENARIOS,
+                   default=list(TRACKING_SCENARIOS), help=f"scenarios (default: {' '.join(TRACKING_SCENARIOS)})")
+    p.add_argument("--plants", metavar="PLANT:N", nargs="+", type=_plant_case,
+                   default=[_plant_case(c) for c in TRACKING_PLANTS],
+                   help=f"plants with their functions per link (default: {' '.join(TRACKING_PLANTS)})")
+    p.add_argument("--sensors", metavar="S", nargs="+", choices=("ideal", "sampled"), default=["ideal", "sampled"],
+                   help="sensor models (default: ideal sampled)")
+    p.add_argument("--options", metavar="OPTION", nargs="+", type=_option, default=None,
+                   help=f"options, among {' '.join(TRACKING_OPTIONS)} (default: all; paper is always run, the "
+                        "ratios' reference)")
+    p.add_argument("--duration", metavar="T", type=_POSITIVE_DURATION, default=None,
+                   help="simulated time of every run in s (default: each scenario's)")
+    p.add_argument("--workers", metavar="K", type=_int_in(1, MAX_WORKERS), default=max(1, os.cpu_count() or 1),
+                   help="worker processes, 1 to %d (default: the number of CPUs)" % MAX_WORKERS)
+    p.set_defaults(func=cmd_tracking)
+
+
+def _tracking_owns(name: str) -> bool:
+    """Files of a ``tracking`` set."""
+    return name in ("tracking.md", "rows.json", "tracking_ratios.png") or (
+        name.startswith("tracking_paths_") and name.endswith(".png"))
+
+
+class _TrackingProgress(_StderrProgress):
+    """Runs done, elapsed, the time left (from the mean run so far) and the last run, on stderr."""
+
+    def __call__(self, done: int, total: int, row: dict) -> None:
+        if _Interrupted.seen:
+            raise KeyboardInterrupt
+        from drake_flexloop.experiments.tracking import option_label
+
+        elapsed = time.perf_counter() - self.t0
+        left = elapsed / done * (total - done)
+        what = (f"{1e3 * row['rms_error_m']:.3g} mm" if row["status"] == "ok" else row["status"])
+        text = (f"{self.label}: {done}/{total} runs, {_minutes(elapsed)}, about {_minutes(left)} left "
+                f"({row['scenario']} {row['plant']} N = {row['modes_per_link']} {row['sensors']} "
+                f"{option_label(row['feedforward'], row['reference'])}: {what})")
+        if self.tty:
+            self.stream.write(f"\r\033[K{text}" + ("\n" if done == total else ""))
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+
+def _path_case(plants, sensors) -> tuple:
+    """The (plant, N, sensors) whose payload paths the figure shows: the first truth plant (else the first
+    plant), with ideal sensors when they are run."""
+    plant = next((c for c in plants if c[0] == "truth"), plants[0])
+    return (*plant, "ideal" if "ideal" in sensors else sensors[0])
+
+
+def cmd_tracking(args: argparse.Namespace) -> int:
+    """``tracking``: the tracking study into ``--out``: ``tracking.md``, ``rows.json``, the figures."""
+    from drake_flexloop.experiments import tracking as tr
+    from drake_flexloop.plots.tracking_figures import write_report
+
+    plants = list(dict.fromkeys(args.plants))
+    options = list(dict.fromkeys(args.options)) if args.options else list(tr.OPTIONS)
+    if args.duration is not None:  # a duration the runs refuse is bad input, not a table of failed runs
+        import io
+
+        from drake_flexloop.experiments.simulation import check_cost
+
+        for s in dict.fromkeys(args.scenarios):
+            sc = _load_scenario(s, duration=args.duration)
+            try:
+                check_cost(sc, stream=io.StringIO())
+            except ValueError as err:
+                raise CliError(f"argument --duration {args.duration:g}: {s}: {err}") from None
+    check_out_folder(args.out, "tracking", owns=_tracking_owns)
+    cases = tr.tracking_cases(list(dict.fromkeys(args.scenarios)), plants, list(dict.fromkeys(args.sensors)), options,
+                              path_of=(_path_case(plants, args.sensors),))
+    record = provenance(args)
+    t0 = time.perf_counter()
+    rows = tr.run_cases(cases, workers=args.workers, duration=args.duration,
+                        progress=_TrackingProgress("tracking"))
+    wall = time.perf_counter() - t0
+    if all(r["status"] == "failed" for r in rows):
+        raise SimulationFailed(f"every one of the {len(rows)} runs failed; the first: {rows[0]['scenario']} "
+                               f"{rows[0]['plant']} N = {rows[0]['modes_per_link']}: {rows[0]['error']}")
+    command = " ".join([PROG, *args._argv])
+    with _writing(args.out), OutputSet(args.out) as outset:
+        names = write_report(rows, path_of=outset.path, command=command, wall_time_s=wall, provenance=record)
+        outset.commit()
+    tally = {}
+    for r in rows:
+        tally[r["status"]] = tally.get(r["status"], 0) + 1
+    print(f"{PROG} tracking: {len(rows)} runs ({', '.join(f'{v} {k}' for k, v in tally.items())}) in "
+          f"{_minutes(wall)}")
+    for name in names:
+        print(f"wrote {_display_path(outset.final(name))}")
+    return 0
+
+
 def _add_compare_parser(sub) -> None:
     p = sub.add_parser(
         "compare",
@@ -1944,6 +2100,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_passivity_maps_parser(sub)
     _add_sweep_parser(sub)
     _add_realism_parser(sub)
+    _add_tracking_parser(sub)
     _add_compare_parser(sub)
     _add_compile_parser(sub)
     _one_line_usage_errors(parser, None)

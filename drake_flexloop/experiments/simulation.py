@@ -40,11 +40,12 @@ from drake_flexloop.systems.gauge_filter import gauge_filter_from_params
 from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
 from drake_flexloop.systems.sensor_model import SensorModel
 from drake_flexloop.systems.passivity_controller import PassivityController
+from drake_flexloop.systems.complete_reference import DEFAULT_STEP, complete_reference
 from drake_flexloop.systems.trajectory_source import TrajectorySource
 from drake_flexloop.control.trajectories import circle_trajectory, line_trajectory
 
 __all__ = ["BuiltScenario", "SimulationResult", "build_scenario", "run_scenario", "apply_overrides", "scenario_rig", "check_fixed_step",
-           "paper_controller", "SimulationDiverged", "SimulationFailedError", "check_cost", "manoeuvre_of",
+           "paper_controller", "reference_kind", "reference_source", "manoeuvre_end", "SimulationDiverged", "SimulationFailedError", "check_cost", "manoeuvre_of",
            "uses_discrete_plant", "check_plant_stepper", "warm_up", "initial_pose"]
 
 
@@ -85,21 +86,21 @@ class SimulationResult:
 
 def apply_overrides(sc: Scenario, *, plant=None, sensors=None, noise=None, feedforward=None,
                     modes_per_link=None, basis=None, C1=None, mu=None, duration=None, estimator=None,
-                    model=None) -> Scenario:
+                    model=None, reference=None) -> Scenario:
     """A copy of the scenario with command-line overrides applied (None keeps a field).
 
     ``model`` replaces the scenario's rig file (a path; relative to the
     working directory), e.g. ``models/testbed.yaml`` for the paper's rig.
 
     Raises ValueError for an override the scenario does not use: the
-    controller's (``feedforward``, ``C1``, ``mu``), the sensors'
+    controller's (``feedforward``, ``reference``, ``C1``, ``mu``), the sensors'
     (``sensors``, ``noise``) and the estimator's (``estimator``) on the
     open-loop torque pulse; and for ``estimator = "exact"`` with sampled
     sensors (the exact mu-tip reads the plant's coordinates).
     """
     if sc.manoeuvre == "torque_pulse":
-        unused = {k: v for k, v in dict(feedforward=feedforward, C1=C1, mu=mu, sensors=sensors, noise=noise,
-                                        estimator=estimator).items()
+        unused = {k: v for k, v in dict(feedforward=feedforward, reference=reference, C1=C1, mu=mu, sensors=sensors,
+                                        noise=noise, estimator=estimator).items()
                   if v is not None}
         if unused:
             names = ", ".join(f"{k} = {v!r}" for k, v in unused.items())
@@ -110,7 +111,8 @@ def apply_overrides(sc: Scenario, *, plant=None, sensors=None, noise=None, feedf
     changes = {k: v for k, v in top.items() if v is not None}
     if duration is not None and sc.sample_times is not None:
         changes["sample_times"] = tuple(t for t in sc.sample_times if t <= duration)
-    ctrl = {k: v for k, v in dict(feedforward=feedforward, C1=C1, mu=mu).items() if v is not None}
+    ctrl = {k: v for k, v in dict(feedforward=feedforward, reference=reference, C1=C1, mu=mu).items()
+            if v is not None}
     if ctrl:
         changes["controller"] = dataclasses.replace(sc.controller, **ctrl)
     if model is not None:
@@ -285,13 +287,38 @@ def check_cost(sc: Scenario, *, stream=None) -> float:
     return steps
 
 
+def reference_kind(sc: Scenario) -> str:
+    """The scenario's mu-tip reference: ``controller.reference``, or when null "rigid" (the paper's rho_mud =
+    rho_d), "dynamic" with the flexible feedforward (its own elastic motion)."""
+    c = sc.controller
+    if c.reference is not None:
+        return c.reference
+    return "dynamic" if c.feedforward == "flexible" else "rigid"
+
+
 def paper_controller(sc: Scenario, rig: Rig):
-    """The paper's controller of eq. (54) with the scenario's settings (C1, mu, gains, feedforward)."""
+    """The paper's controller of eq. (54) with the scenario's settings (C1, mu, gains, feedforward, reference)."""
     c = sc.controller
     M_P = c.M_P if c.M_P is not None else rig.params.controller.M_P
-    rig0 = build_rig(rig.params, modes_per_link=0) if c.feedforward == "full" else None
+    rig0 = build_rig(rig.params, modes_per_link=0) if c.feedforward != "paper" else None
+    reference = "rigid" if reference_kind(sc) == "rigid" else "complete"
     return PassivityController(rig, C1=c.C1, mu=c.mu, M_P=M_P, Omega_c=c.Omega_c, zeta=c.zeta,
-                               feedforward=c.feedforward, rig0=rig0)
+                               feedforward=c.feedforward, reference=reference, rig0=rig0)
+
+
+def reference_source(sc: Scenario, rig: Rig, manoeuvre=None) -> TrajectorySource:
+    """The scenario's :class:`TrajectorySource`: its manoeuvre and, with a complete reference (static, dynamic,
+    or the flexible feedforward's), that reference over the run's duration on the sensors' sample grid."""
+    manoeuvre = manoeuvre_of(sc, rig) if manoeuvre is None else manoeuvre
+    kind = reference_kind(sc)
+    if kind == "rigid":
+        return TrajectorySource(manoeuvre)
+    c = sc.controller
+    plan = complete_reference(rig, manoeuvre, C1=c.C1, mu=c.mu, feedforward=c.feedforward, kind=kind,
+                              duration=sc.duration, step=min(DEFAULT_STEP, sc.duration),
+                              M_P=c.M_P if c.M_P is not None else rig.params.controller.M_P,
+                              reference_pose=None)
+    return TrajectorySource(manoeuvre, complete=plan)
 
 
 def _compiled_loop(sc: Scenario, rig: Rig, damping):
@@ -318,7 +345,7 @@ def _compiled_loop(sc: Scenario, rig: Rig, damping):
         gauge_filter = None  # the discrete truth plant integrates the amplifiers itself
     if why_not_compiled(plant, estimator, controller, sensors, gauge_filter) is not None:
         return None
-    source = TrajectorySource(manoeuvre_of(sc, rig))
+    source = reference_source(sc, rig)
     g = sc.guard
     tip_bound = g.max_tip_deflection_fraction if g.enabled else math.inf
     if discrete:
@@ -456,7 +483,7 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, war
         loggers["tau"] = LogVectorOutput(torque_source.get_output_port(), b, period)
     else:
         manoeuvre = manoeuvre_of(sc, rig)
-        source = b.AddNamedSystem("trajectory", TrajectorySource(manoeuvre))
+        source = b.AddNamedSystem("trajectory", reference_source(sc, rig, manoeuvre))
         if controller is None:
             system = paper_controller(sc, rig)
         elif callable(controller) and not hasattr(controller, "GetInputPort"):
@@ -662,7 +689,7 @@ def run_scenario(sc: Scenario, *, progress=False, built: BuiltScenario | None = 
     if tau0 is not None and len(t) and t[0] == 0.0:
         signals["tau"][0] = tau0  # the torque applied from t = 0 (logged before the hold was set)
     signals["tip_deflection"] = _tip_deflections(rig, signals["q_e"])
-    summary = _summary(sc, signals, wall, built.build_time_s)
+    summary = _summary(sc, signals, wall, built.build_time_s, t)
     summary["compile_time_s"] = float(built.compile_time_s)
     # maxima over every step, not only the logged samples
     summary["max_tip_deflection_m"] = max(summary["max_tip_deflection_m"], monitor.max_tip_deflection_m)
@@ -674,6 +701,7 @@ def run_scenario(sc: Scenario, *, progress=False, built: BuiltScenario | None = 
         summary["controller"] = getattr(built.controller, "law_name", None) or _system_class_name(built.controller)
         if summary["controller"] != "PassivityController":
             summary["feedforward"] = None  # the scenario's eq. (54) feedforward is not in the loop
+            summary["reference"] = None
     summary["num_derivative_evaluations"] = int(sim.get_integrator().get_num_derivative_evaluations())
     summary["num_steps"] = int(sim.get_integrator().get_num_steps_taken())
     if hasattr(built.plant, "stepper_counts"):
@@ -703,12 +731,38 @@ def _tip_deflections(rig: Rig, q_e):
     return np.einsum("kln,ln->kl", q_e.reshape(-1, 4, N), tips)
 
 
-def _summary(sc: Scenario, s: dict, wall: float, build_time: float) -> dict:
+#: The window of the residual vibration: the run's last RESIDUAL_WINDOW_S, when the manoeuvre has ended before it.
+RESIDUAL_WINDOW_S = 1.0
+
+
+def manoeuvre_end(sc: Scenario) -> float | None:
+    """When the scenario's manoeuvre ends, s (the line's duration, five circle periods); None for a torque pulse."""
+    if sc.manoeuvre == "line":
+        return float(sc.line.duration)
+    if sc.manoeuvre == "circle":
+        return 5.0 * float(sc.circle.period)
+    return None
+
+
+def _residual_vibration(sc: Scenario, s: dict, t) -> float | None:
+    """The residual vibration after the move: the RMS tip deflection of links 4 and 5 (the gauged links of
+    Fig. 8) over the run's last second, m, from the logged samples; None when the run ends less than a second
+    after the manoeuvre, or for a torque pulse or a rigid rig."""
+    end = manoeuvre_end(sc)
+    tips = s["tip_deflection"]
+    if end is None or sc.duration < end + RESIDUAL_WINDOW_S - 1e-9 or not tips.size:
+        return None
+    window = np.asarray(t) >= sc.duration - RESIDUAL_WINDOW_S - 1e-9
+    return float(np.sqrt(np.mean(tips[window][:, 2:4] ** 2)))
+
+
+def _summary(sc: Scenario, s: dict, wall: float, build_time: float, t) -> dict:
     out = {
         "scenario": sc.name,
         "model": model_label(sc),
         "plant": sc.plant,
         "feedforward": sc.controller.feedforward if sc.manoeuvre != "torque_pulse" else None,
+        "reference": reference_kind(sc) if sc.manoeuvre != "torque_pulse" else None,
         "sensors": sc.sensors,
         "estimator": sc.estimator if sc.manoeuvre != "torque_pulse" else None,
         "noise": sc.noise,
@@ -728,6 +782,7 @@ def _summary(sc: Scenario, s: dict, wall: float, build_time: float) -> dict:
             final_error_m=float(exy[-1]),
             final_error_phi_rad=float(ephi[-1]),
         )
+    out["residual_tip_rms_m"] = _residual_vibration(sc, s, t)
     out.update(
         max_tip_deflection_m=float(np.abs(s["tip_deflection"]).max()) if s["tip_deflection"].size else 0.0,
         closure_error_max_m=float(np.abs(s["closure_error"][:, :2]).max()),

@@ -13,7 +13,7 @@ with ``rhotilde_mu = rho_mu - rho_d`` (the paper's approximation
 ``rhotildedot_mu = rho_mu_dot - rhodot_d``. ``J_itheta`` are the rigid arm
 Jacobians at the *measured* joint angles (zero deflection).
 
-Two feedforwards:
+Three feedforwards:
 
 * ``"paper"``: ``M_rhorho = M_P`` (constant), ``C_rho = O``, as in the
   experiments of Section 6;
@@ -22,7 +22,18 @@ Two feedforwards:
   inertias), evaluated at the rigid inverse kinematics of the input ``rho``
   (:mod:`drake_flexloop.model.task_space`). On a rigid rig with ``mu``-tip equal
   to the payload this makes the tracking error dynamics exactly
-  ``M_rhorho s' + (C_rho + K_d) s = 0``.
+  ``M_rhorho s' + (C_rho + K_d) s = 0``;
+* ``"flexible"``: the ``full`` law plus ``tau_hat_e(t)``, the part of the
+  design plant's exact inverse torque beyond the rigid task-space model
+  (:mod:`drake_flexloop.systems.complete_reference`), read from its input
+  port; it needs the complete reference.
+
+Two references: ``"rigid"``, the paper's ``rho_mud = rho_d`` (the errors
+above), and ``"complete"``: ``rhotilde_mu = rho_mu - rho_mud`` and
+``rhotildedot_mu = rho_mu_dot - rhodot_mud`` with ``rho_mud``,
+``rhodot_mud`` read from input ports of those names (Section 5.1, eq. 47;
+:mod:`~drake_flexloop.systems.complete_reference` computes them). The
+feedforward keeps ``rhoddot_d`` and ``rhodot_d``: they are the payload's.
 
 Scalar types: float and AutoDiffXd, for both feedforwards (the task-space
 model's closed form runs on AutoDiffXd; its inverse kinematics carries exact
@@ -50,11 +61,14 @@ __all__ = [
     "PassivityController_",
     "PassivityController",
     "FEEDFORWARDS",
+    "REFERENCES",
     "passivity_controller_from_params",
 ]
 
 #: Valid values of the ``feedforward`` parameter.
-FEEDFORWARDS = ("paper", "full")
+FEEDFORWARDS = ("paper", "full", "flexible")
+#: Valid values of the ``reference`` parameter.
+REFERENCES = ("rigid", "complete")
 
 #: Input ports in declaration order, with sizes.
 _INPUTS = (
@@ -67,6 +81,9 @@ _INPUTS = (
     ("rhodot_d", 3),  # m/s, m/s, rad/s
     ("rhoddot_d", 3),  # m/s^2, m/s^2, rad/s^2
 )
+#: Input ports of the complete reference and of the flexible feedforward, declared only when used.
+_COMPLETE_INPUTS = (("rho_mud", 3), ("rhodot_mud", 3))  # m, m, rad and rates: the mu-tip reference
+_FLEXIBLE_INPUTS = (("tau_hat_e", 3),)  # N, N, N m: the inverse torque beyond the rigid task-space model
 
 
 def _check_spd(name: str, value) -> np.ndarray:
@@ -105,9 +122,11 @@ def PassivityController_(T):
 
         Input ports: ``rho_mu`` (3), ``rho_mu_dot`` (3), ``rho`` (3),
         ``rho_dot`` (3), ``theta`` (6), ``rho_d`` (3), ``rhodot_d`` (3),
-        ``rhoddot_d`` (3) in m, rad and their rates. ``rho`` and ``rho_dot``
-        are read only by the ``"full"`` feedforward (with ``"paper"`` they
-        may stay unconnected).
+        ``rhoddot_d`` (3) in m, rad and their rates; with ``reference =
+        "complete"`` also ``rho_mud`` and ``rhodot_mud`` (3 each), and with the
+        ``"flexible"`` feedforward ``tau_hat_e`` (3: N, N, N m). ``rho`` and
+        ``rho_dot`` are read only by the ``"full"`` and ``"flexible"``
+        feedforwards (with ``"paper"`` they may stay unconnected).
 
         Output ports: ``tau`` (6, N m, joints 1..6) and ``tau_hat`` (3: N, N,
         N m), both direct feedthrough.
@@ -131,11 +150,16 @@ def PassivityController_(T):
         Omega_c, zeta : float, optional
             Bandwidth (rad/s, > 0) and damping ratio (>= 1) for
             :func:`drake_flexloop.control.gains.gains_from_eq56`.
-        feedforward : {"paper", "full"}
-            ``"paper"``: M_rhorho = M_P, C_rho = O; ``"full"``: eqs. (39), (45).
+        feedforward : {"paper", "full", "flexible"}
+            ``"paper"``: M_rhorho = M_P, C_rho = O; ``"full"``: eqs. (39), (45);
+            ``"flexible"``: ``"full"`` plus ``tau_hat_e`` (module docstring).
+        reference : {"rigid", "complete"}
+            ``"rigid"``: rho_mud = rho_d, as in the paper's experiments;
+            ``"complete"``: rho_mud, rhodot_mud from their ports. The
+            ``"flexible"`` feedforward needs ``"complete"``.
         rig0 : Rig, optional
-            The rigid rig (N = 0) of the ``"full"`` feedforward; default:
-            built from ``rig.params``.
+            The rigid rig (N = 0) of the ``"full"`` and ``"flexible"``
+            feedforwards; default: built from ``rig.params``.
         """
 
         def _construct(
@@ -150,6 +174,7 @@ def PassivityController_(T):
             Omega_c: float | None = None,
             zeta: float | None = None,
             feedforward: str = "paper",
+            reference: str = "rigid",
             rig0: Rig | None = None,
             converter=None,
         ):
@@ -160,6 +185,14 @@ def PassivityController_(T):
                 raise ValueError(
                     f"feedforward = {feedforward!r} is not a valid choice; valid: {', '.join(map(repr, FEEDFORWARDS))}"
                 )
+            if reference not in REFERENCES:
+                raise ValueError(
+                    f"reference = {reference!r} is not a valid choice; valid: {', '.join(map(repr, REFERENCES))}"
+                )
+            if feedforward == "flexible" and reference != "complete":
+                raise ValueError("feedforward = 'flexible' needs reference = 'complete' (its rho_mud is the"
+                                 " design plant's exact inverse); valid: reference = 'complete'")
+            self._reference = reference
             self._C1 = check_C1(C1)
             self._mu = check_mu(mu)
             self._M_P = _check_M_P(M_P)
@@ -181,16 +214,21 @@ def PassivityController_(T):
             self._rig = rig
             self._rig0 = None
             self._model0 = None
-            if feedforward == "full":
+            if feedforward in ("full", "flexible"):
                 self._rig0 = rig0 if rig0 is not None else build_rig(rig.params, modes_per_link=0)
                 if not isinstance(self._rig0, Rig):
                     raise ValueError(f"rig0 must be a drake_flexloop.model.rig.Rig, got {type(self._rig0).__name__}")
                 self._model0 = task_space_model(self._rig0)
             self._M_P_mat = np.diag(self._M_P)
-            self._compiled = T == float and feedforward == "paper"
+            self._compiled = T == float and feedforward == "paper" and reference == "rigid"
             self._geometry = arm_geometry(rig)
 
-            ports = {name: self.DeclareVectorInputPort(name, size) for name, size in _INPUTS}
+            inputs = _INPUTS + (_COMPLETE_INPUTS if reference == "complete" else ()) + (
+                _FLEXIBLE_INPUTS if feedforward == "flexible" else ())
+            ports = {name: self.DeclareVectorInputPort(name, size) for name, size in inputs}
+            self._rho_mud_port = ports.get("rho_mud")
+            self._rhodot_mud_port = ports.get("rhodot_mud")
+            self._tau_hat_e_port = ports.get("tau_hat_e")
             self._rho_mu_port = ports["rho_mu"]
             self._rho_mu_dot_port = ports["rho_mu_dot"]
             self._rho_port = ports["rho"]
@@ -200,8 +238,9 @@ def PassivityController_(T):
             self._rhodot_d_port = ports["rhodot_d"]
             self._rhoddot_d_port = ports["rhoddot_d"]
             used = ["rho_mu", "rho_mu_dot", "rho_d", "rhodot_d", "rhoddot_d"]
-            if feedforward == "full":
+            if feedforward in ("full", "flexible"):
                 used += ["rho", "rho_dot"]
+            used += [name for name, _ in inputs[len(_INPUTS):]]
             tau_hat_deps = {ports[n].ticket() for n in used}
             self._tau_hat_port = self.DeclareVectorOutputPort(
                 "tau_hat", 3, self.CalcTauHat, prerequisites_of_calc=tau_hat_deps
@@ -220,6 +259,7 @@ def PassivityController_(T):
                 Lambda=other._Lambda,
                 K_d=other._K_d,
                 feedforward=other._feedforward,
+                reference=other._reference,
                 rig0=other._rig0,
                 converter=converter,
             )
@@ -260,22 +300,36 @@ def PassivityController_(T):
 
         @property
         def feedforward(self) -> str:
-            """'paper' or 'full'."""
+            """'paper', 'full' or 'flexible'."""
             return self._feedforward
+
+        @property
+        def reference(self) -> str:
+            """'rigid' (rho_mud = rho_d) or 'complete' (rho_mud, rhodot_mud from their ports)."""
+            return self._reference
 
         # ---- the law ----------------------------------------------------------
 
-        def tau_hat_of(self, rho_mu, rho_mu_dot, rho, rho_dot, rho_d, rhodot_d, rhoddot_d):
-            """tau_hat of eq. (54) from its signals (arrays (3,) of T); rho, rho_dot unused for 'paper'."""
-            e = rho_mu - rho_d
+        def tau_hat_of(self, rho_mu, rho_mu_dot, rho, rho_dot, rho_d, rhodot_d, rhoddot_d, rho_mud=None,
+                       rhodot_mud=None, tau_hat_e=None):
+            """tau_hat of eq. (54) from its signals (arrays (3,) of T).
+
+            rho, rho_dot unused for 'paper'; ``rho_mud``, ``rhodot_mud`` replace
+            ``rho_d``, ``rhodot_d`` in the errors with the complete reference;
+            ``tau_hat_e`` is added with the flexible feedforward.
+            """
+            complete = self._reference == "complete"
+            e = rho_mu - (rho_mud if complete else rho_d)
             e[2] = wrap_angle(e[2:3])[0]
-            edot = rho_mu_dot - rhodot_d
+            edot = rho_mu_dot - (rhodot_mud if complete else rhodot_d)
             Lam = self._Lambda
             if self._feedforward == "paper":
                 ff = self._M_P_mat @ (rhoddot_d - Lam @ edot)
             else:
                 M, C = self._model0.mass_and_coriolis(rho, rho_dot)
                 ff = M @ (rhoddot_d - Lam @ edot) + C @ (rhodot_d - Lam @ e)
+                if self._feedforward == "flexible":
+                    ff = ff + tau_hat_e
             return ff - self._K_d @ (edot + Lam @ e)
 
         def torques_of(self, theta, tau_hat):
@@ -300,7 +354,11 @@ def PassivityController_(T):
                                                    v(self._rho_mu_dot_port, context), v(self._rho_d_port, context),
                                                    v(self._rhodot_d_port, context), v(self._rhoddot_d_port, context)))
                 return
-            full = self._feedforward == "full"
+            full = self._feedforward != "paper"
+
+            def read(port):
+                return None if port is None else port.Eval(context)
+
             tau_hat = self.tau_hat_of(
                 self._rho_mu_port.Eval(context),
                 self._rho_mu_dot_port.Eval(context),
@@ -309,6 +367,9 @@ def PassivityController_(T):
                 self._rho_d_port.Eval(context),
                 self._rhodot_d_port.Eval(context),
                 self._rhoddot_d_port.Eval(context),
+                read(self._rho_mud_port),
+                read(self._rhodot_mud_port),
+                read(self._tau_hat_e_port),
             )
             output.SetFromVector(tau_hat)
 
@@ -332,6 +393,7 @@ def passivity_controller_from_params(
     *,
     mu: float,
     feedforward: str = "paper",
+    reference: str = "rigid",
     rig0: Rig | None = None,
     C1: float | None = None,
 ):
@@ -350,5 +412,6 @@ def passivity_controller_from_params(
         Omega_c=controller.Omega_c,
         zeta=controller.zeta,
         feedforward=feedforward,
+        reference=reference,
         rig0=rig0,
     )

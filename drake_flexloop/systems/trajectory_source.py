@@ -23,6 +23,16 @@ evaluation of the three ports costs about 8 us here against about 100 us per
 ``eval`` in Python (the line needs arm 1's forward kinematics), and a
 diagram evaluates them at every integrator stage.
 
+With a complete reference (:mod:`drake_flexloop.systems.complete_reference`)
+the source has three more outputs, ``rho_mud``, ``rhodot_mud`` (3 each) and
+``tau_hat_e`` (3, N, N, N m): the reference's samples on its grid (1 ms by
+default) played by a second ``TrajectorySource`` through the cubic spline
+with continuous second derivatives (not-a-knot ends), each signal fitted
+from its own samples (``rhodot_mud`` is the reference's rate of eq. 8, not
+the spline's derivative); held at the last sample after the grid's end. Its
+error on a 1 ms grid is below ``5 h^4 max|f^(4)| / 384``: 1e-9 m for a
+1 cm elastic motion at 30 Hz.
+
 The Diagram converts to AutoDiffXd (``ToAutoDiffXd``; the converted copy is
 a plain ``Diagram_[AutoDiffXd]``), so a closed-loop diagram containing it can
 be linearised.
@@ -38,6 +48,7 @@ from pydrake.systems.primitives import TrajectorySource as DrakeTrajectorySource
 from pydrake.trajectories import PiecewisePolynomial
 
 from drake_flexloop.control.trajectories import Manoeuvre
+from drake_flexloop.systems.complete_reference import CompleteReference
 
 __all__ = ["TrajectorySource", "quintic_hermite", "quintic_hermite_coefficients", "knot_times", "DEFAULT_KNOT_SPACING"]
 
@@ -115,9 +126,12 @@ class TrajectorySource(Diagram):
         :func:`~drake_flexloop.control.trajectories.circle_trajectory`.
     knot_spacing : float
         Largest knot spacing of the quintic Hermite fit, s (default 10 ms).
+    complete : CompleteReference, optional
+        Adds the outputs ``rho_mud``, ``rhodot_mud`` and ``tau_hat_e`` (module docstring).
     """
 
-    def __init__(self, manoeuvre: Manoeuvre, *, knot_spacing: float = DEFAULT_KNOT_SPACING):
+    def __init__(self, manoeuvre: Manoeuvre, *, knot_spacing: float = DEFAULT_KNOT_SPACING,
+                 complete: CompleteReference | None = None):
         Diagram.__init__(self)
         if not isinstance(manoeuvre, Manoeuvre):
             raise ValueError(f"manoeuvre must be a drake_flexloop.control.trajectories.Manoeuvre, got {type(manoeuvre).__name__}")
@@ -137,6 +151,16 @@ class TrajectorySource(Diagram):
         builder.ExportOutput(demux.get_output_port(0), "rho_d")
         builder.ExportOutput(demux.get_output_port(1), "rhodot_d")
         builder.ExportOutput(demux.get_output_port(2), "rhoddot_d")
+        self._complete = complete
+        if complete is not None:
+            if not isinstance(complete, CompleteReference):
+                raise ValueError(f"complete must be a CompleteReference, got {type(complete).__name__}")
+            spline = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(complete.t, complete.signals.T)
+            played = builder.AddNamedSystem("complete_reference", DrakeTrajectorySource(spline))
+            split = builder.AddNamedSystem("split_complete", Demultiplexer(9, 3))
+            builder.Connect(played.get_output_port(), split.get_input_port())
+            for k, name in enumerate(("rho_mud", "rhodot_mud", "tau_hat_e")):
+                builder.ExportOutput(split.get_output_port(k), name)
         builder.BuildInto(self)
         self.set_name("trajectory_source")
 
@@ -144,6 +168,11 @@ class TrajectorySource(Diagram):
     def manoeuvre(self) -> Manoeuvre:
         """The manoeuvre this source plays."""
         return self._manoeuvre
+
+    @property
+    def complete(self) -> CompleteReference | None:
+        """The complete reference this source plays, or None."""
+        return self._complete
 
     @property
     def trajectory(self) -> PiecewisePolynomial:

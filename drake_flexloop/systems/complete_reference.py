@@ -1,0 +1,377 @@
+"""The complete reference of Section 5.1: the desired elastic motion q_ed of eq. (47) and rho_mud.
+
+The paper defines, along a desired payload path rho_d(t), the elastic
+motion the feedforward tau_hat_d excites (eq. 47),
+
+    Mhat_ee qddot_ed + K_ee q_ed = -[C1 J_1e  C2 J_2e]^T tau_hat_d,            (47)
+
+and the mu-tip reference that goes with it,
+``rhodot_mud = rhodot_d - (1 - mu) [C1 J_1e qdot_1ed + C2 J_2e qdot_2ed]``;
+its experiments then approximate ``rho_mud = rho_d``. This module computes
+the complete reference offline, on a time grid, for the Drake source that
+plays it (:class:`~drake_flexloop.systems.trajectory_source.TrajectorySource`):
+
+* ``kind = "static"``: Mhat_ee = O in (47), ``K_ee q_ed = force``;
+* ``kind = "dynamic"``: (47) itself, with the design plant's structural
+  damping ``D_ee qdot_ed`` added (zero in the paper's rig), from rest at t = 0;
+* ``feedforward = "flexible"``: the exact inverse of the design plant
+  (docs/model.md section 10) along rho_d: the torques that make its payload
+  follow rho_d exactly, together with the elastic motion they excite.
+
+The elastic force is the design plant's (:func:`~drake_flexloop.model.dynamics_kernel.flexible_modes_maps`):
+``G(theta_r) tau`` with ``tau = [C1 J_1theta(theta_1), C2 J_2theta(theta_2)]^T tau_hat``
+(28) at the *encoder* angles ``theta = theta_r - H(theta_r) q_e``, theta_r
+the rigid inverse kinematics of rho_d. Because the encoder angles depend on
+q_ed, (47) is solved by fixed-point passes over the whole path (each a
+linear time-varying solve; the coupling is of the order of the joint
+deflections, a few per cent, so a pass gains about two digits).
+
+Which tau_hat_d drives (47):
+
+* ``"paper"``: ``M_P rhoddot_d``; ``"full"``: ``M_rhorho(rho_d) rhoddot_d +
+  C_rho(rho_d, rhodot_d) rhodot_d`` (eqs. 39, 45), the zero-error values of
+  each feedforward;
+* ``"flexible"``: the torque that moves the design plant's rigid loop along
+  rho_d: its payload obeys ``M_rhorho rhoddot + C_rho rhodot =
+  sum_i J_itheta(theta_ir)^-T tau_i`` (the virtual work of the joint torques
+  through the rigid closed loop), so ``W tau_hat = M_rhorho rhoddot_d +
+  C_rho rhodot_d`` with ``W = sum_i C_i J_itheta(theta_ir)^-T
+  J_itheta(theta_i)^T``, theta the encoder angles. W = I without deflection.
+
+The design plant has no transmission zero in the right half plane for any
+mu (its tau_hat -> payload map is the rigid loop's, with (46) hanging off it;
+``drake_flexloop.analysis.zeros``), so this inversion is causal: the elastic
+motion is integrated forward from rest. The truth plant's payload output
+(mu = 1) has right-half-plane zeros, which is why the flexible feedforward
+inverts the design model and the loop closes on the mu-tip
+(docs/tracking.md).
+
+The mu-tip reference:
+
+* ``"static"``, ``"dynamic"``: eq. (9) on the desired motion,
+  ``rho_mud = mu rho_d + (1 - mu) [C1 F_1(theta_1, 0) + C2 F_2(theta_2, 0)]``
+  at the desired encoder angles, and its rate by eq. (8). To first order in
+  q_e this is the paper's ``rho_d - (1 - mu) [C1 J_1e q_1ed + C2 J_2e
+  q_2ed]``; at mu = 1 it is rho_d exactly.
+* ``"flexible"``: what the loop's own estimator
+  (:class:`~drake_flexloop.systems.mu_tip_estimator.MuTipEstimator`, the
+  gauge fit, behind the amplifiers' filter when the rig has one) reads when
+  the design plant moves along the desired motion: the exact inverse of the
+  design plant as the controller sees it. It differs from eq. (9) on the
+  desired motion by mu times the estimator's second-order misreading of the
+  design plant's payload (its encoder angles are a first-order map, section
+  10 of docs/model.md): about 1e-4 m at 1 cm of tip deflection.
+
+The flexible feedforward enters the controller as ``tau_hat_e``, the part of
+the inverse torque that the rigid task-space model of the ``full``
+feedforward does not give: ``tau_hat_d - [M_rhorho(rho) rhoddot_d +
+C_rho(rho, rhodot) rhodot_d]`` at the estimator's reading of the desired
+motion. With rigid links it is zero, and ``flexible`` is ``full``.
+
+Units: s, m, rad, N, N m. Plain numpy and the package's compiled kernels.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg
+from scipy.interpolate import CubicSpline
+
+from drake_flexloop.control.loop_kernels import mu_tip_poses, mu_tip_rates
+from drake_flexloop.control.mu_tip import mu_tip_blend
+from drake_flexloop.control.trajectories import Manoeuvre
+from drake_flexloop.model.dynamics_kernel import flexible_modes_maps, tip_maps
+from drake_flexloop.model.kinematics_kernel import arm_geometry, rigid_arm_poses
+from drake_flexloop.model.modal import modal_analysis, structural_damping_matrix
+from drake_flexloop.model.params import check_C1, check_mu
+from drake_flexloop.model.rig import Rig, build_rig
+from drake_flexloop.model.task_space import task_space_model
+from drake_flexloop.systems.gauge_filter import gauge_filter_matrices
+from drake_flexloop.systems.mu_tip_estimator import tip_deflection_map
+from drake_flexloop.systems.sensor_model import gauge_strain_matrix
+
+__all__ = [
+    "REFERENCE_KINDS",
+    "CompleteReference",
+    "complete_reference",
+    "foh_propagator",
+    "DEFAULT_STEP",
+]
+
+#: The mu-tip references: "rigid" (the paper's rho_mud = rho_d), "static" and "dynamic" (eq. 47).
+REFERENCE_KINDS = ("rigid", "static", "dynamic")
+#: The feedforwards whose tau_hat_d drives eq. (47).
+_FEEDFORWARDS = ("paper", "full", "flexible")
+#: Default grid step of the complete reference, s (the rig's sample period).
+DEFAULT_STEP = 1.0e-3
+#: Largest fixed-point passes over the path, and the relative change in q_ed at which they stop.
+MAX_PASSES = 30
+PASS_TOL = 1.0e-12
+
+
+@dataclass(frozen=True)
+class CompleteReference:
+    """The complete reference on a time grid (module docstring); arrays have one row per grid time.
+
+    Attributes
+    ----------
+    t : (k,) s, from 0 in steps of ``step``
+    kind : "static" or "dynamic" (the flexible feedforward's is dynamic)
+    feedforward : "paper", "full" or "flexible"
+    mu, C1 : the mu-tip's (9) and the load share (28)
+    rho_d, rhodot_d, rhoddot_d : (k, 3) the desired payload path, m, rad and rates
+    q_e, q_e_dot : (k, 4N) the desired elastic motion q_ed of eq. (47) and its rate
+    theta, theta_dot : (k, 6) the desired encoder angles ``theta_r - H q_ed`` and rates, rad, rad/s
+    tau_hat_d : (k, 3) the feedforward of the desired motion that drives (47), N, N, N m
+    tau_hat_e : (k, 3) its part beyond the rigid task-space model (flexible; zero otherwise), N, N, N m
+    rho_mud, rhodot_mud : (k, 3) the mu-tip reference and its rate
+    passes : fixed-point passes the elastic motion took
+    """
+
+    t: np.ndarray
+    kind: str
+    feedforward: str
+    mu: float
+    C1: float
+    rho_d: np.ndarray
+    rhodot_d: np.ndarray
+    rhoddot_d: np.ndarray
+    q_e: np.ndarray
+    q_e_dot: np.ndarray
+    theta: np.ndarray
+    theta_dot: np.ndarray
+    tau_hat_d: np.ndarray
+    tau_hat_e: np.ndarray
+    rho_mud: np.ndarray
+    rhodot_mud: np.ndarray
+    passes: int
+    tip_link4: np.ndarray
+    tip_link5: np.ndarray
+
+    @property
+    def signals(self) -> np.ndarray:
+        """(k, 9): [rho_mud, rhodot_mud, tau_hat_e], the source's three outputs."""
+        return np.hstack([self.rho_mud, self.rhodot_mud, self.tau_hat_e])
+
+
+def foh_propagator(A, B, h: float):
+    """(Phi, Gamma0, Gamma1) of ``x' = A x + B u`` over a step h with u linear in time (first-order hold).
+
+    ``x(t + h) = Phi x(t) + Gamma0 u(t) + Gamma1 (u(t + h) - u(t))``, exact for
+    a u that is linear on the step: the blocks of ``expm([[A h, B h, 0], [0,
+    0, I], [0, 0, 0]])``.
+    """
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+    n, m = B.shape
+    E = np.zeros((n + 2 * m, n + 2 * m))
+    E[:n, :n] = A * h
+    E[:n, n:n + m] = B * h
+    E[n:n + m, n + m:] = np.eye(m)
+    F = scipy.linalg.expm(E)
+    return F[:n, :n], F[:n, n:n + m], F[:n, n + m:]
+
+
+def _propagate(Phi, G0, G1, u, x0):
+    """States (k, n) of the FOH recursion from x0 under inputs u (k, m)."""
+    k = u.shape[0]
+    x = np.empty((k, Phi.shape[0]))
+    x[0] = x0
+    du = np.diff(u, axis=0)
+    drive = u[:-1] @ G0.T + du @ G1.T
+    for i in range(k - 1):
+        x[i + 1] = Phi @ x[i] + drive[i]
+    return x
+
+
+def _grid(duration: float, step: float) -> np.ndarray:
+    n = int(math.floor(duration / step + 1e-9))
+    t = step * np.arange(n + 1)
+    if t[-1] < duration - 1e-12 * max(1.0, duration):
+        t = np.append(t, duration)
+    return t
+
+
+def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, feedforward: str = "full",
+                       kind: str = "dynamic", duration: float | None = None, step: float = DEFAULT_STEP,
+                       M_P=None, rig0: Rig | None = None, damping=None, reference_pose=None) -> CompleteReference:
+    """The complete reference of the manoeuvre (module docstring), on a grid of ``step`` from 0 to ``duration``.
+
+    Parameters
+    ----------
+    rig : Rig
+        The controller's rig (its modes per link; N = 0 gives no elastic motion).
+    manoeuvre : Manoeuvre
+        The desired payload path.
+    C1, mu : float
+        Load share (28), in (0, 1), and the mu of eq. (9), in [0, 1].
+    feedforward : {"paper", "full", "flexible"}
+        Which tau_hat_d drives eq. (47) (module docstring).
+    kind : {"static", "dynamic"}
+        Mhat_ee = O or eq. (47) itself; ``"flexible"`` needs ``"dynamic"``.
+    duration : float, optional
+        End of the grid, s (default the manoeuvre's); past the manoeuvre's end
+        the path is at rest and the dynamic elastic motion rings down.
+    step : float
+        Grid step, s (default 1 ms).
+    M_P : array_like (3,), optional
+        diag{m_P, m_P, J_P} of the paper feedforward (default the model file's).
+    rig0 : Rig, optional
+        The rigid rig (N = 0) of the task-space model (default built from ``rig.params``).
+    damping : StructuralDamping, optional
+        The elastic damping of the dynamic solution (default the rig's, as the design plant).
+    reference_pose : array_like (3,), optional
+        Where Mhat_ee of eq. (40) and D_ee are evaluated (default the rig's, as the design plant).
+
+    Raises
+    ------
+    ValueError
+        For an unknown choice, mu or C1 out of range, a non-positive step or
+        duration, or fixed-point passes that do not settle.
+    """
+    C1 = check_C1(C1)
+    mu = check_mu(mu)
+    if feedforward not in _FEEDFORWARDS:
+        raise ValueError(f"feedforward = {feedforward!r} is not a valid choice; valid: {', '.join(_FEEDFORWARDS)}")
+    if kind not in ("static", "dynamic"):
+        raise ValueError(f"kind = {kind!r} is not a valid choice; valid: 'static', 'dynamic'")
+    if feedforward == "flexible" and kind != "dynamic":
+        raise ValueError(f"kind = {kind!r} with feedforward 'flexible': its elastic motion is the dynamic one; "
+                         "valid: 'dynamic'")
+    duration = float(manoeuvre.duration if duration is None else duration)
+    if not (math.isfinite(duration) and duration > 0.0):
+        raise ValueError(f"duration = {duration!r} s is out of range; valid: (0, inf)")
+    if not (math.isfinite(step) and 0.0 < step <= duration):
+        raise ValueError(f"step = {step!r} s is out of range; valid: (0, duration = {duration:g} s]")
+    rig0 = build_rig(rig.params, modes_per_link=0) if rig0 is None else rig0
+    M_P = np.asarray(rig.params.controller.M_P if M_P is None else M_P, dtype=float)
+    C2 = 1.0 - C1
+    t = _grid(duration, step)
+    k = t.size
+    rho_d, rhodot_d, rhoddot_d = manoeuvre.eval(t)
+    theta_r = manoeuvre.theta_d(t)
+    model = task_space_model(rig0)
+    geometry = arm_geometry(rig)
+    _, J_r = rigid_arm_poses(geometry, theta_r)  # (k, 2, 3, 3)
+    Jinv_r = np.linalg.inv(J_r)
+    theta_dot_r = np.concatenate([np.einsum("kij,kj->ki", Jinv_r[:, 0], rhodot_d),
+                                  np.einsum("kij,kj->ki", Jinv_r[:, 1], rhodot_d)], axis=1)
+    tau_rigid = np.empty((k, 3))
+    for i in range(k):
+        M, C = model.mass_and_coriolis(rho_d[i], rhodot_d[i])
+        tau_rigid[i] = M @ rhoddot_d[i] + C @ rhodot_d[i]
+    tau_base = rhoddot_d * M_P if feedforward == "paper" else tau_rigid
+
+    n_e = rig.n_e
+    if n_e:
+        maps = [flexible_modes_maps(rig, th) for th in theta_r]
+        G = np.array([m[0] for m in maps])  # (k, n_e, 6)
+        H = np.array([m[1] for m in maps])  # (k, 6, n_e)
+    else:
+        G = np.zeros((k, 0, 6))
+        H = np.zeros((k, 6, 0))
+
+    def drive(q):
+        """tau_hat_d (k, 3) and the elastic force G tau (k, n_e) at the elastic motion q (k, n_e)."""
+        theta = theta_r - np.einsum("kij,kj->ki", H, q)
+        J = rigid_arm_poses(geometry, theta)[1] if n_e else J_r
+        if feedforward == "flexible":
+            W = C1 * np.einsum("kji,klj->kil", Jinv_r[:, 0], J[:, 0]) + C2 * np.einsum("kji,klj->kil", Jinv_r[:, 1],
+                                                                                          J[:, 1])
+            tau_hat = np.linalg.solve(W, tau_rigid[..., None])[..., 0]
+        else:
+            tau_hat = tau_base
+        tau = np.concatenate([C1 * np.einsum("kji,kj->ki", J[:, 0], tau_hat),
+                              C2 * np.einsum("kji,kj->ki", J[:, 1], tau_hat)], axis=1)
+        return tau_hat, np.einsum("kij,kj->ki", G, tau)
+
+    q = np.zeros((k, n_e))
+    qd = np.zeros((k, n_e))
+    filt = None
+    passes = 0
+    if n_e:
+        pose = rig.reference_pose if reference_pose is None else np.asarray(reference_pose, dtype=float)
+        ma = modal_analysis(rig, pose)
+        Mhat = ma.M_ee_hat
+        D = structural_damping_matrix(rig, rig.params.flexibility.structural_damping() if damping is None else damping,
+                                      pose, modes=ma)
+        K = rig.K_ee
+        filt = _gauge_filter(rig) if feedforward == "flexible" else None
+        n_f = 0 if filt is None else filt[0].shape[0]
+        if kind == "dynamic":
+            # [q_e, qdot_e] and, for the estimator's reading, the amplifiers' states driven by q_e: one LTI
+            # system, so the first-order hold on the force is the only approximation
+            Minv = np.linalg.inv(Mhat)
+            A = np.zeros((2 * n_e + n_f, 2 * n_e + n_f))
+            A[:n_e, n_e:2 * n_e] = np.eye(n_e)
+            A[n_e:2 * n_e, :n_e] = -Minv @ K
+            A[n_e:2 * n_e, n_e:2 * n_e] = -Minv @ D
+            if n_f:
+                A[2 * n_e:, :n_e] = filt[1]
+                A[2 * n_e:, 2 * n_e:] = filt[0]
+            B = np.zeros((2 * n_e + n_f, n_e))
+            B[n_e:2 * n_e] = Minv
+            prop = foh_propagator(A, B, step)
+        else:
+            cho = scipy.linalg.cho_factor(K)
+        scale = 0.0
+        for passes in range(1, MAX_PASSES + 1):
+            _, force = drive(q)
+            if kind == "dynamic":
+                x = _propagate(*prop, force, np.zeros(2 * n_e + n_f))
+                q_new, qd, z = x[:, :n_e], x[:, n_e:2 * n_e], x[:, 2 * n_e:]
+            else:
+                q_new = scipy.linalg.cho_solve(cho, force.T).T
+            change = np.max(np.abs(q_new - q))
+            q = q_new
+            scale = max(scale, np.max(np.abs(q)))
+            if change <= PASS_TOL * max(scale, 1e-300):
+                break
+        else:
+            raise ValueError(f"the elastic motion of eq. (47) did not settle in {MAX_PASSES} passes "
+                             f"(last change {change:.3g} of {scale:.3g})")
+        if kind == "static":
+            qd = CubicSpline(t, q, axis=0)(t, 1)
+    tau_hat_d, _ = drive(q)
+    theta = theta_r - np.einsum("kij,kj->ki", H, q)
+    theta_dot = theta_dot_r - np.einsum("kij,kj->ki", H, qd)
+
+    rho_mud = np.empty((k, 3))
+    rhodot_mud = np.empty((k, 3))
+    tau_hat_e = np.zeros((k, 3))
+    if feedforward == "flexible":
+        S = gauge_strain_matrix(rig, rig.params.sensors)
+        if filt is None:
+            strain, strain_rate = q @ S.T, qd @ S.T
+        else:
+            zdot = z @ filt[0].T + q @ filt[1].T
+            strain, strain_rate = z[:, :6], zdot[:, :6]
+        T_tip = tip_deflection_map(rig)
+        out, jac, rates = np.empty(6), np.empty((3, 13)), np.empty(6)
+        for i in range(k):
+            mu_tip_poses(geometry, T_tip, mu, C1, theta[i], strain[i], out, jac)
+            mu_tip_rates(T_tip, mu, C1, jac, theta_dot[i], strain_rate[i], rates)
+            rho_mud[i], rhodot_mud[i] = out[3:], rates[3:]
+            M, C = model.mass_and_coriolis(out[:3], rates[:3])
+            tau_hat_e[i] = tau_hat_d[i] - (M @ rhoddot_d[i] + C @ rhodot_d[i])
+    else:
+        F, J = rigid_arm_poses(geometry, theta)
+        rho_mud[:] = mu_tip_blend(rho_d, F[:, 0], F[:, 1], mu=mu, C1=C1)  # eq. (9)
+        rhodot_mud[:] = mu_tip_blend(rhodot_d, np.einsum("kij,kj->ki", J[:, 0], theta_dot[:, :3]),
+                                     np.einsum("kij,kj->ki", J[:, 1], theta_dot[:, 3:]), mu=mu, C1=C1)  # eq. (8)
+    N = rig.N
+    tips = (q[:, 2 * N:3 * N] @ rig.psi_tip[3], q[:, 3 * N:4 * N] @ rig.psi_tip[4]) if N else (np.zeros(k),) * 2
+    return CompleteReference(t, kind, feedforward, mu, C1, rho_d, rhodot_d, rhoddot_d, q, qd, theta, theta_dot,
+                             tau_hat_d, tau_hat_e, rho_mud, rhodot_mud, passes, *tips)
+
+
+def _gauge_filter(rig: Rig):
+    """(A_f, B_f) of the gauge amplifiers (dz/dt = A_f z + B_f q_e; the strain is z[:6]), or None without them."""
+    sensors = rig.params.sensors
+    if sensors.gauge_filter_cutoff is None:
+        return None
+    return gauge_filter_matrices(gauge_strain_matrix(rig, sensors), sensors.gauge_filter_cutoff,
+                                 sensors.gauge_filter_order, sensors.gauge_filter_damping)

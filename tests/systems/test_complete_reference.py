@@ -1,0 +1,151 @@
+"""The complete reference of Section 5.1 (eq. 47) and the flexible feedforward (systems/complete_reference.py)."""
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from drake_flexloop.experiments.scenario import load_scenario, validate_scenario
+from drake_flexloop.experiments.simulation import (
+    apply_overrides,
+    manoeuvre_of,
+    reference_source,
+    run_scenario,
+    scenario_rig,
+)
+from drake_flexloop.model.kinematics import arm1_pose_rigid, rigid_arm_jacobians
+from drake_flexloop.model.kinematics_kernel import arm_geometry, rigid_arm_poses
+from drake_flexloop.systems.complete_reference import complete_reference, foh_propagator
+from drake_flexloop.systems.passivity_controller import PassivityController
+
+
+@pytest.fixture(scope="module")
+def line():
+    return load_scenario("x_translation_c050")
+
+
+@pytest.fixture(scope="module")
+def line_rig(line):
+    return scenario_rig(line)
+
+
+def test_the_first_order_hold_propagator_is_exact_for_a_ramp():
+    """x'' + w^2 x = u with u = a + b t from rest: x(h) = a (1 - cos w h) / w^2 + b (h - sin(w h) / w) / w^2."""
+    w, h, a, b = 7.0, 0.3, 2.0, -5.0
+    A = np.array([[0.0, 1.0], [-w * w, 0.0]])
+    B = np.array([[0.0], [1.0]])
+    Phi, G0, G1 = foh_propagator(A, B, h)
+    x = G0 @ [a] + G1 @ [b * h]
+    exact = a * (1 - np.cos(w * h)) / w**2 + b * (h - np.sin(w * h) / w) / w**2
+    exact_rate = a * np.sin(w * h) / w + b * (1 - np.cos(w * h)) / w**2
+    assert x == pytest.approx([exact, exact_rate], abs=1e-14)
+    assert Phi == pytest.approx(np.array([[np.cos(w * h), np.sin(w * h) / w], [-w * np.sin(w * h), np.cos(w * h)]]),
+                                abs=1e-14)
+
+
+def test_the_batch_rigid_kinematics_equal_the_reference(line_rig):
+    """rigid_arm_poses (compiled, batched) against arm1_pose_rigid and rigid_arm_jacobians, to round-off."""
+    rng = np.random.default_rng(3)
+    theta = rng.uniform(-np.pi, np.pi, (20, 6))
+    F, J = rigid_arm_poses(arm_geometry(line_rig), theta)
+    for k, th in enumerate(theta):
+        assert J[k] == pytest.approx(rigid_arm_jacobians(line_rig, th), abs=1e-13)
+        assert F[k, 0] == pytest.approx(arm1_pose_rigid(line_rig, th[:3])[0], abs=1e-13)
+
+
+@pytest.mark.parametrize("kind", ["static", "dynamic"])
+def test_at_mu_one_the_complete_reference_is_the_payload_path(line, line_rig, kind):
+    """mu = 1: eq. (9) on the desired motion is rho_d itself, and its rate (8) rhodot_d, whatever q_ed is."""
+    ref = complete_reference(line_rig, manoeuvre_of(line, line_rig), C1=0.5, mu=1.0, feedforward="full", kind=kind,
+                             duration=2.5)
+    assert np.max(np.abs(ref.q_e)) > 1e-4  # the links do deflect
+    assert np.max(np.abs(ref.rho_mud - ref.rho_d)) < 1e-13
+    assert np.max(np.abs(ref.rhodot_mud - ref.rhodot_d)) < 1e-13
+
+
+def test_below_mu_one_the_reference_is_the_papers_to_first_order(line, line_rig):
+    """rho_mud - rho_d = -(1 - mu) [C1 J_1e q_1ed + C2 J_2e q_2ed] + O(q_e^2) (the paper's rate, integrated).
+
+    Bound of the rest by Taylor's theorem: the encoder angles are theta_r - delta with delta = H q_ed, and the
+    second derivatives of a rigid arm's position in its joint angles are at most its reach R_i (each joint
+    turns the chain beyond it), so |F_i(theta_r - delta, 0) - F_i(theta_r, 0) + J_itheta delta| <=
+    R_i (sum_j |delta_j|)^2 / 2 in x-y; phi is linear in the angles (no rest)."""
+    from drake_flexloop.model.dynamics_kernel import flexible_modes_maps, rest_arm_jacobians
+
+    mu, C1 = 0.8, 0.5
+    m = manoeuvre_of(line, line_rig)
+    ref = complete_reference(line_rig, m, C1=C1, mu=mu, feedforward="full", kind="dynamic", duration=2.0,
+                             step=2e-3)
+    theta_r = m.theta_d(ref.t)
+    n = line_rig.n_e // 2
+    g = arm_geometry(line_rig)
+    reach = (g[7] + g[8] + g[9], g[0] + g[2] + g[1] + g[3] + g[4])
+    first = np.empty_like(ref.rho_d)
+    bound = np.empty(len(ref.t))
+    for k, (th, q) in enumerate(zip(theta_r, ref.q_e)):
+        _, J1e, _, J2e = rest_arm_jacobians(line_rig, th)
+        first[k] = -(1 - mu) * (C1 * J1e @ q[:n] + (1 - C1) * J2e @ q[n:])
+        delta = np.abs(flexible_modes_maps(line_rig, th)[1] @ q)
+        bound[k] = (1 - mu) * (C1 * reach[0] * delta[:3].sum() ** 2 + (1 - C1) * reach[1] * delta[3:].sum() ** 2) / 2
+    rest = ref.rho_mud - ref.rho_d - first
+    assert np.max(np.abs(first[:, :2])) > 5e-3  # the elastic term is there: centimetres of deflection at mu = 0.8
+    assert np.all(np.hypot(rest[:, 0], rest[:, 1]) <= bound + 1e-15)
+    assert np.max(np.abs(rest[:, 2])) < 1e-12
+
+
+def test_the_flexible_feedforward_tracks_the_design_plant_it_inverts(line):
+    """The design plant, ideal sensors, L1: flexible follows rho_d to 1e-6 m and 1e-6 rad.
+
+    The loop's only approximations are the first-order hold of the elastic force over the reference's 1 ms
+    grid and the spline that plays it (5 h^4 max|f^(4)| / 384, about 1e-9 m), and the integrator; the full
+    feedforward with the same dynamic reference misses by millimetres (the deflected load sharing, W)."""
+    sc = apply_overrides(line, plant="design", sensors="ideal", feedforward="flexible", duration=2.5)
+    res = run_scenario(sc)
+    err = res.signals["rho"] - res.signals["rho_d"]
+    assert res.summary["reference"] == "dynamic"
+    assert np.max(np.hypot(err[:, 0], err[:, 1])) < 1e-6
+    assert np.max(np.abs(err[:, 2])) < 1e-6
+    assert np.max(np.abs(res.signals["tip_deflection"])) > 1e-3  # the links deflect as they should
+
+
+def test_with_rigid_links_flexible_is_full(line):
+    """modes_per_link 0: tau_hat_e vanishes and rho_mud = rho_d, so the two runs agree to 1e-12 (m; relative
+    for the torques, whose own round-off is 1e-16 of a few N m, summed over the run's 1000 steps)."""
+    runs = {}
+    for ff in ("full", "flexible"):
+        sc = apply_overrides(line, plant="design", sensors="ideal", feedforward=ff, modes_per_link=0, duration=1.0)
+        runs[ff] = run_scenario(sc)
+    assert np.max(np.abs(runs["flexible"].signals["rho"] - runs["full"].signals["rho"])) < 1e-12
+    tau = runs["full"].signals["tau"]
+    assert np.max(np.abs(runs["flexible"].signals["tau"] - tau)) < 1e-12 * np.max(np.abs(tau))
+    assert runs["full"].summary["max_error_m"] < 1e-6  # and both track: eqs. (39), (45) are the rigid rig's
+
+
+def test_the_flexible_feedforward_needs_the_complete_reference(line, line_rig):
+    with pytest.raises(ValueError, match="reference = 'complete'"):
+        PassivityController(line_rig, C1=0.5, mu=0.8, M_P=[15.7, 15.7, 0.537], Omega_c=2.3, zeta=1.0,
+                            feedforward="flexible")
+    sc = dataclasses.replace(line, controller=dataclasses.replace(line.controller, feedforward="flexible",
+                                                                  reference="static"))
+    with pytest.raises(ValueError, match=r"controller\.reference = 'static'"):
+        validate_scenario(sc)
+
+
+def test_the_complete_reference_converts_to_autodiff(line, line_rig):
+    """The source with the complete reference and the controller reading it convert to AutoDiffXd (linearisable)."""
+    sc = apply_overrides(line, feedforward="full", reference="static", duration=0.5)
+    src = reference_source(sc, line_rig)
+    ad = src.ToAutoDiffXd()
+    ctx = ad.CreateDefaultContext()
+    ctx.SetTime(0.3)
+    value = np.array([x.value() for x in ad.GetOutputPort("rho_mud").Eval(ctx)])
+    assert value == pytest.approx(src.GetOutputPort("rho_mud").Eval(_at(src, 0.3)), abs=1e-15)
+    ctl = PassivityController(line_rig, C1=0.5, mu=0.8, M_P=[15.7, 15.7, 0.537], Omega_c=2.3, zeta=1.0,
+                              feedforward="flexible", reference="complete")
+    assert ctl.ToAutoDiffXd().HasInputPort("tau_hat_e")
+
+
+def _at(system, t):
+    ctx = system.CreateDefaultContext()
+    ctx.SetTime(t)
+    return ctx
