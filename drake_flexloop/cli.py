@@ -1076,10 +1076,11 @@ CLOSED_LOOP_FLAGS = {"mu": "--mu", "C1": "--C1", "feedforward": "--feedforward",
 FEEDFORWARD_CHOICES = ("paper", "full", "flexible")
 FEEDFORWARD_HELP = ("paper: M_rhorho = M_P, C_rho = 0; full: rigid eqs. (39) and (45); flexible: the design plant's "
                     "exact inverse along the path, elastic motion included (docs/tracking.md)")
-REFERENCE_CHOICES = ("rigid", "static", "dynamic")
+REFERENCE_CHOICES = ("rigid", "static", "dynamic", "settled")
 REFERENCE_HELP = ("the mu-tip reference rho_mud: rigid = rho_d (the paper's experiments); static, dynamic: with the "
-                  "desired elastic motion of eq. (47), Mhat_ee = O or not (default: the scenario's; rigid, or "
-                  "dynamic with --feedforward flexible)")
+                  "desired elastic motion of eq. (47), Mhat_ee = O or not; settled (--feedforward flexible only): "
+                  "the dynamic one with the path corrected by micrometres so that the links come to rest 0.5 s "
+                  "after the move (default: the scenario's; rigid, or dynamic with --feedforward flexible)")
 #: The estimators of ``--estimator`` (those of drake_flexloop.systems.assembly.ESTIMATORS, repeated so that
 #: building the parser does not import Drake).
 ESTIMATOR_CHOICES = ("gauges", "exact")
@@ -1792,7 +1793,8 @@ def cmd_realism(args: argparse.Namespace) -> int:
 #: repeated so that building the parser does not import Drake).
 TRACKING_SCENARIOS = ("x_translation_c050", "circle")
 TRACKING_PLANTS = ("design:2", "truth:2", "truth:10")
-TRACKING_OPTIONS = ("paper", "paper+static", "paper+dynamic", "full", "full+static", "full+dynamic", "flexible")
+TRACKING_OPTIONS = ("paper", "paper+static", "paper+dynamic", "full", "full+static", "full+dynamic", "flexible",
+                    "flexible+settled")
 
 
 def _plant_case(text: str) -> tuple[str, int]:

@@ -97,7 +97,7 @@ class ControllerConfig:
     Omega_c: float = 2.3  # rad/s, eq. (56)
     zeta: float = 1.0  # eq. (56); must be >= 1 (docs/model.md section 6); the paper's 0.4 is infeasible
     feedforward: Literal["paper", "full", "flexible"] = "paper"  # paper: M_rhorho = M_P, C_rho = 0; full: eqs. (39), (45); flexible: the design plant's exact inverse (docs/tracking.md)
-    reference: Literal["rigid", "static", "dynamic"] | None = None  # rho_mud: rigid = rho_d (the paper's); static, dynamic: eq. (47) (docs/tracking.md); null: rigid, or dynamic with flexible
+    reference: Literal["rigid", "static", "dynamic", "settled"] | None = None  # rho_mud: rigid = rho_d (the paper's); static, dynamic: eq. (47); settled: flexible's, links at rest after the move (docs/tracking.md); null: rigid, or dynamic with flexible
     M_P: tuple[float, float, float] | None = None  # kg, kg, kg m^2; null: the model file's controller.M_P
 
 
@@ -185,9 +185,13 @@ def validate_scenario(sc: Scenario) -> Scenario:
     _range(c.Omega_c > 0, "controller.Omega_c", c.Omega_c, "(0, inf) rad/s")
     _range(c.zeta >= 1.0, "controller.zeta", c.zeta,
            "[1, inf): with diagonal K_d and Lambda, eq. (56) has no real positive solution for zeta < 1 (docs/model.md section 6)")
-    if c.feedforward == "flexible" and c.reference not in (None, "dynamic"):
+    if c.feedforward == "flexible" and c.reference not in (None, "dynamic", "settled"):
         raise ValueError(f"controller.reference = {c.reference!r} with controller.feedforward = 'flexible': the "
-                         "flexible feedforward's reference is its own elastic motion; valid: 'dynamic' or null")
+                         "flexible feedforward's reference is its own elastic motion; valid: 'dynamic', 'settled' "
+                         "or null")
+    if c.reference == "settled" and c.feedforward != "flexible":
+        raise ValueError(f"controller.reference = 'settled' with controller.feedforward = {c.feedforward!r}: only the "
+                         "flexible feedforward carries the torques of the settled path; valid: feedforward 'flexible'")
     if c.M_P is not None:
         for i, m in enumerate(c.M_P):
             _range(m > 0, f"controller.M_P[{i}]", m, "(0, inf)")

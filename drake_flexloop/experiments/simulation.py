@@ -308,16 +308,16 @@ def paper_controller(sc: Scenario, rig: Rig):
 
 def reference_source(sc: Scenario, rig: Rig, manoeuvre=None) -> TrajectorySource:
     """The scenario's :class:`TrajectorySource`: its manoeuvre and, with a complete reference (static, dynamic,
-    or the flexible feedforward's), that reference over the run's duration on the sensors' sample grid."""
+    settled, or the flexible feedforward's), that reference over the run's duration on a 1 ms grid."""
     manoeuvre = manoeuvre_of(sc, rig) if manoeuvre is None else manoeuvre
     kind = reference_kind(sc)
     if kind == "rigid":
         return TrajectorySource(manoeuvre)
     c = sc.controller
-    plan = complete_reference(rig, manoeuvre, C1=c.C1, mu=c.mu, feedforward=c.feedforward, kind=kind,
+    plan = complete_reference(rig, manoeuvre, C1=c.C1, mu=c.mu, feedforward=c.feedforward,
+                              kind="dynamic" if kind == "settled" else kind, settle=kind == "settled",
                               duration=sc.duration, step=min(DEFAULT_STEP, sc.duration),
-                              M_P=c.M_P if c.M_P is not None else rig.params.controller.M_P,
-                              reference_pose=None)
+                              M_P=c.M_P if c.M_P is not None else rig.params.controller.M_P)
     return TrajectorySource(manoeuvre, complete=plan)
 
 

@@ -7,7 +7,9 @@ of :data:`OPTIONS`:
   45) with the ``rigid`` reference (the paper's rho_mud = rho_d) or the
   ``static`` or ``dynamic`` complete reference of eq. (47);
 * ``flexible``: the design plant's exact inverse, with its own (dynamic)
-  reference (:mod:`drake_flexloop.systems.complete_reference`),
+  reference (:mod:`drake_flexloop.systems.complete_reference`), or with the
+  ``settled`` one (the path corrected by micrometres so that the design
+  model's links are at rest 0.5 s after the move),
 
 on a plant of :data:`PLANTS` (the design plant at 2 functions per link, the
 truth plant at 2 and 10) with ideal or the 1 ms sensors (:data:`SENSORS`),
@@ -42,7 +44,7 @@ __all__ = ["OPTIONS", "PAPER_OPTION", "PLANTS", "SENSORS", "SCENARIOS", "STIFF_A
 
 #: (feedforward, reference) of each option, the paper's first.
 OPTIONS = (("paper", "rigid"), ("paper", "static"), ("paper", "dynamic"), ("full", "rigid"), ("full", "static"),
-           ("full", "dynamic"), ("flexible", "dynamic"))
+           ("full", "dynamic"), ("flexible", "dynamic"), ("flexible", "settled"))
 #: The option every ratio is taken against: the paper's experiments.
 PAPER_OPTION = ("paper", "rigid")
 #: (plant, modes per link) of the study.
@@ -76,8 +78,8 @@ class TrackingCase:
 
 
 def option_label(feedforward: str, reference: str) -> str:
-    """A short name of an option: 'paper', 'paper + dynamic', 'full + static', 'flexible'."""
-    if feedforward == "flexible":
+    """A short name of an option: 'paper', 'paper + dynamic', 'full + static', 'flexible', 'flexible + settled'."""
+    if feedforward == "flexible" and reference == "dynamic":
         return "flexible"
     return feedforward if reference == "rigid" else f"{feedforward} + {reference}"
 

@@ -73,6 +73,7 @@ Units: s, m, rad, N, N m. Plain numpy and the package's compiled kernels.
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -102,11 +103,23 @@ __all__ = [
 ]
 
 #: The mu-tip references: "rigid" (the paper's rho_mud = rho_d), "static" and "dynamic" (eq. 47).
-REFERENCE_KINDS = ("rigid", "static", "dynamic")
+REFERENCE_KINDS = ("rigid", "static", "dynamic", "settled")
 #: The feedforwards whose tau_hat_d drives eq. (47).
 _FEEDFORWARDS = ("paper", "full", "flexible")
 #: Default grid step of the complete reference, s (the rig's sample period).
 DEFAULT_STEP = 1.0e-3
+#: The settled reference: the design model's modes below SETTLE_CUTOFF_HZ come to rest SETTLE_TIME_S after the
+#: manoeuvre's end, by a payload-path correction made of bumps of half-width SETTLE_BUMP_HALF_WIDTH_S over the
+#: last SETTLE_LEAD_S of the move and the settling time; phi weighs in the correction's norm as an arc at
+#: SETTLE_PHI_LENGTH_M; at most SETTLE_ITERATIONS corrections, until the terminal modal state is SETTLE_TOL of
+#: the uncorrected one.
+SETTLE_TIME_S = 0.5
+SETTLE_LEAD_S = 0.5
+SETTLE_CUTOFF_HZ = 30.0
+SETTLE_BUMP_HALF_WIDTH_S = 0.04
+SETTLE_PHI_LENGTH_M = 0.1
+SETTLE_ITERATIONS = 6
+SETTLE_TOL = 1.0e-3
 #: Largest fixed-point passes over the path, and the relative change in q_ed at which they stop.
 MAX_PASSES = 30
 PASS_TOL = 1.0e-12
@@ -129,6 +142,9 @@ class CompleteReference:
     tau_hat_e : (k, 3) its part beyond the rigid task-space model (flexible; zero otherwise), N, N, N m
     rho_mud, rhodot_mud : (k, 3) the mu-tip reference and its rate
     passes : fixed-point passes the elastic motion took
+    tip_link4, tip_link5 : (k,) tip deflections v(l) of links 4 and 5 along q_ed, m
+    settled : whether the path was corrected so that the design model's links come to rest ("settled")
+    path_correction : (k, 3) that correction of the payload path, m, m, rad (zeros when not settled)
     """
 
     t: np.ndarray
@@ -150,6 +166,8 @@ class CompleteReference:
     passes: int
     tip_link4: np.ndarray
     tip_link5: np.ndarray
+    settled: bool = False
+    path_correction: np.ndarray | None = None
 
     @property
     def signals(self) -> np.ndarray:
@@ -176,12 +194,12 @@ def foh_propagator(A, B, h: float):
 
 
 def _propagate(Phi, G0, G1, u, x0):
-    """States (k, n) of the FOH recursion from x0 under inputs u (k, m)."""
+    """States (k, n) of the FOH recursion from x0 under inputs u (k, m); or (k, n, p) for p input sets u (k, m, p)."""
     k = u.shape[0]
-    x = np.empty((k, Phi.shape[0]))
+    x = np.empty((k,) + x0.shape)
     x[0] = x0
     du = np.diff(u, axis=0)
-    drive = u[:-1] @ G0.T + du @ G1.T
+    drive = np.einsum("ij,kj...->ki...", G0, u[:-1]) + np.einsum("ij,kj...->ki...", G1, du)
     for i in range(k - 1):
         x[i + 1] = Phi @ x[i] + drive[i]
     return x
@@ -197,7 +215,8 @@ def _grid(duration: float, step: float) -> np.ndarray:
 
 def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, feedforward: str = "full",
                        kind: str = "dynamic", duration: float | None = None, step: float = DEFAULT_STEP,
-                       M_P=None, rig0: Rig | None = None, damping=None, reference_pose=None) -> CompleteReference:
+                       M_P=None, rig0: Rig | None = None, damping=None, reference_pose=None,
+                       settle: bool = False) -> CompleteReference:
     """The complete reference of the manoeuvre (module docstring), on a grid of ``step`` from 0 to ``duration``.
 
     Parameters
@@ -225,6 +244,10 @@ def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, 
         The elastic damping of the dynamic solution (default the rig's, as the design plant).
     reference_pose : array_like (3,), optional
         Where Mhat_ee of eq. (40) and D_ee are evaluated (default the rig's, as the design plant).
+    settle : bool
+        The flexible feedforward only: correct the payload path so that the design model's modes below
+        :data:`SETTLE_CUTOFF_HZ` are at rest :data:`SETTLE_TIME_S` after the manoeuvre (module docstring);
+        ``duration`` must reach that far.
 
     Raises
     ------
@@ -238,6 +261,9 @@ def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, 
         raise ValueError(f"feedforward = {feedforward!r} is not a valid choice; valid: {', '.join(_FEEDFORWARDS)}")
     if kind not in ("static", "dynamic"):
         raise ValueError(f"kind = {kind!r} is not a valid choice; valid: 'static', 'dynamic'")
+    if settle and feedforward != "flexible":
+        raise ValueError(f"settle with feedforward {feedforward!r}: only the flexible feedforward carries the "
+                         "corrected path's torques; valid: feedforward 'flexible'")
     if feedforward == "flexible" and kind != "dynamic":
         raise ValueError(f"kind = {kind!r} with feedforward 'flexible': its elastic motion is the dynamic one; "
                          "valid: 'dynamic'")
@@ -248,23 +274,107 @@ def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, 
         raise ValueError(f"step = {step!r} s is out of range; valid: (0, duration = {duration:g} s]")
     rig0 = build_rig(rig.params, modes_per_link=0) if rig0 is None else rig0
     M_P = np.asarray(rig.params.controller.M_P if M_P is None else M_P, dtype=float)
-    C2 = 1.0 - C1
     t = _grid(duration, step)
-    k = t.size
     rho_d, rhodot_d, rhoddot_d = manoeuvre.eval(t)
-    theta_r = manoeuvre.theta_d(t)
     model = task_space_model(rig0)
     geometry = arm_geometry(rig)
+    n_e = rig.n_e
+    lti = None
+    if n_e:
+        pose = rig.reference_pose if reference_pose is None else np.asarray(reference_pose, dtype=float)
+        ma = modal_analysis(rig, pose)
+        D = structural_damping_matrix(rig, rig.params.flexibility.structural_damping() if damping is None else damping,
+                                      pose, modes=ma)
+        lti = _ElasticModel(ma.M_ee_hat, D, rig.K_ee, _gauge_filter(rig) if feedforward == "flexible" else None, step)
+    plan = functools.partial(_desired_motion, rig, model, geometry, lti, t, C1=C1, feedforward=feedforward, kind=kind,
+                             M_P=M_P)
+    path = (rho_d, rhodot_d, rhoddot_d, manoeuvre.theta_d(t))
+    correction = np.zeros((t.size, 3))
+    if settle:
+        end = float(manoeuvre.duration) + SETTLE_TIME_S
+        if duration < end - 1e-9:
+            raise ValueError(f"duration = {duration:g} s is too short to settle; valid: at least the manoeuvre's "
+                             f"{manoeuvre.duration:g} s + {SETTLE_TIME_S:g} s")
+        path, correction = _settled_path(rig, plan, lti, t, path, end, model, C1)
+    m = plan(*path)
+    q, qd, theta, theta_dot, tau_hat_d = m["q"], m["qd"], m["theta"], m["theta_dot"], m["tau_hat"]
+    k = t.size
+    rho_mud = np.empty((k, 3))
+    rhodot_mud = np.empty((k, 3))
+    tau_hat_e = np.zeros((k, 3))
+    if feedforward == "flexible":
+        S = gauge_strain_matrix(rig, rig.params.sensors)
+        if lti is None or lti.n_f == 0:
+            strain, strain_rate = q @ S.T, qd @ S.T
+        else:
+            z = m["z"]
+            zdot = z @ lti.filt[0].T + q @ lti.filt[1].T
+            strain, strain_rate = z[:, :6], zdot[:, :6]
+        T_tip = tip_deflection_map(rig)
+        out, jac, rates = np.empty(6), np.empty((3, 13)), np.empty(6)
+        for i in range(k):
+            mu_tip_poses(geometry, T_tip, mu, C1, theta[i], strain[i], out, jac)
+            mu_tip_rates(T_tip, mu, C1, jac, theta_dot[i], strain_rate[i], rates)
+            rho_mud[i], rhodot_mud[i] = out[3:], rates[3:]
+            # the controller's rigid part uses the manoeuvre's rho_d: the path's correction is in tau_hat_e
+            M, C = model.mass_and_coriolis(out[:3], rates[:3])
+            tau_hat_e[i] = tau_hat_d[i] - (M @ rhoddot_d[i] + C @ rhodot_d[i])
+    else:
+        F, J = rigid_arm_poses(geometry, theta)
+        rho_mud[:] = mu_tip_blend(rho_d, F[:, 0], F[:, 1], mu=mu, C1=C1)  # eq. (9)
+        rhodot_mud[:] = mu_tip_blend(rhodot_d, np.einsum("kij,kj->ki", J[:, 0], theta_dot[:, :3]),
+                                     np.einsum("kij,kj->ki", J[:, 1], theta_dot[:, 3:]), mu=mu, C1=C1)  # eq. (8)
+    N = rig.N
+    tips = (q[:, 2 * N:3 * N] @ rig.psi_tip[3], q[:, 3 * N:4 * N] @ rig.psi_tip[4]) if N else (np.zeros(k),) * 2
+    return CompleteReference(t, kind, feedforward, mu, C1, rho_d, rhodot_d, rhoddot_d, q, qd, theta, theta_dot,
+                             tau_hat_d, tau_hat_e, rho_mud, rhodot_mud, m["passes"], *tips, bool(settle), correction)
+
+
+class _ElasticModel:
+    """Eq. (47) with damping as x' = A x + B f, x = [q_e, qdot_e, amplifier states]; its hold propagator on the grid."""
+
+    def __init__(self, Mhat, D, K, filt, step: float):
+        n_e = K.shape[0]
+        self.n_e, self.filt = n_e, filt
+        self.n_f = 0 if filt is None else filt[0].shape[0]
+        self.Mhat, self.K = Mhat, K
+        # [q_e, qdot_e] and, for the estimator's reading, the amplifiers' states driven by q_e: one LTI
+        # system, so the first-order hold on the force is the only approximation
+        Minv = np.linalg.inv(Mhat)
+        n_x = 2 * n_e + self.n_f
+        A = np.zeros((n_x, n_x))
+        A[:n_e, n_e:2 * n_e] = np.eye(n_e)
+        A[n_e:2 * n_e, :n_e] = -Minv @ K
+        A[n_e:2 * n_e, n_e:2 * n_e] = -Minv @ D
+        if self.n_f:
+            A[2 * n_e:, :n_e] = filt[1]
+            A[2 * n_e:, 2 * n_e:] = filt[0]
+        B = np.zeros((n_x, n_e))
+        B[n_e:2 * n_e] = Minv
+        self.prop = foh_propagator(A, B, step)
+        self.cho = scipy.linalg.cho_factor(K)
+        w2, Phi = scipy.linalg.eigh(K, Mhat)  # the design model's modes, Phi^T Mhat Phi = I
+        self.omega, self.Phi = np.sqrt(np.maximum(w2, 0.0)), Phi
+
+    def propagate(self, force):
+        """States (k, n_x) from rest under the forces (k, n_e) (or (k, n_e, m): m inputs at once)."""
+        return _propagate(*self.prop, force, np.zeros((self.prop[0].shape[0],) + force.shape[2:]))
+
+
+def _desired_motion(rig, model, geometry, lti, t, rho, rhod, rhodd, theta_r, *, C1, feedforward, kind, M_P):
+    """The design plant's motion along a payload path (module docstring): q_ed, its rate, the amplifier states,
+    the encoder angles and rates, the feedforward tau_hat_d, the fixed-point passes."""
+    k = t.size
+    C2 = 1.0 - C1
     _, J_r = rigid_arm_poses(geometry, theta_r)  # (k, 2, 3, 3)
     Jinv_r = np.linalg.inv(J_r)
-    theta_dot_r = np.concatenate([np.einsum("kij,kj->ki", Jinv_r[:, 0], rhodot_d),
-                                  np.einsum("kij,kj->ki", Jinv_r[:, 1], rhodot_d)], axis=1)
+    theta_dot_r = np.concatenate([np.einsum("kij,kj->ki", Jinv_r[:, 0], rhod),
+                                  np.einsum("kij,kj->ki", Jinv_r[:, 1], rhod)], axis=1)
     tau_rigid = np.empty((k, 3))
     for i in range(k):
-        M, C = model.mass_and_coriolis(rho_d[i], rhodot_d[i])
-        tau_rigid[i] = M @ rhoddot_d[i] + C @ rhodot_d[i]
-    tau_base = rhoddot_d * M_P if feedforward == "paper" else tau_rigid
-
+        M, C = model.mass_and_coriolis(rho[i], rhod[i])
+        tau_rigid[i] = M @ rhodd[i] + C @ rhod[i]
+    tau_base = rhodd * M_P if feedforward == "paper" else tau_rigid
     n_e = rig.n_e
     if n_e:
         maps = [flexible_modes_maps(rig, th) for th in theta_r]
@@ -290,41 +400,17 @@ def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, 
 
     q = np.zeros((k, n_e))
     qd = np.zeros((k, n_e))
-    filt = None
+    z = np.zeros((k, 0))
     passes = 0
     if n_e:
-        pose = rig.reference_pose if reference_pose is None else np.asarray(reference_pose, dtype=float)
-        ma = modal_analysis(rig, pose)
-        Mhat = ma.M_ee_hat
-        D = structural_damping_matrix(rig, rig.params.flexibility.structural_damping() if damping is None else damping,
-                                      pose, modes=ma)
-        K = rig.K_ee
-        filt = _gauge_filter(rig) if feedforward == "flexible" else None
-        n_f = 0 if filt is None else filt[0].shape[0]
-        if kind == "dynamic":
-            # [q_e, qdot_e] and, for the estimator's reading, the amplifiers' states driven by q_e: one LTI
-            # system, so the first-order hold on the force is the only approximation
-            Minv = np.linalg.inv(Mhat)
-            A = np.zeros((2 * n_e + n_f, 2 * n_e + n_f))
-            A[:n_e, n_e:2 * n_e] = np.eye(n_e)
-            A[n_e:2 * n_e, :n_e] = -Minv @ K
-            A[n_e:2 * n_e, n_e:2 * n_e] = -Minv @ D
-            if n_f:
-                A[2 * n_e:, :n_e] = filt[1]
-                A[2 * n_e:, 2 * n_e:] = filt[0]
-            B = np.zeros((2 * n_e + n_f, n_e))
-            B[n_e:2 * n_e] = Minv
-            prop = foh_propagator(A, B, step)
-        else:
-            cho = scipy.linalg.cho_factor(K)
         scale = 0.0
         for passes in range(1, MAX_PASSES + 1):
             _, force = drive(q)
             if kind == "dynamic":
-                x = _propagate(*prop, force, np.zeros(2 * n_e + n_f))
+                x = lti.propagate(force)
                 q_new, qd, z = x[:, :n_e], x[:, n_e:2 * n_e], x[:, 2 * n_e:]
             else:
-                q_new = scipy.linalg.cho_solve(cho, force.T).T
+                q_new = scipy.linalg.cho_solve(lti.cho, force.T).T
             change = np.max(np.abs(q_new - q))
             q = q_new
             scale = max(scale, np.max(np.abs(q)))
@@ -335,37 +421,10 @@ def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, 
                              f"(last change {change:.3g} of {scale:.3g})")
         if kind == "static":
             qd = CubicSpline(t, q, axis=0)(t, 1)
-    tau_hat_d, _ = drive(q)
-    theta = theta_r - np.einsum("kij,kj->ki", H, q)
-    theta_dot = theta_dot_r - np.einsum("kij,kj->ki", H, qd)
-
-    rho_mud = np.empty((k, 3))
-    rhodot_mud = np.empty((k, 3))
-    tau_hat_e = np.zeros((k, 3))
-    if feedforward == "flexible":
-        S = gauge_strain_matrix(rig, rig.params.sensors)
-        if filt is None:
-            strain, strain_rate = q @ S.T, qd @ S.T
-        else:
-            zdot = z @ filt[0].T + q @ filt[1].T
-            strain, strain_rate = z[:, :6], zdot[:, :6]
-        T_tip = tip_deflection_map(rig)
-        out, jac, rates = np.empty(6), np.empty((3, 13)), np.empty(6)
-        for i in range(k):
-            mu_tip_poses(geometry, T_tip, mu, C1, theta[i], strain[i], out, jac)
-            mu_tip_rates(T_tip, mu, C1, jac, theta_dot[i], strain_rate[i], rates)
-            rho_mud[i], rhodot_mud[i] = out[3:], rates[3:]
-            M, C = model.mass_and_coriolis(out[:3], rates[:3])
-            tau_hat_e[i] = tau_hat_d[i] - (M @ rhoddot_d[i] + C @ rhodot_d[i])
-    else:
-        F, J = rigid_arm_poses(geometry, theta)
-        rho_mud[:] = mu_tip_blend(rho_d, F[:, 0], F[:, 1], mu=mu, C1=C1)  # eq. (9)
-        rhodot_mud[:] = mu_tip_blend(rhodot_d, np.einsum("kij,kj->ki", J[:, 0], theta_dot[:, :3]),
-                                     np.einsum("kij,kj->ki", J[:, 1], theta_dot[:, 3:]), mu=mu, C1=C1)  # eq. (8)
-    N = rig.N
-    tips = (q[:, 2 * N:3 * N] @ rig.psi_tip[3], q[:, 3 * N:4 * N] @ rig.psi_tip[4]) if N else (np.zeros(k),) * 2
-    return CompleteReference(t, kind, feedforward, mu, C1, rho_d, rhodot_d, rhoddot_d, q, qd, theta, theta_dot,
-                             tau_hat_d, tau_hat_e, rho_mud, rhodot_mud, passes, *tips)
+    tau_hat, _ = drive(q)
+    return {"q": q, "qd": qd, "z": z, "theta": theta_r - np.einsum("kij,kj->ki", H, q),
+            "theta_dot": theta_dot_r - np.einsum("kij,kj->ki", H, qd), "tau_hat": tau_hat, "passes": passes,
+            "G": G, "J_r": J_r}
 
 
 def _gauge_filter(rig: Rig):
@@ -375,3 +434,81 @@ def _gauge_filter(rig: Rig):
         return None
     return gauge_filter_matrices(gauge_strain_matrix(rig, sensors), sensors.gauge_filter_cutoff,
                                  sensors.gauge_filter_order, sensors.gauge_filter_damping)
+
+
+def _bumps(t, centres, half_width):
+    """Values and first two time derivatives (k, m) of the bumps (1 - u^2)^3, u = (t - c) / w, zero for |u| > 1
+    (the value and both derivatives vanish at |u| = 1)."""
+    u = (t[:, None] - centres[None, :]) / half_width
+    inside = np.abs(u) < 1.0
+    v = np.where(inside, 1.0 - u * u, 0.0)
+    b = v**3
+    db = np.where(inside, -6.0 * u * v * v, 0.0) / half_width
+    ddb = np.where(inside, -6.0 * v * v + 24.0 * u * u * v, 0.0) / half_width**2
+    return b, db, ddb
+
+
+def _settled_path(rig, plan, lti, t, path, end, model, C1):
+    """The path and its correction (k, 3): rho_d + delta so that the design model's modes below
+    SETTLE_CUTOFF_HZ are at rest at ``end`` (module docstring, "settled")."""
+    from drake_flexloop.model.kinematics import rigid_inverse_kinematics
+    from drake_flexloop.model.scalar_math import wrap_angle
+
+    rho0, rhod0, rhodd0, theta0 = path
+    k = t.size
+    i_end = min(int(np.searchsorted(t, end - 1e-9)), k - 1)
+    keep = lti.omega < 2.0 * math.pi * SETTLE_CUTOFF_HZ
+    modal = lti.Phi[:, keep].T @ lti.Mhat  # eta = Phi^T Mhat q
+    w_keep = lti.omega[keep]
+    n_e = lti.n_e
+
+    def residual(m):
+        return np.concatenate([w_keep * (modal @ m["q"][i_end]), modal @ m["qd"][i_end]])
+
+    start = max(0.0, end - SETTLE_TIME_S - SETTLE_LEAD_S)
+    hw = SETTLE_BUMP_HALF_WIDTH_S
+    centres = np.arange(start + hw, end - hw + 1e-9, hw / 2.0)
+    b, db, ddb = _bumps(t, centres, hw)  # (k, m)
+    n_b = centres.size
+    m0 = plan(*path)
+    r = residual(m0)
+    r0 = float(np.linalg.norm(r))
+    if r0 == 0.0:
+        return path, np.zeros((k, 3))
+    # the linear map from the bump weights to the terminal modal state: force = G L(theta_r) (M delta'' + C delta')
+    J_r = m0["J_r"]
+    share = np.concatenate([C1 * np.transpose(J_r[:, 0], (0, 2, 1)), (1.0 - C1) * np.transpose(J_r[:, 1], (0, 2, 1))],
+                           axis=1)  # (k, 6, 3): eq. (28) at the rigid configuration
+    MC = [model.mass_and_coriolis(rho0[i], rhod0[i]) for i in range(k)]
+    Ms = np.array([mc[0] for mc in MC])
+    Cs = np.array([mc[1] for mc in MC])
+    A = np.empty((r.size, 3 * n_b))
+    for c in range(3):
+        tau_hat = Ms[:, :, c, None] * ddb[:, None, :] + Cs[:, :, c, None] * db[:, None, :]  # (k, 3, n_b)
+        force = np.einsum("kij,kjl,klm->kim", m0["G"], share, tau_hat)
+        x = lti.propagate(force)[i_end]  # (n_x, n_b)
+        A[:, c * n_b:(c + 1) * n_b] = np.vstack([w_keep[:, None] * (modal @ x[:n_e]), modal @ x[n_e:2 * n_e]])
+    # the least correction: min int |delta_xy|^2 + (l delta_phi)^2 dt subject to the terminal state
+    gram = (b.T @ b) * (t[1] - t[0])
+    weight = np.array([1.0, 1.0, SETTLE_PHI_LENGTH_M**2])
+    Qinv = np.kron(np.diag(1.0 / weight), np.linalg.inv(gram + 1e-12 * np.trace(gram) / n_b * np.eye(n_b)))
+    step = Qinv @ A.T @ np.linalg.pinv(A @ Qinv @ A.T)
+    coef = np.zeros(3 * n_b)
+    cur, m = path, m0
+    for _ in range(SETTLE_ITERATIONS):
+        coef = coef - step @ r
+        C3 = coef.reshape(3, n_b)
+        delta, ddelta, dddelta = b @ C3.T, db @ C3.T, ddb @ C3.T
+        rho = rho0 + delta
+        theta = theta0.copy()
+        for i in np.flatnonzero(np.any(delta != 0.0, axis=1)):
+            theta[i] = theta0[i] + wrap_angle(rigid_inverse_kinematics(rig, rho[i]) - theta0[i])
+        cur = (rho, rhod0 + ddelta, rhodd0 + dddelta, theta)
+        m = plan(*cur)
+        r = residual(m)
+        if np.linalg.norm(r) <= SETTLE_TOL * r0:
+            break
+    else:
+        raise ValueError(f"the settling correction did not bring the modes to rest: the terminal modal state is "
+                         f"{np.linalg.norm(r) / r0:.3g} of the uncorrected one after {SETTLE_ITERATIONS} steps")
+    return cur, cur[0] - rho0
