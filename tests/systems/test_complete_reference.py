@@ -93,19 +93,48 @@ def test_below_mu_one_the_reference_is_the_papers_to_first_order(line, line_rig)
     assert np.max(np.abs(rest[:, 2])) < 1e-12
 
 
-def test_the_flexible_feedforward_tracks_the_design_plant_it_inverts(line):
-    """The design plant, ideal sensors, L1: flexible follows rho_d to 1e-6 m and 1e-6 rad.
+@pytest.fixture(scope="module")
+def design_runs(line):
+    """L1 on the design plant, ideal sensors, 3.5 s: the flexible feedforward with its dynamic and settled references."""
+    runs = {}
+    for ref in ("dynamic", "settled"):
+        sc = apply_overrides(line, plant="design", sensors="ideal", feedforward="flexible", reference=ref,
+                             duration=3.5)
+        rig = scenario_rig(sc)
+        runs[ref] = (run_scenario(sc), reference_source(sc, rig).complete)
+    return runs
+
+
+@pytest.mark.parametrize("ref", ["dynamic", "settled"])
+def test_the_flexible_feedforward_tracks_the_design_plant_it_inverts(design_runs, ref):
+    """The design plant, ideal sensors, L1: flexible follows its path (rho_d, plus the settled correction) to 1e-6 m
+    and 1e-6 rad.
 
     The loop's only approximations are the first-order hold of the elastic force over the reference's 1 ms
     grid and the spline that plays it (5 h^4 max|f^(4)| / 384, about 1e-9 m), and the integrator; the full
     feedforward with the same dynamic reference misses by millimetres (the deflected load sharing, W)."""
-    sc = apply_overrides(line, plant="design", sensors="ideal", feedforward="flexible", duration=2.5)
-    res = run_scenario(sc)
-    err = res.signals["rho"] - res.signals["rho_d"]
-    assert res.summary["reference"] == "dynamic"
+    res, plan = design_runs[ref]
+    path = res.signals["rho_d"] + np.array([np.interp(res.t, plan.t, plan.path_correction[:, c]) for c in range(3)]).T
+    err = res.signals["rho"] - path
+    assert res.summary["reference"] == ref
     assert np.max(np.hypot(err[:, 0], err[:, 1])) < 1e-6
     assert np.max(np.abs(err[:, 2])) < 1e-6
     assert np.max(np.abs(res.signals["tip_deflection"])) > 1e-3  # the links deflect as they should
+
+
+def test_the_settled_reference_brings_the_links_to_rest(design_runs):
+    """Settled: the design plant's links ring down 100 times less over the last second, for a path correction
+    far below the tracking errors at stake (under 0.1 mm, 1 mrad).
+
+    The correction zeroes the modes below 30 Hz to SETTLE_TOL = 1e-3; the factor 1e-2 leaves room for the two
+    modes above the cut-off, which it does not treat. Without it, the design model rings at about 0.6 mm
+    (1 % damping, the lowest mode at 4 Hz)."""
+    dyn, settled = design_runs["dynamic"][0], design_runs["settled"][0]
+    assert dyn.summary["residual_tip_rms_m"] > 1e-4
+    assert settled.summary["residual_tip_rms_m"] < 1e-2 * dyn.summary["residual_tip_rms_m"]
+    corr = design_runs["settled"][1].path_correction
+    assert 0.0 < np.max(np.abs(corr[:, :2])) < 1e-4 and np.max(np.abs(corr[:, 2])) < 1e-3
+    assert not np.any(design_runs["dynamic"][1].path_correction)
 
 
 def test_with_rigid_links_flexible_is_full(line):
@@ -129,6 +158,13 @@ def test_the_flexible_feedforward_needs_the_complete_reference(line, line_rig):
                                                                   reference="static"))
     with pytest.raises(ValueError, match=r"controller\.reference = 'static'"):
         validate_scenario(sc)
+    sc = dataclasses.replace(line, controller=dataclasses.replace(line.controller, feedforward="full",
+                                                                  reference="settled"))
+    with pytest.raises(ValueError, match=r"controller\.reference = 'settled'"):
+        validate_scenario(sc)
+    with pytest.raises(ValueError, match="too short to settle"):
+        complete_reference(line_rig, manoeuvre_of(line, line_rig), C1=0.5, mu=0.8, feedforward="flexible",
+                           duration=2.2, settle=True)
 
 
 def test_the_complete_reference_converts_to_autodiff(line, line_rig):
