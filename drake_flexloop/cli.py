@@ -1822,7 +1822,7 @@ def _add_tracking_parser(sub) -> None:
             "rigid reference (the paper's rho_mud = rho_d) or the complete reference of eq. (47), static or "
             "dynamic, and the flexible feedforward (the design plant's exact inverse). Writes tracking.md (the "
             "errors and their ratios to the paper's option), rows.json and the figures (the ratios; the payload "
-            "paths after Fig. 8) into --out as one set; progress on stderr. The full study (84 runs) takes about "
+            "paths after Fig. 8) into --out as one set; progress on stderr. The full study (96 runs) takes about "
             "25 min on 2 CPUs. A run that fails is a result in the table; exit 1 only if every run failed."
         ),
     )
@@ -1897,6 +1897,15 @@ def cmd_tracking(args: argparse.Namespace) -> int:
                 check_cost(sc, stream=io.StringIO())
             except ValueError as err:
                 raise CliError(f"argument --duration {args.duration:g}: {s}: {err}") from None
+            if ("flexible", "settled") in options:
+                from drake_flexloop.experiments.simulation import manoeuvre_end
+                from drake_flexloop.systems.complete_reference import SETTLE_TIME_S
+
+                need = manoeuvre_end(sc) + SETTLE_TIME_S
+                if args.duration < need - 1e-9:
+                    raise CliError(f"argument --duration {args.duration:g}: {s}: too short to settle (option "
+                                   f"flexible+settled); valid: at least {need:g} s, the move and "
+                                   f"{SETTLE_TIME_S:g} s, or --options without flexible+settled")
     check_out_folder(args.out, "tracking", owns=_tracking_owns)
     cases = tr.tracking_cases(list(dict.fromkeys(args.scenarios)), plants, list(dict.fromkeys(args.sensors)), options,
                               path_of=(_path_case(plants, args.sensors),))

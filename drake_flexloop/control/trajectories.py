@@ -25,11 +25,12 @@ from typing import NamedTuple
 import numpy as np
 import scipy.linalg
 
+from drake_flexloop.control.load_sharing import load_sharing_torques
+from drake_flexloop.model.dynamics_kernel import flexible_modes_maps
 from drake_flexloop.model.kinematics import (
     SINGULAR_SIN_TOL,
     SingularConfigurationError,
     UnreachablePoseError,
-    arm_jacobians,
     rigid_inverse_kinematics,
 )
 from drake_flexloop.model.params import check_C1
@@ -384,16 +385,15 @@ def static_desired_deflections(rig: Rig, rho, tau_hat, *, C1: float) -> StaticDe
     tau_hat = np.atleast_2d(np.asarray(tau_hat, dtype=float))
     if rho.shape[1:] != (3,) or tau_hat.shape != rho.shape:
         raise ValueError(f"rho and tau_hat must both be (k, 3), got {rho.shape} and {tau_hat.shape}")
-    C2 = 1.0 - C1
     N = rig.N
     cho = scipy.linalg.cho_factor(rig.K_ee)
     q_ed = np.empty((rho.shape[0], 4 * N))
     for k, (r, th) in enumerate(zip(rho, tau_hat)):
-        q = np.zeros(rig.n)
-        q[:6] = rigid_inverse_kinematics(rig, r)
-        Jd = arm_jacobians(rig, q)
-        rhs = -np.concatenate([C1 * Jd["J_1e"].T @ th, C2 * Jd["J_2e"].T @ th])
-        q_ed[k] = scipy.linalg.cho_solve(cho, rhs)
+        theta = rigid_inverse_kinematics(rig, r)
+        # the design plant's force of eq. (46), G tau = -J_ie^T J_itheta^-T tau_i, with tau of eq. (28): at the
+        # rigid configuration it is -[C1 J_1e  C2 J_2e]^T tau_hat
+        G, _ = flexible_modes_maps(rig, theta)
+        q_ed[k] = scipy.linalg.cho_solve(cho, G @ load_sharing_torques(rig, theta, th, C1=C1))
     tip4 = q_ed[:, 2 * N:3 * N] @ rig.psi_tip[3]
     tip5 = q_ed[:, 3 * N:4 * N] @ rig.psi_tip[4]
     return StaticDeflections(q_ed, tip4, tip5)

@@ -64,7 +64,8 @@ def compare_plants(sc: Scenario, *, feedforwards: Sequence[str] = FEEDFORWARDS, 
     runs = {}
     for plant in PLANTS:
         for ff in feedforwards:
-            runs[(plant, ff)] = run_scenario(apply_overrides(sc, plant=plant, feedforward=ff), progress=progress)
+            runs[(plant, ff)] = run_scenario(apply_overrides(sc, plant=plant, feedforward=ff, reference="rigid"),
+                                             progress=progress)
     table = []
     for (plant, ff), r in runs.items():
         s = r.summary

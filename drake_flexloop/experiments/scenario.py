@@ -189,6 +189,10 @@ def validate_scenario(sc: Scenario) -> Scenario:
         raise ValueError(f"controller.reference = {c.reference!r} with controller.feedforward = 'flexible': the "
                          "flexible feedforward's reference is its own elastic motion; valid: 'dynamic', 'settled' "
                          "or null")
+    if c.feedforward == "flexible" and sc.manoeuvre != "torque_pulse" and sc.estimator != "gauges":
+        raise ValueError(f"controller.feedforward = 'flexible' with estimator = {sc.estimator!r}: its reference is "
+                         "what the gauge estimator reads on the design plant's desired motion; valid: estimator "
+                         "'gauges'")
     if c.reference == "settled" and c.feedforward != "flexible":
         raise ValueError(f"controller.reference = 'settled' with controller.feedforward = {c.feedforward!r}: only the "
                          "flexible feedforward carries the torques of the settled path; valid: feedforward 'flexible'")

@@ -306,16 +306,21 @@ def paper_controller(sc: Scenario, rig: Rig):
                                feedforward=c.feedforward, reference=reference, rig0=rig0)
 
 
-def reference_source(sc: Scenario, rig: Rig, manoeuvre=None) -> TrajectorySource:
+def reference_source(sc: Scenario, rig: Rig, manoeuvre=None, path_correction=None) -> TrajectorySource:
     """The scenario's :class:`TrajectorySource`: its manoeuvre and, with a complete reference (static, dynamic,
-    settled, or the flexible feedforward's), that reference over the run's duration on a 1 ms grid."""
+    settled, or the flexible feedforward's), that reference over the run's duration on a 1 ms grid;
+    ``path_correction``: a learned correction of the flexible feedforward's path
+    (:func:`~drake_flexloop.systems.complete_reference.complete_reference`)."""
     manoeuvre = manoeuvre_of(sc, rig) if manoeuvre is None else manoeuvre
     kind = reference_kind(sc)
     if kind == "rigid":
+        if path_correction is not None:
+            raise ValueError("path_correction needs the flexible feedforward; valid: controller.feedforward 'flexible'")
         return TrajectorySource(manoeuvre)
     c = sc.controller
     plan = complete_reference(rig, manoeuvre, C1=c.C1, mu=c.mu, feedforward=c.feedforward,
                               kind="dynamic" if kind == "settled" else kind, settle=kind == "settled",
+                              path_correction=path_correction,
                               duration=sc.duration, step=min(DEFAULT_STEP, sc.duration),
                               M_P=c.M_P if c.M_P is not None else rig.params.controller.M_P)
     return TrajectorySource(manoeuvre, complete=plan)
@@ -418,7 +423,7 @@ def _own_step(sc: Scenario, rig: Rig) -> float | None:
 
 
 def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, warm: bool = True,
-                   compiled_loop: bool = False) -> BuiltScenario:
+                   compiled_loop: bool = False, path_correction=None, design_rig: Rig | None = None) -> BuiltScenario:
     """Build the Diagram of a scenario and, with ``warm`` (the default), warm its compiled kernels up.
 
     By default the loop is built of separate blocks (plant, sensors,
@@ -449,6 +454,13 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, war
     ``tau_hat`` (3) is logged when present. Ignored for the open-loop torque
     pulse.
 
+    ``path_correction``: with the flexible feedforward, a correction of the
+    path it inverts (a learned one: :mod:`drake_flexloop.experiments.learning`).
+    ``design_rig``: the rig the controller's models are built from (the
+    full feedforward's rigid rig, the complete reference); default ``rig``.
+    A sweep's parameter errors give the plant an adjusted rig and the
+    controller the nominal one.
+
     Raises ValueError (or UnreachablePoseError) for an unreachable
     trajectory, infeasible gains, out-of-range parameters or a controller
     whose ports cannot be fed; SimulationFailedError if the warm-up's few
@@ -464,7 +476,8 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, war
     check_plant_stepper(sc, rig)
     damping = rig.params.flexibility.structural_damping()
     b = DiagramBuilder()
-    loop = _compiled_loop(sc, rig, damping) if compiled_loop and controller is None else None
+    loop = (_compiled_loop(sc, rig, damping) if compiled_loop and controller is None and design_rig is None
+            else None)
     if loop is not None:
         return _build_compiled(sc, rig, b, loop, t0, warm)
     plant = add_plant(b, rig, sc.plant, mass_matrix=sc.mass_matrix, forward_dynamics=sc.forward_dynamics,
@@ -483,9 +496,10 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, war
         loggers["tau"] = LogVectorOutput(torque_source.get_output_port(), b, period)
     else:
         manoeuvre = manoeuvre_of(sc, rig)
-        source = b.AddNamedSystem("trajectory", reference_source(sc, rig, manoeuvre))
+        source = b.AddNamedSystem("trajectory", reference_source(sc, rig if design_rig is None else design_rig,
+                                                                 manoeuvre, path_correction))
         if controller is None:
-            system = paper_controller(sc, rig)
+            system = paper_controller(sc, rig if design_rig is None else design_rig)
         elif callable(controller) and not hasattr(controller, "GetInputPort"):
             system = controller(sc, rig)
         else:
@@ -750,7 +764,7 @@ def _residual_vibration(sc: Scenario, s: dict, t) -> float | None:
     after the manoeuvre, or for a torque pulse or a rigid rig."""
     end = manoeuvre_end(sc)
     tips = s["tip_deflection"]
-    if end is None or sc.duration < end + RESIDUAL_WINDOW_S - 1e-9 or not tips.size:
+    if end is None or sc.duration < end + RESIDUAL_WINDOW_S - 1e-9 or not tips.size or sc.modes_per_link == 0:
         return None
     window = np.asarray(t) >= sc.duration - RESIDUAL_WINDOW_S - 1e-9
     return float(np.sqrt(np.mean(tips[window][:, 2:4] ** 2)))

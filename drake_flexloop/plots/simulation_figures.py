@@ -45,7 +45,8 @@ import scipy.signal
 from matplotlib.figure import Figure
 
 from drake_flexloop.control.trajectories import Manoeuvre, static_desired_deflections
-from drake_flexloop.experiments.simulation import SimulationResult, manoeuvre_of, paper_controller
+from drake_flexloop.experiments.simulation import (SimulationResult, manoeuvre_of, paper_controller, reference_kind,
+                                                   reference_source)
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.systems.sensor_model import rate_filter_coefficient
 
@@ -186,7 +187,10 @@ def feedforward_tau_hat(result: SimulationResult, idx=None) -> np.ndarray:
     path (``rho_mu = rho = rho_d``, ``rho_mu_dot = rho_dot = rhodot_d``), so
     the feedback (53) vanishes and what is left is the feedforward:
     ``M_P rhoddot_d`` ("paper") or ``M_rhorho(rho_d) rhoddot_d +
-    C_rho(rho_d, rhodot_d) rhodot_d`` (eqs. 39, 45; "full"). ``rho_d`` is the
+    C_rho(rho_d, rhodot_d) rhodot_d`` (eqs. 39, 45; "full"); with a complete
+    reference (static, dynamic, settled, or the flexible feedforward) the
+    reference's own ``tau_hat_d`` on its grid
+    (:mod:`~drake_flexloop.systems.complete_reference`). ``rho_d`` is the
     logged one; ``rhodot_d`` and ``rhoddot_d`` (not logged) are the analytic
     rates of the run's manoeuvre (:func:`manoeuvre_of`, the object its
     ``TrajectorySource`` evaluates) at the logged times. Noise-free.
@@ -210,6 +214,11 @@ def feedforward_tau_hat(result: SimulationResult, idx=None) -> np.ndarray:
         raise ValueError(f"{result.scenario.name}: closed by {result.summary['controller']}, not eq. (54): "
                          "no feedforward (48) to evaluate; valid sources: 'filtered', 'tau_hat'")
     idx = np.arange(len(result.t)) if idx is None else np.asarray(idx)
+    if reference_kind(result.scenario) != "rigid":
+        # the complete reference's own feedforward of the desired motion (tau_hat_d of eq. 47), on its grid
+        plan = reference_source(result.scenario, result.rig).complete
+        t = np.asarray(result.t)[idx]
+        return np.array([np.interp(t, plan.t, plan.tau_hat_d[:, c]) for c in range(3)]).T.reshape(len(idx), 3)
     ctl = paper_controller(result.scenario, result.rig)
     _, rhodot_d, rhoddot_d = manoeuvre_of(result.scenario, result.rig).eval(np.asarray(result.t)[idx])
     rho_d = result.signals["rho_d"][idx]

@@ -22,7 +22,7 @@ OUTPUT_COLUMNS = {
     "passivity": ("nu", "nu_frequency_hz", "confirmed", "positive_real", "asymmetry", "min_eig",
                   "first_frequency_hz"),
     "simulate": ("rms_error_m", "max_error_m", "rms_error_phi_rad", "max_error_phi_rad", "final_error_m",
-                 "final_error_phi_rad", "max_tip_deflection_m", "closure_error_max_m", "max_energy_j",
+                 "final_error_phi_rad", "max_tip_deflection_m", "residual_tip_rms_m", "closure_error_max_m", "max_energy_j",
                  "sim_wall_time_s", "realtime_factor", "nu"),
     "closed_loop": ("stable", "verdict", "max_real", "max_modulus", "rightmost_frequency_hz", "largest_stable_mu",
                     "monotone"),
@@ -92,16 +92,20 @@ def _simulate(point: dict) -> dict:
 
     from drake_flexloop.analysis.passivity_maps import map_point
     from drake_flexloop.experiments.scenario import load_scenario
-    from drake_flexloop.experiments.simulation import (apply_overrides, build_scenario, initial_pose, run_scenario,
-                                                       scenario_rig)
+    from drake_flexloop.experiments.simulation import (apply_overrides, build_scenario, initial_pose, reference_kind,
+                                                       run_scenario, scenario_rig)
 
-    over = {k: point[k] for k in ("plant", "sensors", "noise", "feedforward", "modes_per_link", "basis", "C1", "mu",
-                                  "duration", "estimator", "model") if k in point}
+    over = {k: point[k] for k in ("plant", "sensors", "noise", "feedforward", "reference", "modes_per_link", "basis",
+                                  "C1", "mu", "duration", "estimator", "model") if k in point}
     sc = apply_overrides(load_scenario(point["scenario"]), **over)
     if "seed" in point:
         sc = dataclasses.replace(sc, seed=int(point["seed"]))
     rig = scenario_rig(sc, lambda params: _adjusted(params, point))
-    built = build_scenario(sc, rig=rig, compiled_loop=True)
+    # the errors are the plant's: a controller with models of the rig (the full or flexible feedforward, a complete
+    # reference) keeps the nominal one; the paper's needs only M_P, nominal in the adjusted parameters too
+    models = sc.controller.feedforward != "paper" or reference_kind(sc) != "rigid"
+    errors = any(k in point for k in ("payload_scale", "EI_scale"))
+    built = build_scenario(sc, rig=rig, compiled_loop=True, design_rig=scenario_rig(sc) if errors and models else None)
     s = run_scenario(sc, built=built).summary
     row = {k: s.get(k) for k in OUTPUT_COLUMNS["simulate"] if k in s}
     row["sim_wall_time_s"] = s["wall_time_s"]

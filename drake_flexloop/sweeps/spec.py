@@ -38,7 +38,8 @@ The settings each computation takes (:data:`OVERRIDES`; units SI):
   eq. 22: the same G(s) at a tenth of the cost).
 * ``simulate``: one run of a scenario (:func:`~drake_flexloop.experiments.simulation.run_scenario`)
   with its overrides: ``scenario`` (a name or file), ``plant``,
-  ``sensors``, ``noise``, ``seed`` (the noise seed), ``feedforward``,
+  ``sensors``, ``noise``, ``seed`` (the noise seed), ``feedforward`` and
+  ``reference`` (docs/tracking.md),
   ``modes_per_link``, ``basis``, ``C1``, ``mu``, ``duration``,
   ``estimator``, ``model``, and the parameter errors ``payload_scale`` (the
   payload's mass and moments) and ``EI_scale``: errors of the plant alone,
@@ -80,6 +81,7 @@ OVERRIDES = {
     "passivity": {**_RIG, **_POSE, "mu": float, "C1": float, "zeta_s": float, "confirm": str,
                   "method": str},
     "simulate": {"scenario": str, "plant": str, "sensors": str, "noise": bool, "seed": int, "feedforward": str,
+                 "reference": str,
                  "modes_per_link": int, "basis": str, "C1": float, "mu": float, "duration": float,
                  "estimator": str, "model": str, "payload_scale": float, "EI_scale": float, "nu_zeta_s": float},
     "closed_loop": {**_RIG, **_POSE, "plant": str, "zeta_s": float, "sampled": bool, "estimator": str, "mu": float,
@@ -91,7 +93,8 @@ RANGES = {
     "mu": (0.0, 1.0, False, False), "C1": (0.0, 1.0, True, True), "zeta_s": (0.0, 1.0, False, True), "nu_zeta_s": (0.0, 1.0, True, True),
     "modes_per_link": (0, 200, False, False), "payload_scale": (0.0, math.inf, True, True),
     "EI_scale": (0.0, math.inf, True, True), "duration": (0.0, math.inf, True, True), "seed": (0, 2**63 - 1, False, False),
-    "plant": ("design", "truth"), "sensors": ("ideal", "sampled"), "feedforward": ("paper", "full"),
+    "plant": ("design", "truth"), "sensors": ("ideal", "sampled"), "feedforward": ("paper", "full", "flexible"),
+    "reference": ("rigid", "static", "dynamic", "settled"),
     "estimator": ("gauges", "exact"), "confirm": ("lmi", "hamiltonian"),
     "method": ("linearize", "modal"),
 }

@@ -102,7 +102,8 @@ __all__ = [
     "DEFAULT_STEP",
 ]
 
-#: The mu-tip references: "rigid" (the paper's rho_mud = rho_d), "static" and "dynamic" (eq. 47).
+#: The mu-tip references: "rigid" (the paper's rho_mud = rho_d), "static" and "dynamic" (eq. 47), "settled"
+#: (the flexible feedforward's dynamic one with its links at rest after the move).
 REFERENCE_KINDS = ("rigid", "static", "dynamic", "settled")
 #: The feedforwards whose tau_hat_d drives eq. (47).
 _FEEDFORWARDS = ("paper", "full", "flexible")
@@ -131,7 +132,7 @@ class CompleteReference:
 
     Attributes
     ----------
-    t : (k,) s, from 0 in steps of ``step``
+    t : (k,) s, from 0 to the duration in even steps of at most ``step``
     kind : "static" or "dynamic" (the flexible feedforward's is dynamic)
     feedforward : "paper", "full" or "flexible"
     mu, C1 : the mu-tip's (9) and the load share (28)
@@ -144,7 +145,7 @@ class CompleteReference:
     passes : fixed-point passes the elastic motion took
     tip_link4, tip_link5 : (k,) tip deflections v(l) of links 4 and 5 along q_ed, m
     settled : whether the path was corrected so that the design model's links come to rest ("settled")
-    path_correction : (k, 3) that correction of the payload path, m, m, rad (zeros when not settled)
+    path_correction : (k, 3) the correction of the payload path (settled, learned), m, m, rad (zeros without)
     """
 
     t: np.ndarray
@@ -205,18 +206,16 @@ def _propagate(Phi, G0, G1, u, x0):
     return x
 
 
-def _grid(duration: float, step: float) -> np.ndarray:
-    n = int(math.floor(duration / step + 1e-9))
-    t = step * np.arange(n + 1)
-    if t[-1] < duration - 1e-12 * max(1.0, duration):
-        t = np.append(t, duration)
-    return t
+def _grid(duration: float, step: float) -> tuple[np.ndarray, float]:
+    """An even grid from 0 to ``duration`` with the largest step not above ``step``: (times, its step)."""
+    n = max(1, int(math.ceil(duration / step - 1e-9)))
+    return np.linspace(0.0, duration, n + 1), duration / n
 
 
 def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, feedforward: str = "full",
                        kind: str = "dynamic", duration: float | None = None, step: float = DEFAULT_STEP,
                        M_P=None, rig0: Rig | None = None, damping=None, reference_pose=None,
-                       settle: bool = False) -> CompleteReference:
+                       settle: bool = False, path_correction=None) -> CompleteReference:
     """The complete reference of the manoeuvre (module docstring), on a grid of ``step`` from 0 to ``duration``.
 
     Parameters
@@ -248,6 +247,11 @@ def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, 
         The flexible feedforward only: correct the payload path so that the design model's modes below
         :data:`SETTLE_CUTOFF_HZ` are at rest :data:`SETTLE_TIME_S` after the manoeuvre (module docstring);
         ``duration`` must reach that far.
+    path_correction : callable, optional
+        The flexible feedforward only: ``delta(t) -> (delta, deltadot, deltaddot)``, each (k, 3) for times t
+        (k,), m, m, rad and rates: invert the design plant along ``rho_d + delta`` instead of rho_d (a
+        learned correction, :mod:`drake_flexloop.experiments.learning`); the settled correction, if asked
+        for, is computed on top of it.
 
     Raises
     ------
@@ -261,6 +265,9 @@ def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, 
         raise ValueError(f"feedforward = {feedforward!r} is not a valid choice; valid: {', '.join(_FEEDFORWARDS)}")
     if kind not in ("static", "dynamic"):
         raise ValueError(f"kind = {kind!r} is not a valid choice; valid: 'static', 'dynamic'")
+    if path_correction is not None and feedforward != "flexible":
+        raise ValueError(f"path_correction with feedforward {feedforward!r}: only the flexible feedforward carries "
+                         "the corrected path's torques; valid: feedforward 'flexible'")
     if settle and feedforward != "flexible":
         raise ValueError(f"settle with feedforward {feedforward!r}: only the flexible feedforward carries the "
                          "corrected path's torques; valid: feedforward 'flexible'")
@@ -274,7 +281,7 @@ def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, 
         raise ValueError(f"step = {step!r} s is out of range; valid: (0, duration = {duration:g} s]")
     rig0 = build_rig(rig.params, modes_per_link=0) if rig0 is None else rig0
     M_P = np.asarray(rig.params.controller.M_P if M_P is None else M_P, dtype=float)
-    t = _grid(duration, step)
+    t, step = _grid(duration, step)
     rho_d, rhodot_d, rhoddot_d = manoeuvre.eval(t)
     model = task_space_model(rig0)
     geometry = arm_geometry(rig)
@@ -290,12 +297,20 @@ def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, 
                              M_P=M_P)
     path = (rho_d, rhodot_d, rhoddot_d, manoeuvre.theta_d(t))
     correction = np.zeros((t.size, 3))
+    if path_correction is not None:
+        parts = [np.asarray(x, dtype=float) for x in path_correction(t)]
+        if len(parts) != 3 or any(x.shape != (t.size, 3) or not np.all(np.isfinite(x)) for x in parts):
+            raise ValueError(f"path_correction must return three finite ({t.size}, 3) arrays (delta and its two "
+                             "rates) for the grid's times")
+        path = _corrected_path(rig, path, *parts)
     if settle:
         end = float(manoeuvre.duration) + SETTLE_TIME_S
         if duration < end - 1e-9:
             raise ValueError(f"duration = {duration:g} s is too short to settle; valid: at least the manoeuvre's "
                              f"{manoeuvre.duration:g} s + {SETTLE_TIME_S:g} s")
-        path, correction = _settled_path(rig, plan, lti, t, path, end, model, C1)
+        if n_e:  # a rigid rig has nothing to settle
+            path, _ = _settled_path(rig, plan, lti, t, path, end, model, C1)
+    correction = path[0] - rho_d
     m = plan(*path)
     q, qd, theta, theta_dot, tau_hat_d = m["q"], m["qd"], m["theta"], m["theta_dot"], m["tau_hat"]
     k = t.size
@@ -448,12 +463,23 @@ def _bumps(t, centres, half_width):
     return b, db, ddb
 
 
-def _settled_path(rig, plan, lti, t, path, end, model, C1):
-    """The path and its correction (k, 3): rho_d + delta so that the design model's modes below
-    SETTLE_CUTOFF_HZ are at rest at ``end`` (module docstring, "settled")."""
+def _corrected_path(rig, path, delta, ddelta, dddelta):
+    """(rho, rhodot, rhoddot, theta_r) of the path plus a correction with its two rates, (k, 3) each; the rigid
+    inverse kinematics redone where the correction is not zero, continuous with the path's angles."""
     from drake_flexloop.model.kinematics import rigid_inverse_kinematics
     from drake_flexloop.model.scalar_math import wrap_angle
 
+    rho0, rhod0, rhodd0, theta0 = path
+    rho = rho0 + delta
+    theta = theta0.copy()
+    for i in np.flatnonzero(np.any(delta != 0.0, axis=1)):
+        theta[i] = theta0[i] + wrap_angle(rigid_inverse_kinematics(rig, rho[i]) - theta0[i])
+    return rho, rhod0 + ddelta, rhodd0 + dddelta, theta
+
+
+def _settled_path(rig, plan, lti, t, path, end, model, C1):
+    """The path and its correction (k, 3): rho_d + delta so that the design model's modes below
+    SETTLE_CUTOFF_HZ are at rest at ``end`` (module docstring, "settled")."""
     rho0, rhod0, rhodd0, theta0 = path
     k = t.size
     i_end = min(int(np.searchsorted(t, end - 1e-9)), k - 1)
@@ -498,12 +524,7 @@ def _settled_path(rig, plan, lti, t, path, end, model, C1):
     for _ in range(SETTLE_ITERATIONS):
         coef = coef - step @ r
         C3 = coef.reshape(3, n_b)
-        delta, ddelta, dddelta = b @ C3.T, db @ C3.T, ddb @ C3.T
-        rho = rho0 + delta
-        theta = theta0.copy()
-        for i in np.flatnonzero(np.any(delta != 0.0, axis=1)):
-            theta[i] = theta0[i] + wrap_angle(rigid_inverse_kinematics(rig, rho[i]) - theta0[i])
-        cur = (rho, rhod0 + ddelta, rhodd0 + dddelta, theta)
+        cur = _corrected_path(rig, path, b @ C3.T, db @ C3.T, ddb @ C3.T)
         m = plan(*cur)
         r = residual(m)
         if np.linalg.norm(r) <= SETTLE_TOL * r0:

@@ -79,3 +79,16 @@ def test_a_pose_component_not_given_is_the_reference_poses():
                                                                                              phi=0.0))
     assert low["status"] == high["status"] == "ok" and low["max_real"] != high["max_real"]
     assert ref["max_real"] == ref_explicit["max_real"]
+
+
+def test_a_simulate_point_passes_its_reference_on():
+    """reference reaches the scenario: settled with the paper's feedforward is refused (a failed row naming
+    controller.reference); the static reference with full runs, its row reports no residual vibration for a
+    0.1 s run (the move has not ended)."""
+    from drake_flexloop.sweeps.points import compute_point
+
+    base = {"scenario": "x_translation_c050", "plant": "design", "sensors": "ideal", "duration": 0.1}
+    bad = compute_point("simulate", dict(base, feedforward="paper", reference="settled"))
+    assert bad["status"] == "failed" and "controller.reference" in bad["error"]
+    row = compute_point("simulate", dict(base, feedforward="full", reference="static"))
+    assert row["status"] == "ok" and row["residual_tip_rms_m"] is None and row["rms_error_m"] >= 0.0

@@ -193,6 +193,8 @@ def test_log_ranges_figures_and_fixed_settings_load_as_written():
     ("compute: passivity\naxis:\n  mu: [0.5]\n", "axis: unknown field"),
     ("compute: passivity\naxes:\n  mu: [1.5]\n", "axes.mu: 1.5 is out of range; valid: [0, 1]"),
     ("compute: simulate\naxes:\n  plant: [truth, rigid]\n", "axes.plant: 'rigid' is not one of design, truth"),
+    ("compute: simulate\naxes:\n  reference: [exact]\n",
+     "axes.reference: 'exact' is not one of rigid, static, dynamic, settled"),
     ("compute: passivity\nsampling: random\naxes:\n  mu: {uniform: [0.9, 0.5]}\nsamples: 3\n",
      "axes.mu.uniform: [0.9, 0.5] is empty"),
     ("compute: stepping\naxes:\n  mu: [0.5]\n", "compute: 'stepping' is not one of"),

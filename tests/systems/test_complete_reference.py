@@ -185,3 +185,65 @@ def _at(system, t):
     ctx = system.CreateDefaultContext()
     ctx.SetTime(t)
     return ctx
+
+
+def test_the_dynamic_elastic_motion_agrees_with_an_adaptive_integrator(line, line_rig):
+    """Eq. (47) with the paper's feedforward, integrated independently by scipy's RK45 at rtol 1e-10 with the
+    force evaluated exactly in time (the rigid path, eq. 46's map G, the load sharing at the deflected angles):
+    q_ed on the 2 ms grid agrees to 1e-4 of its size (the grid's first-order hold is O(h^2) of the force's
+    curvature over the lowest period)."""
+    from scipy.integrate import solve_ivp
+
+    from drake_flexloop.control.load_sharing import load_sharing_torques
+    from drake_flexloop.model.dynamics_kernel import flexible_modes_maps
+    from drake_flexloop.model.modal import modal_analysis, structural_damping_matrix
+
+    m = manoeuvre_of(line, line_rig)
+    M_P = np.asarray(line_rig.params.controller.M_P)
+    ref = complete_reference(line_rig, m, C1=0.5, mu=0.8, feedforward="paper", kind="dynamic", duration=1.2,
+                             step=2e-3)
+    ma = modal_analysis(line_rig, line_rig.reference_pose)
+    D = structural_damping_matrix(line_rig, line_rig.params.flexibility.structural_damping(),
+                                  line_rig.reference_pose, modes=ma)
+    Minv = np.linalg.inv(ma.M_ee_hat)
+    n = line_rig.n_e
+
+    def rhs(t, x):
+        theta_r = m.theta_d(t)
+        G, H = flexible_modes_maps(line_rig, theta_r)
+        tau = load_sharing_torques(line_rig, theta_r - H @ x[:n], M_P * m.eval(t)[2], C1=0.5)
+        return np.concatenate([x[n:], Minv @ (G @ tau - D @ x[n:] - line_rig.K_ee @ x[:n])])
+
+    sol = solve_ivp(rhs, (0.0, 1.2), np.zeros(2 * n), t_eval=ref.t, rtol=1e-10, atol=1e-14)
+    assert np.max(np.abs(sol.y[:n].T - ref.q_e)) < 1e-4 * np.max(np.abs(ref.q_e))
+
+
+def test_a_rigid_rig_settles_to_nothing_and_an_odd_duration_gets_an_even_grid(line):
+    rig0 = scenario_rig(apply_overrides(line, modes_per_link=0))
+    ref = complete_reference(rig0, manoeuvre_of(line, rig0), C1=0.5, mu=0.8, feedforward="flexible",
+                             duration=2.6, settle=True)
+    assert not np.any(ref.path_correction) and ref.q_e.shape == (ref.t.size, 0)
+    ref = complete_reference(rig0, manoeuvre_of(line, rig0), C1=0.5, mu=0.8, feedforward="full", kind="static",
+                             duration=1.0004)
+    assert ref.t[-1] == 1.0004 and np.allclose(np.diff(ref.t), np.diff(ref.t)[0], rtol=1e-12)
+
+
+def test_the_flexible_feedforward_refuses_the_exact_estimator(line):
+    sc = dataclasses.replace(line, sensors="ideal", estimator="exact",
+                             controller=dataclasses.replace(line.controller, feedforward="flexible"))
+    with pytest.raises(ValueError, match="estimator = 'exact'"):
+        validate_scenario(sc)
+
+
+def test_a_controller_keeps_the_nominal_rig_when_the_plant_has_errors(line):
+    """build_scenario(design_rig=...): the complete reference is the nominal rig's, not the erroneous plant's."""
+    from drake_flexloop.experiments.simulation import build_scenario
+    from drake_flexloop.model.params import scale_EI
+
+    sc = apply_overrides(line, plant="design", sensors="ideal", feedforward="full", reference="static", duration=0.5)
+    nominal = scenario_rig(sc)
+    stiffer = scenario_rig(sc, lambda p: scale_EI(p, 2.0))
+    built = build_scenario(sc, rig=stiffer, design_rig=nominal, warm=False)
+    plan = built.source.complete
+    assert np.array_equal(plan.q_e, reference_source(sc, nominal).complete.q_e)
+    assert not np.allclose(plan.q_e, reference_source(sc, stiffer).complete.q_e)
