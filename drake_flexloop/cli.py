@@ -63,6 +63,13 @@ Commands (one ``cmd_<name>`` function each, thin over the library):
     ``--out`` (default ``build/tracking``) as one set, with ``--workers``
     processes (the repository keeps a copy in ``docs/tracking/``).
 
+``learn``
+    Iterative learning of the flexible feedforward on a scenario
+    (:mod:`drake_flexloop.experiments.learning`): each run inverts the design
+    plant along the path corrected by the filtered error of the run before;
+    writes ``learning.md``, ``learning.json`` and ``learning.png`` into
+    ``--out`` (default ``build/learning/<scenario>``).
+
 ``compare``
     Runs a scenario on the design and the truth plant with both feedforwards
     (:mod:`drake_flexloop.experiments.design_vs_truth`) and writes the overlaid
@@ -161,6 +168,7 @@ __all__ = [
     "cmd_passivity_maps",
     "cmd_realism",
     "cmd_tracking",
+    "cmd_learn",
     "cmd_compare",
     "SIMULATE_FIGURES",
     "MODES_FIGURES",
@@ -1931,6 +1939,85 @@ def cmd_tracking(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_learn_parser(sub) -> None:
+    p = sub.add_parser(
+        "learn",
+        help="iterative learning of the flexible feedforward's path on repeated runs",
+        description=(
+            "Runs a scenario with the flexible feedforward again and again (drake_flexloop.experiments.learning): "
+            "each run inverts the design plant along the payload path corrected by the low-passed error of the "
+            "run before. Writes learning.md (the errors per iteration), learning.json and learning.png into --out "
+            "as one set; progress on stderr."
+        ),
+    )
+    p.add_argument("scenario", metavar="SCENARIO", help="scenario name in diagrams/ or a YAML file path")
+    p.add_argument("--out", metavar="DIR", type=Path, default=None,
+                   help="output folder, replaced as a whole (default: build/learning/<scenario name>)")
+    p.add_argument("--plant", choices=("design", "truth"), default="truth", help="the plant (default: truth)")
+    p.add_argument("--sensors", choices=("ideal", "sampled"), default=None, help="default: the scenario's")
+    p.add_argument("--reference", choices=("dynamic", "settled"), default="settled",
+                   help="the flexible feedforward's reference (default: settled)")
+    p.add_argument("--modes-per-link", metavar="N", type=_MODES_PER_LINK, default=None,
+                   help="functions per link (default: the scenario's)")
+    p.add_argument("--iterations", metavar="K", type=_int_in(1, 50), default=4,
+                   help="learning iterations after the first run, 1 to 50 (default: 4)")
+    p.add_argument("--gain", metavar="G", type=_float_in(0.0, 2.0, low_open=True, high_open=True), default=1.0,
+                   help="the update's gain, in (0, 2) (default: 1)")
+    p.add_argument("--cutoff", metavar="HZ", type=_float_in(0.0, 100.0, low_open=True), default=None,
+                   help="the learning filter's cut-off in Hz, in (0, 100] (default: 3, below the first elastic mode)")
+    p.add_argument("--duration", metavar="T", type=_POSITIVE_DURATION, default=None,
+                   help="simulated time in s (default: the scenario's)")
+    p.set_defaults(func=cmd_learn)
+
+
+def _learn_owns(name: str) -> bool:
+    return name in ("learning.md", "learning.json", "learning.png")
+
+
+def cmd_learn(args: argparse.Namespace) -> int:
+    """``learn``: the iterative learning of the flexible feedforward into ``--out``."""
+    from drake_flexloop.experiments import learning as lr
+    from drake_flexloop.plots import save
+    from drake_flexloop.plots.tracking_figures import TRACKING_DPI, learning_figure
+
+    if _load_scenario(args.scenario).manoeuvre == "torque_pulse":
+        raise CliError(f"{args.scenario}: an open-loop torque pulse has no feedforward to learn; valid: a line or "
+                       "circle scenario")
+    sc = _load_scenario(args.scenario, plant=args.plant, sensors=args.sensors, feedforward="flexible",
+                        reference=args.reference, modes_per_link=args.modes_per_link, duration=args.duration)
+    out = args.out if args.out is not None else Path("build/learning") / sc.name
+    check_out_folder(out, "learn", owns=_learn_owns)
+    record = provenance(args, scenario=sc)
+    label = _StderrProgress("learn")
+
+    def progress(k, n, row):
+        if _Interrupted.seen:
+            raise KeyboardInterrupt
+        label.stream.write(f"learn: iteration {k}/{n}: {1e3 * row['rms_error_m']:.3g} mm x-y RMS, "
+                           f"{1e3 * row['rms_error_phi_rad']:.3g} mrad phi RMS\n")
+        label.stream.flush()
+
+    cutoff = lr.DEFAULT_CUTOFF_HZ if args.cutoff is None else args.cutoff
+    try:
+        result = lr.learn(sc, iterations=args.iterations, gain=args.gain, cutoff_hz=cutoff, progress=progress)
+    except ValueError as err:
+        raise CliError(f"{args.scenario}: {err}") from None
+    command = " ".join([PROG, *args._argv])
+    with _writing(out), OutputSet(out) as outset:
+        outset.path("learning.md").write_text(lr.report_markdown(result, command=command), encoding="utf-8")
+        doc = {"rows": result.rows, "wall_time_s": result.wall_time_s, "gain": args.gain, "cutoff_hz": cutoff,
+               "provenance": record}
+        outset.path("learning.json").write_text(json.dumps(_json_ready(doc), indent=1) + "\n", encoding="utf-8")
+        save(learning_figure(result), outset.path("learning.png"), dpi=TRACKING_DPI)
+        outset.commit()
+    first, last = result.rows[0], result.rows[-1]
+    print(f"{PROG} learn: {sc.name}: x-y RMS {1e3 * first['rms_error_m']:.3g} mm -> {1e3 * last['rms_error_m']:.3g} mm "
+          f"in {len(result.rows) - 1} iterations ({_minutes(result.wall_time_s)})")
+    for name in ("learning.md", "learning.json", "learning.png"):
+        print(f"wrote {_display_path(outset.final(name))}")
+    return 0
+
+
 def _add_compare_parser(sub) -> None:
     p = sub.add_parser(
         "compare",
@@ -2112,6 +2199,7 @@ def build_parser() -> argparse.ArgumentParser:
     _add_sweep_parser(sub)
     _add_realism_parser(sub)
     _add_tracking_parser(sub)
+    _add_learn_parser(sub)
     _add_compare_parser(sub)
     _add_compile_parser(sub)
     _one_line_usage_errors(parser, None)

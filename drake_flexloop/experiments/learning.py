@@ -36,7 +36,8 @@ from scipy.signal import butter, filtfilt
 from drake_flexloop.experiments.scenario import Scenario
 from drake_flexloop.experiments.simulation import build_scenario, run_scenario
 
-__all__ = ["DEFAULT_CUTOFF_HZ", "START_TAPER_S", "PathCorrection", "LearningResult", "learn", "update"]
+__all__ = ["DEFAULT_CUTOFF_HZ", "START_TAPER_S", "PathCorrection", "LearningResult", "learn", "update",
+           "report_markdown"]
 
 #: The learning filter's cut-off, Hz: below the design model's first elastic mode (4 Hz) the truth and the
 #: design model agree best; the error's content above it is mostly the vibration the settled reference removes.
@@ -130,3 +131,23 @@ def learn(sc: Scenario, *, iterations: int = 4, gain: float = 1.0, cutoff_hz: fl
     out.correction = correction
     out.wall_time_s = time.perf_counter() - t0
     return out
+
+
+def report_markdown(result: LearningResult, *, command: str | None = None) -> str:
+    """The learning's table (markdown): per iteration the x-y and phi RMS errors, the residual vibration and the
+    largest correction of the path."""
+    sc = result.scenario
+    lines = ["# Learning the flexible feedforward's path", "",
+             f"{sc.name} on the {sc.plant} plant at N = {sc.modes_per_link}, "
+             f"{'ideal' if sc.sensors == 'ideal' else 'the 1 ms'} sensors, reference "
+             f"{sc.controller.reference or 'dynamic'}: each iteration inverts the design plant along the path "
+             "corrected by the filtered error of the run before (docs/tracking.md, iterative learning).", ""]
+    if command:
+        lines += [f"Made by `{command}` in {result.wall_time_s / 60:.1f} min.", ""]
+    lines += ["| iteration | x-y RMS (mm) | x-y max (mm) | phi RMS (mrad) | residual vibration (mm) | largest correction (mm) |",
+              "|---|---|---|---|---|---|"]
+    for r in result.rows:
+        vib = "-" if r["residual_tip_rms_m"] is None else f"{1e3 * r['residual_tip_rms_m']:.3g}"
+        lines.append(f"| {r['iteration']} | {1e3 * r['rms_error_m']:.3g} | {1e3 * r['max_error_m']:.3g} | "
+                     f"{1e3 * r['rms_error_phi_rad']:.3g} | {vib} | {1e3 * r['largest_correction_m']:.3g} |")
+    return "\n".join(lines) + "\n"

@@ -27,7 +27,8 @@ from matplotlib.figure import Figure
 from drake_flexloop.experiments.tracking import OPTIONS, option_label, path_errors, report_markdown
 from drake_flexloop.plots import save
 
-__all__ = ["TRACKING_DPI", "REPORT_FILE", "ROWS_FILE", "paths_figure", "ratios_figure", "figure_files", "write_report"]
+__all__ = ["TRACKING_DPI", "REPORT_FILE", "ROWS_FILE", "paths_figure", "ratios_figure", "figure_files", "write_report",
+           "learning_figure"]
 
 #: Resolution of the study's PNG files, dots per inch.
 TRACKING_DPI = 120
@@ -133,3 +134,28 @@ def write_report(rows, *, path_of, command: str | None = None, wall_time_s: floa
     path_of(REPORT_FILE).write_text(report_markdown(rows, command=command, wall_time_s=wall_time_s),
                                     encoding="utf-8")
     return [REPORT_FILE, ROWS_FILE, *files.values()]
+
+
+def learning_figure(result) -> Figure:
+    """The iterative learning (:func:`drake_flexloop.experiments.learning.learn`): the x-y and phi RMS errors and
+    the residual vibration per iteration (log scale), and the x-y error against time of the first and last runs."""
+    rows = result.rows
+    fig = Figure(figsize=(8.0, 6.5), layout="constrained")
+    top, bottom = fig.subplots(2, 1)
+    k = [r["iteration"] for r in rows]
+    top.semilogy(k, [1e3 * r["rms_error_m"] for r in rows], "o-", label="x-y RMS error (mm)")
+    top.semilogy(k, [1e3 * r["rms_error_phi_rad"] for r in rows], "s-", label="phi RMS error (mrad)")
+    if all(r.get("residual_tip_rms_m") for r in rows):
+        top.semilogy(k, [1e3 * r["residual_tip_rms_m"] for r in rows], "^-", label="residual vibration (mm)")
+    top.set_xlabel("iteration")
+    top.set_xticks(k)
+    top.legend(fontsize=8)
+    sc = result.scenario
+    top.set_title(f"{sc.name}: learning the flexible feedforward's path, {sc.plant} plant, "
+                  f"{'ideal' if sc.sensors == 'ideal' else '1 ms'} sensors")
+    for err, label in ((result.first_error, "iteration 0"), (result.last_error, f"iteration {k[-1]}")):
+        bottom.semilogy(result.t, np.maximum(1e3 * np.hypot(err[:, 0], err[:, 1]), 1e-6), lw=1.0, label=label)
+    bottom.set_xlabel("t (s)")
+    bottom.set_ylabel("x-y error (mm)")
+    bottom.legend(fontsize=8)
+    return fig

@@ -236,6 +236,9 @@ CASES = [
     C("simulate-flexible-static", f"{SIM} --feedforward flexible --reference static", 2, "controller.reference",
       "'static'", "'dynamic'"),
     C("simulate-reference-unknown", f"{SIM} --reference exact", 2, "--reference", "exact", "settled"),
+    C("learn-gain-two", f"learn {X} --gain 2 --out {{w}}/l", 2, "--gain", "2", "(0, 2)"),
+    C("learn-iterations-zero", f"learn {X} --iterations 0 --out {{w}}/l", 2, "--iterations", "0", "1 to 50"),
+    C("learn-torque-pulse", "learn s1_torque_pulse --out {w}/l", 2, "torque pulse", "line or circle"),
     C("realism-duration-huge", "realism --duration 1e9 --out {w}/r", 2, "duration", "1e+09"),
     C("realism-workers-zero", "realism --workers 0 --out {w}/r", 2, "--workers", "0"),
     # --- model files ---------------------------------------------------------------------------
