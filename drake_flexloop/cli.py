@@ -1828,10 +1828,10 @@ def _add_tracking_parser(sub) -> None:
             "Runs the tracking study (drake_flexloop.experiments.tracking): each scenario on each plant with each "
             "sensor model under each feedforward and reference option of eq. (54): paper and full with the "
             "rigid reference (the paper's rho_mud = rho_d) or the complete reference of eq. (47), static or "
-            "dynamic, and the flexible feedforward (the design plant's exact inverse). Writes tracking.md (the "
-            "errors and their ratios to the paper's option), rows.json and the figures (the ratios; the payload "
-            "paths after Fig. 8) into --out as one set; progress on stderr. The full study (96 runs) takes about "
-            "25 min on 2 CPUs. A run that fails is a result in the table; exit 1 only if every run failed."
+            "dynamic, and the flexible feedforward (the design plant's exact inverse) with its dynamic or settled "
+            "reference. Writes tracking.md (the errors and their ratios to the paper's option), rows.json and the "
+            "figures (the ratios; the payload paths after Fig. 8) into --out as one set; progress on stderr. The "
+            "full study (96 runs) takes about 30 min on 2 CPUs. A run that fails is a result in the table; exit 1 only if every run failed."
         ),
     )
     p.add_argument("--out", metavar="DIR", type=Path, default=Path("build/tracking"),
@@ -1945,9 +1945,10 @@ def _add_learn_parser(sub) -> None:
         help="iterative learning of the flexible feedforward's path on repeated runs",
         description=(
             "Runs a scenario with the flexible feedforward again and again (drake_flexloop.experiments.learning): "
-            "each run inverts the design plant along the payload path corrected by the low-passed error of the "
-            "run before. Writes learning.md (the errors per iteration), learning.json and learning.png into --out "
-            "as one set; progress on stderr."
+            "each run, with fresh sensor noise, inverts the design plant along the payload path corrected by the "
+            "accumulated, low-passed errors of the runs before. Writes learning.md (the errors per iteration), "
+            "learning.json (with the settings) and learning.png into --out as one set; progress on stderr. Exit 1 "
+            "when a run fails, naming its iteration."
         ),
     )
     p.add_argument("scenario", metavar="SCENARIO", help="scenario name in diagrams/ or a YAML file path")
@@ -1963,8 +1964,9 @@ def _add_learn_parser(sub) -> None:
                    help="learning iterations after the first run, 1 to 50 (default: 4)")
     p.add_argument("--gain", metavar="G", type=_float_in(0.0, 2.0, low_open=True, high_open=True), default=1.0,
                    help="the update's gain, in (0, 2) (default: 1)")
-    p.add_argument("--cutoff", metavar="HZ", type=_float_in(0.0, 100.0, low_open=True), default=None,
-                   help="the learning filter's cut-off in Hz, in (0, 100] (default: 3, below the first elastic mode)")
+    p.add_argument("--cutoff", metavar="HZ", type=_float_in(0.0, low_open=True, note="Hz"), default=None,
+                   help="the learning filter's cut-off in Hz, below the log's Nyquist frequency (100 Hz for the "
+                        "shipped scenarios' 5 ms log; default: 3, below the first elastic mode)")
     p.add_argument("--duration", metavar="T", type=_POSITIVE_DURATION, default=None,
                    help="simulated time in s (default: the scenario's)")
     p.set_defaults(func=cmd_learn)
@@ -1985,9 +1987,14 @@ def cmd_learn(args: argparse.Namespace) -> int:
                        "circle scenario")
     sc = _load_scenario(args.scenario, plant=args.plant, sensors=args.sensors, feedforward="flexible",
                         reference=args.reference, modes_per_link=args.modes_per_link, duration=args.duration)
+    cutoff = lr.DEFAULT_CUTOFF_HZ if args.cutoff is None else args.cutoff
+    try:
+        lr.check_cutoff(cutoff, sc.log_period)
+    except ValueError as err:
+        raise CliError(f"argument --cutoff {cutoff:g}: {err}") from None
     out = args.out if args.out is not None else Path("build/learning") / sc.name
     check_out_folder(out, "learn", owns=_learn_owns)
-    record = provenance(args, scenario=sc)
+    record = provenance(args, scenario=sc, scenario_file=_scenario_file(args.scenario))
     label = _StderrProgress("learn")
 
     def progress(k, n, row):
@@ -1997,16 +2004,21 @@ def cmd_learn(args: argparse.Namespace) -> int:
                            f"{1e3 * row['rms_error_phi_rad']:.3g} mrad phi RMS\n")
         label.stream.flush()
 
-    cutoff = lr.DEFAULT_CUTOFF_HZ if args.cutoff is None else args.cutoff
     try:
         result = lr.learn(sc, iterations=args.iterations, gain=args.gain, cutoff_hz=cutoff, progress=progress)
+    except lr.LearningFailed as err:
+        _end_progress_line()
+        raise SimulationFailed(f"{sc.name}: {err}") from None
     except ValueError as err:
         raise CliError(f"{args.scenario}: {err}") from None
     command = " ".join([PROG, *args._argv])
     with _writing(out), OutputSet(out) as outset:
         outset.path("learning.md").write_text(lr.report_markdown(result, command=command), encoding="utf-8")
-        doc = {"rows": result.rows, "wall_time_s": result.wall_time_s, "gain": args.gain, "cutoff_hz": cutoff,
-               "provenance": record}
+        c = sc.controller
+        settings = {"plant": sc.plant, "sensors": sc.sensors, "noise": sc.noise, "first_seed": sc.seed,
+                    "feedforward": c.feedforward, "reference": c.reference, "modes_per_link": sc.modes_per_link,
+                    "duration_s": sc.duration, "iterations": args.iterations, "gain": args.gain, "cutoff_hz": cutoff}
+        doc = {"settings": settings, "rows": result.rows, "wall_time_s": result.wall_time_s, "provenance": record}
         outset.path("learning.json").write_text(json.dumps(_json_ready(doc), indent=1) + "\n", encoding="utf-8")
         save(learning_figure(result), outset.path("learning.png"), dpi=TRACKING_DPI)
         outset.commit()

@@ -3,28 +3,36 @@
 A lab repeats a manoeuvre; each run shows the payload error that the design
 model's inverse (:mod:`drake_flexloop.systems.complete_reference`) left.
 Iteration k runs the scenario with the flexible feedforward inverting the
-design plant along ``rho_d + delta_k`` and updates
+design plant along ``rho_d + delta_k`` and updates the accumulated correction
 
     delta_{k+1} = delta_k + gain * Q[rho_d - rho_k],
 
 with ``rho_k`` the payload path of run k (the plant's, as a lab's external
 measurement would give it) and Q a zero-phase low-pass (a 4th-order
 Butterworth at ``cutoff_hz`` run forwards and backwards, ``scipy.signal.filtfilt``),
-the learning filter that keeps the update out of the band where the
-truth plant and its design model part. Since the loop makes the truth
-payload follow the inverted path to within a few per cent (docs/tracking.md),
-``rho_{k+1} - rho_d ~ (1 - gain) (rho_k - rho_d)`` plus what Q leaves out:
-with gain 1 the error falls by an order of magnitude per iteration until it
-reaches what Q passes and the run-to-run scatter (the 1 ms sensors' noise
-and quantisation).
+the learning filter that keeps the update out of the band where the truth
+plant and its design model part. Each run draws fresh sensor noise (seed
+``seed + k``), as a lab's repeated runs do.
 
-The correction is the cubic spline of the filtered samples (its rates are
-the spline's); the error before the move and the first
-:data:`START_TAPER_S` are tapered to zero so the correction starts at rest.
+Since the loop makes the truth payload follow the inverted path to within a
+few per cent (docs/tracking.md), ``rho_{k+1} - rho_d ~ (1 - gain) (rho_k -
+rho_d)`` for the error's content below the filter's cut-off; what the
+filter stops, and the runs' scatter with the 1 ms sensors, stay. Measured
+(docs/tracking.md): with ideal sensors one step of gain 1 removes most of
+the error and later steps add little; gain 0.5 halves it at every step;
+with the 1 ms sensors the scatter of single runs is as large as what can
+be learned.
+
+The correction is ``taper(t) U(t)``: U the cubic spline (not-a-knot) of the
+accumulated filtered errors on the log's times, the taper a quintic blend
+from 0 at t = 0 to 1 at :data:`START_TAPER_S`, so that the correction and
+its two rates are zero at t = 0, where the plant starts at rest on the
+path; after the last sample it holds its value with zero rates.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import time
 from dataclasses import dataclass, field
@@ -33,34 +41,62 @@ import numpy as np
 from scipy.interpolate import CubicSpline
 from scipy.signal import butter, filtfilt
 
+from drake_flexloop.experiments.guard import SimulationFailedError
 from drake_flexloop.experiments.scenario import Scenario
-from drake_flexloop.experiments.simulation import build_scenario, run_scenario
+from drake_flexloop.experiments.simulation import build_scenario, manoeuvre_end, run_scenario
 
-__all__ = ["DEFAULT_CUTOFF_HZ", "START_TAPER_S", "PathCorrection", "LearningResult", "learn", "update",
-           "report_markdown"]
+__all__ = ["DEFAULT_CUTOFF_HZ", "START_TAPER_S", "PathCorrection", "LearningResult", "LearningFailed", "learn",
+           "update", "check_cutoff"]
 
-#: The learning filter's cut-off, Hz: below the design model's first elastic mode (4 Hz) the truth and the
-#: design model agree best; the error's content above it is mostly the vibration the settled reference removes.
+#: The learning filter's cut-off, Hz: below the design model's first elastic mode (4 Hz), where the truth
+#: plant's response to a change of the path is close to the identity (at 8 Hz a first step of gain 1 doubles
+#: the error on L1).
 DEFAULT_CUTOFF_HZ = 3.0
 #: The correction is tapered from 0 at t = 0 to 1 over this time, s (a quintic blend: rest at the start).
 START_TAPER_S = 0.1
 
 
+class LearningFailed(RuntimeError):
+    """A run after the first failed (a learned path the loop could not follow, or that left the workspace)."""
+
+
+def _taper(t):
+    """The quintic blend 0 -> 1 over [0, START_TAPER_S] and its two time derivatives."""
+    s = np.clip(np.asarray(t, dtype=float) / START_TAPER_S, 0.0, 1.0)
+    b = s**3 * (10.0 + s * (-15.0 + 6.0 * s))
+    db = 30.0 * s**2 * (1.0 - s) ** 2 / START_TAPER_S
+    ddb = 60.0 * s * (1.0 - s) * (1.0 - 2.0 * s) / START_TAPER_S**2
+    return b, db, ddb
+
+
 @dataclass(frozen=True)
 class PathCorrection:
-    """delta(t) as a cubic spline through samples (held at the end value after the last sample, zero before 0)."""
+    """delta(t) = taper(t) U(t), U the spline through the accumulated samples ``U`` (k, 3) at times ``t``
+    (module docstring); m, m, rad."""
 
     t: np.ndarray
-    delta: np.ndarray  # (k, 3) m, m, rad
+    U: np.ndarray
 
     def __post_init__(self):
-        object.__setattr__(self, "_spline", CubicSpline(self.t, self.delta, axis=0, bc_type="clamped"))
+        object.__setattr__(self, "_spline", CubicSpline(self.t, self.U, axis=0))
 
     def __call__(self, t):
-        """(delta, deltadot, deltaddot) at times t (k,), each (k, 3)."""
-        t = np.clip(np.asarray(t, dtype=float), self.t[0], self.t[-1])
+        """(delta, deltadot, deltaddot) at times t (k,), each (k, 3); held with zero rates after the last sample."""
+        t = np.asarray(t, dtype=float)
+        tc = np.clip(t, self.t[0], self.t[-1])
         sp = self._spline
-        return sp(t), sp(t, 1), sp(t, 2)
+        U, dU, ddU = sp(tc), sp(tc, 1), sp(tc, 2)
+        b, db, ddb = (x[:, None] for x in _taper(tc))
+        delta = b * U
+        rate = db * U + b * dU
+        acc = ddb * U + 2.0 * db * dU + b * ddU
+        after = (t > self.t[-1])[:, None]
+        return delta, np.where(after, 0.0, rate), np.where(after, 0.0, acc)
+
+    @property
+    def delta(self) -> np.ndarray:
+        """The correction at its own sample times, (k, 3)."""
+        return self(self.t)[0]
 
 
 @dataclass
@@ -68,7 +104,7 @@ class LearningResult:
     """Per iteration: the run's summary figures; the last correction; the payload errors of the first and last runs."""
 
     scenario: Scenario
-    rows: list = field(default_factory=list)  # dicts: iteration, rms_error_m, max_error_m, rms_error_phi_rad, ...
+    rows: list = field(default_factory=list)  # dicts: iteration, seed, rms_error_m, max_error_m, ...
     correction: PathCorrection | None = None
     first_error: np.ndarray | None = None  # (k, 3) rho - rho_d of iteration 0
     last_error: np.ndarray | None = None
@@ -76,22 +112,29 @@ class LearningResult:
     wall_time_s: float = 0.0
 
 
-def _taper(t):
-    s = np.clip(np.asarray(t) / START_TAPER_S, 0.0, 1.0)
-    return s**3 * (10.0 + s * (-15.0 + 6.0 * s))
+def check_cutoff(cutoff_hz: float, log_period: float) -> float:
+    """The learning filter's cut-off checked against the log's Nyquist frequency, Hz."""
+    nyquist = 0.5 / float(log_period)
+    if not (math.isfinite(cutoff_hz) and 0.0 < cutoff_hz < nyquist):
+        raise ValueError(f"cutoff_hz = {cutoff_hz!r} is out of range; valid: (0, {nyquist:g}) Hz (below the "
+                         f"Nyquist frequency of the {1e3 * log_period:g} ms log)")
+    return float(cutoff_hz)
 
 
 def update(correction: PathCorrection | None, t, error, *, gain: float, cutoff_hz: float) -> PathCorrection:
-    """The next correction: ``delta + gain * Q[rho_d - rho]`` on the run's log times ``t`` (evenly spaced)."""
+    """The next correction: ``U + gain * Q[rho_d - rho]`` on the run's log times ``t`` (evenly spaced, s);
+    ``error`` = rho - rho_d (k, 3)."""
     t = np.asarray(t, dtype=float)
     e = -np.asarray(error, dtype=float)  # rho_d - rho
-    dt = float(t[1] - t[0])
-    nyquist = 0.5 / dt
-    if not 0.0 < cutoff_hz < nyquist:
-        raise ValueError(f"cutoff_hz = {cutoff_hz!r} is out of range; valid: (0, {nyquist:g}) Hz (the log's Nyquist)")
-    b, a = butter(4, cutoff_hz / nyquist)
-    filtered = filtfilt(b, a, e, axis=0) * _taper(t)[:, None]
-    base = np.zeros_like(filtered) if correction is None else correction(t)[0]
+    dt = float(t[1] - t[0]) if t.size > 1 else 0.0
+    if t.size < 2 or not np.allclose(np.diff(t), dt, rtol=1e-6, atol=1e-12):
+        raise ValueError("the run's log times must be at least two, evenly spaced")
+    check_cutoff(cutoff_hz, dt)
+    b, a = butter(4, cutoff_hz / (0.5 / dt))
+    # pad by about three of the filter's time constants, as far as the log allows
+    padlen = min(t.size - 1, max(3 * max(len(a), len(b)), int(round(3.0 / (cutoff_hz * dt)))))
+    filtered = filtfilt(b, a, e, axis=0, padlen=padlen)
+    base = np.zeros_like(filtered) if correction is None else correction._spline(t)
     return PathCorrection(t, base + gain * filtered)
 
 
@@ -99,8 +142,10 @@ def learn(sc: Scenario, *, iterations: int = 4, gain: float = 1.0, cutoff_hz: fl
           progress=None) -> LearningResult:
     """Run ``sc`` (its feedforward must be ``flexible``) ``iterations + 1`` times, learning the path (module docstring).
 
-    ``progress(k, iterations, row)`` after each run. Raises ValueError for a scenario without the flexible
-    feedforward, ``iterations`` < 1, ``gain`` outside (0, 2) or a cut-off outside (0, Nyquist of the log).
+    ``progress(k, iterations, row)`` after each run. Raises ValueError before any run for a scenario without the
+    flexible feedforward, one shorter than its manoeuvre, ``iterations`` < 1, ``gain`` outside (0, 2) or a
+    cut-off outside (0, Nyquist of the log); the first run's errors as they are (bad input); LearningFailed for a
+    later run that fails or diverges (its iteration named).
     """
     if sc.manoeuvre == "torque_pulse" or sc.controller.feedforward != "flexible":
         raise ValueError(f"{sc.name}: learning refines the flexible feedforward's path; valid: a closed-loop "
@@ -109,16 +154,27 @@ def learn(sc: Scenario, *, iterations: int = 4, gain: float = 1.0, cutoff_hz: fl
         raise ValueError(f"iterations = {iterations!r} is out of range; valid: integers >= 1")
     if not (math.isfinite(gain) and 0.0 < gain < 2.0):
         raise ValueError(f"gain = {gain!r} is out of range; valid: (0, 2) (the update's contraction 1 - gain)")
+    check_cutoff(cutoff_hz, sc.log_period)
+    end = manoeuvre_end(sc)
+    if sc.duration < end - 1e-9:
+        raise ValueError(f"duration = {sc.duration:g} s is out of range for learning; valid: at least the "
+                         f"manoeuvre's {end:g} s (a lab repeats the whole manoeuvre)")
     out = LearningResult(sc)
     t0 = time.perf_counter()
     correction = None
     for k in range(iterations + 1):
-        built = build_scenario(sc, path_correction=correction)
-        res = run_scenario(sc, built=built)
+        sck = dataclasses.replace(sc, seed=sc.seed + k)  # fresh noise for every run
+        try:
+            res = run_scenario(sck, built=build_scenario(sck, path_correction=correction))
+        except (SimulationFailedError, ValueError) as err:
+            if k == 0 and not isinstance(err, SimulationFailedError):
+                raise
+            raise LearningFailed(f"iteration {k} of {iterations}: {err}") from err
         err = res.signals["rho"] - res.signals["rho_d"]
         s = res.summary
-        row = {"iteration": k, **{m: s.get(m) for m in ("rms_error_m", "max_error_m", "rms_error_phi_rad",
-                                                         "max_error_phi_rad", "residual_tip_rms_m")},
+        row = {"iteration": k, "seed": sck.seed,
+               **{m: s.get(m) for m in ("rms_error_m", "max_error_m", "rms_error_phi_rad", "max_error_phi_rad",
+                                        "residual_tip_rms_m")},
                "largest_correction_m": 0.0 if correction is None else float(np.max(np.abs(correction.delta[:, :2])))}
         out.rows.append(row)
         if k == 0:
@@ -141,7 +197,8 @@ def report_markdown(result: LearningResult, *, command: str | None = None) -> st
              f"{sc.name} on the {sc.plant} plant at N = {sc.modes_per_link}, "
              f"{'ideal' if sc.sensors == 'ideal' else 'the 1 ms'} sensors, reference "
              f"{sc.controller.reference or 'dynamic'}: each iteration inverts the design plant along the path "
-             "corrected by the filtered error of the run before (docs/tracking.md, iterative learning).", ""]
+             "corrected by the accumulated, filtered errors of the runs before (docs/tracking.md, iterative "
+             "learning); each run draws fresh sensor noise.", ""]
     if command:
         lines += [f"Made by `{command}` in {result.wall_time_s / 60:.1f} min.", ""]
     lines += ["| iteration | x-y RMS (mm) | x-y max (mm) | phi RMS (mrad) | residual vibration (mm) | largest correction (mm) |",

@@ -456,8 +456,9 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, war
 
     ``path_correction``: with the flexible feedforward, a correction of the
     path it inverts (a learned one: :mod:`drake_flexloop.experiments.learning`).
-    ``design_rig``: the rig the controller's models are built from (the
-    full feedforward's rigid rig, the complete reference); default ``rig``.
+    ``design_rig``: the rig the paper's controller's models are built from
+    (the full feedforward's rigid rig, the complete reference); default
+    ``rig`` (the estimator and a controller of your own get ``rig``).
     A sweep's parameter errors give the plant an adjusted rig and the
     controller the nominal one.
 
@@ -476,8 +477,8 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, war
     check_plant_stepper(sc, rig)
     damping = rig.params.flexibility.structural_damping()
     b = DiagramBuilder()
-    loop = (_compiled_loop(sc, rig, damping) if compiled_loop and controller is None and design_rig is None
-            else None)
+    loop = (_compiled_loop(sc, rig, damping)
+            if compiled_loop and controller is None and design_rig is None and path_correction is None else None)
     if loop is not None:
         return _build_compiled(sc, rig, b, loop, t0, warm)
     plant = add_plant(b, rig, sc.plant, mass_matrix=sc.mass_matrix, forward_dynamics=sc.forward_dynamics,

@@ -17,9 +17,12 @@ def test_an_update_removes_a_constant_error_and_starts_at_rest():
     delta, rate, acc = corr(t)
     late = t > START_TAPER_S
     assert np.allclose(delta[late], -error[late], atol=1e-12)
-    assert np.allclose(delta[0], 0.0) and np.allclose(rate[0], 0.0, atol=1e-9)
+    assert np.all(delta[0] == 0.0) and np.all(rate[0] == 0.0) and np.all(acc[0] == 0.0)  # the plant starts at rest
+    assert np.all(np.abs(acc) < 1e-12 + 60 / (10 * START_TAPER_S**2) * 2e-3)  # the taper's own, bounded
     half = update(corr, t, -0.5 * error, gain=1.0, cutoff_hz=3.0)  # overshoot: half of it back
     assert np.allclose(half(t)[0][late], -0.5 * error[late], atol=1e-12)
+    after = corr(np.array([2.5]))
+    assert np.allclose(after[0], delta[-1]) and np.all(after[1] == 0.0) and np.all(after[2] == 0.0)
     with pytest.raises(ValueError, match="cutoff_hz"):
         update(None, t, error, gain=1.0, cutoff_hz=150.0)
 
@@ -33,6 +36,10 @@ def test_learning_refuses_what_it_cannot_learn():
         learn(flex, gain=2.0)
     with pytest.raises(ValueError, match="iterations"):
         learn(flex, iterations=0)
+    with pytest.raises(ValueError, match="cutoff_hz"):
+        learn(flex, cutoff_hz=100.0)  # the 5 ms log's Nyquist
+    with pytest.raises(ValueError, match="duration"):
+        learn(apply_overrides(flex, duration=1.0))  # the line takes 2 s
 
 
 def test_one_iteration_halves_the_truth_plants_error():
@@ -47,3 +54,20 @@ def test_one_iteration_halves_the_truth_plants_error():
     first, second = res.rows
     assert second["rms_error_m"] < 0.5 * first["rms_error_m"]
     assert isinstance(res.correction, PathCorrection) and second["largest_correction_m"] > 0.0
+
+
+def test_learn_writes_its_set_with_the_settings(tmp_path):
+    """drake-flexloop learn on the design plant (which the flexible feedforward inverts: nothing to learn):
+    the set, the settings in the json, each run's seed, exit 0."""
+    import json
+
+    from drake_flexloop.cli import main
+
+    out = tmp_path / "learn"
+    assert main(["learn", "x_translation_c050", "--plant", "design", "--sensors", "ideal", "--reference", "dynamic",
+                 "--iterations", "1", "--duration", "2.0", "--out", str(out)]) == 0
+    doc = json.loads((out / "learning.json").read_text())
+    assert doc["settings"]["plant"] == "design" and doc["settings"]["feedforward"] == "flexible"
+    assert [r["seed"] for r in doc["rows"]] == [1, 2]
+    assert doc["rows"][0]["rms_error_m"] < 1e-6 and doc["provenance"]["scenario_file"]
+    assert {p.name for p in out.iterdir()} == {"learning.md", "learning.json", "learning.png"}

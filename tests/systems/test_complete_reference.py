@@ -247,3 +247,41 @@ def test_a_controller_keeps_the_nominal_rig_when_the_plant_has_errors(line):
     plan = built.source.complete
     assert np.array_equal(plan.q_e, reference_source(sc, nominal).complete.q_e)
     assert not np.allclose(plan.q_e, reference_source(sc, stiffer).complete.q_e)
+    # and the full feedforward's rigid model is the nominal payload's, not a heavier plant's
+    from drake_flexloop.model.params import scale_payload
+
+    heavier = scenario_rig(sc, lambda p: scale_payload(p, 1.2))
+    built = build_scenario(sc, rig=heavier, design_rig=nominal, warm=False)
+    rho = nominal.reference_pose
+    M = built.controller._model0.mass_matrix(rho)
+    assert np.allclose(M, paper_model_mass(sc, nominal, rho)) and not np.allclose(M, paper_model_mass(sc, heavier, rho))
+
+
+def paper_model_mass(sc, rig, rho):
+    from drake_flexloop.experiments.simulation import paper_controller
+
+    return paper_controller(sc, rig)._model0.mass_matrix(rho)
+
+
+def test_the_design_plant_follows_a_given_path_correction(line):
+    """path_correction: the flexible feedforward inverts rho_d + delta, a 1 mm x bump centred at 1 s; the design
+    plant follows it to 1e-6 m as it follows rho_d (the hook of the iterative learning)."""
+    def bump(t):
+        u = (np.asarray(t) - 1.0) / 0.3
+        inside = np.abs(u) < 1
+        v = np.where(inside, 1 - u * u, 0.0)
+        d = np.zeros((u.size, 3))
+        r = np.zeros((u.size, 3))
+        a = np.zeros((u.size, 3))
+        d[:, 0] = 1e-3 * v**3
+        r[:, 0] = 1e-3 * np.where(inside, -6 * u * v * v, 0.0) / 0.3
+        a[:, 0] = 1e-3 * np.where(inside, -6 * v * v + 24 * u * u * v, 0.0) / 0.09
+        return d, r, a
+
+    from drake_flexloop.experiments.simulation import build_scenario
+
+    sc = apply_overrides(line, plant="design", sensors="ideal", feedforward="flexible", duration=2.0)
+    res = run_scenario(sc, built=build_scenario(sc, path_correction=bump))
+    err = res.signals["rho"] - res.signals["rho_d"] - bump(res.t)[0]
+    assert np.max(np.abs(bump(res.t)[0])) == pytest.approx(1e-3)
+    assert np.max(np.hypot(err[:, 0], err[:, 1])) < 1e-6 and np.max(np.abs(err[:, 2])) < 1e-6
