@@ -786,6 +786,14 @@ class _StderrProgress:
             text += f", {self.clock() - self.t0:6.1f} s"
         return text
 
+    def _line(self, text: str, last: bool) -> None:
+        """One progress line of a study: rewritten in place on a terminal, else one line per call."""
+        if self.tty:
+            self.stream.write(f"\r\033[K{text}" + ("\n" if last else ""))
+        else:
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
     def __call__(self, done: int, total: int) -> None:
         if self.tty:
             end = "\n" if done == total else ""
@@ -1641,6 +1649,26 @@ REALISM_COUNTS = (1024, 4096, 16384, 65536)
 REALISM_MAX_N = 10
 
 
+def _check_study_duration(duration: float | None, scenarios, **overrides) -> list:
+    """A study's ``--duration`` checked on each scenario before any run: a duration the runs would refuse is bad
+    input, not a table of failed runs. Returns [(name, scenario with the duration)], empty without one."""
+    if duration is None:
+        return []
+    import io
+
+    from drake_flexloop.experiments.simulation import check_cost
+
+    checked = []
+    for s in scenarios:
+        sc = _load_scenario(s, duration=duration, **overrides)
+        try:
+            check_cost(sc, stream=io.StringIO())  # its long-run warning: the study's progress says it
+        except ValueError as err:
+            raise CliError(f"argument --duration {duration:g}: {s}: {err}") from None
+        checked.append((s, sc))
+    return checked
+
+
 def _add_realism_parser(sub) -> None:
     p = sub.add_parser(
         "realism",
@@ -1712,11 +1740,7 @@ class _StudyProgress(_StderrProgress):
         counts = "" if r.encoder_counts == self.default_counts else f", {r.encoder_counts} counts"
         text = (f"{self.label}: {p.done}/{p.total} cells, {_minutes(p.elapsed_s)}, about {_minutes(p.remaining_s)} "
                 f"left ({r.scenario} N = {r.N} {r.variant}{counts}: {verdict_text(r)})")
-        if self.tty:
-            self.stream.write(f"\r\033[K{text}" + ("\n" if p.done == p.total else ""))
-        else:
-            self.stream.write(text + "\n")
-        self.stream.flush()
+        self._line(text, p.done == p.total)
 
 
 def cmd_realism(args: argparse.Namespace) -> int:
@@ -1742,17 +1766,7 @@ def cmd_realism(args: argparse.Namespace) -> int:
                            f"{' '.join(map(str, Ns))}; valid: with {' or '.join(rr.SENSITIVITY_SCENARIOS)} and "
                            f"N = {' or '.join(map(str, rr.SENSITIVITY_N))} among them")
     counts = sorted(set(args.encoder_counts or rr.SENSITIVITY_COUNTS))
-    if args.duration is not None:  # a duration the runs refuse is bad input, not a table of failed cells
-        import io
-
-        from drake_flexloop.experiments.simulation import check_cost
-
-        for s in scenarios:
-            sc = _load_scenario(s, plant="truth", modes_per_link=max(Ns), duration=args.duration)
-            try:
-                check_cost(sc, stream=io.StringIO())  # its long-run warning: the study's progress says it
-            except ValueError as err:
-                raise CliError(f"argument --duration {args.duration:g}: {s}: {err}") from None
+    _check_study_duration(args.duration, scenarios, plant="truth", modes_per_link=max(Ns))
     check_out_folder(args.out, "realism", owns=_realism_owns)
     cells = rr.study_cells(scenarios, Ns, vs)
     sens = [] if args.no_sensitivity else rr.sensitivity_cells(counts, sens_scenarios, sens_N)
@@ -1831,7 +1845,8 @@ def _add_tracking_parser(sub) -> None:
             "dynamic, and the flexible feedforward (the design plant's exact inverse) with its dynamic or settled "
             "reference. Writes tracking.md (the errors and their ratios to the paper's option), rows.json and the "
             "figures (the ratios; the payload paths after Fig. 8) into --out as one set; progress on stderr. The "
-            "full study (96 runs) takes about 30 min on 2 CPUs. A run that fails is a result in the table; exit 1 only if every run failed."
+            "full study (96 runs) takes about 30 min on 2 CPUs. A run that fails is a result in the table; exit 1 "
+            "only if every run failed."
         ),
     )
     p.add_argument("--out", metavar="DIR", type=Path, default=Path("build/tracking"),
@@ -1873,11 +1888,7 @@ class _TrackingProgress(_StderrProgress):
         text = (f"{self.label}: {done}/{total} runs, {_minutes(elapsed)}, about {_minutes(left)} left "
                 f"({row['scenario']} {row['plant']} N = {row['modes_per_link']} {row['sensors']} "
                 f"{option_label(row['feedforward'], row['reference'])}: {what})")
-        if self.tty:
-            self.stream.write(f"\r\033[K{text}" + ("\n" if done == total else ""))
-        else:
-            self.stream.write(text + "\n")
-        self.stream.flush()
+        self._line(text, done == total)
 
 
 def _path_case(plants, sensors) -> tuple:
@@ -1894,26 +1905,16 @@ def cmd_tracking(args: argparse.Namespace) -> int:
 
     plants = list(dict.fromkeys(args.plants))
     options = list(dict.fromkeys(args.options)) if args.options else list(tr.OPTIONS)
-    if args.duration is not None:  # a duration the runs refuse is bad input, not a table of failed runs
-        import io
+    for s, sc in _check_study_duration(args.duration, dict.fromkeys(args.scenarios)):
+        if ("flexible", "settled") in options:
+            from drake_flexloop.experiments.simulation import manoeuvre_end
+            from drake_flexloop.systems.complete_reference import SETTLE_TIME_S
 
-        from drake_flexloop.experiments.simulation import check_cost
-
-        for s in dict.fromkeys(args.scenarios):
-            sc = _load_scenario(s, duration=args.duration)
-            try:
-                check_cost(sc, stream=io.StringIO())
-            except ValueError as err:
-                raise CliError(f"argument --duration {args.duration:g}: {s}: {err}") from None
-            if ("flexible", "settled") in options:
-                from drake_flexloop.experiments.simulation import manoeuvre_end
-                from drake_flexloop.systems.complete_reference import SETTLE_TIME_S
-
-                need = manoeuvre_end(sc) + SETTLE_TIME_S
-                if args.duration < need - 1e-9:
-                    raise CliError(f"argument --duration {args.duration:g}: {s}: too short to settle (option "
-                                   f"flexible+settled); valid: at least {need:g} s, the move and "
-                                   f"{SETTLE_TIME_S:g} s, or --options without flexible+settled")
+            need = manoeuvre_end(sc) + SETTLE_TIME_S
+            if args.duration < need - 1e-9:
+                raise CliError(f"argument --duration {args.duration:g}: {s}: too short to settle (option "
+                               f"flexible+settled); valid: at least {need:g} s, the move and "
+                               f"{SETTLE_TIME_S:g} s, or --options without flexible+settled")
     check_out_folder(args.out, "tracking", owns=_tracking_owns)
     cases = tr.tracking_cases(list(dict.fromkeys(args.scenarios)), plants, list(dict.fromkeys(args.sensors)), options,
                               path_of=(_path_case(plants, args.sensors),))

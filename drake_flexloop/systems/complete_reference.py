@@ -92,6 +92,7 @@ from drake_flexloop.model.rig import Rig, build_rig
 from drake_flexloop.model.task_space import task_space_model
 from drake_flexloop.systems.gauge_filter import gauge_filter_matrices
 from drake_flexloop.systems.mu_tip_estimator import tip_deflection_map
+from drake_flexloop.systems.passivity_controller import FEEDFORWARDS
 from drake_flexloop.systems.sensor_model import gauge_strain_matrix
 
 __all__ = [
@@ -105,8 +106,6 @@ __all__ = [
 #: The mu-tip references: "rigid" (the paper's rho_mud = rho_d), "static" and "dynamic" (eq. 47), "settled"
 #: (the flexible feedforward's dynamic one with its links at rest after the move).
 REFERENCE_KINDS = ("rigid", "static", "dynamic", "settled")
-#: The feedforwards whose tau_hat_d drives eq. (47).
-_FEEDFORWARDS = ("paper", "full", "flexible")
 #: Default grid step of the complete reference, s (the rig's sample period).
 DEFAULT_STEP = 1.0e-3
 #: The settled reference: the design model's modes below SETTLE_CUTOFF_HZ come to rest SETTLE_TIME_S after the
@@ -261,8 +260,8 @@ def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, 
     """
     C1 = check_C1(C1)
     mu = check_mu(mu)
-    if feedforward not in _FEEDFORWARDS:
-        raise ValueError(f"feedforward = {feedforward!r} is not a valid choice; valid: {', '.join(_FEEDFORWARDS)}")
+    if feedforward not in FEEDFORWARDS:
+        raise ValueError(f"feedforward = {feedforward!r} is not a valid choice; valid: {', '.join(FEEDFORWARDS)}")
     if kind not in ("static", "dynamic"):
         raise ValueError(f"kind = {kind!r} is not a valid choice; valid: 'static', 'dynamic'")
     if path_correction is not None and feedforward != "flexible":
@@ -296,7 +295,6 @@ def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, 
     plan = functools.partial(_desired_motion, rig, model, geometry, lti, t, C1=C1, feedforward=feedforward, kind=kind,
                              M_P=M_P)
     path = (rho_d, rhodot_d, rhoddot_d, manoeuvre.theta_d(t))
-    correction = np.zeros((t.size, 3))
     if path_correction is not None:
         parts = [np.asarray(x, dtype=float) for x in path_correction(t)]
         if len(parts) != 3 or any(x.shape != (t.size, 3) or not np.all(np.isfinite(x)) for x in parts):
@@ -309,7 +307,7 @@ def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, 
             raise ValueError(f"duration = {duration:g} s is too short to settle; valid: at least the manoeuvre's "
                              f"{manoeuvre.duration:g} s + {SETTLE_TIME_S:g} s")
         if n_e:  # a rigid rig has nothing to settle
-            path, _ = _settled_path(rig, plan, lti, t, path, end, model, C1)
+            path = _settled_path(rig, plan, lti, t, path, end, C1)
     correction = path[0] - rho_d
     m = plan(*path)
     q, qd, theta, theta_dot, tau_hat_d = m["q"], m["qd"], m["theta"], m["theta_dot"], m["tau_hat"]
@@ -352,7 +350,7 @@ class _ElasticModel:
         n_e = K.shape[0]
         self.n_e, self.filt = n_e, filt
         self.n_f = 0 if filt is None else filt[0].shape[0]
-        self.Mhat, self.K = Mhat, K
+        self.Mhat = Mhat
         # [q_e, qdot_e] and, for the estimator's reading, the amplifiers' states driven by q_e: one LTI
         # system, so the first-order hold on the force is the only approximation
         Minv = np.linalg.inv(Mhat)
@@ -385,10 +383,10 @@ def _desired_motion(rig, model, geometry, lti, t, rho, rhod, rhodd, theta_r, *, 
     Jinv_r = np.linalg.inv(J_r)
     theta_dot_r = np.concatenate([np.einsum("kij,kj->ki", Jinv_r[:, 0], rhod),
                                   np.einsum("kij,kj->ki", Jinv_r[:, 1], rhod)], axis=1)
-    tau_rigid = np.empty((k, 3))
-    for i in range(k):
-        M, C = model.mass_and_coriolis(rho[i], rhod[i])
-        tau_rigid[i] = M @ rhodd[i] + C @ rhod[i]
+    MC = [model.mass_and_coriolis(r, rd) for r, rd in zip(rho, rhod)]
+    Ms = np.array([mc[0] for mc in MC])  # (k, 3, 3): M_rhorho (39) and C_rho (45) along the path
+    Cs = np.array([mc[1] for mc in MC])
+    tau_rigid = np.einsum("kij,kj->ki", Ms, rhodd) + np.einsum("kij,kj->ki", Cs, rhod)
     tau_base = rhodd * M_P if feedforward == "paper" else tau_rigid
     n_e = rig.n_e
     if n_e:
@@ -439,7 +437,7 @@ def _desired_motion(rig, model, geometry, lti, t, rho, rhod, rhodd, theta_r, *, 
     tau_hat, _ = drive(q)
     return {"q": q, "qd": qd, "z": z, "theta": theta_r - np.einsum("kij,kj->ki", H, q),
             "theta_dot": theta_dot_r - np.einsum("kij,kj->ki", H, qd), "tau_hat": tau_hat, "passes": passes,
-            "G": G, "J_r": J_r}
+            "G": G, "J_r": J_r, "M": Ms, "C": Cs}
 
 
 def _gauge_filter(rig: Rig):
@@ -477,10 +475,9 @@ def _corrected_path(rig, path, delta, ddelta, dddelta):
     return rho, rhod0 + ddelta, rhodd0 + dddelta, theta
 
 
-def _settled_path(rig, plan, lti, t, path, end, model, C1):
-    """The path and its correction (k, 3): rho_d + delta so that the design model's modes below
-    SETTLE_CUTOFF_HZ are at rest at ``end`` (module docstring, "settled")."""
-    rho0, rhod0, rhodd0, theta0 = path
+def _settled_path(rig, plan, lti, t, path, end, C1):
+    """The path plus the least correction that leaves the design model's modes below SETTLE_CUTOFF_HZ at rest
+    at ``end`` (module docstring, "settled")."""
     k = t.size
     i_end = min(int(np.searchsorted(t, end - 1e-9)), k - 1)
     keep = lti.omega < 2.0 * math.pi * SETTLE_CUTOFF_HZ
@@ -500,14 +497,12 @@ def _settled_path(rig, plan, lti, t, path, end, model, C1):
     r = residual(m0)
     r0 = float(np.linalg.norm(r))
     if r0 == 0.0:
-        return path, np.zeros((k, 3))
+        return path
     # the linear map from the bump weights to the terminal modal state: force = G L(theta_r) (M delta'' + C delta')
     J_r = m0["J_r"]
     share = np.concatenate([C1 * np.transpose(J_r[:, 0], (0, 2, 1)), (1.0 - C1) * np.transpose(J_r[:, 1], (0, 2, 1))],
                            axis=1)  # (k, 6, 3): eq. (28) at the rigid configuration
-    MC = [model.mass_and_coriolis(rho0[i], rhod0[i]) for i in range(k)]
-    Ms = np.array([mc[0] for mc in MC])
-    Cs = np.array([mc[1] for mc in MC])
+    Ms, Cs = m0["M"], m0["C"]  # the task-space model along the path, from the plan
     A = np.empty((r.size, 3 * n_b))
     for c in range(3):
         tau_hat = Ms[:, :, c, None] * ddb[:, None, :] + Cs[:, :, c, None] * db[:, None, :]  # (k, 3, n_b)
@@ -520,7 +515,7 @@ def _settled_path(rig, plan, lti, t, path, end, model, C1):
     Qinv = np.kron(np.diag(1.0 / weight), np.linalg.inv(gram + 1e-12 * np.trace(gram) / n_b * np.eye(n_b)))
     step = Qinv @ A.T @ np.linalg.pinv(A @ Qinv @ A.T)
     coef = np.zeros(3 * n_b)
-    cur, m = path, m0
+    cur = path
     for _ in range(SETTLE_ITERATIONS):
         coef = coef - step @ r
         C3 = coef.reshape(3, n_b)
@@ -532,4 +527,4 @@ def _settled_path(rig, plan, lti, t, path, end, model, C1):
     else:
         raise ValueError(f"the settling correction did not bring the modes to rest: the terminal modal state is "
                          f"{np.linalg.norm(r) / r0:.3g} of the uncorrected one after {SETTLE_ITERATIONS} steps")
-    return cur, cur[0] - rho0
+    return cur

@@ -355,10 +355,7 @@ def PassivityController_(T):
                                                    v(self._rhodot_d_port, context), v(self._rhoddot_d_port, context)))
                 return
             full = self._feedforward != "paper"
-
-            def read(port):
-                return None if port is None else port.Eval(context)
-
+            complete = self._reference == "complete"
             tau_hat = self.tau_hat_of(
                 self._rho_mu_port.Eval(context),
                 self._rho_mu_dot_port.Eval(context),
@@ -367,9 +364,9 @@ def PassivityController_(T):
                 self._rho_d_port.Eval(context),
                 self._rhodot_d_port.Eval(context),
                 self._rhoddot_d_port.Eval(context),
-                read(self._rho_mud_port),
-                read(self._rhodot_mud_port),
-                read(self._tau_hat_e_port),
+                self._rho_mud_port.Eval(context) if complete else None,
+                self._rhodot_mud_port.Eval(context) if complete else None,
+                self._tau_hat_e_port.Eval(context) if self._feedforward == "flexible" else None,
             )
             output.SetFromVector(tau_hat)
 
