@@ -25,12 +25,17 @@ def _local_cluster(LocalCluster, n: int):
     """A LocalCluster of n worker processes that ignore SIGINT: a Ctrl-C reaches every process of the
     terminal's group, and only this one should answer it (by closing the cluster), not each worker with a
     traceback. The workers inherit the ignored signal from this process while they start; it is restored
-    here afterwards (a Ctrl-C in those 1 to 2 s is lost)."""
+    here afterwards (a Ctrl-C in those 1 to 2 s is lost).
+
+    Their logs, and the scheduler's, show CRITICAL records only: Dask's own shutdown can race a worker's
+    heartbeat against the closing scheduler, which that worker logs at ERROR with a traceback, on a
+    Ctrl-C and on a normal close alike, and which this process cannot quiet once the worker runs. Nothing
+    is lost by it: a task's error, or a worker's death, reaches the caller as the task's exception."""
     main = threading.current_thread() is threading.main_thread()
     old = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
     try:
         return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                            silence_logs=logging.ERROR)
+                            silence_logs=logging.CRITICAL)
     finally:
         if main:
             signal.signal(signal.SIGINT, old)

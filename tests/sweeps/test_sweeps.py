@@ -122,6 +122,26 @@ def test_ctrl_c_exits_130_with_one_line_and_no_worker_traceback(tmp_path):
     assert list((out / "parts").glob("part-*.parquet"))
 
 
+_LOGS_ON_A_WORKER_AND_THE_SCHEDULER = """
+import logging
+from drake_flexloop.parallel import dask_session
+with dask_session(workers=1) as (client, _):
+    client.run(lambda: logging.getLogger("distributed.worker").error("heartbeat failed (worker)"))
+    logging.getLogger("distributed.scheduler").error("gather failed (scheduler)")
+print("done")
+"""
+
+
+def test_the_embedded_cluster_logs_nothing_below_critical():
+    """An ERROR record on a worker's and on the scheduler's Dask logger, as Dask's shutdown writes when a
+    worker's heartbeat races the closing scheduler, reaches no terminal: the commands' one line stays alone
+    on a Ctrl-C (the test above meets that race only now and then)."""
+    proc = subprocess.run([sys.executable, "-c", _LOGS_ON_A_WORKER_AND_THE_SCHEDULER], capture_output=True,
+                          text=True, timeout=120)
+    assert proc.returncode == 0 and proc.stdout.split() == ["done"], proc.stderr
+    assert "failed" not in proc.stderr, proc.stderr
+
+
 def test_a_point_that_raises_is_recorded_and_the_others_finish(tmp_path):
     sweep = load_sweep_text("""
 compute: passivity
