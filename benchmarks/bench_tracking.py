@@ -32,7 +32,7 @@ SCENARIOS = ("x_translation_c050", "circle")
 OPTIONS = (("paper", "rigid"), ("flexible", "dynamic"), ("flexible", "settled"))
 TARGETS = {"ideal": {"rms_error_m": 0.1, "rms_error_phi_rad": 0.1, "residual_tip_rms_m": 0.2},
            "sampled": {"rms_error_m": 1 / 3, "rms_error_phi_rad": 1 / 3}}
-L1_ABSOLUTE = {"rms_error_m": 1.7e-3, "rms_error_phi_rad": 11e-3}
+L1_ABSOLUTE = {"rms_error_m": 1.7e-3, "rms_error_phi_rad": 11e-3}  # the target as stated, beside the ratio
 
 
 def _run(name, ff, ref, sensors, seed=None, duration=None):

@@ -136,6 +136,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections import Counter
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -1532,8 +1533,7 @@ def _add_passivity_maps_parser(sub) -> None:
                    help="output folder; each study writes its own sub-folder (default: docs/passivity)")
     p.add_argument("--modes-per-link", metavar="N", type=_MODES_PER_LINK, default=None,
                    help="assumed modes per link, 1 to %d (default: the sweep files', 10)" % MAX_MODES_PER_LINK)
-    p.add_argument("--workers", metavar="K", type=_int_in(1, MAX_WORKERS), default=max(1, os.cpu_count() or 1),
-                   help="worker processes, 1 to %d (default: the number of CPUs)" % MAX_WORKERS)
+    _add_workers_flag(p)
     p.add_argument("--only", metavar="NAME", nargs="+", choices=PASSIVITY_MAP_STUDIES,
                    default=list(PASSIVITY_MAP_STUDIES),
                    help=f"studies to run (default: all of {' '.join(PASSIVITY_MAP_STUDIES)})")
@@ -1649,24 +1649,35 @@ REALISM_COUNTS = (1024, 4096, 16384, 65536)
 REALISM_MAX_N = 10
 
 
-def _check_study_duration(duration: float | None, scenarios, **overrides) -> list:
-    """A study's ``--duration`` checked on each scenario before any run: a duration the runs would refuse is bad
-    input, not a table of failed runs. Returns [(name, scenario with the duration)], empty without one."""
+def _add_workers_flag(p) -> None:
+    """``--workers K``: the worker processes of a study's embedded cluster, 1 to MAX_WORKERS (default: one per CPU)."""
+    p.add_argument("--workers", metavar="K", type=_int_in(1, MAX_WORKERS), default=max(1, os.cpu_count() or 1),
+                   help="worker processes, 1 to %d (default: the number of CPUs)" % MAX_WORKERS)
+
+
+def _add_study_flags(p) -> None:
+    """A study's ``--duration T`` (every run's simulated time, s; checked by :func:`_check_study_duration`) and
+    ``--workers K``."""
+    p.add_argument("--duration", metavar="T", type=_POSITIVE_DURATION, default=None,
+                   help="simulated time of every run in s (default: each scenario's)")
+    _add_workers_flag(p)
+
+
+def _check_study_duration(duration: float | None, scenarios, **overrides) -> None:
+    """A study's ``--duration`` checked on each scenario (with ``overrides``) before any run, as a run checks it
+    (``check_duration``): a duration the runs would refuse is bad input, not a table of failed runs."""
     if duration is None:
-        return []
+        return
     import io
 
-    from drake_flexloop.experiments.simulation import check_cost
+    from drake_flexloop.experiments.simulation import check_duration
 
-    checked = []
     for s in scenarios:
         sc = _load_scenario(s, duration=duration, **overrides)
         try:
-            check_cost(sc, stream=io.StringIO())  # its long-run warning: the study's progress says it
+            check_duration(sc, stream=io.StringIO())  # its long-run warning: the study's progress says it
         except ValueError as err:
             raise CliError(f"argument --duration {duration:g}: {s}: {err}") from None
-        checked.append((s, sc))
-    return checked
 
 
 def _add_realism_parser(sub) -> None:
@@ -1702,10 +1713,7 @@ def _add_realism_parser(sub) -> None:
     p.add_argument("--no-accuracy-check", action="store_true",
                    help="skip re-running, at the stepper accuracy 1e-4, the cells that ran to the end although "
                         "linearly unstable, and the rig variant's cells at N = 4 and 10")
-    p.add_argument("--duration", metavar="T", type=_POSITIVE_DURATION, default=None,
-                   help="simulated time of every run in s (default: each scenario's)")
-    p.add_argument("--workers", metavar="K", type=_int_in(1, MAX_WORKERS), default=max(1, os.cpu_count() or 1),
-                   help="worker processes, 1 to %d (default: the number of CPUs)" % MAX_WORKERS)
+    _add_study_flags(p)
     p.set_defaults(func=cmd_realism)
 
 
@@ -1719,28 +1727,54 @@ def _minutes(seconds: float) -> str:
     return f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.1f} min"
 
 
-class _StudyProgress(_StderrProgress):
-    """The study's progress on stderr: cells done, elapsed, the estimate of the time left, the last cell.
+def _write_study(command: str, out: Path, statuses: list, unit: str, wall_s: float, write, *,
+                 first_failure: str) -> int:
+    """A study's set: ``write(path_of)`` (the report writer, returning its file names) into ``out`` as one set,
+    then on stdout the tally of ``statuses`` over the ``unit`` (cells, runs), the wall time and each file.
+    SimulationFailed, naming ``first_failure`` (the first job and its error), when every job failed: no set."""
+    if all(st == "failed" for st in statuses):
+        raise SimulationFailed(f"every one of the {len(statuses)} {unit} failed; the first: {first_failure}")
+    with _writing(out), OutputSet(out) as outset:
+        names = write(outset.path)
+        outset.commit()
+    tally = ", ".join(f"{v} {k}" for k, v in Counter(statuses).items())
+    print(f"{PROG} {command}: {len(statuses)} {unit} ({tally}) in {_minutes(wall_s)}")
+    for name in names:
+        print(f"wrote {_display_path(outset.final(name))}")
+    return 0
 
-    On a terminal the line is rewritten in place; otherwise one line per cell (a study runs for minutes).
-    An interrupt seen while a cell ran (Ctrl-C inside compiled code can surface as the cell's error, which
-    the study records as a failed cell) stops the study here.
+
+class _StudyProgress(_StderrProgress):
+    """A study's progress on stderr, from each :class:`~drake_flexloop.parallel.JobProgress`: jobs done (of
+    ``unit``), elapsed, the estimate of the time left, and the last job, ``describe(result)``.
+
+    On a terminal the line is rewritten in place; otherwise one line per job (a study runs for minutes).
+    An interrupt seen while a job ran (Ctrl-C inside compiled code can surface as the job's error, which
+    the study records as a failed one) stops the study here.
     """
 
-    def __init__(self, label: str, *, default_counts: int, stream=None):
-        super().__init__(label, stream)
-        self.default_counts = default_counts
+    def __init__(self, label: str, unit: str, describe: Callable[[Any], str], stream=None):
+        super().__init__(label, stream, unit=unit)
+        self.describe = describe
 
     def __call__(self, p) -> None:
         if _Interrupted.seen:
             raise KeyboardInterrupt
-        from drake_flexloop.analysis.rig_realism_report import verdict_text
-
-        r = p.row
-        counts = "" if r.encoder_counts == self.default_counts else f", {r.encoder_counts} counts"
-        text = (f"{self.label}: {p.done}/{p.total} cells, {_minutes(p.elapsed_s)}, about {_minutes(p.remaining_s)} "
-                f"left ({r.scenario} N = {r.N} {r.variant}{counts}: {verdict_text(r)})")
+        text = (f"{self._text(p.done, p.total)}, {_minutes(p.elapsed_s)}, about {_minutes(p.remaining_s)} left "
+                f"({self.describe(p.result)})")
         self._line(text, p.done == p.total)
+
+
+def _realism_cell_text(default_counts: int) -> Callable:
+    """A realism cell's row in a progress line: scenario, N, variant (its encoder counts when not the file's
+    ``default_counts``) and verdict."""
+    from drake_flexloop.analysis.rig_realism_report import verdict_text
+
+    def text(r) -> str:
+        counts = "" if r.encoder_counts == default_counts else f", {r.encoder_counts} counts"
+        return f"{r.scenario} N = {r.N} {r.variant}{counts}: {verdict_text(r)}"
+
+    return text
 
 
 def cmd_realism(args: argparse.Namespace) -> int:
@@ -1772,40 +1806,24 @@ def cmd_realism(args: argparse.Namespace) -> int:
     sens = [] if args.no_sensitivity else rr.sensitivity_cells(counts, sens_scenarios, sens_N)
     record = provenance(args)  # the code that runs: taken now, a study lasts long enough for HEAD to move
     t0 = time.perf_counter()
+    cell_text = _realism_cell_text(rr.default_encoder_counts())
     rows = rr.run_cells(cells + sens, workers=args.workers, duration=args.duration,
-                        progress=_StudyProgress("realism", default_counts=rr.default_encoder_counts()))
-    wall = time.perf_counter() - t0
-    if all(r.status == "failed" for r in rows):
-        raise SimulationFailed(f"every one of the {len(rows)} cells failed; the first: {rows[0].scenario} "
-                               f"N = {rows[0].N} {rows[0].variant}: {rows[0].message}")
+                        progress=_StudyProgress("realism", "cells", cell_text))
     matrix, sensitivity = rows[:len(cells)], rows[len(cells):]
     check = []
     if not args.no_accuracy_check:
         check_cells = rr.accuracy_check_cells(matrix, duration=args.duration)
         if check_cells:
             check = rr.run_cells(check_cells, workers=args.workers, duration=args.duration, linear=False,
-                                 progress=_StudyProgress("realism, accuracy check",
-                                                         default_counts=rr.default_encoder_counts()))
+                                 progress=_StudyProgress("realism, accuracy check", "cells", cell_text))
             rows = rows + check
     wall = time.perf_counter() - t0
     command = " ".join([PROG, *args._argv])
-    with _writing(args.out), OutputSet(args.out) as outset:
-        names = write_report(matrix, sensitivity, path_of=outset.path, scenarios=scenarios, wall_time_s=wall,
-                             duration_s=args.duration, command=command, provenance=record, accuracy_check=check)
-        outset.commit()
-    tally = {}
-    for r in rows:
-        tally[r.status] = tally.get(r.status, 0) + 1
-    print(f"{PROG} realism: {len(rows)} cells ({', '.join(f'{v} {k}' for k, v in tally.items())}) in "
-          f"{_minutes(wall)}")
-    for name in names:
-        print(f"wrote {_display_path(outset.final(name))}")
-    return 0
-
-
-# ---------------------------------------------------------------------------
-# compare
-# ---------------------------------------------------------------------------
+    first = rows[0]
+    return _write_study("realism", args.out, [r.status for r in rows], "cells", wall, lambda path_of: write_report(
+        matrix, sensitivity, path_of=path_of, scenarios=scenarios, wall_time_s=wall, duration_s=args.duration,
+        command=command, provenance=record, accuracy_check=check),
+        first_failure=f"{first.scenario} N = {first.N} {first.variant}: {first.message}")
 
 
 # ---------------------------------------------------------------------------
@@ -1861,10 +1879,7 @@ def _add_tracking_parser(sub) -> None:
     p.add_argument("--options", metavar="OPTION", nargs="+", type=_option, default=None,
                    help=f"options, among {' '.join(TRACKING_OPTIONS)} (default: all; paper is always run, the "
                         "ratios' reference)")
-    p.add_argument("--duration", metavar="T", type=_POSITIVE_DURATION, default=None,
-                   help="simulated time of every run in s (default: each scenario's)")
-    p.add_argument("--workers", metavar="K", type=_int_in(1, MAX_WORKERS), default=max(1, os.cpu_count() or 1),
-                   help="worker processes, 1 to %d (default: the number of CPUs)" % MAX_WORKERS)
+    _add_study_flags(p)
     p.set_defaults(func=cmd_tracking)
 
 
@@ -1874,21 +1889,13 @@ def _tracking_owns(name: str) -> bool:
         name.startswith("tracking_paths_") and name.endswith(".png"))
 
 
-class _TrackingProgress(_StderrProgress):
-    """Runs done, elapsed, the time left (from the mean run so far) and the last run, on stderr."""
+def _tracking_run_text(row: dict) -> str:
+    """A tracking run's row in a progress line: scenario, plant, N, sensors, option, and its x-y RMS or status."""
+    from drake_flexloop.experiments.tracking import option_label
 
-    def __call__(self, done: int, total: int, row: dict) -> None:
-        if _Interrupted.seen:
-            raise KeyboardInterrupt
-        from drake_flexloop.experiments.tracking import option_label
-
-        elapsed = time.perf_counter() - self.t0
-        left = elapsed / done * (total - done)
-        what = (f"{1e3 * row['rms_error_m']:.3g} mm" if row["status"] == "ok" else row["status"])
-        text = (f"{self.label}: {done}/{total} runs, {_minutes(elapsed)}, about {_minutes(left)} left "
-                f"({row['scenario']} {row['plant']} N = {row['modes_per_link']} {row['sensors']} "
-                f"{option_label(row['feedforward'], row['reference'])}: {what})")
-        self._line(text, done == total)
+    what = f"{1e3 * row['rms_error_m']:.3g} mm" if row["status"] == "ok" else row["status"]
+    return (f"{row['scenario']} {row['plant']} N = {row['modes_per_link']} {row['sensors']} "
+            f"{option_label(row['feedforward'], row['reference'])}: {what}")
 
 
 def _path_case(plants, sensors) -> tuple:
@@ -1903,41 +1910,25 @@ def cmd_tracking(args: argparse.Namespace) -> int:
     from drake_flexloop.experiments import tracking as tr
     from drake_flexloop.plots.tracking_figures import write_report
 
-    plants = list(dict.fromkeys(args.plants))
+    scenarios, plants = list(dict.fromkeys(args.scenarios)), list(dict.fromkeys(args.plants))
+    sensors = list(dict.fromkeys(args.sensors))
     options = list(dict.fromkeys(args.options)) if args.options else list(tr.OPTIONS)
-    for s, sc in _check_study_duration(args.duration, dict.fromkeys(args.scenarios)):
-        if ("flexible", "settled") in options:
-            from drake_flexloop.experiments.simulation import manoeuvre_end
-            from drake_flexloop.systems.complete_reference import SETTLE_TIME_S
-
-            need = manoeuvre_end(sc) + SETTLE_TIME_S
-            if args.duration < need - 1e-9:
-                raise CliError(f"argument --duration {args.duration:g}: {s}: too short to settle (option "
-                               f"flexible+settled); valid: at least {need:g} s, the move and "
-                               f"{SETTLE_TIME_S:g} s, or --options without flexible+settled")
+    # with flexible+settled among the options, a duration too short to settle is refused before any run
+    settled = ("flexible", "settled") in options
+    _check_study_duration(args.duration, scenarios, **(dict(feedforward="flexible", reference="settled")
+                                                       if settled else {}))
     check_out_folder(args.out, "tracking", owns=_tracking_owns)
-    cases = tr.tracking_cases(list(dict.fromkeys(args.scenarios)), plants, list(dict.fromkeys(args.sensors)), options,
-                              path_of=(_path_case(plants, args.sensors),))
+    cases = tr.tracking_cases(scenarios, plants, sensors, options, path_of=(_path_case(plants, sensors),))
     record = provenance(args)
     t0 = time.perf_counter()
     rows = tr.run_cases(cases, workers=args.workers, duration=args.duration,
-                        progress=_TrackingProgress("tracking"))
+                        progress=_StudyProgress("tracking", "runs", _tracking_run_text))
     wall = time.perf_counter() - t0
-    if all(r["status"] == "failed" for r in rows):
-        raise SimulationFailed(f"every one of the {len(rows)} runs failed; the first: {rows[0]['scenario']} "
-                               f"{rows[0]['plant']} N = {rows[0]['modes_per_link']}: {rows[0]['error']}")
     command = " ".join([PROG, *args._argv])
-    with _writing(args.out), OutputSet(args.out) as outset:
-        names = write_report(rows, path_of=outset.path, command=command, wall_time_s=wall, provenance=record)
-        outset.commit()
-    tally = {}
-    for r in rows:
-        tally[r["status"]] = tally.get(r["status"], 0) + 1
-    print(f"{PROG} tracking: {len(rows)} runs ({', '.join(f'{v} {k}' for k, v in tally.items())}) in "
-          f"{_minutes(wall)}")
-    for name in names:
-        print(f"wrote {_display_path(outset.final(name))}")
-    return 0
+    first = rows[0]
+    return _write_study("tracking", args.out, [r["status"] for r in rows], "runs", wall, lambda path_of: write_report(
+        rows, path_of=path_of, command=command, wall_time_s=wall, provenance=record),
+        first_failure=f"{first['scenario']} {first['plant']} N = {first['modes_per_link']}: {first['error']}")
 
 
 def _add_learn_parser(sub) -> None:
@@ -1996,14 +1987,12 @@ def cmd_learn(args: argparse.Namespace) -> int:
     out = args.out if args.out is not None else Path("build/learning") / sc.name
     check_out_folder(out, "learn", owns=_learn_owns)
     record = provenance(args, scenario=sc, scenario_file=_scenario_file(args.scenario))
-    label = _StderrProgress("learn")
 
-    def progress(k, n, row):
+    def progress(k, n, row):  # one line per iteration, kept: the errors as they fall
         if _Interrupted.seen:
             raise KeyboardInterrupt
-        label.stream.write(f"learn: iteration {k}/{n}: {1e3 * row['rms_error_m']:.3g} mm x-y RMS, "
-                           f"{1e3 * row['rms_error_phi_rad']:.3g} mrad phi RMS\n")
-        label.stream.flush()
+        print(f"learn: iteration {k}/{n}: {1e3 * row['rms_error_m']:.3g} mm x-y RMS, "
+              f"{1e3 * row['rms_error_phi_rad']:.3g} mrad phi RMS", file=sys.stderr, flush=True)
 
     try:
         result = lr.learn(sc, iterations=args.iterations, gain=args.gain, cutoff_hz=cutoff, progress=progress)
@@ -2029,6 +2018,11 @@ def cmd_learn(args: argparse.Namespace) -> int:
     for name in ("learning.md", "learning.json", "learning.png"):
         print(f"wrote {_display_path(outset.final(name))}")
     return 0
+
+
+# ---------------------------------------------------------------------------
+# compare
+# ---------------------------------------------------------------------------
 
 
 def _add_compare_parser(sub) -> None:

@@ -7,7 +7,9 @@ what it opened. :func:`map_unordered` runs a function on a list of
 arguments there and yields each result as it finishes; a task whose worker
 dies (or that raises) is retried (``retries``). The sweeps
 (:mod:`drake_flexloop.sweeps.runner`) and the rig-realism study
-(:mod:`drake_flexloop.analysis.rig_realism`) run on it.
+(:mod:`drake_flexloop.analysis.rig_realism`) and the tracking study
+(:mod:`drake_flexloop.experiments.tracking`) run on it, the two studies through :func:`run_jobs`, which
+adds the results in order and the progress with its estimate of the time left.
 """
 
 from __future__ import annotations
@@ -16,9 +18,12 @@ import logging
 import os
 import signal
 import threading
+import time
 from contextlib import contextmanager
+from dataclasses import dataclass
+from typing import Any
 
-__all__ = ["SchedulerError", "SCHEDULER_WAIT_S", "dask_session", "map_unordered"]
+__all__ = ["SchedulerError", "SCHEDULER_WAIT_S", "dask_session", "map_unordered", "JobProgress", "run_jobs"]
 
 
 def _local_cluster(LocalCluster, n: int):
@@ -110,3 +115,49 @@ def map_unordered(fn, args_list, *, workers: int | None = None, scheduler: str |
         futures = {c.submit(fn, *args, retries=retries, pure=False): i for i, args in enumerate(args_list)}
         for fut in as_completed(futures):
             yield futures[fut], fut.result()
+
+
+@dataclass(frozen=True)
+class JobProgress:
+    """What :func:`run_jobs` reports after each job: the count, the wall time (s), an estimate of the time left
+    (s) and the job's result.
+
+    ``remaining_s`` is the elapsed time scaled by the cost of the jobs not yet done over that of the jobs done
+    (the ``costs`` of :func:`run_jobs`), 0 at the end.
+    """
+
+    done: int
+    total: int
+    elapsed_s: float
+    remaining_s: float
+    result: Any
+
+
+def run_jobs(fn, tasks, *, workers: int = 1, costs=None, progress=None, clock=time.perf_counter) -> list:
+    """``[fn(*task) for task in tasks]``: in this process for one worker or one task, else on an embedded
+    cluster of ``workers`` processes (:func:`map_unordered`, in the order they finish). ``progress``, if given,
+    is called with a :class:`JobProgress` after each job; ``costs`` are the jobs' relative costs for its time
+    left (default: equal)."""
+    tasks = list(tasks)
+    costs = [1.0] * len(tasks) if costs is None else [float(c) for c in costs]
+    total_cost = sum(costs)
+    results: list = [None] * len(tasks)
+    t0 = clock()
+    done_cost = 0.0
+
+    def finished(i: int, result, done: int) -> None:
+        nonlocal done_cost
+        results[i] = result
+        done_cost += costs[i]
+        if progress is not None:
+            elapsed = clock() - t0
+            left = 0.0 if done == len(tasks) else elapsed * max(total_cost - done_cost, 0.0) / max(done_cost, 1e-9)
+            progress(JobProgress(done, len(tasks), elapsed, left, result))
+
+    if workers <= 1 or len(tasks) <= 1:
+        for i, task in enumerate(tasks):
+            finished(i, fn(*task), i + 1)
+    else:
+        for done, (i, result) in enumerate(map_unordered(fn, tasks, workers=workers), 1):
+            finished(i, result, done)
+    return results

@@ -45,11 +45,12 @@ from drake_flexloop.experiments.simulation import apply_overrides, build_scenari
 from drake_flexloop.model.params import RigParams, StructuralDamping, load_rig
 from drake_flexloop.model.rig import Rig, build_rig
 from drake_flexloop.resources import data_dir, default_rig_path
+from drake_flexloop.parallel import run_jobs
 
 __all__ = ["CHECK_ACCURACY", "CHECK_GROWTH_EXPONENT", "accuracy_check_cells", "scenario_duration", "physics_pieces", "paper_params", "rig_file_params", "RIG_MODEL", "RIG_SET", "PhysicsPiece", "Variant",
            "variants", "rig_params_of", "study_poses", "linear_growth", "nonlinear_run", "torque_chatter", "StudyRow",
            "SCENARIOS", "STUDY_N", "SENSITIVITY_COUNTS", "SENSITIVITY_SCENARIOS", "SENSITIVITY_N", "StudyCell",
-           "StudyProgress", "variant_named", "default_encoder_counts", "study_cells", "sensitivity_cells", "cell_cost",
+           "variant_named", "default_encoder_counts", "study_cells", "sensitivity_cells", "cell_cost",
            "run_cells"]
 
 #: The paper's experiments of the study.
@@ -289,22 +290,6 @@ def accuracy_check_cells(rows, *, duration: float | None = None, confirm_variant
     return list(dict.fromkeys(out))
 
 
-@dataclass(frozen=True)
-class StudyProgress:
-    """What :func:`run_cells` reports after each cell: the count, the wall time and an estimate of the time left.
-
-    ``remaining_s`` is the elapsed time scaled by the estimated cost of the
-    cells not yet done over that of the cells done (:func:`cell_cost`), 0 at
-    the end; ``row`` is the cell just finished.
-    """
-
-    done: int
-    total: int
-    elapsed_s: float
-    remaining_s: float
-    row: StudyRow
-
-
 def variant_named(name: str) -> Variant:
     """The variant of :func:`variants` called ``name``; ValueError naming the valid ones if none is."""
     for v in variants():
@@ -395,8 +380,9 @@ def run_cells(cells, *, workers: int = 1, duration: float | None = None, progres
     with status ``"failed"`` and the error as its message.
 
     ``workers`` > 1 runs the cells on an embedded Dask cluster of that many
-    worker processes (:func:`drake_flexloop.parallel.map_unordered`). ``progress``, if given, is called with a
-    :class:`StudyProgress` after each run; ``duration`` overrides every
+    worker processes (:func:`drake_flexloop.parallel.run_jobs`). ``progress``, if given, is called with a
+    :class:`~drake_flexloop.parallel.JobProgress` after each run (its time left weighed by :func:`cell_cost`,
+    its result the run's :class:`StudyRow`); ``duration`` overrides every
     scenario's simulated time (s); ``linear = False`` skips the linear
     loop (the rows' growth rates are None), e.g. for the accuracy check,
     whose cells have their growth in the matrix already.
@@ -418,30 +404,9 @@ def run_cells(cells, *, workers: int = 1, duration: float | None = None, progres
             runs[key] = len(jobs)
             jobs.append((c, k, lin))
         job_of_cell.append(runs[key])
-    costs = [cell_cost(c, duration, linear=lin) for c, _, lin in jobs]
-    total_cost = sum(costs)
-    results: list[StudyRow | None] = [None] * len(jobs)
-    t0 = clock()
-    done_cost = 0.0
-
-    def finished(i: int, row: StudyRow, done: int) -> None:
-        nonlocal done_cost
-        results[i] = row
-        done_cost += costs[i]
-        if progress is not None:
-            elapsed = clock() - t0
-            left = 0.0 if done == len(jobs) else elapsed * max(total_cost - done_cost, 0.0) / max(done_cost, 1e-9)
-            progress(StudyProgress(done, len(jobs), elapsed, left, row))
-
-    if workers <= 1 or len(jobs) <= 1:
-        for i, (c, k, lin) in enumerate(jobs):
-            finished(i, _run_cell(c, k, lin, duration), i + 1)
-    else:
-        from drake_flexloop.parallel import map_unordered
-
-        tasks = [(c, k, lin, duration) for c, k, lin in jobs]
-        for done, (i, row) in enumerate(map_unordered(_run_cell, tasks, workers=workers), 1):
-            finished(i, row, done)
+    results = run_jobs(_run_cell, [(c, k, lin, duration) for c, k, lin in jobs], workers=workers,
+                       costs=[cell_cost(c, duration, linear=lin) for c, _, lin in jobs], progress=progress,
+                       clock=clock)
     growth = {lkey: results[j].linear_growth_per_s for lkey, j in linear_from.items()}
     out = []
     for c, k, j in zip(cells, counts_of, job_of_cell):

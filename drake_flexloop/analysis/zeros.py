@@ -13,8 +13,8 @@ over mu and finds where the first one crosses into Re s > 0.
 :func:`transmission_zeros` computes the finite invariant zeros of a square
 minimal realisation ``(A, B, C, D)`` as the finite generalised eigenvalues
 of the Rosenbrock pencil ``[[A, B], [C, D]] - s [[I, 0], [0, 0]]``
-(scipy's QZ with homogeneous eigenvalues, an eigenvalue finite when its
-``|beta|`` is above ``rtol`` times the pencil's size). On a minimal
+(scipy's QZ with homogeneous eigenvalues ``(alpha, beta)``, an eigenvalue
+finite when ``|beta| > rtol |alpha|``, i.e. ``|s| < 1 / rtol``). On a minimal
 realisation these are the transmission zeros: the s where G(s) loses rank.
 The rate output makes s = 0 a zero of every column of the rigid part
 (``rhodot = s rho``); zeros within ``rtol`` of the origin are reported apart.
@@ -54,8 +54,6 @@ def transmission_zeros(sys, *, rtol: float = 1e-9) -> np.ndarray:
     alpha, beta = ab[0], ab[1]
     finite = np.abs(beta) > rtol * np.abs(alpha)
     z = alpha[finite] / beta[finite]
-    scale = max(norm2(L), 1.0)
-    z = z[np.abs(z) < scale / rtol]
     return z[np.argsort(-z.real, kind="stable")]
 
 
@@ -78,14 +76,15 @@ def mu_tip_zeros(rig: Rig, plant: str = "truth", *, mu: float, C1: float = 0.5, 
             "rhp": int((off.real > tol).sum()), "tol": float(tol)}
 
 
-def zeros_against_mu(rig: Rig, plant: str = "truth", *, mus, C1: float = 0.5, rho=None, refine: int = 20) -> dict:
-    """:func:`mu_tip_zeros` on the grid ``mus`` and the smallest mu with a zero in Re s > 0, refined by
-    bisection (``refine`` halvings) between the last grid point without and the first with one.
+def zeros_against_mu(rig: Rig, plant: str = "truth", *, mus, C1: float = 0.5, rho=None, refine: int = 20,
+                     rtol: float = 1e-9) -> dict:
+    """:func:`mu_tip_zeros` (with ``rtol``) on the grid ``mus`` and the smallest mu with a zero in Re s > 0,
+    refined by bisection (``refine`` halvings) between the last grid point without and the first with one.
 
     Returns ``{"mu": [...], "max_real": [...], "rhp": [...], "zeros": [arrays], "first_rhp_mu": float or None}``.
     """
     mus = [float(m) for m in mus]
-    rows = [mu_tip_zeros(rig, plant, mu=m, C1=C1, rho=rho) for m in mus]
+    rows = [mu_tip_zeros(rig, plant, mu=m, C1=C1, rho=rho, rtol=rtol) for m in mus]
     out = {"mu": mus, "max_real": [r["max_real"] for r in rows], "rhp": [r["rhp"] for r in rows],
            "zeros": [r["zeros"] for r in rows], "first_rhp_mu": None}
     k = next((i for i, r in enumerate(rows) if r["rhp"] > 0), None)
@@ -97,7 +96,7 @@ def zeros_against_mu(rig: Rig, plant: str = "truth", *, mus, C1: float = 0.5, rh
     lo, hi = mus[k - 1], mus[k]
     for _ in range(refine):
         mid = 0.5 * (lo + hi)
-        if mu_tip_zeros(rig, plant, mu=mid, C1=C1, rho=rho)["rhp"] > 0:
+        if mu_tip_zeros(rig, plant, mu=mid, C1=C1, rho=rho, rtol=rtol)["rhp"] > 0:
             hi = mid
         else:
             lo = mid

@@ -20,7 +20,15 @@ from drake_flexloop.model.kinematics import rigid_arm_jacobians
 from drake_flexloop.model.params import check_C1
 from drake_flexloop.model.rig import Rig
 
-__all__ = ["load_sharing_torques", "check_C1"]
+__all__ = ["load_sharing_torques", "load_sharing_map", "check_C1"]
+
+
+def load_sharing_map(J, C1: float):
+    """The map of eq. (28), ``[C1 J_1theta  C2 J_2theta]^T`` (..., 6, 3), from the arms' rigid Jacobians ``J``
+    (..., 2, 3, 3) (arm 1, arm 2): ``tau = load_sharing_map(J, C1) @ tau_hat``. Floats or AutoDiffXd."""
+    J = np.asarray(J)
+    return np.concatenate([C1 * np.swapaxes(J[..., 0, :, :], -1, -2), (1.0 - C1) * np.swapaxes(J[..., 1, :, :], -1, -2)],
+                          axis=-2)
 
 
 def load_sharing_torques(rig: Rig, theta, tau_hat, *, C1: float):
@@ -29,5 +37,4 @@ def load_sharing_torques(rig: Rig, theta, tau_hat, *, C1: float):
     ``C1`` in (0, 1), by keyword, checked by the caller once (with
     :func:`check_C1`). Floats or AutoDiffXd.
     """
-    J = rigid_arm_jacobians(rig, theta)
-    return np.concatenate([C1 * (J[0].T @ tau_hat), (1.0 - C1) * (J[1].T @ tau_hat)])
+    return load_sharing_map(rigid_arm_jacobians(rig, theta), C1) @ tau_hat

@@ -26,7 +26,7 @@ import numpy as np
 import scipy.linalg
 
 from drake_flexloop.control.load_sharing import load_sharing_torques
-from drake_flexloop.model.dynamics_kernel import flexible_modes_maps
+from drake_flexloop.model.dynamics_kernel import flexible_modes_maps, tip_maps
 from drake_flexloop.model.kinematics import (
     SINGULAR_SIN_TOL,
     SingularConfigurationError,
@@ -40,6 +40,7 @@ from drake_flexloop.model.rig import Rig
 from drake_flexloop.model.task_space import task_space_model
 
 __all__ = [
+    "CIRCLE_PERIODS",
     "Manoeuvre",
     "LineManoeuvre",
     "CircleManoeuvre",
@@ -248,6 +249,10 @@ class LineManoeuvre(Manoeuvre):
             )
 
 
+#: The circle manoeuvre's length in periods T: T to speed up, three circles at speed, T to stop.
+CIRCLE_PERIODS = 5.0
+
+
 class CircleManoeuvre(Manoeuvre):
     """The circle manoeuvre; build it with :func:`circle_trajectory`."""
 
@@ -257,8 +262,8 @@ class CircleManoeuvre(Manoeuvre):
         self.radius = _positive("circle_trajectory radius", radius)
         self.period = _positive("circle_trajectory period", period)
         T = self.period
-        self.duration = 5.0 * T
-        self.smooth_pieces = (0.0, T, 4.0 * T, 5.0 * T)
+        self.duration = CIRCLE_PERIODS * T
+        self.smooth_pieces = (0.0, T, 4.0 * T, self.duration)
         # The path covers the whole circle: check it at evenly spaced angles.
         psi = np.linspace(0.0, 2.0 * math.pi, REACH_CHECK_SAMPLES)
         for p in psi:
@@ -388,12 +393,12 @@ def static_desired_deflections(rig: Rig, rho, tau_hat, *, C1: float) -> StaticDe
     N = rig.N
     cho = scipy.linalg.cho_factor(rig.K_ee)
     q_ed = np.empty((rho.shape[0], 4 * N))
+    maps = tip_maps(rig)
     for k, (r, th) in enumerate(zip(rho, tau_hat)):
         theta = rigid_inverse_kinematics(rig, r)
         # the design plant's force of eq. (46), G tau = -J_ie^T J_itheta^-T tau_i, with tau of eq. (28): at the
         # rigid configuration it is -[C1 J_1e  C2 J_2e]^T tau_hat
-        G, _ = flexible_modes_maps(rig, theta)
+        G, _ = flexible_modes_maps(rig, theta, maps)
         q_ed[k] = scipy.linalg.cho_solve(cho, G @ load_sharing_torques(rig, theta, th, C1=C1))
-    tip4 = q_ed[:, 2 * N:3 * N] @ rig.psi_tip[3]
-    tip5 = q_ed[:, 3 * N:4 * N] @ rig.psi_tip[4]
-    return StaticDeflections(q_ed, tip4, tip5)
+    tips = rig.tip_deflections(q_ed)  # links B1, B2, B4, B5
+    return StaticDeflections(q_ed, tips[:, 2], tips[:, 3])

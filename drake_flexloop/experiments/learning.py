@@ -43,10 +43,11 @@ from scipy.signal import butter, filtfilt
 
 from drake_flexloop.experiments.guard import SimulationFailedError
 from drake_flexloop.experiments.scenario import Scenario
-from drake_flexloop.experiments.simulation import build_scenario, manoeuvre_end, run_scenario
+from drake_flexloop.experiments.simulation import build_scenario, manoeuvre_end, reference_kind, run_scenario
+from drake_flexloop.experiments.tracking import METRICS
 
 __all__ = ["DEFAULT_CUTOFF_HZ", "START_TAPER_S", "PathCorrection", "LearningResult", "LearningFailed", "learn",
-           "update", "check_cutoff"]
+           "update", "check_cutoff", "report_markdown"]
 
 #: The learning filter's cut-off, Hz: below the design model's first elastic mode (4 Hz), where the truth
 #: plant's response to a change of the path is close to the identity (at 8 Hz a first step of gain 1 doubles
@@ -173,8 +174,7 @@ def learn(sc: Scenario, *, iterations: int = 4, gain: float = 1.0, cutoff_hz: fl
         err = res.signals["rho"] - res.signals["rho_d"]
         s = res.summary
         row = {"iteration": k, "seed": sck.seed,
-               **{m: s.get(m) for m in ("rms_error_m", "max_error_m", "rms_error_phi_rad", "max_error_phi_rad",
-                                        "residual_tip_rms_m")},
+               **{m: s.get(m) for m in METRICS},
                "largest_correction_m": 0.0 if correction is None else float(np.max(np.abs(correction.delta[:, :2])))}
         out.rows.append(row)
         if k == 0:
@@ -196,7 +196,7 @@ def report_markdown(result: LearningResult, *, command: str | None = None) -> st
     lines = ["# Learning the flexible feedforward's path", "",
              f"{sc.name} on the {sc.plant} plant at N = {sc.modes_per_link}, "
              f"{'ideal' if sc.sensors == 'ideal' else 'the 1 ms'} sensors, reference "
-             f"{sc.controller.reference or 'dynamic'}: each iteration inverts the design plant along the path "
+             f"{reference_kind(sc)}: each iteration inverts the design plant along the path "
              "corrected by the accumulated, filtered errors of the runs before (docs/tracking.md, iterative "
              "learning); each run draws fresh sensor noise.", ""]
     if command:

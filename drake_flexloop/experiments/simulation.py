@@ -40,12 +40,12 @@ from drake_flexloop.systems.gauge_filter import gauge_filter_from_params
 from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
 from drake_flexloop.systems.sensor_model import SensorModel
 from drake_flexloop.systems.passivity_controller import PassivityController
-from drake_flexloop.systems.complete_reference import DEFAULT_STEP, complete_reference
+from drake_flexloop.systems.complete_reference import DEFAULT_STEP, check_settle_duration, complete_reference
 from drake_flexloop.systems.trajectory_source import TrajectorySource
-from drake_flexloop.control.trajectories import circle_trajectory, line_trajectory
+from drake_flexloop.control.trajectories import CIRCLE_PERIODS, circle_trajectory, line_trajectory
 
 __all__ = ["BuiltScenario", "SimulationResult", "build_scenario", "run_scenario", "apply_overrides", "scenario_rig", "check_fixed_step",
-           "paper_controller", "reference_kind", "reference_source", "manoeuvre_end", "SimulationDiverged", "SimulationFailedError", "check_cost", "manoeuvre_of",
+           "paper_controller", "reference_kind", "reference_source", "manoeuvre_end", "SimulationDiverged", "SimulationFailedError", "check_cost", "check_duration", "manoeuvre_of",
            "uses_discrete_plant", "check_plant_stepper", "warm_up", "initial_pose"]
 
 
@@ -79,6 +79,7 @@ class SimulationResult:
     t: np.ndarray  # (k,) s
     signals: dict  # name -> (k, m) array
     summary: dict
+    reference: object | None = None  # the CompleteReference the run played, None with the rigid reference
 
     def __getitem__(self, name):
         return self.signals[name]
@@ -287,6 +288,16 @@ def check_cost(sc: Scenario, *, stream=None) -> float:
     return steps
 
 
+def check_duration(sc: Scenario, *, stream=None) -> None:
+    """The run's duration checked before anything is built: its cost (:func:`check_cost`, the long-run warning
+    on ``stream``) and, with the settled reference, the manoeuvre and the time to settle after it
+    (:func:`~drake_flexloop.systems.complete_reference.check_settle_duration`). Raises ValueError."""
+    check_cost(sc, stream=stream)
+    end = manoeuvre_end(sc)
+    if reference_kind(sc) == "settled" and end is not None:
+        check_settle_duration(sc.duration, end)
+
+
 def reference_kind(sc: Scenario) -> str:
     """The scenario's mu-tip reference: ``controller.reference``, or when null "rigid" (the paper's rho_mud =
     rho_d), "dynamic" with the flexible feedforward (its own elastic motion)."""
@@ -321,15 +332,15 @@ def reference_source(sc: Scenario, rig: Rig, manoeuvre=None, path_correction=Non
     plan = complete_reference(rig, manoeuvre, C1=c.C1, mu=c.mu, feedforward=c.feedforward,
                               kind="dynamic" if kind == "settled" else kind, settle=kind == "settled",
                               path_correction=path_correction,
-                              duration=sc.duration, step=min(DEFAULT_STEP, sc.duration),
-                              M_P=c.M_P if c.M_P is not None else rig.params.controller.M_P)
+                              duration=sc.duration, step=min(DEFAULT_STEP, sc.duration), M_P=c.M_P)
     return TrajectorySource(manoeuvre, complete=plan)
 
 
-def _compiled_loop(sc: Scenario, rig: Rig, damping):
+def _compiled_loop(sc: Scenario, rig: Rig, damping, design_rig: Rig):
     """The scenario's loop as one :class:`~drake_flexloop.systems.compiled_loop.CompiledClosedLoop` (or, on the
     discrete truth plant, :class:`~drake_flexloop.systems.compiled_loop.CompiledDigitalLoop`), or None when its
-    blocks are not all the package's own (``why_not_compiled``)."""
+    blocks are not all the package's own (``why_not_compiled``); the plant and the estimator of ``rig``, the
+    controller of ``design_rig``, as in the blocks' diagram."""
     if sc.manoeuvre == "torque_pulse" or sc.estimator != "gauges":
         return None
     discrete = uses_discrete_plant(sc)
@@ -341,7 +352,7 @@ def _compiled_loop(sc: Scenario, rig: Rig, damping):
                          time_step=sc.plant_stepper.time_step if discrete else 0.0, accuracy=sc.plant_stepper.accuracy)
     c = sc.controller
     estimator = MuTipEstimator(rig, mu=c.mu, C1=c.C1, sensors=params.sensors)
-    controller = paper_controller(sc, rig)
+    controller = paper_controller(sc, design_rig)
     gauge_filter = gauge_filter_from_params(rig)
     sensors = None
     if sc.sensors == "sampled":
@@ -468,7 +479,7 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, war
     milliseconds already fail to integrate.
     """
     t0 = time.perf_counter()
-    check_cost(sc)
+    check_duration(sc)
     rig = scenario_rig(sc) if rig is None else rig
     check_fixed_step(sc, rig)
     discrete = uses_discrete_plant(sc)
@@ -476,9 +487,10 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, war
         check_fixed_step_filters(sc, rig)
     check_plant_stepper(sc, rig)
     damping = rig.params.flexibility.structural_damping()
+    design_rig = rig if design_rig is None else design_rig
     b = DiagramBuilder()
-    loop = (_compiled_loop(sc, rig, damping)
-            if compiled_loop and controller is None and design_rig is None and path_correction is None else None)
+    loop = (_compiled_loop(sc, rig, damping, design_rig)
+            if compiled_loop and controller is None and path_correction is None else None)
     if loop is not None:
         return _build_compiled(sc, rig, b, loop, t0, warm)
     plant = add_plant(b, rig, sc.plant, mass_matrix=sc.mass_matrix, forward_dynamics=sc.forward_dynamics,
@@ -497,10 +509,9 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, war
         loggers["tau"] = LogVectorOutput(torque_source.get_output_port(), b, period)
     else:
         manoeuvre = manoeuvre_of(sc, rig)
-        source = b.AddNamedSystem("trajectory", reference_source(sc, rig if design_rig is None else design_rig,
-                                                                 manoeuvre, path_correction))
+        source = b.AddNamedSystem("trajectory", reference_source(sc, design_rig, manoeuvre, path_correction))
         if controller is None:
-            system = paper_controller(sc, rig if design_rig is None else design_rig)
+            system = paper_controller(sc, design_rig)
         elif callable(controller) and not hasattr(controller, "GetInputPort"):
             system = controller(sc, rig)
         else:
@@ -703,7 +714,7 @@ def run_scenario(sc: Scenario, *, progress=False, built: BuiltScenario | None = 
     signals = {k: v[: len(t)] for k, v in signals.items()}
     if tau0 is not None and len(t) and t[0] == 0.0:
         signals["tau"][0] = tau0  # the torque applied from t = 0 (logged before the hold was set)
-    signals["tip_deflection"] = _tip_deflections(rig, signals["q_e"])
+    signals["tip_deflection"] = rig.tip_deflections(signals["q_e"])
     summary = _summary(sc, signals, wall, built.build_time_s, t)
     summary["compile_time_s"] = float(built.compile_time_s)
     # maxima over every step, not only the logged samples
@@ -727,7 +738,7 @@ def run_scenario(sc: Scenario, *, progress=False, built: BuiltScenario | None = 
     if sc.sample_times:
         ts = sorted(samples)
         summary["samples"] = {"t": ts, "rho": [samples[k].tolist() for k in ts]}
-    return SimulationResult(sc, rig, t, signals, summary)
+    return SimulationResult(sc, rig, t, signals, summary, reference=getattr(built.source, "complete", None))
 
 
 def _system_class_name(system) -> str:
@@ -735,15 +746,6 @@ def _system_class_name(system) -> str:
     name = type(system).__name__
     marker = "_\N{MATHEMATICAL BOLD SCRIPT CAPITAL T}"  # TemplateSystem instantiations: Name_<T>float<U>
     return name[: name.index(marker)] if marker in name else name
-
-
-def _tip_deflections(rig: Rig, q_e):
-    """v(l) of links B1, B2, B4, B5 from logged q_e, (k, 4) in m."""
-    N = rig.N
-    if N == 0:
-        return np.zeros((q_e.shape[0], 4))
-    tips = np.stack([bas.tip_values() for bas in rig.bases])  # (4, N)
-    return np.einsum("kln,ln->kl", q_e.reshape(-1, 4, N), tips)
 
 
 #: The window of the residual vibration: the run's last RESIDUAL_WINDOW_S, when the manoeuvre has ended before it.
@@ -755,7 +757,7 @@ def manoeuvre_end(sc: Scenario) -> float | None:
     if sc.manoeuvre == "line":
         return float(sc.line.duration)
     if sc.manoeuvre == "circle":
-        return 5.0 * float(sc.circle.period)
+        return CIRCLE_PERIODS * float(sc.circle.period)
     return None
 
 

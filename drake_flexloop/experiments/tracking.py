@@ -38,7 +38,7 @@ import numpy as np
 from drake_flexloop.experiments.scenario import Scenario, load_scenario
 from drake_flexloop.experiments.simulation import apply_overrides, run_scenario
 
-__all__ = ["OPTIONS", "PAPER_OPTION", "PLANTS", "SENSORS", "SCENARIOS", "STIFF_ACCURACY", "METRICS", "TrackingCase",
+__all__ = ["OPTIONS", "PAPER_OPTION", "PLANTS", "SENSORS", "SCENARIOS", "STIFF_ACCURACY", "METRICS", "TrackingCase", "group_of", "option_of", "rows_by_case", "present_options",
            "tracking_cases", "case_scenario", "run_case", "run_cases", "with_ratios", "option_label", "path_errors",
            "report_markdown"]
 
@@ -71,10 +71,26 @@ class TrackingCase:
     reference: str
     keep_path: bool = False  # keep the payload path (for the figure)
 
-    @property
-    def group(self) -> tuple:
-        """(scenario, plant, modes_per_link, sensors): the cases whose ratios share a paper run."""
-        return (self.scenario, self.plant, self.modes_per_link, self.sensors)
+
+def group_of(row: dict) -> tuple:
+    """A row's (scenario, plant, modes_per_link, sensors): the runs whose ratios share a paper run."""
+    return (row["scenario"], row["plant"], row["modes_per_link"], row["sensors"])
+
+
+def option_of(row: dict) -> tuple:
+    """A row's option, (feedforward, reference)."""
+    return (row["feedforward"], row["reference"])
+
+
+def rows_by_case(rows: list[dict]) -> dict:
+    """The rows by (scenario, plant, modes_per_link, sensors, feedforward, reference)."""
+    return {(*group_of(r), *option_of(r)): r for r in rows}
+
+
+def present_options(rows: list[dict]) -> list[tuple]:
+    """The options of :data:`OPTIONS` that some row ran, in that order."""
+    ran = {option_of(r) for r in rows}
+    return [o for o in OPTIONS if o in ran]
 
 
 def option_label(feedforward: str, reference: str) -> str:
@@ -137,35 +153,22 @@ def run_case(case: TrackingCase, duration: float | None = None) -> dict:
 def run_cases(cases, *, workers: int = 1, duration: float | None = None, progress=None) -> list[dict]:
     """Every case's row (in the order of ``cases``), in ``workers`` processes, with the ratios (:func:`with_ratios`).
 
-    ``progress(done, total, row)`` is called as each case finishes.
+    ``progress``, if given, is called with a :class:`~drake_flexloop.parallel.JobProgress` as each case finishes
+    (:func:`~drake_flexloop.parallel.run_jobs`; its result the case's row).
     """
-    cases = list(cases)
-    rows: list = [None] * len(cases)
-    if workers <= 1:
-        for i, c in enumerate(cases):
-            rows[i] = run_case(c, duration)
-            if progress is not None:
-                progress(i + 1, len(cases), rows[i])
-    else:
-        from drake_flexloop.parallel import map_unordered
+    from drake_flexloop.parallel import run_jobs
 
-        tasks = [(c, duration) for c in cases]
-        for done, (i, row) in enumerate(map_unordered(run_case, tasks, workers=workers), 1):
-            rows[i] = row
-            if progress is not None:
-                progress(done, len(cases), row)
-    return with_ratios(rows)
+    return with_ratios(run_jobs(run_case, [(c, duration) for c in cases], workers=workers, progress=progress))
 
 
 def with_ratios(rows: list[dict]) -> list[dict]:
     """The rows with ``<metric>_ratio``: each metric over the paper option's in the same group (None when
     either is missing)."""
-    paper = {(r["scenario"], r["plant"], r["modes_per_link"], r["sensors"]): r for r in rows
-             if (r["feedforward"], r["reference"]) == PAPER_OPTION}
+    paper = {group_of(r): r for r in rows if option_of(r) == PAPER_OPTION}
     out = []
     for r in rows:
         r = dict(r)
-        base = paper.get((r["scenario"], r["plant"], r["modes_per_link"], r["sensors"]))
+        base = paper.get(group_of(r))
         for m in METRICS:
             a = r.get(m)
             b = None if base is None or base.get("status") != "ok" else base.get(m)
@@ -214,11 +217,10 @@ def report_markdown(rows: list[dict], *, command: str | None = None, wall_time_s
                  "scenario file).")
     if command:
         lines += ["", f"Made by `{command}`" + (f" in {wall_time_s / 60:.1f} min." if wall_time_s else ".")]
-    by_key = {(r["scenario"], r["plant"], r["modes_per_link"], r["sensors"], r["feedforward"], r["reference"]): r
-              for r in rows}
+    by_key = rows_by_case(rows)
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
-    groups = list(dict.fromkeys((r["plant"], r["modes_per_link"], r["sensors"]) for r in rows))
-    options = [o for o in OPTIONS if any((r["feedforward"], r["reference"]) == o for r in rows)]
+    groups = list(dict.fromkeys(group_of(r)[1:] for r in rows))
+    options = present_options(rows)
     for s in scenarios:
         for title, fmt in (("errors", _cell), ("ratios to the paper's option", _ratio_cell)):
             lines += ["", f"## {s}: {title}", ""]

@@ -20,7 +20,7 @@ import numpy as np
 from drake_flexloop.model.dynamics_kernel import _njit, _wrap
 from drake_flexloop.model.rig import Rig
 
-__all__ = ["arm_geometry", "rigid_arm_poses"]
+__all__ = ["arm_geometry"]
 
 #: Slots of :func:`arm_geometry`.
 _X4, _X5, _S4, _S5, _D3, _J6X, _J6Y, _L1, _L2, _XP, _J1X, _J1Y = range(12)
@@ -97,32 +97,3 @@ def _arm1_pose_rigid_into(g, t1, t2, t3, rho, J_theta):
     J_theta[0, 0], J_theta[0, 1], J_theta[0, 2] = -U1y, -U2y, -W3y
     J_theta[1, 0], J_theta[1, 1], J_theta[1, 2] = U1x, U2x, W3x
     J_theta[2, 0], J_theta[2, 1], J_theta[2, 2] = 1.0, 1.0, 1.0
-
-
-@_njit
-def _rigid_arms_batch(g, theta, F, J):
-    tip = np.empty((3, 4))
-    for k in range(theta.shape[0]):
-        _arm1_pose_rigid_into(g, theta[k, 0], theta[k, 1], theta[k, 2], F[k, 0], J[k, 0])
-        _arm2_pose_from_tips_into(g, theta[k, 3], theta[k, 4], theta[k, 5], 0.0, 0.0, 0.0, 0.0, F[k, 1], J[k, 1], tip)
-
-
-def rigid_arm_poses(geometry, theta):
-    """F_i(theta_i, 0) and J_itheta(theta_i, 0) of eq. (6) for a batch of joint angles, compiled.
-
-    ``theta`` (k, 6), rad; returns ``F`` (k, 2, 3) (arm 1, arm 2: [x, y,
-    phi], m, rad) and ``J`` (k, 2, 3, 3), the batch twin of
-    :func:`drake_flexloop.model.kinematics.arm1_pose_rigid` and
-    :func:`~drake_flexloop.model.kinematics.rigid_arm_jacobians` (tested
-    equal). ``geometry``: :func:`arm_geometry`.
-    """
-    theta = np.ascontiguousarray(theta, dtype=float)
-    if theta.ndim != 2 or theta.shape[1] != 6:
-        raise ValueError(f"theta must be (k, 6) joint angles, got shape {theta.shape}")
-    g = np.ascontiguousarray(geometry, dtype=float)
-    if g.shape != (12,):
-        raise ValueError(f"geometry must be arm_geometry's 12 lengths, got shape {g.shape}")
-    F = np.empty((theta.shape[0], 2, 3))
-    J = np.empty((theta.shape[0], 2, 3, 3))
-    _rigid_arms_batch(g, theta, F, J)
-    return F, J

@@ -140,6 +140,15 @@ class Rig:
         out[self.keep] = q
         return out
 
+    def tip_deflections(self, q_e):
+        """Tip deflections v(l) of the flexible links B1, B2, B4, B5, (..., 4) in m, from the elastic coordinates
+        q_e (..., 4N) (eq. 5's q_1e, q_2e: links 1, 2, 4, 5 in turn)."""
+        q_e = np.asarray(q_e, dtype=float)
+        if self.N == 0:
+            return np.zeros(q_e.shape[:-1] + (4,))
+        links = q_e.reshape(q_e.shape[:-1] + (4, self.N))
+        return np.einsum("...ln,ln->...l", links, self.psi_tip[list(FLEX_BODIES)])
+
     def slices(self) -> dict:
         """Index slices of theta_1, theta_2, q_1e and q_2e within q (eqs. 4-5)."""
         N = self.N

@@ -300,17 +300,28 @@ class TaskSpaceModel:
     # ---- mass matrix and its derivative ----------------------------------------
 
     def _arm_terms(self, beta):
-        """A (2, 3, 3), X (2, 3, 3) and the data of dM/drho at beta (2, 3)."""
-        c = np.cos(beta)
-        s = np.sin(beta)
-        J = np.zeros((2, 3, 3), dtype=c.dtype)
-        J[:, 0, :] = -self._s_ell * s
-        J[:, 1, :] = self._s_ell * c
-        J[:, 2, 2] = 1.0
-        X = self._inverse(J)
-        delta = beta[:, 1] - beta[:, 0]
-        A = self._A0 + (self._A12 * np.cos(delta))[:, None, None] * self._offdiag
-        return A, X, c, s, delta
+        """A (..., 2, 3, 3), X = J_beta^-1 (..., 2, 3, 3), cos and sin of beta and delta (..., 2) at beta (..., 2, 3)."""
+        X = self._inverse(self.jacobian_beta(beta))
+        delta = beta[..., 1] - beta[..., 0]
+        A = self._A0 + (self._A12 * np.cos(delta))[..., None, None] * self._offdiag
+        return A, X, np.cos(beta), np.sin(beta), delta
+
+    def _mass_and_derivative(self, beta):
+        """M_rhorho (..., 3, 3) and dM (..., 3, 3, 3), dM[..., k, :, :] = dM_rhorho / drho_k, at beta (..., 2, 3)."""
+        A, X, c, s, delta = self._arm_terms(beta)
+        Xt = np.swapaxes(X, -1, -2)
+        M = self._M_payload + (Xt @ A @ X).sum(axis=-3)
+        # U[..., a, :, j] = u_j = -s ell_j (cos beta_j, sin beta_j, 0)
+        U = np.zeros(beta.shape[:-1] + (3, 3), dtype=c.dtype)
+        U[..., 0, :] = -self._s_ell * c
+        U[..., 1, :] = -self._s_ell * s
+        W = A @ X @ U  # (..., 2, 3, 3), column j = A X u_j
+        # WX[..., a, k] = W_a diag(X_a[:, k]) : (..., 2, 3(k), 3, 3)
+        WX = W[..., :, None, :, :] * Xt[..., :, :, None, :]
+        dA = (self._A12 * np.sin(delta))[..., None] * (X[..., 0, :] - X[..., 1, :])  # (..., 2, 3(k))
+        G = dA[..., None, None] * self._offdiag - WX - np.swapaxes(WX, -1, -2)
+        dM = (Xt[..., :, None, :, :] @ G @ X[..., :, None, :, :]).sum(axis=-4)
+        return M, dM
 
     def mass_matrix(self, rho):
         """M_rhorho(rho) of eq. (39), (3, 3), symmetric positive definite."""
@@ -319,30 +330,16 @@ class TaskSpaceModel:
 
     def mass_matrix_and_derivative(self, rho):
         """M_rhorho(rho) (3, 3) and dM (3, 3, 3) with dM[k] = dM_rhorho / drho_k."""
-        beta = self.beta_from_rho(rho)
-        A, X, c, s, delta = self._arm_terms(beta)
-        Xt = np.swapaxes(X, -1, -2)
-        M = self._M_payload + (Xt @ A @ X).sum(axis=0)
-        # U[:, :, j] = u_j = -s ell_j (cos beta_j, sin beta_j, 0)
-        U = np.zeros((2, 3, 3), dtype=c.dtype)
-        U[:, 0, :] = -self._s_ell * c
-        U[:, 1, :] = -self._s_ell * s
-        W = A @ X @ U  # (2, 3, 3), column j = A X u_j
-        # WX[a, k] = W_a diag(X_a[:, k]) : (2, 3(k), 3, 3)
-        WX = W[:, None, :, :] * Xt[:, :, None, :]
-        dA = (self._A12 * np.sin(delta))[:, None] * (X[:, 0, :] - X[:, 1, :])  # (2, 3(k))
-        G = dA[:, :, None, None] * self._offdiag - WX - np.swapaxes(WX, -1, -2)
-        dM = (Xt[:, None] @ G @ X[:, None]).sum(axis=0)
-        return M, dM
+        return self._mass_and_derivative(self.beta_from_rho(rho))
 
     @staticmethod
     def coriolis_from_derivative(dM, rho_dot):
-        """C_rho of eq. (45) from dM (3, 3, 3) by Christoffel symbols, (3, 3)."""
+        """C_rho of eq. (45) from dM (..., 3, 3, 3) by Christoffel symbols, (..., 3, 3); rho_dot (..., 3)."""
         rd = np.asarray(rho_dot)
-        Mdot = (dM * rd[:, None, None]).sum(axis=0)  # sum_i dM[i] rd_i
+        Mdot = (dM * rd[..., :, None, None]).sum(axis=-3)  # sum_i dM[i] rd_i
         # term2[k, j] = sum_i dM[j][k, i] rd_i ; term3[k, j] = sum_i dM[k][i, j] rd_i
-        term2 = (dM @ rd).T
-        term3 = (dM * rd[None, :, None]).sum(axis=1)
+        term2 = np.swapaxes((dM @ rd[..., None, :, None])[..., 0], -1, -2)
+        term3 = (dM * rd[..., None, :, None]).sum(axis=-2)
         return 0.5 * (Mdot + term2 - term3)
 
     def coriolis(self, rho, rho_dot):
@@ -354,6 +351,21 @@ class TaskSpaceModel:
         """M_rhorho(rho) and C_rho(rho, rhodot) in one pass (one inverse kinematics)."""
         M, dM = self.mass_matrix_and_derivative(rho)
         return M, self.coriolis_from_derivative(dM, rho_dot)
+
+    def mass_and_coriolis_along(self, theta, rho, rho_dot):
+        """M_rhorho (k, 3, 3) of eq. (39) and C_rho (k, 3, 3) of eq. (45) along a path, in one vectorised pass:
+        ``theta`` (k, 6) the path's rigid joint angles (its inverse kinematics, known), ``rho`` (k, 3) and
+        ``rho_dot`` (k, 3) its poses and rates. Float arrays."""
+        beta = self.beta_from_theta(np.asarray(theta, dtype=float))
+        beta[..., 2] = np.asarray(rho, dtype=float)[..., None, 2] + np.pi  # as beta_from_rho: phi unwrapped
+        M, dM = self._mass_and_derivative(beta)
+        return M, self.coriolis_from_derivative(dM, np.asarray(rho_dot, dtype=float))
+
+    def rigid_arm_poses(self, theta):
+        """F_i(theta_i, 0) (..., 2, 3) and J_itheta(theta_i, 0) (..., 2, 3, 3) of eq. (6) for joint angles theta
+        (..., 6): each arm's rigid payload pose [x, y, phi] (m, rad; phi wrapped to (-pi, pi]) and Jacobian."""
+        beta = self.beta_from_theta(theta)
+        return self.pose_from_beta(beta), self.jacobian_beta(beta) @ _T
 
 
 _MODELS: "weakref.WeakKeyDictionary[Rig, TaskSpaceModel]" = weakref.WeakKeyDictionary()

@@ -45,8 +45,7 @@ import scipy.signal
 from matplotlib.figure import Figure
 
 from drake_flexloop.control.trajectories import Manoeuvre, static_desired_deflections
-from drake_flexloop.experiments.simulation import (SimulationResult, manoeuvre_of, paper_controller, reference_kind,
-                                                   reference_source)
+from drake_flexloop.experiments.simulation import SimulationResult, manoeuvre_of, paper_controller, reference_kind
 from drake_flexloop.model.rig import Rig
 from drake_flexloop.systems.sensor_model import rate_filter_coefficient
 
@@ -216,9 +215,9 @@ def feedforward_tau_hat(result: SimulationResult, idx=None) -> np.ndarray:
     idx = np.arange(len(result.t)) if idx is None else np.asarray(idx)
     if reference_kind(result.scenario) != "rigid":
         # the complete reference's own feedforward of the desired motion (tau_hat_d of eq. 47), on its grid
-        plan = reference_source(result.scenario, result.rig).complete
+        plan = result.reference
         t = np.asarray(result.t)[idx]
-        return np.array([np.interp(t, plan.t, plan.tau_hat_d[:, c]) for c in range(3)]).T.reshape(len(idx), 3)
+        return np.array([np.interp(t, plan.t, plan.tau_hat_d[:, c]) for c in range(3)]).T
     ctl = paper_controller(result.scenario, result.rig)
     _, rhodot_d, rhoddot_d = manoeuvre_of(result.scenario, result.rig).eval(np.asarray(result.t)[idx])
     rho_d = result.signals["rho_d"][idx]

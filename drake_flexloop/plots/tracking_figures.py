@@ -24,7 +24,8 @@ import numpy as np
 from matplotlib.colors import LogNorm
 from matplotlib.figure import Figure
 
-from drake_flexloop.experiments.tracking import OPTIONS, option_label, path_errors, report_markdown
+from drake_flexloop.experiments.tracking import (OPTIONS, group_of, option_label, option_of, path_errors,
+                                                 present_options, report_markdown, rows_by_case)
 from drake_flexloop.plots import save
 
 __all__ = ["TRACKING_DPI", "REPORT_FILE", "ROWS_FILE", "paths_figure", "ratios_figure", "figure_files", "write_report",
@@ -34,10 +35,6 @@ __all__ = ["TRACKING_DPI", "REPORT_FILE", "ROWS_FILE", "paths_figure", "ratios_f
 TRACKING_DPI = 120
 REPORT_FILE = "tracking.md"
 ROWS_FILE = "rows.json"
-
-
-def _options(rows):
-    return [o for o in OPTIONS if any((r["feedforward"], r["reference"]) == o for r in rows)]
 
 
 def paths_figure(rows, scenario: str) -> Figure:
@@ -55,7 +52,7 @@ def paths_figure(rows, scenario: str) -> Figure:
     for k, (ax, name) in enumerate(zip(axes[:3], ("x (m)", "y (m)", "phi (mrad)"))):
         ax.plot(t, scale[k] * rho_d[:, k], "k--", lw=1.5, label="desired")
         ax.set_ylabel(name)
-    for r in sorted(kept, key=lambda r: OPTIONS.index((r["feedforward"], r["reference"]))):
+    for r in sorted(kept, key=lambda r: OPTIONS.index(option_of(r))):
         label = option_label(r["feedforward"], r["reference"])
         tr = np.asarray(r["path"]["t"])
         rho = np.asarray(r["path"]["rho"])
@@ -76,11 +73,10 @@ def ratios_figure(rows) -> Figure:
     """Each option's x-y and phi RMS error over the paper option's (log colour, annotated), one panel per
     scenario and error, options down and plant/sensors across."""
     scenarios = list(dict.fromkeys(r["scenario"] for r in rows))
-    groups = list(dict.fromkeys((r["plant"], r["modes_per_link"], r["sensors"]) for r in rows))
-    options = _options(rows)
-    by = {(r["scenario"], r["plant"], r["modes_per_link"], r["sensors"], r["feedforward"], r["reference"]): r
-          for r in rows}
-    fig = Figure(figsize=(4.0 + 1.4 * len(groups), 1.2 + 2.3 * len(scenarios) * 1.0 + 0.4 * len(options)),
+    groups = list(dict.fromkeys(group_of(r)[1:] for r in rows))
+    options = present_options(rows)
+    by = rows_by_case(rows)
+    fig = Figure(figsize=(4.0 + 1.4 * len(groups), 1.2 + 2.3 * len(scenarios) + 0.4 * len(options)),
                  layout="constrained")
     axes = np.atleast_2d(fig.subplots(len(scenarios), 2, squeeze=False))
     norm = LogNorm(1e-2, 1e1)

@@ -92,8 +92,8 @@ def _simulate(point: dict) -> dict:
 
     from drake_flexloop.analysis.passivity_maps import map_point
     from drake_flexloop.experiments.scenario import load_scenario
-    from drake_flexloop.experiments.simulation import (apply_overrides, build_scenario, initial_pose, reference_kind,
-                                                       run_scenario, scenario_rig)
+    from drake_flexloop.experiments.simulation import (apply_overrides, build_scenario, initial_pose, run_scenario,
+                                                       scenario_rig)
 
     over = {k: point[k] for k in ("plant", "sensors", "noise", "feedforward", "reference", "modes_per_link", "basis",
                                   "C1", "mu", "duration", "estimator", "model") if k in point}
@@ -101,11 +101,9 @@ def _simulate(point: dict) -> dict:
     if "seed" in point:
         sc = dataclasses.replace(sc, seed=int(point["seed"]))
     rig = scenario_rig(sc, lambda params: _adjusted(params, point))
-    # the errors are the plant's: a controller with models of the rig (the full or flexible feedforward, a complete
-    # reference) keeps the nominal one; the paper's needs only M_P, nominal in the adjusted parameters too
-    models = sc.controller.feedforward != "paper" or reference_kind(sc) != "rigid"
+    # the errors are the plant's: the controller's models keep the nominal rig
     errors = any(k in point for k in ("payload_scale", "EI_scale"))
-    built = build_scenario(sc, rig=rig, compiled_loop=True, design_rig=scenario_rig(sc) if errors and models else None)
+    built = build_scenario(sc, rig=rig, compiled_loop=True, design_rig=scenario_rig(sc) if errors else None)
     s = run_scenario(sc, built=built).summary
     row = {k: s.get(k) for k in OUTPUT_COLUMNS["simulate"] if k in s}
     row["sim_wall_time_s"] = s["wall_time_s"]

@@ -81,11 +81,12 @@ import numpy as np
 import scipy.linalg
 from scipy.interpolate import CubicSpline
 
+from drake_flexloop.control.load_sharing import load_sharing_map
 from drake_flexloop.control.loop_kernels import mu_tip_poses, mu_tip_rates
 from drake_flexloop.control.mu_tip import mu_tip_blend
 from drake_flexloop.control.trajectories import Manoeuvre
-from drake_flexloop.model.dynamics_kernel import flexible_modes_maps, tip_maps
-from drake_flexloop.model.kinematics_kernel import arm_geometry, rigid_arm_poses
+from drake_flexloop.model.dynamics_kernel import _njit, flexible_modes_maps, tip_maps
+from drake_flexloop.model.kinematics_kernel import arm_geometry
 from drake_flexloop.model.modal import modal_analysis, structural_damping_matrix
 from drake_flexloop.model.params import check_C1, check_mu
 from drake_flexloop.model.rig import Rig, build_rig
@@ -96,16 +97,13 @@ from drake_flexloop.systems.passivity_controller import FEEDFORWARDS
 from drake_flexloop.systems.sensor_model import gauge_strain_matrix
 
 __all__ = [
-    "REFERENCE_KINDS",
     "CompleteReference",
     "complete_reference",
+    "check_settle_duration",
     "foh_propagator",
     "DEFAULT_STEP",
 ]
 
-#: The mu-tip references: "rigid" (the paper's rho_mud = rho_d), "static" and "dynamic" (eq. 47), "settled"
-#: (the flexible feedforward's dynamic one with its links at rest after the move).
-REFERENCE_KINDS = ("rigid", "static", "dynamic", "settled")
 #: Default grid step of the complete reference, s (the rig's sample period).
 DEFAULT_STEP = 1.0e-3
 #: The settled reference: the design model's modes below SETTLE_CUTOFF_HZ come to rest SETTLE_TIME_S after the
@@ -198,17 +196,40 @@ def _propagate(Phi, G0, G1, u, x0):
     k = u.shape[0]
     x = np.empty((k,) + x0.shape)
     x[0] = x0
-    du = np.diff(u, axis=0)
-    drive = np.einsum("ij,kj...->ki...", G0, u[:-1]) + np.einsum("ij,kj...->ki...", G1, du)
-    for i in range(k - 1):
-        x[i + 1] = Phi @ x[i] + drive[i]
+    U = u.reshape(k, u.shape[1], -1)  # (k, m, p), p = 1 for one input set
+    drive = G0 @ U[:-1] + G1 @ np.diff(U, axis=0)  # (k - 1, n, p)
+    _recursion(np.ascontiguousarray(Phi, dtype=float), drive, x.reshape(k, x0.shape[0], -1))  # a view of x
     return x
+
+
+@_njit
+def _recursion(Phi, drive, x):
+    """x[i + 1] = Phi x[i] + drive[i] in place, x (k, n, p) with x[0] given, compiled (loops, no allocation)."""
+    k, n, p = x.shape
+    for i in range(k - 1):
+        for a in range(n):
+            for c in range(p):
+                acc = drive[i, a, c]
+                for b in range(n):
+                    acc += Phi[a, b] * x[i, b, c]
+                x[i + 1, a, c] = acc
 
 
 def _grid(duration: float, step: float) -> tuple[np.ndarray, float]:
     """An even grid from 0 to ``duration`` with the largest step not above ``step``: (times, its step)."""
     n = max(1, int(math.ceil(duration / step - 1e-9)))
     return np.linspace(0.0, duration, n + 1), duration / n
+
+
+def check_settle_duration(duration: float, manoeuvre_s: float) -> float:
+    """The time the settled reference has its links at rest by, s: the manoeuvre's end ``manoeuvre_s`` and
+    :data:`SETTLE_TIME_S`. ValueError, naming ``duration`` and the least valid one, when a run of ``duration``
+    s ends before it."""
+    end = manoeuvre_s + SETTLE_TIME_S
+    if duration < end - 1e-9:
+        raise ValueError(f"duration = {duration:g} s is too short to settle; valid: at least {end:g} s, the "
+                         f"manoeuvre's {manoeuvre_s:g} s and {SETTLE_TIME_S:g} s at rest")
+    return end
 
 
 def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, feedforward: str = "full",
@@ -283,7 +304,6 @@ def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, 
     t, step = _grid(duration, step)
     rho_d, rhodot_d, rhoddot_d = manoeuvre.eval(t)
     model = task_space_model(rig0)
-    geometry = arm_geometry(rig)
     n_e = rig.n_e
     lti = None
     if n_e:
@@ -292,7 +312,7 @@ def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, 
         D = structural_damping_matrix(rig, rig.params.flexibility.structural_damping() if damping is None else damping,
                                       pose, modes=ma)
         lti = _ElasticModel(ma.M_ee_hat, D, rig.K_ee, _gauge_filter(rig) if feedforward == "flexible" else None, step)
-    plan = functools.partial(_desired_motion, rig, model, geometry, lti, t, C1=C1, feedforward=feedforward, kind=kind,
+    plan = functools.partial(_desired_motion, rig, model, lti, t, C1=C1, feedforward=feedforward, kind=kind,
                              M_P=M_P)
     path = (rho_d, rhodot_d, rhoddot_d, manoeuvre.theta_d(t))
     if path_correction is not None:
@@ -301,15 +321,12 @@ def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, 
             raise ValueError(f"path_correction must return three finite ({t.size}, 3) arrays (delta and its two "
                              "rates) for the grid's times")
         path = _corrected_path(rig, path, *parts)
-    if settle:
-        end = float(manoeuvre.duration) + SETTLE_TIME_S
-        if duration < end - 1e-9:
-            raise ValueError(f"duration = {duration:g} s is too short to settle; valid: at least the manoeuvre's "
-                             f"{manoeuvre.duration:g} s + {SETTLE_TIME_S:g} s")
-        if n_e:  # a rigid rig has nothing to settle
-            path = _settled_path(rig, plan, lti, t, path, end, C1)
+    end = check_settle_duration(duration, float(manoeuvre.duration)) if settle else None
+    if settle and n_e:  # a rigid rig has nothing to settle
+        path, m = _settled_path(rig, plan, lti, t, path, end, C1)
+    else:
+        m = plan(*path)
     correction = path[0] - rho_d
-    m = plan(*path)
     q, qd, theta, theta_dot, tau_hat_d = m["q"], m["qd"], m["theta"], m["theta_dot"], m["tau_hat"]
     k = t.size
     rho_mud = np.empty((k, 3))
@@ -323,7 +340,7 @@ def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, 
             z = m["z"]
             zdot = z @ lti.filt[0].T + q @ lti.filt[1].T
             strain, strain_rate = z[:, :6], zdot[:, :6]
-        T_tip = tip_deflection_map(rig)
+        geometry, T_tip = arm_geometry(rig), tip_deflection_map(rig)
         out, jac, rates = np.empty(6), np.empty((3, 13)), np.empty(6)
         for i in range(k):
             mu_tip_poses(geometry, T_tip, mu, C1, theta[i], strain[i], out, jac)
@@ -333,14 +350,14 @@ def complete_reference(rig: Rig, manoeuvre: Manoeuvre, *, C1: float, mu: float, 
             M, C = model.mass_and_coriolis(out[:3], rates[:3])
             tau_hat_e[i] = tau_hat_d[i] - (M @ rhoddot_d[i] + C @ rhodot_d[i])
     else:
-        F, J = rigid_arm_poses(geometry, theta)
+        F, J = model.rigid_arm_poses(theta)
         rho_mud[:] = mu_tip_blend(rho_d, F[:, 0], F[:, 1], mu=mu, C1=C1)  # eq. (9)
         rhodot_mud[:] = mu_tip_blend(rhodot_d, np.einsum("kij,kj->ki", J[:, 0], theta_dot[:, :3]),
                                      np.einsum("kij,kj->ki", J[:, 1], theta_dot[:, 3:]), mu=mu, C1=C1)  # eq. (8)
-    N = rig.N
-    tips = (q[:, 2 * N:3 * N] @ rig.psi_tip[3], q[:, 3 * N:4 * N] @ rig.psi_tip[4]) if N else (np.zeros(k),) * 2
+    tips = rig.tip_deflections(q)  # links B1, B2, B4, B5
     return CompleteReference(t, kind, feedforward, mu, C1, rho_d, rhodot_d, rhoddot_d, q, qd, theta, theta_dot,
-                             tau_hat_d, tau_hat_e, rho_mud, rhodot_mud, m["passes"], *tips, bool(settle), correction)
+                             tau_hat_d, tau_hat_e, rho_mud, rhodot_mud, m["passes"], tips[:, 2], tips[:, 3],
+                             bool(settle), correction)
 
 
 class _ElasticModel:
@@ -374,23 +391,25 @@ class _ElasticModel:
         return _propagate(*self.prop, force, np.zeros((self.prop[0].shape[0],) + force.shape[2:]))
 
 
-def _desired_motion(rig, model, geometry, lti, t, rho, rhod, rhodd, theta_r, *, C1, feedforward, kind, M_P):
+def _desired_motion(rig, model, lti, t, rho, rhod, rhodd, theta_r, *, C1, feedforward, kind, M_P):
     """The design plant's motion along a payload path (module docstring): q_ed, its rate, the amplifier states,
     the encoder angles and rates, the feedforward tau_hat_d, the fixed-point passes."""
     k = t.size
     C2 = 1.0 - C1
-    _, J_r = rigid_arm_poses(geometry, theta_r)  # (k, 2, 3, 3)
+    _, J_r = model.rigid_arm_poses(theta_r)  # (k, 2, 3, 3)
     Jinv_r = np.linalg.inv(J_r)
     theta_dot_r = np.concatenate([np.einsum("kij,kj->ki", Jinv_r[:, 0], rhod),
                                   np.einsum("kij,kj->ki", Jinv_r[:, 1], rhod)], axis=1)
-    MC = [model.mass_and_coriolis(r, rd) for r, rd in zip(rho, rhod)]
-    Ms = np.array([mc[0] for mc in MC])  # (k, 3, 3): M_rhorho (39) and C_rho (45) along the path
-    Cs = np.array([mc[1] for mc in MC])
-    tau_rigid = np.einsum("kij,kj->ki", Ms, rhodd) + np.einsum("kij,kj->ki", Cs, rhod)
-    tau_base = rhodd * M_P if feedforward == "paper" else tau_rigid
+    if feedforward == "paper":
+        Ms = Cs = None
+        tau_base = rhodd * M_P
+    else:
+        Ms, Cs = model.mass_and_coriolis_along(theta_r, rho, rhod)  # (k, 3, 3): M_rhorho (39), C_rho (45)
+        tau_base = np.einsum("kij,kj->ki", Ms, rhodd) + np.einsum("kij,kj->ki", Cs, rhod)
     n_e = rig.n_e
     if n_e:
-        maps = [flexible_modes_maps(rig, th) for th in theta_r]
+        tips = tip_maps(rig)
+        maps = [flexible_modes_maps(rig, th, tips) for th in theta_r]
         G = np.array([m[0] for m in maps])  # (k, n_e, 6)
         H = np.array([m[1] for m in maps])  # (k, 6, n_e)
     else:
@@ -400,15 +419,14 @@ def _desired_motion(rig, model, geometry, lti, t, rho, rhod, rhodd, theta_r, *, 
     def drive(q):
         """tau_hat_d (k, 3) and the elastic force G tau (k, n_e) at the elastic motion q (k, n_e)."""
         theta = theta_r - np.einsum("kij,kj->ki", H, q)
-        J = rigid_arm_poses(geometry, theta)[1] if n_e else J_r
+        J = model.rigid_arm_poses(theta)[1] if n_e else J_r
         if feedforward == "flexible":
             W = C1 * np.einsum("kji,klj->kil", Jinv_r[:, 0], J[:, 0]) + C2 * np.einsum("kji,klj->kil", Jinv_r[:, 1],
                                                                                           J[:, 1])
-            tau_hat = np.linalg.solve(W, tau_rigid[..., None])[..., 0]
+            tau_hat = np.linalg.solve(W, tau_base[..., None])[..., 0]
         else:
             tau_hat = tau_base
-        tau = np.concatenate([C1 * np.einsum("kji,kj->ki", J[:, 0], tau_hat),
-                              C2 * np.einsum("kji,kj->ki", J[:, 1], tau_hat)], axis=1)
+        tau = np.einsum("kij,kj->ki", load_sharing_map(J, C1), tau_hat)  # eq. (28)
         return tau_hat, np.einsum("kij,kj->ki", G, tau)
 
     q = np.zeros((k, n_e))
@@ -477,7 +495,7 @@ def _corrected_path(rig, path, delta, ddelta, dddelta):
 
 def _settled_path(rig, plan, lti, t, path, end, C1):
     """The path plus the least correction that leaves the design model's modes below SETTLE_CUTOFF_HZ at rest
-    at ``end`` (module docstring, "settled")."""
+    at ``end`` (module docstring, "settled"), and the plan along it."""
     k = t.size
     i_end = min(int(np.searchsorted(t, end - 1e-9)), k - 1)
     keep = lti.omega < 2.0 * math.pi * SETTLE_CUTOFF_HZ
@@ -497,11 +515,9 @@ def _settled_path(rig, plan, lti, t, path, end, C1):
     r = residual(m0)
     r0 = float(np.linalg.norm(r))
     if r0 == 0.0:
-        return path
+        return path, m0
     # the linear map from the bump weights to the terminal modal state: force = G L(theta_r) (M delta'' + C delta')
-    J_r = m0["J_r"]
-    share = np.concatenate([C1 * np.transpose(J_r[:, 0], (0, 2, 1)), (1.0 - C1) * np.transpose(J_r[:, 1], (0, 2, 1))],
-                           axis=1)  # (k, 6, 3): eq. (28) at the rigid configuration
+    share = load_sharing_map(m0["J_r"], C1)  # (k, 6, 3): eq. (28) at the rigid configuration
     Ms, Cs = m0["M"], m0["C"]  # the task-space model along the path, from the plan
     A = np.empty((r.size, 3 * n_b))
     for c in range(3):
@@ -527,4 +543,4 @@ def _settled_path(rig, plan, lti, t, path, end, C1):
     else:
         raise ValueError(f"the settling correction did not bring the modes to rest: the terminal modal state is "
                          f"{np.linalg.norm(r) / r0:.3g} of the uncorrected one after {SETTLE_ITERATIONS} steps")
-    return cur
+    return cur, m

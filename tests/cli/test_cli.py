@@ -167,3 +167,23 @@ def test_compile_builds_the_four_diagrams(capsys):
         for sensors in ("ideal", "sampled"):
             assert any(f"{plant} plant, {sensors} sensors:" in line and "kernels" in line for line in out), out
     assert out[-1].startswith("drake-flexloop compile: done in")
+
+
+def test_the_parsers_copies_of_the_library_choices_are_the_same():
+    """The parser repeats the library's choices (so that building it imports no Drake); each copy equals its
+    source, so an option added to the library and not to the command line (or renamed in one) fails here."""
+    import typing
+
+    from drake_flexloop import cli
+    from drake_flexloop.experiments import tracking
+    from drake_flexloop.experiments.scenario import ControllerConfig
+    from drake_flexloop.systems.assembly import ESTIMATORS
+    from drake_flexloop.systems.passivity_controller import FEEDFORWARDS
+
+    assert [cli._option(o) for o in cli.TRACKING_OPTIONS] == list(tracking.OPTIONS)
+    assert [cli._plant_case(p) for p in cli.TRACKING_PLANTS] == list(tracking.PLANTS)
+    assert cli.TRACKING_SCENARIOS == tracking.SCENARIOS
+    assert cli.FEEDFORWARD_CHOICES == FEEDFORWARDS
+    assert cli.ESTIMATOR_CHOICES == ESTIMATORS
+    kinds = typing.get_args(typing.get_type_hints(ControllerConfig)["reference"])
+    assert cli.REFERENCE_CHOICES == next(typing.get_args(k) for k in kinds if typing.get_origin(k) is typing.Literal)

@@ -140,6 +140,21 @@ def test_coriolis_satisfies_eq45_and_skew_symmetry(rig0):
         np.testing.assert_allclose(C @ rd, Mdot @ rd - 0.5 * grad, atol=1e-12 * np.abs(Mdot @ rd).max())
 
 
+def test_the_batched_model_along_a_path_equals_the_model_pose_by_pose(rig0):
+    """mass_and_coriolis_along (one vectorised pass over a path of k poses, from their joint angles) equals
+    mass_and_coriolis at each pose (its own inverse kinematics; checked above by complex step and eq. 45)."""
+    rng = np.random.default_rng(6)
+    model = task_space_model(rig0)
+    rho = np.array([rig0.reference_pose] + _poses(6, 7))
+    rd = rng.standard_normal(rho.shape) * [0.3, 0.3, 1.0]
+    theta = np.array([kin.rigid_inverse_kinematics(rig0, r) for r in rho])
+    M, C = model.mass_and_coriolis_along(theta, rho, rd)
+    for k in range(len(rho)):
+        M_k, C_k = model.mass_and_coriolis(rho[k], rd[k])
+        np.testing.assert_allclose(M[k], M_k, rtol=0, atol=1e-13 * np.abs(M_k).max())
+        np.testing.assert_allclose(C[k], C_k, rtol=0, atol=1e-13 * np.abs(C_k).max())
+
+
 def test_task_space_dynamics_agree_with_null_space_forward_dynamics(rig0):
     """tau from (28) with tau_hat = M rhoddot + C rhodot makes the null-space dynamics give rhoddot."""
     rng = np.random.default_rng(6)

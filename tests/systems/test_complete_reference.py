@@ -13,8 +13,9 @@ from drake_flexloop.experiments.simulation import (
     run_scenario,
     scenario_rig,
 )
-from drake_flexloop.model.kinematics import arm1_pose_rigid, rigid_arm_jacobians
-from drake_flexloop.model.kinematics_kernel import arm_geometry, rigid_arm_poses
+from drake_flexloop.model.kinematics import arm1_pose_rigid, arm2_pose_from_tips, rigid_arm_jacobians
+from drake_flexloop.model.kinematics_kernel import arm_geometry
+from drake_flexloop.model.task_space import task_space_model
 from drake_flexloop.systems.complete_reference import complete_reference, foh_propagator
 from drake_flexloop.systems.passivity_controller import PassivityController
 
@@ -44,13 +45,15 @@ def test_the_first_order_hold_propagator_is_exact_for_a_ramp():
 
 
 def test_the_batch_rigid_kinematics_equal_the_reference(line_rig):
-    """rigid_arm_poses (compiled, batched) against arm1_pose_rigid and rigid_arm_jacobians, to round-off."""
+    """TaskSpaceModel.rigid_arm_poses (vectorised, in absolute angles) against arm1_pose_rigid,
+    arm2_pose_from_tips at zero deflection and rigid_arm_jacobians (the link-by-link forms), to round-off."""
     rng = np.random.default_rng(3)
     theta = rng.uniform(-np.pi, np.pi, (20, 6))
-    F, J = rigid_arm_poses(arm_geometry(line_rig), theta)
+    F, J = task_space_model(line_rig).rigid_arm_poses(theta)
     for k, th in enumerate(theta):
         assert J[k] == pytest.approx(rigid_arm_jacobians(line_rig, th), abs=1e-13)
         assert F[k, 0] == pytest.approx(arm1_pose_rigid(line_rig, th[:3])[0], abs=1e-13)
+        assert F[k, 1] == pytest.approx(arm2_pose_from_tips(line_rig, th[3:], np.zeros(2), np.zeros(2))[0], abs=1e-13)
 
 
 @pytest.mark.parametrize("kind", ["static", "dynamic"])
