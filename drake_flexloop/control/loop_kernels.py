@@ -17,10 +17,10 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_flexloop.model.dynamics_kernel import _mtv, _mv, _njit, _wrap, check_shapes
+from drake_flexloop.model.dynamics_kernel import _mv, _njit, check_shapes
 from drake_flexloop.model.kinematics_kernel import _arm1_pose_rigid_into, _arm2_pose_from_tips_into
 
-__all__ = ["mu_tip_poses", "mu_tip_rates", "paper_law", "paper_tau_hat", "reference_at"]
+__all__ = ["mu_tip_poses", "mu_tip_rates", "reference_at", "complete_at"]
 
 
 @_njit
@@ -104,60 +104,6 @@ def mu_tip_rates(T_tip, mu: float, C1: float, jac, theta_dot, strain_rate, out):
 
 
 @_njit
-def _paper_tau_hat(M_P, Lam, K_d, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d):
-    """tau_hat (3) of eq. (54) with the paper's feedforward; see :func:`paper_law`."""
-    e = rho_mu - rho_d
-    e[2] = _wrap(e[2])
-    edot = rho_mu_dot - rhodot_d
-    ff = M_P * (rhoddot_d - _mv(Lam, edot))
-    return ff - _mv(K_d, edot + _mv(Lam, e))
-
-
-@_njit
-def _paper_law(g, M_P, Lam, K_d, C1, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d, theta, out):
-    """[tau_hat (3), tau (6)] into ``out``; see :func:`paper_law`."""
-    tau_hat = _paper_tau_hat(M_P, Lam, K_d, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d)
-    rho = np.empty(3)
-    J1 = np.empty((3, 3))
-    _arm1_pose_rigid_into(g, theta[0], theta[1], theta[2], rho, J1)
-    J2 = np.empty((3, 3))
-    J2tip = np.empty((3, 4))
-    _arm2_pose_from_tips_into(g, theta[3], theta[4], theta[5], 0.0, 0.0, 0.0, 0.0, rho, J2, J2tip)
-    t1 = _mtv(J1, tau_hat)
-    t2 = _mtv(J2, tau_hat)
-    for i in range(3):
-        out[i] = tau_hat[i]
-        out[3 + i] = C1 * t1[i]
-        out[6 + i] = (1.0 - C1) * t2[i]
-
-
-def paper_law(geometry, M_P, Lam, K_d, C1: float, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d, theta, out):
-    """Eq. (54) with the paper's feedforward (M_rhorho = M_P, C_rho = O) and the load sharing (28), compiled.
-
-    Fills ``out`` (9,) with ``[tau_hat (N, N, N m), tau (6, N m)]`` and
-    returns it: ``tau_hat = M_P (rhoddot_d - Lambda e_dot) - K_d (e_dot +
-    Lambda e)`` with ``e = rho_mu - rho_d`` (phi wrapped to (-pi, pi]),
-    ``e_dot = rho_mu_dot - rhodot_d``; ``tau = [C1 J_1theta^T, C2 J_2theta^T]
-    tau_hat`` at the measured joint angles. ``M_P`` (3,) the diagonal,
-    ``Lam`` and ``K_d`` (3, 3); ``geometry`` is
-    :func:`~drake_flexloop.model.kinematics_kernel.arm_geometry`.
-    """
-    check_shapes("paper_law", geometry=(geometry, (12,)), M_P=(M_P, (3,)), Lam=(Lam, (3, 3)), K_d=(K_d, (3, 3)),
-                 rho_mu=(rho_mu, (3,)), rho_mu_dot=(rho_mu_dot, (3,)), rho_d=(rho_d, (3,)),
-                 rhodot_d=(rhodot_d, (3,)), rhoddot_d=(rhoddot_d, (3,)), theta=(theta, (6,)), out=(out, (9,)))
-    _paper_law(geometry, M_P, Lam, K_d, C1, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d, theta, out)
-    return out
-
-
-def paper_tau_hat(M_P, Lam, K_d, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d):
-    """tau_hat (3: N, N, N m) of eq. (54) with the paper's feedforward, compiled: :func:`paper_law` without (28)."""
-    check_shapes("paper_tau_hat", M_P=(M_P, (3,)), Lam=(Lam, (3, 3)), K_d=(K_d, (3, 3)), rho_mu=(rho_mu, (3,)),
-                 rho_mu_dot=(rho_mu_dot, (3,)), rho_d=(rho_d, (3,)), rhodot_d=(rhodot_d, (3,)),
-                 rhoddot_d=(rhoddot_d, (3,)))
-    return _paper_tau_hat(M_P, Lam, K_d, rho_mu, rho_mu_dot, rho_d, rhodot_d, rhoddot_d)
-
-
-@_njit
 def _reference_at(breaks, coeffs, t, out):
     """[value, first, second derivative] (3 m) of the piecewise quintic at t into ``out``; see :func:`reference_at`."""
     n_seg, m = coeffs.shape[0], coeffs.shape[1]
@@ -195,3 +141,42 @@ def reference_at(breaks, coeffs, t: float, out):
     check_shapes("reference_at", coeffs=(coeffs, (k - 1, m, 6)), out=(out, (3 * m,)))
     _reference_at(breaks, coeffs, float(t), out)
     return out
+
+
+@_njit
+def _complete_at(breaks, coeffs, t, ref):
+    """The complete reference's [rho_mud, rhodot_mud, tau_hat_e] at t into ``ref[9:18]``; see :func:`complete_at`.
+    Without one (``breaks`` empty), the paper's rigid reference: rho_mud = rho_d, rhodot_mud = rhodot_d (from
+    ``ref[0:6]``), tau_hat_e = 0."""
+    n_seg = coeffs.shape[0]
+    if breaks.shape[0] == 0:
+        for i in range(6):
+            ref[9 + i] = ref[i]
+        for i in range(3):
+            ref[15 + i] = 0.0
+        return
+    if t <= breaks[0]:
+        i, s = 0, 0.0
+    elif t >= breaks[n_seg]:
+        i, s = n_seg - 1, breaks[n_seg] - breaks[n_seg - 1]
+    else:
+        i = np.searchsorted(breaks, t, side="right") - 1
+        if i > n_seg - 1:
+            i = n_seg - 1
+        s = t - breaks[i]
+    for r in range(coeffs.shape[1]):
+        c = coeffs[i, r]
+        ref[9 + r] = c[0] + s * (c[1] + s * (c[2] + s * c[3]))
+
+
+def complete_at(breaks, coeffs, t: float, ref):
+    """The complete reference at time t (s), compiled: fills ``ref[9:18]`` with [rho_mud, rhodot_mud, tau_hat_e].
+
+    The cubic spline :class:`~drake_flexloop.systems.trajectory_source.TrajectorySource` plays
+    (``complete_pieces``: ``breaks`` (k,), ``coeffs`` (k - 1, 9, 4), ascending powers of t - breaks[i]), held
+    at its ends as Drake's PiecewisePolynomial holds them; with ``breaks`` empty the rigid reference from
+    ``ref[0:6]`` (rho_mud = rho_d, rhodot_mud = rhodot_d, tau_hat_e = 0). m, rad, N.
+    """
+    check_shapes("complete_at", ref=(ref, (18,)))
+    _complete_at(breaks, coeffs, float(t), ref)
+    return ref

@@ -76,7 +76,8 @@ import weakref
 
 import numpy as np
 
-from drake_flexloop.model.kinematics import rigid_inverse_kinematics
+from drake_flexloop.model.kernels import generic, kernel
+from drake_flexloop.model.kinematics import SINGULAR_SIN_TOL, rigid_inverse_kinematics
 from drake_flexloop.model.scalar_math import values, wrap_angle
 from drake_flexloop.model.rig import PAYLOAD, Rig
 
@@ -87,6 +88,10 @@ __all__ = [
     "task_space_mass_matrix",
     "task_space_mass_matrix_derivative",
     "task_space_coriolis",
+    "task_space_parameters",
+    "IK_OK",
+    "IK_UNREACHABLE",
+    "IK_SINGULAR",
 ]
 
 # Array index of the bodies of each arm, from the arm's ground: (a, b).
@@ -142,6 +147,183 @@ def lumped_rigid_bodies(rig: Rig):
     return mass, first, second
 
 
+#: Status of :func:`rigid_ik_beta`.
+IK_OK, IK_UNREACHABLE, IK_SINGULAR = 0, 1, 2
+
+#: Slots of :func:`task_space_parameters`: ground bases (2, 2), s ell (2, 3), A_0 (2, 3, 3), A_12 (2),
+#: diag{m_P, m_P, I_P} (3), the elbow side of each arm's two-link chain (2: 1.0 right of base -> wrist).
+_TP_BASE, _TP_SELL, _TP_A0, _TP_A12, _TP_MP, _TP_ELBOW, _TP_SIZE = 0, 4, 10, 28, 30, 33, 35
+
+
+@kernel
+def _two_link_into(bx, by, wx, wy, L1, L2, right, out, k):
+    """Planar two-link IK from the base (bx, by) to the wrist (wx, wy): the two links' absolute angles into
+    ``out[k], out[k + 1]``; the elbow right of base -> wrist if ``right`` > 0.5. Returns an IK status."""
+    dx = wx - bx
+    dy = wy - by
+    r = np.sqrt(dx * dx + dy * dy)
+    if r > L1 + L2 or r < abs(L1 - L2):
+        return IK_UNREACHABLE
+    cg = (r * r - L1 * L1 - L2 * L2) / (2.0 * L1 * L2)
+    if cg > 1.0:  # rounding at the reach limits only (checked above)
+        cg = 1.0 + 0.0 * cg
+    if cg < -1.0:
+        cg = -1.0 + 0.0 * cg
+    sg = np.sqrt(1.0 - cg * cg)
+    if sg < SINGULAR_SIN_TOL:
+        return IK_SINGULAR
+    if right < 0.5:
+        sg = -sg
+    gamma = np.arctan2(sg, cg)
+    b1 = np.arctan2(dy, dx) - np.arctan2(L2 * np.sin(gamma), L1 + L2 * np.cos(gamma))
+    out[k] = b1
+    out[k + 1] = b1 + gamma
+    return IK_OK
+
+
+@kernel
+def rigid_ik_beta(tp, rho, beta):
+    """The rigid inverse kinematics theta_i = F_ri^-1(rho) as absolute angles: ``beta`` (2, 3) [arm 1: beta_1,
+    beta_2, beta_3; arm 2: beta_5, beta_4, beta_3] with beta_3 = phi + pi, for the payload pose ``rho`` (3:
+    m, m, rad); ``tp`` is :func:`task_space_parameters`. Returns :data:`IK_OK`, :data:`IK_UNREACHABLE` or
+    :data:`IK_SINGULAR` (an arm straight or folded). Any scalar type (closed form: exact derivatives)."""
+    b3 = rho[2] + np.pi
+    c3 = np.cos(b3)
+    s3 = np.sin(b3)
+    tmp = np.empty(2)
+    for i in range(2):
+        s_ell = tp[_TP_SELL + 3 * i + 2]
+        # the wrist: rho less the last body's s ell e(beta_3)
+        wx = rho[0] - s_ell * c3
+        wy = rho[1] - s_ell * s3
+        sgn = tp[_TP_SELL + 3 * i] / abs(tp[_TP_SELL + 3 * i])
+        status = _two_link_into(tp[_TP_BASE + 2 * i], tp[_TP_BASE + 2 * i + 1], wx, wy, abs(tp[_TP_SELL + 3 * i]),
+                                abs(tp[_TP_SELL + 3 * i + 1]), tp[_TP_ELBOW + i], tmp, 0)
+        if status != IK_OK:
+            return status
+        # arm 2 walks from its ground: its links point the other way (s = -1)
+        shift = 0.0 if sgn > 0.0 else np.pi
+        beta[i, 0] = tmp[0] + shift
+        beta[i, 1] = tmp[1] + shift
+        beta[i, 2] = b3
+    return IK_OK
+
+
+@kernel
+def beta_from_theta_into(theta, rho_phi, beta):
+    """Absolute angles (2, 3) of joint angles theta (6, rad), beta_3 set to ``rho_phi + pi`` (unwrapped, as
+    :func:`rigid_ik_beta`): arm 1 beta_1 = t_1, beta_2 = t_1 + t_2; arm 2 beta_5 = -t_6, beta_4 = beta_5 - t_5."""
+    beta[0, 0] = theta[0]
+    beta[0, 1] = theta[0] + theta[1]
+    beta[1, 0] = -theta[5]
+    beta[1, 1] = -theta[5] - theta[4]
+    beta[0, 2] = rho_phi + np.pi
+    beta[1, 2] = rho_phi + np.pi
+
+
+@kernel
+def mass_and_coriolis_into(tp, beta, rho_dot, M, dM, C):
+    """M_rhorho (39) into ``M`` (3, 3), its derivative dM[k] = dM/drho_k into ``dM`` (3, 3, 3) and C_rho (45)
+    by the Christoffel symbols into ``C`` (3, 3), at the absolute angles ``beta`` (2, 3) of the rigid loop
+    and the payload rate ``rho_dot`` (3). The closed form of the module docstring; kg, kg m, kg m^2 (and per
+    second for C). Any scalar type."""
+    for a in range(3):
+        for b in range(3):
+            M[a, b] = 0.0
+            for k in range(3):
+                dM[k, a, b] = 0.0
+    for a in range(3):
+        M[a, a] = M[a, a] + tp[_TP_MP + a]
+    X = np.empty((3, 3))
+    A = np.empty((3, 3))
+    W = np.empty((3, 3))
+    G = np.empty((3, 3))
+    cb = np.empty(3)
+    sb = np.empty(3)
+    for i in range(2):
+        for j in range(3):
+            cb[j] = np.cos(beta[i, j])
+            sb[j] = np.sin(beta[i, j])
+        sl0 = tp[_TP_SELL + 3 * i]
+        sl1 = tp[_TP_SELL + 3 * i + 1]
+        sl2 = tp[_TP_SELL + 3 * i + 2]
+        # X = J_beta^-1 for J_beta = [[B, v], [0, 1]], B_0j = -s ell_j sin beta_j, B_1j = s ell_j cos beta_j
+        B00, B01, v0 = -sl0 * sb[0], -sl1 * sb[1], -sl2 * sb[2]
+        B10, B11, v1 = sl0 * cb[0], sl1 * cb[1], sl2 * cb[2]
+        det = B00 * B11 - B01 * B10
+        X[0, 0] = B11 / det
+        X[0, 1] = -B01 / det
+        X[1, 0] = -B10 / det
+        X[1, 1] = B00 / det
+        X[0, 2] = -(X[0, 0] * v0 + X[0, 1] * v1)
+        X[1, 2] = -(X[1, 0] * v0 + X[1, 1] * v1)
+        X[2, 0] = 0.0
+        X[2, 1] = 0.0
+        X[2, 2] = 1.0
+        delta = beta[i, 1] - beta[i, 0]
+        a12 = tp[_TP_A12 + i] * np.cos(delta)
+        for a in range(3):
+            for b in range(3):
+                A[a, b] = tp[_TP_A0 + 9 * i + 3 * a + b]
+        A[0, 1] = A[0, 1] + a12
+        A[1, 0] = A[1, 0] + a12
+        # M += X^T A X; W = A X U with U_0j = -s ell_j cos beta_j, U_1j = -s ell_j sin beta_j, U_2j = 0
+        for a in range(3):
+            for b in range(3):
+                acc = 0.0
+                for p in range(3):
+                    for q in range(3):
+                        acc = acc + X[p, a] * A[p, q] * X[q, b]
+                M[a, b] = M[a, b] + acc
+        for a in range(3):
+            for j in range(3):
+                sl = tp[_TP_SELL + 3 * i + j]
+                acc = 0.0
+                for p in range(3):
+                    ax = 0.0
+                    for q in range(3):
+                        ax = ax + A[a, q] * X[q, p]
+                    if p == 0:
+                        acc = acc + ax * (-sl * cb[j])
+                    elif p == 1:
+                        acc = acc + ax * (-sl * sb[j])
+                W[a, j] = acc
+        da = tp[_TP_A12 + i] * np.sin(delta)
+        for k in range(3):
+            # G_k = dA_k (E_01 + E_10) - W diag(X[:, k]) - (W diag(X[:, k]))^T, dA_k = dA (X_0k - X_1k)
+            dak = da * (X[0, k] - X[1, k])
+            for a in range(3):
+                for b in range(3):
+                    G[a, b] = -W[a, b] * X[b, k] - W[b, a] * X[a, k]
+            G[0, 1] = G[0, 1] + dak
+            G[1, 0] = G[1, 0] + dak
+            for a in range(3):
+                for b in range(3):
+                    acc = 0.0
+                    for p in range(3):
+                        for q in range(3):
+                            acc = acc + X[p, a] * G[p, q] * X[q, b]
+                    dM[k, a, b] = dM[k, a, b] + acc
+    # C_kj = 1/2 sum_i (dM_kj/drho_i + dM_ki/drho_j - dM_ij/drho_k) rhodot_i
+    for k in range(3):
+        for j in range(3):
+            acc = 0.0
+            for i in range(3):
+                acc = acc + (dM[i, k, j] + dM[j, k, i] - dM[k, i, j]) * rho_dot[i]
+            C[k, j] = 0.5 * acc
+
+
+@kernel
+def _mass_and_coriolis_along(tp, theta, rho, rho_dot, M, C):
+    """:func:`mass_and_coriolis_into` at each row of a path (theta (k, 6), rho (k, 3), rho_dot (k, 3))."""
+    beta = np.empty((2, 3))
+    dM = np.empty((3, 3, 3))
+    for r in range(theta.shape[0]):
+        beta_from_theta_into(theta[r], rho[r, 2], beta)
+        mass_and_coriolis_into(tp, beta, rho_dot[r], M[r], dM, C[r])
+
+
+
 class TaskSpaceModel:
     """Closed-form rigid task-space model of the rig (see the module docstring).
 
@@ -180,6 +362,7 @@ class TaskSpaceModel:
             A12[i] = c_g[b] * L[a]
             A22[i] = J_g[b]
         self._A12 = A12
+        self._elbow_right = np.array([1.0 if rig.elbow_outward[0] else 0.0, 0.0 if rig.elbow_outward[1] else 1.0])
         I_m = rig.motor_inertia
         D = np.stack([_P[i].T @ np.diag(I_m[3 * i:3 * i + 3]) @ _P[i] for i in range(2)])
         A0 = D.copy()
@@ -189,8 +372,8 @@ class TaskSpaceModel:
         self._M_payload = np.diag(
             [rig.rotor_mass[PAYLOAD], rig.rotor_mass[PAYLOAD], rig.rotor_inertia_cm[PAYLOAD]]
         )
-        self._offdiag = np.zeros((3, 3))
-        self._offdiag[0, 1] = self._offdiag[1, 0] = 1.0
+        #: The flat parameter array of the kernels (:func:`task_space_parameters`).
+        self.parameters = task_space_parameters(rig, self)
 
     # ---- kinematics in absolute angles --------------------------------------
 
@@ -299,73 +482,65 @@ class TaskSpaceModel:
 
     # ---- mass matrix and its derivative ----------------------------------------
 
-    def _arm_terms(self, beta):
-        """A (..., 2, 3, 3), X = J_beta^-1 (..., 2, 3, 3), cos and sin of beta and delta (..., 2) at beta (..., 2, 3)."""
-        X = self._inverse(self.jacobian_beta(beta))
-        delta = beta[..., 1] - beta[..., 0]
-        A = self._A0 + (self._A12 * np.cos(delta))[..., None, None] * self._offdiag
-        return A, X, np.cos(beta), np.sin(beta), delta
-
-    def _mass_and_derivative(self, beta):
-        """M_rhorho (..., 3, 3) and dM (..., 3, 3, 3), dM[..., k, :, :] = dM_rhorho / drho_k, at beta (..., 2, 3)."""
-        A, X, c, s, delta = self._arm_terms(beta)
-        Xt = np.swapaxes(X, -1, -2)
-        M = self._M_payload + (Xt @ A @ X).sum(axis=-3)
-        # U[..., a, :, j] = u_j = -s ell_j (cos beta_j, sin beta_j, 0)
-        U = np.zeros(beta.shape[:-1] + (3, 3), dtype=c.dtype)
-        U[..., 0, :] = -self._s_ell * c
-        U[..., 1, :] = -self._s_ell * s
-        W = A @ X @ U  # (..., 2, 3, 3), column j = A X u_j
-        # WX[..., a, k] = W_a diag(X_a[:, k]) : (..., 2, 3(k), 3, 3)
-        WX = W[..., :, None, :, :] * Xt[..., :, :, None, :]
-        dA = (self._A12 * np.sin(delta))[..., None] * (X[..., 0, :] - X[..., 1, :])  # (..., 2, 3(k))
-        G = dA[..., None, None] * self._offdiag - WX - np.swapaxes(WX, -1, -2)
-        dM = (Xt[..., :, None, :, :] @ G @ X[..., :, None, :, :]).sum(axis=-4)
-        return M, dM
+    def _terms(self, beta, rho_dot=None):
+        """M (3, 3), dM (3, 3, 3) and C (3, 3) at the absolute angles beta (2, 3) by :func:`mass_and_coriolis_into`
+        (compiled for floats, its generic form for other scalar types)."""
+        rd = np.zeros(3) if rho_dot is None else np.asarray(rho_dot)
+        floats = np.asarray(beta).dtype == float and rd.dtype == float
+        fn = mass_and_coriolis_into if floats else generic(mass_and_coriolis_into)
+        dtype = np.result_type(np.asarray(beta).dtype, rd.dtype)  # float, complex or object (AutoDiffXd)
+        M = np.empty((3, 3), dtype=dtype)
+        dM = np.empty((3, 3, 3), dtype=dtype)
+        C = np.empty((3, 3), dtype=dtype)
+        fn(self.parameters, np.asarray(beta), rd, M, dM, C)
+        return M, dM, C
 
     def mass_matrix(self, rho):
         """M_rhorho(rho) of eq. (39), (3, 3), symmetric positive definite."""
-        A, X, _, _, _ = self._arm_terms(self.beta_from_rho(rho))
-        return self._M_payload + (np.swapaxes(X, -1, -2) @ A @ X).sum(axis=0)
+        return self._terms(self.beta_from_rho(rho))[0]
 
     def mass_matrix_and_derivative(self, rho):
         """M_rhorho(rho) (3, 3) and dM (3, 3, 3) with dM[k] = dM_rhorho / drho_k."""
-        return self._mass_and_derivative(self.beta_from_rho(rho))
-
-    @staticmethod
-    def coriolis_from_derivative(dM, rho_dot):
-        """C_rho of eq. (45) from dM (..., 3, 3, 3) by Christoffel symbols, (..., 3, 3); rho_dot (..., 3)."""
-        rd = np.asarray(rho_dot)
-        Mdot = (dM * rd[..., :, None, None]).sum(axis=-3)  # sum_i dM[i] rd_i
-        # term2[k, j] = sum_i dM[j][k, i] rd_i ; term3[k, j] = sum_i dM[k][i, j] rd_i
-        term2 = np.swapaxes((dM @ rd[..., None, :, None])[..., 0], -1, -2)
-        term3 = (dM * rd[..., None, :, None]).sum(axis=-2)
-        return 0.5 * (Mdot + term2 - term3)
+        M, dM, _ = self._terms(self.beta_from_rho(rho))
+        return M, dM
 
     def coriolis(self, rho, rho_dot):
         """C_rho(rho, rhodot) of eq. (45), (3, 3), with Mdot - 2 C_rho skew-symmetric."""
-        _, dM = self.mass_matrix_and_derivative(rho)
-        return self.coriolis_from_derivative(dM, rho_dot)
+        return self._terms(self.beta_from_rho(rho), rho_dot)[2]
 
     def mass_and_coriolis(self, rho, rho_dot):
         """M_rhorho(rho) and C_rho(rho, rhodot) in one pass (one inverse kinematics)."""
-        M, dM = self.mass_matrix_and_derivative(rho)
-        return M, self.coriolis_from_derivative(dM, rho_dot)
+        M, _, C = self._terms(self.beta_from_rho(rho), rho_dot)
+        return M, C
 
     def mass_and_coriolis_along(self, theta, rho, rho_dot):
-        """M_rhorho (k, 3, 3) of eq. (39) and C_rho (k, 3, 3) of eq. (45) along a path, in one vectorised pass:
+        """M_rhorho (k, 3, 3) of eq. (39) and C_rho (k, 3, 3) of eq. (45) along a path, in one compiled pass:
         ``theta`` (k, 6) the path's rigid joint angles (its inverse kinematics, known), ``rho`` (k, 3) and
         ``rho_dot`` (k, 3) its poses and rates. Float arrays."""
-        beta = self.beta_from_theta(np.asarray(theta, dtype=float))
-        beta[..., 2] = np.asarray(rho, dtype=float)[..., None, 2] + np.pi  # as beta_from_rho: phi unwrapped
-        M, dM = self._mass_and_derivative(beta)
-        return M, self.coriolis_from_derivative(dM, np.asarray(rho_dot, dtype=float))
+        theta = np.ascontiguousarray(theta, dtype=float)
+        rho = np.ascontiguousarray(rho, dtype=float)
+        rho_dot = np.ascontiguousarray(rho_dot, dtype=float)
+        M = np.empty((theta.shape[0], 3, 3))
+        C = np.empty((theta.shape[0], 3, 3))
+        _mass_and_coriolis_along(self.parameters, theta, rho, rho_dot, M, C)
+        return M, C
 
     def rigid_arm_poses(self, theta):
         """F_i(theta_i, 0) (..., 2, 3) and J_itheta(theta_i, 0) (..., 2, 3, 3) of eq. (6) for joint angles theta
         (..., 6): each arm's rigid payload pose [x, y, phi] (m, rad; phi wrapped to (-pi, pi]) and Jacobian."""
         beta = self.beta_from_theta(theta)
         return self.pose_from_beta(beta), self.jacobian_beta(beta) @ _T
+
+
+def task_space_parameters(rig: Rig, model: "TaskSpaceModel | None" = None) -> np.ndarray:
+    """The flat float array (35,) the task-space kernels read (:func:`rigid_ik_beta`,
+    :func:`mass_and_coriolis_into`): the arms' ground bases, s ell, the constant part A_0 and the coefficient
+    A_12 of each arm's kinetic-energy matrix, diag{m_P, m_P, I_P} and the elbow sides (module docstring)."""
+    m = task_space_model(rig) if model is None else model
+    tp = np.concatenate([m._base.ravel(), m._s_ell.ravel(), m._A0.ravel(), m._A12, np.diag(m._M_payload),
+                         m._elbow_right])
+    assert tp.size == _TP_SIZE
+    return np.ascontiguousarray(tp, dtype=float)
 
 
 _MODELS: "weakref.WeakKeyDictionary[Rig, TaskSpaceModel]" = weakref.WeakKeyDictionary()

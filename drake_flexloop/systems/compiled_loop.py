@@ -62,7 +62,8 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import ContinuousStateIndex, Diagram, DiagramBuilder, LeafSystem, ValueProducer
 from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
-from drake_flexloop.control.loop_kernels import _mu_tip_poses, _mu_tip_rates, _paper_law, _reference_at
+from drake_flexloop.control.laws import passivity_law
+from drake_flexloop.control.loop_kernels import _mu_tip_poses, _mu_tip_rates, _reference_at, _complete_at
 from drake_flexloop.model.dynamics_kernel import (HAVE_NUMBA, _energy_kernel, _flex_modes_joints, _kernel, _njit,
                                                   _pose_kernel, _state_check, _wrap)
 from drake_flexloop.model.implicit_stepper import _ETA_MIN, _NEWTON_KAPPA, STATUS_OK, _integrate
@@ -136,12 +137,13 @@ def _filter_rates(q_e, z, Af, Bf, out):
 @_njit
 def _control(t, theta, theta_dot, strain, strain_rate, ctl, est, jac, ref, law):
     """Estimator (8), (9), reference and law (54), (28): est = [rho, rho_mu, rho_dot, rho_mu_dot] (12),
-    ref = [rho_d, rhodot_d, rhoddot_d] (9), law = [tau_hat (3), tau (6)]."""
-    g, T_tip, mu, C1, M_P, Lam, K_d, breaks, coeffs = ctl
+    ref = [rho_d, rhodot_d, rhoddot_d, rho_mud, rhodot_mud, tau_hat_e] (18), law = [tau_hat (3), tau (6)]."""
+    g, T_tip, mu, C1, breaks, coeffs, cbreaks, ccoeffs, lp = ctl
     _mu_tip_poses(g, T_tip, mu, C1, theta, strain, est[0:6], jac)
     _mu_tip_rates(T_tip, mu, C1, jac, theta_dot, strain_rate, est[6:12])
     _reference_at(breaks, coeffs, t, ref)
-    _paper_law(g, M_P, Lam, K_d, C1, est[3:6], est[9:12], ref[0:3], ref[3:6], ref[6:9], theta, law)
+    _complete_at(cbreaks, ccoeffs, t, ref)
+    passivity_law(t, theta, theta_dot, strain, strain_rate, est, ref, lp, lp[:0], law)
 
 
 @_njit
@@ -165,7 +167,7 @@ def _law_on_sample(t, s, sens, ctl):
     _sampled_readings(s, period, rate_a, srate_a, i_rate, i_srate, tm, tdm, sm, srm)
     est = np.empty(12)
     jac = np.empty((3, 13))
-    ref = np.empty(9)
+    ref = np.empty(18)
     law = np.empty(9)
     _control(t, tm, tdm, sm, srm, ctl, est, jac, ref, law)
     return law
@@ -201,7 +203,7 @@ def _design_rates(t, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, fi
         _strains(x[12:12 + n_e], x[12 + n_e:n_p], z, S, Af, Bf, strain, strain_rate)
         est = np.empty(12)
         jac = np.empty((3, 13))
-        ref = np.empty(9)
+        ref = np.empty(18)
         law = np.empty(9)
         _control(t, joints[0:6], joints[6:12], strain, strain_rate, ctl, est, jac, ref, law)
         tau = law[3:9].copy()
@@ -223,7 +225,7 @@ def _truth_rates(t, x, tau_held, targs, alpha, n, filt, ctl, out):
         _strains(x[6:n], x[n + 6:2 * n], z, S, Af, Bf, strain, strain_rate)
         est = np.empty(12)
         jac = np.empty((3, 13))
-        ref = np.empty(9)
+        ref = np.empty(18)
         law = np.empty(9)
         _control(t, x[0:6], x[n:n + 6], strain, strain_rate, ctl, est, jac, ref, law)
         tau = law[3:9].copy()
@@ -294,7 +296,7 @@ def _signals(t, theta, theta_dot, strain, strain_rate, s, sens, ctl, held, y):
     law's value now."""
     est = np.empty(12)
     jac = np.empty((3, 13))
-    ref = np.empty(9)
+    ref = np.empty(18)
     law = np.empty(9)
     if s.shape[0] == 0:
         tm, tdm, sm, srm = theta, theta_dot, strain, strain_rate
@@ -370,7 +372,7 @@ _DESIGN_LEAVES = (1, 1, 1, 1, 1, 1, 1, 0,  # tree: j1, body lengths, masses, mas
                   1, 1, 0, 0, 1, 1, 2, 2,  # modes: body lengths, stator lengths, x_P, L_P, j1, j6, Psi_1, Psi_2
                   0, 2, 2, 2,  # alpha, Mhat^-1, Mhat^-1 K, Mhat^-1 D
                   2, 2, 2,  # S, A_f, B_f
-                  1, 2, 0, 0, 1, 2, 2, 1, 3)  # g, T_tip, mu, C1, M_P, Lambda, K_d, breaks, coefficients
+                  1, 2, 0, 0, 1, 3, 1, 3, 1)  # g, T_tip, mu, C1, the quintic, the complete reference, the law
 
 
 def _pack(leaves, kinds):
@@ -425,8 +427,8 @@ def _a3(P, T, i):
 @_njit
 def _ctl_params(P, T, i):
     """The ``ctl`` tuple of :func:`_control` from the leaves at i.. of :func:`_pack`."""
-    return (_a1(P, T, i), _a2(P, T, i + 1), _f(P, T, i + 2), _f(P, T, i + 3), _a1(P, T, i + 4), _a2(P, T, i + 5),
-            _a2(P, T, i + 6), _a1(P, T, i + 7), _a3(P, T, i + 8))
+    return (_a1(P, T, i), _a2(P, T, i + 1), _f(P, T, i + 2), _f(P, T, i + 3), _a1(P, T, i + 4), _a3(P, T, i + 5),
+            _a1(P, T, i + 6), _a3(P, T, i + 7), _a1(P, T, i + 8))
 
 
 #: The truth loop's float leaves (``_truth_rk3_packed``): FastDynamics' arguments without N and keep (ints,
@@ -435,7 +437,7 @@ _TRUTH_LEAVES = (1, 1, 1, 1, 1, 1, 1, 1,  # tip_x, s_len, rotor com/mass/inertia
                  2, 2, 3, 2, 2, 2, 2, 2, 2,  # link quadrature (u0, ux, upsi, w), psi_tip, dpsi_tip, A, A_tip, A_back
                  2, 2, 1, 1, 1, 0, 0,  # K_ee, D_ee, motor inertias, j1, j6, x_P, L_P
                  0, 2, 2, 2,  # alpha, S, A_f, B_f
-                 1, 2, 0, 0, 1, 2, 2, 1, 3)  # ctl
+                 1, 2, 0, 0, 1, 3, 1, 3, 1)  # ctl
 
 
 @_njit
@@ -810,8 +812,8 @@ def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=No
         return f"the plant {type(plant).__name__}"
     if type(estimator) is not MuTipEstimator:
         return f"the estimator {type(estimator).__name__}"
-    if type(controller) is not PassivityController or not controller._compiled:
-        return "a controller other than the paper's with the paper's feedforward"
+    if type(controller) is not PassivityController:
+        return "a controller other than the paper's"
     if sensors is not None and type(sensors) is not SensorModel:
         return f"the sensors {type(sensors).__name__}"
     if (sensors is not None and type(plant) is not DiscreteFlexibleLoopPlant
@@ -858,8 +860,9 @@ def _control_params(estimator, controller, source):
         raise ValueError(f"the estimator's mu, C1 = {estimator._mu}, {estimator._C1} differ from the "
                          f"controller's {controller._mu}, {controller._C1}; valid: the same values")
     breaks, coeffs = source.quintic_pieces
-    return (estimator._geometry, estimator._T_tip, float(estimator._mu), float(estimator._C1), controller._M_P,
-            controller._Lambda, controller._K_d, breaks, coeffs)
+    cbreaks, ccoeffs = source.complete_pieces
+    return (estimator._geometry, estimator._T_tip, float(estimator._mu), float(estimator._C1), breaks, coeffs,
+            cbreaks, ccoeffs, controller.law_parameters)
 
 
 class _LoopLeaf(LeafSystem):

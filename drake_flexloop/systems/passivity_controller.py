@@ -44,18 +44,18 @@ from __future__ import annotations
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.systems.framework import BasicVector_, LeafSystem_
+from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
 from drake_flexloop.control.gains import gains_from_eq56
 from drake_flexloop.control.load_sharing import load_sharing_torques
-from drake_flexloop.control.loop_kernels import _paper_law, _paper_tau_hat
+from drake_flexloop.control.laws import passivity_law, passivity_law_parameters
+from drake_flexloop.model.kernels import generic
 from drake_flexloop.model.kinematics_kernel import arm_geometry
 from drake_flexloop.model.params import ControllerParams, check_C1, check_mu
 from drake_flexloop.model.rig import Rig, build_rig
-from drake_flexloop.model.scalar_math import wrap_angle
-from drake_flexloop.systems.port_values import vector_value
 from drake_flexloop.model.task_space import task_space_model
+from drake_flexloop.systems.scratch import scratch_value
 
 __all__ = [
     "PassivityController_",
@@ -213,41 +213,45 @@ def PassivityController_(T):
             self._feedforward = feedforward
             self._rig = rig
             self._rig0 = None
-            self._model0 = None
             if feedforward in ("full", "flexible"):
                 self._rig0 = rig0 if rig0 is not None else build_rig(rig.params, modes_per_link=0)
                 if not isinstance(self._rig0, Rig):
                     raise ValueError(f"rig0 must be a drake_flexloop.model.rig.Rig, got {type(self._rig0).__name__}")
-                self._model0 = task_space_model(self._rig0)
-            self._M_P_mat = np.diag(self._M_P)
-            self._compiled = T == float and feedforward == "paper" and reference == "rigid"
+            self._model0 = None if self._rig0 is None else task_space_model(self._rig0)
             self._geometry = arm_geometry(rig)
+            #: The parameters of the law kernel (control.laws.passivity_law), the one source of eq. (54).
+            self.law_parameters = passivity_law_parameters(
+                self._geometry, feedforward=feedforward, C1=self._C1, M_P=self._M_P, Lambda=self._Lambda,
+                K_d=self._K_d, rig0=self._rig0)
+            self._law = passivity_law if T == float else generic(passivity_law)
 
             inputs = _INPUTS + (_COMPLETE_INPUTS if reference == "complete" else ()) + (
                 _FLEXIBLE_INPUTS if feedforward == "flexible" else ())
             ports = {name: self.DeclareVectorInputPort(name, size) for name, size in inputs}
-            self._rho_mud_port = ports.get("rho_mud")
-            self._rhodot_mud_port = ports.get("rhodot_mud")
-            self._tau_hat_e_port = ports.get("tau_hat_e")
-            self._rho_mu_port = ports["rho_mu"]
-            self._rho_mu_dot_port = ports["rho_mu_dot"]
-            self._rho_port = ports["rho"]
-            self._rho_dot_port = ports["rho_dot"]
-            self._theta_port = ports["theta"]
-            self._rho_d_port = ports["rho_d"]
-            self._rhodot_d_port = ports["rhodot_d"]
-            self._rhoddot_d_port = ports["rhoddot_d"]
-            used = ["rho_mu", "rho_mu_dot", "rho_d", "rhodot_d", "rhoddot_d"]
+            self._ports = ports
+            used = ["rho_mu", "rho_mu_dot", "theta", "rho_d", "rhodot_d", "rhoddot_d"]
             if feedforward in ("full", "flexible"):
                 used += ["rho", "rho_dot"]
             used += [name for name, _ in inputs[len(_INPUTS):]]
-            tau_hat_deps = {ports[n].ticket() for n in used}
+            self._used = tuple(used)
+            dtype = float if T == float else object
+            # two entries: tau_hat does not depend on theta (direct feedthrough), tau does (eq. 28)
+            self._tau_hat_cache = self.DeclareCacheEntry(
+                "the law's tau_hat", ValueProducer(
+                    allocate=lambda: scratch_value(out=9, est=12, ref=18, zeros=6, dtype=dtype),
+                    calc=lambda c, v: self._CalcLaw(c, v, False)),
+                prerequisites_of_calc={ports[n].ticket() for n in used if n != "theta"})
+            self._law_cache = self.DeclareCacheEntry(
+                "the law's [tau_hat, tau]", ValueProducer(
+                    allocate=lambda: scratch_value(out=9, est=12, ref=18, zeros=6, dtype=dtype),
+                    calc=lambda c, v: self._CalcLaw(c, v, True)),
+                prerequisites_of_calc={ports[n].ticket() for n in used})
             self._tau_hat_port = self.DeclareVectorOutputPort(
-                "tau_hat", 3, self.CalcTauHat, prerequisites_of_calc=tau_hat_deps
-            )
+                "tau_hat", 3, lambda c, o: o.SetFromVector(self._tau_hat_cache.Eval(c).out[0:3]),
+                prerequisites_of_calc={self._tau_hat_cache.ticket()})
             self._tau_port = self.DeclareVectorOutputPort(
-                "tau", 6, self.CalcTorque, prerequisites_of_calc=tau_hat_deps | {ports["theta"].ticket()}
-            )
+                "tau", 6, lambda c, o: o.SetFromVector(self._law_cache.Eval(c).out[3:9]),
+                prerequisites_of_calc={self._law_cache.ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(
@@ -310,73 +314,58 @@ def PassivityController_(T):
 
         # ---- the law ----------------------------------------------------------
 
+        def _CalcLaw(self, context, value, with_theta):
+            """[tau_hat, tau] (9) by the law kernel ``control.laws.passivity_law`` (compiled for floats, its
+            generic form for AutoDiffXd) on the input ports."""
+            v = value.get_mutable_value()
+            ports = self._ports
+            ev = {n: ports[n].Eval(context) for n in self._used if with_theta or n != "theta"}
+            est, ref = v.est, v.ref
+            est[0:3] = ev.get("rho", v.zeros[:3])
+            est[3:6] = ev["rho_mu"]
+            est[6:9] = ev.get("rho_dot", v.zeros[:3])
+            est[9:12] = ev["rho_mu_dot"]
+            ref[0:3] = ev["rho_d"]
+            ref[3:6] = ev["rhodot_d"]
+            ref[6:9] = ev["rhoddot_d"]
+            ref[9:12] = ev.get("rho_mud", ev["rho_d"])
+            ref[12:15] = ev.get("rhodot_mud", ev["rhodot_d"])
+            ref[15:18] = ev.get("tau_hat_e", v.zeros[:3])
+            z = v.zeros
+            self._law(0.0, ev["theta"] if with_theta else z, z, z, z, est, ref, self.law_parameters, z[:0], v.out)
+
         def tau_hat_of(self, rho_mu, rho_mu_dot, rho, rho_dot, rho_d, rhodot_d, rhoddot_d, rho_mud=None,
-                       rhodot_mud=None, tau_hat_e=None):
-            """tau_hat of eq. (54) from its signals (arrays (3,) of T).
+                       rhodot_mud=None, tau_hat_e=None, theta=None):
+            """tau_hat of eq. (54) from its signals (arrays (3,) of T), by the law kernel.
 
             rho, rho_dot unused for 'paper'; ``rho_mud``, ``rhodot_mud`` replace
             ``rho_d``, ``rhodot_d`` in the errors with the complete reference;
             ``tau_hat_e`` is added with the flexible feedforward.
             """
-            complete = self._reference == "complete"
-            e = rho_mu - (rho_mud if complete else rho_d)
-            e[2] = wrap_angle(e[2:3])[0]
-            edot = rho_mu_dot - (rhodot_mud if complete else rhodot_d)
-            Lam = self._Lambda
-            if self._feedforward == "paper":
-                ff = self._M_P_mat @ (rhoddot_d - Lam @ edot)
-            else:
-                M, C = self._model0.mass_and_coriolis(rho, rho_dot)
-                ff = M @ (rhoddot_d - Lam @ edot) + C @ (rhodot_d - Lam @ e)
-                if self._feedforward == "flexible":
-                    ff = ff + tau_hat_e
-            return ff - self._K_d @ (edot + Lam @ e)
+            return self._law_of(rho_mu, rho_mu_dot, rho, rho_dot, rho_d, rhodot_d, rhoddot_d, rho_mud, rhodot_mud,
+                                tau_hat_e, np.zeros(6) if theta is None else theta)[0:3]
+
+        def _law_of(self, rho_mu, rho_mu_dot, rho, rho_dot, rho_d, rhodot_d, rhoddot_d, rho_mud, rhodot_mud,
+                    tau_hat_e, theta):
+            parts = [rho_mu, rho_mu_dot, rho, rho_dot, rho_d, rhodot_d, rhoddot_d, rho_mud, rhodot_mud, tau_hat_e,
+                     theta]
+            obj = any(p is not None and np.asarray(p).dtype == object for p in parts)
+            dtype = object if obj else float
+            z3 = np.zeros(3)
+            def arr(x, default=z3):
+                return np.asarray(default if x is None else x, dtype=dtype)
+            est = np.concatenate([arr(rho), arr(rho_mu), arr(rho_dot), arr(rho_mu_dot)])
+            ref = np.concatenate([arr(rho_d), arr(rhodot_d), arr(rhoddot_d), arr(rho_mud, rho_d),
+                                  arr(rhodot_mud, rhodot_d), arr(tau_hat_e)])
+            out = np.empty(9, dtype=dtype)
+            law = generic(passivity_law) if obj else passivity_law
+            z = np.zeros(6)
+            law(0.0, arr(theta, z), z, z, z, est, ref, self.law_parameters, z[:0], out)
+            return out
 
         def torques_of(self, theta, tau_hat):
             """tau = [C1 J_1theta(theta_1), C2 J_2theta(theta_2)]^T tau_hat of eq. (28), (6,)."""
             return load_sharing_torques(self._rig, theta, tau_hat, C1=self._C1)
-
-        def _compiled_law(self, context) -> np.ndarray:
-            """[tau_hat, tau] (9) by the compiled twin of tau_hat_of and torques_of (floats, paper feedforward)."""
-            v = vector_value
-            # the unchecked kernel: every shape is fixed at construction (paper_law checks them)
-            out = np.empty(9)
-            _paper_law(self._geometry, self._M_P, self._Lambda, self._K_d, self._C1,
-                       v(self._rho_mu_port, context), v(self._rho_mu_dot_port, context),
-                       v(self._rho_d_port, context), v(self._rhodot_d_port, context),
-                       v(self._rhoddot_d_port, context), v(self._theta_port, context), out)
-            return out
-
-        def CalcTauHat(self, context, output: BasicVector_[T]):
-            if self._compiled:
-                v = vector_value
-                output.SetFromVector(_paper_tau_hat(self._M_P, self._Lambda, self._K_d, v(self._rho_mu_port, context),
-                                                   v(self._rho_mu_dot_port, context), v(self._rho_d_port, context),
-                                                   v(self._rhodot_d_port, context), v(self._rhoddot_d_port, context)))
-                return
-            full = self._feedforward != "paper"
-            complete = self._reference == "complete"
-            tau_hat = self.tau_hat_of(
-                self._rho_mu_port.Eval(context),
-                self._rho_mu_dot_port.Eval(context),
-                self._rho_port.Eval(context) if full else None,
-                self._rho_dot_port.Eval(context) if full else None,
-                self._rho_d_port.Eval(context),
-                self._rhodot_d_port.Eval(context),
-                self._rhoddot_d_port.Eval(context),
-                self._rho_mud_port.Eval(context) if complete else None,
-                self._rhodot_mud_port.Eval(context) if complete else None,
-                self._tau_hat_e_port.Eval(context) if self._feedforward == "flexible" else None,
-            )
-            output.SetFromVector(tau_hat)
-
-        def CalcTorque(self, context, output: BasicVector_[T]):
-            if self._compiled:
-                # one callback per evaluation: tau_hat is computed here, not pulled from its port
-                output.SetFromVector(self._compiled_law(context)[3:])
-                return
-            tau_hat = self._tau_hat_port.Eval(context)
-            output.SetFromVector(self.torques_of(self._theta_port.Eval(context), tau_hat))
 
     return Impl
 

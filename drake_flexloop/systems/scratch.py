@@ -16,10 +16,11 @@ from pydrake.common.value import AbstractValue
 __all__ = ["scratch_value"]
 
 
-def scratch_value(**shapes) -> AbstractValue:
-    """An AbstractValue of a namespace whose fields are zero float arrays of the given shapes.
+def scratch_value(dtype=float, **shapes) -> AbstractValue:
+    """An AbstractValue of a namespace whose fields are zero arrays of the given shapes.
 
     ``scratch_value(M=(6, 6), v=15)`` holds ``.M`` (6, 6) and ``.v`` (15,); use it as a cache entry's
-    ``allocate``.
+    ``allocate``. ``dtype=object``: arrays of 0.0 entries, for an AutoDiffXd system's scratch.
     """
-    return AbstractValue.Make(SimpleNamespace(**{name: np.zeros(shape) for name, shape in shapes.items()}))
+    return AbstractValue.Make(SimpleNamespace(**{name: np.full(shape, 0.0, dtype=dtype)
+                                                 for name, shape in shapes.items()}))

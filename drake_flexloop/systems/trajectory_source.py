@@ -152,11 +152,20 @@ class TrajectorySource(Diagram):
         builder.ExportOutput(demux.get_output_port(1), "rhodot_d")
         builder.ExportOutput(demux.get_output_port(2), "rhoddot_d")
         self._complete = complete
+        self._complete_breaks = np.zeros(0)
+        self._complete_coefficients = np.zeros((0, 9, 4))
         if complete is not None:
             if not isinstance(complete, CompleteReference):
                 raise ValueError(f"complete must be a CompleteReference, got {type(complete).__name__}")
             spline = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(complete.t, complete.signals.T)
             played = builder.AddNamedSystem("complete_reference", DrakeTrajectorySource(spline))
+            self._complete_breaks = np.asarray(spline.get_segment_times(), dtype=float)
+            c = np.zeros((spline.get_number_of_segments(), 9, 4))
+            for i in range(c.shape[0]):
+                for r in range(9):
+                    k = spline.getPolynomial(i, r, 0).GetCoefficients()
+                    c[i, r, :len(k)] = k
+            self._complete_coefficients = c
             split = builder.AddNamedSystem("split_complete", Demultiplexer(9, 3))
             builder.Connect(played.get_output_port(), split.get_input_port())
             for k, name in enumerate(("rho_mud", "rhodot_mud", "tau_hat_e")):
@@ -183,6 +192,12 @@ class TrajectorySource(Diagram):
     def quintic_pieces(self) -> tuple[np.ndarray, np.ndarray]:
         """(breaks (k,), coefficients (k - 1, 3, 6)) of the fit, as :func:`quintic_hermite_coefficients` (copies)."""
         return self._breaks.copy(), self._coefficients.copy()
+
+    @property
+    def complete_pieces(self) -> tuple[np.ndarray, np.ndarray]:
+        """(breaks (k,), coefficients (k - 1, 9, 4)) of the complete reference's cubic spline (ascending powers
+        of ``t - breaks[i]``; rows rho_mud, rhodot_mud, tau_hat_e), or empty arrays without one (copies)."""
+        return self._complete_breaks.copy(), self._complete_coefficients.copy()
 
     @property
     def duration(self) -> float:

@@ -82,9 +82,24 @@ def test_under_drakes_integrator_too(plant, sensors):
     _assert_same(a, b)
 
 
+@pytest.mark.parametrize("plant, feedforward, reference", [
+    (p, f, r) for p in ("design", "truth")
+    for f, r in (("full", "rigid"), ("full", "dynamic"), ("paper", "static"), ("flexible", "dynamic"))
+] + [("design", "flexible", "settled")])
+def test_every_feedforward_and_reference_runs_compiled_as_the_blocks_run_it(plant, feedforward, reference):
+    """Each option of eq. (54) (the full model of eqs. 39, 45 at the estimated pose, the complete reference's
+    spline, the flexible torque tau_hat_e) gives the blocks' signals to 1e-9 with ideal sensors: a term of
+    the law or a reference signal missing or misplaced moves tau_hat by its own size."""
+    sc = _line(plant=plant, sensors="ideal", feedforward=feedforward, reference=reference)
+    if reference != "settled":  # the settled reference needs the run to last the manoeuvre and 0.5 s
+        sc = dataclasses.replace(sc, duration=0.5)
+    a, b = _both(sc)
+    _assert_same(a, b)
+    assert a.summary["feedforward"] == feedforward
+
+
 @pytest.mark.parametrize("change", [
     dict(estimator="exact", sensors="ideal"),
-    dict(feedforward="full"),
     dict(modes_per_link=0),
     dict(modes_per_link=0, plant="truth", sensors="ideal"),
 ])

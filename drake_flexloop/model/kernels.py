@@ -1,0 +1,188 @@
+"""One source for each equation: compiled for floats, the same Python for any scalar type.
+
+Every equation the closed loop evaluates is written once, as a function over
+plain arrays and scalars in the subset of Python that numba compiles (loops,
+indexing, ``np.empty``, ``np.cos`` ...), writing its results into arrays the
+caller owns. :func:`kernel` compiles it (numba, ``cache=True``): the compiled
+loop, the float Drake systems and the batch paths call that. :func:`generic`
+gives the *same function's* Python source, run by the interpreter, on any
+scalar type: the AutoDiffXd Drake systems (for ``Linearize``) call that. So a
+change to an equation is one edit, and the two scalar types cannot drift apart.
+
+How :func:`generic` works: it re-binds the function's code to a copy of its
+module's globals in which
+
+* every kernel it may call is replaced by that kernel's generic form
+  (recursively), and
+* ``np`` is :data:`generic_numpy`, numpy with ``empty``/``zeros``/``eye``
+  (and their ``_like`` forms) returning object arrays when asked for floats,
+  so that scratch arrays hold AutoDiffXd, and ``isfinite`` that reads an
+  AutoDiffXd's value.
+
+The rules a kernel keeps so that both forms work: numpy through the name
+``np`` (``np.cos``, not ``math.cos``: numpy dispatches to AutoDiffXd's own
+``cos``); no dtype-specific tricks on arrays that carry the scalar type; a
+float-only operation (rounding to encoder counts, random draws) stays in a
+kernel of its own that the generic path does not call.
+
+`Entry` calls a compiled kernel through its resolved entry point for
+the argument types of the first call: a call from Python that passes a kernel
+as an argument (a user's law) otherwise costs numba's type dispatch, about
+9 us, every time.
+
+Without numba the package still runs: :func:`kernel` returns the function
+itself and everything runs as Python (slowly).
+"""
+
+from __future__ import annotations
+
+import math
+import types
+
+import numpy as _np
+
+try:  # numba is the accelerator of every kernel
+    import numba
+    from numba.core.registry import CPUDispatcher as _Dispatcher
+
+    HAVE_NUMBA = True
+except ImportError:  # pragma: no cover - exercised only without numba
+    numba = None
+    _Dispatcher = ()
+    HAVE_NUMBA = False
+
+__all__ = ["HAVE_NUMBA", "kernel", "is_kernel", "generic", "generic_numpy", "Entry", "python_source"]
+
+
+def kernel(f):
+    """Compile ``f`` with numba (``njit``, cached on disk); its generic form is :func:`generic` of the result.
+
+    Without numba, ``f`` itself (Python on every scalar type).
+    """
+    if not HAVE_NUMBA:
+        return f
+    return numba.njit(cache=True, fastmath=False)(f)
+
+
+def is_kernel(obj) -> bool:
+    """True for a function compiled by :func:`kernel` (a numba dispatcher)."""
+    return HAVE_NUMBA and isinstance(obj, _Dispatcher)
+
+
+def python_source(fn):
+    """The Python function behind a kernel (the function itself for a plain function)."""
+    return fn.py_func if is_kernel(fn) else fn
+
+
+def _object_dtype(dtype) -> bool:
+    return dtype is None or dtype is float or dtype is _np.float64 or _np.dtype(dtype) == _np.float64
+
+
+class _GenericNumpy(types.ModuleType):
+    """numpy for the generic form of a kernel: float scratch arrays become object arrays (module docstring)."""
+
+    def __init__(self):
+        super().__init__("generic_numpy", "numpy whose float scratch arrays hold any scalar type")
+
+    def __getattr__(self, name):
+        return getattr(_np, name)
+
+    @staticmethod
+    def empty(shape, dtype=float):
+        """A scratch array: object (0.0 entries) for floats, else numpy's own."""
+        if _object_dtype(dtype):
+            return _np.full(shape, 0.0, dtype=object)
+        return _np.empty(shape, dtype=dtype)
+
+    @staticmethod
+    def zeros(shape, dtype=float):
+        """As :meth:`empty`, zeros."""
+        if _object_dtype(dtype):
+            return _np.full(shape, 0.0, dtype=object)
+        return _np.zeros(shape, dtype=dtype)
+
+    @staticmethod
+    def eye(n, dtype=float):
+        """The identity, object entries for floats."""
+        out = _GenericNumpy.zeros((n, n), dtype)
+        for i in range(n):
+            out[i, i] = 1.0
+        return out
+
+    @staticmethod
+    def empty_like(a, dtype=None):
+        """An object array shaped as ``a`` when ``a`` holds objects or floats, else numpy's own."""
+        a = _np.asarray(a)
+        d = a.dtype if dtype is None else _np.dtype(dtype)
+        return _GenericNumpy.empty(a.shape, object if d in (object, _np.float64) else d)
+
+    zeros_like = empty_like
+
+    @staticmethod
+    def isfinite(x):
+        """isfinite on floats and on AutoDiffXd (its value)."""
+        if isinstance(x, (float, int, _np.floating, _np.integer)):
+            return math.isfinite(x)
+        if hasattr(x, "value") and not isinstance(x, _np.ndarray):
+            return math.isfinite(x.value())
+        x = _np.asarray(x)
+        if x.dtype == object:
+            return _np.array([_GenericNumpy.isfinite(v) for v in x.ravel()]).reshape(x.shape)
+        return _np.isfinite(x)
+
+
+#: numpy as the generic form of a kernel sees it (:class:`_GenericNumpy`).
+generic_numpy = _GenericNumpy()
+
+_GENERIC: dict = {}
+
+
+def generic(fn):
+    """The generic form of kernel ``fn``: its Python source on any scalar type (module docstring).
+
+    Built once per kernel. The kernels it calls are resolved when it is built
+    (every module is imported by then), each to its own generic form.
+    """
+    key = id(fn)
+    hit = _GENERIC.get(key)
+    if hit is not None and hit[0] is fn:
+        return hit[1]
+    src = python_source(fn)
+    g = dict(src.__globals__)
+    py = types.FunctionType(src.__code__, g, src.__name__, src.__defaults__, src.__closure__)
+    py.__doc__ = src.__doc__
+    py.__qualname__ = src.__qualname__
+    py.__kwdefaults__ = src.__kwdefaults__
+    _GENERIC[key] = (fn, py)  # before the globals, so that recursion ends here
+    for name, value in list(g.items()):
+        if value is _np:
+            g[name] = generic_numpy
+        elif is_kernel(value):
+            g[name] = generic(value)
+    return py
+
+
+class Entry:
+    """A compiled kernel called through its entry point for the argument types of its first call.
+
+    A call from Python that passes a kernel as an argument (a user's law)
+    costs numba's type dispatch, about 9 us, every time; the entry point skips
+    it (0.3 us). Hold one per call site whose argument types never change (the
+    compiled loop's update, fixed when the loop is built). Without numba, or
+    for a plain function, a plain call.
+    """
+
+    def __init__(self, fn):
+        self.fn = fn
+        self._ep = None
+
+    def __call__(self, *args):
+        if self._ep is not None:
+            return self._ep(*args)
+        out = self.fn(*args)
+        if is_kernel(self.fn):
+            sig = tuple(numba.typeof(a) for a in args)
+            cres = self.fn.overloads.get(sig)
+            if cres is not None:
+                self._ep = cres.entry_point
+        return out
