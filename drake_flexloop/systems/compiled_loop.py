@@ -63,7 +63,8 @@ from pydrake.systems.framework import ContinuousStateIndex, Diagram, DiagramBuil
 from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
 from drake_flexloop.control.laws import passivity_law
-from drake_flexloop.control.loop_kernels import _mu_tip_poses, _mu_tip_rates, _reference_at, _complete_at
+from drake_flexloop.control.loop_kernels import _complete_at, _reference_at
+from drake_flexloop.control.mu_tip import _mu_tip_poses, _mu_tip_rates
 from drake_flexloop.model.dynamics_kernel import (HAVE_NUMBA, _energy_kernel, _flex_modes_joints, _kernel, _njit,
                                                   _pose_kernel, _state_check, _wrap)
 from drake_flexloop.model.implicit_stepper import _ETA_MIN, _NEWTON_KAPPA, STATUS_OK, _integrate

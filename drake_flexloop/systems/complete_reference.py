@@ -82,8 +82,7 @@ import scipy.linalg
 from scipy.interpolate import CubicSpline
 
 from drake_flexloop.control.load_sharing import load_sharing_map
-from drake_flexloop.control.loop_kernels import mu_tip_poses, mu_tip_rates
-from drake_flexloop.control.mu_tip import mu_tip_blend
+from drake_flexloop.control.mu_tip import mu_tip_blend, mu_tip_poses, mu_tip_rates
 from drake_flexloop.control.trajectories import Manoeuvre
 from drake_flexloop.model.dynamics_kernel import _njit, flexible_modes_maps, tip_maps
 from drake_flexloop.model.kinematics_kernel import arm_geometry

@@ -35,13 +35,11 @@ import math
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
-from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from drake_flexloop.control.loop_kernels import _mu_tip_poses, _mu_tip_rates
-from drake_flexloop.control.mu_tip import mu_tip_blend
-from drake_flexloop.model.kinematics import arm1_pose_rigid, arm2_pose_from_tips
+from drake_flexloop.control.mu_tip import _mu_tip_poses, _mu_tip_rates
+from drake_flexloop.model.kernels import generic
 from drake_flexloop.model.kinematics_kernel import arm_geometry
 from drake_flexloop.model.params import Sensors, check_C1, check_mu
 from drake_flexloop.model.rig import Rig
@@ -131,56 +129,33 @@ def MuTipEstimator_(T):
             self._rig = rig
             self._sensors = sensors
             self._T_tip = tip_deflection_map(rig, sensors)
-            self._zeros2 = np.zeros(2)
 
             self._theta_port = self.DeclareVectorInputPort("theta", 6)
             self._theta_dot_port = self.DeclareVectorInputPort("theta_dot", 6)
             self._strain_port = self.DeclareVectorInputPort("strain", N_GAUGES)
             self._strain_rate_port = self.DeclareVectorInputPort("strain_rate", N_GAUGES)
 
-            if T == float:
-                # Floats: the same two cache entries, each filled by one
-                # compiled call (control.loop_kernels) into its own buffer.
-                self._geometry = arm_geometry(rig)
-                self._pose_cache = self.DeclareCacheEntry(
-                    "rho, rho_mu and the Jacobians",
-                    ValueProducer(allocate=lambda: scratch_value(out=6, jac=(3, 13)), calc=self._CalcPosesCompiled),
-                    prerequisites_of_calc={self._theta_port.ticket(), self._strain_port.ticket()},
-                )
-                self._rate_cache = self.DeclareCacheEntry(
-                    "rho_dot, rho_mu_dot",
-                    ValueProducer(allocate=lambda: scratch_value(out=6), calc=self._CalcRatesCompiled),
-                    prerequisites_of_calc={self._pose_cache.ticket(), self._theta_dot_port.ticket(),
-                                           self._strain_rate_port.ticket()},
-                )
-                # the same port order as the AutoDiffXd system's (a converted diagram connects by index)
-                for name, cache, k in (("rho", self._pose_cache, 0), ("rho_dot", self._rate_cache, 0),
-                                       ("rho_mu", self._pose_cache, 3), ("rho_mu_dot", self._rate_cache, 3)):
-                    self.DeclareVectorOutputPort(name, 3, self._slice_output(cache, k),
-                                                 prerequisites_of_calc={cache.ticket()})
-            else:
-                pose_prereqs = {self._theta_port.ticket(), self._strain_port.ticket()}
-                self._pose_cache = self.DeclareCacheEntry(
-                    "poses and Jacobians",
-                    ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcPoses),
-                    prerequisites_of_calc=pose_prereqs,
-                )
-                rate_prereqs = {
-                    self._pose_cache.ticket(),
-                    self._theta_dot_port.ticket(),
-                    self._strain_rate_port.ticket(),
-                }
-                self._rate_cache = self.DeclareCacheEntry(
-                    "rates",
-                    ValueProducer(allocate=lambda: AbstractValue.Make(()), calc=self._CalcRates),
-                    prerequisites_of_calc=rate_prereqs,
-                )
-                pose = {self._pose_cache.ticket()}
-                rate = {self._rate_cache.ticket()}
-                self.DeclareVectorOutputPort("rho", 3, self.CalcRho, prerequisites_of_calc=pose)
-                self.DeclareVectorOutputPort("rho_dot", 3, self.CalcRhoDot, prerequisites_of_calc=rate)
-                self.DeclareVectorOutputPort("rho_mu", 3, self.CalcRhoMu, prerequisites_of_calc=pose)
-                self.DeclareVectorOutputPort("rho_mu_dot", 3, self.CalcRhoMuDot, prerequisites_of_calc=rate)
+            # Two cache entries, each filled by one call of the estimator's kernels (control.mu_tip, eqs. 6, 8,
+            # 9): compiled for floats, their generic form (the same source) for AutoDiffXd.
+            dtype = float if T == float else object
+            self._poses_kernel = _mu_tip_poses if T == float else generic(_mu_tip_poses)
+            self._rates_kernel = _mu_tip_rates if T == float else generic(_mu_tip_rates)
+            self._geometry = arm_geometry(rig)
+            self._pose_cache = self.DeclareCacheEntry(
+                "rho, rho_mu and the Jacobians",
+                ValueProducer(allocate=lambda: scratch_value(out=6, jac=(3, 13), dtype=dtype), calc=self._CalcPoses),
+                prerequisites_of_calc={self._theta_port.ticket(), self._strain_port.ticket()},
+            )
+            self._rate_cache = self.DeclareCacheEntry(
+                "rho_dot, rho_mu_dot",
+                ValueProducer(allocate=lambda: scratch_value(out=6, dtype=dtype), calc=self._CalcRates),
+                prerequisites_of_calc={self._pose_cache.ticket(), self._theta_dot_port.ticket(),
+                                       self._strain_rate_port.ticket()},
+            )
+            for name, cache, k in (("rho", self._pose_cache, 0), ("rho_dot", self._rate_cache, 0),
+                                   ("rho_mu", self._pose_cache, 3), ("rho_mu_dot", self._rate_cache, 3)):
+                self.DeclareVectorOutputPort(name, 3, self._slice_output(cache, k),
+                                             prerequisites_of_calc={cache.ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(self, other._rig, mu=other._mu, C1=other._C1, sensors=other._sensors, converter=converter)
@@ -202,62 +177,27 @@ def MuTipEstimator_(T):
 
         # -- cache entries --------------------------------------------------
 
-        def _CalcPosesCompiled(self, context, value):
-            """Floats: [rho, rho_mu] and the Jacobians, by the compiled twin of :meth:`_CalcPoses`."""
+        def _CalcPoses(self, context, value):
+            """[rho, rho_mu] and the Jacobians by the estimator's kernel (eqs. 6, 9)."""
             v = value.get_mutable_value()
             # the unchecked kernels: every shape is fixed at construction (mu_tip_poses/rates check them)
-            _mu_tip_poses(self._geometry, self._T_tip, self._mu, self._C1, vector_value(self._theta_port, context),
-                          vector_value(self._strain_port, context), v.out, v.jac)
+            self._poses_kernel(self._geometry, self._T_tip, self._mu, self._C1, self._read(self._theta_port, context),
+                               self._read(self._strain_port, context), v.out, v.jac)
 
-        def _CalcRatesCompiled(self, context, value):
-            """Floats: [rho_dot, rho_mu_dot], by the compiled twin of :meth:`_CalcRates`."""
-            _mu_tip_rates(self._T_tip, self._mu, self._C1, self._pose_cache.Eval(context).jac,
-                          vector_value(self._theta_dot_port, context), vector_value(self._strain_rate_port, context),
-                          value.get_mutable_value().out)
+        def _CalcRates(self, context, value):
+            """[rho_dot, rho_mu_dot] by the estimator's kernel (eq. 8)."""
+            self._rates_kernel(self._T_tip, self._mu, self._C1, self._pose_cache.Eval(context).jac,
+                               self._read(self._theta_dot_port, context),
+                               self._read(self._strain_rate_port, context), value.get_mutable_value().out)
+
+        def _read(self, port, context):
+            return vector_value(port, context) if self._poses_kernel is _mu_tip_poses else port.Eval(context)
 
         @staticmethod
         def _slice_output(cache, k):
             def calc(context, output):
                 output.SetFromVector(cache.Eval(context).out[k:k + 3])
             return calc
-
-        def _CalcPoses(self, context, value):
-            """(rho, rho_mu, J_2theta, J_2tip, J_1theta(., 0), J_2theta(., 0))."""
-            rig = self._rig
-            theta = self._theta_port.Eval(context)
-            tips = self._T_tip @ self._strain_port.Eval(context)
-            theta2 = theta[3:6]
-            rho, J_2theta, J_2tip = arm2_pose_from_tips(rig, theta2, tips[0:2], tips[2:4])
-            F1, J_1theta_0 = arm1_pose_rigid(rig, theta[0:3])
-            F2, J_2theta_0, _ = arm2_pose_from_tips(rig, theta2, self._zeros2, self._zeros2)
-            rho_mu = mu_tip_blend(rho, F1, F2, mu=self._mu, C1=self._C1)  # eq. (9)
-            value.set_value((rho, rho_mu, J_2theta, J_2tip, J_1theta_0, J_2theta_0))
-
-        def _CalcRates(self, context, value):
-            """(rho_dot, rho_mu_dot)."""
-            _, _, J_2theta, J_2tip, J_1theta_0, J_2theta_0 = self._pose_cache.Eval(context)
-            theta_dot = self._theta_dot_port.Eval(context)
-            tips_dot = self._T_tip @ self._strain_rate_port.Eval(context)
-            theta1_dot, theta2_dot = theta_dot[0:3], theta_dot[3:6]
-            rho_dot = J_2theta @ theta2_dot + J_2tip @ tips_dot
-            # eq. (8) with J_itheta(theta_i, q_ie) ~ J_itheta(theta_i, 0)
-            rho_mu_dot = mu_tip_blend(rho_dot, J_1theta_0 @ theta1_dot, J_2theta_0 @ theta2_dot,
-                                      mu=self._mu, C1=self._C1)
-            value.set_value((rho_dot, rho_mu_dot))
-
-        # -- outputs --------------------------------------------------------
-
-        def CalcRho(self, context, output):
-            output.SetFromVector(self._pose_cache.Eval(context)[0])
-
-        def CalcRhoMu(self, context, output):
-            output.SetFromVector(self._pose_cache.Eval(context)[1])
-
-        def CalcRhoDot(self, context, output):
-            output.SetFromVector(self._rate_cache.Eval(context)[0])
-
-        def CalcRhoMuDot(self, context, output):
-            output.SetFromVector(self._rate_cache.Eval(context)[1])
 
     return Impl
 
