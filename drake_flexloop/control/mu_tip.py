@@ -19,8 +19,13 @@ estimator uses eq. (8), the same blend applied to the rates,
 
 under the paper's approximation ``J_itheta(theta_i, q_ie) ~ J_itheta(theta_i, 0)``.
 
-:func:`mu_tip_blend` is the blend of (8) and (9); :func:`mu_tip_pose` and
-:func:`mu_tip_rate` evaluate (9) and (7) from the rig's coordinates. ``mu``
+:func:`mu_tip_blend_into` is the blend of (8) and (9), a kernel
+(:mod:`drake_flexloop.model.kernels`), and :func:`mu_tip_blend` applies it
+to arrays; :func:`mu_tip_poses` and :func:`mu_tip_rates` are the gauge
+estimator's kernels (the payload pose through arm 2 at the fitted link tips,
+eq. 6, and the blends), which the estimator block, the compiled loop and the
+complete reference call; :func:`mu_tip_pose` and :func:`mu_tip_rate`
+evaluate (9) and (7) from the rig's coordinates. ``mu``
 and ``C1`` are always passed by keyword. Units: m, rad and their rates.
 """
 

@@ -6,7 +6,8 @@ Jacobians) and :func:`~drake_flexloop.model.kinematics.arm1_pose_rigid`
 (``F_1(theta_1, 0)`` and ``J_1theta``) are the reference: plain arithmetic
 that also runs on AutoDiffXd. The kernels here are the same arithmetic,
 numba-compiled and writing into caller-owned arrays, for the compiled
-callers of the closed loop (:mod:`drake_flexloop.control.loop_kernels`);
+callers of the closed loop (the estimator and the law: :mod:`drake_flexloop.control.mu_tip`,
+:mod:`drake_flexloop.control.laws`);
 they do not check their arguments (numba does not bound-check), so they are
 private to those callers. The test suite checks that both agree to
 round-off. :func:`arm_geometry` packs the

@@ -12,8 +12,9 @@ This system is the same loop with one Python call per evaluation: its
 derivative is one compiled function made of the blocks' own compiled
 kernels (``design_plant_rates``' pieces or the truth plant's Lilly-Orin
 kernel, the gauge amplifiers' ``gauge_filter_matrices``, the estimator's
-``mu_tip_poses``/``mu_tip_rates`` of eqs. (8), (9), the law ``paper_law``
-of eqs. (54), (28), the reference ``reference_at``) and, with sampled
+``mu_tip_poses``/``mu_tip_rates`` of eqs. (8), (9), the law
+``control.laws.passivity_law`` of eqs. (54), (28) with any feedforward, the
+reference ``reference_at`` and the complete reference's ``complete_at``) and, with sampled
 sensors, one discrete update per sample does the sample, the estimate, the
 law and the hold (``_sensor_update``, the SensorModel's own kernel). Every
 parameter is read from the blocks it replaces (:func:`compiled_closed_loop`),
@@ -787,7 +788,7 @@ def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=No
     the design plant with the reference Mhat_ee, the continuous truth plant with Lilly-Orin
     (:class:`CompiledClosedLoop`), or the discrete truth plant with the sampled sensors at its time step
     (:class:`CompiledDigitalLoop`); the gauge estimator; the paper's controller with the paper's
-    feedforward; ideal or sampled sensors, with or without the amplifiers; no torque lag or joint friction;
+    feedforward and reference; ideal or sampled sensors, with or without the amplifiers; no torque lag or joint friction;
     numba present.
     """
     if not HAVE_NUMBA:
@@ -1385,7 +1386,7 @@ def compiled_closed_loop(plant, estimator, controller, source, sensors=None, gau
     """A :class:`CompiledClosedLoop` from the blocks it replaces (none of them in a diagram).
 
     ``plant``: a :class:`DesignPlant` or :class:`FlexibleLoopPlant`; ``estimator`` the
-    :class:`MuTipEstimator`; ``controller`` the :class:`PassivityController` (paper feedforward);
+    :class:`MuTipEstimator`; ``controller`` the :class:`PassivityController` (any feedforward);
     ``source`` the :class:`TrajectorySource`; ``sensors`` a :class:`SensorModel` (sampled) or None
     (ideal); ``gauge_filter`` the :class:`GaugeFilter` or None. ``step`` h (s): the loop steps itself
     with Drake's RK3 formulas, ``substeps`` steps per discrete update, its guard check ``state_check``
