@@ -1,0 +1,99 @@
+"""One source, two scalar types (model/kernels.py): the generic form of a kernel is the same equation.
+
+The law (54) with the full feedforward (control.laws.passivity_law) exercises every piece of the
+mechanism at once: kernels calling kernels (the inverse kinematics, the task-space model, the arm
+Jacobians, the load sharing), scratch arrays made inside them, wrapping with np.ceil, a raise.
+"""
+
+import numpy as np
+import pytest
+from pydrake.autodiffutils import AutoDiffXd
+
+from drake_flexloop.control.laws import passivity_law, passivity_law_parameters
+from drake_flexloop.control.gains import gains_from_eq56
+from drake_flexloop.model import kinematics as kin
+from drake_flexloop.model.kernels import Entry, generic
+from drake_flexloop.model.kinematics_kernel import arm_geometry
+from drake_flexloop.model.rig import build_rig
+from drake_flexloop.model.task_space import (IK_OK, IK_UNREACHABLE, TaskSpaceModel, rigid_ik_beta,
+                                             task_space_parameters)
+
+
+@pytest.fixture(scope="module")
+def rig0(rig_params):
+    return build_rig(rig_params, modes_per_link=0)
+
+
+def _law_args(rig0, rng):
+    M_P = rig0.params.controller.M_P
+    Lam, K_d = gains_from_eq56(np.asarray(M_P, dtype=float), 2.3, 1.0)
+    p = passivity_law_parameters(arm_geometry(rig0), feedforward="full", C1=0.4, M_P=M_P, Lambda=Lam, K_d=K_d,
+                                 rig0=rig0)
+    rho = np.asarray(rig0.reference_pose, dtype=float)
+    theta = kin.rigid_inverse_kinematics(rig0, rho)
+    est = np.concatenate([rho, rho + [2e-3, -1e-3, 5e-3], rng.standard_normal(3) * 0.1,
+                          rng.standard_normal(3) * 0.1])
+    ref = np.concatenate([rho + [1e-3, 2e-3, 0.0], rng.standard_normal(15) * 0.1])
+    return theta, est, ref, p
+
+
+def _compiled(theta, est, ref, p):
+    out = np.empty(9)
+    z = np.zeros(6)
+    passivity_law(0.0, theta, z, z, z, est, ref, p, p[:0], out)
+    return out
+
+
+def test_the_generic_law_gives_the_compiled_values_and_exact_derivatives(rig0):
+    """Values equal to round-off, and the AutoDiffXd derivatives d tau / d est equal central differences of
+    the compiled law: a generic form that called another formula (or dropped a term's derivative, as a
+    float-only scratch array would) differs at the size of that term. Central differences with h = 1e-6 have
+    truncation h^2 |f'''| / 6 and rounding eps |f| / h, both below 1e-7 of the largest derivative here."""
+    rng = np.random.default_rng(3)
+    theta, est, ref, p = _law_args(rig0, rng)
+    f = _compiled(theta, est, ref, p)
+    est_ad = np.array([AutoDiffXd(v, np.eye(12)[i]) for i, v in enumerate(est)], dtype=object)
+    out = np.empty(9, dtype=object)
+    z = np.zeros(6)
+    generic(passivity_law)(0.0, theta, z, z, z, est_ad, ref, p, p[:0], out)
+    values = np.array([o.value() for o in out])
+    np.testing.assert_allclose(values, f, rtol=0, atol=1e-12 * np.abs(f).max())
+    J_ad = np.array([o.derivatives() for o in out])
+    h = 1e-6
+    J_fd = np.empty((9, 12))
+    for k in range(12):
+        e = np.zeros(12)
+        e[k] = h
+        J_fd[:, k] = (_compiled(theta, est + e, ref, p) - _compiled(theta, est - e, ref, p)) / (2 * h)
+    np.testing.assert_allclose(J_ad, J_fd, rtol=0, atol=1e-7 * np.abs(J_fd).max())
+    # the full feedforward depends on the estimated pose rho (its M_rhorho, C_rho): not a zero column
+    assert np.abs(J_ad[:, 0:3]).max() > 1e-3 * np.abs(J_ad).max()
+
+
+def test_the_inverse_kinematics_kernel_is_the_rigs_inverse_kinematics(rig0):
+    """rigid_ik_beta (closed form, both elbows as the model file chooses them) against
+    model.kinematics.rigid_inverse_kinematics, angle by angle modulo 2 pi; an elbow on the wrong side or arm 2
+    walked the wrong way differs by radians. A pose beyond reach is refused."""
+    rng = np.random.default_rng(5)
+    tp = task_space_parameters(rig0)
+    for _ in range(20):
+        rho = np.array([rng.uniform(-0.5, -0.1), rng.uniform(0.6, 0.9), rng.uniform(-0.3, 0.3)])
+        beta = np.empty((2, 3))
+        assert rigid_ik_beta(tp, rho, beta) == IK_OK
+        want = TaskSpaceModel.beta_from_theta(kin.rigid_inverse_kinematics(rig0, rho))
+        d = beta - want
+        d[:, 2] = 0.0  # the payload angle beta_3 = phi + pi is set, not solved
+        np.testing.assert_allclose(np.angle(np.exp(1j * d)), 0.0, atol=1e-12)
+    assert rigid_ik_beta(tp, np.array([5.0, 5.0, 0.0]), np.empty((2, 3))) == IK_UNREACHABLE
+
+
+def test_an_entry_point_call_equals_the_dispatched_call(rig0):
+    """Entry (the resolved entry point) computes what the dispatcher computes, on its second call too."""
+    theta, est, ref, p = _law_args(rig0, np.random.default_rng(1))
+    want = _compiled(theta, est, ref, p)
+    call = Entry(passivity_law)
+    z = np.zeros(6)
+    for _ in range(2):
+        out = np.empty(9)
+        call(0.0, theta, z, z, z, est, ref, p, p[:0], out)
+        np.testing.assert_array_equal(out, want)
