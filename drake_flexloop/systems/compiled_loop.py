@@ -63,7 +63,7 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import ContinuousStateIndex, Diagram, DiagramBuilder, LeafSystem, ValueProducer
 from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
-from drake_flexloop.control.laws import passivity_law
+from drake_flexloop.model.kernels import Entry
 from drake_flexloop.control.loop_kernels import _complete_at, _reference_at
 from drake_flexloop.control.mu_tip import _mu_tip_poses, _mu_tip_rates
 from drake_flexloop.model.dynamics_kernel import (HAVE_NUMBA, _energy_kernel, _flex_modes_joints, _kernel, _njit,
@@ -137,7 +137,7 @@ def _filter_rates(q_e, z, Af, Bf, out):
 
 
 @_njit
-def _control(t, theta, theta_dot, strain, strain_rate, ctl, est, jac, ref, law):
+def _control(t, theta, theta_dot, strain, strain_rate, ctl, lawf, est, jac, ref, law):
     """Estimator (8), (9), reference and law (54), (28): est = [rho, rho_mu, rho_dot, rho_mu_dot] (12),
     ref = [rho_d, rhodot_d, rhoddot_d, rho_mud, rhodot_mud, tau_hat_e] (18), law = [tau_hat (3), tau (6)]."""
     g, T_tip, mu, C1, breaks, coeffs, cbreaks, ccoeffs, lp = ctl
@@ -145,7 +145,7 @@ def _control(t, theta, theta_dot, strain, strain_rate, ctl, est, jac, ref, law):
     _mu_tip_rates(T_tip, mu, C1, jac, theta_dot, strain_rate, est[6:12])
     _reference_at(breaks, coeffs, t, ref)
     _complete_at(cbreaks, ccoeffs, t, ref)
-    passivity_law(t, theta, theta_dot, strain, strain_rate, est, ref, lp, lp[:0], law)
+    lawf(t, theta, theta_dot, strain, strain_rate, est, ref, lp, lp[:0], law)
 
 
 @_njit
@@ -159,7 +159,7 @@ def _sampled_readings(s, period, rate_a, srate_a, i_rate, i_srate, theta, theta_
 
 
 @_njit
-def _law_on_sample(t, s, sens, ctl):
+def _law_on_sample(t, s, sens, ctl, lawf):
     """[tau_hat, tau] (9) of the law at t on the sensors' state ``s`` (:func:`_sampled_readings`, :func:`_control`)."""
     period, rate_a, srate_a, i_rate, i_srate = sens
     tm = np.empty(6)
@@ -171,7 +171,7 @@ def _law_on_sample(t, s, sens, ctl):
     jac = np.empty((3, 13))
     ref = np.empty(18)
     law = np.empty(9)
-    _control(t, tm, tdm, sm, srm, ctl, est, jac, ref, law)
+    _control(t, tm, tdm, sm, srm, ctl, lawf, est, jac, ref, law)
     return law
 
 
@@ -187,7 +187,7 @@ def _design_sense(x, n_e, modes, theta, theta_dot, G, joints):
 
 
 @_njit
-def _design_rates(t, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, out):
+def _design_rates(t, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, lawf, out):
     """d/dt of [design plant (12 + 2 N_e), amplifiers] into ``out``; ``tau_held`` empty: ideal sensors and the
     law at (t, x), else the held torque."""
     n_e = Mh_inv.shape[0]
@@ -207,7 +207,7 @@ def _design_rates(t, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, fi
         jac = np.empty((3, 13))
         ref = np.empty(18)
         law = np.empty(9)
-        _control(t, joints[0:6], joints[6:12], strain, strain_rate, ctl, est, jac, ref, law)
+        _control(t, joints[0:6], joints[6:12], strain, strain_rate, ctl, lawf, est, jac, ref, law)
         tau = law[3:9].copy()
     else:
         tau = tau_held.copy()
@@ -216,7 +216,7 @@ def _design_rates(t, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, fi
 
 
 @_njit
-def _truth_rates(t, x, tau_held, targs, alpha, n, filt, ctl, out):
+def _truth_rates(t, x, tau_held, targs, alpha, n, filt, ctl, lawf, out):
     """d/dt of [truth plant (2n), amplifiers] into ``out`` (Lilly-Orin, eqs. 10-12); ``tau_held`` as
     :func:`_design_rates`'."""
     S, Af, Bf = filt
@@ -229,7 +229,7 @@ def _truth_rates(t, x, tau_held, targs, alpha, n, filt, ctl, out):
         jac = np.empty((3, 13))
         ref = np.empty(18)
         law = np.empty(9)
-        _control(t, x[0:6], x[n:n + 6], strain, strain_rate, ctl, est, jac, ref, law)
+        _control(t, x[0:6], x[n:n + 6], strain, strain_rate, ctl, lawf, est, jac, ref, law)
         tau = law[3:9].copy()
     else:
         tau = tau_held.copy()
@@ -260,39 +260,39 @@ def _rk3_combine(x, h, k1, k2, k3, stage, out, which):
 
 
 @_njit
-def _design_rk3(t, h, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, out):
+def _design_rk3(t, h, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, lawf, out):
     """One RK3 step of h seconds of :func:`_design_rates` from (t, x) into ``out``."""
     nx = x.shape[0]
     k1 = np.empty(nx)
     k2 = np.empty(nx)
     k3 = np.empty(nx)
     xs = np.empty(nx)
-    _design_rates(t, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, k1)
+    _design_rates(t, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, lawf, k1)
     _rk3_combine(x, h, k1, k2, k3, xs, out, 1)
-    _design_rates(t + 0.5 * h, xs, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, k2)
+    _design_rates(t + 0.5 * h, xs, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, lawf, k2)
     _rk3_combine(x, h, k1, k2, k3, xs, out, 2)
-    _design_rates(t + h, xs, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, k3)
+    _design_rates(t + h, xs, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, lawf, k3)
     _rk3_combine(x, h, k1, k2, k3, xs, out, 3)
 
 
 @_njit
-def _truth_rk3(t, h, x, tau_held, targs, alpha, n, filt, ctl, out):
+def _truth_rk3(t, h, x, tau_held, targs, alpha, n, filt, ctl, lawf, out):
     """One RK3 step of h seconds of :func:`_truth_rates` from (t, x) into ``out``."""
     nx = x.shape[0]
     k1 = np.empty(nx)
     k2 = np.empty(nx)
     k3 = np.empty(nx)
     xs = np.empty(nx)
-    _truth_rates(t, x, tau_held, targs, alpha, n, filt, ctl, k1)
+    _truth_rates(t, x, tau_held, targs, alpha, n, filt, ctl, lawf, k1)
     _rk3_combine(x, h, k1, k2, k3, xs, out, 1)
-    _truth_rates(t + 0.5 * h, xs, tau_held, targs, alpha, n, filt, ctl, k2)
+    _truth_rates(t + 0.5 * h, xs, tau_held, targs, alpha, n, filt, ctl, lawf, k2)
     _rk3_combine(x, h, k1, k2, k3, xs, out, 2)
-    _truth_rates(t + h, xs, tau_held, targs, alpha, n, filt, ctl, k3)
+    _truth_rates(t + h, xs, tau_held, targs, alpha, n, filt, ctl, lawf, k3)
     _rk3_combine(x, h, k1, k2, k3, xs, out, 3)
 
 
 @_njit
-def _signals(t, theta, theta_dot, strain, strain_rate, s, sens, ctl, held, y):
+def _signals(t, theta, theta_dot, strain, strain_rate, s, sens, ctl, lawf, held, y):
     """The loop's signals into y (theta_meas .. tau, OUTPUTS): from the plant's readings with ideal sensors
     (``s`` empty), else from the sensors' state ``s``; ``tau`` the torque held in ``s`` if ``held``, else the
     law's value now."""
@@ -309,7 +309,7 @@ def _signals(t, theta, theta_dot, strain, strain_rate, s, sens, ctl, held, y):
         sm = np.empty(6)
         srm = np.empty(6)
         _sampled_readings(s, period, rate_a, srate_a, i_rate, i_srate, tm, tdm, sm, srm)
-    _control(t, tm, tdm, sm, srm, ctl, est, jac, ref, law)
+    _control(t, tm, tdm, sm, srm, ctl, lawf, est, jac, ref, law)
     for i in range(6):
         y[19 + i] = tm[i]
     for i in range(3):
@@ -323,7 +323,7 @@ def _signals(t, theta, theta_dot, strain, strain_rate, s, sens, ctl, held, y):
 
 
 @_njit
-def _design_outputs(t, x, s, tree, modes, Mh, K_ee, filt, sens, ctl, y):
+def _design_outputs(t, x, s, tree, modes, Mh, K_ee, filt, sens, ctl, lawf, y):
     """Every output of the design-plant loop into ``y`` (OUTPUTS)."""
     n_e = Mh.shape[0]
     n_p = 12 + 2 * n_e
@@ -351,16 +351,16 @@ def _design_outputs(t, x, s, tree, modes, Mh, K_ee, filt, sens, ctl, y):
         for j in range(n_e):
             e += x[12 + n_e + i] * Mh[i, j] * x[12 + n_e + j] + x[12 + i] * K_ee[i, j] * x[12 + j]
     y[18] = 0.5 * e
-    _signals(t, joints[0:6], joints[6:12], strain, strain_rate, s, sens, ctl, s.shape[0] > 0, y)
+    _signals(t, joints[0:6], joints[6:12], strain, strain_rate, s, sens, ctl, lawf, s.shape[0] > 0, y)
 
 
 @_njit
 def _sample_update(t, s, theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate,
-                   period, ctl, out):
+                   period, ctl, lawf, out):
     """One sample period's discrete update into ``out``: the held torque becomes the law on the previous
     sample (s) at t, then the sensors take this sample (SensorModel's kernel)."""
     n_s = s.shape[0] - 6
-    law = _law_on_sample(t, s, (period, rate_a, srate_a, i_rate, i_srate), ctl)
+    law = _law_on_sample(t, s, (period, rate_a, srate_a, i_rate, i_srate), ctl, lawf)
     _sensor_update(s[:n_s], theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate,
                    period, out[:n_s])
     for i in range(6):
@@ -454,21 +454,21 @@ def _truth_args(P, T, I):
 
 
 @_njit
-def _truth_rk3_packed(t, h, x, tau_held, P, T, I, out):
+def _truth_rk3_packed(t, h, x, tau_held, P, T, I, lawf, out):
     """:func:`_truth_rk3` with its parameters from one flat array (:data:`_TRUTH_LEAVES`) and the ints
     ``I = [N, n, keep (n)]``."""
     n = I[1]
     targs = _truth_args(P, T, I)
     filt = (_a2(P, T, 25), _a2(P, T, 26), _a2(P, T, 27))
-    _truth_rk3(t, h, x, tau_held, targs, _f(P, T, 24), n, filt, _ctl_params(P, T, 28), out)
+    _truth_rk3(t, h, x, tau_held, targs, _f(P, T, 24), n, filt, _ctl_params(P, T, 28), lawf, out)
 
 
 @_njit
 def _sample_update_packed(t, s, theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate,
-                          period, P, T, i_ctl, out):
+                          period, P, T, i_ctl, lawf, out):
     """:func:`_sample_update` with ctl from the flat parameters (leaves from ``i_ctl``)."""
     _sample_update(t, s, theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate, period,
-                   _ctl_params(P, T, i_ctl), out)
+                   _ctl_params(P, T, i_ctl), lawf, out)
 
 
 @_njit
@@ -480,7 +480,7 @@ def _design_sense_packed(x, n_e, P, T, theta, theta_dot, G, joints):
 
 
 @_njit
-def _design_rk3_packed(t, h, x, tau_held, P, T, out):
+def _design_rk3_packed(t, h, x, tau_held, P, T, lawf, out):
     """:func:`_design_rk3` with its parameters from one flat array (:data:`_DESIGN_LEAVES`)."""
     tree = (_a1(P, T, 0), _a1(P, T, 1), _a1(P, T, 2), _a1(P, T, 3), _a1(P, T, 4), _a1(P, T, 5), _a1(P, T, 6),
             _f(P, T, 7))
@@ -488,7 +488,7 @@ def _design_rk3_packed(t, h, x, tau_held, P, T, out):
              _a2(P, T, 15))
     filt = (_a2(P, T, 20), _a2(P, T, 21), _a2(P, T, 22))
     _design_rk3(t, h, x, tau_held, tree, modes, _f(P, T, 16), _a2(P, T, 17), _a2(P, T, 18), _a2(P, T, 19), filt,
-                _ctl_params(P, T, 23), out)
+                _ctl_params(P, T, 23), lawf, out)
 
 
 @_njit
@@ -535,19 +535,19 @@ def _roll_check(t, check):
 
 
 @_njit
-def _sample_step(tk, t0, tol, carry, new, theta, strain, w, ka, ctl):
+def _sample_step(tk, t0, tol, carry, new, theta, strain, w, ka, ctl, lawf):
     """The sensors' sample at tk into ``carry`` (the held torque becomes the law on the previous sample,
     :func:`_sample_update`), except at t0, whose sample the initialization took."""
     if tk > t0 + tol:
         std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate, period = ka
         _sample_update(tk, carry, theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate,
-                       i_srate, period, ctl, new)
+                       i_srate, period, ctl, lawf, new)
         for i in range(carry.shape[0]):
             carry[i] = new[i]
 
 
 @_njit
-def _substeps(design, t, h, K, t0, noise, ka, P, T, I, ctl_at, n_e, n_p, m_z, q_e_start, tips, inv_lengths,
+def _substeps(design, t, h, K, t0, noise, ka, P, T, I, ctl_at, lawf, n_e, n_p, m_z, q_e_start, tips, inv_lengths,
               bound, every, xs, s, check):
     """One discrete update of the self-stepping loop: K steps of h from t, in Drake's update buffers.
 
@@ -595,16 +595,16 @@ def _substeps(design, t, h, K, t0, noise, ka, P, T, I, ctl_at, n_e, n_p, m_z, q_
         tk = _grid_time(t, k, h, tol)
         if sampled:
             _loop_readings(design, x, n_e, n_p, m_z, P, T, 20 if design else 25, theta, strain)
-            _sample_step(tk, t0, tol, carry, new, theta, strain, noise[k], ka, ctl)
+            _sample_step(tk, t0, tol, carry, new, theta, strain, noise[k], ka, ctl, lawf)
             if k == 0:
                 for i in range(m):
                     s[i] = carry[i]
             for i in range(6):
                 tau[i] = carry[n_s + i]
         if design:
-            _design_rk3_packed(tk, h, x, tau, P, T, xn)
+            _design_rk3_packed(tk, h, x, tau, P, T, lawf, xn)
         else:
-            _truth_rk3_packed(tk, h, x, tau, P, T, I, xn)
+            _truth_rk3_packed(tk, h, x, tau, P, T, I, lawf, xn)
         for i in range(nx):
             x[i] = xn[i]
         if every or k == K - 1:
@@ -638,7 +638,7 @@ def _check_step(x, tk, q_e_start, tips, inv_lengths, bound, check, state):
 
 
 @_njit
-def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, rtol, atol, max_steps, h_min, kappa, eta_min,
+def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, lawf, rtol, atol, max_steps, h_min, kappa, eta_min,
                       max_age, z_atol, tips, inv_lengths, bound, every, xs, meta, jac, z, s, check):
     """One discrete update of :class:`CompiledDigitalLoop`: K samples of H from t, in Drake's update buffers.
 
@@ -695,7 +695,7 @@ def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, rtol, atol, max_s
         _loop_readings(False, x, n - 6, 0, 0, P, T, 25, theta, strain)
         for i in range(min(mz, 6)):
             strain[i] = zc[i]
-        _sample_step(tk, t0, tol, carry, new, theta, strain, noise[k], ka, ctl)
+        _sample_step(tk, t0, tol, carry, new, theta, strain, noise[k], ka, ctl, lawf)
         if k == 0:
             for i in range(ms):
                 s[i] = carry[i]
@@ -744,7 +744,7 @@ def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, rtol, atol, max_s
 
 
 @_njit
-def _truth_outputs(t, x, s, P, T, I, sens, y):
+def _truth_outputs(t, x, s, P, T, I, sens, lawf, y):
     """The truth loop's outputs into y (OUTPUTS, the energy aside: :func:`_truth_energy`): theta, its rate,
     the payload pose through arm 1 (rho) and the closure error F_1 - F_2 (angle wrapped), of
     ``dynamics_kernel._pose_kernel``, and the signals (:func:`_signals`)."""
@@ -769,7 +769,7 @@ def _truth_outputs(t, x, s, P, T, I, sens, y):
     strain = np.empty(6)
     strain_rate = np.empty(6)
     _strains(x[6:n], x[n + 6:2 * n], x[2 * n:], _a2(P, T, 25), _a2(P, T, 26), _a2(P, T, 27), strain, strain_rate)
-    _signals(t, theta, theta_dot, strain, strain_rate, s, sens, _ctl_params(P, T, 28), s.shape[0] > 0, y)
+    _signals(t, theta, theta_dot, strain, strain_rate, s, sens, _ctl_params(P, T, 28), lawf, s.shape[0] > 0, y)
 
 
 @_njit
@@ -827,7 +827,7 @@ def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=No
     return None
 
 
-def _first_sample(t, theta, strain, w, kernel_args, sens, ctl, n_s) -> np.ndarray:
+def _first_sample(t, theta, strain, w, kernel_args, sens, ctl, lawf, n_s) -> np.ndarray:
     """The sensors' state at sample 0 with its held torque (n_s + 6): the SensorModel's initialization (sample
     0 is also the previous sample, so the rates start at zero; the filtered rates at zero) and the law on it."""
     first = np.zeros(n_s)
@@ -835,7 +835,7 @@ def _first_sample(t, theta, strain, w, kernel_args, sens, ctl, n_s) -> np.ndarra
     s = np.zeros(n_s + 6)
     s[0:12] = first[0:12]
     s[12:24] = first[0:12]
-    s[n_s:] = _law_on_sample(float(t), s, sens, ctl)[3:9]
+    s[n_s:] = _law_on_sample(float(t), s, sens, ctl, lawf)[3:9]
     return s
 
 
@@ -886,6 +886,11 @@ class _LoopLeaf(LeafSystem):
         self._rig = rig = plant.rig if isinstance(plant, DesignPlant) else plant._rig
         self._design = isinstance(plant, DesignPlant)
         self._ctl = _control_params(estimator, controller, source)
+        self._lawf = controller.law
+        # the per-update and per-output calls pass the law (a kernel) as an argument: through their entry points
+        self._substeps_call = Entry(_substeps)
+        self._outputs_call = Entry(_design_outputs)
+        self._truth_outputs_call = Entry(_truth_outputs)
         n_e = rig.n_e
         S = sensors._S if sensors is not None else gauge_strain_matrix(rig, estimator._sensors)
         if gauge_filter is not None:
@@ -1054,8 +1059,8 @@ class _LoopLeaf(LeafSystem):
             noise, t0 = self._noises(context, t), self._t0(context)
         else:
             s, noise, t0 = self._none, self._no_noise, t
-        _substeps(self._design, t, self._h, self._K, t0, noise, self._sens_args, *self._packed, self._ints,
-                  self._ctl_at, self._rig.n_e, self._n_p, self._m_z, self._q_e_start, self._tips, self._inv_lengths,
+        self._substeps_call(self._design, t, self._h, self._K, t0, noise, self._sens_args, *self._packed,
+                  self._ints, self._ctl_at, self._lawf, self._rig.n_e, self._n_p, self._m_z, self._q_e_start, self._tips, self._inv_lengths,
                   self._tip_bound, self._every, xs, s, check)
 
     def _t0(self, context):
@@ -1070,9 +1075,9 @@ class _LoopLeaf(LeafSystem):
         t = context.get_time()
         if self._design:
             _design_rates(t, x, tau, self._tree, self._modes, self._alpha, self._Mh_inv, self._Minv_K,
-                          self._Minv_D, self._filt, self._ctl, out)
+                          self._Minv_D, self._filt, self._ctl, self._lawf, out)
         else:
-            _truth_rates(t, x, tau, self._targs, self._alpha, self._n, self._filt, self._ctl, out)
+            _truth_rates(t, x, tau, self._targs, self._alpha, self._n, self._filt, self._ctl, self._lawf, out)
 
     def _CalcOutputs(self, context, value):
         y = value.get_mutable_value().y
@@ -1080,10 +1085,10 @@ class _LoopLeaf(LeafSystem):
         s = self._s_now(context)
         t = context.get_time()
         if self._design:
-            _design_outputs(t, x, s, self._tree, self._modes, self._Mh, self._K_ee, self._filt, self._sens,
-                            self._ctl, y)
+            self._outputs_call(t, x, s, self._tree, self._modes, self._Mh, self._K_ee, self._filt, self._sens,
+                            self._ctl, self._lawf, y)
             return
-        _truth_outputs(t, x, s, *self._packed, self._ints, self._sens, y)  # the energy port: _CalcTruthEnergy
+        self._truth_outputs_call(t, x, s, *self._packed, self._ints, self._sens, self._lawf, y)  # the energy port: _CalcTruthEnergy
 
     def _CalcTruthEnergy(self, context, output):
         output.SetAtIndex(0, _truth_energy(self._x_now(context), *self._packed, self._ints))
@@ -1114,7 +1119,7 @@ class _LoopLeaf(LeafSystem):
     def _initialize(self, context, discrete_state):
         theta, strain = self._readings(self._x_now(context))
         s = _first_sample(context.get_time(), theta, strain, self._noise(context), self._kernel_args, self._sens,
-                          self._ctl, self._n_s)
+                          self._ctl, self._lawf, self._n_s)
         discrete_state.get_mutable_vector(self._s_index).SetFromVector(np.concatenate([s, s]))
         discrete_state.get_mutable_vector(self._t0_index).SetFromVector([float(context.get_time())])
 
@@ -1124,7 +1129,7 @@ class _LoopLeaf(LeafSystem):
         out = discrete_state.get_mutable_vector(self._s_index).get_mutable_value()
         m = self._n_s + 6
         _sample_update(float(context.get_time()), s, theta, strain, self._noise(context), *self._kernel_args,
-                       self._ctl, out[:m])
+                       self._ctl, self._lawf, out[:m])
         out[m:] = out[:m]
 
     # ---------------------------------------------------------------- the start
@@ -1267,6 +1272,9 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         self._tip_bound = float(tip_bound)
         self._every = bool(check_each_step)
         self._ctl = _control_params(estimator, controller, source)
+        self._lawf = controller.law
+        self._substeps_call = Entry(_digital_substeps)
+        self._signals_call = Entry(_signals)
         self._S = np.ascontiguousarray(sensors._S)
         self._kernel_args = sensors._kernel_args
         self._period = float(sensors._period)
@@ -1326,7 +1334,7 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
     def _initialize_loop(self, context, discrete_state):
         theta, strain = self._readings(context)
         s = _first_sample(context.get_time(), theta, strain, self._noise(context), self._kernel_args, self._sens,
-                          self._ctl, self._n_s)
+                          self._ctl, self._lawf, self._n_s)
         discrete_state.get_mutable_vector(self._s_index).SetFromVector(np.concatenate([s, s]))
         discrete_state.get_mutable_vector(self._t0_index).SetFromVector([float(context.get_time())])
 
@@ -1344,8 +1352,9 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         v = discrete_state.get_mutable_vector
         z = v(self._z_index).get_mutable_value() if self._filter is not None else self._none
         t0 = context.get_discrete_state(self._t0_index).get_value()[0]
-        status, tk = _digital_substeps(
+        status, tk = self._substeps_call(
             t, self._h, self._K, t0, self._noises(context, t), self._sens_args, *self._packed, self._ints, 28,
+            self._lawf,
             self._accuracy, self._accuracy, self._max_substeps, 1e-12, _NEWTON_KAPPA, _ETA_MIN, JACOBIAN_MAX_AGE,
             self._z_tol, self._tips, self._inv_lengths, self._tip_bound, self._every,
             v(self._xs_index).get_mutable_value(),
@@ -1378,7 +1387,7 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         y = value.get_mutable_value().y
         s = self._s(context)
         z = np.zeros(6)
-        _signals(float(context.get_time()), z, z, z, z, s, self._sens, self._ctl, False, y)
+        self._signals_call(float(context.get_time()), z, z, z, z, s, self._sens, self._ctl, self._lawf, False, y)
 
 
 def compiled_closed_loop(plant, estimator, controller, source, sensors=None, gauge_filter=None, step=None,

@@ -314,6 +314,12 @@ def PassivityController_(T):
 
         # ---- the law ----------------------------------------------------------
 
+        @property
+        def law(self):
+            """The law kernel, :func:`drake_flexloop.control.laws.passivity_law` (compiled): the compiled loop
+            calls it with :attr:`law_parameters`."""
+            return passivity_law
+
         def _CalcLaw(self, context, value, with_theta):
             """[tau_hat, tau] (9) by the law kernel ``control.laws.passivity_law`` (compiled for floats, its
             generic form for AutoDiffXd) on the input ports."""
