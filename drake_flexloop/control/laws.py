@@ -41,17 +41,24 @@ estimated rho, with its rate) and ``flexible`` (``full`` plus tau_hat_e).
 
 from __future__ import annotations
 
+import hashlib
+import importlib
+import importlib.util
+import inspect
+import sys
+from pathlib import Path
+
 import numpy as np
 
 from drake_flexloop.control.load_sharing import load_sharing_into
-from drake_flexloop.model.kernels import kernel
+from drake_flexloop.model.kernels import is_kernel, kernel, stable_identity
 from drake_flexloop.model.kinematics_kernel import _arm1_pose_rigid_into, _arm2_pose_from_tips_into
 from drake_flexloop.model.task_space import (IK_OK, _TP_SIZE, mass_and_coriolis_into, rigid_ik_beta,
                                              task_space_parameters)
 from drake_flexloop.model.dynamics_kernel import _wrap
 
 __all__ = ["EST", "REF", "OUT", "FEEDFORWARD_CODES", "tau_hat_54", "passivity_law", "passivity_law_parameters",
-           "LAW_ARGUMENTS"]
+           "LAW_ARGUMENTS", "LawError", "load_law", "law_parameters", "check_law"]
 
 #: The estimator's signals in ``est`` (name: slice).
 EST = {"rho": slice(0, 3), "rho_mu": slice(3, 6), "rho_dot": slice(6, 9), "rho_mu_dot": slice(9, 12)}
@@ -170,3 +177,113 @@ def passivity_law_parameters(geometry, *, feedforward: str, C1: float, M_P, Lamb
         raise ValueError(f"passivity law parameters of size {p.size}; valid: {_P_SIZE} (geometry (12), M_P (3), "
                          "Lambda and K_d (3, 3))")
     return np.ascontiguousarray(p)
+
+
+class LawError(ValueError):
+    """A law named by a scenario that cannot run: not found, not compilable, a wrong signature or parameters,
+    torques of the wrong size."""
+
+
+def load_law(spec: str, base_dir=None):
+    """The law ``spec`` = ``"module:function"`` names: (the kernel, its module).
+
+    ``module`` is first looked for as a file ``module.py`` in ``base_dir`` (a scenario file's folder), then
+    imported as a module; it may also be a path to a ``.py`` file. A plain Python function is compiled with
+    :func:`~drake_flexloop.model.kernels.kernel` (cached on disk beside its file). Raises :class:`LawError`.
+    """
+    if not isinstance(spec, str) or spec.count(":") != 1 or not all(spec.split(":")):
+        raise LawError(f"controller.law = {spec!r} is not of the form 'module:function'")
+    mod_name, fn_name = spec.split(":")
+    module = None
+    candidates = []
+    if mod_name.endswith(".py"):
+        candidates.append(Path(mod_name) if base_dir is None else Path(base_dir) / mod_name)
+    elif base_dir is not None:
+        candidates.append(Path(base_dir) / f"{mod_name.replace('.', '/')}.py")
+    for path in candidates:
+        if path.is_file():
+            module = _module_from_file(path.resolve())
+            break
+    if module is None:
+        if mod_name.endswith(".py"):
+            raise LawError(f"controller.law = {spec!r}: no file {candidates[0]}")
+        try:
+            module = importlib.import_module(mod_name)
+        except ImportError as exc:
+            raise LawError(f"controller.law = {spec!r}: module {mod_name!r} not found ({exc})") from None
+    fn = getattr(module, fn_name, None)
+    if fn is None:
+        raise LawError(f"controller.law = {spec!r}: module {mod_name!r} has no function {fn_name!r}")
+    if not is_kernel(fn):
+        if not inspect.isfunction(fn):
+            raise LawError(f"controller.law = {spec!r} is a {type(fn).__name__}, not a function")
+        fn = kernel(fn)
+        setattr(module, fn_name, fn)  # compiled once per process
+    stable_identity(fn)  # a law decorated with numba.njit itself: the loop's cache finds it in the next process
+    sig_of = inspect.signature(fn.py_func if hasattr(fn, "py_func") else fn)
+    if len(sig_of.parameters) != len(LAW_ARGUMENTS):
+        raise LawError(f"controller.law = {spec!r} takes {len(sig_of.parameters)} arguments; valid: "
+                       f"{len(LAW_ARGUMENTS)}, ({', '.join(LAW_ARGUMENTS)})")
+    return fn, module
+
+
+def _module_from_file(path: Path):
+    """Import the file ``path`` once per process, under a name of its own (so that numba's cache finds it)."""
+    name = f"drake_flexloop_law_{path.stem}_{hashlib.sha1(str(path).encode()).hexdigest()[:8]}"
+    if name in sys.modules:
+        return sys.modules[name]
+    spec = importlib.util.spec_from_file_location(name, path)
+    module = importlib.util.module_from_spec(spec)
+    sys.modules[name] = module
+    try:
+        spec.loader.exec_module(module)
+    except Exception as exc:
+        del sys.modules[name]
+        raise LawError(f"{path}: failed to import: {type(exc).__name__}: {exc}") from None
+    return module
+
+
+def law_parameters(module, fn_name: str, rig, params) -> np.ndarray:
+    """The flat parameter array of a law from a scenario's ``controller.params`` (a mapping, or None).
+
+    When the law's module defines ``<function>_parameters(rig, **params)``, that makes the array (it may use
+    the rig, for example its inverse kinematics' parameters); else every value is a number or a list of
+    numbers, flattened in the mapping's order. Raises :class:`LawError`.
+    """
+    params = dict(params or {})
+    maker = getattr(module, f"{fn_name}_parameters", None)
+    if maker is not None:
+        try:
+            p = maker(rig, **params)
+        except TypeError as exc:
+            raise LawError(f"controller.params = {params!r}: {fn_name}_parameters refused them: {exc}") from None
+    else:
+        parts = []
+        for key, value in params.items():
+            a = np.asarray(value, dtype=float)
+            if a.ndim > 1:
+                raise LawError(f"controller.params.{key} = {value!r}; valid: a number or a list of numbers")
+            parts.append(a.ravel())
+        p = np.concatenate(parts) if parts else np.zeros(0)
+    p = np.ascontiguousarray(p, dtype=float).ravel()
+    if not np.all(np.isfinite(p)):
+        raise LawError(f"controller.params = {params!r} gives parameters that are not finite")
+    return p
+
+
+def check_law(law, params, name: str) -> None:
+    """Compile ``law`` for the loop's argument types and call it once on a zero state: :class:`LawError` with
+    one line when it does not compile, fails, or writes no finite torque into ``out[3:9]``."""
+    z = np.zeros(6)
+    out = np.full(9, np.nan)
+    out[0:3] = 0.0
+    try:
+        law(0.0, z, z, z, z, np.zeros(12), np.zeros(18), np.ascontiguousarray(params, dtype=float), np.zeros(0),
+            out)
+    except Exception as exc:  # numba's typing errors are many lines: keep the first
+        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+        raise LawError(f"controller.law = {name!r} cannot run with the loop's arguments "
+                       f"({', '.join(LAW_ARGUMENTS)}): {type(exc).__name__}: {first}") from None
+    if not np.all(np.isfinite(out[3:9])):
+        raise LawError(f"controller.law = {name!r} wrote no finite torque into out[3:9] (six joint torques, N m) "
+                       "at the zero state")

@@ -99,6 +99,8 @@ class ControllerConfig:
     feedforward: Literal["paper", "full", "flexible"] = "paper"  # paper: M_rhorho = M_P, C_rho = 0; full: eqs. (39), (45); flexible: the design plant's exact inverse (docs/tracking.md)
     reference: Literal["rigid", "static", "dynamic", "settled"] | None = None  # rho_mud: rigid = rho_d (the paper's); static, dynamic: eq. (47); settled: flexible's, links at rest after the move (docs/tracking.md); null: rigid, or dynamic with flexible
     M_P: tuple[float, float, float] | None = None  # kg, kg, kg m^2; null: the model file's controller.M_P
+    law: str | None = None  # "module:function": a law of one's own (control/laws.py) instead of eq. (54); module.py beside the file, or an importable module
+    params: dict[str, float | tuple[float, ...]] | None = None  # the law's parameters (numbers or lists of numbers), by name
 
 
 @dataclass
@@ -185,6 +187,12 @@ def validate_scenario(sc: Scenario) -> Scenario:
     _range(c.Omega_c > 0, "controller.Omega_c", c.Omega_c, "(0, inf) rad/s")
     _range(c.zeta >= 1.0, "controller.zeta", c.zeta,
            "[1, inf): with diagonal K_d and Lambda, eq. (56) has no real positive solution for zeta < 1 (docs/model.md section 6)")
+    if c.law is not None and c.feedforward != "paper":
+        raise ValueError(f"controller.feedforward = {c.feedforward!r} with controller.law = {c.law!r}: a law of one's "
+                         "own computes its own torques; valid: no feedforward key (or 'paper') with a law")
+    if c.params is not None and c.law is None:
+        raise ValueError("controller.params without controller.law: the parameters are a law's; valid: name the law "
+                         "('module:function') or leave params out")
     if c.feedforward == "flexible" and c.reference not in (None, "dynamic", "settled"):
         raise ValueError(f"controller.reference = {c.reference!r} with controller.feedforward = 'flexible': the "
                          "flexible feedforward's reference is its own elastic motion; valid: 'dynamic', 'settled' "
@@ -241,8 +249,23 @@ def validate_scenario(sc: Scenario) -> Scenario:
     return sc
 
 
+def _resolve_law(sc: Scenario, base_dir: Path) -> Scenario:
+    """``sc`` with ``controller.law``'s module made a file path when ``base_dir`` holds ``module.py``."""
+    law = sc.controller.law
+    if law is None or law.count(":") != 1:
+        return sc
+    mod, fn = law.split(":")
+    path = Path(mod) if mod.endswith(".py") else Path(f"{mod.replace('.', '/')}.py")
+    path = path if path.is_absolute() else base_dir / path
+    if path.is_file():
+        return dataclasses.replace(sc, controller=dataclasses.replace(sc.controller, law=f"{path.resolve()}:{fn}"))
+    return sc
+
+
 def _resolve_model(sc: Scenario, base_dir: Path) -> Scenario:
-    """``sc`` with ``model`` made absolute against ``base_dir``; ValueError if it names no file."""
+    """``sc`` with ``model`` made absolute against ``base_dir``; ValueError if it names no file. A law's module
+    beside the file is named by its path (:func:`_resolve_law`)."""
+    sc = _resolve_law(sc, base_dir)
     if sc.model is None:
         return sc
     p = Path(sc.model).expanduser()

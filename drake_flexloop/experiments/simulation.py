@@ -39,6 +39,8 @@ from drake_flexloop.systems.compiled_loop import CompiledDigitalLoop, compiled_c
 from drake_flexloop.systems.gauge_filter import gauge_filter_from_params
 from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
 from drake_flexloop.systems.sensor_model import SensorModel
+from drake_flexloop.control.laws import check_law, law_parameters, load_law
+from drake_flexloop.systems.law_controller import LawController
 from drake_flexloop.systems.passivity_controller import PassivityController
 from drake_flexloop.systems.complete_reference import DEFAULT_STEP, check_settle_duration, complete_reference
 from drake_flexloop.systems.trajectory_source import TrajectorySource
@@ -308,8 +310,18 @@ def reference_kind(sc: Scenario) -> str:
 
 
 def paper_controller(sc: Scenario, rig: Rig):
-    """The paper's controller of eq. (54) with the scenario's settings (C1, mu, gains, feedforward, reference)."""
+    """The scenario's controller: the paper's eq. (54) with its settings (C1, mu, gains, feedforward, reference),
+    or with ``controller.law`` that law (:class:`~drake_flexloop.systems.law_controller.LawController`, its
+    parameters from ``controller.params`` and ``rig``). Raises ``LawError`` (a ValueError) for a law that cannot
+    run."""
     c = sc.controller
+    if c.law is not None:
+        law, module = load_law(c.law)
+        fn_name = c.law.rsplit(":", 1)[1]
+        params = law_parameters(module, fn_name, rig, c.params)
+        check_law(law, params, c.law)
+        return LawController(law, params, mu=c.mu, C1=c.C1, name=c.law.rsplit("/", 1)[-1],
+                             complete=reference_kind(sc) != "rigid")
     M_P = c.M_P if c.M_P is not None else rig.params.controller.M_P
     rig0 = build_rig(rig.params, modes_per_link=0) if c.feedforward != "paper" else None
     reference = "rigid" if reference_kind(sc) == "rigid" else "complete"

@@ -16,16 +16,8 @@ import numpy as np
 from drake_flexloop.model import dynamics
 from drake_flexloop.model.rig import Rig
 
-try:  # numba is an optional accelerator
-    import numba
-
-    _njit = numba.njit(cache=True, fastmath=False)
-    HAVE_NUMBA = True
-except ImportError:  # pragma: no cover - exercised only without numba
-    HAVE_NUMBA = False
-
-    def _njit(f):
-        return f
+from drake_flexloop.model.kernels import HAVE_NUMBA
+from drake_flexloop.model.kernels import kernel as _njit
 
 
 @_njit

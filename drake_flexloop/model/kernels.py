@@ -51,17 +51,36 @@ except ImportError:  # pragma: no cover - exercised only without numba
     _Dispatcher = ()
     HAVE_NUMBA = False
 
-__all__ = ["HAVE_NUMBA", "kernel", "is_kernel", "generic", "generic_numpy", "Entry", "python_source"]
+__all__ = ["HAVE_NUMBA", "kernel", "stable_identity", "is_kernel", "generic", "generic_numpy", "Entry", "python_source"]
 
 
 def kernel(f):
     """Compile ``f`` with numba (``njit``, cached on disk); its generic form is :func:`generic` of the result.
 
-    Without numba, ``f`` itself (Python on every scalar type).
+    The kernel gets a name that is the same in every process (:func:`stable_identity`), so that a kernel
+    compiled for another kernel as an argument (the compiled loop for its law) is found in numba's on-disk
+    cache by the next process instead of compiled again. Without numba, ``f`` itself (Python on every
+    scalar type).
     """
     if not HAVE_NUMBA:
         return f
-    return numba.njit(cache=True, fastmath=False)(f)
+    return stable_identity(numba.njit(cache=True, fastmath=False)(f))
+
+
+def stable_identity(dispatcher):
+    """Give a numba dispatcher an identity derived from its function's file, module and name, and return it.
+
+    numba keys the cache of a function that takes a kernel as an argument by that argument's type, which
+    names the kernel by a per-process random id; on loading the cache a process rebuilds the argument's
+    dispatcher by that id, and finds its own kernel only when the ids agree. A dispatcher whose id is
+    already set (used as an argument before) is left as it is.
+    """
+    if not is_kernel(dispatcher):
+        return dispatcher
+    f = dispatcher.py_func
+    if getattr(dispatcher, "_MemoMixin__uuid", "set") is None:
+        dispatcher._set_uuid(f"drake_flexloop:{f.__code__.co_filename}:{f.__module__}:{f.__qualname__}")
+    return dispatcher
 
 
 def is_kernel(obj) -> bool:

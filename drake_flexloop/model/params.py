@@ -503,6 +503,18 @@ def _build(schema: Any, data: Any, path: str) -> Any:
         return schema(**kwargs)
 
     origin = typing.get_origin(schema)
+    if origin is dict:
+        # a mapping of names to numbers or lists of numbers (a law's parameters)
+        if not isinstance(data, dict):
+            raise _wrong_type(path, data, "a mapping of names to numbers or lists of numbers")
+        out = {}
+        for key, value in data.items():
+            if not isinstance(key, str):
+                raise ValueError(f"{path}: key {key!r} is not a name (a string)")
+            sub = _join(path, key)
+            out[key] = (tuple(_build(float, d, f"{sub}[{i}]") for i, d in enumerate(value))
+                        if isinstance(value, (list, tuple)) else _build(float, value, sub))
+        return out
     if origin in (typing.Union, types.UnionType):
         args = [a for a in typing.get_args(schema) if a is not type(None)]
         if data is None and len(args) < len(typing.get_args(schema)):

@@ -78,6 +78,7 @@ from drake_flexloop.systems.flexible_loop_plant import (_STATUS_TEXT, JACOBIAN_M
 from drake_flexloop.systems.gauge_filter import GaugeFilter
 from drake_flexloop.systems.joint_friction import joint_friction_from_params
 from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
+from drake_flexloop.systems.law_controller import LawController
 from drake_flexloop.systems.passivity_controller import PassivityController
 from drake_flexloop.systems.rigid_loop_plant import own_context
 from drake_flexloop.systems.scratch import scratch_value
@@ -145,6 +146,8 @@ def _control(t, theta, theta_dot, strain, strain_rate, ctl, lawf, est, jac, ref,
     _mu_tip_rates(T_tip, mu, C1, jac, theta_dot, strain_rate, est[6:12])
     _reference_at(breaks, coeffs, t, ref)
     _complete_at(cbreaks, ccoeffs, t, ref)
+    for i in range(9):
+        law[i] = 0.0
     lawf(t, theta, theta_dot, strain, strain_rate, est, ref, lp, lp[:0], law)
 
 
@@ -814,8 +817,8 @@ def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=No
         return f"the plant {type(plant).__name__}"
     if type(estimator) is not MuTipEstimator:
         return f"the estimator {type(estimator).__name__}"
-    if type(controller) is not PassivityController:
-        return "a controller other than the paper's"
+    if type(controller) not in (PassivityController, LawController):
+        return "a controller that is not a law kernel (PassivityController or LawController)"
     if sensors is not None and type(sensors) is not SensorModel:
         return f"the sensors {type(sensors).__name__}"
     if (sensors is not None and type(plant) is not DiscreteFlexibleLoopPlant
@@ -887,6 +890,7 @@ class _LoopLeaf(LeafSystem):
         self._design = isinstance(plant, DesignPlant)
         self._ctl = _control_params(estimator, controller, source)
         self._lawf = controller.law
+        self._law_name = getattr(controller, "law_name", "PassivityController")
         # the per-update and per-output calls pass the law (a kernel) as an argument: through their entry points
         self._substeps_call = Entry(_substeps)
         self._outputs_call = Entry(_design_outputs)
@@ -1202,6 +1206,7 @@ class CompiledClosedLoop(Diagram):
             b.ExportOutput(leaf.GetOutputPort("state_check"), "state_check")
         b.BuildInto(self)
         self.loop = leaf
+        self.law_name = leaf._law_name
         #: Where q_e starts in the ``state`` port (the replaced plant's layout).
         self.q_e_in_state = 12 if leaf._design else 6
 
@@ -1273,6 +1278,7 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         self._every = bool(check_each_step)
         self._ctl = _control_params(estimator, controller, source)
         self._lawf = controller.law
+        self.law_name = getattr(controller, "law_name", "PassivityController")
         self._substeps_call = Entry(_digital_substeps)
         self._signals_call = Entry(_signals)
         self._S = np.ascontiguousarray(sensors._S)
