@@ -8,7 +8,7 @@ import pytest
 PACKAGE = Path(__file__).resolve().parents[1] / "drake_flexloop"
 
 #: Rank of each layer: a module may import only from layers of lower or equal rank.
-RANK = {"resources": 0, "parallel": 0, "model": 1, "control": 2, "systems": 3, "experiments": 4, "analysis": 5, "sweeps": 6, "plots": 7,
+RANK = {"resources": 0, "parallel": 0, "outputs": 0, "model": 1, "control": 2, "systems": 3, "experiments": 4, "analysis": 5, "sweeps": 6, "plots": 7,
         "cli": 8}
 
 
@@ -49,8 +49,8 @@ def test_every_module_is_in_a_layer():
 
 @pytest.mark.parametrize("path", MODULES, ids=lambda p: str(p.relative_to(PACKAGE)))
 def test_imports_point_down(path):
-    """No module imports from a layer above its own (model <- control <- systems <- experiments <- analysis <- sweeps <- plots
-    <- cli)."""
+    """No module imports from a layer above its own ((resources, parallel, outputs) <- model <- control <- systems <-
+    experiments <- analysis <- sweeps <- plots <- cli)."""
     rel = path.relative_to(PACKAGE)
     own = rel.parts[0].removesuffix(".py")
     if own not in RANK:
@@ -59,3 +59,10 @@ def test_imports_point_down(path):
         layer = _layer(target)
         assert layer in RANK, f"{rel} imports {target}, which is in no layer"
         assert RANK[layer] <= RANK[own], f"{rel} ({own}) imports {target} ({layer}), a layer above it"
+
+
+@pytest.mark.parametrize("name", ["resources", "parallel", "outputs"])
+def test_the_bottom_layer_imports_nothing_of_the_package(name):
+    """resources.py, parallel.py and outputs.py sit below every layer: the studies and the command line share
+    them, so they import no module of the package (the package's ``__version__`` is not a module)."""
+    assert list(_imports(PACKAGE / f"{name}.py")) == []
