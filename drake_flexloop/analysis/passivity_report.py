@@ -27,6 +27,7 @@ from drake_flexloop.systems.assembly import ESTIMATORS
 __all__ = [
     "passivity_report",
     "hermitian_part_sweep",
+    "passivity_table",
     "REPORT_FIGURES",
 ]
 
@@ -159,3 +160,46 @@ def hermitian_part_sweep(report: dict) -> dict:
     """
     sw = frequency_sweep(report["_objects"]["real"], refine=False)
     return {"frequency_hz": sw.w / (2 * np.pi), "min_eig": sw.min_eig}
+
+
+def passivity_table(r: dict, *, command: str) -> str:
+    """Plain-text summary of a :func:`passivity_report` ``r`` (with the model file's name under ``"model"``): a
+    heading starting with ``command``, the configuration and the state counts, each positive-real test's verdict
+    and evidence, the passivity index nu and the worst frequency (Hz), the agreement with eq. (29) and, when the
+    closed loop was checked, its verdicts (largest real part of the eigenvalues in 1/s, largest modulus of the
+    1 ms sampled loop's)."""
+    nu = "-inf" if r["passivity_index_is_minus_infinity"] else f"{r['passivity_index']:.6g}"
+    wf = "-" if r["worst_frequency_hz"] is None else f"{r['worst_frequency_hz']:.4g} Hz"
+    t = r["tests"]
+    rows = [
+        f"{command}: {r['model']}, {r['plant']} plant, basis {r['basis']}, {r['modes_per_link']} modes per link",
+        "rho = [{:g}, {:g}, {:g}], mu = {:g}, C1 = {:g}, zeta_s = {:g}".format(*r["rho"], r["mu"], r["C1"], r["zeta_s"]),
+        f"states: {r['states']['linearized']} linearised, {r['states']['minimal']} minimal; "
+        f"Linearize {r['timing_s']['linearize']:.3f} s, total {r['timing_s']['total']:.2f} s",
+        "",
+        f"{'test':<18} {'positive real':>13}  evidence",
+        f"{'residue (a)':<18} {str(r['verdicts']['residue']):>13}  worst asymmetry {t['residue']['worst_asymmetry_rel']:.3g}"
+        f" at {t['residue']['worst_frequency_hz'] or 0:.4g} Hz, min eig {t['residue']['worst_min_eig_rel']:.3g}",
+        f"{'KYP LMI (b)':<18} {str(r['verdicts']['kyp_lmi']):>13}  {t['kyp_lmi']['status']}, nu_max "
+        f"{t['kyp_lmi']['nu_max'] if t['kyp_lmi']['nu_max'] is not None else '-'}; {t['kyp_lmi']['note']}",
+        f"{'sweep (c)':<18} {str(r['verdicts']['frequency_sweep']):>13}  min eig {t['frequency_sweep']['min_eig']:.4g}"
+        f" at {t['frequency_sweep']['min_frequency_hz']:.4g} Hz ({t['frequency_sweep']['n_points']} points)",
+        f"{'index (d)':<18} {str(r['verdicts']['passivity_index']):>13}  nu = {nu} at {wf}",
+        "",
+        f"verdicts agree: {r['verdicts_agree']}; Linearize vs eq. (29): max rel. err {r['linearize_vs_modal_max_rel_err']:.2e}",
+    ]
+    if "closed_loop" in r:
+        cl = r["closed_loop"]
+        est = r.get("estimator", "gauges")
+        which = "exact mu-tip" if est == "exact" else "gauge estimator"
+        rows.append(
+            f"closed-loop verdict (--estimator {est}, {which}, continuous, ideal sensors): "
+            f"{'stable' if r['closed_loop_stable'] else 'unstable'} (max Re {r['closed_loop_max_real_eig']:.4g} 1/s)"
+        )
+        rows.append(
+            f"closed loop (eq. 54): gauges continuous {cl['continuous']['verdict']} (max Re {cl['continuous']['max_real_eig']:.4g} 1/s); "
+            f"gauges 1 ms sampled {cl['sampled']['verdict']} (max |z| {cl['sampled']['max_modulus']:.6f}); "
+            f"exact mu-tip continuous {cl['continuous_exact_mu_tip']['verdict']} "
+            f"(max Re {cl['continuous_exact_mu_tip']['max_real_eig']:.4g} 1/s)"
+        )
+    return "\n".join(rows)

@@ -37,7 +37,7 @@ from typing import Any
 from drake_flexloop.analysis.rig_realism import StudyRow, physics_pieces, variants
 
 __all__ = ["REPORT_FILE", "ROWS_FILE", "REGENERATE", "accuracy_check_rows", "final_verdicts", "cell_text", "growth_text", "figure_files", "rows_document",
-           "load_rows", "report_markdown", "linear_vs_nonlinear"]
+           "load_rows", "report_markdown", "linear_vs_nonlinear", "progress_text"]
 
 REPORT_FILE = "rig_realism.md"
 ROWS_FILE = "rows.json"
@@ -87,6 +87,13 @@ def cell_text(row: StudyRow | None, *, growth: bool = True) -> str:
     if row is None:
         return "–"
     return verdict_text(row) + (f"<br>{growth_text(row.linear_growth_per_s)}" if growth else "")
+
+
+def progress_text(row: StudyRow, *, default_counts: int) -> str:
+    """A cell as a progress line names it: scenario, N, variant (with its encoder counts per revolution when
+    they are not the rig file's ``default_counts``) and :func:`verdict_text`."""
+    counts = "" if row.encoder_counts == default_counts else f", {row.encoder_counts} counts"
+    return f"{row.scenario} N = {row.N} {row.variant}{counts}: {verdict_text(row)}"
 
 
 # ---------------------------------------------------------------------------

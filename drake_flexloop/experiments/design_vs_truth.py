@@ -23,7 +23,7 @@ import numpy as np
 from drake_flexloop.experiments.scenario import Scenario
 from drake_flexloop.experiments.simulation import SimulationResult, apply_overrides, run_scenario
 
-__all__ = ["PLANTS", "FEEDFORWARDS", "compare_plants", "payload_gap"]
+__all__ = ["PLANTS", "FEEDFORWARDS", "compare_plants", "payload_gap", "comparison_text", "comparison_document"]
 
 #: The two plants, in run order.
 PLANTS = ("design", "truth")
@@ -80,3 +80,21 @@ def compare_plants(sc: Scenario, *, feedforwards: Sequence[str] = FEEDFORWARDS, 
     if set(feedforwards) == set(FEEDFORWARDS):
         split.update({f"feedforward_{p}": _rms_diff(runs[(p, "paper")], runs[(p, "full")]) for p in PLANTS})
     return {"runs": runs, "table": table, "split": split}
+
+
+def comparison_text(res: dict, name: str, *, command: str) -> str:
+    """A comparison of :func:`compare_plants` (of the scenario ``name``) as text: a heading starting with
+    ``command``, each run's x-y payload error (RMS and largest, mm) and the RMS payload differences of the split
+    (mm)."""
+    lines = [f"{command}: {name}, x-y payload error (rms, max) in mm"]
+    for row in res["table"]:
+        lines.append(f"  {row['plant']:>6} plant, {row['feedforward']:>5} feedforward: "
+                     f"{1000 * row['rms_error_m']:7.3f}, {1000 * row['max_error_m']:7.3f}")
+    lines.append("rms payload difference (mm): " + ", ".join(f"{k} {1000 * v:.3f}" for k, v in res["split"].items()))
+    return "\n".join(lines)
+
+
+def comparison_document(res: dict, provenance: dict | None = None) -> dict:
+    """The JSON document of a comparison of :func:`compare_plants`: its ``table`` (one row per run, SI units),
+    ``split_rms_m`` (the RMS payload differences, m) and the ``provenance`` record."""
+    return {"table": res["table"], "split_rms_m": res["split"], "provenance": provenance}

@@ -47,7 +47,7 @@ from drake_flexloop.experiments.simulation import build_scenario, manoeuvre_end,
 from drake_flexloop.experiments.tracking import METRICS
 
 __all__ = ["DEFAULT_CUTOFF_HZ", "START_TAPER_S", "PathCorrection", "LearningResult", "LearningFailed", "learn",
-           "update", "check_cutoff", "report_markdown"]
+           "update", "check_cutoff", "report_markdown", "iteration_text", "report_document"]
 
 #: The learning filter's cut-off, Hz: below the design model's first elastic mode (4 Hz), where the truth
 #: plant's response to a change of the path is close to the identity (at 8 Hz a first step of gain 1 doubles
@@ -208,3 +208,23 @@ def report_markdown(result: LearningResult, *, command: str | None = None) -> st
         lines.append(f"| {r['iteration']} | {1e3 * r['rms_error_m']:.3g} | {1e3 * r['max_error_m']:.3g} | "
                      f"{1e3 * r['rms_error_phi_rad']:.3g} | {vib} | {1e3 * r['largest_correction_m']:.3g} |")
     return "\n".join(lines) + "\n"
+
+
+def iteration_text(k: int, iterations: int, row: dict) -> str:
+    """Iteration ``k`` of ``iterations`` as a progress line names it: its x-y RMS error (mm) and phi RMS error
+    (mrad)."""
+    return (f"learn: iteration {k}/{iterations}: {1e3 * row['rms_error_m']:.3g} mm x-y RMS, "
+            f"{1e3 * row['rms_error_phi_rad']:.3g} mrad phi RMS")
+
+
+def report_document(result: LearningResult, *, iterations: int, gain: float, cutoff_hz: float,
+                    provenance: dict | None = None) -> dict:
+    """The learning's rows with its settings (the scenario's plant, sensors, noise, first seed, feedforward,
+    reference, N and duration in s; ``iterations``, ``gain``, ``cutoff_hz`` in Hz), its wall time (s) and the
+    ``provenance`` record: the document of ``learning.json``."""
+    sc = result.scenario
+    c = sc.controller
+    settings = {"plant": sc.plant, "sensors": sc.sensors, "noise": sc.noise, "first_seed": sc.seed,
+                "feedforward": c.feedforward, "reference": c.reference, "modes_per_link": sc.modes_per_link,
+                "duration_s": sc.duration, "iterations": iterations, "gain": gain, "cutoff_hz": cutoff_hz}
+    return {"settings": settings, "rows": result.rows, "wall_time_s": result.wall_time_s, "provenance": provenance}

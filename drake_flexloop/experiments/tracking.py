@@ -40,7 +40,7 @@ from drake_flexloop.experiments.simulation import apply_overrides, run_scenario
 
 __all__ = ["OPTIONS", "PAPER_OPTION", "PLANTS", "SENSORS", "SCENARIOS", "STIFF_ACCURACY", "METRICS", "TrackingCase", "group_of", "option_of", "rows_by_case", "present_options",
            "tracking_cases", "case_scenario", "run_case", "run_cases", "with_ratios", "option_label", "path_errors",
-           "report_markdown"]
+           "report_markdown", "run_text", "path_case"]
 
 #: (feedforward, reference) of each option, the paper's first.
 OPTIONS = (("paper", "rigid"), ("paper", "static"), ("paper", "dynamic"), ("full", "rigid"), ("full", "static"),
@@ -236,3 +236,19 @@ def report_markdown(rows: list[dict], *, command: str | None = None, wall_time_s
             lines.append(f"- {r['scenario']} {_group_label(r['plant'], r['modes_per_link'], r['sensors'])} "
                          f"{option_label(r['feedforward'], r['reference'])}: {r['status']}: {r['error']}")
     return "\n".join(lines) + "\n"
+
+
+def run_text(row: dict) -> str:
+    """A run's row as a progress line names it: scenario, plant, N, sensors, option (:func:`option_label`), and
+    its x-y RMS error in mm, or its status when it did not end ``ok``."""
+    what = f"{1e3 * row['rms_error_m']:.3g} mm" if row["status"] == "ok" else row["status"]
+    return (f"{row['scenario']} {row['plant']} N = {row['modes_per_link']} {row['sensors']} "
+            f"{option_label(row['feedforward'], row['reference'])}: {what}")
+
+
+def path_case(plants, sensors) -> tuple:
+    """The (plant, N, sensors) whose payload paths the study's figure shows, of the ``plants`` ((plant, N)
+    pairs) and ``sensors`` run: the first truth plant (else the first plant), with ideal sensors when they are
+    run."""
+    plant = next((c for c in plants if c[0] == "truth"), plants[0])
+    return (*plant, "ideal" if "ideal" in sensors else sensors[0])
