@@ -174,16 +174,16 @@ def test_the_parsers_copies_of_the_library_choices_are_the_same():
     source, so an option added to the library and not to the command line (or renamed in one) fails here."""
     import typing
 
-    from drake_flexloop import cli
+    from drake_flexloop.cli import common, studies
     from drake_flexloop.experiments import tracking
     from drake_flexloop.experiments.scenario import ControllerConfig
     from drake_flexloop.systems.assembly import ESTIMATORS
     from drake_flexloop.systems.passivity_controller import FEEDFORWARDS
 
-    assert [cli._option(o) for o in cli.TRACKING_OPTIONS] == list(tracking.OPTIONS)
-    assert [cli._plant_case(p) for p in cli.TRACKING_PLANTS] == list(tracking.PLANTS)
-    assert cli.TRACKING_SCENARIOS == tracking.SCENARIOS
-    assert cli.FEEDFORWARD_CHOICES == FEEDFORWARDS
-    assert cli.ESTIMATOR_CHOICES == ESTIMATORS
+    assert [studies._option(o) for o in studies.TRACKING_OPTIONS] == list(tracking.OPTIONS)
+    assert [studies._plant_case(p) for p in studies.TRACKING_PLANTS] == list(tracking.PLANTS)
+    assert studies.TRACKING_SCENARIOS == tracking.SCENARIOS
+    assert common.FEEDFORWARD_CHOICES == FEEDFORWARDS
+    assert common.ESTIMATOR_CHOICES == ESTIMATORS
     kinds = typing.get_args(typing.get_type_hints(ControllerConfig)["reference"])
-    assert cli.REFERENCE_CHOICES == next(typing.get_args(k) for k in kinds if typing.get_origin(k) is typing.Literal)
+    assert common.REFERENCE_CHOICES == next(typing.get_args(k) for k in kinds if typing.get_origin(k) is typing.Literal)
