@@ -107,7 +107,9 @@ its group that registers its options (reuse
 ``--modes-per-link`` and ``--basis``; give every number option a type of
 ``_float_in`` or ``_int_in`` of :mod:`~drake_flexloop.cli.common`, so that
 NaN, inf and out-of-range values are usage errors naming the flag) and sets
-``func=cmd_<name>``, call it from :func:`build_parser`, and make
+``func=cmd_<name>``, call it from :func:`build_parser`, list the command in
+the README's "Command line" and in section 4 of ``docs/guide.md``
+(``tests/cli/test_command_lists.py`` checks both), and make
 ``cmd_<name>(args) -> int`` raise :class:`CliError` for bad input, check
 ``--out`` with :func:`~drake_flexloop.outputs.check_out_folder` (or
 :func:`~drake_flexloop.outputs.check_out_file`) before computing anything,
