@@ -15,7 +15,8 @@ setup: $(STAMP)
 
 # Create the venv with a Python 3.12 from scripts/find_python.sh (honours
 # $$PYTHON), then install the package editable with its test extra, and
-# compile the simulation kernels into numba's cache (drake-flexloop compile,
+# compile the simulation kernels into numba's cache (drake-flexloop compile, and
+# the loop compiled for the shipped own-law example, examples/own_law/,
 # a minute or two once), so that no run pays for it. The stamp makes this
 # rerun only when pyproject.toml changes.
 $(STAMP): pyproject.toml
@@ -26,6 +27,7 @@ $(STAMP): pyproject.toml
 	fi
 	$(VENV)/bin/python -m pip install -e '.[test]'
 	$(VENV)/bin/drake-flexloop compile
+	$(VENV)/bin/drake-flexloop simulate examples/own_law/joint_pd.yaml --duration 0.05 --no-figures --out build/own_law_warm_up
 	touch $@
 
 # The main job: the paper's x-translation (C1 = 0.5) with its figures, then

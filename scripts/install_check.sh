@@ -20,6 +20,7 @@
 #        drake-flexloop simulate s1_torque_pulse --modes-per-link 6 --no-figures --duration 0.5 --out DIR
 #        drake-flexloop sweep smoke --workers 2 --out DIR
 #        drake-flexloop simulate my_scenario.yaml --no-figures --duration 0.2 --out DIR
+#        drake-flexloop simulate own_law/joint_pd.yaml --no-figures --duration 0.2 --out DIR  (a copy of examples/own_law)
 #      checking each exit status and the files each one writes.
 #
 # The last line is "install-check: PASS" or "install-check: FAIL: <why>" (exit
@@ -171,6 +172,14 @@ assert mine["frequencies_hz"] == shipped["frequencies_hz"], "a copy of the rig g
 '
 run "$cli" simulate my_scenario.yaml --no-figures --duration 0.2 --out "$cwd/my_sim"
 expect_files "$cwd/my_sim/summary.json"
+
+step "the own-law example: a law of one's own (a copy of examples/own_law/) compiled into the loop"
+mkdir -p "$cwd/own_law" && cp "$repo/examples/own_law/joint_pd.py" "$repo/examples/own_law/joint_pd.yaml" "$cwd/own_law/" \
+    || fail "could not copy examples/own_law"
+sed -i "s#^model: .*#model: null#" "$cwd/own_law/joint_pd.yaml"
+run "$cli" simulate "$cwd/own_law/joint_pd.yaml" --no-figures --duration 0.2 --out "$cwd/own_law_run"
+expect_files "$cwd/own_law_run/summary.json"
+grep -q '"controller": "joint_pd.py:joint_pd"' "$cwd/own_law_run/summary.json" || fail "the own-law run did not run the law"
 
 echo
 echo "install-check: PASS ($(basename "$wheel") installed in a fresh venv; CLI run from $cwd; $((SECONDS - start)) s)"
