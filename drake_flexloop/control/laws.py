@@ -116,8 +116,9 @@ def passivity_law(t, theta, theta_dot, strain, strain_rate, est, ref, params, st
 
     ``params`` is :func:`passivity_law_parameters`. The full and flexible
     feedforwards evaluate M_rhorho (39) and C_rho (45) at the rigid inverse
-    kinematics of the estimated payload pose and rate; a pose no rigid arm
-    reaches raises ValueError. Any scalar type.
+    kinematics of the estimated payload pose and rate; at a pose no rigid arm
+    reaches the law writes NaN (the divergence guard stops such a run). Any
+    scalar type.
     """
     p = params
     M = np.zeros((3, 3))
@@ -130,8 +131,12 @@ def passivity_law(t, theta, theta_dot, strain, strain_rate, est, ref, params, st
         tp = p[_P_TP:_P_TP + _TP_SIZE]
         beta = np.empty((2, 3))
         if rigid_ik_beta(tp, est[0:3], beta) != IK_OK:
-            raise ValueError("the full feedforward's inverse kinematics failed: the estimated payload pose is out "
-                             "of the rigid arms' reach or singular (eq. 39)")
+            # the estimated pose is out of the rigid arms' reach (or singular): no M_rhorho there. NaN torques,
+            # which the divergence guard stops, naming the time (the loop also evaluates its signals on the
+            # sensors' state before their first sample, where nothing is reachable yet)
+            for i in range(9):
+                out[i] = np.nan
+            return
         dM = np.empty((3, 3, 3))
         mass_and_coriolis_into(tp, beta, est[6:9], M, dM, C)
     Lam = p[_P_LAM:_P_LAM + 9].reshape((3, 3))

@@ -18,6 +18,7 @@ from drake_flexloop.model.rig import Rig
 
 from drake_flexloop.model.kernels import HAVE_NUMBA
 from drake_flexloop.model.kernels import kernel as _njit
+from drake_flexloop.model.kernels import wrap as _wrap
 
 
 @_njit
@@ -73,12 +74,6 @@ def check_shapes(function: str, **arrays) -> None:
         got = np.shape(a)
         if got != tuple(shape):
             raise ValueError(f"{function}: {name} has shape {got}; valid: {tuple(shape)}")
-
-
-@_njit
-def _wrap(a):
-    """a wrapped to (-pi, pi]: the compiled twin of scalar_math.wrap_angle."""
-    return a - 2.0 * np.pi * np.ceil((a - np.pi) / (2.0 * np.pi))
 
 
 @_njit

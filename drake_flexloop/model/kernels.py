@@ -36,10 +36,12 @@ itself and everything runs as Python (slowly).
 
 from __future__ import annotations
 
+import hashlib
 import math
 import types
 
 import numpy as _np
+import numpy as np
 
 try:  # numba is the accelerator of every kernel
     import numba
@@ -51,7 +53,7 @@ except ImportError:  # pragma: no cover - exercised only without numba
     _Dispatcher = ()
     HAVE_NUMBA = False
 
-__all__ = ["HAVE_NUMBA", "kernel", "stable_identity", "is_kernel", "generic", "generic_numpy", "Entry", "python_source"]
+__all__ = ["HAVE_NUMBA", "kernel", "stable_identity", "is_kernel", "generic", "generic_numpy", "Entry", "wrap", "python_source"]
 
 
 def kernel(f):
@@ -72,15 +74,28 @@ def stable_identity(dispatcher):
 
     numba keys the cache of a function that takes a kernel as an argument by that argument's type, which
     names the kernel by a per-process random id; on loading the cache a process rebuilds the argument's
-    dispatcher by that id, and finds its own kernel only when the ids agree. A dispatcher whose id is
-    already set (used as an argument before) is left as it is.
+    dispatcher by that id, and finds its own kernel only when the ids agree. The id holds a digest of the
+    kernel's file (:func:`_source_digest`). A dispatcher whose id is already set (used as an argument before)
+    is left as it is.
     """
     if not is_kernel(dispatcher):
         return dispatcher
     f = dispatcher.py_func
     if getattr(dispatcher, "_MemoMixin__uuid", "set") is None:
-        dispatcher._set_uuid(f"drake_flexloop:{f.__code__.co_filename}:{f.__module__}:{f.__qualname__}")
+        dispatcher._set_uuid(f"drake_flexloop:{f.__code__.co_filename}:{f.__module__}:{f.__qualname__}:"
+                             f"{_source_digest(f.__code__.co_filename)}")
     return dispatcher
+
+
+def _source_digest(path: str) -> str:
+    """A digest of the file that defines a kernel: part of its identity, so that a function compiled for it as
+    an argument (the loop for a law, with the law inlined) is compiled again when that file changes, where
+    numba's cache checks only the caller's own file."""
+    try:
+        with open(path, "rb") as fh:
+            return hashlib.sha1(fh.read()).hexdigest()[:16]
+    except OSError:
+        return "unread"
 
 
 def is_kernel(obj) -> bool:
@@ -153,6 +168,13 @@ class _GenericNumpy(types.ModuleType):
 #: numpy as the generic form of a kernel sees it (:class:`_GenericNumpy`).
 generic_numpy = _GenericNumpy()
 
+@kernel
+def wrap(a):
+    """The angle ``a`` wrapped to (-pi, pi], rad: ``a - 2 pi ceil((a - pi) / 2 pi)``. Any scalar type (the
+    shift is a constant for AutoDiffXd: np.ceil of one is a float)."""
+    return a - 2.0 * np.pi * np.ceil((a - np.pi) / (2.0 * np.pi))
+
+
 _GENERIC: dict = {}
 
 
@@ -174,7 +196,7 @@ def generic(fn):
     py.__kwdefaults__ = src.__kwdefaults__
     _GENERIC[key] = (fn, py)  # before the globals, so that recursion ends here
     for name, value in list(g.items()):
-        if value is _np:
+        if value is _np or value is np:
             g[name] = generic_numpy
         elif is_kernel(value):
             g[name] = generic(value)

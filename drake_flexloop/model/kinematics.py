@@ -22,9 +22,12 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import math
+import weakref
 
 import numpy as np
 
+from drake_flexloop.model.kernels import generic
+from drake_flexloop.model.kinematics_kernel import _arm1_pose_rigid_into, _arm2_pose_from_tips_into, arm_geometry
 from drake_flexloop.model.rig import PAYLOAD, Rig
 from drake_flexloop.model.scalar_math import cos as _cos
 from drake_flexloop.model.scalar_math import sin as _sin
@@ -498,6 +501,18 @@ def check_jacobian_invertible(J, name: str, tol: float = 1e-8):
         )
 
 
+def _geometry(rig: Rig) -> np.ndarray:
+    """The arm lengths the kinematics kernels read (:func:`~drake_flexloop.model.kinematics_kernel.arm_geometry`),
+    made once per rig."""
+    g = _GEOMETRY.get(rig)
+    if g is None:
+        g = _GEOMETRY[rig] = arm_geometry(rig)
+    return g
+
+
+_GEOMETRY: "weakref.WeakKeyDictionary[Rig, np.ndarray]" = weakref.WeakKeyDictionary()
+
+
 def arm2_pose_from_tips(rig: Rig, theta2, v_tip, vp_tip):
     """F_2 from the tip deflections and slopes of links 4 and 5, with Jacobians.
 
@@ -513,8 +528,9 @@ def arm2_pose_from_tips(rig: Rig, theta2, v_tip, vp_tip):
         phi = beta_3 - pi  (wrapped to (-pi, pi]).
 
     Any deflection profile (a cubic fit, assumed modes) gives the same pose
-    as long as it has these tip values. Plain arithmetic, no ``np.linalg``:
-    it also runs on numpy object arrays of AutoDiffXd.
+    as long as it has these tip values. The kernel
+    ``kinematics_kernel._arm2_pose_from_tips_into`` evaluates it: compiled for
+    floats, its generic form on numpy object arrays of AutoDiffXd.
 
     Parameters
     ----------
@@ -539,59 +555,13 @@ def arm2_pose_from_tips(rig: Rig, theta2, v_tip, vp_tip):
     for name, a, n in (("theta2", theta2, 3), ("v_tip", v_tip, 2), ("vp_tip", vp_tip, 2)):
         if a.shape != (n,):
             raise ValueError(f"{name} must have shape ({n},), got {a.shape}")
-    autodiff = object in (theta2.dtype, v_tip.dtype, vp_tip.dtype)
-    if autodiff:
-        cos, sin, dtype = np.cos, np.sin, object  # np.cos calls AutoDiffXd.cos()
-        th4, th5, th6 = theta2
-        v4, v5 = v_tip
-        vp4, vp5 = vp_tip
-    else:
-        cos, sin, dtype = math.cos, math.sin, float
-        # Python floats: scalar arithmetic on them is several times faster
-        # than on numpy scalars, and this runs at every integrator stage.
-        th4, th5, th6 = theta2.tolist()
-        v4, v5 = v_tip.tolist()
-        vp4, vp5 = vp_tip.tolist()
-    X4, X5 = float(rig.tip_x[3]), float(rig.tip_x[4])
-    s4, s5 = float(rig.stator_length[3]), float(rig.stator_length[4])
-    d3 = rig.payload_length - rig.payload_com
-    j6x, j6y = float(rig.joint6_position[0]), float(rig.joint6_position[1])
-
-    b5 = -th6 - vp5
-    b4 = b5 - th5 - vp4
-    b3 = b4 - th4
-    c3, n3 = cos(b3), sin(b3)
-    c4, n4 = cos(b4), sin(b4)
-    c5, n5 = cos(b5), sin(b5)
-    cv4, sv4 = cos(vp4), sin(vp4)
-    cv5, sv5 = cos(vp5), sin(vp5)
-    # Body-frame vectors d_b and their world images W_b = R(beta_b) d_b.
-    d4x, d4y = X4 + s4 * cv4, v4 + s4 * sv4
-    d5x, d5y = X5 + s5 * cv5, v5 + s5 * sv5
-    W3x, W3y = d3 * c3, d3 * n3
-    W4x, W4y = c4 * d4x - n4 * d4y, n4 * d4x + c4 * d4y
-    W5x, W5y = c5 * d5x - n5 * d5y, n5 * d5x + c5 * d5y
-    # Sums from the payload outwards: U_j = W_3 + ... + W_j.
-    U4x, U4y = W3x + W4x, W3y + W4y
-    U5x, U5y = U4x + W5x, U4y + W5y
-
-    phi = wrap_angle(b3 - math.pi)
-
-    # One (3, 8) block [rho | J_theta | J_tip], returned as views.
-    # J_theta: theta_j lowers every beta_b with b <= j by 1, and
-    # d(R d)/d beta = S R d, so column j of the position rows is +S U_j; phi
-    # falls by 1 per joint. J_tip: v_b moves joint b's end along
-    # R(beta_b) (0, 1); v_b' turns beta_b and all inboard bodies (like
-    # theta_b) and swings the stator about the tip, by l_s R(beta_b + v_b') (0, 1).
-    a4x, a4y = -s4 * sin(b4 + vp4), s4 * cos(b4 + vp4)
-    a5x, a5y = -s5 * sin(b5 + vp5), s5 * cos(b5 + vp5)
-    out = np.array(
-        [[j6x - U5x, -W3y, -U4y, -U5y, n4, n5, -U4y - a4x, -U5y - a5x],
-         [j6y - U5y, W3x, U4x, U5x, -c4, -c5, U4x - a4y, U5x - a5y],
-         [phi, -1.0, -1.0, -1.0, 0.0, 0.0, -1.0, -1.0]],
-        dtype=dtype,
-    )
-    return out[:, 0], out[:, 1:4], out[:, 4:8]
+    theta2, v_tip, vp_tip = (a.astype(float) if a.dtype.kind in "iub" else a for a in (theta2, v_tip, vp_tip))
+    floats = theta2.dtype == float and v_tip.dtype == float and vp_tip.dtype == float
+    dtype = float if floats else object
+    rho, J_theta, J_tip = np.empty(3, dtype=dtype), np.empty((3, 3), dtype=dtype), np.empty((3, 4), dtype=dtype)
+    fn = _arm2_pose_from_tips_into if floats else generic(_arm2_pose_from_tips_into)
+    fn(_geometry(rig), theta2[0], theta2[1], theta2[2], v_tip[0], v_tip[1], vp_tip[0], vp_tip[1], rho, J_theta, J_tip)
+    return rho, J_theta, J_tip
 
 
 def arm1_pose_rigid(rig: Rig, theta1):
@@ -600,39 +570,21 @@ def arm1_pose_rigid(rig: Rig, theta1):
     ``beta_1 = theta_1``, ``beta_2 = beta_1 + theta_2``, ``beta_3 = beta_2 +
     theta_3``; ``(x, y) = j_1 + L_1 e(beta_1) + L_2 e(beta_2) + x_P e(beta_3)``
     with the rigid body lengths L and ``e(b) = (cos b, sin b)``; ``phi =
-    beta_3 - pi`` wrapped to (-pi, pi]. Plain arithmetic on floats or
-    AutoDiffXd (object arrays); m, rad.
+    beta_3 - pi`` wrapped to (-pi, pi]. By the kernel
+    ``kinematics_kernel._arm1_pose_rigid_into`` (compiled for floats, its
+    generic form for AutoDiffXd object arrays); m, rad.
     """
     theta1 = np.asarray(theta1)
+    if theta1.dtype.kind in "iub":
+        theta1 = theta1.astype(float)
     if theta1.shape != (3,):
         raise ValueError(f"theta1 must have shape (3,), got {theta1.shape}")
-    if theta1.dtype == object:
-        cos, sin, dtype = np.cos, np.sin, object
-        t1, t2, t3 = theta1
-    else:
-        cos, sin, dtype = math.cos, math.sin, float
-        t1, t2, t3 = theta1.tolist()  # Python floats: fast scalar arithmetic
-    L1, L2 = float(rig.body_length[0]), float(rig.body_length[1])
-    xP = float(rig.payload_com)
-    j1x, j1y = float(rig.joint1_position[0]), float(rig.joint1_position[1])
-    b1 = t1
-    b2 = b1 + t2
-    b3 = b2 + t3
-    W1x, W1y = L1 * cos(b1), L1 * sin(b1)
-    W2x, W2y = L2 * cos(b2), L2 * sin(b2)
-    W3x, W3y = xP * cos(b3), xP * sin(b3)
-    U2x, U2y = W2x + W3x, W2y + W3y  # joint 2 to the mass centre
-    U1x, U1y = W1x + U2x, W1y + U2y  # joint 1 to the mass centre
-    phi = wrap_angle(b3 - math.pi)
-    # One (3, 4) block [rho | J_1theta]: column j of J is S times the vector
-    # from joint j to the mass centre; phi rises by 1 per joint.
-    out = np.array(
-        [[j1x + U1x, -U1y, -U2y, -W3y],
-         [j1y + U1y, U1x, U2x, W3x],
-         [phi, 1.0, 1.0, 1.0]],
-        dtype=dtype,
-    )
-    return out[:, 0], out[:, 1:4]
+    floats = theta1.dtype == float
+    dtype = float if floats else object
+    rho, J = np.empty(3, dtype=dtype), np.empty((3, 3), dtype=dtype)
+    fn = _arm1_pose_rigid_into if floats else generic(_arm1_pose_rigid_into)
+    fn(_geometry(rig), theta1[0], theta1[1], theta1[2], rho, J)
+    return rho, J
 
 
 def rigid_arm_jacobians(rig: Rig, theta):

@@ -1,24 +1,23 @@
-"""Compiled twins of the arm kinematics the estimator and controller evaluate at every stage (float only).
+"""The arm kinematics the estimator, the law and the load sharing evaluate at every stage, as kernels.
 
-:func:`~drake_flexloop.model.kinematics.arm2_pose_from_tips` (``F_2`` of
-eq. 6 from the tip deflections and slopes of links 4 and 5, with its
-Jacobians) and :func:`~drake_flexloop.model.kinematics.arm1_pose_rigid`
-(``F_1(theta_1, 0)`` and ``J_1theta``) are the reference: plain arithmetic
-that also runs on AutoDiffXd. The kernels here are the same arithmetic,
-numba-compiled and writing into caller-owned arrays, for the compiled
-callers of the closed loop (the estimator and the law: :mod:`drake_flexloop.control.mu_tip`,
-:mod:`drake_flexloop.control.laws`);
-they do not check their arguments (numba does not bound-check), so they are
-private to those callers. The test suite checks that both agree to
-round-off. :func:`arm_geometry` packs the
-rig's lengths the kernels read, once per system.
+``_arm2_pose_from_tips_into`` (``F_2`` of eq. 6 from the tip deflections and
+slopes of links 4 and 5, with its Jacobians) and ``_arm1_pose_rigid_into``
+(``F_1(theta_1, 0)`` and ``J_1theta``) write into caller-owned arrays; they
+do not check their arguments (numba does not bound-check).
+:func:`~drake_flexloop.model.kinematics.arm2_pose_from_tips` and
+:func:`~drake_flexloop.model.kinematics.arm1_pose_rigid` are their checked
+array forms (compiled for floats, the generic form of
+:mod:`drake_flexloop.model.kernels` for AutoDiffXd), which hold the
+equations in their docstrings. :func:`arm_geometry` packs the rig's lengths
+the kernels read.
 """
 
 from __future__ import annotations
 
 import numpy as np
 
-from drake_flexloop.model.dynamics_kernel import _njit, _wrap
+from drake_flexloop.model.kernels import kernel as _njit
+from drake_flexloop.model.kernels import wrap as _wrap
 from drake_flexloop.model.rig import Rig
 
 __all__ = ["arm_geometry"]
@@ -46,8 +45,8 @@ def arm_geometry(rig: Rig) -> np.ndarray:
 def _arm2_pose_from_tips_into(g, th4, th5, th6, v4, v5, vp4, vp5, rho, J_theta, J_tip):
     """F_2 (3) into rho, J_2theta (3, 3) into J_theta and d rho / d tips (3, 4) into J_tip.
 
-    The compiled twin of :func:`drake_flexloop.model.kinematics.arm2_pose_from_tips`
-    (its docstring has the equations); ``g`` is :func:`arm_geometry`.
+    Eq. (6) through arm 2 (:func:`drake_flexloop.model.kinematics.arm2_pose_from_tips`
+    has the equations); ``g`` is :func:`arm_geometry`.
     Angles rad, deflections m.
     """
     b5 = -th6 - vp5
@@ -81,7 +80,7 @@ def _arm2_pose_from_tips_into(g, th4, th5, th6, v4, v5, vp4, vp5, rho, J_theta, 
 def _arm1_pose_rigid_into(g, t1, t2, t3, rho, J_theta):
     """F_1(theta_1, 0) (3) into rho and J_1theta(theta_1, 0) (3, 3) into J_theta.
 
-    The compiled twin of :func:`drake_flexloop.model.kinematics.arm1_pose_rigid`;
+    Eq. (6) of the rigid arm 1 (:func:`drake_flexloop.model.kinematics.arm1_pose_rigid`);
     ``g`` is :func:`arm_geometry`. rad, m.
     """
     b1 = t1

@@ -97,3 +97,41 @@ def test_an_entry_point_call_equals_the_dispatched_call(rig0):
         out = np.empty(9)
         call(0.0, theta, z, z, z, est, ref, p, p[:0], out)
         np.testing.assert_array_equal(out, want)
+
+
+_CALLER = '''
+from drake_flexloop.model.kernels import kernel
+@kernel
+def apply(f, x):
+    return f(x)
+'''
+_RUN = '''
+import sys
+sys.path.insert(0, {folder!r})
+import caller, law
+print(caller.apply(law.law, 2.0), sum(caller.apply.stats.cache_misses.values()))
+'''
+
+
+def test_a_kernel_compiled_for_a_law_is_found_in_the_cache_and_compiled_again_when_the_law_changes(tmp_path):
+    """numba caches a function compiled for a kernel argument under that argument's identity: a new process
+    must find it (no compilation), and after an edit of the law's file it must not run the old law inlined
+    (numba checks only the caller's file): the identity holds a digest of the law's file."""
+    import subprocess
+    import sys
+
+    (tmp_path / "caller.py").write_text(_CALLER)
+    law = tmp_path / "law.py"
+    law.write_text("from drake_flexloop.model.kernels import kernel\n@kernel\ndef law(x):\n    return 3.0 * x\n")
+    run = [sys.executable, "-c", _RUN.format(folder=str(tmp_path))]
+
+    def result():
+        out = subprocess.run(run, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+        assert out.returncode == 0, out.stderr[-2000:]
+        value, misses = out.stdout.split()
+        return float(value), int(misses)
+
+    assert result() == (6.0, 1)  # compiled
+    assert result() == (6.0, 0)  # from the cache
+    law.write_text("from drake_flexloop.model.kernels import kernel\n@kernel\ndef law(x):\n    return 5.0 * x\n")
+    assert result() == (10.0, 1)  # the edited law, compiled again
