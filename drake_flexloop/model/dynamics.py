@@ -35,7 +35,9 @@ from drake_flexloop.model.kinematics import (
     check_jacobian_invertible,
     tip_frame_vectors,
 )
-from drake_flexloop.model.scalar_math import solve, wrap_angle
+from drake_flexloop.model.kernels import generic
+from drake_flexloop.model.lilly_orin import lilly_orin_from
+from drake_flexloop.model.scalar_math import wrap_angle
 from drake_flexloop.model.rig import Rig
 
 __all__ = [
@@ -203,13 +205,20 @@ def lilly_orin_multiplier(J_c, qdd_op, Minv_JcT, Jc_dot_qdot, g, gdot, *, baumga
 
     Parameters: ``J_c`` (3, n); ``qdd_op`` = M^-1 Q (n,); ``Minv_JcT`` =
     M^-1 J_c^T (n, 3); ``Jc_dot_qdot`` (3,); the closure residual ``g`` and
-    its rate ``gdot`` = J_c qdot (3,). Floats or AutoDiffXd. The compiled
-    twin is :func:`drake_flexloop.model.dynamics_kernel._lilly_orin_kernel`.
+    its rate ``gdot`` = J_c qdot (3,). Floats or AutoDiffXd: the kernel
+    :func:`drake_flexloop.model.dynamics_kernel.lilly_orin_from`, compiled or
+    its generic form.
     """
-    rhodd_op = J_c @ qdd_op + Jc_dot_qdot
-    if baumgarte_rate:
-        rhodd_op = rhodd_op + 2.0 * baumgarte_rate * gdot + (baumgarte_rate * baumgarte_rate) * g
-    return -solve(J_c @ Minv_JcT, rhodd_op)
+    parts = [np.asarray(x) for x in (J_c, qdd_op, Minv_JcT, Jc_dot_qdot, g, gdot)]
+    floats = all(p.dtype == float for p in parts)
+    n = parts[1].shape[0]
+    qdd = np.empty(n, dtype=float if floats else object)
+    lam = np.empty(3, dtype=float if floats else object)
+    if floats:
+        lilly_orin_from(*(np.ascontiguousarray(p) for p in parts), float(baumgarte_rate), qdd, lam)
+    else:
+        generic(lilly_orin_from)(*parts, baumgarte_rate, qdd, lam)
+    return lam
 
 
 def forward_dynamics_lilly_orin(rig: Rig, q, qdot, tau, *, baumgarte_rate: float = 0.0, damping=None):

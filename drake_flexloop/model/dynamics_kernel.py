@@ -19,6 +19,7 @@ from drake_flexloop.model.rig import Rig
 from drake_flexloop.model.kernels import HAVE_NUMBA
 from drake_flexloop.model.kernels import kernel as _njit
 from drake_flexloop.model.kernels import wrap as _wrap
+from drake_flexloop.model.lilly_orin import _inv3, lilly_orin_from
 
 
 @_njit
@@ -479,13 +480,9 @@ def _chol_solve(L, B):
 
 @_njit
 def _lilly_orin_factors(M, f, J, Jdv, g, gdot, alpha):
-    """Lilly-Orin (eqs. 10-12) with Baumgarte rate alpha, compiled: (qddot, lambda, L, M^-1 J^T, S^-1).
-
-    ``lambda = -(J M^-1 J^T)^-1 (J M^-1 f + Jdot v + 2 alpha gdot + alpha^2 g)``
-    and ``qddot = M^-1 (f + J^T lambda)`` for the generalised force f and a
-    3-row constraint Jacobian J; also the factors it computes on the way
-    (the Cholesky factor L of M, M^-1 J^T and S^-1 = (J M^-1 J^T)^-1), which
-    the implicit stepper's Jacobian reuses.
+    """Lilly-Orin (:func:`lilly_orin_from`) for the generalised force f and the mass matrix M, compiled:
+    (qddot, lambda, L, M^-1 J^T, S^-1), with the factors it computes on the way (the Cholesky factor L of M,
+    M^-1 J^T and S^-1 = (J M^-1 J^T)^-1), which the implicit stepper's Jacobian reuses.
     """
     n = M.shape[0]
     L = _cholesky(M)
@@ -496,21 +493,16 @@ def _lilly_orin_factors(M, f, J, Jdv, g, gdot, alpha):
     X = _chol_solve(L, rhs)
     qdd_op = np.ascontiguousarray(X[:, 0])
     MinvJt = np.ascontiguousarray(X[:, 1:])
-    Sinv = _inv3(_mm(J, MinvJt))
-    rhodd = _mv(J, qdd_op) + Jdv + 2.0 * alpha * gdot + alpha * alpha * g
-    lam = -_mv(Sinv, rhodd)
-    qdd = qdd_op + _mv(MinvJt, lam)
+    qdd = np.empty(n)
+    lam = np.empty(3)
+    Sinv = lilly_orin_from(J, qdd_op, MinvJt, Jdv, g, gdot, alpha, qdd, lam)
     return qdd, lam, L, MinvJt, Sinv
 
 
 @_njit
 def _lilly_orin_kernel(M, f, J, Jdv, g, gdot, alpha):
-    """Lilly-Orin (eqs. 10-12) with Baumgarte rate alpha, compiled: (qddot, lambda).
-
-    The compiled twin of :func:`drake_flexloop.model.dynamics.lilly_orin_multiplier`:
-    :func:`_lilly_orin_factors`' arithmetic in the same order, without keeping the factors and without
-    its copies (the per-evaluation path of the truth plant).
-    """
+    """Lilly-Orin (:func:`lilly_orin_from`) for f and M, compiled: (qddot, lambda), the per-evaluation path
+    of the truth plant (M^-1 [f, J^T] by sweeps of the Cholesky factor, without keeping the factors)."""
     n = M.shape[0]
     L = _cholesky(M)
     # X (4, n): the rows of M^-1 [f, J^T]^T, each by a forward and a backward sweep
@@ -531,31 +523,9 @@ def _lilly_orin_kernel(M, f, J, Jdv, g, gdot, alpha):
             for j in range(i + 1, n):
                 acc -= L[j, i] * x[j]
             x[i] = acc / L[i, i]
-    S = np.zeros((3, 3))
-    for a in range(3):
-        for p in range(n):
-            ja = J[a, p]
-            for b in range(3):
-                S[a, b] += ja * X[1 + b, p]
-    Sinv = _inv3(S)
-    rhodd = np.empty(3)
-    for a in range(3):
-        acc = 0.0
-        for p in range(n):
-            acc += J[a, p] * X[0, p]
-        rhodd[a] = acc + Jdv[a] + 2.0 * alpha * gdot[a] + alpha * alpha * g[a]
-    lam = np.empty(3)
-    for a in range(3):
-        acc = 0.0
-        for b in range(3):
-            acc += Sinv[a, b] * rhodd[b]
-        lam[a] = -acc
     qdd = np.empty(n)
-    for i in range(n):
-        acc = 0.0
-        for b in range(3):
-            acc += X[1 + b, i] * lam[b]
-        qdd[i] = X[0, i] + acc
+    lam = np.empty(3)
+    lilly_orin_from(J, X[0], X[1:4].T, Jdv, g, gdot, alpha, qdd, lam)
     return qdd, lam
 
 
@@ -720,29 +690,6 @@ def tip_maps(rig: Rig):
         P[3, N:] = rig.dpsi_tip[b]
         maps.append(np.ascontiguousarray(P))
     return tuple(maps)
-
-
-@_njit
-def _inv3(A):
-    """Inverse of a 3x3 matrix by cofactors."""
-    a, b, c = A[0, 0], A[0, 1], A[0, 2]
-    d, e, f = A[1, 0], A[1, 1], A[1, 2]
-    g, h, i = A[2, 0], A[2, 1], A[2, 2]
-    co0 = e * i - f * h
-    co1 = f * g - d * i
-    co2 = d * h - e * g
-    det = a * co0 + b * co1 + c * co2
-    out = np.empty((3, 3))
-    out[0, 0] = co0 / det
-    out[1, 0] = co1 / det
-    out[2, 0] = co2 / det
-    out[0, 1] = (c * h - b * i) / det
-    out[1, 1] = (a * i - c * g) / det
-    out[2, 1] = (b * g - a * h) / det
-    out[0, 2] = (b * f - c * e) / det
-    out[1, 2] = (c * d - a * f) / det
-    out[2, 2] = (a * e - b * d) / det
-    return out
 
 
 @_njit
