@@ -41,8 +41,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_flexloop.model import bases as beam
+from drake_flexloop.model.bases import make_basis
 from drake_flexloop.model.params import RigParams, effective_b5_stator, load_rig
+from drake_flexloop.model.shape_basis import ShapeBasis, TipBody
 
 __all__ = ["Rig", "build_rig", "replace_params", "BODY_NAMES", "FLEX_BODIES", "LINK_NAMES", "ILL_CONDITIONED",
            "MAX_MODES_PER_LINK"]
@@ -74,7 +75,7 @@ class Rig:
     params: RigParams
     basis_name: str
     N: int  # shape functions per link
-    bases: tuple  # beam.ShapeBasis of links B1, B2, B4, B5
+    bases: tuple  # ShapeBasis of links B1, B2, B4, B5
     # --- geometry per body (5,) ---
     rotor_length: np.ndarray  # l_r: body x of the link root, m
     tip_x: np.ndarray  # l_r + l_L: body x of the tip frame, m
@@ -160,7 +161,7 @@ class Rig:
         }
 
 
-def _virtual_link_points(basis: beam.ShapeBasis, rho: float, l_r: float, P: int):
+def _virtual_link_points(basis: ShapeBasis, rho: float, l_r: float, P: int):
     """Virtual mass points of one link: (u0, ux, upsi, w), exact for any basis."""
     mi = basis.modal_integrals(rho, 1.0)
     W = np.asarray(mi.gram, dtype=float)
@@ -256,8 +257,8 @@ def build_rig(
         stator_icm[b] = stator.second_moment - stator.first_moment**2 / stator.mass
         rho = link.mass / link.length
         # The tip-body data is used only by bases that need it ("loaded").
-        tip = beam.TipBody(stator.mass, stator.first_moment, stator.second_moment)
-        bas = beam.make_basis(basis_name, link.length, N, tip=tip, mass_per_length=rho, EI=link.EI)
+        tip = TipBody(stator.mass, stator.first_moment, stator.second_moment)
+        bas = make_basis(basis_name, link.length, N, tip=tip, mass_per_length=rho, EI=link.EI)
         if check_conditioning and N:
             cond = bas.modal_integrals(1.0, 1.0).condition_number  # cond(rho W) = cond(W)
             if not cond <= ILL_CONDITIONED:

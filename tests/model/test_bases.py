@@ -1,4 +1,5 @@
-"""Tests of drake_flexloop.model.bases: clamped-free modes and their modal integrals.
+"""Tests of the clamped-free modes (drake_flexloop.model.beam_modes), the basis interface and registry
+(shape_basis, bases) and the modal integrals (modal_integrals).
 
 Unless a test says otherwise the link is l = 0.7 m (not 1, so that a missing
 factor of l shows up) with rho = 1.3 kg/m and EI = 39.3 N m^2 (docs/model.md).
@@ -10,15 +11,11 @@ import numpy as np
 import pytest
 import scipy.linalg
 
-from drake_flexloop.model import bases as beam
-from drake_flexloop.model.bases import (
-    ClampedFreeBasis,
-    ModalIntegrals,
-    ShapeBasis,
-    clamped_free_beta_l,
-    gauss_legendre,
-    make_basis,
-)
+from drake_flexloop.model import shape_basis
+from drake_flexloop.model.bases import available_bases, make_basis
+from drake_flexloop.model.beam_modes import ClampedFreeBasis, clamped_free_beta_l
+from drake_flexloop.model.modal_integrals import ModalIntegrals, gauss_legendre
+from drake_flexloop.model.shape_basis import ShapeBasis, register_basis
 
 LENGTH = 0.7  # m
 RHO = 1.3  # kg/m
@@ -294,7 +291,7 @@ def test_make_basis_builds_clamped_free():
     basis = make_basis("clamped_free", LENGTH, 3)
     assert isinstance(basis, ClampedFreeBasis)
     assert (basis.name, basis.length, basis.n) == ("clamped_free", LENGTH, 3)
-    assert "clamped_free" in beam.available_bases()
+    assert "clamped_free" in available_bases()
 
 
 def test_make_basis_rejects_unknown_name():
@@ -306,9 +303,9 @@ def test_make_basis_rejects_unknown_name():
 
 def test_registered_basis_uses_shared_machinery(monkeypatch):
     """A newly registered basis (polynomials x^(i+1)) gets validation and exact integrals."""
-    monkeypatch.setattr(beam, "_BASES", dict(beam._BASES))
+    monkeypatch.setattr(shape_basis, "_BASES", dict(shape_basis._BASES))
 
-    @beam.register_basis
+    @register_basis
     class PolynomialBasis(ShapeBasis):
         name: ClassVar[str] = "polynomial_test"
 
@@ -384,3 +381,11 @@ def test_constructor_validates_length_and_n():
         ClampedFreeBasis(LENGTH, -1)
     with pytest.raises(TypeError, match="n must be"):
         ClampedFreeBasis(LENGTH, 2.0)
+
+
+def test_the_guides_import_paths_still_work():
+    """docs/guide.md named ShapeBasis and ClampedFreeBasis in drake_flexloop.model.bases: they stay there."""
+    from drake_flexloop.model import bases
+
+    assert bases.ShapeBasis is ShapeBasis
+    assert bases.ClampedFreeBasis is ClampedFreeBasis

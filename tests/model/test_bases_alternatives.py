@@ -1,10 +1,11 @@
-"""Tests of the alternative link bases of drake_flexloop.model.bases (issue #6).
+"""Tests of the alternative link bases of drake_flexloop.model.bases (issue #6): loaded_cantilever,
+tip_shape_bases, polynomial_bases.
 
 The single-link tests use link B4 of the rig (l = 0.327 m, m = 0.188 kg,
 EI = 39.3 N m^2) and its stator as tip body (m = 2.100 kg, c = 0.206 kg m,
 J = 24.3e-3 kg m^2 about the link tip, Table 1): a heavy tip, c != 0, so the
 full tip-body coupling is exercised. Closed forms are solved here
-independently of beam.py: brentq on the textbook determinants in the
+independently of the package: brentq on the textbook determinants in the
 cosh / sinh / cos / sin form.
 """
 
@@ -15,18 +16,16 @@ import pytest
 import scipy.linalg
 from scipy.optimize import brentq
 
-from drake_flexloop.model import bases as beam
-from drake_flexloop.model.bases import (
+from drake_flexloop.model.bases import available_bases, make_basis
+from drake_flexloop.model.beam_modes import clamped_clamped_beta_l, clamped_free_beta_l
+from drake_flexloop.model.loaded_cantilever import (
     LoadedCantileverBasis,
-    TipBody,
-    available_bases,
-    clamped_clamped_beta_l,
-    clamped_free_beta_l,
+    _loaded_eigenvalue_count,
     loaded_cantilever_beta_l,
-    make_basis,
 )
 from drake_flexloop.model.modal import modal_analysis
 from drake_flexloop.model.rig import build_rig
+from drake_flexloop.model.shape_basis import ShapeBasis, TipBody
 
 LENGTH = 0.327  # m, link B4
 RHO = 0.188 / 0.327  # kg/m
@@ -56,7 +55,7 @@ def ritz_frequencies(b, tip=None):
 
 
 def textbook_roots(det, z_max, n_grid=40000):
-    """Roots of det(z) on (0, z_max] by a sign scan and brentq (independent of beam.py)."""
+    """Roots of det(z) on (0, z_max] by a sign scan and brentq (independent of the package)."""
     z = np.linspace(1e-3, z_max, n_grid)
     d = det(z)
     i = np.flatnonzero(np.sign(d[:-1]) != np.sign(d[1:]))
@@ -195,7 +194,7 @@ def test_loaded_count_brackets_each_root():
     """The Wittrick-Williams count is i - 1 just below the i-th root and i just above it, for 40 roots."""
     b = basis("loaded", 40)
     z = b.beta_l
-    count = beam._loaded_eigenvalue_count
+    count = _loaded_eigenvalue_count
     below = count(z * (1 - 1e-6), b.mu, b.gamma, b.kappa)
     above = count(z * (1 + 1e-6), b.mu, b.gamma, b.kappa)
     np.testing.assert_array_equal(below, np.arange(40))
@@ -266,7 +265,7 @@ def test_polynomial_closed_form_integrals_match_quadrature():
     """The closed-form monomial integrals equal Gauss-Legendre quadrature of the same functions to 1e-13."""
     b = basis("polynomial", 5)
     exact = b._unit_integrals()
-    quad = beam.ShapeBasis._unit_integrals(b)  # the default quadrature path
+    quad = ShapeBasis._unit_integrals(b)  # the default quadrature path
     for e, q in zip(exact, quad, strict=True):
         np.testing.assert_allclose(e, q, rtol=1e-13, atol=0)
 

@@ -5,7 +5,7 @@ import pytest
 
 from drake_flexloop.model import dynamics as dyn
 from drake_flexloop.model import kinematics as kin
-from drake_flexloop.model.bases import gauss_legendre
+from drake_flexloop.model.modal_integrals import gauss_legendre
 from drake_flexloop.model.modal import reference_configuration
 from drake_flexloop.model.rig import FLEX_BODIES, build_rig
 

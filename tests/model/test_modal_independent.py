@@ -64,7 +64,7 @@ def test_link_stiffness_and_mass_are_the_closed_form_cantilever(rig3):
         Mlink = (upsi * w[:, None]).T @ upsi
         rho = mass / length
         # Exact modes are orthogonal in mass and in stiffness whatever their scaling: off-diagonal
-        # terms are quadrature rounding only (bases.py integrates to ~1e-15 relative).
+        # terms are quadrature rounding only (the bases' quadrature integrates to ~1e-15 relative).
         off = ~np.eye(N, dtype=bool)
         assert np.max(np.abs(Mlink[off])) < 1e-12 * np.max(np.diag(Mlink)), name
         assert np.max(np.abs(K[off])) < 1e-10 * np.max(np.diag(K)), name
