@@ -32,8 +32,8 @@ import numpy as np
 
 from drake_flexloop.analysis.frequency_convergence import PAPER_TABLE3_HZ
 from drake_flexloop.model.modal import modal_analysis
-from drake_flexloop.model.params import load_rig
 from drake_flexloop.model.rig import build_rig
+from drake_flexloop.model.rig_loading import load_rig
 
 MODES_PER_LINK = (2, 10, 40)
 RUNS = 20  # timed runs per N (median reported)

@@ -23,8 +23,8 @@ import tempfile
 from pathlib import Path
 
 from drake_flexloop.cli import main
-from drake_flexloop.model.params import load_rig
 from drake_flexloop.model.rig import build_rig
+from drake_flexloop.model.rig_loading import load_rig
 from drake_flexloop.plots import save
 from drake_flexloop.plots.animation import rig_figure
 

@@ -145,8 +145,9 @@ import numpy as np
 
 from drake_flexloop import __version__
 from drake_flexloop.model.kinematics import SingularConfigurationError, UnreachablePoseError
-from drake_flexloop.model.params import DEFAULT_RIG_PATH, RigParams, load_rig
+from drake_flexloop.model.params import RigParams
 from drake_flexloop.model.rig import MAX_MODES_PER_LINK
+from drake_flexloop.model.rig_loading import DEFAULT_RIG_PATH, load_rig
 
 __all__ = [
     "CliError",

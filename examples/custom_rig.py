@@ -24,8 +24,8 @@ import re
 from pathlib import Path
 
 from drake_flexloop.model.modal import modal_analysis
-from drake_flexloop.model.params import DEFAULT_RIG_PATH, load_rig
 from drake_flexloop.model.rig import build_rig
+from drake_flexloop.model.rig_loading import DEFAULT_RIG_PATH, load_rig
 
 
 def replace_once(text, pattern, new):

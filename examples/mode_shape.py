@@ -21,8 +21,8 @@ from matplotlib.figure import Figure
 
 from drake_flexloop.analysis.modal_sweeps import mode_shape_data
 from drake_flexloop.model.modal import modal_analysis
-from drake_flexloop.model.params import load_rig
 from drake_flexloop.model.rig import BODY_NAMES, build_rig
+from drake_flexloop.model.rig_loading import load_rig
 from drake_flexloop.plots import save
 
 

@@ -30,8 +30,8 @@ from matplotlib.figure import Figure
 
 from drake_flexloop.analysis.analysis_diagram import linearize_analysis
 from drake_flexloop.analysis.positive_real import passivity_index
-from drake_flexloop.model.params import load_rig
 from drake_flexloop.model.rig import build_rig
+from drake_flexloop.model.rig_loading import load_rig
 from drake_flexloop.plots import save
 
 

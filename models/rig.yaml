@@ -4,7 +4,7 @@
 # behind these values; docs/model.md sections 11, 17 and 18 give each
 # piece's justification. Every value not named here is testbed.yaml's.
 #
-# Loaded by drake_flexloop.model.params.load_rig(): `extends` names the file
+# Loaded by drake_flexloop.model.rig_loading.load_rig(): `extends` names the file
 # this one amends; its mappings merge key by key.
 extends: testbed.yaml
 

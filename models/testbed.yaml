@@ -5,7 +5,7 @@
 # moments J in g m^2, both about the segment's inboard end along its axis;
 # Table 2 gives the motor rotor inertias in g m^2. Entries marked "choice"
 # are not fixed by the paper; docs/model.md says why each was made.
-# Loaded and validated by drake_flexloop.model.params.load_rig().
+# Loaded and validated by drake_flexloop.model.rig_loading.load_rig().
 
 base:
   length: 0.600                 # m (Table 1: base B0 0.600 m)

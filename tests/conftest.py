@@ -9,7 +9,8 @@ matplotlib.use("Agg")
 
 import pytest  # noqa: E402
 
-from drake_flexloop.model.params import RigParams, load_rig  # noqa: E402
+from drake_flexloop.model.params import RigParams  # noqa: E402
+from drake_flexloop.model.rig_loading import load_rig  # noqa: E402
 
 
 @pytest.fixture(autouse=True)

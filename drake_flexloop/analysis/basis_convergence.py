@@ -42,8 +42,9 @@ import numpy as np
 from drake_flexloop.analysis.frequency_convergence import PAPER_TABLE3_HZ
 from drake_flexloop.model import bases as beam
 from drake_flexloop.model.modal import modal_analysis
-from drake_flexloop.model.params import RigParams, load_rig
+from drake_flexloop.model.params import RigParams
 from drake_flexloop.model.rig import ILL_CONDITIONED, build_rig
+from drake_flexloop.model.rig_loading import load_rig
 
 __all__ = [
     "ACCEPTANCE_TOLERANCE",

@@ -27,8 +27,9 @@ import numpy as np
 
 from drake_flexloop.model.kinematics import SingularConfigurationError, UnreachablePoseError, body_polylines
 from drake_flexloop.model.modal import ModalAnalysis, modal_analysis
-from drake_flexloop.model.params import RigParams, scale_payload
+from drake_flexloop.model.params import RigParams
 from drake_flexloop.model.rig import Rig, build_rig
+from drake_flexloop.model.rig_variants import scale_payload
 
 __all__ = [
     "Progress",
@@ -154,7 +155,7 @@ def nodal_quality_vs_payload_scale(
     """J_alpha (eq. 55) and frequencies as the payload is scaled by eps_P (Fig. 5).
 
     For each eps_P the payload's mass, first and second moments are
-    multiplied by eps_P (:func:`~drake_flexloop.model.params.scale_payload`, the
+    multiplied by eps_P (:func:`~drake_flexloop.model.rig_variants.scale_payload`, the
     family of Lemma 3) and the modal analysis is repeated at the same pose.
 
     Parameters

@@ -42,8 +42,9 @@ from drake_flexloop.analysis.closed_loop import closed_loop, linearize_plant
 from drake_flexloop.experiments.guard import SimulationFailedError
 from drake_flexloop.experiments.scenario import Scenario, load_scenario
 from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, manoeuvre_of, run_scenario
-from drake_flexloop.model.params import RigParams, StructuralDamping, load_rig
+from drake_flexloop.model.params import RigParams, StructuralDamping
 from drake_flexloop.model.rig import Rig, build_rig
+from drake_flexloop.model.rig_loading import load_rig
 from drake_flexloop.resources import data_dir, default_rig_path
 from drake_flexloop.parallel import run_jobs
 

@@ -6,7 +6,7 @@ link, the integrator and its accuracy, the duration and the sample times.
 Every field has a unit comment; fields with defaults may be omitted. Loading
 is strict (unknown keys, wrong types and out-of-range values raise
 ``ValueError`` naming the dotted field), with the loader of
-:mod:`drake_flexloop.model.params`.
+:mod:`drake_flexloop.model.strict_yaml`.
 """
 
 from __future__ import annotations
@@ -21,7 +21,8 @@ from pydrake.common.yaml import yaml_load_data
 from pydrake.systems.analysis import SimulatorConfig
 
 from drake_flexloop.experiments.guard import GuardConfig
-from drake_flexloop.model.params import build_dataclass, check_C1, check_mu
+from drake_flexloop.model.params import check_C1, check_mu
+from drake_flexloop.model.strict_yaml import build_dataclass
 from drake_flexloop.resources import data_dir, default_rig_path
 
 __all__ = [

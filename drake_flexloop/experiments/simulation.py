@@ -29,8 +29,10 @@ from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from drake_flexloop.model.scalar_math import wrap_angle
 from drake_flexloop.model.modal import modal_analysis
-from drake_flexloop.model.params import StructuralDamping, load_rig, with_modes_per_link
+from drake_flexloop.model.params import StructuralDamping
 from drake_flexloop.model.rig import Rig, build_rig
+from drake_flexloop.model.rig_loading import load_rig
+from drake_flexloop.model.rig_variants import with_modes_per_link
 from drake_flexloop.experiments.guard import Progress, RunMonitor, SimulationDiverged, SimulationFailedError
 from drake_flexloop.experiments.scenario import Scenario, model_label, resolve_model_path, with_model
 from drake_flexloop.experiments.scenario import replace as replace_scenario

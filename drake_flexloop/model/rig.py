@@ -42,7 +42,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from drake_flexloop.model.bases import make_basis
-from drake_flexloop.model.params import RigParams, effective_b5_stator, load_rig
+from drake_flexloop.model.params import RigParams, effective_b5_stator
+from drake_flexloop.model.rig_loading import load_rig
 from drake_flexloop.model.shape_basis import ShapeBasis, TipBody
 
 __all__ = ["Rig", "build_rig", "replace_params", "BODY_NAMES", "FLEX_BODIES", "LINK_NAMES", "ILL_CONDITIONED",

@@ -31,8 +31,8 @@ OUTPUT_COLUMNS = {
 
 def _adjusted(params, point: dict):
     """``params`` with the payload scaled by ``payload_scale`` and the links' EI by ``EI_scale``
-    (``model.params.scale_payload``, ``scale_EI``), where the point has them."""
-    from drake_flexloop.model.params import scale_EI, scale_payload
+    (``model.rig_variants.scale_payload``, ``scale_EI``), where the point has them."""
+    from drake_flexloop.model.rig_variants import scale_EI, scale_payload
 
     if point.get("payload_scale", 1.0) != 1.0:
         params = scale_payload(params, point["payload_scale"])
@@ -43,7 +43,7 @@ def _adjusted(params, point: dict):
 
 @functools.lru_cache(maxsize=64)
 def _params_of(model, payload_scale, EI_scale):
-    from drake_flexloop.model.params import load_rig
+    from drake_flexloop.model.rig_loading import load_rig
 
     return _adjusted(load_rig(model), {"payload_scale": payload_scale, "EI_scale": EI_scale})
 

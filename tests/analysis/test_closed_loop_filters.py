@@ -26,8 +26,9 @@ from drake_flexloop.analysis.closed_loop import (
     measurement_gain,
     sampled_loop_matrix,
 )
-from drake_flexloop.model.params import Actuators, validate_rig
+from drake_flexloop.model.params import Actuators
 from drake_flexloop.model.rig import build_rig
+from drake_flexloop.model.rig_validation import validate_rig
 from drake_flexloop.systems.assembly import add_feedback, add_plant
 from drake_flexloop.systems.passivity_controller import passivity_controller_from_params
 from drake_flexloop.systems.sensor_model import gauge_strain_matrix
@@ -275,7 +276,8 @@ def test_linearised_plant_carries_the_rigs_structural_damping():
     linearisation that dropped the rig's damping differs by the whole
     damping (|d lambda| ~ 2 % of the largest |lambda|).
     """
-    from drake_flexloop.model.params import StructuralDamping, load_rig
+    from drake_flexloop.model.params import StructuralDamping
+    from drake_flexloop.model.rig_loading import load_rig
 
     p = load_rig()
     undamped = build_rig(p, modes_per_link=2, basis="legendre")

@@ -17,7 +17,7 @@ from drake_flexloop.analysis.closed_loop import closed_loop, linearize_plant
 from drake_flexloop.model.kinematics import UnreachablePoseError
 from drake_flexloop.analysis.lti import StateSpace, minimal_realization
 from drake_flexloop.model.modal import modal_analysis
-from drake_flexloop.model.params import scale_payload
+from drake_flexloop.model.rig_variants import scale_payload
 from drake_flexloop.analysis.positive_real import as_modal, passivity_index, positive_real_tests, residue_test
 from drake_flexloop.analysis.passivity_maps import payload_only_coupling
 from drake_flexloop.model.rig import build_rig

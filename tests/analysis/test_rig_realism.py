@@ -7,7 +7,7 @@ import pytest
 
 from drake_flexloop.analysis import rig_realism as rr
 from drake_flexloop.analysis import rig_realism_report as rep
-from drake_flexloop.model.params import load_rig
+from drake_flexloop.model.rig_loading import load_rig
 
 
 def test_rig_set_on_the_paper_rig_is_the_rig_file():

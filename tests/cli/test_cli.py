@@ -9,7 +9,7 @@ import pytest
 
 from drake_flexloop.cli import MODES_FIGURES, main
 from drake_flexloop.analysis.frequency_convergence import PAPER_TABLE3_HZ
-from drake_flexloop.model.params import DEFAULT_RIG_PATH
+from drake_flexloop.model.rig_loading import DEFAULT_RIG_PATH
 
 PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 

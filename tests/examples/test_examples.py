@@ -67,7 +67,7 @@ def test_example_runs_in_full(script, tmp_path):
 
 def test_custom_rig_copy_loads_and_differs(tmp_path):
     """The edited copy of the model file loads strictly and holds the new link length and payload."""
-    from drake_flexloop.model.params import load_rig
+    from drake_flexloop.model.rig_loading import load_rig
 
     script = REPO_ROOT / "examples" / "custom_rig.py"
     check(script, tmp_path, quick=True)

@@ -22,8 +22,9 @@ from pydrake.systems.primitives import ConstantVectorSource
 from drake_flexloop.experiments.scenario import PlantStepperConfig, load_scenario, resolve_model_path
 from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
 from drake_flexloop.model import dynamics as dyn
-from drake_flexloop.model.params import Actuators, load_rig
+from drake_flexloop.model.params import Actuators
 from drake_flexloop.model.rig import build_rig
+from drake_flexloop.model.rig_loading import load_rig
 from drake_flexloop.systems.flexible_loop_plant import DiscreteFlexibleLoopPlant, FlexibleLoopPlant
 
 

@@ -6,8 +6,8 @@ import pytest
 from drake_flexloop.model import implicit_stepper as st
 from drake_flexloop.model.dynamics_kernel import FastDynamics
 from drake_flexloop.model.kinematics import rigid_inverse_kinematics
-from drake_flexloop.model.params import load_rig
 from drake_flexloop.model.rig import build_rig
+from drake_flexloop.model.rig_loading import load_rig
 
 
 @pytest.fixture(scope="module")

@@ -6,8 +6,8 @@ import scipy.linalg
 
 from drake_flexloop.model import kinematics as kin
 from drake_flexloop.model.modal import modal_analysis
-from drake_flexloop.model.params import scale_EI, scale_payload
 from drake_flexloop.model.rig import build_rig
+from drake_flexloop.model.rig_variants import scale_EI, scale_payload
 
 TABLE3_HZ = np.array([4.1, 5.4, 8.4, 9.8, 27.3, 29.6])
 

@@ -8,18 +8,10 @@ import numpy as np
 import pytest
 from pydrake.common.yaml import yaml_dump, yaml_load_data
 
-from drake_flexloop.model.params import (
-    DEFAULT_RIG_PATH,
-    Options,
-    RigidSegment,
-    effective_b5_stator,
-    load_rig,
-    load_rig_from_string,
-    scale_EI,
-    scale_payload,
-    validate_rig,
-    with_modes_per_link,
-)
+from drake_flexloop.model.params import Options, RigidSegment, effective_b5_stator
+from drake_flexloop.model.rig_loading import DEFAULT_RIG_PATH, load_rig, load_rig_from_string
+from drake_flexloop.model.rig_validation import validate_rig
+from drake_flexloop.model.rig_variants import scale_EI, scale_payload, with_modes_per_link
 
 DEFAULT_TEXT = DEFAULT_RIG_PATH.read_text(encoding="utf-8")
 
@@ -508,3 +500,12 @@ def test_extends_from_a_string_needs_the_folder():
     with pytest.raises(ValueError, match="needs the file's folder"):
         load_rig_from_string("extends: testbed.yaml\n")
     assert load_rig_from_string("extends: testbed.yaml\n", base_dir=DEFAULT_RIG_PATH.parent) == load_rig()
+
+
+def test_the_guides_import_path_of_load_rig_still_works():
+    """docs/guide.md gave drake_flexloop.model.params.load_rig: it is the loader of rig_loading."""
+    from drake_flexloop.model import params
+
+    assert params.load_rig is load_rig
+    with pytest.raises(AttributeError, match="no attribute 'load_nothing'"):
+        params.load_nothing  # noqa: B018

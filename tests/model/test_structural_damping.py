@@ -18,13 +18,10 @@ from drake_flexloop.model.modal import (
     structural_damping,
     structural_damping_matrix,
 )
-from drake_flexloop.model.params import (
-    DEFAULT_RIG_PATH,
-    StructuralDamping,
-    load_rig_from_string,
-    validate_rig,
-)
+from drake_flexloop.model.params import StructuralDamping
 from drake_flexloop.model.rig import build_rig
+from drake_flexloop.model.rig_loading import DEFAULT_RIG_PATH, load_rig_from_string
+from drake_flexloop.model.rig_validation import validate_rig
 
 ALPHA = 3.0  # 1/s, mass-proportional Rayleigh coefficient
 BETA = 4.0e-5  # s, stiffness-proportional Rayleigh coefficient

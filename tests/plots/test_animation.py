@@ -66,7 +66,7 @@ needs_proc = pytest.mark.skipif(not os.path.exists("/proc/net/tcp"), reason="rea
 @pytest.fixture(scope="module")
 def rig2():
     """The testbed rig with 2 modes per link (the simulation model)."""
-    from drake_flexloop.model.params import load_rig
+    from drake_flexloop.model.rig_loading import load_rig
 
     return build_rig(load_rig(), modes_per_link=2)
 

@@ -151,7 +151,7 @@ def test_sensor_sample_compiled_path_equals_the_reference(rig_params, strain_inp
     """
     import dataclasses
 
-    from drake_flexloop.model.params import validate_rig
+    from drake_flexloop.model.rig_validation import validate_rig
     from drake_flexloop.systems.sensor_model import SensorModel
 
     params = validate_rig(dataclasses.replace(rig_params, sensors=dataclasses.replace(

@@ -241,7 +241,7 @@ def test_the_flexible_feedforward_refuses_the_exact_estimator(line):
 def test_a_controller_keeps_the_nominal_rig_when_the_plant_has_errors(line):
     """build_scenario(design_rig=...): the complete reference is the nominal rig's, not the erroneous plant's."""
     from drake_flexloop.experiments.simulation import build_scenario
-    from drake_flexloop.model.params import scale_EI
+    from drake_flexloop.model.rig_variants import scale_EI
 
     sc = apply_overrides(line, plant="design", sensors="ideal", feedforward="full", reference="static", duration=0.5)
     nominal = scenario_rig(sc)
@@ -251,7 +251,7 @@ def test_a_controller_keeps_the_nominal_rig_when_the_plant_has_errors(line):
     assert np.array_equal(plan.q_e, reference_source(sc, nominal).complete.q_e)
     assert not np.allclose(plan.q_e, reference_source(sc, stiffer).complete.q_e)
     # and the full feedforward's rigid model is the nominal payload's, not a heavier plant's
-    from drake_flexloop.model.params import scale_payload
+    from drake_flexloop.model.rig_variants import scale_payload
 
     heavier = scenario_rig(sc, lambda p: scale_payload(p, 1.2))
     built = build_scenario(sc, rig=heavier, design_rig=nominal, warm=False)

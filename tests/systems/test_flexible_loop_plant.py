@@ -13,8 +13,8 @@ from drake_flexloop.analysis.analysis_diagram import quiet_autodiff_pow
 from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
 from drake_flexloop.control.gains import gains_from_eq56
 from drake_flexloop.model.modal import modal_analysis
-from drake_flexloop.model.params import scale_EI
 from drake_flexloop.model.rig import build_rig
+from drake_flexloop.model.rig_variants import scale_EI
 from drake_flexloop.experiments.scenario import IntegratorConfig, PlantStepperConfig, load_scenario
 from drake_flexloop.systems.flexible_loop_plant import FlexibleLoopPlant
 from drake_flexloop.model.task_space import task_space_mass_matrix

@@ -15,8 +15,10 @@ from pydrake.systems.framework import BasicVector, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantVectorSource, Integrator, Linearize
 
 from drake_flexloop.analysis.closed_loop import linearize_plant
-from drake_flexloop.model.params import Actuators, load_rig_from_string, validate_rig
+from drake_flexloop.model.params import Actuators
 from drake_flexloop.model.rig import build_rig
+from drake_flexloop.model.rig_loading import load_rig_from_string
+from drake_flexloop.model.rig_validation import validate_rig
 from drake_flexloop.resources import default_rig_path
 from drake_flexloop.systems.actuators import TorqueActuators, torque_loop_time_constant
 from drake_flexloop.systems.assembly import actuation_of, add_plant, tau_input
