@@ -31,7 +31,8 @@ import numpy as np
 
 from drake_flexloop.analysis.analysis_diagram import build_analysis_diagram, compare_with_modal, linearize_analysis
 from drake_flexloop.model.rig_loading import load_rig
-from drake_flexloop.analysis.positive_real import positive_real_tests, residue_test
+from drake_flexloop.analysis.positive_real import positive_real_tests
+from drake_flexloop.analysis.residue_test import residue_test
 from drake_flexloop.model.rig import build_rig
 
 ROOT = Path(__file__).resolve().parent.parent

@@ -32,7 +32,9 @@ from drake_flexloop.analysis.analysis_diagram import eq29_state_space, linearize
 from drake_flexloop.analysis.lti import add_modal_damping, minimal_realization
 from drake_flexloop.model.kinematics import SingularConfigurationError, UnreachablePoseError
 from drake_flexloop.model.modal import ModalAnalysis, modal_analysis
-from drake_flexloop.analysis.positive_real import as_modal, passivity_index, residue_test
+from drake_flexloop.analysis.hermitian_part import as_modal
+from drake_flexloop.analysis.positive_real import passivity_index
+from drake_flexloop.analysis.residue_test import residue_test
 from drake_flexloop.model.rig import PAYLOAD, Rig
 
 __all__ = ["METHODS", "map_point", "closed_loop_case", "payload_only_coupling"]

@@ -18,7 +18,9 @@ import numpy as np
 
 from drake_flexloop.analysis.analysis_diagram import check_zeta_s, compare_with_modal, linearize_analysis
 from drake_flexloop.analysis.closed_loop import closed_loop, linearize_plant
-from drake_flexloop.analysis.positive_real import as_modal, frequency_sweep, positive_real_tests
+from drake_flexloop.analysis.frequency_test import frequency_sweep
+from drake_flexloop.analysis.hermitian_part import as_modal
+from drake_flexloop.analysis.positive_real import positive_real_tests
 from drake_flexloop.model.modal import modal_analysis
 from drake_flexloop.model.params import check_C1, check_mu
 from drake_flexloop.model.rig import Rig

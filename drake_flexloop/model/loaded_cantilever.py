@@ -274,7 +274,7 @@ class LoadedCantileverBasis(_ExponentialModeBasis):
         mass_per_length: float | None = None,
         EI: float | None = None,
     ) -> LoadedCantileverBasis:
-        """Build from :func:`~drake_flexloop.model.bases.make_basis` options; ``tip`` and ``mass_per_length`` are required."""
+        """Build from the options of :func:`~drake_flexloop.model.bases.make_basis`; needs ``tip``, ``mass_per_length``."""
         del EI  # the shapes do not depend on it
         if tip is None or mass_per_length is None:
             raise ValueError(

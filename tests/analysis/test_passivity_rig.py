@@ -18,7 +18,9 @@ from drake_flexloop.model.kinematics import UnreachablePoseError
 from drake_flexloop.analysis.lti import StateSpace, minimal_realization
 from drake_flexloop.model.modal import modal_analysis
 from drake_flexloop.model.rig_variants import scale_payload
-from drake_flexloop.analysis.positive_real import as_modal, passivity_index, positive_real_tests, residue_test
+from drake_flexloop.analysis.hermitian_part import as_modal
+from drake_flexloop.analysis.positive_real import passivity_index, positive_real_tests
+from drake_flexloop.analysis.residue_test import residue_test
 from drake_flexloop.analysis.passivity_maps import payload_only_coupling
 from drake_flexloop.model.rig import build_rig
 

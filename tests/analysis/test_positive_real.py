@@ -4,14 +4,11 @@ import numpy as np
 import pytest
 
 from drake_flexloop.analysis.lti import StateSpace, add_modal_damping, minimal_realization, modal_decomposition
-from drake_flexloop.analysis.positive_real import (
-    frequency_sweep,
-    hamiltonian_imaginary_eigenvalues,
-    kyp_test,
-    passivity_index,
-    positive_real_tests,
-    residue_test,
-)
+from drake_flexloop.analysis.frequency_test import frequency_sweep
+from drake_flexloop.analysis.hamiltonian_test import hamiltonian_imaginary_eigenvalues
+from drake_flexloop.analysis.kyp_lmi import kyp_test
+from drake_flexloop.analysis.positive_real import passivity_index, positive_real_tests
+from drake_flexloop.analysis.residue_test import residue_test
 
 
 def _ss(A, B, C, D):
@@ -215,3 +212,12 @@ def test_bad_arguments(first_order):
         kyp_test(first_order, solver="mosek")
     with pytest.raises(ValueError, match="square"):
         residue_test(StateSpace([[-1.0]], [[1.0, 1.0]], [[1.0]], [[0.0, 0.0]]))
+
+
+def test_the_guides_import_paths_still_work():
+    """docs/guide.md named residue_test, kyp_test and frequency_sweep in analysis.positive_real: they stay there."""
+    from drake_flexloop.analysis import positive_real
+
+    assert positive_real.residue_test is residue_test
+    assert positive_real.kyp_test is kyp_test
+    assert positive_real.frequency_sweep is frequency_sweep

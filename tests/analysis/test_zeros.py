@@ -7,7 +7,7 @@ import pytest
 
 from drake_flexloop.analysis.analysis_diagram import linearize_analysis
 from drake_flexloop.analysis.lti import StateSpace
-from drake_flexloop.analysis.positive_real import as_modal
+from drake_flexloop.analysis.hermitian_part import as_modal
 from drake_flexloop.analysis.zeros import mu_tip_zeros, transmission_zeros, zeros_against_mu
 from drake_flexloop.model.rig import build_rig
 
