@@ -14,8 +14,7 @@ The texts of the study's set, which
   nonlinear verdicts. Every number in it is read from the rows.
 * ``rows.json``: every row as a dict (``rows`` the matrix, ``sensitivity``
   the encoder-resolution cells), the scenarios, N, the variants, the wall
-  time and the provenance given (:func:`rows_document`); :func:`load_rows`
-  reads it back.
+  time and the provenance given (:func:`rows_document`).
 * the figures of :mod:`drake_flexloop.plots.rig_realism_figures`
   (:func:`figure_files` names them).
 
@@ -27,17 +26,14 @@ The texts of the study's set, which
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-import os
 from collections.abc import Sequence
-from pathlib import Path
 from typing import Any
 
 from drake_flexloop.analysis.rig_realism import StudyRow, physics_pieces, variants
 
-__all__ = ["REPORT_FILE", "ROWS_FILE", "REGENERATE", "accuracy_check_rows", "final_verdicts", "cell_text", "growth_text", "figure_files", "rows_document",
-           "load_rows", "report_markdown", "linear_vs_nonlinear"]
+__all__ = ["REPORT_FILE", "ROWS_FILE", "REGENERATE", "final_verdicts", "cell_text", "growth_text", "figure_files", "rows_document",
+           "report_markdown", "linear_vs_nonlinear"]
 
 REPORT_FILE = "rig_realism.md"
 ROWS_FILE = "rows.json"
@@ -128,25 +124,6 @@ def rows_document(rows: Sequence[StudyRow], sensitivity: Sequence[StudyRow] = ()
         "accuracy_check": [_row_dict(r) for r in accuracy_check],
         "provenance": provenance,
     }
-
-
-def _row_of(d: dict) -> StudyRow:
-    fields = {f.name for f in dataclasses.fields(StudyRow)}
-    d = {k: v for k, v in d.items() if k in fields}
-    d["pieces"] = tuple(d["pieces"])
-    return StudyRow(**d)
-
-
-def load_rows(path: str | os.PathLike[str]) -> tuple[list[StudyRow], list[StudyRow], dict]:
-    """``(rows, sensitivity, document)`` read back from a ``rows.json`` (the accuracy check's rows:
-    ``[_row_of(d) for d in document["accuracy_check"]]``, :func:`accuracy_check_rows`)."""
-    doc = json.loads(Path(path).read_text(encoding="utf-8"))
-    return [_row_of(d) for d in doc["rows"]], [_row_of(d) for d in doc["sensitivity"]], doc
-
-
-def accuracy_check_rows(doc: dict) -> list[StudyRow]:
-    """The accuracy check's rows of a ``rows.json`` document (none in one written without it)."""
-    return [_row_of(d) for d in doc.get("accuracy_check", [])]
 
 
 # ---------------------------------------------------------------------------

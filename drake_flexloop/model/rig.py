@@ -46,7 +46,7 @@ from drake_flexloop.model.params import RigParams, effective_b5_stator
 from drake_flexloop.model.rig_loading import load_rig
 from drake_flexloop.model.shape_basis import ShapeBasis, TipBody
 
-__all__ = ["Rig", "build_rig", "replace_params", "BODY_NAMES", "FLEX_BODIES", "LINK_NAMES", "ILL_CONDITIONED",
+__all__ = ["Rig", "build_rig", "BODY_NAMES", "FLEX_BODIES", "LINK_NAMES", "ILL_CONDITIONED",
            "MAX_MODES_PER_LINK"]
 
 #: Names of the five moving bodies, in array order.
@@ -350,9 +350,3 @@ def build_rig(
         keep=keep,
         E=E,
     )
-
-
-def replace_params(rig: Rig, params: RigParams) -> Rig:
-    """Rebuild ``rig`` with new parameters, keeping its basis and N."""
-    return build_rig(params, modes_per_link=rig.N, basis=rig.basis_name)
-
