@@ -39,7 +39,6 @@ __all__ = [
     "ArmKinematics",
     "arm_kinematics",
     "payload_pose",
-    "payload_pose_arm1",
     "payload_pose_arm2",
     "arm_jacobians",
     "closure_residual",
@@ -266,15 +265,6 @@ def arm_kinematics(rig: Rig, q, qdot=None, chain: ChainState | None = None) -> A
         a1 = np.concatenate([cs.a_p[2] + aW1[PAYLOAD], np.zeros(1)])
         a2 = np.concatenate([-aWb[idx].sum(axis=0), np.zeros(1)])
     return ArmKinematics(rho1, rho2, J1, J2, a1, a2)
-
-
-def payload_pose_arm1(rig: Rig, theta1, q1e=None):
-    """F_1(theta_1, q_1e): payload pose [x, y, phi] (m, m, rad) through arm 1 (eq. 6)."""
-    q = np.zeros(rig.n, dtype=np.asarray(theta1).dtype)
-    q[0:3] = theta1
-    if q1e is not None and rig.N:
-        q[6:6 + 2 * rig.N] = q1e
-    return arm_kinematics(rig, q).rho1
 
 
 def payload_pose_arm2(rig: Rig, theta2, q2e=None):
