@@ -31,11 +31,37 @@ sensors the law is passive from tau to theta_dot and stable for any
 K_p, K_d > 0; but it controls the joint angles, not the payload: what the
 links bend moves the payload off the path uncorrected, and without
 feedforward the joints lag the path. The paper's eq. (54) instead closes
-the loop on the mu-tip rho_mu, which sees the deflections. Two limits on
-K_d in practice (at K_p = 300 N m/rad): the sampled loop (differenced
-encoders, one sample of torque delay) is unstable at K_d = 12 N m s/rad,
-and the scenario's fixed 1 ms RK3 step at K_d = 50 N m s/rad (ideal
-sensors); the default K_d = 8 N m s/rad stays clear of both.
+the loop on the mu-tip rho_mu, which sees the deflections.
+
+The gains (K_p = 300 N m/rad on both sensor options; K_d depends on them):
+
+* ideal sensors: K_d = 8 N m s/rad. The only limit is the scenario's fixed
+  1 ms RK3 step, which goes unstable at K_d = 50 N m s/rad.
+* sampled sensors (the rig file's, ``models/rig.yaml``): K_d = 3 N m s/rad.
+  The rate the D term multiplies is no longer theta_dot but the 4096-count
+  encoders differenced over the 1 ms sample and low-passed at 50 Hz
+  (``sensors.encoder_rate_filter_cutoff``), and the torque is computed from
+  the previous sample and held for one: the D term acts on a late rate.
+  The runs that diverge do so at about 75 Hz, joint 4 swinging with links
+  B4 and B5; there the 50 Hz low-pass lags by about 56 degrees and the
+  sampling (the reading held, differenced over one sample, the torque a
+  sample late and held) by about 65, so the rate arrives more than 90
+  degrees late and the D term feeds that mode instead of damping it. More
+  K_d than the rig's 1 % structural damping absorbs makes it grow: at
+  K_p = 300 N m/rad the loop runs the 4 s at K_d = 6 (its tip deflection
+  already 28 mm, against 11 mm at K_d <= 5.5) and diverges at K_d = 6.5
+  (at 0.94 s), 7 (0.77 s) and 8 (0.59 s; 8 was this example's default for
+  both options, measured before the rig file had the rate low-pass: without
+  it the limit is about twice as high, K_d = 11 runs and 14 diverges). The
+  rate is also noisy: one encoder count (1.5 mrad) in 1 ms is a 1.5 rad/s
+  step of the differenced rate, about a quarter of that after the
+  low-pass, and K_d times it is torque chatter. K_d = 3 sits at half the
+  limit, passes less of that chatter, and tracks as K_d = 5 does (19.4 mm
+  RMS, 11 mm of tip deflection); a larger K_p lowers the limit further
+  (K_d = 5 diverges at K_p = 600 N m/rad).
+
+A run that the divergence guard stops (e.g. ``--sensors sampled --kd 8``)
+ends with one line on stderr, saying so, and exit status 1.
 
 This script runs both on the x-translation L1 (``diagrams/x_translation_c050.yaml``,
 the design plant, ideal sensors unless ``--sensors sampled``), prints a
@@ -60,6 +86,7 @@ from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import BasicVector_, LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from drake_flexloop.experiments.guard import SimulationDiverged
 from drake_flexloop.experiments.scenario import load_scenario
 from drake_flexloop.experiments.simulation import apply_overrides, run_scenario
 from drake_flexloop.model.rig import Rig
@@ -135,6 +162,9 @@ def JointSpacePD_(T):
 #: The float system: ``JointSpacePD(rig, kp=..., kd=...)``.
 JointSpacePD = JointSpacePD_[None]
 
+#: K_p (N m/rad) and K_d (N m s/rad) by sensor option (module docstring: why K_d is smaller when sampled).
+DEFAULT_GAINS = {"ideal": (300.0, 8.0), "sampled": (300.0, 3.0)}
+
 
 def _positive_gains(name, value):
     gains = np.broadcast_to(np.asarray(value, dtype=float), (6,)).copy()
@@ -160,8 +190,9 @@ def _row(label, s):
 
 def main(argv=None):
     parser = _Parser(description=__doc__.splitlines()[0])
-    parser.add_argument("--kp", type=float, default=300.0, help="joint stiffness K_p, N m/rad (default 300)")
-    parser.add_argument("--kd", type=float, default=8.0, help="joint damping K_d, N m s/rad (default 8)")
+    parser.add_argument("--kp", type=float, default=None, help="joint stiffness K_p, N m/rad (default 300)")
+    parser.add_argument("--kd", type=float, default=None,
+                        help="joint damping K_d, N m s/rad (default 8 with ideal sensors, 3 with sampled)")
     parser.add_argument("--sensors", choices=("ideal", "sampled"), default="ideal",
                         help="ideal (the plant's states) or sampled (1 ms encoders and gauges, noise, torque hold)")
     parser.add_argument("--duration", type=float, default=None, help="simulated time, s (default: the scenario's 4 s)")
@@ -169,9 +200,11 @@ def main(argv=None):
     parser.add_argument("--quick", action="store_true", default=os.environ.get("DRAKE_FLEXLOOP_QUICK") == "1",
                         help="simulate 0.5 s only")
     args = parser.parse_args(argv)
-    for name in ("kp", "kd"):
+    for name, default in zip(("kp", "kd"), DEFAULT_GAINS[args.sensors]):
         value = getattr(args, name)
-        if not (np.isfinite(value) and value > 0.0):
+        if value is None:
+            setattr(args, name, default)
+        elif not (np.isfinite(value) and value > 0.0):
             parser.error(f"--{name} {value:g} is out of range; valid: > 0")
     if args.duration is not None and not (np.isfinite(args.duration) and args.duration > 0.0):
         parser.error(f"--duration {args.duration:g} is out of range; valid: > 0 s")
@@ -183,8 +216,18 @@ def main(argv=None):
 
     # 2. The paper's eq. (54) (the default), then the joint-space PD in its place. The controller can be
     #    a System or, as here, a callable (scenario, rig) -> System: the rig is the one the scenario builds.
-    paper = run_scenario(sc)
-    own = run_scenario(sc, controller=lambda scenario, rig: JointSpacePD(rig, kp=args.kp, kd=args.kd))
+    #    A run the divergence guard stops is reported in one line (exit status 1), not as a traceback.
+    runs = {"paper, eq. (54)": None,
+            "joint-space PD": lambda scenario, rig: JointSpacePD(rig, kp=args.kp, kd=args.kd)}
+    results = {}
+    for label, controller in runs.items():
+        try:
+            results[label] = run_scenario(sc, controller=controller)
+        except SimulationDiverged as err:
+            gains = f" with K_p = {args.kp:g} N m/rad, K_d = {args.kd:g} N m s/rad" if controller else ""
+            sys.stderr.write(f"{parser.prog}: the {label} run on {sc.sensors} sensors{gains} {err}\n")
+            raise SystemExit(1) from None
+    paper, own = results.values()
 
     # 3. The same summary for both runs.
     print(f"L1 ({sc.name}), {sc.plant} plant, {sc.sensors} sensors, {sc.duration:g} s; "

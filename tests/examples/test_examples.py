@@ -30,15 +30,15 @@ OUTPUTS = {
 }
 
 
-def run_example(script: Path, out: Path, quick: bool):
-    """Run ``script --out out`` in a new interpreter; return the finished process."""
+def run_example(script: Path, out: Path, quick: bool, args=()):
+    """Run ``script --out out *args`` in a new interpreter; return the finished process."""
     env = dict(os.environ, MPLBACKEND="Agg", DRAKE_FLEXLOOP_QUICK="1" if quick else "0")
-    return subprocess.run([sys.executable, str(script), "--out", str(out)], cwd=out, env=env,
+    return subprocess.run([sys.executable, str(script), "--out", str(out), *args], cwd=out, env=env,
                           capture_output=True, text=True, timeout=600)
 
 
-def check(script: Path, out: Path, quick: bool):
-    proc = run_example(script, out, quick)
+def check(script: Path, out: Path, quick: bool, args=()):
+    proc = run_example(script, out, quick, args)
     assert proc.returncode == 0, f"{script.name} failed:\n{proc.stdout[-2000:]}\n{proc.stderr[-4000:]}"
     for name in OUTPUTS[script.name]:
         path = out / name
@@ -76,3 +76,21 @@ def test_custom_rig_copy_loads_and_differs(tmp_path):
     assert p.bodies.B1.link.length == pytest.approx(0.45)
     assert p.payload.mass == pytest.approx(2 * ref.payload.mass)
     assert p.payload.com_offset == pytest.approx(ref.payload.com_offset)
+
+
+def test_own_controller_runs_on_the_sampled_sensors(tmp_path):
+    """own_controller.py --sensors sampled runs its whole 4 s (about 10 s of wall time) with the sampled loop's
+    gains: K_d = 8, the ideal sensors' default, diverges there at 0.59 s."""
+    proc = check(REPO_ROOT / "examples" / "own_controller.py", tmp_path, quick=False, args=["--sensors", "sampled"])
+    assert "sampled sensors, 4 s; joint PD K_p = 300 N m/rad, K_d = 3 N m s/rad" in proc.stdout, proc.stdout
+
+
+def test_own_controller_reports_a_diverged_run_in_one_line(tmp_path):
+    """Gains the sampled loop cannot take end in one line on stderr and exit status 1, not a traceback."""
+    proc = run_example(REPO_ROOT / "examples" / "own_controller.py", tmp_path, quick=False,
+                       args=["--sensors", "sampled", "--kd", "8"])
+    assert proc.returncode == 1, proc.stderr
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and "joint-space PD run on sampled sensors" in lines[0] and "diverged at t" in lines[0], lines
+    assert "Traceback" not in proc.stderr and not (tmp_path / "own_controller.png").exists()
+
