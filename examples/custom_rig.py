@@ -20,6 +20,7 @@ repository root).
 
 import argparse
 import os
+import sys
 import re
 from pathlib import Path
 
@@ -76,4 +77,8 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    # A new value the strict loader refuses: one line and exit status 1, not a traceback.
+    try:
+        main()
+    except ValueError as err:
+        sys.exit(f"{Path(__file__).name}: error: {err}")

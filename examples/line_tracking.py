@@ -15,8 +15,10 @@ tracking figure (after the paper's Fig. 8).
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
+from drake_flexloop.experiments.guard import SimulationFailedError
 from drake_flexloop.experiments.scenario import load_scenario
 from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
 from drake_flexloop.plots import save
@@ -55,4 +57,8 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    # A scenario the loader refuses, or a run that failed: one line and exit status 1, not a traceback.
+    try:
+        main()
+    except (ValueError, SimulationFailedError) as err:
+        sys.exit(f"{Path(__file__).name}: error: {err}")

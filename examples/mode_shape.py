@@ -14,6 +14,7 @@ and displaced in the chosen mode, drawn from the package's polylines.
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -46,6 +47,8 @@ def main(argv=None):
         print(f"{a + 1:5d} {ma.frequencies_hz[a]:8.3f}   {ma.nodal_quality[a]:.3f}")
 
     # One mode shape: linearised displacement field of the rig in mode K.
+    if not 1 <= args.mode <= len(ma.frequencies_hz):
+        parser.error(f"--mode {args.mode} is out of range; valid: 1 to {len(ma.frequencies_hz)} (the loop's modes)")
     k = args.mode - 1
     data = mode_shape_data(ma, n_modes=k + 1, max_displacement=0.08)
     fig = Figure(figsize=(6.0, 5.5), layout="constrained")
@@ -65,4 +68,8 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    # An unreachable pose or a bad mode count: one line and exit status 1, not a traceback.
+    try:
+        main()
+    except ValueError as err:
+        sys.exit(f"{Path(__file__).name}: error: {err}")

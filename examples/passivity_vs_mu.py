@@ -23,6 +23,7 @@ non-symmetric residue gives nu = -inf.
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -74,4 +75,8 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    # A C1 or zeta_s out of range: one line and exit status 1, not a traceback.
+    try:
+        main()
+    except ValueError as err:
+        sys.exit(f"{Path(__file__).name}: error: {err}")

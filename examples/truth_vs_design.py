@@ -19,11 +19,13 @@ feedforwards.
 
 import argparse
 import os
+import sys
 from pathlib import Path
 
 import numpy as np
 
 from drake_flexloop.experiments.design_vs_truth import PLANTS, compare_plants, payload_gap
+from drake_flexloop.experiments.guard import SimulationFailedError
 from drake_flexloop.experiments.scenario import load_scenario
 from drake_flexloop.experiments.simulation import apply_overrides
 from drake_flexloop.plots import save
@@ -58,4 +60,8 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    # A scenario the loader refuses, or a run that failed: one line and exit status 1, not a traceback.
+    try:
+        main()
+    except (ValueError, SimulationFailedError) as err:
+        sys.exit(f"{Path(__file__).name}: error: {err}")

@@ -94,3 +94,17 @@ def test_own_controller_reports_a_diverged_run_in_one_line(tmp_path):
     assert len(lines) == 1 and "joint-space PD run on sampled sensors" in lines[0] and "diverged at t" in lines[0], lines
     assert "Traceback" not in proc.stderr and not (tmp_path / "own_controller.png").exists()
 
+
+@pytest.mark.parametrize("script, args", [
+    ("mode_shape.py", ["--rho", "5", "5", "0"]),
+    ("mode_shape.py", ["--mode", "99"]),
+    ("passivity_vs_mu.py", ["--C1", "1.5"]),
+    ("custom_rig.py", ["--link-length", "-1"]),
+    ("truth_vs_design.py", ["--scenario", "no_such_scenario"]),
+], ids=lambda v: v if isinstance(v, str) else " ".join(v))
+def test_an_example_refuses_a_bad_value_without_a_traceback(script, args, tmp_path):
+    """A value the model refuses ends an example with its error on stderr (the last line) and a non-zero status."""
+    proc = run_example(REPO_ROOT / "examples" / script, tmp_path, quick=True, args=args)
+    assert proc.returncode in (1, 2), proc.stdout
+    assert "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stderr.strip().splitlines()[-1].startswith(f"{script}: error: "), proc.stderr
