@@ -20,12 +20,13 @@ repository root).
 
 import argparse
 import os
+import sys
 import re
 from pathlib import Path
 
 from drake_flexloop.model.modal import modal_analysis
-from drake_flexloop.model.params import DEFAULT_RIG_PATH, load_rig
 from drake_flexloop.model.rig import build_rig
+from drake_flexloop.model.rig_loading import DEFAULT_RIG_PATH, load_rig
 
 
 def replace_once(text, pattern, new):
@@ -76,4 +77,8 @@ def main(argv=None):
 
 
 if __name__ == "__main__":
-    main()
+    # A new value the strict loader refuses: one line and exit status 1, not a traceback.
+    try:
+        main()
+    except ValueError as err:
+        sys.exit(f"{Path(__file__).name}: error: {err}")

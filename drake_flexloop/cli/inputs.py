@@ -13,7 +13,8 @@ import numpy as np
 
 from drake_flexloop.cli.common import CliError, SimulationFailed, _end_progress_line, _one_line
 from drake_flexloop.model.kinematics import SingularConfigurationError, UnreachablePoseError
-from drake_flexloop.model.params import DEFAULT_RIG_PATH, RigParams, load_rig
+from drake_flexloop.model.params import RigParams
+from drake_flexloop.model.rig_loading import DEFAULT_RIG_PATH, load_rig
 from drake_flexloop.outputs import display_path
 
 
