@@ -343,11 +343,26 @@ def reference_source(sc: Scenario, rig: Rig, manoeuvre=None, path_correction=Non
             raise ValueError("path_correction needs the flexible feedforward; valid: controller.feedforward 'flexible'")
         return TrajectorySource(manoeuvre)
     c = sc.controller
-    plan = complete_reference(rig, manoeuvre, C1=c.C1, mu=c.mu, feedforward=c.feedforward,
-                              kind="dynamic" if kind == "settled" else kind, settle=kind == "settled",
-                              path_correction=path_correction,
-                              duration=sc.duration, step=min(DEFAULT_STEP, sc.duration), M_P=c.M_P)
+    args = dict(C1=c.C1, mu=c.mu, feedforward=c.feedforward, kind="dynamic" if kind == "settled" else kind,
+                settle=kind == "settled", duration=sc.duration, step=min(DEFAULT_STEP, sc.duration), M_P=c.M_P)
+    # the plan depends on the rig, the manoeuvre and these settings only: one build per process for each
+    probe = np.linspace(0.0, float(manoeuvre.duration), 9)
+    key = None if path_correction is not None else repr((rig.params, rig.N, rig.basis_name, sc.manoeuvre,
+                                                         sorted(args.items()),
+                                                         np.asarray(manoeuvre.eval(probe)).tobytes()))
+    plan = _PLANS.get(key) if key is not None else None
+    if plan is None:
+        plan = complete_reference(rig, manoeuvre, path_correction=path_correction, **args)
+        if key is not None:
+            _PLANS[key] = plan
+            while len(_PLANS) > _PLANS_KEPT:
+                _PLANS.pop(next(iter(_PLANS)))
     return TrajectorySource(manoeuvre, complete=plan)
+
+
+#: Complete references built in this process, by what they depend on (reference_source); the oldest go first.
+_PLANS: dict = {}
+_PLANS_KEPT = 8
 
 
 def _compiled_loop(sc: Scenario, rig: Rig, damping, design_rig: Rig):
@@ -375,7 +390,7 @@ def _compiled_loop(sc: Scenario, rig: Rig, damping, design_rig: Rig):
         gauge_filter = None  # the discrete truth plant integrates the amplifiers itself
     if why_not_compiled(plant, estimator, controller, sensors, gauge_filter) is not None:
         return None
-    source = reference_source(sc, rig)
+    source = reference_source(sc, design_rig, manoeuvre_of(sc, rig))  # as the blocks' diagram builds it
     g = sc.guard
     tip_bound = g.max_tip_deflection_fraction if g.enabled else math.inf
     if discrete:

@@ -325,3 +325,30 @@ def test_the_plant_of_one_step_per_update_refuses_several():
     rig = build_scenario(_line(duration=0.01), warm=False).rig
     with pytest.raises(ValueError, match="update_steps = 5"):
         DiscreteFlexibleLoopPlant(rig, 1e-3, update_steps=5)
+
+
+def test_a_design_rig_of_its_own_is_the_controllers_in_both_forms():
+    """With a design rig other than the plant's (a sweep's plant errors leave the controller's models nominal),
+    the compiled loop builds the complete reference from the design rig as the blocks do: a reference built
+    from the plant's rig instead moves the flexible feedforward's torque by the rigs' difference."""
+    from drake_flexloop.experiments.simulation import scenario_rig
+    from drake_flexloop.model.rig_variants import scale_payload
+
+    sc = _line(plant="design", sensors="ideal", duration=0.3, feedforward="flexible", reference="dynamic")
+    design = scenario_rig(sc)
+    plant_rig = scenario_rig(sc, adjust=lambda p: scale_payload(p, 1.05))
+    a = run_scenario(sc, built=build_scenario(sc, rig=plant_rig, design_rig=design, compiled_loop=True))
+    b = run_scenario(sc, built=build_scenario(sc, rig=plant_rig, design_rig=design))
+    _assert_same(a, b)
+
+
+def test_the_complete_reference_is_built_once_for_the_same_settings():
+    """reference_source reuses the plan of an equal rig, manoeuvre and settings (the runs of a Monte Carlo over
+    seeds), and builds another for another mu."""
+    from drake_flexloop.experiments.simulation import reference_source, scenario_rig
+
+    sc = _line(plant="design", sensors="ideal", duration=0.3, feedforward="flexible", reference="dynamic")
+    first = reference_source(sc, scenario_rig(sc)).complete
+    assert reference_source(sc, scenario_rig(sc)).complete is first
+    other = apply_overrides(sc, mu=0.5)
+    assert reference_source(other, scenario_rig(other)).complete is not first
