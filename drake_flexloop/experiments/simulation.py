@@ -767,7 +767,9 @@ def run_scenario(sc: Scenario, *, progress=False, built: BuiltScenario | None = 
     if sc.sample_times:
         ts = sorted(samples)
         summary["samples"] = {"t": ts, "rho": [samples[k].tolist() for k in ts]}
-    return SimulationResult(sc, rig, t, signals, summary, reference=getattr(built.source, "complete", None))
+    played = getattr(built.source, "complete", None) if built.source is not None else getattr(
+        built.plant, "complete_reference", None)  # the compiled loop plays its reference itself
+    return SimulationResult(sc, rig, t, signals, summary, reference=played)
 
 
 def _system_class_name(system) -> str:

@@ -197,6 +197,7 @@ class _LoopLeaf(LeafSystem):
         self._ctl = _control_params(estimator, controller, source)
         self._lawf = controller.law
         self._law_name = getattr(controller, "law_name", "PassivityController")
+        self.complete_reference = source.complete
         # the per-update and per-output calls pass the law (a kernel) as an argument: through their entry points
         self._substeps_call = Entry(_substeps)
         self._outputs_call = Entry(_design_outputs)
@@ -513,6 +514,8 @@ class CompiledClosedLoop(Diagram):
         b.BuildInto(self)
         self.loop = leaf
         self.law_name = leaf._law_name
+        #: The complete reference the loop plays (systems.complete_reference.CompleteReference), or None.
+        self.complete_reference = leaf.complete_reference
         #: Where q_e starts in the ``state`` port (the replaced plant's layout).
         self.q_e_in_state = 12 if leaf._design else 6
 
@@ -585,6 +588,8 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         self._ctl = _control_params(estimator, controller, source)
         self._lawf = controller.law
         self.law_name = getattr(controller, "law_name", "PassivityController")
+        #: The complete reference the loop plays, or None.
+        self.complete_reference = source.complete
         self._substeps_call = Entry(_digital_substeps)
         self._signals_call = Entry(_signals)
         self._S = np.ascontiguousarray(sensors._S)
