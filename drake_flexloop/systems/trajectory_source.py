@@ -159,13 +159,16 @@ class TrajectorySource(Diagram):
                 raise ValueError(f"complete must be a CompleteReference, got {type(complete).__name__}")
             spline = PiecewisePolynomial.CubicWithContinuousSecondDerivatives(complete.t, complete.signals.T)
             played = builder.AddNamedSystem("complete_reference", DrakeTrajectorySource(spline))
-            self._complete_breaks = np.asarray(spline.get_segment_times(), dtype=float)
-            c = np.zeros((spline.get_number_of_segments(), 9, 4))
-            for i in range(c.shape[0]):
-                for r in range(9):
-                    k = spline.getPolynomial(i, r, 0).GetCoefficients()
-                    c[i, r, :len(k)] = k
-            self._complete_coefficients = c
+            # the spline's cubic pieces in ascending powers of t - t_i: value, rate and half the second
+            # derivative at each segment's start (continuous there), a sixth of the third derivative (constant on
+            # the segment) at its middle; Drake's own polynomials to rounding
+            t = np.asarray(spline.get_segment_times(), dtype=float)
+            mid = 0.5 * (t[:-1] + t[1:])
+            self._complete_breaks = t
+            self._complete_coefficients = np.ascontiguousarray(np.stack(
+                [spline.vector_values(t[:-1]), spline.derivative(1).vector_values(t[:-1]),
+                 spline.derivative(2).vector_values(t[:-1]) / 2.0, spline.derivative(3).vector_values(mid) / 6.0],
+                axis=-1).transpose(1, 0, 2))
             split = builder.AddNamedSystem("split_complete", Demultiplexer(9, 3))
             builder.Connect(played.get_output_port(), split.get_input_port())
             for k, name in enumerate(("rho_mud", "rhodot_mud", "tau_hat_e")):

@@ -232,3 +232,34 @@ def test_reference_at_holds_the_end_values_with_zero_rates():
         ref = src.get_output_port().Eval(ctx)
         scale = max(1.0, float(np.abs(ref).max()))  # the accelerations of this fit reach tens
         np.testing.assert_allclose(reference_at(breaks, coeffs, t, out), ref, rtol=0, atol=1e-12 * scale)
+
+
+def test_complete_at_equals_the_trajectory_sources_complete_reference():
+    """complete_at (Horner on the pieces complete_pieces takes from Drake's cubic spline) = the
+    TrajectorySource's rho_mud, rhodot_mud and tau_hat_e, at and between the grid's times and beyond its ends
+    (held): 1e-12 of each signal's scale. A piece taken at the wrong segment, or the third derivative's sixth
+    missed, is off by the signal's change over a step; without a complete reference it is the rigid one."""
+    from drake_flexloop.control.loop_kernels import complete_at
+    from drake_flexloop.experiments.scenario import load_scenario
+    from drake_flexloop.experiments.simulation import apply_overrides, reference_source, scenario_rig
+
+    sc = apply_overrides(load_scenario("x_translation_c050"), feedforward="flexible", reference="dynamic",
+                         duration=0.5)
+    src = reference_source(sc, scenario_rig(sc))
+    breaks, coeffs = src.complete_pieces
+    ctx = src.CreateDefaultContext()
+    rng = np.random.default_rng(18)
+    times = np.concatenate([breaks[::37], rng.uniform(-0.2, breaks[-1] + 0.2, 80), [breaks[-1] + 1.0]])
+    ref = np.zeros(18)
+    for t in times:
+        ctx.SetTime(float(t))
+        want = np.concatenate([src.GetOutputPort(n).Eval(ctx) for n in ("rho_mud", "rhodot_mud", "tau_hat_e")])
+        got = complete_at(breaks, coeffs, t, ref)[9:18]
+        for part in range(3):
+            sl = slice(3 * part, 3 * part + 3)
+            scale = max(1e-3, float(np.abs(want[sl]).max()))
+            assert np.abs(got[sl] - want[sl]).max() <= 1e-12 * scale, (t, part, got[sl], want[sl])
+    rigid = np.arange(18.0)
+    complete_at(np.zeros(0), np.zeros((0, 9, 4)), 0.3, rigid)
+    np.testing.assert_array_equal(rigid[9:15], np.arange(6.0))
+    np.testing.assert_array_equal(rigid[15:18], 0.0)
