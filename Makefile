@@ -15,8 +15,8 @@ setup: $(STAMP)
 
 # Create the venv with a Python 3.12 from scripts/find_python.sh (honours
 # $$PYTHON), then install the package editable with its test extra, and
-# compile the simulation kernels into numba's cache (drake-flexloop compile, and
-# the loop compiled for the shipped own-law example, examples/own_law/,
+# compile the simulation kernels into numba's cache (drake-flexloop compile, with
+# the loops compiled for the own-law example and the test laws' scenarios,
 # a minute or two once), so that no run pays for it. The stamp makes this
 # rerun only when pyproject.toml changes.
 $(STAMP): pyproject.toml
@@ -26,8 +26,7 @@ $(STAMP): pyproject.toml
 	    "$$py" -m venv $(VENV) || exit 1; \
 	fi
 	$(VENV)/bin/python -m pip install -e '.[test]'
-	$(VENV)/bin/drake-flexloop compile
-	$(VENV)/bin/drake-flexloop simulate examples/own_law/joint_pd.yaml --duration 0.05 --no-figures --out build/own_law_warm_up
+	$(VENV)/bin/drake-flexloop compile examples/own_law/joint_pd.yaml tests/experiments/laws/ok.yaml tests/experiments/laws/integral_pd.yaml
 	touch $@
 
 # The main job: the paper's x-translation (C1 = 0.5) with its figures, then

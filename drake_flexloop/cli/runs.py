@@ -305,9 +305,13 @@ def _add_compile_parser(sub) -> None:
             "Builds the x-translation on the design and the truth plant, with ideal and with sampled sensors, "
             "and runs each for two sample periods: every compiled kernel of the closed loop and of the truth "
             "plant's stepper is compiled and written to numba's on-disk cache. Later runs load them in a "
-            "fraction of a second, and report that time as compile_time_s, apart from wall_time_s."
+            "fraction of a second, and report that time as compile_time_s, apart from wall_time_s. Each "
+            "SCENARIO given besides (a file of a law of one's own, say) is built as its compiled loop too, "
+            "so that the loop compiled for its law is cached."
         ),
     )
+    p.add_argument("scenarios", nargs="*", metavar="SCENARIO",
+                   help="scenario files (or shipped names) whose compiled loops to build as well")
     p.set_defaults(func=cmd_compile)
 
 
@@ -327,5 +331,11 @@ def cmd_compile(args: argparse.Namespace) -> int:
                 kernels += built.compile_time_s
             print(f"{PROG} compile: {plant} plant, {sensors} sensors: {time.perf_counter() - t1:.1f} s "
                   f"(kernels {kernels:.1f} s)", flush=True)
+    for name in args.scenarios:
+        t1 = time.perf_counter()
+        sc = _load_scenario(name)
+        built = build_scenario(sc, compiled_loop=True)
+        print(f"{PROG} compile: {name}: {time.perf_counter() - t1:.1f} s (kernels {built.compile_time_s:.1f} s)",
+              flush=True)
     print(f"{PROG} compile: done in {time.perf_counter() - t0:.1f} s")
     return 0

@@ -14,9 +14,11 @@ A *law* is a kernel (:mod:`drake_flexloop.model.kernels`) with the signature
   reference (``rho_mud = rho_d`` with the paper's rigid reference) and the
   flexible feedforward's torque beyond the rigid model (zero without it);
 * ``params`` (1-d float array): the law's own parameters;
-* ``state`` (1-d float array): the law's own state. With sampled sensors the
-  law runs once per sample and may update it in place; with ideal sensors it
-  is called at every integrator stage and must leave it alone;
+* ``state`` (1-d float array): the law's own state, ``<function>_STATE_SIZE``
+  entries (module attribute; default none), starting at zero. It needs the
+  sampled sensors: at each sample after the first the law, called on the
+  readings held since the last one, may change it in place; every other call
+  (the logged signals, the first sample's torque) gets a copy;
 * ``out`` (9): the law writes ``[tau_hat (3: N, N, N m), tau (6: N m)]``;
   a law without a task-space force leaves ``tau_hat`` at zero.
 
@@ -58,7 +60,7 @@ from drake_flexloop.model.task_space import (IK_OK, _TP_SIZE, mass_and_coriolis_
 from drake_flexloop.model.dynamics_kernel import _wrap
 
 __all__ = ["EST", "REF", "OUT", "FEEDFORWARD_CODES", "tau_hat_54", "passivity_law", "passivity_law_parameters",
-           "LAW_ARGUMENTS", "LawError", "load_law", "law_parameters", "check_law"]
+           "LAW_ARGUMENTS", "LawError", "load_law", "law_parameters", "law_state_size", "check_law"]
 
 #: The estimator's signals in ``est`` (name: slice).
 EST = {"rho": slice(0, 3), "rho_mu": slice(3, 6), "rho_dot": slice(6, 9), "rho_mu_dot": slice(9, 12)}
@@ -276,15 +278,24 @@ def law_parameters(module, fn_name: str, rig, params) -> np.ndarray:
     return p
 
 
-def check_law(law, params, name: str) -> None:
+def law_state_size(module, fn_name: str) -> int:
+    """Entries of a law's own state: the module's ``<function>_STATE_SIZE`` (an int, 0 to 10,000), else 0.
+    Raises :class:`LawError` for another value."""
+    n = getattr(module, f"{fn_name}_STATE_SIZE", 0)
+    if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or not 0 <= n <= 10_000:
+        raise LawError(f"{fn_name}_STATE_SIZE = {n!r} is out of range; valid: an integer from 0 to 10000")
+    return int(n)
+
+
+def check_law(law, params, name: str, state_size: int = 0) -> None:
     """Compile ``law`` for the loop's argument types and call it once on a zero state: :class:`LawError` with
     one line when it does not compile, fails, or writes no finite torque into ``out[3:9]``."""
     z = np.zeros(6)
     out = np.full(9, np.nan)
     out[0:3] = 0.0
     try:
-        law(0.0, z, z, z, z, np.zeros(12), np.zeros(18), np.ascontiguousarray(params, dtype=float), np.zeros(0),
-            out)
+        law(0.0, z, z, z, z, np.zeros(12), np.zeros(18), np.ascontiguousarray(params, dtype=float),
+            np.zeros(state_size), out)
     except Exception as exc:  # numba's typing errors are many lines: keep the first
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
         raise LawError(f"controller.law = {name!r} cannot run with the loop's arguments "

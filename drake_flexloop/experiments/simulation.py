@@ -41,7 +41,7 @@ from drake_flexloop.systems.compiled_loop import CompiledDigitalLoop, compiled_c
 from drake_flexloop.systems.gauge_filter import gauge_filter_from_params
 from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
 from drake_flexloop.systems.sensor_model import SensorModel
-from drake_flexloop.control.laws import check_law, law_parameters, load_law
+from drake_flexloop.control.laws import LawError, check_law, law_parameters, law_state_size, load_law
 from drake_flexloop.systems.law_controller import LawController
 from drake_flexloop.systems.passivity_controller import PassivityController
 from drake_flexloop.systems.complete_reference import DEFAULT_STEP, check_settle_duration, complete_reference
@@ -321,9 +321,14 @@ def paper_controller(sc: Scenario, rig: Rig):
         law, module = load_law(c.law)
         fn_name = c.law.rsplit(":", 1)[1]
         params = law_parameters(module, fn_name, rig, c.params)
-        check_law(law, params, c.law)
+        n_z = law_state_size(module, fn_name)
+        if n_z and sc.sensors != "sampled":
+            raise LawError(f"controller.law = {c.law!r} has a state of its own ({fn_name}_STATE_SIZE = {n_z}), which "
+                           f"steps once per sample; valid: sensors 'sampled' (got {sc.sensors!r})")
+        check_law(law, params, c.law, n_z)
         return LawController(law, params, mu=c.mu, C1=c.C1, name=c.law.rsplit("/", 1)[-1],
-                             complete=reference_kind(sc) != "rigid")
+                             complete=reference_kind(sc) != "rigid", state_size=n_z,
+                             sample_period=rig.params.sensors.sample_period)
     M_P = c.M_P if c.M_P is not None else rig.params.controller.M_P
     rig0 = build_rig(rig.params, modes_per_link=0) if c.feedforward != "paper" else None
     reference = "rigid" if reference_kind(sc) == "rigid" else "complete"

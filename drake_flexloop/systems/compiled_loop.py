@@ -138,13 +138,16 @@ def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=No
 
 def _first_sample(t, theta, strain, w, kernel_args, sens, ctl, lawf, n_s) -> np.ndarray:
     """The sensors' state at sample 0 with its held torque (n_s + 6): the SensorModel's initialization (sample
-    0 is also the previous sample, so the rates start at zero; the filtered rates at zero) and the law on it."""
+    0 is also the previous sample, so the rates start at zero; the filtered rates at zero) and the law on it.
+    ``n_s`` counts the sensors' state and the law's own (``sens[5]`` entries, starting at zero, not advanced by
+    this first evaluation: the law's state steps at t_1, t_2, ...)."""
     first = np.zeros(n_s)
     _sensor_update(np.zeros(n_s), theta, strain, w, *kernel_args, first)
     s = np.zeros(n_s + 6)
     s[0:12] = first[0:12]
     s[12:24] = first[0:12]
-    s[n_s:] = _law_on_sample(float(t), s, sens, ctl, lawf)[3:9]
+    n_z = sens[5]
+    s[n_s:] = _law_on_sample(float(t), s, sens, ctl, lawf, s[n_s - n_z:n_s].copy())[3:9]
     return s
 
 
@@ -267,8 +270,10 @@ class _LoopLeaf(LeafSystem):
             self._kernel_args = sensors._kernel_args  # std, delta, adc step, adc range, a, b, i_rate, i_srate, T
             self._period = float(sensors._period)
             a = self._kernel_args
-            self._sens = (self._period, a[4], a[5], a[6], a[7])
-            self._n_s = sensors.CreateDefaultContext().get_discrete_state_vector().size()
+            self._n_z = int(getattr(controller, "law_state_size", 0))
+            self._sens = (self._period, a[4], a[5], a[6], a[7], self._n_z)
+            # the sensors' state, then the law's own: one discrete group, with the held torque
+            self._n_s = sensors.CreateDefaultContext().get_discrete_state_vector().size() + self._n_z
             seed = int(sensors._default_seed)
             self._zero_noise = np.zeros(N_GAUGES)
             self._noise_cache = self.DeclareCacheEntry(
@@ -285,16 +290,20 @@ class _LoopLeaf(LeafSystem):
             if self._h is None:  # stepping itself, the loop samples inside its step
                 self.DeclarePeriodicDiscreteUpdateEvent(self._period, self._period, self._update)
         else:
-            self._sens = (1.0, -1.0, -1.0, 0, 0)
+            self._n_z = int(getattr(controller, "law_state_size", 0))
+            if self._n_z:
+                raise ValueError(f"the law {getattr(controller, 'law_name', '')} has a state of its own "
+                                 f"({self._n_z} entries), which steps once per sample: it needs the sampled sensors")
+            self._sens = (1.0, -1.0, -1.0, 0, 0, 0)
         if self._h is not None:
             K = self._K
             if self._sampled:
                 a = self._kernel_args
                 self._sens_args = (float(a[0]), float(a[1]), float(a[2]), float(a[3]), float(a[4]), float(a[5]),
-                                   int(a[6]), int(a[7]), float(a[8]))
+                                   int(a[6]), int(a[7]), float(a[8]), self._n_z)
                 self._noise_rows = np.zeros((K, N_GAUGES))
             else:
-                self._sens_args = (0.0, 0.0, 0.0, 0.0, -1.0, -1.0, 0, 0, 1.0)
+                self._sens_args = (0.0, 0.0, 0.0, 0.0, -1.0, -1.0, 0, 0, 1.0, 0)
             self._no_noise = np.zeros((K, N_GAUGES))
         # Writable copies of the context's state for the compiled calls: numba's dispatcher takes the
         # read-only views Drake gives through its slow path, about 10 us per call.
@@ -440,7 +449,7 @@ class _LoopLeaf(LeafSystem):
         out = discrete_state.get_mutable_vector(self._s_index).get_mutable_value()
         m = self._n_s + 6
         _sample_update(float(context.get_time()), s, theta, strain, self._noise(context), *self._kernel_args,
-                       self._ctl, self._lawf, out[:m])
+                       self._n_z, self._ctl, self._lawf, out[:m])
         out[m:] = out[:m]
 
     # ---------------------------------------------------------------- the start
@@ -596,8 +605,9 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         self._kernel_args = sensors._kernel_args
         self._period = float(sensors._period)
         a = self._kernel_args
-        self._sens = (self._period, a[4], a[5], a[6], a[7])
-        self._n_s = sensors.CreateDefaultContext().get_discrete_state_vector().size()
+        self._n_z = int(getattr(controller, "law_state_size", 0))
+        self._sens = (self._period, a[4], a[5], a[6], a[7], self._n_z)
+        self._n_s = sensors.CreateDefaultContext().get_discrete_state_vector().size() + self._n_z
         # one flat parameter array, as CompiledClosedLoop's truth loop (_TRUTH_LEAVES)
         rig, n = self._rig, self._n
         ta = self._fast._args
@@ -612,7 +622,7 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         self._z_tol = self._z_atol if self._filter is not None else np.zeros(0)
         self._none = np.zeros(0)
         self._sens_args = (float(a[0]), float(a[1]), float(a[2]), float(a[3]), float(a[4]), float(a[5]), int(a[6]),
-                           int(a[7]), float(a[8]))
+                           int(a[7]), float(a[8]), self._n_z)
         self._noise_rows = np.zeros((self._K, N_GAUGES))
         self._tips = np.ascontiguousarray(np.stack([bas.tip_values() for bas in rig.bases]))
         self._inv_lengths = 1.0 / np.array([bas.length for bas in rig.bases])

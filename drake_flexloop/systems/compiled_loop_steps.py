@@ -71,9 +71,10 @@ def _filter_rates(q_e, z, Af, Bf, out):
 
 
 @_njit
-def _control(t, theta, theta_dot, strain, strain_rate, ctl, lawf, est, jac, ref, law):
-    """Estimator (8), (9), reference and law (54), (28): est = [rho, rho_mu, rho_dot, rho_mu_dot] (12),
-    ref = [rho_d, rhodot_d, rhoddot_d, rho_mud, rhodot_mud, tau_hat_e] (18), law = [tau_hat (3), tau (6)]."""
+def _control(t, theta, theta_dot, strain, strain_rate, ctl, lawf, state, est, jac, ref, law):
+    """Estimator (8), (9), reference and the law (``lawf``, its parameters in ``ctl``, its own ``state``):
+    est = [rho, rho_mu, rho_dot, rho_mu_dot] (12), ref = [rho_d, rhodot_d, rhoddot_d, rho_mud, rhodot_mud,
+    tau_hat_e] (18), law = [tau_hat (3), tau (6)]."""
     g, T_tip, mu, C1, breaks, coeffs, cbreaks, ccoeffs, lp = ctl
     _mu_tip_poses(g, T_tip, mu, C1, theta, strain, est[0:6], jac)
     _mu_tip_rates(T_tip, mu, C1, jac, theta_dot, strain_rate, est[6:12])
@@ -81,7 +82,7 @@ def _control(t, theta, theta_dot, strain, strain_rate, ctl, lawf, est, jac, ref,
     _complete_at(cbreaks, ccoeffs, t, ref)
     for i in range(9):
         law[i] = 0.0
-    lawf(t, theta, theta_dot, strain, strain_rate, est, ref, lp, lp[:0], law)
+    lawf(t, theta, theta_dot, strain, strain_rate, est, ref, lp, state, law)
 
 
 @_njit
@@ -95,9 +96,10 @@ def _sampled_readings(s, period, rate_a, srate_a, i_rate, i_srate, theta, theta_
 
 
 @_njit
-def _law_on_sample(t, s, sens, ctl, lawf):
-    """[tau_hat, tau] (9) of the law at t on the sensors' state ``s`` (:func:`_sampled_readings`, :func:`_control`)."""
-    period, rate_a, srate_a, i_rate, i_srate = sens
+def _law_on_sample(t, s, sens, ctl, lawf, state):
+    """[tau_hat, tau] (9) of the law at t on the sensors' state ``s`` (:func:`_sampled_readings`, :func:`_control`),
+    the law's own ``state`` updated in place."""
+    period, rate_a, srate_a, i_rate, i_srate, n_z = sens
     tm = np.empty(6)
     tdm = np.empty(6)
     sm = np.empty(6)
@@ -107,7 +109,7 @@ def _law_on_sample(t, s, sens, ctl, lawf):
     jac = np.empty((3, 13))
     ref = np.empty(18)
     law = np.empty(9)
-    _control(t, tm, tdm, sm, srm, ctl, lawf, est, jac, ref, law)
+    _control(t, tm, tdm, sm, srm, ctl, lawf, state, est, jac, ref, law)
     return law
 
 
@@ -143,7 +145,7 @@ def _design_rates(t, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, fi
         jac = np.empty((3, 13))
         ref = np.empty(18)
         law = np.empty(9)
-        _control(t, joints[0:6], joints[6:12], strain, strain_rate, ctl, lawf, est, jac, ref, law)
+        _control(t, joints[0:6], joints[6:12], strain, strain_rate, ctl, lawf, np.empty(0), est, jac, ref, law)
         tau = law[3:9].copy()
     else:
         tau = tau_held.copy()
@@ -165,7 +167,7 @@ def _truth_rates(t, x, tau_held, targs, alpha, n, filt, ctl, lawf, out):
         jac = np.empty((3, 13))
         ref = np.empty(18)
         law = np.empty(9)
-        _control(t, x[0:6], x[n:n + 6], strain, strain_rate, ctl, lawf, est, jac, ref, law)
+        _control(t, x[0:6], x[n:n + 6], strain, strain_rate, ctl, lawf, np.empty(0), est, jac, ref, law)
         tau = law[3:9].copy()
     else:
         tau = tau_held.copy()
@@ -238,14 +240,17 @@ def _signals(t, theta, theta_dot, strain, strain_rate, s, sens, ctl, lawf, held,
     law = np.empty(9)
     if s.shape[0] == 0:
         tm, tdm, sm, srm = theta, theta_dot, strain, strain_rate
+        z = np.empty(0)
     else:
-        period, rate_a, srate_a, i_rate, i_srate = sens
+        period, rate_a, srate_a, i_rate, i_srate, n_z = sens
+        n_all = s.shape[0]
+        z = s[n_all - 6 - n_z:n_all - 6].copy()  # read, not advanced: the outputs do not step the law
         tm = np.empty(6)
         tdm = np.empty(6)
         sm = np.empty(6)
         srm = np.empty(6)
         _sampled_readings(s, period, rate_a, srate_a, i_rate, i_srate, tm, tdm, sm, srm)
-    _control(t, tm, tdm, sm, srm, ctl, lawf, est, jac, ref, law)
+    _control(t, tm, tdm, sm, srm, ctl, lawf, z, est, jac, ref, law)
     for i in range(6):
         y[19 + i] = tm[i]
     for i in range(3):
@@ -292,15 +297,19 @@ def _design_outputs(t, x, s, tree, modes, Mh, K_ee, filt, sens, ctl, lawf, y):
 
 @_njit
 def _sample_update(t, s, theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate,
-                   period, ctl, lawf, out):
+                   period, n_z, ctl, lawf, out):
     """One sample period's discrete update into ``out``: the held torque becomes the law on the previous
-    sample (s) at t, then the sensors take this sample (SensorModel's kernel)."""
-    n_s = s.shape[0] - 6
-    law = _law_on_sample(t, s, (period, rate_a, srate_a, i_rate, i_srate), ctl, lawf)
+    sample (s) at t, its own state (``n_z`` entries) advancing, then the sensors take this sample
+    (SensorModel's kernel). ``s``, ``out`` = [sensors' state, the law's state (n_z), held torque (6)]."""
+    m = s.shape[0]
+    n_s = m - 6 - n_z
+    for i in range(n_z):
+        out[n_s + i] = s[n_s + i]
+    law = _law_on_sample(t, s, (period, rate_a, srate_a, i_rate, i_srate, n_z), ctl, lawf, out[n_s:n_s + n_z])
     _sensor_update(s[:n_s], theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate,
                    period, out[:n_s])
     for i in range(6):
-        out[n_s + i] = law[3 + i]
+        out[m - 6 + i] = law[3 + i]
 
 
 # ---------------------------------------------------------------- one flat parameter array per loop
@@ -401,10 +410,10 @@ def _truth_rk3_packed(t, h, x, tau_held, P, T, I, lawf, out):
 
 @_njit
 def _sample_update_packed(t, s, theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate,
-                          period, P, T, i_ctl, lawf, out):
+                          period, n_z, P, T, i_ctl, lawf, out):
     """:func:`_sample_update` with ctl from the flat parameters (leaves from ``i_ctl``)."""
     _sample_update(t, s, theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate, period,
-                   _ctl_params(P, T, i_ctl), lawf, out)
+                   n_z, _ctl_params(P, T, i_ctl), lawf, out)
 
 
 @_njit
@@ -475,9 +484,9 @@ def _sample_step(tk, t0, tol, carry, new, theta, strain, w, ka, ctl, lawf):
     """The sensors' sample at tk into ``carry`` (the held torque becomes the law on the previous sample,
     :func:`_sample_update`), except at t0, whose sample the initialization took."""
     if tk > t0 + tol:
-        std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate, period = ka
+        std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate, period, n_z = ka
         _sample_update(tk, carry, theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate,
-                       i_srate, period, ctl, lawf, new)
+                       i_srate, period, n_z, ctl, lawf, new)
         for i in range(carry.shape[0]):
             carry[i] = new[i]
 

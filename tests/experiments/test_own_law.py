@@ -19,7 +19,7 @@ import pytest
 
 from drake_flexloop.control.laws import LawError
 from drake_flexloop.experiments.scenario import load_scenario, load_scenario_from_string
-from drake_flexloop.experiments.simulation import build_scenario, run_scenario
+from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 SCENARIO = REPO_ROOT / "examples" / "own_law" / "joint_pd.yaml"
@@ -76,7 +76,7 @@ def test_a_second_process_compiles_nothing(compiled_run, tmp_path):
     code = f"""
 import json, dataclasses
 from drake_flexloop.experiments.scenario import load_scenario
-from drake_flexloop.experiments.simulation import build_scenario, run_scenario
+from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
 from drake_flexloop.systems import compiled_loop as cl
 sc = dataclasses.replace(load_scenario({str(SCENARIO)!r}), duration=0.05)
 run_scenario(sc)
@@ -89,26 +89,18 @@ print(json.dumps(misses))
     assert misses == {"_substeps": 0, "_design_outputs": 0}, misses
 
 
-def _scenario_with(tmp_path, law_source: str, law: str, params: str = "{}"):
-    (tmp_path / "mylaws.py").write_text(law_source)
+LAWS = Path(__file__).resolve().parent / "laws"  # mylaws.py: the laws of these tests
+
+
+def _scenario_with(law: str, params: str = "{}"):
+    """The shipped own-law scenario with another law of tests/experiments/laws/ and its params."""
     text = SCENARIO.read_text().replace('law: "joint_pd:joint_pd"', f'law: "{law}"')
     text = text.replace("params: {kp: 300.0, kd: 8.0}", f"params: {params}")
     text = text.replace("../../models/rig.yaml", str(REPO_ROOT / "models" / "rig.yaml"))
-    return load_scenario_from_string(text, base_dir=tmp_path)
+    return load_scenario_from_string(text, base_dir=LAWS)
 
 
-_LAWS = '''
-import numpy as np
-def two_args(t, out):
-    out[3] = 1.0
-def not_numba(t, theta, theta_dot, strain, strain_rate, est, ref, params, state, out):
-    out[3] = {"a": 1}["a"] + "x"
-def no_torque(t, theta, theta_dot, strain, strain_rate, est, ref, params, state, out):
-    out[0] = 1.0
-def ok(t, theta, theta_dot, strain, strain_rate, est, ref, params, state, out):
-    for i in range(6):
-        out[3 + i] = -params[0] * theta_dot[i]
-'''
+
 
 
 @pytest.mark.parametrize("law, params, words", [
@@ -120,9 +112,9 @@ def ok(t, theta, theta_dot, strain, strain_rate, est, ref, params, state, out):
     ("mylaws:ok", "{kd: [1.0, 2.0], x: .nan}", "out of range"),
     ("mylaws", "{}", "not of the form 'module:function'"),
 ])
-def test_a_bad_law_is_refused_before_the_run_with_one_line(tmp_path, law, params, words):
+def test_a_bad_law_is_refused_before_the_run_with_one_line(law, params, words):
     try:
-        sc = _scenario_with(tmp_path, _LAWS, law, params)
+        sc = _scenario_with(law, params)
         build_scenario(sc, warm=False)
     except (LawError, ValueError) as exc:
         message = str(exc)
@@ -131,10 +123,10 @@ def test_a_bad_law_is_refused_before_the_run_with_one_line(tmp_path, law, params
     assert words in message and "\n" not in message, message
 
 
-def test_a_plain_python_law_with_numbers_for_parameters_is_compiled_and_runs(tmp_path):
+def test_a_plain_python_law_with_numbers_for_parameters_is_compiled_and_runs():
     """A law without a decorator and without a parameter maker: compiled on load, its params packed in order;
     the rate damping ``tau = -k theta_dot`` on a rig at rest keeps it at rest."""
-    sc = dataclasses.replace(_scenario_with(tmp_path, _LAWS, "mylaws:ok", "{k: 2.0}"), duration=0.05)
+    sc = dataclasses.replace(_scenario_with("mylaws:ok", "{k: 2.0}"), duration=0.05)
     built = build_scenario(sc, compiled_loop=True)
     assert built.compiled_loop
     np.testing.assert_array_equal(built.controller.law_parameters if hasattr(built.controller, "law_parameters")
@@ -152,3 +144,27 @@ def test_scenario_rules_for_a_law(tmp_path):
         load_scenario_from_string(text.replace('  law: "joint_pd:joint_pd"\n', ""), base_dir=SCENARIO.parent)
     with pytest.raises(ValueError, match=r"controller.params.kp\[1\]"):
         load_scenario_from_string(text.replace("kp: 300.0", "kp: [1.0, yes]"), base_dir=SCENARIO.parent)
+
+
+
+
+
+def test_a_law_with_a_state_of_its_own_steps_it_once_per_sample_in_both_forms():
+    """A joint PID whose integral is the law's state (``<function>_STATE_SIZE``): the compiled loop and its block
+    among the separate blocks give the same 100 samples to 1e-9 on the sampled sensors. A state stepped also by
+    the logged outputs, at the first sample, or one sample late, changes the integral and so every torque."""
+    from drake_flexloop.experiments.simulation import scenario_rig
+    from drake_flexloop.model.kinematics import rigid_inverse_kinematics
+
+    sc = _scenario_with("mylaws:integral_pd")
+    theta0 = rigid_inverse_kinematics(scenario_rig(sc), load_scenario(SCENARIO).line.start)
+    sc = _scenario_with("mylaws:integral_pd", "{theta0: [" + ", ".join(repr(float(v)) for v in theta0) + "]}")
+    sc = apply_overrides(sc, sensors="sampled", duration=0.1)
+    fast = build_scenario(sc, compiled_loop=True)
+    assert fast.compiled_loop
+    a = run_scenario(sc, built=fast)
+    b = run_scenario(sc, built=build_scenario(sc))
+    _assert_same(a, b)
+    assert np.abs(a["tau"]).max() > 0.0
+    with pytest.raises(LawError, match="has a state of its own"):
+        build_scenario(dataclasses.replace(sc, sensors="ideal"), warm=False)
