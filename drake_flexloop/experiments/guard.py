@@ -42,7 +42,7 @@ from dataclasses import dataclass
 import numpy as np
 from pydrake.systems.framework import EventStatus
 
-from drake_flexloop.model.dynamics_kernel import _largest_tip_fraction, _state_check
+from drake_flexloop.model.state_check import _largest_tip_fraction, _state_check
 
 __all__ = ["GuardConfig", "SimulationFailedError", "SimulationDiverged", "RunMonitor", "Progress"]
 

@@ -64,7 +64,8 @@ from pydrake.systems.framework import ContinuousStateIndex, Diagram, DiagramBuil
 from pydrake.systems.primitives import Demultiplexer, Multiplexer
 
 from drake_flexloop.model.kernels import Entry
-from drake_flexloop.model.dynamics_kernel import HAVE_NUMBA, _state_check
+from drake_flexloop.model.dynamics_kernel import HAVE_NUMBA
+from drake_flexloop.model.state_check import _state_check
 from drake_flexloop.model.implicit_stepper import _ETA_MIN, _NEWTON_KAPPA, STATUS_OK
 from drake_flexloop.model.kinematics import rigid_inverse_kinematics
 from drake_flexloop.systems.actuators import torque_actuators_from_params
@@ -254,7 +255,7 @@ class _LoopLeaf(LeafSystem):
             # DiscreteFlexibleLoopPlant holds them: a reader at t_k+1 gets x_k+1 even when Drake orders its
             # event at t_k+1 (a logger's, a stop) one rounding error after the step's
             self._xs_index = self.DeclareDiscreteState(2 * nx + 1)
-            # [c_j, c_j+K, t_j+K, tolerance], c = [x . x, k, f, t_c] (dynamics_kernel._state_check, the
+            # [c_j, c_j+K, t_j+K, tolerance], c = [x . x, k, f, t_c] (state_check._state_check, the
             # divergence guard's check, of the state at t_c): c_j+K sums up the update's K steps (_substeps); on
             # Drake's state port, the guard selects c as the state is selected (c_j+K from t_j+K - tolerance on)
             self._check_index = self.DeclareDiscreteState(10)
@@ -478,7 +479,7 @@ class CompiledClosedLoop(Diagram):
     Python call. Outputs: :data:`OUTPUTS`, ``q_e``, ``q_e_dot`` and ``state`` (the replaced plant's
     state: design [theta, thetadot of the cut tree, q_e, qdot_e], truth [q, qdot]); stepping itself,
     also ``state_check``: ``[c_j, c_j+K, t_j+K, tolerance]`` with c = [x . x, k, f, t_c] of the state at
-    t_c (amplifiers included, ``dynamics_kernel._state_check``), c_j+K being the one due from
+    t_c (amplifiers included, ``state_check._state_check``), c_j+K being the one due from
     t_j+K - tolerance on and summing up the K steps of the update that ends there (:func:`_substeps`: the
     first state that is not finite or beyond ``tip_bound``, else the one with the largest tip fraction);
     the divergence guard reads it instead of the state. No inputs.

@@ -13,8 +13,8 @@ import numpy as np
 
 from drake_flexloop.control.loop_kernels import _complete_at, _reference_at
 from drake_flexloop.control.mu_tip import _mu_tip_poses, _mu_tip_rates
-from drake_flexloop.model.dynamics_kernel import (_energy_kernel, _flex_modes_joints, _kernel, _njit, _pose_kernel,
-                                                  _state_check, _wrap)
+from drake_flexloop.model.dynamics_kernel import _energy_kernel, _flex_modes_joints, _kernel, _njit, _pose_kernel, _wrap
+from drake_flexloop.model.state_check import _state_check
 from drake_flexloop.model.implicit_stepper import STATUS_OK, _integrate
 from drake_flexloop.model.rigid_tree_kernel import _design_plant_rates_from, _design_plant_readings
 from drake_flexloop.systems.sensor_model import N_GAUGES, _sensor_update

@@ -145,7 +145,7 @@ def _tip_fractions(built, sc, times):
     """The largest tip fraction f of the plant's state at each of ``times`` (on the loop's update grid)."""
     from pydrake.systems.analysis import Simulator
 
-    from drake_flexloop.model.dynamics_kernel import _state_check
+    from drake_flexloop.model.state_check import _state_check
 
     loop = built.plant
     leaf = getattr(loop, "loop", loop)  # CompiledClosedLoop's leaf, or the CompiledDigitalLoop
