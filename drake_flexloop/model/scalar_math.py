@@ -6,7 +6,7 @@ and ``np.cos`` of a mixed float/AutoDiffXd array needs care. Every such
 operation of the package lives here, once:
 
 * :func:`wrap_angle`: an angle to (-pi, pi], shifting by a constant ``2 pi k``
-  so that derivatives pass through unchanged;
+  so that derivatives pass through unchanged (the kernel ``kernels.wrap``);
 * :func:`values`: the float values of a float, complex or AutoDiffXd array;
 * :func:`cos`, :func:`sin`, :func:`atan2`: elementwise, any scalar type;
 * :func:`solve`, :func:`inv`: ``A^-1 B`` and ``A^-1`` (LAPACK for floats,
@@ -21,6 +21,8 @@ import numpy as np
 import pydrake.math as _dm
 from pydrake.autodiffutils import AutoDiffXd
 
+from drake_flexloop.model.kernels import generic, wrap
+
 __all__ = ["wrap_angle", "values", "cos", "sin", "atan2", "solve", "inv", "is_object"]
 
 _TWO_PI = 2.0 * math.pi
@@ -32,22 +34,21 @@ def is_object(*arrays) -> bool:
 
 
 def wrap_angle(a):
-    """Angle(s) ``a`` wrapped to (-pi, pi], rad.
+    """Angle(s) ``a`` wrapped to (-pi, pi], rad: the kernel :func:`drake_flexloop.model.kernels.wrap`.
 
     ``a - 2 pi ceil((a - pi) / 2 pi)``. Accepts a Python float, an
     AutoDiffXd scalar, a float array or an object array of AutoDiffXd; for
     AutoDiffXd the shift ``2 pi k`` is a constant chosen from the value, so
     the derivatives are those of ``a``.
     """
-    if isinstance(a, float):
-        return a - _TWO_PI * math.ceil((a - math.pi) / _TWO_PI)
+    if isinstance(a, (float, int, np.floating)) and not isinstance(a, bool):
+        return float(wrap(float(a)))
     if isinstance(a, AutoDiffXd):
-        return a - _TWO_PI * math.ceil((a.value() - math.pi) / _TWO_PI)
+        return generic(wrap)(a)
     a = np.asarray(a)
     if a.dtype == object:
-        k = np.ceil((values(a) - np.pi) / (2 * np.pi))
-        return a - 2 * np.pi * k
-    return a - 2 * np.pi * np.ceil((a - np.pi) / (2 * np.pi))
+        return generic(wrap)(a)
+    return wrap(a.astype(float, copy=False)) if a.ndim else float(wrap(float(a)))
 
 
 def values(x) -> np.ndarray:
