@@ -16,19 +16,26 @@ __all__ = ["reference_at", "complete_at"]
 
 
 @_njit
+def _segment(breaks, t):
+    """(i, s): the piece of a piecewise polynomial on ``breaks`` that holds t and the local time t - breaks[i],
+    s; before the first break the first piece at s = 0, after the last the last piece at its end."""
+    n_seg = breaks.shape[0] - 1
+    if t <= breaks[0]:
+        return 0, 0.0
+    if t >= breaks[n_seg]:
+        return n_seg - 1, breaks[n_seg] - breaks[n_seg - 1]
+    i = np.searchsorted(breaks, t, side="right") - 1
+    if i > n_seg - 1:
+        i = n_seg - 1
+    return i, t - breaks[i]
+
+
+@_njit
 def _reference_at(breaks, coeffs, t, out):
     """[value, first, second derivative] (3 m) of the piecewise quintic at t into ``out``; see :func:`reference_at`."""
     n_seg, m = coeffs.shape[0], coeffs.shape[1]
     outside = t < breaks[0] or t > breaks[n_seg]
-    if t <= breaks[0]:
-        i, s = 0, 0.0
-    elif t >= breaks[n_seg]:
-        i, s = n_seg - 1, breaks[n_seg] - breaks[n_seg - 1]
-    else:
-        i = np.searchsorted(breaks, t, side="right") - 1
-        if i > n_seg - 1:
-            i = n_seg - 1
-        s = t - breaks[i]
+    i, s = _segment(breaks, t)
     for r in range(m):
         c = coeffs[i, r]
         out[r] = c[0] + s * (c[1] + s * (c[2] + s * (c[3] + s * (c[4] + s * c[5]))))
@@ -60,22 +67,13 @@ def _complete_at(breaks, coeffs, t, ref):
     """The complete reference's [rho_mud, rhodot_mud, tau_hat_e] at t into ``ref[9:18]``; see :func:`complete_at`.
     Without one (``breaks`` empty), the paper's rigid reference: rho_mud = rho_d, rhodot_mud = rhodot_d (from
     ``ref[0:6]``), tau_hat_e = 0."""
-    n_seg = coeffs.shape[0]
     if breaks.shape[0] == 0:
         for i in range(6):
             ref[9 + i] = ref[i]
         for i in range(3):
             ref[15 + i] = 0.0
         return
-    if t <= breaks[0]:
-        i, s = 0, 0.0
-    elif t >= breaks[n_seg]:
-        i, s = n_seg - 1, breaks[n_seg] - breaks[n_seg - 1]
-    else:
-        i = np.searchsorted(breaks, t, side="right") - 1
-        if i > n_seg - 1:
-            i = n_seg - 1
-        s = t - breaks[i]
+    i, s = _segment(breaks, t)
     for r in range(coeffs.shape[1]):
         c = coeffs[i, r]
         ref[9 + r] = c[0] + s * (c[1] + s * (c[2] + s * c[3]))

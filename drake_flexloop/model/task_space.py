@@ -222,6 +222,18 @@ def beta_from_theta_into(theta, rho_phi, beta):
 
 
 @kernel
+def _add_congruence(X, A, out):
+    """out += X^T A X for (3, 3) arrays, by loops (any scalar type)."""
+    for a in range(3):
+        for b in range(3):
+            acc = 0.0
+            for p in range(3):
+                for q in range(3):
+                    acc = acc + X[p, a] * A[p, q] * X[q, b]
+            out[a, b] = out[a, b] + acc
+
+
+@kernel
 def mass_and_coriolis_into(tp, beta, rho_dot, M, dM, C):
     """M_rhorho (39) into ``M`` (3, 3), its derivative dM[k] = dM/drho_k into ``dM`` (3, 3, 3) and C_rho (45)
     by the Christoffel symbols into ``C`` (3, 3), at the absolute angles ``beta`` (2, 3) of the rigid loop
@@ -268,13 +280,7 @@ def mass_and_coriolis_into(tp, beta, rho_dot, M, dM, C):
         A[0, 1] = A[0, 1] + a12
         A[1, 0] = A[1, 0] + a12
         # M += X^T A X; W = A X U with U_0j = -s ell_j cos beta_j, U_1j = -s ell_j sin beta_j, U_2j = 0
-        for a in range(3):
-            for b in range(3):
-                acc = 0.0
-                for p in range(3):
-                    for q in range(3):
-                        acc = acc + X[p, a] * A[p, q] * X[q, b]
-                M[a, b] = M[a, b] + acc
+        _add_congruence(X, A, M)
         for a in range(3):
             for j in range(3):
                 sl = tp[_TP_SELL + 3 * i + j]
@@ -297,13 +303,7 @@ def mass_and_coriolis_into(tp, beta, rho_dot, M, dM, C):
                     G[a, b] = -W[a, b] * X[b, k] - W[b, a] * X[a, k]
             G[0, 1] = G[0, 1] + dak
             G[1, 0] = G[1, 0] + dak
-            for a in range(3):
-                for b in range(3):
-                    acc = 0.0
-                    for p in range(3):
-                        for q in range(3):
-                            acc = acc + X[p, a] * G[p, q] * X[q, b]
-                    dM[k, a, b] = dM[k, a, b] + acc
+            _add_congruence(X, G, dM[k])
     # C_kj = 1/2 sum_i (dM_kj/drho_i + dM_ki/drho_j - dM_ij/drho_k) rhodot_i
     for k in range(3):
         for j in range(3):
