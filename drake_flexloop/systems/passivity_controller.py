@@ -235,23 +235,20 @@ def PassivityController_(T):
             used += [name for name, _ in inputs[len(_INPUTS):]]
             self._used = tuple(used)
             dtype = float if T == float else object
-            # two entries: tau_hat does not depend on theta (direct feedthrough), tau does (eq. 28)
+            # tau_hat does not depend on theta (direct feedthrough): the law once, on the signals without theta;
+            # tau is its load sharing (28) at the measured theta
             self._tau_hat_cache = self.DeclareCacheEntry(
                 "the law's tau_hat", ValueProducer(
                     allocate=lambda: scratch_value(out=9, est=12, ref=18, zeros=6, dtype=dtype),
-                    calc=lambda c, v: self._CalcLaw(c, v, False)),
+                    calc=self._CalcLaw),
                 prerequisites_of_calc={ports[n].ticket() for n in used if n != "theta"})
-            self._law_cache = self.DeclareCacheEntry(
-                "the law's [tau_hat, tau]", ValueProducer(
-                    allocate=lambda: scratch_value(out=9, est=12, ref=18, zeros=6, dtype=dtype),
-                    calc=lambda c, v: self._CalcLaw(c, v, True)),
-                prerequisites_of_calc={ports[n].ticket() for n in used})
             self._tau_hat_port = self.DeclareVectorOutputPort(
                 "tau_hat", 3, lambda c, o: o.SetFromVector(self._tau_hat_cache.Eval(c).out[0:3]),
                 prerequisites_of_calc={self._tau_hat_cache.ticket()})
             self._tau_port = self.DeclareVectorOutputPort(
-                "tau", 6, lambda c, o: o.SetFromVector(self._law_cache.Eval(c).out[3:9]),
-                prerequisites_of_calc={self._law_cache.ticket()})
+                "tau", 6, lambda c, o: o.SetFromVector(self.torques_of(
+                    self._ports["theta"].Eval(c), self._tau_hat_cache.Eval(c).out[0:3])),
+                prerequisites_of_calc={self._tau_hat_cache.ticket(), ports["theta"].ticket()})
 
         def _construct_copy(self, other, converter=None):
             Impl._construct(
@@ -320,12 +317,12 @@ def PassivityController_(T):
             calls it with :attr:`law_parameters`."""
             return passivity_law
 
-        def _CalcLaw(self, context, value, with_theta):
+        def _CalcLaw(self, context, value):
             """[tau_hat, tau] (9) by the law kernel ``control.laws.passivity_law`` (compiled for floats, its
             generic form for AutoDiffXd) on the input ports."""
             v = value.get_mutable_value()
             ports = self._ports
-            ev = {n: ports[n].Eval(context) for n in self._used if with_theta or n != "theta"}
+            ev = {n: ports[n].Eval(context) for n in self._used if n != "theta"}
             est, ref = v.est, v.ref
             est[0:3] = ev.get("rho", v.zeros[:3])
             est[3:6] = ev["rho_mu"]
@@ -338,7 +335,7 @@ def PassivityController_(T):
             ref[12:15] = ev.get("rhodot_mud", ev["rhodot_d"])
             ref[15:18] = ev.get("tau_hat_e", v.zeros[:3])
             z = v.zeros
-            self._law(0.0, ev["theta"] if with_theta else z, z, z, z, est, ref, self.law_parameters, z[:0], v.out)
+            self._law(0.0, z, z, z, z, est, ref, self.law_parameters, z[:0], v.out)
 
         def tau_hat_of(self, rho_mu, rho_mu_dot, rho, rho_dot, rho_d, rhodot_d, rhoddot_d, rho_mud=None,
                        rhodot_mud=None, tau_hat_e=None, theta=None):
