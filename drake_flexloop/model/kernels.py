@@ -36,8 +36,10 @@ itself and everything runs as Python (slowly).
 
 from __future__ import annotations
 
+import functools
 import hashlib
 import math
+import os
 import types
 
 import numpy as _np
@@ -53,7 +55,69 @@ except ImportError:  # pragma: no cover - exercised only without numba
     _Dispatcher = ()
     HAVE_NUMBA = False
 
-__all__ = ["HAVE_NUMBA", "kernel", "stable_identity", "is_kernel", "generic", "generic_numpy", "Entry", "wrap", "python_source"]
+__all__ = ["HAVE_NUMBA", "kernel", "stable_identity", "is_kernel", "generic", "generic_numpy", "Entry", "wrap", "python_source",
+           "package_digest"]
+
+
+_PACKAGE_ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+@functools.lru_cache(maxsize=None)
+def package_digest() -> str:
+    """A digest of every Python module of the package (paths and contents), read once per process.
+
+    numba checks a cached function against its own file only; a loop kernel inlines kernels of other files
+    (the law, the estimator, the dynamics), so an edit there would leave it running the old code. The
+    package's kernels are therefore cached under this digest (:class:`_PackageCacheLocator`): an edit to any
+    module compiles them again; an unchanged package (an installed wheel, a second process) compiles nothing.
+    """
+    h = hashlib.sha1()
+    for folder, dirs, files in os.walk(_PACKAGE_ROOT):
+        dirs[:] = sorted(d for d in dirs if d != "__pycache__")
+        for name in sorted(files):
+            if name.endswith(".py"):
+                path = os.path.join(folder, name)
+                h.update(os.path.relpath(path, _PACKAGE_ROOT).encode())
+                with open(path, "rb") as fh:
+                    h.update(hashlib.sha1(fh.read()).digest())
+    return h.hexdigest()[:16]
+
+
+if HAVE_NUMBA:
+    from numba.core import caching as _caching
+
+    class _PackageCacheLocator(_caching._CacheLocator):
+        """numba's cache locator for the package's own kernels: numba's usual place (beside the module, or
+        the user's cache folder when that is not writable), with :func:`package_digest` as the source stamp."""
+
+        def __init__(self, inner):
+            self._inner = inner
+
+        def ensure_cache_path(self):
+            self._inner.ensure_cache_path()
+
+        def get_cache_path(self):
+            return self._inner.get_cache_path()
+
+        def get_source_stamp(self):
+            return ("drake_flexloop", package_digest())
+
+        def get_disambiguator(self):
+            return self._inner.get_disambiguator()
+
+        @classmethod
+        def from_function(cls, py_func, py_file):
+            if not os.path.abspath(py_file).startswith(_PACKAGE_ROOT + os.sep):
+                return None  # a user's law: numba's own locators, its file's digest in its identity
+            for other in (_caching.UserProvidedCacheLocator, _caching.InTreeCacheLocator,
+                          _caching.UserWideCacheLocator):
+                inner = other.from_function(py_func, py_file)
+                if inner is not None:
+                    return cls(inner)
+            return None
+
+    if _PackageCacheLocator not in _caching.CacheImpl._locator_classes:
+        _caching.CacheImpl._locator_classes.insert(0, _PackageCacheLocator)
 
 
 def kernel(f):

@@ -135,3 +135,40 @@ def test_a_kernel_compiled_for_a_law_is_found_in_the_cache_and_compiled_again_wh
     assert result() == (6.0, 0)  # from the cache
     law.write_text("from drake_flexloop.model.kernels import kernel\n@kernel\ndef law(x):\n    return 5.0 * x\n")
     assert result() == (10.0, 1)  # the edited law, compiled again
+
+
+_TWO_FILES = '''
+import sys
+sys.path.insert(0, {folder!r})
+from drake_flexloop.model import kernels
+kernels._PACKAGE_ROOT = {folder!r}  # the folder stands for the package: its kernels get the package's locator
+kernels.package_digest.cache_clear()
+import outer
+print(outer.twice_inner(2.0), sum(outer.twice_inner.stats.cache_misses.values()))
+'''
+
+
+def test_a_kernel_is_compiled_again_when_a_kernel_it_calls_from_another_module_changes(tmp_path):
+    """A loop kernel inlines the kernels of other modules it calls (the law, the estimator, the dynamics);
+    numba's cache checks only the caller's own file, so after an edit of the callee's module the next process
+    would run the old callee from the cache. The package's kernels are cached under a digest of all its
+    modules (kernels.package_digest): an edit anywhere compiles them again, an unchanged package nothing."""
+    import subprocess
+    import sys
+
+    (tmp_path / "outer.py").write_text("from drake_flexloop.model.kernels import kernel\nfrom inner import inner\n"
+                                       "@kernel\ndef twice_inner(x):\n    return 2.0 * inner(x)\n")
+    inner = tmp_path / "inner.py"
+    inner.write_text("from drake_flexloop.model.kernels import kernel\n@kernel\ndef inner(x):\n    return x + 1.0\n")
+    run = [sys.executable, "-c", _TWO_FILES.format(folder=str(tmp_path))]
+
+    def result():
+        out = subprocess.run(run, capture_output=True, text=True, timeout=300, cwd=tmp_path)
+        assert out.returncode == 0, out.stderr[-2000:]
+        value, misses = out.stdout.split()
+        return float(value), int(misses)
+
+    assert result() == (6.0, 1)  # compiled
+    assert result() == (6.0, 0)  # from the cache
+    inner.write_text("from drake_flexloop.model.kernels import kernel\n@kernel\ndef inner(x):\n    return x + 4.0\n")
+    assert result() == (12.0, 1)  # the edited callee, compiled again into its caller
