@@ -55,8 +55,8 @@ import numpy as np
 from drake_flexloop.control.load_sharing import load_sharing_into
 from drake_flexloop.model.kernels import is_kernel, kernel, stable_identity
 from drake_flexloop.model.kinematics_kernel import _arm1_pose_rigid_into, _arm2_pose_from_tips_into
-from drake_flexloop.model.task_space import (IK_OK, _TP_SIZE, mass_and_coriolis_into, rigid_ik_beta,
-                                             task_space_parameters)
+from drake_flexloop.model.kinematics_kernel import IK_OK, rigid_ik_beta
+from drake_flexloop.model.task_space import _TP_SIZE, mass_and_coriolis_into, task_space_parameters
 from drake_flexloop.model.dynamics_kernel import _wrap
 
 __all__ = ["EST", "REF", "OUT", "FEEDFORWARD_CODES", "tau_hat_54", "passivity_law", "passivity_law_parameters",

@@ -27,7 +27,10 @@ import weakref
 import numpy as np
 
 from drake_flexloop.model.kernels import generic
-from drake_flexloop.model.kinematics_kernel import _arm1_pose_rigid_into, _arm2_pose_from_tips_into, arm_geometry
+from drake_flexloop.model.kinematics_kernel import (ARM_STRIDE, IK_OK, IK_SINGULAR, IK_UNREACHABLE, N_ARMS,
+                                                    SINGULAR_SIN_TOL, _arm1_pose_rigid_into,
+                                                    _arm2_pose_from_tips_into, arm_geometry, arm_ik_into, arm_table,
+                                                    rigid_ik_beta, theta_from_beta_into)
 from drake_flexloop.model.rig import PAYLOAD, Rig
 from drake_flexloop.model.scalar_math import cos as _cos
 from drake_flexloop.model.scalar_math import sin as _sin
@@ -48,6 +51,8 @@ __all__ = [
     "constraint_jacobian",
     "constraint_bias",
     "rigid_inverse_kinematics",
+    "rigid_ik_absolute",
+    "SINGULAR_SIN_TOL",
     "rigid_forward_kinematics",
     "joint_positions",
     "close_loop",
@@ -394,10 +399,6 @@ def joint_positions(rig: Rig, q):
 # Rigid inverse and forward kinematics
 # ---------------------------------------------------------------------------
 
-#: Smallest |sin| of an elbow angle accepted before a pose counts as singular.
-SINGULAR_SIN_TOL = 1e-4
-
-
 def _check_pose(rho):
     try:
         rho = np.asarray(rho, dtype=float)
@@ -410,31 +411,49 @@ def _check_pose(rho):
     return rho
 
 
-def _two_link_ik(base, target, L1, L2, outward_right: bool, arm: str, rho):
-    """Planar two-link IK: angles of the two links from base to target."""
-    dvec = target - base
-    r = float(np.hypot(*dvec))
-    lo, hi = abs(L1 - L2), L1 + L2
-    if r > hi or r < lo:
-        raise UnreachablePoseError(
-            f"payload pose rho = {np.round(rho, 6).tolist()} is unreachable for {arm}: "
-            f"base-to-wrist distance {r:.6f} m is outside [{lo:.6f}, {hi:.6f}] m"
-        )
-    cg = (r**2 - L1**2 - L2**2) / (2 * L1 * L2)
-    cg = min(1.0, max(-1.0, cg))  # only rounding at the reach limits; checked just above
-    sg_abs = np.sqrt(1.0 - cg**2)
-    if sg_abs < SINGULAR_SIN_TOL:
-        raise SingularConfigurationError(
-            f"payload pose rho = {np.round(rho, 6).tolist()} puts {arm} straight or folded "
-            f"(|sin(elbow)| = {sg_abs:.2e} < {SINGULAR_SIN_TOL:g}): J_itheta is singular there"
-        )
-    # gamma > 0 turns the first link clockwise from base->target, which puts
-    # the elbow to the right of the line base->target.
-    gamma = sg_abs if outward_right else -sg_abs
-    gamma = np.arctan2(gamma, cg)
-    b1 = np.arctan2(dvec[1], dvec[0]) - np.arctan2(L2 * np.sin(gamma), L1 + L2 * np.cos(gamma))
-    b2 = b1 + gamma
-    return b1, b2
+def _table(rig: Rig) -> np.ndarray:
+    """:func:`~drake_flexloop.model.kinematics_kernel.arm_table` of the rig, made once per rig."""
+    t = _TABLES.get(rig)
+    if t is None:
+        t = _TABLES[rig] = arm_table(rig)
+    return t
+
+
+_TABLES: "weakref.WeakKeyDictionary[Rig, np.ndarray]" = weakref.WeakKeyDictionary()
+
+
+def _ik_failure(rig: Rig, rho) -> ValueError:
+    """The error for a pose :func:`~drake_flexloop.model.kinematics_kernel.rigid_ik_beta` refuses: which arm,
+    and why (its base-to-wrist distance against the reach, or its elbow's |sin|)."""
+    kt = _table(rig)
+    b3 = rho[2] + np.pi
+    scratch = np.empty(3)
+    for i in range(N_ARMS):
+        status = arm_ik_into(kt, i, rho, np.cos(b3), np.sin(b3), scratch)
+        arm = f"arm {i + 1}"
+        L1, L2 = abs(kt[ARM_STRIDE * i + 2]), abs(kt[ARM_STRIDE * i + 3])
+        if status == IK_UNREACHABLE:
+            lo, hi = abs(L1 - L2), L1 + L2
+            return UnreachablePoseError(
+                f"payload pose rho = {np.round(rho, 6).tolist()} is unreachable for {arm}: "
+                f"base-to-wrist distance {scratch[0]:.6f} m is outside [{lo:.6f}, {hi:.6f}] m")
+        if status == IK_SINGULAR:
+            return SingularConfigurationError(
+                f"payload pose rho = {np.round(rho, 6).tolist()} puts {arm} straight or folded "
+                f"(|sin(elbow)| = {scratch[0]:.2e} < {SINGULAR_SIN_TOL:g}): J_itheta is singular there")
+    raise AssertionError("rigid_ik_beta refused a pose that each arm reaches")  # pragma: no cover
+
+
+def rigid_ik_absolute(rig: Rig, rho) -> np.ndarray:
+    """The rigid inverse kinematics as absolute angles (2, 3), rad: [arm 1: beta_1, beta_2, beta_3; arm 2:
+    beta_5, beta_4, beta_3] with beta_3 = phi + pi (unwrapped), for a float payload pose rho = [x, y, phi]
+    (m, m, rad). The kernel :func:`~drake_flexloop.model.kinematics_kernel.rigid_ik_beta` (compiled), with the
+    errors of :func:`rigid_inverse_kinematics`."""
+    rho = _check_pose(rho)
+    beta = np.empty((2, 3))
+    if rigid_ik_beta(_table(rig), rho, beta) != IK_OK:
+        raise _ik_failure(rig, rho)
+    return beta
 
 
 def rigid_inverse_kinematics(rig: Rig, rho):
@@ -443,7 +462,9 @@ def rigid_inverse_kinematics(rig: Rig, rho):
     Uses the rigid body lengths (joint to joint) and the elbow choices of the
     model file (docs/model.md section 2: "outward" puts arm 1's elbow on the x > 0 side of
     line joint1-joint3 and arm 2's on the x < -0.6 side of joint6-joint4).
-    Angles are wrapped to (-pi, pi].
+    Angles are wrapped to (-pi, pi]. The kernels
+    :func:`~drake_flexloop.model.kinematics_kernel.rigid_ik_beta` and
+    :func:`~drake_flexloop.model.kinematics_kernel.theta_from_beta_into` (compiled; float poses).
 
     Raises
     ------
@@ -452,25 +473,10 @@ def rigid_inverse_kinematics(rig: Rig, rho):
     SingularConfigurationError
         If an arm would be straight or folded (J_itheta singular).
     """
-    rho = _check_pose(rho)
-    xy, phi = rho[:2], rho[2]
-    b3 = phi + np.pi
-    e3 = np.array([np.cos(b3), np.sin(b3)])
-    j3 = xy - rig.payload_com * e3
-    j4 = j3 + rig.payload_length * e3
-    L = rig.body_length
-    out1, out2 = rig.elbow_outward
-    # Arm 1: outward = elbow (joint 2) to the right of joint1 -> joint3.
-    b1, b2 = _two_link_ik(rig.joint1_position, j3, L[0], L[1], out1, "arm 1", rho)
-    # Arm 2 from the ground: joint 6 -> joint 5 -> joint 4; outward = elbow to
-    # the left of joint6 -> joint4, i.e. not to the right.
-    g5, g4 = _two_link_ik(rig.joint6_position, j4, L[4], L[3], not out2, "arm 2", rho)
-    # g5 is the direction joint6 -> joint5, g4 of joint5 -> joint4; the bodies
-    # point the other way (B4: joint4 -> joint5, B5: joint5 -> joint6).
-    b5 = g5 + np.pi
-    b4 = g4 + np.pi
-    theta = np.array([b1, b2 - b1, b3 - b2, b4 - b3, b5 - b4, -b5])
-    return wrap_angle(theta)
+    beta = rigid_ik_absolute(rig, rho)
+    theta = np.empty(6)
+    theta_from_beta_into(beta, theta)
+    return theta
 
 
 def rigid_forward_kinematics(rig: Rig, theta):

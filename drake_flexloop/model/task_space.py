@@ -60,8 +60,9 @@ symbols of ``M_rhorho``, ``C_kj = 1/2 sum_i (dM_kj/drho_i + dM_ki/drho_j -
 dM_ij/drho_k) rhodot_i``, so that ``C_rho rhodot = Mdot rhodot - 1/2
 d(rhodot^T M rhodot)/drho`` (eq. 45) and ``Mdot - 2 C_rho`` is skew.
 
-Inverse kinematics uses :func:`drake_flexloop.model.kinematics.rigid_inverse_kinematics`
-(the rig's elbow branches). For non-float scalars (AutoDiffXd, complex) the
+Inverse kinematics is the rig's one
+(:func:`drake_flexloop.model.kinematics_kernel.rigid_ik_beta`, with the rig's
+elbow branches). For non-float scalars (AutoDiffXd, complex) the
 float solution is refined by one Newton step in the scalar type, ``beta =
 beta_0 + X(beta_0) (rho - F(beta_0))``, which carries the exact first
 derivative ``d beta / d rho = X``.
@@ -77,7 +78,8 @@ import weakref
 import numpy as np
 
 from drake_flexloop.model.kernels import generic, kernel
-from drake_flexloop.model.kinematics import SINGULAR_SIN_TOL, rigid_inverse_kinematics
+from drake_flexloop.model.kinematics import rigid_ik_absolute
+from drake_flexloop.model.kinematics_kernel import ARM_JOINT_MAP, ARM_STRIDE, arm_geometry, arm_table, rigid_arm_poses_into
 from drake_flexloop.model.scalar_math import values, wrap_angle
 from drake_flexloop.model.rig import PAYLOAD, Rig
 
@@ -89,9 +91,6 @@ __all__ = [
     "task_space_mass_matrix_derivative",
     "task_space_coriolis",
     "task_space_parameters",
-    "IK_OK",
-    "IK_UNREACHABLE",
-    "IK_SINGULAR",
 ]
 
 # Array index of the bodies of each arm, from the arm's ground: (a, b).
@@ -99,12 +98,7 @@ _ARM_BODIES = ((0, 1), (4, 3))
 # theta_i = P_i beta_i: arm 1 (theta_1, theta_2, theta_3) from (beta_1, beta_2, beta_3);
 # arm 2 (theta_4, theta_5, theta_6) from (beta_5, beta_4, beta_3), docs/model.md section 2:
 # theta_4 = beta_4 - beta_3, theta_5 = beta_5 - beta_4, theta_6 = -beta_5.
-_P = np.array(
-    [
-        [[1.0, 0.0, 0.0], [-1.0, 1.0, 0.0], [0.0, -1.0, 1.0]],
-        [[0.0, 1.0, -1.0], [1.0, -1.0, 0.0], [-1.0, 0.0, 0.0]],
-    ]
-)
+_P = ARM_JOINT_MAP
 _T = np.linalg.inv(_P)  # beta_i = T_i theta_i (exact: entries 0, +-1)
 _T = np.round(_T)
 
@@ -147,66 +141,10 @@ def lumped_rigid_bodies(rig: Rig):
     return mass, first, second
 
 
-#: Status of :func:`rigid_ik_beta`.
-IK_OK, IK_UNREACHABLE, IK_SINGULAR = 0, 1, 2
-
-#: Slots of :func:`task_space_parameters`: ground bases (2, 2), s ell (2, 3), A_0 (2, 3, 3), A_12 (2),
-#: diag{m_P, m_P, I_P} (3), the elbow side of each arm's two-link chain (2: 1.0 right of base -> wrist).
-_TP_BASE, _TP_SELL, _TP_A0, _TP_A12, _TP_MP, _TP_ELBOW, _TP_SIZE = 0, 4, 10, 28, 30, 33, 35
-
-
-@kernel
-def _two_link_into(bx, by, wx, wy, L1, L2, right, out, k):
-    """Planar two-link IK from the base (bx, by) to the wrist (wx, wy): the two links' absolute angles into
-    ``out[k], out[k + 1]``; the elbow right of base -> wrist if ``right`` > 0.5. Returns an IK status."""
-    dx = wx - bx
-    dy = wy - by
-    r = np.sqrt(dx * dx + dy * dy)
-    if r > L1 + L2 or r < abs(L1 - L2):
-        return IK_UNREACHABLE
-    cg = (r * r - L1 * L1 - L2 * L2) / (2.0 * L1 * L2)
-    if cg > 1.0:  # rounding at the reach limits only (checked above)
-        cg = 1.0 + 0.0 * cg
-    if cg < -1.0:
-        cg = -1.0 + 0.0 * cg
-    sg = np.sqrt(1.0 - cg * cg)
-    if sg < SINGULAR_SIN_TOL:
-        return IK_SINGULAR
-    if right < 0.5:
-        sg = -sg
-    gamma = np.arctan2(sg, cg)
-    b1 = np.arctan2(dy, dx) - np.arctan2(L2 * np.sin(gamma), L1 + L2 * np.cos(gamma))
-    out[k] = b1
-    out[k + 1] = b1 + gamma
-    return IK_OK
-
-
-@kernel
-def rigid_ik_beta(tp, rho, beta):
-    """The rigid inverse kinematics theta_i = F_ri^-1(rho) as absolute angles: ``beta`` (2, 3) [arm 1: beta_1,
-    beta_2, beta_3; arm 2: beta_5, beta_4, beta_3] with beta_3 = phi + pi, for the payload pose ``rho`` (3:
-    m, m, rad); ``tp`` is :func:`task_space_parameters`. Returns :data:`IK_OK`, :data:`IK_UNREACHABLE` or
-    :data:`IK_SINGULAR` (an arm straight or folded). Any scalar type (closed form: exact derivatives)."""
-    b3 = rho[2] + np.pi
-    c3 = np.cos(b3)
-    s3 = np.sin(b3)
-    tmp = np.empty(2)
-    for i in range(2):
-        s_ell = tp[_TP_SELL + 3 * i + 2]
-        # the wrist: rho less the last body's s ell e(beta_3)
-        wx = rho[0] - s_ell * c3
-        wy = rho[1] - s_ell * s3
-        sgn = tp[_TP_SELL + 3 * i] / abs(tp[_TP_SELL + 3 * i])
-        status = _two_link_into(tp[_TP_BASE + 2 * i], tp[_TP_BASE + 2 * i + 1], wx, wy, abs(tp[_TP_SELL + 3 * i]),
-                                abs(tp[_TP_SELL + 3 * i + 1]), tp[_TP_ELBOW + i], tmp, 0)
-        if status != IK_OK:
-            return status
-        # arm 2 walks from its ground: its links point the other way (s = -1)
-        shift = 0.0 if sgn > 0.0 else np.pi
-        beta[i, 0] = tmp[0] + shift
-        beta[i, 1] = tmp[1] + shift
-        beta[i, 2] = b3
-    return IK_OK
+#: Slots of :func:`task_space_parameters`: the arms' table of
+#: :func:`~drake_flexloop.model.kinematics_kernel.arm_table` (per arm: ground joint, s ell (3), elbow side), then
+#: A_0 (2, 3, 3), A_12 (2), diag{m_P, m_P, I_P} (3). ``_TP_SELL + ARM_STRIDE * i + j`` is arm i's s ell_j.
+_TP_SELL, _TP_A0, _TP_A12, _TP_MP, _TP_SIZE = 2, 12, 30, 32, 35
 
 
 @kernel
@@ -256,9 +194,9 @@ def mass_and_coriolis_into(tp, beta, rho_dot, M, dM, C):
         for j in range(3):
             cb[j] = np.cos(beta[i, j])
             sb[j] = np.sin(beta[i, j])
-        sl0 = tp[_TP_SELL + 3 * i]
-        sl1 = tp[_TP_SELL + 3 * i + 1]
-        sl2 = tp[_TP_SELL + 3 * i + 2]
+        sl0 = tp[_TP_SELL + ARM_STRIDE * i]
+        sl1 = tp[_TP_SELL + ARM_STRIDE * i + 1]
+        sl2 = tp[_TP_SELL + ARM_STRIDE * i + 2]
         # X = J_beta^-1 for J_beta = [[B, v], [0, 1]], B_0j = -s ell_j sin beta_j, B_1j = s ell_j cos beta_j
         B00, B01, v0 = -sl0 * sb[0], -sl1 * sb[1], -sl2 * sb[2]
         B10, B11, v1 = sl0 * cb[0], sl1 * cb[1], sl2 * cb[2]
@@ -283,7 +221,7 @@ def mass_and_coriolis_into(tp, beta, rho_dot, M, dM, C):
         _add_congruence(X, A, M)
         for a in range(3):
             for j in range(3):
-                sl = tp[_TP_SELL + 3 * i + j]
+                sl = tp[_TP_SELL + ARM_STRIDE * i + j]
                 acc = 0.0
                 for p in range(3):
                     ax = 0.0
@@ -362,7 +300,6 @@ class TaskSpaceModel:
             A12[i] = c_g[b] * L[a]
             A22[i] = J_g[b]
         self._A12 = A12
-        self._elbow_right = np.array([1.0 if rig.elbow_outward[0] else 0.0, 0.0 if rig.elbow_outward[1] else 1.0])
         I_m = rig.motor_inertia
         D = np.stack([_P[i].T @ np.diag(I_m[3 * i:3 * i + 3]) @ _P[i] for i in range(2)])
         A0 = D.copy()
@@ -372,6 +309,7 @@ class TaskSpaceModel:
         self._M_payload = np.diag(
             [rig.rotor_mass[PAYLOAD], rig.rotor_mass[PAYLOAD], rig.rotor_inertia_cm[PAYLOAD]]
         )
+        self._geometry = arm_geometry(rig)
         #: The flat parameter array of the kernels (:func:`task_space_parameters`).
         self.parameters = task_space_parameters(rig, self)
 
@@ -457,7 +395,8 @@ class TaskSpaceModel:
     def beta_from_rho(self, rho):
         """Absolute angles (2, 3) of the rigid IK theta_i = F_ri^-1(rho).
 
-        Float ``rho`` (3,) uses the rig's inverse kinematics directly. For
+        Float ``rho`` (3,) uses the rig's inverse kinematics directly
+        (:func:`drake_flexloop.model.kinematics.rigid_ik_absolute`). For
         other scalar types (AutoDiffXd object arrays, complex) the float
         solution at the values of ``rho`` is refined by one Newton step in the
         scalar type, which gives the exact value and first derivative.
@@ -470,8 +409,7 @@ class TaskSpaceModel:
         rho = np.asarray(rho)
         generic = rho.dtype != float
         rho_f = values(rho) if generic else rho
-        beta = self.beta_from_theta(rigid_inverse_kinematics(self.rig, rho_f))
-        beta[:, 2] = rho_f[2] + np.pi
+        beta = rigid_ik_absolute(self.rig, rho_f)
         if not generic:
             return beta
         X = self._inverse(self.jacobian_beta(beta))
@@ -527,9 +465,21 @@ class TaskSpaceModel:
 
     def rigid_arm_poses(self, theta):
         """F_i(theta_i, 0) (..., 2, 3) and J_itheta(theta_i, 0) (..., 2, 3, 3) of eq. (6) for joint angles theta
-        (..., 6): each arm's rigid payload pose [x, y, phi] (m, rad; phi wrapped to (-pi, pi]) and Jacobian."""
-        beta = self.beta_from_theta(theta)
-        return self.pose_from_beta(beta), self.jacobian_beta(beta) @ _T
+        (..., 6): each arm's rigid payload pose [x, y, phi] (m, rad; phi wrapped to (-pi, pi]) and Jacobian. The
+        arm kernels of :mod:`drake_flexloop.model.kinematics_kernel` point by point
+        (:func:`~drake_flexloop.model.kinematics_kernel.rigid_arm_poses_into`: compiled for floats, its generic
+        form for other scalar types)."""
+        theta = np.asarray(theta)
+        if theta.shape[-1:] != (6,):
+            raise ValueError(f"theta must have shape (..., 6), got {theta.shape}")
+        lead = theta.shape[:-1]
+        floats = theta.dtype.kind in "fiub"
+        th = np.ascontiguousarray(theta.reshape(-1, 6), dtype=float) if floats else theta.reshape(-1, 6)
+        dtype = float if floats else object
+        F = np.empty((th.shape[0], 2, 3), dtype=dtype)
+        J = np.empty((th.shape[0], 2, 3, 3), dtype=dtype)
+        (rigid_arm_poses_into if floats else generic(rigid_arm_poses_into))(self._geometry, th, F, J)
+        return F.reshape(lead + (2, 3)), J.reshape(lead + (2, 3, 3))
 
 
 def task_space_parameters(rig: Rig, model: "TaskSpaceModel | None" = None) -> np.ndarray:
@@ -537,8 +487,7 @@ def task_space_parameters(rig: Rig, model: "TaskSpaceModel | None" = None) -> np
     :func:`mass_and_coriolis_into`): the arms' ground bases, s ell, the constant part A_0 and the coefficient
     A_12 of each arm's kinetic-energy matrix, diag{m_P, m_P, I_P} and the elbow sides (module docstring)."""
     m = task_space_model(rig) if model is None else model
-    tp = np.concatenate([m._base.ravel(), m._s_ell.ravel(), m._A0.ravel(), m._A12, np.diag(m._M_payload),
-                         m._elbow_right])
+    tp = np.concatenate([arm_table(rig), m._A0.ravel(), m._A12, np.diag(m._M_payload)])
     assert tp.size == _TP_SIZE
     return np.ascontiguousarray(tp, dtype=float)
 

@@ -31,7 +31,8 @@ K_p, K_d > 0.
 import numpy as np
 
 from drake_flexloop.model.kernels import kernel
-from drake_flexloop.model.task_space import IK_OK, rigid_ik_beta, task_space_parameters
+from drake_flexloop.model.kinematics_kernel import IK_OK, rigid_ik_beta
+from drake_flexloop.model.task_space import task_space_parameters
 
 
 @kernel

@@ -15,8 +15,8 @@ from drake_flexloop.model import kinematics as kin
 from drake_flexloop.model.kernels import Entry, generic
 from drake_flexloop.model.kinematics_kernel import arm_geometry
 from drake_flexloop.model.rig import build_rig
-from drake_flexloop.model.task_space import (IK_OK, IK_UNREACHABLE, TaskSpaceModel, rigid_ik_beta,
-                                             task_space_parameters)
+from drake_flexloop.model.kinematics_kernel import IK_OK, IK_UNREACHABLE, rigid_ik_beta, theta_from_beta_into
+from drake_flexloop.model.task_space import TaskSpaceModel, task_space_parameters
 
 
 @pytest.fixture(scope="module")
@@ -70,20 +70,21 @@ def test_the_generic_law_gives_the_compiled_values_and_exact_derivatives(rig0):
     assert np.abs(J_ad[:, 0:3]).max() > 1e-3 * np.abs(J_ad).max()
 
 
-def test_the_inverse_kinematics_kernel_is_the_rigs_inverse_kinematics(rig0):
-    """rigid_ik_beta (closed form, both elbows as the model file chooses them) against
-    model.kinematics.rigid_inverse_kinematics, angle by angle modulo 2 pi; an elbow on the wrong side or arm 2
-    walked the wrong way differs by radians. A pose beyond reach is refused."""
+def test_the_inverse_kinematics_kernel_inverts_the_chain_kinematics(rig0):
+    """rigid_ik_beta then theta_from_beta_into, followed by the cut chain's forward kinematics through either arm
+    (model.kinematics.arm_kinematics, an independent form of eq. 6), returns the pose; the loop closes. An elbow
+    on the wrong side or arm 2 walked the wrong way misses by centimetres. A pose beyond reach is refused."""
     rng = np.random.default_rng(5)
     tp = task_space_parameters(rig0)
     for _ in range(20):
         rho = np.array([rng.uniform(-0.5, -0.1), rng.uniform(0.6, 0.9), rng.uniform(-0.3, 0.3)])
         beta = np.empty((2, 3))
         assert rigid_ik_beta(tp, rho, beta) == IK_OK
-        want = TaskSpaceModel.beta_from_theta(kin.rigid_inverse_kinematics(rig0, rho))
-        d = beta - want
-        d[:, 2] = 0.0  # the payload angle beta_3 = phi + pi is set, not solved
-        np.testing.assert_allclose(np.angle(np.exp(1j * d)), 0.0, atol=1e-12)
+        theta = np.empty(6)
+        theta_from_beta_into(beta, theta)
+        r1, r2 = kin.rigid_forward_kinematics(rig0, theta)
+        np.testing.assert_allclose(r1, rho, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(r2, rho, rtol=0, atol=1e-12)
     assert rigid_ik_beta(tp, np.array([5.0, 5.0, 0.0]), np.empty((2, 3))) == IK_UNREACHABLE
 
 

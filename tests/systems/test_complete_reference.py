@@ -13,7 +13,7 @@ from drake_flexloop.experiments.simulation import (
     run_scenario,
     scenario_rig,
 )
-from drake_flexloop.model.kinematics import arm1_pose_rigid, arm2_pose_from_tips, rigid_arm_jacobians
+from drake_flexloop.model.kinematics import arm_jacobians, rigid_forward_kinematics
 from drake_flexloop.model.kinematics_kernel import arm_geometry
 from drake_flexloop.model.task_space import task_space_model
 from drake_flexloop.systems.complete_reference import complete_reference, foh_propagator
@@ -44,16 +44,29 @@ def test_the_first_order_hold_propagator_is_exact_for_a_ramp():
                                 abs=1e-14)
 
 
-def test_the_batch_rigid_kinematics_equal_the_reference(line_rig):
-    """TaskSpaceModel.rigid_arm_poses (vectorised, in absolute angles) against arm1_pose_rigid,
-    arm2_pose_from_tips at zero deflection and rigid_arm_jacobians (the link-by-link forms), to round-off."""
+def test_the_batch_rigid_kinematics_equal_the_chain_kinematics(line_rig):
+    """TaskSpaceModel.rigid_arm_poses (the arm kernels along a path) against the cut chain's forward kinematics
+    and Jacobians at zero deflection (model.kinematics.rigid_forward_kinematics, arm_jacobians: an independent
+    form of eq. 6), to round-off, and the same values for AutoDiffXd angles."""
+    from pydrake.autodiffutils import AutoDiffXd
+
     rng = np.random.default_rng(3)
     theta = rng.uniform(-np.pi, np.pi, (20, 6))
     F, J = task_space_model(line_rig).rigid_arm_poses(theta)
     for k, th in enumerate(theta):
-        assert J[k] == pytest.approx(rigid_arm_jacobians(line_rig, th), abs=1e-13)
-        assert F[k, 0] == pytest.approx(arm1_pose_rigid(line_rig, th[:3])[0], abs=1e-13)
-        assert F[k, 1] == pytest.approx(arm2_pose_from_tips(line_rig, th[3:], np.zeros(2), np.zeros(2))[0], abs=1e-13)
+        q = np.zeros(line_rig.n)
+        q[:6] = th
+        Jc = arm_jacobians(line_rig, q)
+        assert J[k, 0] == pytest.approx(Jc["J_1theta"], abs=1e-13)
+        assert J[k, 1] == pytest.approx(Jc["J_2theta"], abs=1e-13)
+        r1, r2 = rigid_forward_kinematics(line_rig, th)
+        assert F[k, 0] == pytest.approx(r1, abs=1e-13)
+        assert F[k, 1] == pytest.approx(r2, abs=1e-13)
+    th_ad = np.array([AutoDiffXd(v) for v in theta[0]], dtype=object)
+    F_ad, J_ad = task_space_model(line_rig).rigid_arm_poses(th_ad)
+    value = np.vectorize(lambda v: v.value() if isinstance(v, AutoDiffXd) else float(v), otypes=[float])
+    assert value(F_ad) == pytest.approx(F[0], abs=1e-15)
+    assert value(J_ad) == pytest.approx(J[0], abs=1e-15)
 
 
 @pytest.mark.parametrize("kind", ["static", "dynamic"])
