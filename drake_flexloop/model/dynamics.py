@@ -18,6 +18,13 @@ The motion equation (2) of the open chain cut at joint 6, in
 Constrained forward dynamics: Lilly-Orin (eqs. 10-12) with optional
 Baumgarte stabilisation, and the null-space method (eqs. 13-18).
 Units: rad, m, N m, kg m^2, s.
+
+One source: M, f_non, J_c, Jdot_c qdot and g are the kernel
+:func:`drake_flexloop.model.dynamics_kernel._assemble`; the functions here
+call it compiled for float arrays and as its generic form
+(:func:`drake_flexloop.model.kernels.generic`) for AutoDiffXd (object)
+arrays, so the float simulation, ``Linearize`` and the tests evaluate the
+same equations.
 """
 
 from __future__ import annotations
@@ -28,16 +35,16 @@ import numpy as np
 import scipy.linalg
 from pydrake.math import inv as drake_inv
 
-from drake_flexloop.model.kinematics import (
-    _world_vector,
-    arm_kinematics,
-    chain_state,
-    check_jacobian_invertible,
-    tip_frame_vectors,
+from drake_flexloop.model.dynamics_kernel import (
+    _assemble,
+    _elastic_energy_kernel,
+    _kernel,
+    _kinetic_energy_kernel,
+    kernel_arguments,
 )
+from drake_flexloop.model.kinematics import check_jacobian_invertible
 from drake_flexloop.model.kernels import generic
 from drake_flexloop.model.lilly_orin import lilly_orin_from
-from drake_flexloop.model.scalar_math import wrap_angle
 from drake_flexloop.model.rig import Rig
 
 __all__ = [
@@ -73,64 +80,42 @@ class OpenChainTerms(NamedTuple):
     g: np.ndarray
 
 
-def _mass_points(rig: Rig, cs):
-    """Translating mass points of every body: masses (5, P), Jacobians, biases."""
-    N = rig.N
-    # rotor mass centre: body x = rotor_com, rigid in the body frame
-    r_rot = np.zeros((5, 1, 2))
-    r_rot[:, 0, 0] = rig.rotor_com
-    # link virtual points: r = (ux, upsi . q_b), r_q = (0, upsi)
-    PL = rig.link_w.shape[1]
-    defl = (rig.link_upsi * cs.Q[:, None, :]).sum(axis=-1)  # (5, PL)
-    r_link = np.stack([np.broadcast_to(rig.link_ux, defl.shape).astype(defl.dtype), defl], axis=-1)
-    r_q_link = np.zeros((5, PL, 2, N))
-    r_q_link[:, :, 1, :] = rig.link_upsi
-    # stator mass centre on the tip frame axis
-    r_st, r_q_st, r_qq_st = tip_frame_vectors(rig, cs.Q, rig.stator_com, cs.Qdot)
-    r_all = np.concatenate([r_rot.astype(r_st.dtype), r_link, r_st[:, None, :]], axis=1)
-    r_q_all = np.concatenate([np.zeros((5, 1, 2, N)), r_q_link, r_q_st[:, None]], axis=1)
-    r_qq_all = None
-    if r_qq_st is not None:
-        r_qq_all = np.zeros(r_all.shape, dtype=r_qq_st.dtype)
-        r_qq_all[:, -1] = r_qq_st
-    u0 = np.concatenate([np.ones((5, 1)), rig.link_u0, np.ones((5, 1))], axis=1)
-    m = np.concatenate([rig.rotor_mass[:, None], rig.link_w, rig.stator_mass[:, None]], axis=1)
-    _, J, a = _world_vector(rig, cs.R, rig.A, r_all, r_q_all, cs.beta_dot, cs.Qdot, r_qq_all)
-    # add u0 * (motion of the body's inboard joint)
-    J = J + u0[..., None, None] * cs.J_p[:5, None]
-    if a is not None:
-        a = a + u0[..., None] * cs.a_p[:5, None]
-    return m, J, a
+def _coordinates(rig: Rig, q, qdot=None, tau=None):
+    """q, qdot, tau as arrays of their checked shapes (zeros for an absent qdot, tau), and whether all are
+    float (the compiled kernels) or some hold objects (AutoDiffXd: the generic forms)."""
+    q = np.asarray(q)
+    if q.shape != (rig.n,):
+        raise ValueError(f"q must have shape ({rig.n},) for N = {rig.N} modes per link, got {q.shape}")
+    qdot = np.zeros(rig.n) if qdot is None else np.asarray(qdot)
+    if qdot.shape != (rig.n,):
+        raise ValueError(f"qdot must have shape ({rig.n},), got {qdot.shape}")
+    tau = np.zeros(6) if tau is None else _check_tau(tau)
+    parts = (q, qdot, tau)
+    if all(p.dtype != object for p in parts):
+        return tuple(np.ascontiguousarray(p, dtype=float) for p in parts) + (True,)
+    return parts + (False,)
+
+
+def _assembled(rig: Rig, q, qdot, tau, damping, elastic_forces: bool):
+    """:func:`~drake_flexloop.model.dynamics_kernel._assemble` at (q, qdot, tau): compiled for floats, generic
+    for objects. Returns (M, f, J_c, Jdot_c qdot, g, gdot, floats)."""
+    q, qdot, tau, floats = _coordinates(rig, q, qdot, tau)
+    args = kernel_arguments(rig, damping, elastic_forces=elastic_forces)
+    fn = _assemble if floats else generic(_assemble)
+    return fn(*args, q, qdot, tau) + (floats,)
 
 
 def open_chain_terms(rig: Rig, q, qdot=None) -> OpenChainTerms:
     """M(q), f_non(q, qdot), J_c, Jdot_c qdot and the closure residual (eqs. 2, 14).
 
-    Works for float and AutoDiffXd (object) arrays.
+    The kernel :func:`~drake_flexloop.model.dynamics_kernel._assemble` with tau, K_ee and D_ee zero (so its
+    force is f_non): compiled for float arrays, its generic form for AutoDiffXd (object) arrays. f_non and
+    Jdot_c qdot are None without qdot.
     """
-    cs = chain_state(rig, q, qdot)
-    m, J, a = _mass_points(rig, cs)
-    npad = rig.n_pad
-    Jf = J.reshape(-1, 2, npad)
-    mf = m.reshape(-1)
-    Jm = (Jf * mf[:, None, None]).reshape(-1, npad)
-    Jf2 = Jf.reshape(-1, npad)
-    M_pad = Jf2.T @ Jm
-    # rotational inertia: rotors (and the payload) turn at beta_dot_b, stators at the tip-frame rate
-    M_pad = M_pad + (rig.A.T * rig.rotor_inertia_cm) @ rig.A + (rig.A_tip.T * rig.stator_inertia_cm) @ rig.A_tip
-    keep = rig.keep
-    M = M_pad[np.ix_(keep, keep)]
-    M[np.arange(6), np.arange(6)] += rig.motor_inertia
-    f_non = None
-    if a is not None:
-        af = (a.reshape(-1, 2) * mf[:, None]).reshape(-1)
-        f_non = -(Jf2.T @ af)[keep]
-    ak = arm_kinematics(rig, q, qdot, chain=cs)
-    J_c = (ak.J1 - ak.J2)[:, keep]
-    Jc_dot_qdot = None if ak.a1 is None else ak.a1 - ak.a2
-    g = ak.rho1 - ak.rho2
-    g = np.concatenate([g[:2], wrap_angle(g[2:])])
-    return OpenChainTerms(M, f_non, J_c, Jc_dot_qdot, g)
+    M, f, J_c, Jc_dot_qdot, g, _, _ = _assembled(rig, q, qdot, None, None, False)
+    if qdot is None:
+        return OpenChainTerms(M, None, J_c, None, g)
+    return OpenChainTerms(M, f, J_c, Jc_dot_qdot, g)
 
 
 def mass_matrix(rig: Rig, q):
@@ -150,27 +135,18 @@ def stiffness_matrix(rig: Rig):
     return K
 
 
-def kinetic_energy(rig: Rig, q, qdot) -> float:
-    """T = 1/2 qdot^T M(q) qdot, J."""
-    qdot = np.asarray(qdot)
-    return 0.5 * qdot @ mass_matrix(rig, q) @ qdot
+def kinetic_energy(rig: Rig, q, qdot):
+    """T = 1/2 qdot^T M(q) qdot, J (the kernel ``_kinetic_energy_kernel``; floats or AutoDiffXd)."""
+    q, qdot, _, floats = _coordinates(rig, q, qdot)
+    fn = _kinetic_energy_kernel if floats else generic(_kinetic_energy_kernel)
+    return fn(*kernel_arguments(rig), q, qdot)
 
 
-def potential_energy(rig: Rig, q) -> float:
-    """V = 1/2 q_e^T K_ee q_e, J (no gravity: the rig lies on a table)."""
-    qe = np.asarray(q)[6:]
-    return 0.5 * qe @ rig.K_ee @ qe
-
-
-def _generalized_force(rig: Rig, terms: OpenChainTerms, q, qdot, tau, damping=None):
-    q = np.asarray(q)
-    Qf = terms.f_non.copy()
-    Qf[:6] = Qf[:6] + np.asarray(tau)
-    if rig.N:
-        Qf[6:] = Qf[6:] - rig.K_ee @ q[6:]
-        if damping is not None:
-            Qf[6:] = Qf[6:] - damping @ np.asarray(qdot)[6:]
-    return Qf
+def potential_energy(rig: Rig, q):
+    """V = 1/2 q_e^T K_ee q_e, J (no gravity: the rig lies on a table; floats or AutoDiffXd)."""
+    q, _, _, floats = _coordinates(rig, q)
+    fn = _elastic_energy_kernel if floats else generic(_elastic_energy_kernel)
+    return fn(np.ascontiguousarray(rig.K_ee), q)
 
 
 class ConstrainedAccel(NamedTuple):
@@ -232,24 +208,20 @@ def forward_dynamics_lilly_orin(rig: Rig, q, qdot, tau, *, baumgarte_rate: float
     optional (N_e, N_e) matrix D adding ``-D qdot_e``. Float or AutoDiffXd
     (object) arrays.
     """
-    tau = _check_tau(tau)
     if baumgarte_rate < 0:
         raise ValueError(f"baumgarte_rate must be >= 0 (1/s), got {baumgarte_rate}")
-    terms = open_chain_terms(rig, q, qdot)
-    Qf = _generalized_force(rig, terms, q, qdot, tau, damping)
-    if terms.M.dtype == object:  # AutoDiffXd: no LAPACK
-        Minv = drake_inv(terms.M)
-        qdd_op = Minv @ Qf
-        Minv_JcT = Minv @ terms.J_c.T
-    else:
-        cho = scipy.linalg.cho_factor(terms.M)
-        qdd_op = scipy.linalg.cho_solve(cho, Qf)
-        Minv_JcT = scipy.linalg.cho_solve(cho, terms.J_c.T)
-    gdot = terms.J_c @ np.asarray(qdot)
-    lam = lilly_orin_multiplier(terms.J_c, qdd_op, Minv_JcT, terms.Jc_dot_qdot, terms.g, gdot,
-                                baumgarte_rate=baumgarte_rate)
+    q, qdot, tau, floats = _coordinates(rig, q, qdot, tau)
+    args = kernel_arguments(rig, damping)
+    if floats:  # the compiled kernel of the float truth plant, FastDynamics.accel
+        return ConstrainedAccel(*_kernel(*args, q, qdot, tau, float(baumgarte_rate)))
+    # AutoDiffXd: the generic form of the same assembly; M^-1 by Drake's inverse (no LAPACK on objects)
+    M, Qf, J_c, Jc_dot_qdot, g, gdot = generic(_assemble)(*args, q, qdot, tau)
+    Minv = drake_inv(M)
+    qdd_op = Minv @ Qf
+    Minv_JcT = Minv @ J_c.T
+    lam = lilly_orin_multiplier(J_c, qdd_op, Minv_JcT, Jc_dot_qdot, g, gdot, baumgarte_rate=baumgarte_rate)
     qdd = qdd_op + Minv_JcT @ lam
-    return ConstrainedAccel(qdd, lam, terms.g, gdot)
+    return ConstrainedAccel(qdd, lam, g, gdot)
 
 
 def null_space_basis(rig: Rig, J_c):
@@ -280,15 +252,13 @@ def forward_dynamics_null_space(rig: Rig, q, qdot, tau, *, damping=None):
     differentiating ``J_c R zdot = 0``. Returns ``qddot = R zddot + Rdot zdot``.
     Float arrays.
     """
-    tau = _check_tau(tau)
-    terms = open_chain_terms(rig, q, qdot)
-    Qf = _generalized_force(rig, terms, q, qdot, tau, damping)
-    R = null_space_basis(rig, terms.J_c)
+    M, Qf, J_c, Jc_dot_qdot, g, gdot, _ = _assembled(rig, q, qdot, tau, damping, True)
+    R = null_space_basis(rig, J_c)
     Rdot_zdot = np.zeros(rig.n)
-    Rdot_zdot[3:6] = np.linalg.solve(-terms.J_c[:, 3:6], terms.Jc_dot_qdot)
-    M_zz = R.T @ terms.M @ R
-    rhs = R.T @ (Qf - terms.M @ Rdot_zdot)
+    Rdot_zdot[3:6] = np.linalg.solve(-J_c[:, 3:6], Jc_dot_qdot)
+    M_zz = R.T @ M @ R
+    rhs = R.T @ (Qf - M @ Rdot_zdot)
     zdd = scipy.linalg.solve(M_zz, rhs, assume_a="pos")
     qdd = R @ zdd + Rdot_zdot
-    return ConstrainedAccel(qdd, None, terms.g, terms.J_c @ np.asarray(qdot))
+    return ConstrainedAccel(qdd, None, g, gdot)
 

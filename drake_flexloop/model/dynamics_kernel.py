@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import numpy as np
 
-from drake_flexloop.model import dynamics
 from drake_flexloop.model.rig import Rig
 
 from drake_flexloop.model.kernels import HAVE_NUMBA
@@ -62,7 +61,7 @@ def _mm(A, B):
 
 
 
-__all__ = ["HAVE_NUMBA", "FastDynamics", "rest_arm_jacobians", "tip_maps", "flexible_modes_maps", "flexible_modes_joints", "modal_rates", "closure_force", "payload_poses"]
+__all__ = ["HAVE_NUMBA", "FastDynamics", "kernel_arguments", "rest_arm_jacobians", "tip_maps", "flexible_modes_maps", "flexible_modes_joints", "modal_rates", "closure_force", "payload_poses"]
 
 
 def check_shapes(function: str, **arrays) -> None:
@@ -119,31 +118,39 @@ def _point(Jp, ap, c, s, bd, Arow, col0, N, r0, r1, rq, rqq0, rqq1, u0, Qd_b, J,
 
 
 @_njit
-def _add_point_mass(Mp, fp, m, J, a, hi):
+def _add_point_mass(Mp, fp, m, J, a, hi, live, Arow, col0, n_own):
     """Mp += m J^T J and fp -= m J^T a for one translating mass point.
 
     Only the columns below ``hi`` can be nonzero in J (the body's chain and
     its own elastic columns come first in the padded coordinates); the
-    others would add exact zeros.
+    others would add exact zeros. Of those, a row k of m J^T J is added only
+    where column k of J can be nonzero by structure: the inboard joint's
+    columns ``live``, the body angle's row ``Arow`` and the point's own
+    elastic columns ``col0 .. col0 + n_own`` (a decision on parameters and
+    sparsity, never on a state's values, so that a derivative carried by an
+    entry whose value happens to be zero is kept).
     """
     for k in range(hi):
         fp[k] -= m * (J[0, k] * a[0] + J[1, k] * a[1])
-        mk0 = m * J[0, k]
-        mk1 = m * J[1, k]
-        if mk0 != 0.0 or mk1 != 0.0:
+        if m != 0.0 and (live[k] or Arow[k] != 0.0 or (k >= col0 and k < col0 + n_own)):
+            mk0 = m * J[0, k]
+            mk1 = m * J[1, k]
             for l in range(hi):
                 Mp[k, l] += mk0 * J[0, l] + mk1 * J[1, l]
 
 
 @_njit
-def _link_points(Mp, fp, Jp, ap, c, s, bd, Arow, col0, N, lux, lupsi, lu0, lw, Q_b, Qd_b, C, d, c0, c1, hi):
+def _link_points(Mp, fp, Jp, ap, c, s, bd, Arow, col0, N, lux, lupsi, lu0, lw, Q_b, Qd_b, C, d, c0, c1, hi,
+                 live):
     """Mp += sum_p w_p J_p^T J_p and fp -= sum_p w_p J_p^T a_p over a link's mass points.
 
     A point at body-frame (x_p, v(x_p)) with v = psi_p . q_b moves with
     J_p = u0_p [Jp] + (-W_1, W_0) A_b + R (0, psi_p) on the link's columns and
     bias a_p = u0_p ap - W bd^2 + 2 bd S R (0, psi_p . qdot_b), W = R r_p
     (:func:`_point` with no second-order term). Both are assembled through
-    the (3 + N) coefficients of each row on B = [Jp_x, Jp_y, A_b, e_col0..].
+    the (3 + N) coefficients of each row on B = [Jp_x, Jp_y, A_b, e_col0..];
+    a column m of B^T T is added where B's column can be nonzero by structure
+    (``live``: the inboard joint's columns, or the body angle's row).
     """
     npad = Mp.shape[0]
     nc = 3 + N
@@ -199,7 +206,7 @@ def _link_points(Mp, fp, Jp, ap, c, s, bd, Arow, col0, N, lux, lupsi, lu0, lw, Q
         b1 = Jp[1, m]
         b2 = Arow[m]
         fp[m] -= b0 * d[0] + b1 * d[1] + b2 * d[2]
-        if b0 != 0.0 or b1 != 0.0 or b2 != 0.0:
+        if live[m] or b2 != 0.0:
             for l in range(hi):
                 Mp[m, l] += b0 * T[0, l] + b1 * T[1, l] + b2 * T[2, l]
     for i in range(N):
@@ -254,6 +261,8 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     db = np.zeros(3 + N)
     c0 = np.zeros(3 + N)
     c1 = np.zeros(3 + N)
+    # live[k]: column k of the inboard joint's Jacobian Jp can be nonzero (structure, not values)
+    live = np.zeros(npad, dtype=np.bool_)
     has_points = np.zeros(5, dtype=np.bool_)
     for b in range(5):
         for p in range(P):
@@ -277,13 +286,12 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
         # lie below hi
         hi = col0 + N
         for k in range(col0 + N, npad):
-            if Jp[0, k] != 0.0 or Jp[1, k] != 0.0 or Arow[k] != 0.0 or A_tip[b, k] != 0.0:
+            if live[k] or Arow[k] != 0.0 or A_tip[b, k] != 0.0:
                 hi = k + 1
         # rotor mass centre (rigid in the body frame)
         rq[:, :] = 0.0
         _point(Jp, ap, c, s, bd, Arow, col0, N, rotor_com[b], 0.0, rq, 0.0, 0.0, 1.0, Qd[b], J, a)
-        m = rotor_m[b]
-        _add_point_mass(Mp, fp, m, J, a, hi)
+        _add_point_mass(Mp, fp, rotor_m[b], J, a, hi, live, Arow, col0, 0)
         # link virtual mass points: each point's Jacobian is a combination of
         # the rows B = [Jp_x, Jp_y, A_b, e_(col0+i)] (the inboard joint's point
         # Jacobian, the body angle's row, the link's own elastic columns), so
@@ -291,14 +299,14 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
         # 3 + N accumulated over the points: O(N^2) per point, not O(npad^2).
         if has_points[b]:
             _link_points(Mp, fp, Jp, ap, c, s, bd, Arow, col0, N, lux[b], lupsi[b], lu0[b], lw[b],
-                         Q[b], Qd[b], Cb, db, c0, c1, hi)
+                         Q[b], Qd[b], Cb, db, c0, c1, hi, live)
         # stator mass centre on the tip frame axis
         if st_m[b] > 0.0:
             x = st_com[b]
             _tip_rq(rq, x, sv, cv, psi_tip[b], dpsi_tip[b], N)
             _point(Jp, ap, c, s, bd, Arow, col0, N, tip_x[b] + x * cv, v + x * sv, rq,
                    -x * vpd * vpd * cv, -x * vpd * vpd * sv, 1.0, Qd[b], J, a)
-            _add_point_mass(Mp, fp, st_m[b], J, a, hi)
+            _add_point_mass(Mp, fp, st_m[b], J, a, hi, live, Arow, col0, N)
         # rotational inertia: rotor at beta_b, stator at the tip-frame angle
         for k in range(hi):
             rk = rotor_J[b] * A[b, k]
@@ -313,6 +321,11 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                -x * vpd * vpd * cv, -x * vpd * vpd * sv, 1.0, Qd[b], J, a)
         Jp[:, :] = J
         ap[:] = a
+        for k in range(npad):
+            if Arow[k] != 0.0:
+                live[k] = True
+        for i in range(N):
+            live[col0 + i] = True
     # ---- arm 1: payload mass centre = joint 3 + R(beta_3) (x_P, 0)
     c = np.cos(beta[2])
     s = np.sin(beta[2])
@@ -328,7 +341,9 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     a2 = np.zeros(3)
     zeroJ = np.zeros((2, npad))
     zero2 = np.zeros(2)
-    pos2 = j6.copy()
+    pos2 = np.empty(2)  # scratch of the state's scalar type (not a copy of the float parameter)
+    pos2[0] = j6[0]
+    pos2[1] = j6[1]
     beta_b = _mv(A_back, qp)
     bdot_b = _mv(A_back, qdp)
     for b in (2, 3, 4):
@@ -377,7 +392,9 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     # closure residual g = F_1 - F_2 (angle wrapped) and its rate; the payload
     # mass centre through arm 1 is joint 3 + R(beta_3) (x_P, 0)
     g = np.zeros(3)
-    p = j1.copy()
+    p = np.empty(2)
+    p[0] = j1[0]
+    p[1] = j1[1]
     for b in range(2):
         c = np.cos(beta[b])
         s = np.sin(beta[b])
@@ -410,24 +427,44 @@ def _kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
 
 
 @_njit
+def _add_quadratic(e, x, M, off):
+    """``e + sum_ij x[off + i] M[i, j] x[off + j]``, accumulated entry by entry (any scalar type): twice the
+    energy of a quadratic form, 1/2 qdot^T M qdot with ``off = 0``, 1/2 q_e^T K_ee q_e with ``off = 6``."""
+    m = M.shape[0]
+    for i in range(m):
+        for j in range(m):
+            e += x[off + i] * M[i, j] * x[off + j]
+    return e
+
+
+@_njit
+def _kinetic_energy_kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
+                           lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
+                           Kee, Dee, Im, j1, j6, xP, LP, q, qd):
+    """Kinetic energy T = 1/2 qdot^T M(q) qdot (J), M of eq. (2) with the motor inertias (:func:`_assemble`).
+    Any scalar type."""
+    M = _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
+                  lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
+                  Kee, Dee, Im, j1, j6, xP, LP, q, qd, np.zeros(6))[0]
+    return 0.5 * _add_quadratic(0.0, qd, M, 0)
+
+
+@_njit
+def _elastic_energy_kernel(Kee, q):
+    """Elastic energy V = 1/2 q_e^T K_ee q_e (J) of q = [theta, q_e] (no gravity: the rig lies on a table)."""
+    return 0.5 * _add_quadratic(0.0, q, Kee, 6)
+
+
+@_njit
 def _energy_kernel(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                    lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
                    Kee, Dee, Im, j1, j6, xP, LP, q, qd):
     """Kinetic plus elastic energy (J): 1/2 qdot^T M(q) qdot (M of eq. 2 with the motor inertias, of
-    :func:`_assemble`) + 1/2 q_e^T K_ee q_e, the compiled twin of ``dynamics.kinetic_energy`` +
-    ``dynamics.potential_energy``."""
-    n = q.shape[0]
+    :func:`_assemble`) + 1/2 q_e^T K_ee q_e, as one sum (:func:`_add_quadratic`). Any scalar type."""
     M = _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                   lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
                   Kee, Dee, Im, j1, j6, xP, LP, q, qd, np.zeros(6))[0]
-    e = 0.0
-    for i in range(n):
-        for j in range(n):
-            e += qd[i] * M[i, j] * qd[j]
-    for i in range(n - 6):
-        for j in range(n - 6):
-            e += q[6 + i] * Kee[i, j] * q[6 + j]
-    return 0.5 * e
+    return 0.5 * _add_quadratic(_add_quadratic(0.0, qd, M, 0), q, Kee, 6)
 
 
 @_njit
@@ -529,12 +566,44 @@ def _lilly_orin_kernel(M, f, J, Jdv, g, gdot, alpha):
     return qdd, lam
 
 
+def kernel_arguments(rig: Rig, damping=None, *, elastic_forces: bool = True) -> tuple:
+    """The parameters of :func:`_assemble` (and of :func:`_kernel`, :func:`_energy_kernel`) for one rig.
+
+    ``damping``: the (N_e, N_e) matrix D_ee on qdot_e (default zero). With
+    ``elastic_forces=False`` K_ee and D_ee are passed as zeros, so that the
+    force :func:`_assemble` returns is the velocity terms f_non plus tau only
+    (the energy kernels read K_ee, so they take the default).
+    """
+    r = rig
+    ne = r.n_e
+    D = np.zeros((ne, ne)) if damping is None else np.ascontiguousarray(damping, dtype=float)
+    if D.shape != (ne, ne):
+        raise ValueError(f"damping must be ({ne}, {ne}) for N_e = {ne} elastic coordinates, got {D.shape}")
+    K = np.ascontiguousarray(r.K_ee)
+    if not elastic_forces:
+        K = np.zeros((ne, ne))
+        D = np.zeros((ne, ne))
+    return (
+        int(r.N), r.tip_x, r.stator_length, r.rotor_com, r.rotor_mass, r.rotor_inertia_cm,
+        r.stator_mass, r.stator_com, r.stator_inertia_cm,
+        np.ascontiguousarray(r.link_u0), np.ascontiguousarray(r.link_ux),
+        np.ascontiguousarray(r.link_upsi), np.ascontiguousarray(r.link_w),
+        np.ascontiguousarray(r.psi_tip), np.ascontiguousarray(r.dpsi_tip),
+        np.ascontiguousarray(r.A), np.ascontiguousarray(r.A_tip), np.ascontiguousarray(r.A_back),
+        np.ascontiguousarray(r.keep, dtype=np.int64),
+        K, D, r.motor_inertia,
+        np.asarray(r.joint1_position, dtype=float), np.asarray(r.joint6_position, dtype=float),
+        float(r.payload_com), float(r.payload_length),
+    )
+
+
 class FastDynamics:
     """Constrained forward dynamics of one rig, compiled (float only).
 
     ``accel(q, qdot, tau)`` returns ``(qddot, lambda, g, gdot)`` exactly as
-    :func:`drake_flexloop.model.dynamics.forward_dynamics_lilly_orin` does, with the
-    Baumgarte rate and the elastic damping matrix fixed at construction.
+    :func:`drake_flexloop.model.dynamics.forward_dynamics_lilly_orin` does for
+    float arrays (the same kernel, :func:`_kernel`), with the Baumgarte rate and
+    the elastic damping matrix fixed at construction.
     """
 
     def __init__(self, rig: Rig, *, baumgarte_rate: float = 0.0, damping=None):
@@ -542,21 +611,8 @@ class FastDynamics:
             raise ValueError(f"baumgarte_rate must be >= 0 (1/s), got {baumgarte_rate}")
         self.rig = rig
         self.alpha = float(baumgarte_rate)
-        ne = rig.n_e
-        self.damping = np.zeros((ne, ne)) if damping is None else np.asarray(damping, dtype=float)
-        r = rig
-        self._args = (
-            int(r.N), r.tip_x, r.stator_length, r.rotor_com, r.rotor_mass, r.rotor_inertia_cm,
-            r.stator_mass, r.stator_com, r.stator_inertia_cm,
-            np.ascontiguousarray(r.link_u0), np.ascontiguousarray(r.link_ux),
-            np.ascontiguousarray(r.link_upsi), np.ascontiguousarray(r.link_w),
-            np.ascontiguousarray(r.psi_tip), np.ascontiguousarray(r.dpsi_tip),
-            np.ascontiguousarray(r.A), np.ascontiguousarray(r.A_tip), np.ascontiguousarray(r.A_back),
-            np.ascontiguousarray(r.keep, dtype=np.int64),
-            np.ascontiguousarray(r.K_ee), np.ascontiguousarray(self.damping), r.motor_inertia,
-            np.asarray(r.joint1_position, dtype=float), np.asarray(r.joint6_position, dtype=float),
-            float(r.payload_com), float(r.payload_length),
-        )
+        self._args = kernel_arguments(rig, damping)
+        self.damping = self._args[20]
 
     def energy(self, q, qdot) -> float:
         """Kinetic plus elastic energy (J) at (q, qdot), compiled (:func:`_energy_kernel`)."""
@@ -564,17 +620,11 @@ class FastDynamics:
                                     np.ascontiguousarray(qdot, dtype=float)))
 
     def accel(self, q, qdot, tau):
-        """Constrained accelerations (Lilly-Orin with Baumgarte), float arrays."""
+        """Constrained accelerations (Lilly-Orin with Baumgarte), float arrays: (qddot, lambda, g, gdot)."""
         q = np.ascontiguousarray(q, dtype=float)
         qdot = np.ascontiguousarray(qdot, dtype=float)
         tau = np.ascontiguousarray(tau, dtype=float)
-        if HAVE_NUMBA:
-            qdd, lam, g, gdot = _kernel(*self._args, q, qdot, tau, self.alpha)
-            return qdd, lam, g, gdot
-        out = dynamics.forward_dynamics_lilly_orin(
-            self.rig, q, qdot, tau, baumgarte_rate=self.alpha, damping=self.damping
-        )
-        return out.qddot, out.lam, out.g, out.gdot
+        return _kernel(*self._args, q, qdot, tau, self.alpha)
 
 
 @_njit
