@@ -1,12 +1,18 @@
-"""Compiled constrained forward dynamics of the full flexible loop (float only).
+"""The full flexible loop's dynamics as kernels: eq. (2) of the cut chain, constraint (14), Lilly-Orin.
 
-The same model as :mod:`drake_flexloop.model.dynamics` (eq. 2 of the cut chain,
-constraint (14), Lilly-Orin eqs. 10-12 with Baumgarte stabilisation), written
-as one numba-compiled kernel over the flat arrays of :class:`~drake_flexloop.model.rig.Rig`,
-so that a derivative evaluation of the truth plant costs microseconds instead
-of the ~0.4 ms of the vectorised numpy version. The numpy version stays the
-reference (and the AutoDiffXd path); the test suite checks that both agree to
-round-off. Without numba installed, :func:`lilly_orin` falls back to numpy.
+:func:`_assemble` is the one source of M(q), f_non(q, qdot), J_c, Jdot_c qdot
+and the closure residual g (eqs. 2, 14), over the flat arrays of
+:class:`~drake_flexloop.model.rig.Rig` (:func:`kernel_arguments`). It is a
+kernel of :mod:`drake_flexloop.model.kernels`: compiled, it is the float truth
+plant (:class:`FastDynamics`, a derivative evaluation in microseconds), its
+implicit stepper and the compiled loop; its generic form runs the same source
+on AutoDiffXd (:mod:`drake_flexloop.model.dynamics` applies either). The
+energies (:func:`_kinetic_energy_kernel`, :func:`_elastic_energy_kernel`,
+:func:`_energy_kernel`) are kernels on top of it. Without numba the kernels
+run as Python.
+
+The module also holds the design plant's compiled maps of eq. (46) and the
+payload poses (float only).
 """
 
 from __future__ import annotations

@@ -110,10 +110,12 @@ _T = np.round(_T)
 
 
 def lumped_rigid_bodies(rig: Rig):
-    """Mass data of the five bodies as rigid bodies (links undeformed).
+    """Mass data of the five bodies as rigid bodies (links undeformed): the one source of the lumped bodies.
 
     Each flexible body lumps its rotor, link and stator; the payload is as
-    given. Moments are about the body's *inboard* joint, along its axis.
+    given. Moments are about the body's *inboard* joint, along its axis. The
+    task-space model (39), (45) and the design plant's MultibodyPlant
+    (:func:`drake_flexloop.systems.rigid_loop_plant.lumped_body_inertias`) both use it.
 
     Returns
     -------

@@ -3,9 +3,11 @@
 Eq. (2) of the cut chain under constraint (1) (in the form of eq. 14), as one
 continuous-time system whose state is ``[theta, q_e, thetadot, qdot_e]``.
 Accelerations by Lilly-Orin (10-12) with Baumgarte stabilisation (the
-default), or by the null-space form (13-18). Float evaluations use the
-compiled kernel of :mod:`drake_flexloop.model.dynamics_kernel`; AutoDiffXd (for
-``Linearize``) uses the numpy reference of :mod:`drake_flexloop.model.dynamics`.
+default), or by the null-space form (13-18). Both scalar types evaluate the
+one kernel of eq. (2), :func:`drake_flexloop.model.dynamics_kernel._assemble`:
+float compiled (:class:`~drake_flexloop.model.dynamics_kernel.FastDynamics`),
+AutoDiffXd (for ``Linearize``) as its generic form, through
+:func:`drake_flexloop.model.dynamics.forward_dynamics_lilly_orin`.
 
 :class:`DiscreteFlexibleLoopPlant` is the same model as a discrete-time
 system (MultibodyPlant's ``time_step`` is the precedent): every

@@ -39,9 +39,9 @@ from pydrake.systems.scalar_conversion import TemplateSystem
 
 from drake_flexloop.model.dynamics import lilly_orin_multiplier
 from drake_flexloop.model.dynamics_kernel import _closure_force_kernel
-from drake_flexloop.model.params import effective_b5_stator
 from drake_flexloop.model.rigid_tree_kernel import _rigid_tree_terms
 from drake_flexloop.model.rig import Rig
+from drake_flexloop.model.task_space import lumped_rigid_bodies
 from drake_flexloop.model.scalar_math import atan2, inv, wrap_angle
 from drake_flexloop.systems.port_values import vector_value
 from drake_flexloop.systems.scratch import scratch_value
@@ -65,34 +65,15 @@ _B6_INERTIA = 1e-4
 
 
 def lumped_body_inertias(rig: Rig):
-    """Rigid mass properties of B1..B5 lumped from rotor + link + stator.
+    """Rigid mass properties of B1..B5 lumped from rotor + link + stator (the payload as given).
 
-    Returns a list of five ``(mass, first_moment, second_moment)`` tuples in kg,
-    kg m and kg m^2, moments about each body's inboard joint along its axis
-    (the convention of Tables 1-2). The link is a uniform rod of its mass.
+    A list of five ``(mass, first_moment, second_moment)`` tuples in kg, kg m
+    and kg m^2, moments about each body's inboard joint along its axis (the
+    convention of Tables 1-2): :func:`drake_flexloop.model.task_space.lumped_rigid_bodies`,
+    the one source of the lumped bodies, as the MultibodyPlant's bodies take them.
     """
-    p = rig.params
-    out = []
-    B = p.bodies
-    for name, body in (("B1", B.B1), ("B2", B.B2), ("B3", None), ("B4", B.B4), ("B5", B.B5)):
-        if body is None:
-            seg = p.payload
-            out.append((seg.mass, seg.first_moment, seg.second_moment))
-            continue
-        r, L = body.rotor, body.link
-        s = effective_b5_stator(p) if name == "B5" else body.stator
-        a = r.length + L.length  # the stator's inboard end
-        m = r.mass + L.mass + s.mass
-        c = r.first_moment + L.mass * (r.length + 0.5 * L.length) + s.first_moment + s.mass * a
-        J = (
-            r.second_moment
-            + L.mass * (r.length**2 + r.length * L.length + L.length**2 / 3.0)
-            + s.second_moment
-            + 2.0 * a * s.first_moment
-            + s.mass * a**2
-        )
-        out.append((m, c, J))
-    return out
+    m, c, J = lumped_rigid_bodies(rig)
+    return [(float(m[k]), float(c[k]), float(J[k])) for k in range(5)]
 
 
 def build_rigid_multibody_plant(rig: Rig) -> MultibodyPlant:
