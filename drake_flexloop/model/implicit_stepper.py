@@ -45,6 +45,7 @@ import math
 import numpy as np
 
 from drake_flexloop.model.dynamics_kernel import HAVE_NUMBA, _assemble, _chol_solve, _lilly_orin_factors, _njit
+from drake_flexloop.model.actuation import lagged_torque_into
 
 __all__ = ["warm_up", "lagged_torque", "StepperCarry", "SDIRK_GAMMA", "SDIRK_A", "SDIRK_BHAT", "STATUS_OK", "STATUS_TOO_MANY_STEPS", "STATUS_STEP_TOO_SMALL",
            "STATUS_NOT_FINITE", "integrate_interval"]
@@ -186,15 +187,6 @@ def _factor_iteration_matrix(W, piv, Jq, Jv, hg):
 
 
 @_njit
-def _lagged_torque_into(out, tau, tau_m0, inv_tc, t):
-    """out = tau + (tau_m0 - tau) exp(-t / T) (inv_tc = 1 / T): the torque loop's first-order lag of the held
-    command tau, t s after tau_m0 (docs/model.md section 15)."""
-    decay = math.exp(-inv_tc * t)
-    for r in range(tau.shape[0]):
-        out[r] = tau[r] + (tau_m0[r] - tau[r]) * decay
-
-
-@_njit
 def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
                Kee, Dee, Im, j1, j6, xP, LP, q0, v0, tau, tau_m0, inv_tc, alpha, H, h_try, eta_in, rtol, atol,
@@ -261,7 +253,7 @@ def _integrate(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
         for i in range(3):
             if inv_tc > 0.0:
                 # the torque loop's first-order lag, exact for the held command, at the stage's time
-                _lagged_torque_into(tau_s, tau, tau_m0, inv_tc, t + SDIRK_C[i] * h)
+                lagged_torque_into(tau_s, tau, tau_m0, inv_tc, t + SDIRK_C[i] * h)
             qt = q.copy()
             vt = v.copy()
             for j in range(i):
@@ -517,7 +509,7 @@ def lagged_torque(tau, tau_m0, time_constant: float, t: float) -> np.ndarray:
     solution ``tau + (tau_m0 - tau) exp(-t / T)`` of ``T dtau_m/dt = tau - tau_m`` (docs/model.md section 15)."""
     tau = np.ascontiguousarray(tau, dtype=float)
     out = np.empty_like(tau)
-    _lagged_torque_into(out, tau, np.ascontiguousarray(tau_m0, dtype=float), 1.0 / float(time_constant), float(t))
+    lagged_torque_into(out, tau, np.ascontiguousarray(tau_m0, dtype=float), 1.0 / float(time_constant), float(t))
     return out
 
 

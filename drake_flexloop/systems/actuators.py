@@ -16,21 +16,45 @@ not added at all (:func:`drake_flexloop.systems.assembly.add_plant`).
 
 The lag's state starts at zero torque. AutoDiffXd: a clipped entry is the
 constant bound (zero gradient), an unclipped one passes its gradient.
+
+The equations are the kernels of :mod:`drake_flexloop.model.actuation`
+(:func:`~drake_flexloop.model.actuation.torque_saturation`,
+:func:`~drake_flexloop.model.actuation.torque_lag_rate`), compiled for floats
+and their generic form for AutoDiffXd; the block's parameters are its record
+:attr:`TorqueActuators.parameters` (:class:`TorqueActuatorsParameters`),
+which the compiled closed loop reads too.
 """
 
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.systems.framework import LeafSystem_
 from pydrake.systems.scalar_conversion import TemplateSystem
 
+from drake_flexloop.model.actuation import torque_lag_rate, torque_saturation
+from drake_flexloop.model.kernels import generic
 from drake_flexloop.model.params import Actuators
 
-__all__ = ["TorqueActuators_", "TorqueActuators", "torque_loop_time_constant", "actuators_active",
-           "torque_actuators_from_params"]
+__all__ = ["TorqueActuators_", "TorqueActuators", "TorqueActuatorsParameters", "torque_loop_time_constant",
+           "actuators_active", "torque_actuators_from_params"]
+
+
+class TorqueActuatorsParameters(NamedTuple):
+    """The parameters of a :class:`TorqueActuators` (its ``parameters``), checked once at construction.
+
+    ``time_constant``: T of the lag, s (> 0), or None (no lag: no state, feedthrough).
+    ``limit``: the saturation per joint (6,), N m (> 0); ``inf`` entries where there is none (all of them
+    when ``saturated`` is False), the form the kernel ``torque_saturation`` takes.
+    ``saturated``: whether a limit was given.
+    """
+
+    time_constant: float | None
+    limit: np.ndarray
+    saturated: bool
 
 
 def torque_loop_time_constant(bandwidth_hz: float) -> float:
@@ -44,20 +68,6 @@ def torque_loop_time_constant(bandwidth_hz: float) -> float:
 def actuators_active(actuators: Actuators) -> bool:
     """True if the torque lag or the saturation is on."""
     return actuators.torque_loop_bandwidth is not None or actuators.torque_limit is not None
-
-
-def _clip(values, limit, is_float):
-    if limit is None:
-        return values
-    if is_float:
-        return np.clip(values, -limit, limit)
-    out = np.array(values, dtype=object)
-    for i, v in enumerate(values):
-        if v.value() > limit[i]:
-            out[i] = AutoDiffXd(float(limit[i]))
-        elif v.value() < -limit[i]:
-            out[i] = AutoDiffXd(-float(limit[i]))
-    return out
 
 
 @TemplateSystem.define("TorqueActuators_", T_list=[float, AutoDiffXd])
@@ -83,15 +93,18 @@ def TorqueActuators_(T):
                     raise ValueError(f"time_constant = {time_constant!r} is out of range; valid: (0, inf) s")
                 time_constant = tc
             if torque_limit is not None:
-                lim = np.asarray(torque_limit, dtype=float).reshape(-1)
+                lim = np.array(torque_limit, dtype=float).reshape(-1)
                 if lim.shape != (6,) or not np.all(np.isfinite(lim) & (lim > 0.0)):
                     raise ValueError(f"torque_limit = {torque_limit!r} is out of range; valid: 6 numbers in (0, inf) N m")
                 torque_limit = lim
-            self._tc = time_constant
-            self._limit = torque_limit
-            self._float = T is float
+            limit = np.full(6, np.inf) if torque_limit is None else torque_limit
+            limit.flags.writeable = False
+            #: The block's parameters (:class:`TorqueActuatorsParameters`), the ones its kernels read.
+            self.parameters = TorqueActuatorsParameters(time_constant, limit, torque_limit is not None)
+            self._saturate = torque_saturation if T is float else generic(torque_saturation)
+            self._lag_rate = torque_lag_rate if T is float else generic(torque_lag_rate)
             self._u = self.DeclareVectorInputPort("tau_command", 6)
-            if self._tc is None:
+            if time_constant is None:
                 self.DeclareVectorOutputPort("tau", 6, self._calc_direct,
                                              prerequisites_of_calc={self._u.ticket()})
             else:
@@ -100,20 +113,28 @@ def TorqueActuators_(T):
                                              prerequisites_of_calc={self.xc_ticket()})
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._tc, other._limit, converter=converter)
+            p = other.parameters
+            Impl._construct(self, p.time_constant, p.limit if p.saturated else None, converter=converter)
 
         @property
         def time_constant(self):
             """T of the lag, s (None: no lag)."""
-            return self._tc
+            return self.parameters.time_constant
 
         @property
         def torque_limit(self):
             """Saturation per joint, N m (None: none; a copy)."""
-            return None if self._limit is None else self._limit.copy()
+            p = self.parameters
+            return p.limit.copy() if p.saturated else None
 
         def _command(self, context):
-            return _clip(self._u.Eval(context), self._limit, self._float)
+            """The saturated command u (6, N m): ``torque_saturation`` of the input."""
+            u = self._u.Eval(context)
+            if not self.parameters.saturated:
+                return u
+            out = np.empty(6) if T is float else np.empty(6, dtype=object)
+            self._saturate(u, self.parameters.limit, out)
+            return out
 
         def _calc_direct(self, context, output):
             output.SetFromVector(self._command(context))
@@ -123,7 +144,9 @@ def TorqueActuators_(T):
 
         def DoCalcTimeDerivatives(self, context, derivatives):
             x = context.get_continuous_state_vector().CopyToVector()
-            derivatives.get_mutable_vector().SetFromVector((self._command(context) - x) / self._tc)
+            out = np.empty(6) if T is float else np.empty(6, dtype=object)
+            self._lag_rate(self._command(context), x, self.parameters.time_constant, out)
+            derivatives.get_mutable_vector().SetFromVector(out)
 
     return Impl
 
