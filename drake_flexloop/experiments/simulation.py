@@ -36,7 +36,7 @@ from drake_flexloop.model.rig_variants import with_modes_per_link
 from drake_flexloop.experiments.guard import Progress, RunMonitor, SimulationDiverged, SimulationFailedError
 from drake_flexloop.experiments.scenario import Scenario, model_label, resolve_model_path, with_model
 from drake_flexloop.experiments.scenario import replace as replace_scenario
-from drake_flexloop.systems.assembly import add_feedback, add_plant, added_poles, plant_system, tau_input
+from drake_flexloop.systems.assembly import actuation_systems, add_feedback, add_plant, added_poles, plant_system, tau_input
 from drake_flexloop.systems.compiled_loop import CompiledDigitalLoop, compiled_closed_loop, why_not_compiled
 from drake_flexloop.systems.gauge_filter import gauge_filter_from_params
 from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
@@ -393,7 +393,8 @@ def _compiled_loop(sc: Scenario, rig: Rig, damping, design_rig: Rig):
         sensors = SensorModel(rig, params.sensors, noise=sc.noise, seed=sc.seed, strain_input=gauge_filter is not None)
     if discrete:
         gauge_filter = None  # the discrete truth plant integrates the amplifiers itself
-    if why_not_compiled(plant, estimator, controller, sensors, gauge_filter) is not None:
+    actuators, friction = actuation_systems(rig, plant)  # as add_plant puts them in front of the plant
+    if why_not_compiled(plant, estimator, controller, sensors, gauge_filter, actuators, friction) is not None:
         return None
     source = reference_source(sc, design_rig, manoeuvre_of(sc, rig))  # as the blocks' diagram builds it
     g = sc.guard
@@ -401,11 +402,11 @@ def _compiled_loop(sc: Scenario, rig: Rig, damping, design_rig: Rig):
     if discrete:
         K, every = _substeps(sc, plant.time_step)
         return CompiledDigitalLoop(plant, estimator, controller, source, sensors, substeps=K, tip_bound=tip_bound,
-                                   check_each_step=every)
+                                   check_each_step=every, actuators=actuators)
     h = _own_step(sc, rig)
     K, every = (1, True) if h is None else _substeps(sc, h)
     return compiled_closed_loop(plant, estimator, controller, source, sensors, gauge_filter, step=h, substeps=K,
-                                tip_bound=tip_bound, check_each_step=every)
+                                tip_bound=tip_bound, check_each_step=every, actuators=actuators, friction=friction)
 
 
 #: The most steps the self-stepping loop takes per discrete update: a diverging run stops at most
@@ -477,7 +478,8 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, war
     it: a loop made only of the package's own blocks (the paper's controller
     with its feedforward, the gauge estimator, ideal or sampled sensors, the
     design plant, the continuous truth plant, or the discrete truth plant
-    with the sampled sensors; no torque lag or friction) is built as one
+    with the sampled sensors; with the rig's torque loop and joint friction,
+    if on) is built as one
     system (:mod:`drake_flexloop.systems.compiled_loop`), the same loop at
     several times the speed; ``built.plant``, ``.controller`` and
     ``.estimator`` are then that system and ``built.compiled_loop`` is True.

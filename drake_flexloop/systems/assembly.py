@@ -85,6 +85,7 @@ __all__ = [
     "plant_system",
     "check_discrete_plant_physics",
     "actuation_of",
+    "actuation_systems",
     "tau_input",
     "added_poles",
     "add_feedback",
@@ -204,13 +205,19 @@ class Actuation:
     tau: object | None
 
 
-def _add_actuation(builder: DiagramBuilder, rig: Rig, plant) -> Actuation:
+def actuation_systems(rig: Rig, plant):
+    """(actuators, friction): the :class:`TorqueActuators` and the :class:`JointFriction` that :func:`add_plant`
+    puts in front of ``plant`` for the rig's ``actuators`` parameters (not in a builder), each None when off.
+    In front of the discrete truth plant, which integrates the torque loop's lag itself, the saturation only."""
     params = rig.params.actuators
     if isinstance(plant, DiscreteFlexibleLoopPlant):
         # the discrete truth plant integrates the torque loop's lag itself; the saturation stays in front
         params = dataclasses.replace(params, torque_loop_bandwidth=None)
-    act = torque_actuators_from_params(params)
-    fric = joint_friction_from_params(params)
+    return torque_actuators_from_params(params), joint_friction_from_params(params)
+
+
+def _add_actuation(builder: DiagramBuilder, rig: Rig, plant) -> Actuation:
+    act, fric = actuation_systems(rig, plant)
     adder = None
     command = plant.GetInputPort("tau")
     tau = None

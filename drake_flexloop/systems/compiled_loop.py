@@ -68,12 +68,13 @@ from drake_flexloop.model.dynamics_kernel import HAVE_NUMBA
 from drake_flexloop.model.state_check import _state_check
 from drake_flexloop.model.implicit_stepper import _ETA_MIN, _NEWTON_KAPPA, STATUS_OK
 from drake_flexloop.model.kinematics import rigid_inverse_kinematics
-from drake_flexloop.systems.actuators import torque_actuators_from_params
+from drake_flexloop.systems.actuators import TorqueActuators
+from drake_flexloop.systems.assembly import actuation_systems
 from drake_flexloop.systems.design_plant import DesignPlant
 from drake_flexloop.systems.flexible_loop_plant import (_STATUS_TEXT, JACOBIAN_MAX_AGE, DiscreteFlexibleLoopPlant,
                                                         FlexibleLoopPlant, TruthPlantStepFailed, truth_state_at)
 from drake_flexloop.systems.gauge_filter import GaugeFilter
-from drake_flexloop.systems.joint_friction import joint_friction_from_params
+from drake_flexloop.systems.joint_friction import JointFriction
 from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
 from drake_flexloop.systems.law_controller import LawController
 from drake_flexloop.systems.passivity_controller import PassivityController
@@ -91,15 +92,19 @@ __all__ = ["CompiledClosedLoop", "CompiledDigitalLoop", "compiled_closed_loop", 
 
 # ---------------------------------------------------------------- the system
 
-def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=None) -> str | None:
+def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=None, actuators=None,
+                     friction=None) -> str | None:
     """Why these blocks cannot become one :class:`CompiledClosedLoop` (a sentence), or None when they can.
 
     It takes the package's own float blocks (their very classes) with nothing else in the loop, N >= 1:
     the design plant with the reference Mhat_ee, the continuous truth plant with Lilly-Orin
     (:class:`CompiledClosedLoop`), or the discrete truth plant with the sampled sensors at its time step
     (:class:`CompiledDigitalLoop`); the gauge estimator; the paper's controller with the paper's
-    feedforward and reference; ideal or sampled sensors, with or without the amplifiers; no torque lag or joint friction;
-    numba present.
+    feedforward and reference; ideal or sampled sensors, with or without the amplifiers; the rig's actuation,
+    as :func:`~drake_flexloop.systems.assembly.add_plant` puts it in front of the plant
+    (:func:`~drake_flexloop.systems.assembly.actuation_systems`: ``actuators`` the :class:`TorqueActuators`
+    of the torque loop's saturation and lag, ``friction`` the :class:`JointFriction`, each None when off;
+    with the discrete truth plant, which integrates the lag itself, the saturation only); numba present.
     """
     if not HAVE_NUMBA:
         return "numba is not installed"
@@ -131,10 +136,34 @@ def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=No
     if (sensors is not None and type(plant) is not DiscreteFlexibleLoopPlant
             and sensors._strain_input != (gauge_filter is not None)):
         return "sampled sensors that do not read the amplifiers"
-    acts = rig.params.actuators
-    if torque_actuators_from_params(acts) is not None or joint_friction_from_params(acts) is not None:
-        return "the torque loop's lag, its saturation or joint friction"
+    if actuators is not None and type(actuators) is not TorqueActuators:
+        return f"the actuators {type(actuators).__name__}"
+    if friction is not None and type(friction) is not JointFriction:
+        return f"the joint friction {type(friction).__name__}"
+    want_act, want_fric = actuation_systems(rig, plant)
+    if _record_of(actuators) != _record_of(want_act) or _record_of(friction) != _record_of(want_fric):
+        return "a torque loop or joint friction other than the rig's (systems.assembly.actuation_systems)"
     return None
+
+
+def _record_of(block):
+    """A block's parameter record as plain values, for comparing two blocks' parameters (None for None)."""
+    if block is None:
+        return None
+    return tuple(tuple(v.tolist()) if isinstance(v, np.ndarray) else v for v in block.parameters)
+
+
+def _act_leaves(actuators, friction, time_constant=None):
+    """The argument ``act`` of ``compiled_loop_steps._actuation``, (limit, T, b, F_c, v_s), from the actuation
+    blocks' records: limit inf and T 0 without the torque loop, v_s 0 without friction (``time_constant``
+    the lag's T when the plant integrates it, the discrete truth plant)."""
+    a = actuators.parameters if actuators is not None else None
+    limit = np.array(a.limit, dtype=float) if a is not None else np.full(6, np.inf)
+    tc = a.time_constant if a is not None and a.time_constant is not None else time_constant
+    f = friction.parameters if friction is not None else None
+    zero = np.zeros(6)
+    return (limit, 0.0 if tc is None else float(tc), zero if f is None else np.array(f.viscous, dtype=float),
+            zero if f is None else np.array(f.coulomb, dtype=float), 0.0 if f is None else float(f.velocity_scale))
 
 
 def _first_sample(t, theta, strain, w, kernel_args, sens, ctl, lawf, n_s) -> np.ndarray:
@@ -189,9 +218,9 @@ class _LoopLeaf(LeafSystem):
     """
 
     def __init__(self, plant, estimator, controller, source, sensors=None, gauge_filter=None, step=None,
-                 substeps=1, tip_bound=math.inf, check_each_step=True):
+                 substeps=1, tip_bound=math.inf, check_each_step=True, actuators=None, friction=None):
         LeafSystem.__init__(self)
-        why = why_not_compiled(plant, estimator, controller, sensors, gauge_filter)
+        why = why_not_compiled(plant, estimator, controller, sensors, gauge_filter, actuators, friction)
         if why is None and type(plant) is DiscreteFlexibleLoopPlant:
             why = "the discrete truth plant (its loop is CompiledDigitalLoop)"
         if why is not None:
@@ -214,6 +243,8 @@ class _LoopLeaf(LeafSystem):
             Af, Bf = np.zeros((0, 0)), np.zeros((0, n_e))
         self._filt = (np.ascontiguousarray(S), np.ascontiguousarray(Af), np.ascontiguousarray(Bf))
         self._m_z = Af.shape[0]
+        self._act = _act_leaves(actuators, friction)
+        self._n_l = 6 if actuators is not None and actuators.parameters.time_constant is not None else 0
         if self._design:
             lc, fm = plant.rigid_loop.loop_closure, plant.flexible_modes
             self._tree = tuple(lc._geometry)
@@ -223,7 +254,7 @@ class _LoopLeaf(LeafSystem):
             self._Mh, self._K_ee = fm._Mh, np.ascontiguousarray(rig.K_ee)
             self._n_p = 12 + 2 * n_e
             self._packed = _pack(_leaves((self._tree, self._modes, self._alpha, self._Mh_inv, self._Minv_K,
-                                          self._Minv_D, self._filt, self._ctl)), _DESIGN_LEAVES)
+                                          self._Minv_D, self._filt, self._ctl, self._act)), _DESIGN_LEAVES)
         else:
             self._targs = plant._fast._args
             self._alpha = float(plant._fast.alpha)
@@ -231,13 +262,14 @@ class _LoopLeaf(LeafSystem):
             self._n_p = 2 * rig.n
             ta = self._targs
             floats = [a for k, a in enumerate(ta) if k not in (0, 18)]
-            self._packed = _pack(_leaves((tuple(floats), self._alpha, self._filt, self._ctl)), _TRUTH_LEAVES)
+            self._packed = _pack(_leaves((tuple(floats), self._alpha, self._filt, self._ctl, self._act)),
+                                 _TRUTH_LEAVES)
             self._ints = np.concatenate([[int(ta[0]), rig.n], np.asarray(ta[18], dtype=np.int64)]).astype(np.int64)
         self._ctl_at = 23 if self._design else 28
         if self._design:
             self._ints = np.zeros(0, dtype=np.int64)
         self._sampled = sensors is not None
-        self._nx = nx = self._n_p + self._m_z
+        self._nx = nx = self._n_p + self._m_z + self._n_l
         self._h = None if step is None else float(step)
         if self._h is None:
             self.DeclareContinuousState(nx)
@@ -396,9 +428,10 @@ class _LoopLeaf(LeafSystem):
         t = context.get_time()
         if self._design:
             _design_rates(t, x, tau, self._tree, self._modes, self._alpha, self._Mh_inv, self._Minv_K,
-                          self._Minv_D, self._filt, self._ctl, self._lawf, out)
+                          self._Minv_D, self._filt, self._ctl, self._lawf, self._act, out)
         else:
-            _truth_rates(t, x, tau, self._targs, self._alpha, self._n, self._filt, self._ctl, self._lawf, out)
+            _truth_rates(t, x, tau, self._targs, self._alpha, self._n, self._filt, self._ctl, self._lawf, self._act,
+                         out)
 
     def _CalcOutputs(self, context, value):
         y = value.get_mutable_value().y
@@ -456,9 +489,10 @@ class _LoopLeaf(LeafSystem):
     # ---------------------------------------------------------------- the start
 
     def initial_state(self, rho, q_e=None, q_e_dot=None) -> np.ndarray:
-        """The continuous state at payload pose rho (m, m, rad) at rest, the amplifiers at zero strain."""
+        """The continuous state at payload pose rho (m, m, rad) at rest, the amplifiers at zero strain, the
+        torque lag at zero torque (as TorqueActuators' state)."""
         rig = self._rig
-        x = np.zeros(self._n_p + self._m_z)
+        x = np.zeros(self._nx)
         if self._design:
             x[:6] = rigid_inverse_kinematics(rig, rho)
             n_e = rig.n_e
@@ -494,15 +528,15 @@ class CompiledClosedLoop(Diagram):
     law_name = "PassivityController"
 
     def __init__(self, plant, estimator, controller, source, sensors=None, gauge_filter=None, step=None,
-                 substeps=1, tip_bound=math.inf, check_each_step=True):
+                 substeps=1, tip_bound=math.inf, check_each_step=True, actuators=None, friction=None):
         Diagram.__init__(self)
         b = DiagramBuilder()
         leaf = b.AddNamedSystem("loop", _LoopLeaf(plant, estimator, controller, source, sensors, gauge_filter,
-                                                  step, substeps, tip_bound, check_each_step))
+                                                  step, substeps, tip_bound, check_each_step, actuators, friction))
         rig = leaf.rig
         n_e, m_z = rig.n_e, leaf._m_z
         parts = [12, n_e, n_e] if leaf._design else [6, n_e, 6, n_e]
-        split = b.AddNamedSystem("split", Demultiplexer(parts + ([m_z] if m_z else [])))
+        split = b.AddNamedSystem("split", Demultiplexer(parts + ([m_z] if m_z else []) + ([6] if leaf._n_l else [])))
         b.Connect(leaf.GetOutputPort("x"), split.get_input_port())
         q_e, q_e_dot = (1, 2) if leaf._design else (1, 3)
         b.ExportOutput(split.get_output_port(q_e), "q_e")
@@ -581,15 +615,15 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
     law_name = "PassivityController"
 
     def __init__(self, plant, estimator, controller, source, sensors, substeps=1, tip_bound=math.inf,
-                 check_each_step=True):
-        why = why_not_compiled(plant, estimator, controller, sensors)
+                 check_each_step=True, actuators=None):
+        why = why_not_compiled(plant, estimator, controller, sensors, actuators=actuators)
         if why is not None or type(plant) is not DiscreteFlexibleLoopPlant:
             raise ValueError("these blocks cannot be compiled into one digital loop: "
                              f"{why or 'not the discrete truth plant'}")
         DiscreteFlexibleLoopPlant.__init__(self, plant._rig, plant.time_step, accuracy=plant.accuracy,
                                            baumgarte_rate=plant._alpha, damping=plant._damping,
                                            max_substeps=plant._max_substeps, gauge_filter=plant._filter is not None,
-                                           tau_input=False, update_steps=substeps)
+                                           torque_time_constant=plant._tc, tau_input=False, update_steps=substeps)
         if not tip_bound > 0.0:
             raise ValueError(f"tip_bound = {tip_bound!r} is out of range; valid: (0, inf]")
         self._K = int(substeps)
@@ -618,7 +652,8 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
             Af, Bf = np.zeros((0, 0)), np.zeros((0, rig.n_e))
         filt = (self._S, np.ascontiguousarray(Af), np.ascontiguousarray(Bf))
         floats = [x for k, x in enumerate(ta) if k not in (0, 18)]
-        self._packed = _pack(_leaves((tuple(floats), float(self._fast.alpha), filt, self._ctl)), _TRUTH_LEAVES)
+        act = _act_leaves(actuators, None, self._tc)
+        self._packed = _pack(_leaves((tuple(floats), float(self._fast.alpha), filt, self._ctl, act)), _TRUTH_LEAVES)
         self._ints = np.concatenate([[int(ta[0]), n], np.asarray(ta[18], dtype=np.int64)]).astype(np.int64)
         self._z_tol = self._z_atol if self._filter is not None else np.zeros(0)
         self._none = np.zeros(0)
@@ -687,7 +722,8 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
             self._z_tol, self._tips, self._inv_lengths, self._tip_bound, self._every,
             v(self._xs_index).get_mutable_value(),
             v(self._meta_index).get_mutable_value(), v(self._jac_index).get_mutable_value(), z,
-            v(self._s_index).get_mutable_value(), v(self._check_index).get_mutable_value())
+            v(self._s_index).get_mutable_value(), v(self._check_index).get_mutable_value(),
+            v(self._lag_index).get_mutable_value() if self._tc is not None else self._none)
         if status == -1:
             raise TruthPlantStepFailed(f"the truth plant's torque input is not finite at t = {tk:.4f} s", time_s=tk)
         if status != STATUS_OK:
@@ -719,7 +755,7 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
 
 
 def compiled_closed_loop(plant, estimator, controller, source, sensors=None, gauge_filter=None, step=None,
-                         substeps=1, tip_bound=math.inf, check_each_step=True):
+                         substeps=1, tip_bound=math.inf, check_each_step=True, actuators=None, friction=None):
     """A :class:`CompiledClosedLoop` from the blocks it replaces (none of them in a diagram).
 
     ``plant``: a :class:`DesignPlant` or :class:`FlexibleLoopPlant`; ``estimator`` the
@@ -729,11 +765,14 @@ def compiled_closed_loop(plant, estimator, controller, source, sensors=None, gau
     with Drake's RK3 formulas, ``substeps`` steps per discrete update, its guard check ``state_check``
     reporting the first state beyond the tip fraction ``tip_bound`` among every step's
     (``check_each_step``) or the update's last; None: a continuous system. Raises
-    ValueError (with :func:`why_not_compiled`'s reason) for blocks it cannot take.
+    ValueError (with :func:`why_not_compiled`'s reason) for blocks it cannot take. ``actuators``,
+    ``friction``: the :class:`TorqueActuators` and :class:`JointFriction` in front of the plant
+    (:func:`~drake_flexloop.systems.assembly.actuation_systems`; None when off): with the lag on, the loop's
+    continuous state ends in the lag's torque (6, N m).
     """
     if not isinstance(source, TrajectorySource):
         raise ValueError(f"the reference {type(source).__name__} is not a TrajectorySource")
     if gauge_filter is not None and not isinstance(gauge_filter, GaugeFilter):
         raise ValueError(f"the amplifiers {type(gauge_filter).__name__} are not a GaugeFilter")
     return CompiledClosedLoop(plant, estimator, controller, source, sensors, gauge_filter, step, substeps, tip_bound,
-                              check_each_step)
+                              check_each_step, actuators, friction)

@@ -5,6 +5,11 @@ one discrete update and the loop's outputs, over one flat parameter array per lo
 loop is stepped, sampled and read). Every kernel here that reaches the law takes it as the argument ``lawf``
 (a kernel with the signature of :mod:`drake_flexloop.control.laws`) with its parameters in ``ctl``; numba
 compiles the loop once per law.
+
+The joints' actuation in front of the plant (the torque loop's saturation and lag, the joint friction) is
+``_actuation``, of the kernels of :mod:`drake_flexloop.model.actuation`, with its parameters ``act`` =
+(limit (6, N m; inf: none), T (s), b (6), F_c (6), v_s (rad/s; 0: no friction)); with the lag on, the loop's
+continuous state ends in the lag's torque (6, N m), after the amplifiers'.
 """
 
 from __future__ import annotations
@@ -13,6 +18,7 @@ import numpy as np
 
 from drake_flexloop.control.loop_kernels import _complete_at, _reference_at
 from drake_flexloop.control.mu_tip import _mu_tip_poses, _mu_tip_rates
+from drake_flexloop.model.actuation import friction_torque_into, lagged_torque_into, torque_lag_rate, torque_saturation
 from drake_flexloop.model.dynamics_kernel import _energy_kernel, _flex_modes_joints, _kernel, _njit, _pose_kernel, _wrap
 from drake_flexloop.model.state_check import _state_check
 from drake_flexloop.model.implicit_stepper import STATUS_OK, _integrate
@@ -71,6 +77,30 @@ def _filter_rates(q_e, z, Af, Bf, out):
 
 
 @_njit
+def _actuation(tau_command, lag, theta_dot, act, tau, lag_rate):
+    """The torque reaching the joints (``tau``, 6, N m) from the controller's command, as the blocks in front of
+    the plant form it (systems.assembly.add_plant): the saturation u = clip(command, -limit, limit), then with
+    the lag on (``lag`` its state, 6; empty: off) the lag's torque, its rate (u - lag) / T into ``lag_rate``,
+    else u; plus the joint friction of ``theta_dot`` (the plant's joint rates) when v_s > 0 (the Adder's
+    sum). ``act`` = (limit, T, b, F_c, v_s) (module docstring)."""
+    limit, tc, viscous, coulomb, vs = act
+    u = np.empty(6)
+    torque_saturation(tau_command, limit, u)
+    if lag.shape[0] > 0:
+        for i in range(6):
+            tau[i] = lag[i]
+        torque_lag_rate(u, lag, tc, lag_rate)
+    else:
+        for i in range(6):
+            tau[i] = u[i]
+    if vs > 0.0:
+        f = np.empty(6)
+        friction_torque_into(theta_dot, viscous, coulomb, vs, f)
+        for i in range(6):
+            tau[i] = tau[i] + f[i]
+
+
+@_njit
 def _control(t, theta, theta_dot, strain, strain_rate, ctl, lawf, state, est, jac, ref, law):
     """Estimator (8), (9), reference and the law (``lawf``, its parameters in ``ctl``, its own ``state``):
     est = [rho, rho_mu, rho_dot, rho_mu_dot] (12), ref = [rho_d, rhodot_d, rhoddot_d, rho_mud, rhodot_mud,
@@ -125,18 +155,20 @@ def _design_sense(x, n_e, modes, theta, theta_dot, G, joints):
 
 
 @_njit
-def _design_rates(t, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, lawf, out):
-    """d/dt of [design plant (12 + 2 N_e), amplifiers] into ``out``; ``tau_held`` empty: ideal sensors and the
-    law at (t, x), else the held torque."""
+def _design_rates(t, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, lawf, act, out):
+    """d/dt of [design plant (12 + 2 N_e), amplifiers, the torque lag (6 or 0)] into ``out``; ``tau_held``
+    empty: ideal sensors and the law at (t, x), else the held torque; in front of the plant the actuation
+    (:func:`_actuation`) with the encoder rates theta_dot of eq. (46)."""
     n_e = Mh_inv.shape[0]
     n_p = 12 + 2 * n_e
     S, Af, Bf = filt
+    m_z = Af.shape[0]
     M = np.empty((6, 6))
     v = np.empty(15)
     G = np.empty((n_e, 6))
     joints = np.empty(12)
     J = _design_plant_readings(x, tree, modes, M, v, G, joints)
-    z = x[n_p:]
+    z = x[n_p:n_p + m_z]
     if tau_held.shape[0] == 0:
         strain = np.empty(6)
         strain_rate = np.empty(6)
@@ -146,19 +178,22 @@ def _design_rates(t, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, fi
         ref = np.empty(18)
         law = np.empty(9)
         _control(t, joints[0:6], joints[6:12], strain, strain_rate, ctl, lawf, np.empty(0), est, jac, ref, law)
-        tau = law[3:9].copy()
+        command = law[3:9].copy()
     else:
-        tau = tau_held.copy()
+        command = tau_held.copy()
+    tau = np.empty(6)
+    _actuation(command, x[n_p + m_z:], joints[6:12], act, tau, out[n_p + m_z:])
     _design_plant_rates_from(x, tau, M, v, J, G, alpha, Mh_inv, Minv_K, Minv_D, out)
-    _filter_rates(x[12:12 + n_e], z, Af, Bf, out[n_p:])
+    _filter_rates(x[12:12 + n_e], z, Af, Bf, out[n_p:n_p + m_z])
 
 
 @_njit
-def _truth_rates(t, x, tau_held, targs, alpha, n, filt, ctl, lawf, out):
-    """d/dt of [truth plant (2n), amplifiers] into ``out`` (Lilly-Orin, eqs. 10-12); ``tau_held`` as
-    :func:`_design_rates`'."""
+def _truth_rates(t, x, tau_held, targs, alpha, n, filt, ctl, lawf, act, out):
+    """d/dt of [truth plant (2n), amplifiers, the torque lag (6 or 0)] into ``out`` (Lilly-Orin, eqs. 10-12);
+    ``tau_held`` and the actuation as :func:`_design_rates`', with the joint rates thetadot."""
     S, Af, Bf = filt
-    z = x[2 * n:]
+    m_z = Af.shape[0]
+    z = x[2 * n:2 * n + m_z]
     if tau_held.shape[0] == 0:
         strain = np.empty(6)
         strain_rate = np.empty(6)
@@ -168,16 +203,18 @@ def _truth_rates(t, x, tau_held, targs, alpha, n, filt, ctl, lawf, out):
         ref = np.empty(18)
         law = np.empty(9)
         _control(t, x[0:6], x[n:n + 6], strain, strain_rate, ctl, lawf, np.empty(0), est, jac, ref, law)
-        tau = law[3:9].copy()
+        command = law[3:9].copy()
     else:
-        tau = tau_held.copy()
+        command = tau_held.copy()
+    tau = np.empty(6)
+    _actuation(command, x[2 * n + m_z:], x[n:n + 6], act, tau, out[2 * n + m_z:])
     q = x[:n].copy()
     qd = x[n:2 * n].copy()
     qdd = _kernel(*targs, q, qd, tau, alpha)[0]
     for i in range(n):
         out[i] = qd[i]
         out[n + i] = qdd[i]
-    _filter_rates(x[6:n], z, Af, Bf, out[2 * n:])
+    _filter_rates(x[6:n], z, Af, Bf, out[2 * n:2 * n + m_z])
 
 
 @_njit
@@ -198,34 +235,34 @@ def _rk3_combine(x, h, k1, k2, k3, stage, out, which):
 
 
 @_njit
-def _design_rk3(t, h, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, lawf, out):
+def _design_rk3(t, h, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, lawf, act, out):
     """One RK3 step of h seconds of :func:`_design_rates` from (t, x) into ``out``."""
     nx = x.shape[0]
     k1 = np.empty(nx)
     k2 = np.empty(nx)
     k3 = np.empty(nx)
     xs = np.empty(nx)
-    _design_rates(t, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, lawf, k1)
+    _design_rates(t, x, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, lawf, act, k1)
     _rk3_combine(x, h, k1, k2, k3, xs, out, 1)
-    _design_rates(t + 0.5 * h, xs, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, lawf, k2)
+    _design_rates(t + 0.5 * h, xs, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, lawf, act, k2)
     _rk3_combine(x, h, k1, k2, k3, xs, out, 2)
-    _design_rates(t + h, xs, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, lawf, k3)
+    _design_rates(t + h, xs, tau_held, tree, modes, alpha, Mh_inv, Minv_K, Minv_D, filt, ctl, lawf, act, k3)
     _rk3_combine(x, h, k1, k2, k3, xs, out, 3)
 
 
 @_njit
-def _truth_rk3(t, h, x, tau_held, targs, alpha, n, filt, ctl, lawf, out):
+def _truth_rk3(t, h, x, tau_held, targs, alpha, n, filt, ctl, lawf, act, out):
     """One RK3 step of h seconds of :func:`_truth_rates` from (t, x) into ``out``."""
     nx = x.shape[0]
     k1 = np.empty(nx)
     k2 = np.empty(nx)
     k3 = np.empty(nx)
     xs = np.empty(nx)
-    _truth_rates(t, x, tau_held, targs, alpha, n, filt, ctl, lawf, k1)
+    _truth_rates(t, x, tau_held, targs, alpha, n, filt, ctl, lawf, act, k1)
     _rk3_combine(x, h, k1, k2, k3, xs, out, 1)
-    _truth_rates(t + 0.5 * h, xs, tau_held, targs, alpha, n, filt, ctl, lawf, k2)
+    _truth_rates(t + 0.5 * h, xs, tau_held, targs, alpha, n, filt, ctl, lawf, act, k2)
     _rk3_combine(x, h, k1, k2, k3, xs, out, 2)
-    _truth_rates(t + h, xs, tau_held, targs, alpha, n, filt, ctl, lawf, k3)
+    _truth_rates(t + h, xs, tau_held, targs, alpha, n, filt, ctl, lawf, act, k3)
     _rk3_combine(x, h, k1, k2, k3, xs, out, 3)
 
 
@@ -319,7 +356,8 @@ _DESIGN_LEAVES = (1, 1, 1, 1, 1, 1, 1, 0,  # tree: j1, body lengths, masses, mas
                   1, 1, 0, 0, 1, 1, 2, 2,  # modes: body lengths, stator lengths, x_P, L_P, j1, j6, Psi_1, Psi_2
                   0, 2, 2, 2,  # alpha, Mhat^-1, Mhat^-1 K, Mhat^-1 D
                   2, 2, 2,  # S, A_f, B_f
-                  1, 2, 0, 0, 1, 3, 1, 3, 1)  # g, T_tip, mu, C1, the quintic, the complete reference, the law
+                  1, 2, 0, 0, 1, 3, 1, 3, 1,  # g, T_tip, mu, C1, the quintic, the complete reference, the law
+                  1, 0, 1, 1, 0)  # act: the torque limit, the lag's T, b, F_c, v_s (_actuation)
 
 
 def _pack(leaves, kinds):
@@ -384,7 +422,19 @@ _TRUTH_LEAVES = (1, 1, 1, 1, 1, 1, 1, 1,  # tip_x, s_len, rotor com/mass/inertia
                  2, 2, 3, 2, 2, 2, 2, 2, 2,  # link quadrature (u0, ux, upsi, w), psi_tip, dpsi_tip, A, A_tip, A_back
                  2, 2, 1, 1, 1, 0, 0,  # K_ee, D_ee, motor inertias, j1, j6, x_P, L_P
                  0, 2, 2, 2,  # alpha, S, A_f, B_f
-                 1, 2, 0, 0, 1, 3, 1, 3, 1)  # ctl
+                 1, 2, 0, 0, 1, 3, 1, 3, 1,  # ctl
+                 1, 0, 1, 1, 0)  # act (_actuation)
+
+
+@_njit
+def _act_params(P, T, i):
+    """The ``act`` tuple of :func:`_actuation` from the leaves at i.. of :func:`_pack`."""
+    return (_a1(P, T, i), _f(P, T, i + 1), _a1(P, T, i + 2), _a1(P, T, i + 3), _f(P, T, i + 4))
+
+
+#: Where ``act`` starts among the leaves of the design loop and of the truth loop.
+DESIGN_ACT_AT = 32
+TRUTH_ACT_AT = 37
 
 
 @_njit
@@ -405,7 +455,8 @@ def _truth_rk3_packed(t, h, x, tau_held, P, T, I, lawf, out):
     n = I[1]
     targs = _truth_args(P, T, I)
     filt = (_a2(P, T, 25), _a2(P, T, 26), _a2(P, T, 27))
-    _truth_rk3(t, h, x, tau_held, targs, _f(P, T, 24), n, filt, _ctl_params(P, T, 28), lawf, out)
+    _truth_rk3(t, h, x, tau_held, targs, _f(P, T, 24), n, filt, _ctl_params(P, T, 28), lawf,
+               _act_params(P, T, TRUTH_ACT_AT), out)
 
 
 @_njit
@@ -433,7 +484,7 @@ def _design_rk3_packed(t, h, x, tau_held, P, T, lawf, out):
              _a2(P, T, 15))
     filt = (_a2(P, T, 20), _a2(P, T, 21), _a2(P, T, 22))
     _design_rk3(t, h, x, tau_held, tree, modes, _f(P, T, 16), _a2(P, T, 17), _a2(P, T, 18), _a2(P, T, 19), filt,
-                _ctl_params(P, T, 23), lawf, out)
+                _ctl_params(P, T, 23), lawf, _act_params(P, T, DESIGN_ACT_AT), out)
 
 
 @_njit
@@ -584,15 +635,18 @@ def _check_step(x, tk, q_e_start, tips, inv_lengths, bound, check, state):
 
 @_njit
 def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, lawf, rtol, atol, max_steps, h_min, kappa, eta_min,
-                      max_age, z_atol, tips, inv_lengths, bound, every, xs, meta, jac, z, s, check):
+                      max_age, z_atol, tips, inv_lengths, bound, every, xs, meta, jac, z, s, check, lag):
     """One discrete update of :class:`CompiledDigitalLoop`: K samples of H from t, in Drake's update buffers.
 
     Sample k at t_k = t + k H (from just after t0 on): the torque becomes the law on the previous sample
     and the sensors take this one (:func:`_sample_update`, noise row k), then the truth plant integrates
     [t_k, t_k + H] with it held (``implicit_stepper._integrate``, as DiscreteFlexibleLoopPlant's step does
-    it), then the guard's check of the new state (:func:`_check_step`). The groups as the plant's: ``xs``
+    it: the command saturated by ``act``'s limit, and with the plant's torque lag the lag's exact solution
+    ``lagged_torque_into`` over the step, T being ``act``'s), then the guard's check of the new state
+    (:func:`_check_step`). The groups as the plant's: ``xs``
     [x_j, x_j+K], ``meta`` [t_j+K, h, eta, counters, age], ``jac`` [J_q, J_v, W, pivots, h_lu], ``z``
-    [z_j, z_j+K] (empty without the amplifiers), ``s`` the sensors' state with the held torque after the
+    [z_j, z_j+K] (empty without the amplifiers), ``lag`` [tau_m(t_j), tau_m(t_j+K)] (empty without the
+    lag), ``s`` the sensors' state with the held torque after the
     first and the last sample, and ``check``, as :func:`_substeps`' (``every``, ``bound`` and the stop at a
     state beyond it likewise). Returns (status, t_k): ``implicit_stepper.STATUS_OK`` or the failed sample's
     status and time (the buffers then hold the samples before it).
@@ -619,6 +673,16 @@ def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, lawf, rtol, atol,
     Af = _a2(P, T, 26)
     Bf = _a2(P, T, 27)
     ctl = _ctl_params(P, T, ctl_at)
+    act = _act_params(P, T, TRUTH_ACT_AT)
+    limit = act[0]
+    lagged = lag.shape[0] > 0
+    inv_tc = 1.0 / act[1] if lagged else 0.0
+    tau_m = np.empty(6)
+    for i in range(6):
+        tau_m[i] = (lag[6 + i] if due else lag[i]) if lagged else 0.0
+    if lagged:
+        for i in range(6):
+            lag[i] = tau_m[i]
     ms = s.shape[0] // 2
     n_s = ms - 6
     carry = np.empty(ms)
@@ -644,9 +708,11 @@ def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, lawf, rtol, atol,
         if k == 0:
             for i in range(ms):
                 s[i] = carry[i]
-        tau = carry[n_s:n_s + 6].copy()
+        tau = np.empty(6)
+        torque_saturation(carry[n_s:n_s + 6].copy(), limit, tau)
         if not np.all(np.isfinite(tau)):
             return -1, tk
+        tau_m0 = tau_m.copy() if lagged else tau
         for i in range(n):
             piv[i] = int(jac[3 * nn + i])
         age = meta[7]
@@ -655,7 +721,7 @@ def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, lawf, rtol, atol,
         v0 = x[n:].copy()
         z0 = zc.copy()
         q, v, zn, h_next, eta, steps, evals, rejects, fresh, status = _integrate(
-            *targs, q0, v0, tau, tau, 0.0, alpha, H, meta[1], meta[2], rtol, atol, max_steps, h_min, kappa, eta_min,
+            *targs, q0, v0, tau, tau_m0, inv_tc, alpha, H, meta[1], meta[2], rtol, atol, max_steps, h_min, kappa, eta_min,
             Jq, Jv, valid, Af, Bf, z0, z_atol, W, piv, h_lu)
         if status != STATUS_OK:
             return status, tk
@@ -665,6 +731,8 @@ def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, lawf, rtol, atol,
             x[n + i] = v[i]
         for i in range(mz):
             zc[i] = zn[i]
+        if lagged:
+            lagged_torque_into(tau_m, tau, tau_m0, inv_tc, H)
         meta[1] = min(h_next, H)
         meta[2] = eta
         meta[3] += steps
@@ -680,6 +748,9 @@ def _digital_substeps(t, H, K, t0, noise, ka, P, T, I, ctl_at, lawf, rtol, atol,
         xs[m + i] = x[i]
     for i in range(mz):
         z[mz + i] = zc[i]
+    if lagged:
+        for i in range(6):
+            lag[6 + i] = tau_m[i]
     for i in range(ms):
         s[ms + i] = carry[i]
     meta[0] = t + K * H
