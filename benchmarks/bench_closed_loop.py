@@ -114,7 +114,8 @@ def evaluation_costs(repeats=5, n=2000):
     x_rigid = built.plant.rigid_loop.plant.GetPositionsAndVelocities(
         built.plant.rigid_loop.plant.GetMyContextFromRoot(ctx))
     x_modal = fm_ctx.get_continuous_state_vector().CopyToVector()
-    geom, alpha = lc._geometry, lc._alpha
+    geom, alpha = lc.parameters.geometry, lc.parameters.baumgarte_rate
+    fmp = fm.parameters
     tau = np.ones(6)
     M, v = np.empty((6, 6)), np.empty(15)
     G, joints, rates = np.empty((fm._n_e, 6)), np.empty(12), np.empty(2 * fm._n_e)
@@ -122,8 +123,8 @@ def evaluation_costs(repeats=5, n=2000):
     def kernel():
         _, Cv, J, Jdv, g, _ = rigid_tree_terms(x_rigid, geom, M, v)
         closure_force(M, Cv, J, Jdv, g, x_rigid[6:], tau, alpha)
-        flexible_modes_joints(fm._geometry, fm._tips, x_rigid[:6], x_rigid[6:], x_modal, G, joints)
-        modal_rates(G, tau, x_modal, fm._Mh_inv, fm._Minv_K, fm._Minv_D, rates)
+        flexible_modes_joints(fmp.geometry, fmp.tips, x_rigid[:6], x_rigid[6:], x_modal, G, joints)
+        modal_rates(G, tau, x_modal, fmp.Mh_inv, fmp.Minv_K, fmp.Minv_D, rates)
 
     mbp = built.plant.rigid_loop.plant
     mctx = mbp.CreateDefaultContext()
@@ -140,7 +141,7 @@ def evaluation_costs(repeats=5, n=2000):
     plant_rates = np.empty_like(x_plant)
 
     def fused():
-        design_plant_rates(x_plant, tau, geom, alpha, fm._geometry, fm._tips, fm._Mh_inv, fm._Minv_K, fm._Minv_D,
+        design_plant_rates(x_plant, tau, geom, alpha, fmp.geometry, fmp.tips, fmp.Mh_inv, fmp.Minv_K, fmp.Minv_D,
                            plant_rates)
 
     rows = {"compiled_step_per_evaluation": [], "compiled_loop": [], "diagram": [], "kernel": [], "multibody": [],

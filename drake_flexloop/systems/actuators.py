@@ -49,7 +49,7 @@ class TorqueActuatorsParameters(NamedTuple):
     ``time_constant``: T of the lag, s (> 0), or None (no lag: no state, feedthrough).
     ``limit``: the saturation per joint (6,), N m (> 0); ``inf`` entries where there is none (all of them
     when ``saturated`` is False), the form the kernel ``torque_saturation`` takes.
-    ``saturated``: whether a limit was given.
+    ``saturated``: whether a limit was given. The array is the block's own: not to be written.
     """
 
     time_constant: float | None
@@ -98,7 +98,6 @@ def TorqueActuators_(T):
                     raise ValueError(f"torque_limit = {torque_limit!r} is out of range; valid: 6 numbers in (0, inf) N m")
                 torque_limit = lim
             limit = np.full(6, np.inf) if torque_limit is None else torque_limit
-            limit.flags.writeable = False
             #: The block's parameters (:class:`TorqueActuatorsParameters`), the ones its kernels read.
             self.parameters = TorqueActuatorsParameters(time_constant, limit, torque_limit is not None)
             self._saturate = torque_saturation if T is float else generic(torque_saturation)

@@ -57,6 +57,7 @@ it to the separate blocks' recorded trajectories.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -90,6 +91,43 @@ from drake_flexloop.systems.compiled_loop_steps import (OUTPUTS, _DESIGN_LEAVES,
 
 __all__ = ["CompiledClosedLoop", "CompiledDigitalLoop", "compiled_closed_loop", "why_not_compiled", "OUTPUTS"]
 
+# ---------------------------------------------------------------- the blocks' parameters
+
+class _SensorRecord(NamedTuple):
+    """What the compiled loops read of a :class:`SensorModel` (:func:`_sensor_record`).
+
+    ``S``: the gauges' strain matrix (6 x N_e); ``kernel_args``: the arguments of its kernel
+    ``_sensor_update`` after the readings (std, delta, adc step, adc range, a, b, i_rate, i_srate, T);
+    ``period``: T, s; ``seed``: the noise's seed; ``strain_input``: whether it reads the amplifiers' output;
+    ``state_size``: the size of its discrete state.
+    """
+
+    S: np.ndarray
+    kernel_args: tuple
+    period: float
+    seed: int
+    strain_input: bool
+    state_size: int
+
+
+def _sensor_record(sensors) -> _SensorRecord:
+    """The :class:`SensorModel`'s parameters the compiled loops read: the one place that reads them."""
+    return _SensorRecord(sensors._S, sensors._kernel_args, float(sensors._period), int(sensors._default_seed),
+                         bool(sensors._strain_input), sensors.CreateDefaultContext().get_discrete_state_vector().size())
+
+
+def _truth_leaves(record):
+    """(floats, ints) of the truth plant's record (a FlexibleLoopPlantParameters or
+    DiscreteFlexibleLoopPlantParameters) for the flat parameters of the truth loops (:data:`_TRUTH_LEAVES`):
+    its kernel's arguments without N and keep, then alpha; and ``[N, n, keep (n)]``. The one place that
+    knows the layout of the truth kernel's arguments (as ``compiled_loop_steps._truth_args`` unpacks them)."""
+    ta = record.kernel_args
+    floats = (tuple(a for k, a in enumerate(ta) if k not in (0, 18)), float(record.baumgarte_rate))
+    n = record.rig.n
+    ints = np.concatenate([[int(ta[0]), n], np.asarray(ta[18], dtype=np.int64)]).astype(np.int64)
+    return floats, ints
+
+
 # ---------------------------------------------------------------- the system
 
 def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=None, actuators=None,
@@ -108,33 +146,33 @@ def why_not_compiled(plant, estimator, controller, sensors=None, gauge_filter=No
     """
     if not HAVE_NUMBA:
         return "numba is not installed"
-    rig = plant.rig if type(plant) is DesignPlant else getattr(plant, "_rig", None)
-    if rig is None or rig.N == 0:
+    if type(plant) not in (DesignPlant, FlexibleLoopPlant, DiscreteFlexibleLoopPlant):
+        return f"the plant {type(plant).__name__}"
+    rig = plant.parameters.rig
+    if rig.N == 0:
         return "a rigid rig (modes_per_link 0)"
+    if sensors is not None and type(sensors) is not SensorModel:
+        return f"the sensors {type(sensors).__name__}"
     if type(plant) is DesignPlant:
-        if not plant.flexible_modes._fast:
+        if not plant.parameters.flexible_modes.compiled:
             return "the design plant with mass_matrix 'current'"
     elif type(plant) is FlexibleLoopPlant:
-        if plant._fd_name != "lilly_orin":
+        if plant.parameters.forward_dynamics != "lilly_orin":
             return "the truth plant's null-space forward dynamics"
     elif type(plant) is DiscreteFlexibleLoopPlant:
         if sensors is None:
             return "the discrete truth plant with ideal sensors"
         if abs(plant.time_step - sensors.sample_period) > 1e-12 * sensors.sample_period:
             return "a discrete truth plant whose time step is not the sensors' sample period"
-        if sensors._strain_input != (plant._filter is not None):
+        if _sensor_record(sensors).strain_input != (plant.parameters.gauge_filter is not None):
             return "sampled sensors that do not read the plant's amplifiers"
         gauge_filter = None  # the discrete plant integrates the amplifiers itself
-    else:
-        return f"the plant {type(plant).__name__}"
     if type(estimator) is not MuTipEstimator:
         return f"the estimator {type(estimator).__name__}"
     if type(controller) not in (PassivityController, LawController):
         return "a controller that is not a law kernel (PassivityController or LawController)"
-    if sensors is not None and type(sensors) is not SensorModel:
-        return f"the sensors {type(sensors).__name__}"
     if (sensors is not None and type(plant) is not DiscreteFlexibleLoopPlant
-            and sensors._strain_input != (gauge_filter is not None)):
+            and _sensor_record(sensors).strain_input != (gauge_filter is not None)):
         return "sampled sensors that do not read the amplifiers"
     if actuators is not None and type(actuators) is not TorqueActuators:
         return f"the actuators {type(actuators).__name__}"
@@ -199,14 +237,16 @@ def _noises_of(cache, context, kernel_args, period, t, h, rows):
 
 
 def _control_params(estimator, controller, source):
-    """The argument ``ctl`` of :func:`_control`, read from the blocks it replaces."""
-    if estimator._mu != controller._mu or estimator._C1 != controller._C1:
-        raise ValueError(f"the estimator's mu, C1 = {estimator._mu}, {estimator._C1} differ from the "
-                         f"controller's {controller._mu}, {controller._C1}; valid: the same values")
+    """The argument ``ctl`` of :func:`_control`, read from the blocks it replaces: the estimator's record,
+    the controller's mu, C1 and law parameters, the source's pieces."""
+    e = estimator.parameters
+    if e.mu != controller.mu or e.C1 != controller.C1:
+        raise ValueError(f"the estimator's mu, C1 = {e.mu}, {e.C1} differ from the "
+                         f"controller's {controller.mu}, {controller.C1}; valid: the same values")
     breaks, coeffs = source.quintic_pieces
     cbreaks, ccoeffs = source.complete_pieces
-    return (estimator._geometry, estimator._T_tip, float(estimator._mu), float(estimator._C1), breaks, coeffs,
-            cbreaks, ccoeffs, controller.law_parameters)
+    return (e.geometry, e.tip_map, float(e.mu), float(e.C1), breaks, coeffs, cbreaks, ccoeffs,
+            controller.law_parameters)
 
 
 class _LoopLeaf(LeafSystem):
@@ -225,7 +265,7 @@ class _LoopLeaf(LeafSystem):
             why = "the discrete truth plant (its loop is CompiledDigitalLoop)"
         if why is not None:
             raise ValueError(f"these blocks cannot be compiled into one closed loop: {why}")
-        self._rig = rig = plant.rig if isinstance(plant, DesignPlant) else plant._rig
+        self._rig = rig = plant.parameters.rig
         self._design = isinstance(plant, DesignPlant)
         self._ctl = _control_params(estimator, controller, source)
         self._lawf = controller.law
@@ -236,7 +276,8 @@ class _LoopLeaf(LeafSystem):
         self._outputs_call = Entry(_design_outputs)
         self._truth_outputs_call = Entry(_truth_outputs)
         n_e = rig.n_e
-        S = sensors._S if sensors is not None else gauge_strain_matrix(rig, estimator._sensors)
+        sens = _sensor_record(sensors) if sensors is not None else None
+        S = sens.S if sens is not None else gauge_strain_matrix(rig, estimator.parameters.sensors)
         if gauge_filter is not None:
             Af, Bf = gauge_filter.matrices
         else:
@@ -246,25 +287,23 @@ class _LoopLeaf(LeafSystem):
         self._act = _act_leaves(actuators, friction)
         self._n_l = 6 if actuators is not None and actuators.parameters.time_constant is not None else 0
         if self._design:
-            lc, fm = plant.rigid_loop.loop_closure, plant.flexible_modes
-            self._tree = tuple(lc._geometry)
-            self._modes = (*fm._geometry, fm._tips[0], fm._tips[1])
-            self._alpha = float(lc._alpha)
-            self._Mh_inv, self._Minv_K, self._Minv_D = fm._Mh_inv, fm._Minv_K, fm._Minv_D
-            self._Mh, self._K_ee = fm._Mh, np.ascontiguousarray(rig.K_ee)
+            lc, fm = plant.parameters.loop_closure, plant.parameters.flexible_modes
+            self._tree = tuple(lc.geometry)
+            self._modes = (*fm.geometry, *fm.tips)
+            self._alpha = float(lc.baumgarte_rate)
+            self._Mh_inv, self._Minv_K, self._Minv_D = fm.Mh_inv, fm.Minv_K, fm.Minv_D
+            self._Mh, self._K_ee = fm.Mh, np.ascontiguousarray(rig.K_ee)
             self._n_p = 12 + 2 * n_e
             self._packed = _pack(_leaves((self._tree, self._modes, self._alpha, self._Mh_inv, self._Minv_K,
                                           self._Minv_D, self._filt, self._ctl, self._act)), _DESIGN_LEAVES)
         else:
-            self._targs = plant._fast._args
-            self._alpha = float(plant._fast.alpha)
+            record = plant.parameters
+            self._targs = record.kernel_args
+            self._alpha = float(record.baumgarte_rate)
             self._n = rig.n
             self._n_p = 2 * rig.n
-            ta = self._targs
-            floats = [a for k, a in enumerate(ta) if k not in (0, 18)]
-            self._packed = _pack(_leaves((tuple(floats), self._alpha, self._filt, self._ctl, self._act)),
-                                 _TRUTH_LEAVES)
-            self._ints = np.concatenate([[int(ta[0]), rig.n], np.asarray(ta[18], dtype=np.int64)]).astype(np.int64)
+            floats, self._ints = _truth_leaves(record)
+            self._packed = _pack(_leaves((floats, self._filt, self._ctl, self._act)), _TRUTH_LEAVES)
         self._ctl_at = 23 if self._design else 28
         if self._design:
             self._ints = np.zeros(0, dtype=np.int64)
@@ -276,9 +315,9 @@ class _LoopLeaf(LeafSystem):
         else:
             if not (math.isfinite(self._h) and self._h > 0.0):
                 raise ValueError(f"step = {step!r} is out of range; valid: (0, inf) s")
-            if self._sampled and abs(self._h - sensors._period) > 1e-12 * sensors._period:
+            if self._sampled and abs(self._h - sens.period) > 1e-12 * sens.period:
                 raise ValueError(f"step = {step!r} s with the sampled sensors; valid: their sample period "
-                                 f"{sensors._period!r} s")
+                                 f"{sens.period!r} s")
             if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
                 raise ValueError(f"substeps = {substeps!r} is out of range; valid: an integer >= 1")
             if not tip_bound > 0.0:
@@ -300,14 +339,14 @@ class _LoopLeaf(LeafSystem):
             self.DeclarePeriodicDiscreteUpdateEvent(self._K * self._h, 0.0, self._step)
         self._none = np.zeros(0)
         if self._sampled:
-            self._kernel_args = sensors._kernel_args  # std, delta, adc step, adc range, a, b, i_rate, i_srate, T
-            self._period = float(sensors._period)
+            self._kernel_args = sens.kernel_args  # std, delta, adc step, adc range, a, b, i_rate, i_srate, T
+            self._period = sens.period
             a = self._kernel_args
             self._n_z = int(getattr(controller, "law_state_size", 0))
             self._sens = (self._period, a[4], a[5], a[6], a[7], self._n_z)
             # the sensors' state, then the law's own: one discrete group, with the held torque
-            self._n_s = sensors.CreateDefaultContext().get_discrete_state_vector().size() + self._n_z
-            seed = int(sensors._default_seed)
+            self._n_s = sens.state_size + self._n_z
+            seed = sens.seed
             self._zero_noise = np.zeros(N_GAUGES)
             self._noise_cache = self.DeclareCacheEntry(
                 "strain-noise generator",
@@ -620,10 +659,13 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         if why is not None or type(plant) is not DiscreteFlexibleLoopPlant:
             raise ValueError("these blocks cannot be compiled into one digital loop: "
                              f"{why or 'not the discrete truth plant'}")
-        DiscreteFlexibleLoopPlant.__init__(self, plant._rig, plant.time_step, accuracy=plant.accuracy,
-                                           baumgarte_rate=plant._alpha, damping=plant._damping,
-                                           max_substeps=plant._max_substeps, gauge_filter=plant._filter is not None,
-                                           torque_time_constant=plant._tc, tau_input=False, update_steps=substeps)
+        pp = plant.parameters
+        DiscreteFlexibleLoopPlant.__init__(self, pp.rig, pp.time_step, accuracy=pp.accuracy,
+                                           baumgarte_rate=pp.baumgarte_rate, damping=pp.damping,
+                                           max_substeps=pp.max_substeps, gauge_filter=pp.gauge_filter is not None,
+                                           torque_time_constant=pp.torque_time_constant, tau_input=False,
+                                           update_steps=substeps)
+        p = self.parameters
         if not tip_bound > 0.0:
             raise ValueError(f"tip_bound = {tip_bound!r} is out of range; valid: (0, inf]")
         self._K = int(substeps)
@@ -636,25 +678,24 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         self.complete_reference = source.complete
         self._substeps_call = Entry(_digital_substeps)
         self._signals_call = Entry(_signals)
-        self._S = np.ascontiguousarray(sensors._S)
-        self._kernel_args = sensors._kernel_args
-        self._period = float(sensors._period)
+        sens = _sensor_record(sensors)
+        self._S = np.ascontiguousarray(sens.S)
+        self._kernel_args = sens.kernel_args
+        self._period = sens.period
         a = self._kernel_args
         self._n_z = int(getattr(controller, "law_state_size", 0))
         self._sens = (self._period, a[4], a[5], a[6], a[7], self._n_z)
-        self._n_s = sensors.CreateDefaultContext().get_discrete_state_vector().size() + self._n_z
+        self._n_s = sens.state_size + self._n_z
         # one flat parameter array, as CompiledClosedLoop's truth loop (_TRUTH_LEAVES)
-        rig, n = self._rig, self._n
-        ta = self._fast._args
-        if self._filter is not None:
-            Af, Bf = self._filter[0], self._filter[1]
+        rig = p.rig
+        if p.gauge_filter is not None:
+            Af, Bf = p.gauge_filter[0], p.gauge_filter[1]
         else:
             Af, Bf = np.zeros((0, 0)), np.zeros((0, rig.n_e))
         filt = (self._S, np.ascontiguousarray(Af), np.ascontiguousarray(Bf))
-        floats = [x for k, x in enumerate(ta) if k not in (0, 18)]
-        act = _act_leaves(actuators, None, self._tc)
-        self._packed = _pack(_leaves((tuple(floats), float(self._fast.alpha), filt, self._ctl, act)), _TRUTH_LEAVES)
-        self._ints = np.concatenate([[int(ta[0]), n], np.asarray(ta[18], dtype=np.int64)]).astype(np.int64)
+        act = _act_leaves(actuators, None, p.torque_time_constant)
+        floats, self._ints = _truth_leaves(p)
+        self._packed = _pack(_leaves((floats, filt, self._ctl, act)), _TRUTH_LEAVES)
         self._z_tol = self._z_atol if self._filter is not None else np.zeros(0)
         self._none = np.zeros(0)
         self._sens_args = (float(a[0]), float(a[1]), float(a[2]), float(a[3]), float(a[4]), float(a[5]), int(a[6]),
@@ -665,7 +706,7 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         # [c_j, c_j+K, t_j+K, tolerance] as CompiledClosedLoop's state_check
         self._check_index = self.DeclareDiscreteState(10)
         self.DeclareStateOutputPort("state_check", self._check_index)
-        seed = int(sensors._default_seed)
+        seed = sens.seed
         self._zero_noise = np.zeros(N_GAUGES)
         self._noise_cache = self.DeclareCacheEntry(
             "strain-noise generator", ValueProducer(allocate=lambda: AbstractValue.Make(_NoiseSource(seed)),
@@ -712,22 +753,23 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
     def _step(self, context, discrete_state):
         """One update: K samples, each the law, the sample and the plant's step (:func:`_digital_substeps`)."""
         t = float(context.get_time())
+        p = self.parameters
         v = discrete_state.get_mutable_vector
         z = v(self._z_index).get_mutable_value() if self._filter is not None else self._none
         t0 = context.get_discrete_state(self._t0_index).get_value()[0]
         status, tk = self._substeps_call(
             t, self._h, self._K, t0, self._noises(context, t), self._sens_args, *self._packed, self._ints, 28,
             self._lawf,
-            self._accuracy, self._accuracy, self._max_substeps, 1e-12, _NEWTON_KAPPA, _ETA_MIN, JACOBIAN_MAX_AGE,
+            p.accuracy, p.accuracy, p.max_substeps, 1e-12, _NEWTON_KAPPA, _ETA_MIN, JACOBIAN_MAX_AGE,
             self._z_tol, self._tips, self._inv_lengths, self._tip_bound, self._every,
             v(self._xs_index).get_mutable_value(),
             v(self._meta_index).get_mutable_value(), v(self._jac_index).get_mutable_value(), z,
             v(self._s_index).get_mutable_value(), v(self._check_index).get_mutable_value(),
-            v(self._lag_index).get_mutable_value() if self._tc is not None else self._none)
+            v(self._lag_index).get_mutable_value() if p.torque_time_constant is not None else self._none)
         if status == -1:
             raise TruthPlantStepFailed(f"the truth plant's torque input is not finite at t = {tk:.4f} s", time_s=tk)
         if status != STATUS_OK:
-            why = _STATUS_TEXT[status].format(max_steps=self._max_substeps)
+            why = _STATUS_TEXT[status].format(max_steps=p.max_substeps)
             raise TruthPlantStepFailed(f"the truth plant's implicit integrator failed on the step from t = {tk:.4f} s: "
                                        f"{why}", time_s=tk)
 

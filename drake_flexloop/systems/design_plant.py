@@ -8,19 +8,36 @@ other with one word.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from pydrake.systems.framework import Diagram, DiagramBuilder
 from pydrake.systems.primitives import Adder, ConstantVectorSource, Demultiplexer, Multiplexer
 
 from drake_flexloop.model.kinematics import rigid_inverse_kinematics
 from drake_flexloop.model.rig import Rig
-from drake_flexloop.systems.flexible_modes import FlexibleModes
-from drake_flexloop.systems.rigid_loop_plant import DEFAULT_BAUMGARTE_RATE, RigidLoopPlant, own_context
+from drake_flexloop.systems.flexible_modes import FlexibleModes, FlexibleModesParameters
+from drake_flexloop.systems.rigid_loop_plant import (DEFAULT_BAUMGARTE_RATE, LoopClosureParameters, RigidLoopPlant,
+                                                     own_context)
 
-__all__ = ["DesignPlant", "PLANT_OUTPUTS"]
+__all__ = ["DesignPlant", "DesignPlantParameters", "PLANT_OUTPUTS"]
 
 #: Output ports shared by DesignPlant and FlexibleLoopPlant (the plant interface).
 PLANT_OUTPUTS = ("theta", "theta_dot", "q_e", "q_e_dot", "rho", "state", "closure_error", "energy")
+
+
+class DesignPlantParameters(NamedTuple):
+    """The parameters of a :class:`DesignPlant` (its ``parameters``): its blocks' own records, not copies.
+
+    ``rig``: the :class:`~drake_flexloop.model.rig.Rig`; ``loop_closure``: the rigid loop's
+    :class:`~drake_flexloop.systems.rigid_loop_plant.LoopClosureParameters` (the cut tree's geometry and the
+    Baumgarte rate); ``flexible_modes``: the :class:`~drake_flexloop.systems.flexible_modes.FlexibleModesParameters`
+    of eq. (46), None for a rigid rig (N = 0).
+    """
+
+    rig: Rig
+    loop_closure: LoopClosureParameters
+    flexible_modes: FlexibleModesParameters | None
 
 
 class DesignPlant(Diagram):
@@ -92,6 +109,9 @@ class DesignPlant(Diagram):
         b.BuildInto(self)
         self.rigid_loop = rl
         self.rig = rig
+        #: The plant's parameters (:class:`DesignPlantParameters`): the records its blocks' kernels read.
+        self.parameters = DesignPlantParameters(rig, rl.loop_closure.parameters,
+                                                None if self.flexible_modes is None else self.flexible_modes.parameters)
 
     #: Where q_e starts in the ``state`` port ([theta, thetadot of the cut tree (12), q_e, qdot_e]).
     q_e_in_state = 12

@@ -18,6 +18,7 @@ the fastest elastic mode (docs/design.md, "The truth plant's integration").
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
@@ -35,9 +36,42 @@ from drake_flexloop.systems.gauge_filter import gauge_filter_from_params
 from drake_flexloop.systems.rigid_loop_plant import DEFAULT_BAUMGARTE_RATE, own_context
 
 __all__ = ["FlexibleLoopPlant_", "FlexibleLoopPlant", "DiscreteFlexibleLoopPlant", "FORWARD_DYNAMICS",
-           "TruthPlantStepFailed", "truth_state_at"]
+           "FlexibleLoopPlantParameters", "DiscreteFlexibleLoopPlantParameters", "TruthPlantStepFailed",
+           "truth_state_at"]
 
 FORWARD_DYNAMICS = ("lilly_orin", "null_space")
+
+
+class FlexibleLoopPlantParameters(NamedTuple):
+    """The parameters of a :class:`FlexibleLoopPlant` (its ``parameters``), set once at construction; the ones
+    its evaluations read.
+
+    ``rig``: the :class:`~drake_flexloop.model.rig.Rig`; ``forward_dynamics``: "lilly_orin" (eqs. 10-12) or
+    "null_space" (13-18); ``baumgarte_rate``: alpha, 1/s (Lilly-Orin); ``damping``: the
+    :class:`~drake_flexloop.model.params.StructuralDamping`; ``damping_matrix``: D_ee (n_e x n_e, N m s per
+    modal unit) on qdot_e; ``dynamics``: the compiled
+    :class:`~drake_flexloop.model.dynamics_kernel.FastDynamics` of the rig (floats), None for AutoDiffXd.
+    """
+
+    rig: Rig
+    forward_dynamics: str
+    baumgarte_rate: float
+    damping: object
+    damping_matrix: np.ndarray
+    dynamics: FastDynamics | None
+
+    @property
+    def kernel_args(self) -> tuple:
+        """The compiled truth kernel's parameter arguments (``dynamics_kernel._kernel``'s, before q, qdot, tau,
+        alpha): :func:`kernel_args_of` of ``dynamics``."""
+        return kernel_args_of(self.dynamics)
+
+
+def kernel_args_of(dynamics: FastDynamics) -> tuple:
+    """The parameter arguments of the compiled truth kernel (``dynamics_kernel._kernel``'s, before q, qdot, tau,
+    alpha) that ``dynamics`` (a :class:`~drake_flexloop.model.dynamics_kernel.FastDynamics`) holds: the one
+    place outside ``dynamics_kernel`` that reads them (the compiled closed loop's truth loop packs them)."""
+    return dynamics._args
 
 
 def truth_state_at(rig: Rig, rho, q_e=None, q_e_dot=None) -> np.ndarray:
@@ -102,12 +136,12 @@ def FlexibleLoopPlant_(T):
             if baumgarte_rate < 0:
                 raise ValueError(f"baumgarte_rate must be >= 0 (1/s), got {baumgarte_rate}")
             self._rig = rig
-            self._fd_name = forward_dynamics
-            self._alpha = float(baumgarte_rate)
-            self._damping = structural_damping(damping, damping_ratio)
-            self._zeta = float(damping_ratio)
-            self._D = structural_damping_matrix(rig, self._damping)
-            self._fast = FastDynamics(rig, baumgarte_rate=baumgarte_rate, damping=self._D) if T == float else None
+            damping = structural_damping(damping, damping_ratio)
+            D = structural_damping_matrix(rig, damping)
+            #: The plant's parameters (:class:`FlexibleLoopPlantParameters`), the ones its evaluations read.
+            self.parameters = FlexibleLoopPlantParameters(
+                rig, forward_dynamics, float(baumgarte_rate), damping, D,
+                FastDynamics(rig, baumgarte_rate=baumgarte_rate, damping=D) if T == float else None)
             n = rig.n
             self._n = n
             self._tau_port = self.DeclareVectorInputPort("tau", 6)
@@ -124,7 +158,8 @@ def FlexibleLoopPlant_(T):
             self.DeclareVectorOutputPort("energy", 1, self.CalcEnergy, prerequisites_of_calc=xt)
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._rig, other._fd_name, other._alpha, converter=converter, damping=other._damping)
+            p = other.parameters
+            Impl._construct(self, other._rig, p.forward_dynamics, p.baumgarte_rate, converter=converter, damping=p.damping)
 
         def _x(self, context):
             return context.get_continuous_state_vector().CopyToVector()
@@ -152,13 +187,14 @@ def FlexibleLoopPlant_(T):
             n = self._n
             q, qd = x[:n], x[n:]
             tau = self._tau_port.Eval(context)
-            if self._fd_name == "null_space":
-                qdd = dyn.forward_dynamics_null_space(self._rig, q, qd, tau, damping=self._D).qddot
-            elif self._fast is not None:
-                qdd = self._fast.accel(q, qd, tau)[0]
+            p = self.parameters
+            if p.forward_dynamics == "null_space":
+                qdd = dyn.forward_dynamics_null_space(self._rig, q, qd, tau, damping=p.damping_matrix).qddot
+            elif p.dynamics is not None:
+                qdd = p.dynamics.accel(q, qd, tau)[0]
             else:
                 qdd = dyn.forward_dynamics_lilly_orin(
-                    self._rig, q, qd, tau, baumgarte_rate=self._alpha, damping=self._D
+                    self._rig, q, qd, tau, baumgarte_rate=p.baumgarte_rate, damping=p.damping_matrix
                 ).qddot
             derivatives.get_mutable_vector().SetFromVector(np.concatenate([qd, qdd]))
 
@@ -228,6 +264,36 @@ def _gauge_filter_matrices(rig):
     return Af, Bf, scale
 
 
+class DiscreteFlexibleLoopPlantParameters(NamedTuple):
+    """The parameters of a :class:`DiscreteFlexibleLoopPlant` (its ``parameters``), set once at construction;
+    the ones its step reads.
+
+    ``rig``; ``time_step``: the sample period, s; ``accuracy``: the integrator's local error tolerance
+    (relative and absolute); ``baumgarte_rate``: alpha, 1/s; ``damping``: the
+    :class:`~drake_flexloop.model.params.StructuralDamping`; ``damping_matrix``: D_ee on qdot_e;
+    ``max_substeps``: per time step; ``dynamics``: the compiled
+    :class:`~drake_flexloop.model.dynamics_kernel.FastDynamics`; ``gauge_filter``: ``(A_f, B_f, z_scale)`` of
+    the strain-gauge amplifiers it integrates (``_gauge_filter_matrices``), or None; ``torque_time_constant``:
+    T of the torque loop's lag it integrates, s, or None.
+    """
+
+    rig: Rig
+    time_step: float
+    accuracy: float
+    baumgarte_rate: float
+    damping: object
+    damping_matrix: np.ndarray
+    max_substeps: int
+    dynamics: FastDynamics
+    gauge_filter: tuple | None
+    torque_time_constant: float | None
+
+    @property
+    def kernel_args(self) -> tuple:
+        """The compiled truth kernel's parameter arguments: :func:`kernel_args_of` of ``dynamics``."""
+        return kernel_args_of(self.dynamics)
+
+
 class DiscreteFlexibleLoopPlant(LeafSystem):
     """Truth plant (eqs. 2, 10-12) as a discrete-time system stepping every ``time_step`` s.
 
@@ -290,32 +356,33 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         if torque_time_constant is not None and not (math.isfinite(torque_time_constant) and torque_time_constant > 0):
             raise ValueError(f"torque_time_constant = {torque_time_constant!r} is out of range; valid: (0, inf) s")
         self._rig = rig
-        self._tc = None if torque_time_constant is None else float(torque_time_constant)
         self._h = float(time_step)
-        self._accuracy = float(accuracy)
-        self._alpha = float(baumgarte_rate)
-        self._max_substeps = int(max_substeps)
-        self._damping = structural_damping(damping, damping_ratio)
-        self._D = structural_damping_matrix(rig, self._damping)
-        self._fast = FastDynamics(rig, baumgarte_rate=baumgarte_rate, damping=self._D)
+        damping = structural_damping(damping, damping_ratio)
+        D = structural_damping_matrix(rig, damping)
+        if gauge_filter and gauge_filter_from_params(rig) is None:
+            raise ValueError("gauge_filter = True but sensors.gauge_filter_cutoff is null; valid: a cutoff in Hz")
+        #: The plant's parameters (:class:`DiscreteFlexibleLoopPlantParameters`), the ones its step reads.
+        self.parameters = p = DiscreteFlexibleLoopPlantParameters(
+            rig, self._h, float(accuracy), float(baumgarte_rate), damping, D, int(max_substeps),
+            FastDynamics(rig, baumgarte_rate=baumgarte_rate, damping=D),
+            _gauge_filter_matrices(rig) if gauge_filter else None,
+            None if torque_time_constant is None else float(torque_time_constant))
+        self._filter = p.gauge_filter
         n = rig.n
         self._n = n
         q_rest = np.zeros(n)
         q_rest[:6] = rigid_inverse_kinematics(rig, rig.reference_pose)
-        implicit_stepper.warm_up(self._fast, q_rest)
+        implicit_stepper.warm_up(p.dynamics, q_rest)
         # without the input a subclass supplies each step's torque (_step_torque): a loop closed inside
         self._tau_port = self.DeclareVectorInputPort("tau", 6) if tau_input else None
         self._xs_index = self.DeclareDiscreteState(4 * n)
         self._meta_index = self.DeclareDiscreteState(np.array([0.0, self._h / 4.0, 1.0, 0.0, 0.0, 0.0, 0.0, -1.0]))
         self._jac_index = self.DeclareDiscreteState(2 * n * n + implicit_stepper.StepperCarry.size(n))
-        self._filter = _gauge_filter_matrices(rig) if gauge_filter else None
-        if gauge_filter and self._filter is None:
-            raise ValueError("gauge_filter = True but sensors.gauge_filter_cutoff is null; valid: a cutoff in Hz")
         if self._filter is not None:
             self._mz = self._filter[0].shape[0]
-            self._z_atol = np.ascontiguousarray(self._accuracy * self._filter[2], dtype=float)
+            self._z_atol = np.ascontiguousarray(p.accuracy * self._filter[2], dtype=float)
             self._z_index = self.DeclareDiscreteState(2 * self._mz)
-        if self._tc is not None:
+        if p.torque_time_constant is not None:
             # the torque loop's lagged torque [tau_m(t_k), tau_m(t_k+1)], from rest as TorqueActuators' state
             self._lag_index = self.DeclareDiscreteState(12)
         if isinstance(update_steps, bool) or not isinstance(update_steps, (int, np.integer)) or update_steps < 1:
@@ -353,7 +420,7 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
     @property
     def accuracy(self) -> float:
         """The integrator's local error tolerance (relative and absolute)."""
-        return self._accuracy
+        return self.parameters.accuracy
 
     def _x(self, context):
         """The held state: x_k+1 at (or after) its time t_k+1, else x_k."""
@@ -381,7 +448,7 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
 
     def _calc_energy(self, context, output):
         x = self._x(context)
-        output.SetAtIndex(0, self._fast.energy(x[: self._n], x[self._n:]))  # compiled: float only
+        output.SetAtIndex(0, self.parameters.dynamics.energy(x[: self._n], x[self._n:]))  # compiled: float only
 
     def _step_torque(self, context, discrete_state):
         """The torque (6, N m) held over the step from the context's time: the ``tau`` input."""
@@ -404,20 +471,21 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
         t = context.get_time()
         if not np.all(np.isfinite(tau)):
             raise TruthPlantStepFailed(f"the truth plant's torque input is not finite at t = {t:.4f} s: {tau}", time_s=t)
-        kw = dict(rtol=self._accuracy, atol=self._accuracy, eta=float(meta[2]), max_steps=self._max_substeps,
+        p = self.parameters
+        kw = dict(rtol=p.accuracy, atol=p.accuracy, eta=float(meta[2]), max_steps=p.max_substeps,
                   jacobian=(Jq, Jv, 0 <= age < JACOBIAN_MAX_AGE, carry))
-        if self._tc is not None:
+        if p.torque_time_constant is not None:
             tau_m0 = context.get_discrete_state(self._lag_index).get_value()[6:].copy()
-            kw["torque_lag"] = (tau_m0, self._tc)
+            kw["torque_lag"] = (tau_m0, p.torque_time_constant)
         if self._filter is not None:
             z0 = context.get_discrete_state(self._z_index).get_value()[self._mz:].copy()
             kw["output_filter"] = (self._filter[0], self._filter[1], z0, self._z_atol)
-        out = implicit_stepper.integrate_interval(self._fast, x0[:n], x0[n:], tau, self._h, float(meta[1]), **kw)
+        out = implicit_stepper.integrate_interval(p.dynamics, x0[:n], x0[n:], tau, self._h, float(meta[1]), **kw)
         if self._filter is not None:
             z, *out = out
         q, v, h_next, eta, steps, evals, rejects, fresh, status = out
         if status != implicit_stepper.STATUS_OK:
-            why = _STATUS_TEXT[status].format(max_steps=self._max_substeps)
+            why = _STATUS_TEXT[status].format(max_steps=p.max_substeps)
             raise TruthPlantStepFailed(f"the truth plant's implicit integrator failed on the step from t = {t:.4f} s: "
                                        f"{why}", time_s=t)
         jac[3 * nn:3 * nn + n] = piv
@@ -432,9 +500,9 @@ class DiscreteFlexibleLoopPlant(LeafSystem):
             new_z = discrete_state.get_mutable_vector(self._z_index).get_mutable_value()
             new_z[:self._mz] = z0
             new_z[self._mz:] = z
-        if self._tc is not None:
+        if p.torque_time_constant is not None:
             discrete_state.get_mutable_vector(self._lag_index).SetFromVector(
-                np.concatenate([tau_m0, implicit_stepper.lagged_torque(tau, tau_m0, self._tc, self._h)]))
+                np.concatenate([tau_m0, implicit_stepper.lagged_torque(tau, tau_m0, p.torque_time_constant, self._h)]))
 
     def stepper_counts(self, context) -> dict:
         """The integrator's counters since the start: substeps, acceleration evaluations, rejected substeps."""

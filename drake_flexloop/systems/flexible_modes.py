@@ -10,6 +10,8 @@ argument that it is constant) or at the current rigid configuration.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.common.value import AbstractValue
@@ -24,9 +26,35 @@ from drake_flexloop.model.scalar_math import solve
 from drake_flexloop.systems.port_values import vector_value
 from drake_flexloop.systems.scratch import scratch_value
 
-__all__ = ["FlexibleModes_", "FlexibleModes", "MASS_MATRIX_OPTIONS"]
+__all__ = ["FlexibleModes_", "FlexibleModes", "FlexibleModesParameters", "MASS_MATRIX_OPTIONS"]
 
 MASS_MATRIX_OPTIONS = ("reference", "current")
+
+
+class FlexibleModesParameters(NamedTuple):
+    """The parameters of a :class:`FlexibleModes` (its ``parameters``), set once at construction; the ones its
+    kernels (``dynamics_kernel._flex_modes_joints``, ``_modal_rates``) read.
+
+    ``mass_matrix``: "reference" or "current" (where Mhat_ee of eq. 40 is evaluated); ``reference_pose``: the
+    payload pose (m, m, rad) of the reference Mhat_ee; ``damping``: the
+    :class:`~drake_flexloop.model.params.StructuralDamping`; ``Mh``: Mhat_ee (N_e x N_e, kg-like modal
+    units) there; ``Mh_inv``: its inverse; ``Minv_K``: Mhat_ee^-1 K_ee (1/s^2); ``Minv_D``: Mhat_ee^-1 D_ee
+    (1/s); ``geometry``: (body lengths (6, m), stator lengths (6, m), x_P (m), L_P (m), joint 1 and joint 6
+    positions (2, m)), the arms' geometry of eq. (46)'s maps; ``tips``: the links' tip maps
+    (``dynamics_kernel.tip_maps``); ``compiled``: True when the float kernels evaluate the block (floats with
+    the reference Mhat_ee). The arrays are the block's own: not to be written.
+    """
+
+    mass_matrix: str
+    reference_pose: np.ndarray
+    damping: object
+    Mh: np.ndarray
+    Mh_inv: np.ndarray
+    Minv_K: np.ndarray
+    Minv_D: np.ndarray
+    geometry: tuple
+    tips: tuple
+    compiled: bool
 
 
 def _mhat_and_modal_damping(rig: Rig, rho, damping):
@@ -75,17 +103,18 @@ def FlexibleModes_(T):
             if mass_matrix == "current" and T != float:
                 raise ValueError("FlexibleModes with mass_matrix='current' supports float only; use 'reference' to linearise")
             self._rig = rig
-            self._mass_matrix = mass_matrix
-            self._ref = rig.reference_pose if reference_pose is None else np.asarray(reference_pose, dtype=float)
-            self._damping = structural_damping(damping, damping_ratio)
-            self._zeta = float(damping_ratio)
+            ref = rig.reference_pose if reference_pose is None else np.asarray(reference_pose, dtype=float)
+            damping = structural_damping(damping, damping_ratio)
             n_e = rig.n_e
             self._n_e = n_e
-            Mh, D = _mhat_and_modal_damping(rig, self._ref, self._damping)
-            self._Mh_inv = np.linalg.inv(Mh)
-            self._Minv_K = self._Mh_inv @ rig.K_ee
-            self._Minv_D = self._Mh_inv @ D
-            self._tips = tip_maps(rig)
+            Mh, D = _mhat_and_modal_damping(rig, ref, damping)
+            Mh_inv = np.linalg.inv(Mh)
+            geometry = (rig.body_length, rig.stator_length, float(rig.payload_com), float(rig.payload_length),
+                        np.asarray(rig.joint1_position, dtype=float), np.asarray(rig.joint6_position, dtype=float))
+            #: The block's parameters (:class:`FlexibleModesParameters`), the ones its kernels read.
+            self.parameters = FlexibleModesParameters(mass_matrix, ref, damping, Mh, Mh_inv, Mh_inv @ rig.K_ee,
+                                                      Mh_inv @ D, geometry, tip_maps(rig),
+                                                      T == float and mass_matrix == "reference")
             self._tau_port = self.DeclareVectorInputPort("tau", 6)
             self._theta_port = self.DeclareVectorInputPort("theta_rigid", 6)
             self._theta_dot_port = self.DeclareVectorInputPort("theta_dot_rigid", 6)
@@ -96,15 +125,10 @@ def FlexibleModes_(T):
             self.DeclareVectorOutputPort("q_e_dot", n_e, self.CalcQeDot, prerequisites_of_calc=xt)
             # the state port is Drake's own (no Python call per evaluation); the design plant reads q_e from it
             self.DeclareStateOutputPort("state", ContinuousStateIndex(0))
-            self._Mh = Mh
             self.DeclareVectorOutputPort("energy", 1, self.CalcEnergy, prerequisites_of_calc=xt)
-            self._fast = T == float and mass_matrix == "reference"
-            if self._fast:
+            if self.parameters.compiled:
                 # Floats, reference Mhat_ee: the maps, the encoder readings and the state from
                 # one compiled call per evaluation, into the buffers of one cache entry.
-                self._geometry = (rig.body_length, rig.stator_length, float(rig.payload_com),
-                                  float(rig.payload_length), np.asarray(rig.joint1_position, dtype=float),
-                                  np.asarray(rig.joint6_position, dtype=float))
                 self._joints_cache = self.DeclareCacheEntry(
                     "G of eq. (46), [theta, theta_dot] and [q_e, qdot_e]",
                     ValueProducer(allocate=lambda: scratch_value(G=(n_e, 6), joints=12, x=2 * n_e), calc=self._CalcJoints),
@@ -133,9 +157,8 @@ def FlexibleModes_(T):
             )
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(
-                self, other._rig, other._mass_matrix, other._ref, converter=converter, damping=other._damping
-            )
+            p = other.parameters
+            Impl._construct(self, other._rig, p.mass_matrix, p.reference_pose, converter=converter, damping=p.damping)
 
         # --- the compiled float path
         def _CalcJoints(self, context, value):
@@ -143,7 +166,7 @@ def FlexibleModes_(T):
             j.x[:] = context.get_continuous_state_vector().get_value()
             # the unchecked kernel: every shape is fixed at construction (flexible_modes_joints checks them)
             _flex_modes_joints(vector_value(self._theta_port, context), vector_value(self._theta_dot_port, context),
-                               j.x, *self._geometry, self._tips[0], self._tips[1], j.G, j.joints)
+                               j.x, *self.parameters.geometry, *self.parameters.tips, j.G, j.joints)
 
         def _CalcThetaFast(self, context, output):
             output.SetFromVector(self._joints_cache.Eval(context).joints[:6])
@@ -161,7 +184,7 @@ def FlexibleModes_(T):
             """(G, H) at theta_rigid: G tau = force on q_e, H q_e = joint correction."""
             theta = self._theta_port.Eval(context)
             if T == float:
-                value.set_value(flexible_modes_maps(self._rig, theta, self._tips))
+                value.set_value(flexible_modes_maps(self._rig, theta, self.parameters.tips))
                 return
             rig = self._rig
             q = np.zeros(rig.n, dtype=theta.dtype)
@@ -188,7 +211,7 @@ def FlexibleModes_(T):
             """Modal energy 1/2 qdot_e^T Mhat_ee qdot_e + 1/2 q_e^T K_ee q_e of eq. (46), J."""
             x = self._x(context)
             qe, qed = x[: self._n_e], x[self._n_e:]
-            output.SetFromVector(np.array([0.5 * (qed @ self._Mh @ qed) + 0.5 * (qe @ self._rig.K_ee @ qe)]))
+            output.SetFromVector(np.array([0.5 * (qed @ self.parameters.Mh @ qed) + 0.5 * (qe @ self._rig.K_ee @ qe)]))
 
         def CalcTheta(self, context, output: BasicVector_[T]):
             theta = self._theta_port.Eval(context)
@@ -201,11 +224,11 @@ def FlexibleModes_(T):
             output.SetFromVector(theta_dot - self._maps_cache.Eval(context)[1] @ qed)
 
         def DoCalcTimeDerivatives(self, context, derivatives):
-            if self._fast:
+            p = self.parameters
+            if p.compiled:
                 j = self._joints_cache.Eval(context)
                 rates = np.empty(2 * self._n_e)
-                _modal_rates(j.G, vector_value(self._tau_port, context), j.x, self._Mh_inv, self._Minv_K,
-                             self._Minv_D, rates)
+                _modal_rates(j.G, vector_value(self._tau_port, context), j.x, p.Mh_inv, p.Minv_K, p.Minv_D, rates)
                 derivatives.get_mutable_vector().SetFromVector(rates)
                 return
             x = self._x(context)
@@ -215,12 +238,12 @@ def FlexibleModes_(T):
             theta = self._theta_port.Eval(context)
             # generalised force on q_ie: -J_ie^T J_itheta^-T tau_i
             f = self._maps_cache.Eval(context)[0] @ tau
-            if self._mass_matrix == "current":
+            if p.mass_matrix == "current":
                 rho = arm_kinematics(self._rig, np.r_[theta, np.zeros(n_e)]).rho1
-                Mh, D = _mhat_and_modal_damping(self._rig, rho, self._damping)
+                Mh, D = _mhat_and_modal_damping(self._rig, rho, p.damping)
                 qedd = np.linalg.solve(Mh, f - self._rig.K_ee @ qe - D @ qed)
             else:
-                qedd = self._Mh_inv @ f - self._Minv_K @ qe - self._Minv_D @ qed
+                qedd = p.Mh_inv @ f - p.Minv_K @ qe - p.Minv_D @ qed
             derivatives.get_mutable_vector().SetFromVector(np.concatenate([qed, qedd]))
 
     return Impl

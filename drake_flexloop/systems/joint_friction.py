@@ -42,7 +42,7 @@ class JointFrictionParameters(NamedTuple):
     """The parameters of a :class:`JointFriction` (its ``parameters``), checked once at construction.
 
     ``viscous``: b per joint (6,), N m s/rad, >= 0; ``coulomb``: F_c per joint (6,), N m, >= 0;
-    ``velocity_scale``: v_s, rad/s, > 0 (read-only arrays).
+    ``velocity_scale``: v_s, rad/s, > 0. The arrays are the block's own: not to be written.
     """
 
     viscous: np.ndarray
@@ -97,7 +97,6 @@ def JointFriction_(T):
             if not (math.isfinite(vs) and vs > 0.0):
                 raise ValueError(f"velocity_scale = {velocity_scale!r} is out of range; valid: (0, inf) rad/s")
             b, fc = b.copy(), fc.copy()
-            b.flags.writeable = fc.flags.writeable = False
             #: The block's parameters (:class:`JointFrictionParameters`), the ones its kernel reads.
             self.parameters = JointFrictionParameters(b, fc, vs)
             self._friction = friction_torque_into if T is float else generic(friction_torque_into)

@@ -30,6 +30,8 @@ l + 3 q2 l^2`` at the link length l. All of it is one constant matrix
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import math
 
 
@@ -49,9 +51,28 @@ from drake_flexloop.systems.sensor_model import N_GAUGES
 
 __all__ = [
     "tip_deflection_map",
+    "MuTipEstimatorParameters",
     "MuTipEstimator_",
     "MuTipEstimator",
 ]
+
+
+class MuTipEstimatorParameters(NamedTuple):
+    """The parameters of a :class:`MuTipEstimator` (its ``parameters``), set once at construction; the ones its
+    kernels (``control.mu_tip``) read.
+
+    ``mu``: mu of eq. (9) (dimensionless, [0, 1]); ``C1``: the load share of arm 1 (dimensionless, (0, 1));
+    ``geometry``: the arms' geometry of ``control.mu_tip.arm_geometry`` (lengths in m); ``tip_map``: T (4, 6),
+    [v_4(l), v_5(l), v_4'(l), v_5'(l)] (m, rad) = T strain (:func:`tip_deflection_map`); ``sensors``: the
+    :class:`~drake_flexloop.model.params.Sensors` whose gauges it reads. The arrays are the block's own: not
+    to be written.
+    """
+
+    mu: float
+    C1: float
+    geometry: np.ndarray
+    tip_map: np.ndarray
+    sensors: Sensors
 
 
 def tip_deflection_map(rig: Rig, sensors: Sensors | None = None) -> np.ndarray:
@@ -123,12 +144,11 @@ def MuTipEstimator_(T):
 
         def _construct(self, rig: Rig, *, mu: float, C1: float, sensors: Sensors | None = None, converter=None):
             LeafSystem_[T].__init__(self, converter)
-            self._mu = check_mu(mu)
-            self._C1 = check_C1(C1)
             sensors = rig.params.sensors if sensors is None else sensors
             self._rig = rig
-            self._sensors = sensors
-            self._T_tip = tip_deflection_map(rig, sensors)
+            #: The estimator's parameters (:class:`MuTipEstimatorParameters`), the ones its kernels read.
+            self.parameters = MuTipEstimatorParameters(check_mu(mu), check_C1(C1), arm_geometry(rig),
+                                                       tip_deflection_map(rig, sensors), sensors)
 
             self._theta_port = self.DeclareVectorInputPort("theta", 6)
             self._theta_dot_port = self.DeclareVectorInputPort("theta_dot", 6)
@@ -140,7 +160,6 @@ def MuTipEstimator_(T):
             dtype = float if T == float else object
             self._poses_kernel = _mu_tip_poses if T == float else generic(_mu_tip_poses)
             self._rates_kernel = _mu_tip_rates if T == float else generic(_mu_tip_rates)
-            self._geometry = arm_geometry(rig)
             self._pose_cache = self.DeclareCacheEntry(
                 "rho, rho_mu and the Jacobians",
                 ValueProducer(allocate=lambda: scratch_value(out=6, jac=(3, 13), dtype=dtype), calc=self._CalcPoses),
@@ -158,22 +177,23 @@ def MuTipEstimator_(T):
                                              prerequisites_of_calc={cache.ticket()})
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._rig, mu=other._mu, C1=other._C1, sensors=other._sensors, converter=converter)
+            p = other.parameters
+            Impl._construct(self, other._rig, mu=p.mu, C1=p.C1, sensors=p.sensors, converter=converter)
 
         @property
         def mu(self) -> float:
             """mu of eq. (9)."""
-            return self._mu
+            return self.parameters.mu
 
         @property
         def C1(self) -> float:
             """Load share C1 of arm 1 (C2 = 1 - C1)."""
-            return self._C1
+            return self.parameters.C1
 
         @property
         def tip_map(self) -> np.ndarray:
             """T (4, 6): [v_4(l), v_5(l), v_4'(l), v_5'(l)] = T strain (a copy)."""
-            return self._T_tip.copy()
+            return self.parameters.tip_map.copy()
 
         # -- cache entries --------------------------------------------------
 
@@ -181,12 +201,14 @@ def MuTipEstimator_(T):
             """[rho, rho_mu] and the Jacobians by the estimator's kernel (eqs. 6, 9)."""
             v = value.get_mutable_value()
             # the unchecked kernels: every shape is fixed at construction (mu_tip_poses/rates check them)
-            self._poses_kernel(self._geometry, self._T_tip, self._mu, self._C1, self._read(self._theta_port, context),
+            p = self.parameters
+            self._poses_kernel(p.geometry, p.tip_map, p.mu, p.C1, self._read(self._theta_port, context),
                                self._read(self._strain_port, context), v.out, v.jac)
 
         def _CalcRates(self, context, value):
             """[rho_dot, rho_mu_dot] by the estimator's kernel (eq. 8)."""
-            self._rates_kernel(self._T_tip, self._mu, self._C1, self._pose_cache.Eval(context).jac,
+            p = self.parameters
+            self._rates_kernel(p.tip_map, p.mu, p.C1, self._pose_cache.Eval(context).jac,
                                self._read(self._theta_dot_port, context),
                                self._read(self._strain_rate_port, context), value.get_mutable_value().out)
 

@@ -21,6 +21,8 @@ closed-loop motion; it only keeps the cut tree's mass matrix regular.
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
 from pydrake.math import RigidTransform
@@ -51,6 +53,7 @@ __all__ = [
     "build_rigid_multibody_plant",
     "LoopClosure_",
     "LoopClosure",
+    "LoopClosureParameters",
     "RigidLoopPlant",
     "DEFAULT_BAUMGARTE_RATE",
     "own_context",
@@ -135,6 +138,20 @@ def build_rigid_multibody_plant(rig: Rig) -> MultibodyPlant:
     return plant
 
 
+class LoopClosureParameters(NamedTuple):
+    """The parameters of a :class:`LoopClosure` (its ``parameters``), set once at construction; the ones its
+    kernels (``rigid_tree_kernel._rigid_tree_terms``, ``dynamics_kernel._closure_force_kernel``) read.
+
+    ``geometry``: the cut rigid tree's arrays of :func:`rigid_tree_geometry` (joint 1 position, body lengths
+    in m, masses in kg, mass centres in m, central inertias in kg m^2, rotor inertias in kg m^2, joint 6
+    position in m, x_P in m), read from the MultibodyPlant; ``baumgarte_rate``: alpha of the closure's
+    Baumgarte stabilisation, 1/s. The arrays are the block's own: not to be written.
+    """
+
+    geometry: tuple
+    baumgarte_rate: float
+
+
 @TemplateSystem.define("LoopClosure_", T_list=[float, AutoDiffXd])
 def LoopClosure_(T):
     """Loop-closure force J_c^T lambda for the cut rigid tree (Lilly-Orin, eqs. 10-12)."""
@@ -159,7 +176,8 @@ def LoopClosure_(T):
                 raise ValueError(f"baumgarte_rate must be >= 0 (1/s), got {baumgarte_rate}")
             self._plant_float = plant
             self._rig = rig
-            self._alpha = float(baumgarte_rate)
+            #: The block's parameters (:class:`LoopClosureParameters`), the ones its kernels read.
+            self.parameters = LoopClosureParameters(tuple(rigid_tree_geometry(plant, rig)), float(baumgarte_rate))
             self._plant = plant if T == float else plant.ToScalarType[T]()
             self._B6 = self._plant.GetBodyByName("B6").body_frame()
             self._B3 = self._plant.GetBodyByName("B3").body_frame()
@@ -173,7 +191,6 @@ def LoopClosure_(T):
                 # Floats: the tree's terms from the compiled planar chain
                 # (model.rigid_tree_kernel, checked against this plant), one
                 # kernel call per state into buffers held by the cache entry.
-                self._geometry = rigid_tree_geometry(plant, rig)
                 self._terms_cache = self.DeclareCacheEntry(
                     "closure terms (M, C v, J, Jdot v, g, rho) at the input state",
                     ValueProducer(allocate=lambda: scratch_value(M=(6, 6), v=15, J=(3, 6), x=12), calc=self._CalcTreeTerms),
@@ -205,7 +222,7 @@ def LoopClosure_(T):
             )
 
         def _construct_copy(self, other, converter=None):
-            Impl._construct(self, other._plant_float, other._rig, other._alpha, converter=converter)
+            Impl._construct(self, other._plant_float, other._rig, other.parameters.baumgarte_rate, converter=converter)
 
         def _AllocatePlantContext(self):
             return AbstractValue.Make(_PlantScratch(self._plant.CreateDefaultContext()))
@@ -243,7 +260,7 @@ def LoopClosure_(T):
             terms = value.get_mutable_value()
             terms.x[:] = vector_value(self._state_port, context)
             # the unchecked kernels: every shape is fixed at construction (rigid_tree_terms, closure_force check them)
-            terms.J = _rigid_tree_terms(terms.x, *self._geometry, terms.M, terms.v)
+            terms.J = _rigid_tree_terms(terms.x, *self.parameters.geometry, terms.M, terms.v)
 
         def CalcKineticEnergy(self, context, output: BasicVector_[T]):
             """1/2 v^T M v of the cut rigid tree (motor inertias included), J."""
@@ -276,13 +293,15 @@ def LoopClosure_(T):
             if self._float:
                 t = self._terms_cache.Eval(context)
                 output.SetFromVector(_closure_force_kernel(t.M, t.v[0:6], t.J, t.v[6:9], t.v[9:12], t.x[6:12],
-                                                           vector_value(self._tau_port, context), self._alpha))
+                                                           vector_value(self._tau_port, context),
+                                                           self.parameters.baumgarte_rate))
                 return
             tau = self._tau_port.Eval(context)
             M, Cv, J, Jdv, g, v = self._terms_cache.Eval(context)
             # AutoDiffXd: the numpy reference of eqs. (10)-(12)
             Minv = inv(M)
-            lam = lilly_orin_multiplier(J, Minv @ (tau - Cv), Minv @ J.T, Jdv, g, J @ v, baumgarte_rate=self._alpha)
+            lam = lilly_orin_multiplier(J, Minv @ (tau - Cv), Minv @ J.T, Jdv, g, J @ v,
+                                        baumgarte_rate=self.parameters.baumgarte_rate)
             output.SetFromVector(J.T @ lam)
 
     return Impl

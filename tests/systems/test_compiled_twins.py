@@ -123,7 +123,7 @@ def test_design_plant_rates_in_one_call_equal_the_design_plant_diagram(rig):
     b.ExportInput(plant.GetInputPort("tau"), "tau")
     d = b.Build()
     ctx = d.CreateDefaultContext()
-    lc, fm = plant.rigid_loop.loop_closure, plant.flexible_modes
+    lc, fm = plant.parameters.loop_closure, plant.parameters.flexible_modes
     rng = np.random.default_rng(14)
     for _ in range(5):
         plant.set_initial_pose(ctx, rig.reference_pose + rng.normal(0, 0.05, 3))
@@ -134,9 +134,9 @@ def test_design_plant_rates_in_one_call_equal_the_design_plant_diagram(rig):
         tau = rng.normal(0, 3.0, 6)
         d.GetInputPort("tau").FixValue(ctx, tau)
         ref = d.EvalTimeDerivatives(ctx).CopyToVector()
-        got = design_plant_rates(x, tau, lc._geometry, lc._alpha, fm._geometry, fm._tips, fm._Mh_inv,
-                                 fm._Minv_K, fm._Minv_D, np.empty_like(x))
-        M = rigid_tree_terms(x[:12], lc._geometry)[0]
+        got = design_plant_rates(x, tau, lc.geometry, lc.baumgarte_rate, fm.geometry, fm.tips, fm.Mh_inv,
+                                 fm.Minv_K, fm.Minv_D, np.empty_like(x))
+        M = rigid_tree_terms(x[:12], lc.geometry)[0]
         bound = 100 * np.linalg.cond(M) * np.finfo(float).eps * np.abs(ref).max()
         assert np.abs(got - ref).max() <= bound, (np.abs(got - ref).max(), bound)
 
