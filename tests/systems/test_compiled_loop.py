@@ -219,16 +219,48 @@ def test_a_diverging_run_trips_at_the_same_time_whatever_the_steps_per_update(se
         assert trips[0].value == pytest.approx(trips[1].value, rel=1e-9)
 
 
-def test_joint_friction_keeps_the_separate_blocks():
-    """The compiled loop has no torque loop and no friction: a rig with either must run on the blocks."""
+def _actuated(sc, friction=True):
+    """The scenario's rig with the torque loop (a 300 Hz lag behind a 0.6 N m saturation, which the L1 law's
+    command exceeds) and, with ``friction``, viscous and Coulomb joint friction."""
     from drake_flexloop.model.rig import build_rig
 
-    sc = _line(duration=0.01)
     rig = build_scenario(sc, warm=False).rig
-    acts = dataclasses.replace(rig.params.actuators, viscous_friction=(0.01,) * 6)
-    lagged = build_rig(dataclasses.replace(rig.params, actuators=acts), modes_per_link=2, basis=sc.basis)
-    built = build_scenario(sc, rig=lagged, warm=False, compiled_loop=True)
-    assert not built.compiled_loop and built.diagram.HasSubsystemNamed("joint_friction")
+    acts = dataclasses.replace(rig.params.actuators, torque_loop_bandwidth=300.0, torque_limit=(0.6,) * 6,
+                               viscous_friction=(0.02 if friction else 0.0,) * 6,
+                               coulomb_friction=(0.01 if friction else 0.0,) * 6)
+    return build_rig(dataclasses.replace(rig.params, actuators=acts), modes_per_link=2, basis=sc.basis)
+
+
+@pytest.mark.parametrize("plant, sensors", [("design", "ideal"), ("truth", "ideal"), ("design", "sampled"),
+                                            ("truth", "sampled")])
+def test_the_torque_loop_and_friction_run_compiled_as_the_blocks_run_them(plant, sensors):
+    """Lag, saturation and friction on (the discrete truth plant of the sampled case: lag and saturation, as it
+    takes no friction): the compiled loop, the lag's torque in its state, is the blocks' loop with the
+    TorqueActuators, the JointFriction and their Adder, to the tolerances of the cases above."""
+    sc = _line(plant=plant, sensors=sensors, duration=0.5 if sensors == "ideal" else 0.1)
+    rig = _actuated(sc, friction=(plant, sensors) != ("truth", "sampled"))
+    fast = build_scenario(sc, rig=rig, compiled_loop=True)
+    blocks = build_scenario(sc, rig=rig)
+    assert fast.compiled_loop and blocks.diagram.HasSubsystemNamed("actuators")
+    a, b = run_scenario(sc, built=fast), run_scenario(sc, built=blocks)
+    _assert_same(a, b)
+    assert np.abs(b["tau"]).max() > 2 * 0.6  # the command is clipped: the saturation is exercised
+
+
+def test_a_loop_without_the_rigs_torque_loop_is_refused():
+    """The compiled loop takes the actuation the rig's parameters put in front of the plant, no other."""
+    from drake_flexloop.systems.assembly import actuation_systems
+    from drake_flexloop.systems.compiled_loop import why_not_compiled
+
+    sc = _line(duration=0.01)
+    rig = _actuated(sc)
+    built = build_scenario(sc, rig=rig, warm=False)
+    plant, estimator, controller = built.plant, built.estimator, built.controller
+    actuators, friction = actuation_systems(rig, plant)
+    assert actuators is not None and friction is not None
+    assert why_not_compiled(plant, estimator, controller, actuators=actuators, friction=friction) is None
+    assert "other than the rig's" in why_not_compiled(plant, estimator, controller, friction=friction)
+    assert "other than the rig's" in why_not_compiled(plant, estimator, controller, actuators=actuators)
 
 
 def _fine_steps(sc, h, log):

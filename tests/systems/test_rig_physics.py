@@ -106,6 +106,42 @@ def test_friction_torque_formula():
     assert np.all(got * thd <= 0.0)
 
 
+def test_actuation_gradients_on_autodiff():
+    """AutoDiffXd blocks (the kernels' generic form): a clipped entry is the constant bound (zero gradient), an
+    unclipped one passes its gradient; the lag's rate has d/du = 1/T and d/dtau = -1/T; the friction's
+    d tau_f / d thetadot = -b - F_c sech^2(thetadot / v_s) / v_s."""
+    from pydrake.autodiffutils import AutoDiffXd, InitializeAutoDiff, ExtractGradient
+
+    limit = np.array([1.0, 2.0, 0.5, 0.5, 3.0, 1.0])
+    u = np.array([5.0, -5.0, 0.2, -0.2, 3.5, -0.9])
+    sat = TorqueActuators(torque_limit=limit).ToAutoDiffXd()
+    ctx = sat.CreateDefaultContext()
+    sat.GetInputPort("tau_command").FixValue(ctx, InitializeAutoDiff(u).ravel())
+    y = sat.GetOutputPort("tau").Eval(ctx)
+    np.testing.assert_array_equal([v.value() for v in y], np.clip(u, -limit, limit))
+    np.testing.assert_array_equal(ExtractGradient(y), np.diag([0.0, 0.0, 1.0, 1.0, 0.0, 1.0]))
+    T = 2e-3
+    lag = TorqueActuators(time_constant=T).ToAutoDiffXd()
+    ctx = lag.CreateDefaultContext()
+    x = np.array([0.1, 0.2, -0.3, 0.0, 0.5, 1.0])
+    both = InitializeAutoDiff(np.concatenate([u, x])).ravel()
+    lag.GetInputPort("tau_command").FixValue(ctx, both[:6])
+    ctx.SetContinuousState(both[6:])
+    d = lag.EvalTimeDerivatives(ctx).CopyToVector()
+    np.testing.assert_allclose([v.value() for v in d], (u - x) / T, rtol=1e-15)
+    np.testing.assert_allclose(ExtractGradient(d), np.hstack([np.eye(6), -np.eye(6)]) / T, rtol=1e-15)
+    b = np.array([0.1, 0.2, 0.0, 0.05, 0.3, 0.0])
+    fc = np.array([0.5, 0.0, 0.2, 0.1, 0.4, 0.0])
+    vs = 0.02
+    thd = np.array([0.3, -1.0, 0.01, -0.005, 0.0, 2.0])
+    f = JointFriction(b, fc, vs).ToAutoDiffXd()
+    ctx = f.CreateDefaultContext()
+    f.GetInputPort("theta_dot").FixValue(ctx, InitializeAutoDiff(thd).ravel())
+    g = f.GetOutputPort("tau").Eval(ctx)
+    expected = -b - fc / np.cosh(thd / vs) ** 2 / vs
+    np.testing.assert_allclose(ExtractGradient(g), np.diag(expected), rtol=1e-12, atol=1e-15)
+
+
 # --- gauge filter ----------------------------------------------------------
 
 
