@@ -14,11 +14,17 @@ kernels (``design_plant_rates``' pieces or the truth plant's Lilly-Orin
 kernel, the gauge amplifiers' ``gauge_filter_matrices``, the estimator's
 ``mu_tip_poses``/``mu_tip_rates`` of eqs. (8), (9), the law
 ``control.laws.passivity_law`` of eqs. (54), (28) with any feedforward, the
-reference ``reference_at`` and the complete reference's ``complete_at``) and, with sampled
+joints' actuation of ``model.actuation``: the torque loop's saturation and lag,
+the lag's torque then being 6 more continuous states, and the joint friction;
+the reference ``reference_at`` and the complete reference's ``complete_at``) and, with sampled
 sensors, one discrete update per sample does the sample, the estimate, the
 law and the hold (``_sensor_update``, the SensorModel's own kernel). Every
-parameter is read from the blocks it replaces (:func:`compiled_closed_loop`),
-so there is one home for each equation and each number.
+parameter is read from the public parameter records of the blocks it replaces
+(``plant.parameters``, ``estimator.parameters``, ``actuators.parameters``,
+``friction.parameters``; the controller's ``mu``, ``C1``, ``law_parameters``;
+the sensors' through :func:`_sensor_record`), the records those blocks' own
+kernels read (:func:`compiled_closed_loop`), so there is one home for each
+equation and each number.
 
 Two ways to integrate it. Under the scenarios' fixed-step RK3 (Drake's
 ``runge_kutta3`` without error control) it steps itself: one discrete update

@@ -55,7 +55,7 @@ def test_truth_plant_power_balance_with_damping(rig_params, damping):
     D = structural_damping_matrix(rig, damping)
     b = DiagramBuilder()
     plant = add_plant(b, rig, "truth", damping=damping)
-    np.testing.assert_array_equal(plant._D, D)
+    np.testing.assert_array_equal(plant.parameters.damping_matrix, D)
     src = b.AddSystem(ConstantVectorSource(TAU))
     b.Connect(src.get_output_port(), plant.GetInputPort("tau"))
     sup = b.AddSystem(_Supply(rig.n, TAU, D))
@@ -180,4 +180,4 @@ def test_scenario_ratio_override_reaches_the_plant(rig_params):
     built = simulation.build_scenario(sc)
     rig = built.rig
     assert rig.params.flexibility.structural_damping() == StructuralDamping("ratio", ratio=0.02)
-    np.testing.assert_array_equal(built.plant._D, structural_damping_matrix(rig, 0.02))
+    np.testing.assert_array_equal(built.plant.parameters.damping_matrix, structural_damping_matrix(rig, 0.02))
