@@ -620,6 +620,12 @@ class FastDynamics:
         self._args = kernel_arguments(rig, damping)
         self.damping = self._args[20]
 
+    @property
+    def args(self) -> tuple:
+        """The parameter arguments of :func:`_kernel` (:func:`kernel_arguments` of the rig and damping), before
+        q, qdot, tau and alpha: what the compiled closed loop packs for its truth loop."""
+        return self._args
+
     def energy(self, q, qdot) -> float:
         """Kinetic plus elastic energy (J) at (q, qdot), compiled (:func:`_energy_kernel`)."""
         return float(_energy_kernel(*self._args, np.ascontiguousarray(q, dtype=float),

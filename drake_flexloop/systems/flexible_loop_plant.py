@@ -73,7 +73,7 @@ def kernel_args_of(dynamics: FastDynamics) -> tuple:
     """The parameter arguments of the compiled truth kernel (``dynamics_kernel._kernel``'s, before q, qdot, tau,
     alpha) that ``dynamics`` (a :class:`~drake_flexloop.model.dynamics_kernel.FastDynamics`) holds: the one
     place outside ``dynamics_kernel`` that reads them (the compiled closed loop's truth loop packs them)."""
-    return dynamics._args
+    return dynamics.args
 
 
 def truth_state_at(rig: Rig, rho, q_e=None, q_e_dot=None) -> np.ndarray:
