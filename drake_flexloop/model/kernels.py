@@ -23,12 +23,17 @@ The rules a kernel keeps so that both forms work: numpy through the name
 ``np`` (``np.cos``, not ``math.cos``: numpy dispatches to AutoDiffXd's own
 ``cos``); no dtype-specific tricks on arrays that carry the scalar type; a
 float-only operation (rounding to encoder counts, random draws) stays in a
-kernel of its own that the generic path does not call.
+kernel of its own that the generic path does not call, or that has an
+explicit generic form (below).
 
 `Entry` calls a compiled kernel through its resolved entry point for
 the argument types of the first call: a call from Python that passes a kernel
 as an argument (a user's law) otherwise costs numba's type dispatch, about
 9 us, every time.
+
+A float-only operation can be given its generic form explicitly, ``@kernel(generic=g)``: the encoder's and
+the ADC's rounding (:mod:`drake_flexloop.systems.sensor_model`), whose AutoDiffXd form shifts the value by a
+constant and keeps the derivatives. Then :func:`generic` of the kernel, and of every kernel calling it, uses g.
 
 Without numba the package still runs: :func:`kernel` returns the function
 itself and everything runs as Python (slowly).
@@ -56,17 +61,26 @@ except ImportError:  # pragma: no cover - exercised only without numba
 __all__ = ["HAVE_NUMBA", "kernel", "stable_identity", "is_kernel", "generic", "generic_numpy", "Entry", "wrap", "python_source"]
 
 
-def kernel(f):
+def kernel(f=None, *, generic=None):
     """Compile ``f`` with numba (``njit``, cached on disk); its generic form is :func:`generic` of the result.
 
     The kernel gets a name that is the same in every process (:func:`stable_identity`), so that a kernel
     compiled for another kernel as an argument (the compiled loop for its law) is found in numba's on-disk
     cache by the next process instead of compiled again. Without numba, ``f`` itself (Python on every
     scalar type).
+
+    ``generic``: an explicit generic form, for a float-only operation (rounding to a step, clipping) whose
+    meaning on another scalar type is not its own source run again (the rounding of an AutoDiffXd is a
+    constant shift of its value, its derivatives unchanged). :func:`generic` of the kernel is then that
+    function, also inside the generic form of every kernel that calls it. It takes the kernel's arguments.
+    As a decorator: ``@kernel(generic=g)``.
     """
-    if not HAVE_NUMBA:
-        return f
-    return stable_identity(numba.njit(cache=True, fastmath=False)(f))
+    if f is None:
+        return lambda fn: kernel(fn, generic=generic)
+    k = stable_identity(numba.njit(cache=True, fastmath=False)(f)) if HAVE_NUMBA else f
+    if generic is not None:
+        _EXPLICIT_GENERIC[id(k)] = (k, generic)
+    return k
 
 
 def stable_identity(dispatcher):
@@ -176,6 +190,19 @@ def wrap(a):
 
 
 _GENERIC: dict = {}
+#: id(kernel) -> (kernel, its explicit generic form) (:func:`kernel` with ``generic``).
+_EXPLICIT_GENERIC: dict = {}
+
+
+def _has_generic(value) -> bool:
+    """True for a kernel, compiled or with an explicit generic form (what :func:`generic` replaces)."""
+    if is_kernel(value):
+        return True
+    try:
+        hit = _EXPLICIT_GENERIC.get(id(value))
+    except TypeError:
+        return False
+    return hit is not None and hit[0] is value
 
 
 def generic(fn):
@@ -185,6 +212,9 @@ def generic(fn):
     (every module is imported by then), each to its own generic form.
     """
     key = id(fn)
+    explicit = _EXPLICIT_GENERIC.get(key)
+    if explicit is not None and explicit[0] is fn:
+        return explicit[1]
     hit = _GENERIC.get(key)
     if hit is not None and hit[0] is fn:
         return hit[1]
@@ -198,7 +228,7 @@ def generic(fn):
     for name, value in list(g.items()):
         if value is _np or value is np:
             g[name] = generic_numpy
-        elif is_kernel(value):
+        elif _has_generic(value):
             g[name] = generic(value)
     return py
 

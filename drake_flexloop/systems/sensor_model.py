@@ -40,6 +40,7 @@ system's state to its default.
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import numpy as np
 from pydrake.autodiffutils import AutoDiffXd
@@ -49,7 +50,7 @@ from pydrake.systems.framework import (BasicVector_, Diagram, DiagramBuilder, Le
 from pydrake.systems.primitives import ConstantVectorSource, MatrixGain, PassThrough
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from drake_flexloop.model.dynamics_kernel import _njit
+from drake_flexloop.model.kernels import generic, kernel
 from drake_flexloop.model.params import Sensors
 from drake_flexloop.model.rig import Rig
 
@@ -57,6 +58,8 @@ __all__ = [
     "N_GAUGES",
     "gauge_strain_matrix",
     "rate_filter_coefficient",
+    "sampled_sensor_maps",
+    "SensorParameters",
     "SensorModel_",
     "SensorModel",
     "IdealSensors",
@@ -114,30 +117,196 @@ def rate_filter_coefficient(cutoff_hz, period_s: float) -> float | None:
     return None if cutoff_hz is None else math.exp(-2.0 * math.pi * float(cutoff_hz) * float(period_s))
 
 
-@_njit
-def _sensor_update(x, theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate,
-                   period, out):
-    """One sample of the float SensorModel into ``out`` (its discrete state): see SensorModel._update.
+# ---------------------------------------------------------------- the kernels of one sample
+#
+# One sample of the sensors is written once, here: the float SensorModel and the compiled loop call these
+# kernels compiled, the AutoDiffXd SensorModel calls their generic forms (model.kernels.generic), and the
+# linear sampled loop (analysis.closed_loop) takes its sensor matrices from their derivatives
+# (sampled_sensor_maps). The rounding of the encoders and of the ADC are float-only operations: kernels of
+# their own with an explicit generic form.
 
-    The same operations in the same order as the reference path (``np.round`` is round-half-even, as
-    ``np.rint`` here), so both give the same bits.
-    """
+
+def _round_to_step_generic(v, step):
+    """:func:`_round_to_step` on any scalar type: a float is rounded; an AutoDiffXd is shifted by the constant
+    ``round(v / step) step - v`` of its value, so its derivatives pass through unchanged."""
+    if isinstance(v, (float, int, np.floating)):
+        return np.rint(v / step) * step
+    x = v.value()
+    return v + (np.rint(x / step) * step - x)
+
+
+@kernel(generic=_round_to_step_generic)
+def _round_to_step(v, step):
+    """``round(v / step) step``, v rounded to the nearest multiple of ``step`` (half to even): an encoder's
+    reading of the angle v, rad, with ``step = delta = 2 pi / counts`` (Section 6; docs/model.md section 5)."""
+    return np.rint(v / step) * step
+
+
+def _adc_generic(e, step, full):
+    """:func:`_adc` on any scalar type: a float as the kernel; an AutoDiffXd within the range is shifted by a
+    constant (derivatives pass through), one beyond it is the clipped reading as a constant (derivative 0)."""
+    if isinstance(e, (float, int, np.floating)):
+        return np.rint(min(max(e, -full), full) / step) * step
+    x = e.value()
+    q = np.rint(min(max(x, -full), full) / step) * step
+    if abs(x) > full:
+        return type(e)(float(q))
+    return e + (q - x)
+
+
+@kernel(generic=_adc_generic)
+def _adc(e, step, full):
+    """The strain ADC's reading of ``e``: clipped to ``[-full, full]`` and rounded to ``step = 2 full / 2^bits``
+    (docs/model.md section 17)."""
+    return np.rint(min(max(e, -full), full) / step) * step
+
+
+@kernel
+def _sensor_sample(theta, strain, w, std, delta, adc_step, adc_full, p):
+    """The samples p (12) = [encoder readings, strain readings] of the true angles ``theta`` (6, rad) and the
+    gauges' strains ``strain`` (6): ``round(theta / delta) delta``, and ``strain + std w`` (w (6) standard
+    normal, the noise when ``std > 0``) through the ADC when ``adc_step > 0`` (Section 6; docs/model.md
+    sections 5, 17). Writes ``p[0:12]``."""
     for i in range(6):
-        out[12 + i] = x[i]
-        out[18 + i] = x[6 + i]
-        out[i] = np.rint(theta[i] / delta) * delta
+        p[i] = _round_to_step(theta[i], delta)
         e = strain[i]
         if std > 0.0:
             e = e + std * w[i]
         if adc_step > 0.0:
-            e = np.rint(min(max(e, -adc_full), adc_full) / adc_step) * adc_step
-        out[6 + i] = e
+            e = _adc(e, adc_step, adc_full)
+        p[6 + i] = e
+
+
+@kernel
+def _rate_estimate(a, r, p, p_prev, period):
+    """The rate estimate of a channel after its sample ``p`` = p_k (previous ``p_prev``, period T s): the
+    differenced rate ``(p_k - p_{k-1}) / T``, low-passed when ``a >= 0`` as the sampled first-order filter
+    ``r_k = a r_{k-1} + (1 - a) (p_k - p_{k-1}) / T`` with ``r = r_{k-1}`` (docs/model.md section 18)."""
+    if a >= 0.0:
+        return a * r + (1.0 - a) * (p - p_prev) / period
+    return (p - p_prev) / period
+
+
+@kernel
+def _sensor_advance(x, n_p, rate_a, srate_a, i_rate, i_srate, period, out):
+    """The sensors' state after a sample: ``out[:n_p]`` holds the new samples p_k on entry; writes the previous
+    ones ``out[n_p:2 n_p] = x[:n_p]`` and the filtered rates (:func:`_rate_estimate`) of channels 0:6 at
+    ``out[i_rate:i_rate + 6]`` when ``rate_a >= 0`` and of channels 6:12 at ``out[i_srate:i_srate + 6]``
+    when ``srate_a >= 0``. ``x``: the state before, the same layout (docs/model.md section 18). The affine
+    part of a sample, linear in (x, p_k)."""
+    for i in range(n_p):
+        out[n_p + i] = x[i]
     if rate_a >= 0.0:
         for i in range(6):
-            out[i_rate + i] = rate_a * x[i_rate + i] + (1.0 - rate_a) * (out[i] - x[i]) / period
+            out[i_rate + i] = _rate_estimate(rate_a, x[i_rate + i], out[i], x[i], period)
     if srate_a >= 0.0:
         for i in range(6):
-            out[i_srate + i] = srate_a * x[i_srate + i] + (1.0 - srate_a) * (out[6 + i] - x[6 + i]) / period
+            out[i_srate + i] = _rate_estimate(srate_a, x[i_srate + i], out[6 + i], x[6 + i], period)
+
+
+@kernel
+def _sensor_update(x, theta, strain, w, std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate,
+                   period, out):
+    """One periodic sample of SensorModel into ``out``, its discrete state after the sample, from the state
+    ``x`` before it: the samples of :func:`_sensor_sample`, then :func:`_sensor_advance` (``rate_a``,
+    ``srate_a`` -1 for a filter that is off)."""
+    _sensor_sample(theta, strain, w, std, delta, adc_step, adc_full, out)
+    _sensor_advance(x, 2 * N_GAUGES, rate_a, srate_a, i_rate, i_srate, period, out)
+
+
+@kernel
+def _sensor_start(theta, strain, w, std, delta, adc_step, adc_full, out):
+    """SensorModel's state at the start time into ``out``: sample 0 (:func:`_sensor_sample`) as both the current
+    and the previous sample, so the differenced rates start at zero, and the filtered rates at zero."""
+    _sensor_sample(theta, strain, w, std, delta, adc_step, adc_full, out)
+    for i in range(2 * N_GAUGES):
+        out[2 * N_GAUGES + i] = out[i]
+    for i in range(4 * N_GAUGES, out.shape[0]):
+        out[i] = 0.0
+
+
+@kernel
+def _sensor_rates(x, n_p, rate_a, srate_a, i_rate, i_srate, period, c0, out):
+    """The rate readings of channels ``c0 .. c0 + len(out) - 1`` held in the sensors' state ``x`` (layout of
+    :func:`_sensor_advance`) into ``out``: the filtered rate when that channel's filter is on, else the
+    differenced rate of the state's last two samples (:func:`_rate_estimate`), 1/s of the channel's unit."""
+    for j in range(out.shape[0]):
+        i = c0 + j
+        if i < 6 and rate_a >= 0.0:
+            out[j] = x[i_rate + i]
+        elif 6 <= i < 12 and srate_a >= 0.0:
+            out[j] = x[i_srate + i - 6]
+        else:
+            out[j] = _rate_estimate(-1.0, 0.0, x[i], x[n_p + i], period)
+
+
+def _gradient(values, n: int) -> np.ndarray:
+    """The derivatives (len(values), n) of AutoDiffXd values (an empty derivative vector is zero)."""
+    out = np.zeros((len(values), n))
+    for i, v in enumerate(values):
+        d = v.derivatives()
+        out[i, :len(d)] = d
+    return out
+
+
+def sampled_sensor_maps(n_channels: int, period: float, encoder_rate_a: float | None = None,
+                        strain_rate_a: float | None = None):
+    """(A_s, B_s, C_s): one sample of the sensors without quantisation, noise and ADC, as linear maps.
+
+    The sensors' state ``s = [p_k, p_{k-1}, r_k, s_k]`` (``p`` the ``n_channels`` samples; ``r`` (6) the
+    filtered rates of channels 0:6 when ``encoder_rate_a`` is given, ``s`` (6) those of channels 6:12 when
+    ``strain_rate_a`` is, docs/model.md section 18) advances at a sample as ``s_k = A_s s_{k-1} + B_s p_k``,
+    and its readings ``[p; rates] = C_s s`` (rates in 1/s of each channel's unit; period T in s). The
+    matrices are the derivatives of the generic forms of the kernels SensorModel runs (:func:`_sensor_advance`,
+    :func:`_sensor_rates`) on AutoDiffXd: the maps are linear, so the derivatives are exact. ``a``: the
+    filters' coefficients, :func:`rate_filter_coefficient`.
+    """
+    n_p = int(n_channels)
+    a = -1.0 if encoder_rate_a is None else float(encoder_rate_a)
+    b = -1.0 if strain_rate_a is None else float(strain_rate_a)
+    if b >= 0.0 and n_p < 2 * N_GAUGES:
+        raise ValueError(f"n_channels = {n_p} is out of range with the strain-rate filter; valid: >= 12")
+    i_rate = 2 * n_p
+    i_srate = i_rate + (6 if a >= 0.0 else 0)
+    ns = i_srate + (6 if b >= 0.0 else 0)
+    n = ns + n_p
+    z = np.array([AutoDiffXd(0.0, np.eye(n)[i]) for i in range(n)], dtype=object)
+    x = z[:ns]
+    out = np.full(ns, 0.0, dtype=object)
+    out[:n_p] = z[ns:]
+    generic(_sensor_advance)(x, n_p, a, b, i_rate, i_srate, float(period), out)
+    G = _gradient(out, n)
+    rates = np.full(n_p, 0.0, dtype=object)
+    generic(_sensor_rates)(x, n_p, a, b, i_rate, i_srate, float(period), 0, rates)
+    C = np.vstack([np.eye(n_p, ns), _gradient(rates, n)[:, :ns]])
+    return G[:, :ns], G[:, ns:], C
+
+
+class SensorParameters(NamedTuple):
+    """The numbers SensorModel's kernels run with (:attr:`SensorModel_.parameters`).
+
+    The first nine fields are the arguments of :func:`_sensor_update` after the inputs, in its order
+    (:attr:`kernel_args`).
+    """
+
+    std: float  #: strain noise per sample (0 with the noise off)
+    delta: float  #: encoder step 2 pi / counts, rad
+    adc_step: float  #: the ADC's step 2 range / 2^bits (0: no ADC)
+    adc_full: float  #: the ADC's range (0: no ADC)
+    rate_a: float  #: encoder rate filter's a = exp(-2 pi f_r T) (-1: off)
+    srate_a: float  #: strain-rate filter's b = exp(-2 pi f_s T) (-1: off)
+    i_rate: int  #: first discrete-state index of the filtered encoder rates (24)
+    i_srate: int  #: first index of the filtered strain rates (24, or 30 after the encoder filter's)
+    period: float  #: sample period T, s
+    n_state: int  #: size of the discrete state (24, 30 or 36)
+    S: np.ndarray  #: strain matrix (6, 4N), eps = S q_e (read-only)
+    strain_input: bool  #: True: the input is ``strain`` (6), not ``q_e``
+    seed: int  #: default seed of the strain noise
+
+    @property
+    def kernel_args(self) -> tuple:
+        """(std, delta, adc_step, adc_full, rate_a, srate_a, i_rate, i_srate, period): :func:`_sensor_update`'s."""
+        return tuple(self[:9])
 
 
 class _NoiseSource:
@@ -279,12 +448,23 @@ def SensorModel_(T):
                     ValueProducer(allocate=lambda: AbstractValue.Make(_NoiseSource()), calc=self._CalcNoiseSource),
                     prerequisites_of_calc={self.numeric_parameter_ticket(NumericParameterIndex(self._seed_index))},
                 )
-                self._kernel_args = (self._std, self._delta, 0.0 if self._adc is None else self._adc[0],
-                                     0.0 if self._adc is None else self._adc[1],
-                                     -1.0 if self._rate_a is None else self._rate_a,
-                                     -1.0 if self._srate_a is None else self._srate_a, self._i_rate, self._i_srate,
-                                     self._period)
-                self._zero_noise = np.zeros(N_GAUGES)
+            n_state = self._i_srate + (0 if self._srate_a is None else 6)
+            S = self._S.copy()
+            S.flags.writeable = False
+            self._parameters = SensorParameters(
+                self._std, self._delta, 0.0 if self._adc is None else self._adc[0],
+                0.0 if self._adc is None else self._adc[1], -1.0 if self._rate_a is None else self._rate_a,
+                -1.0 if self._srate_a is None else self._srate_a, self._i_rate, self._i_srate, self._period, n_state,
+                S, self._strain_input, self._default_seed)
+            self._kernel_args = self._parameters.kernel_args
+            # the rate readings' arguments of _sensor_rates: 12 channels, the filters, their indices, T
+            self._rate_args = (2 * N_GAUGES,) + self._kernel_args[4:9]
+            self._zero_noise = np.zeros(N_GAUGES)
+            # one sample, the start and the rate readings: the kernels compiled (float) or their generic forms
+            k = (lambda f: f) if self._float else generic
+            self._update_kernel, self._start_kernel, self._rates_kernel = (
+                k(_sensor_update), k(_sensor_start), k(_sensor_rates))
+            self._scratch = (lambda n: np.empty(n)) if self._float else (lambda n: np.full(n, 0.0, dtype=object))
             self.DeclareInitializationDiscreteUpdateEvent(self._initialize)
             self.DeclarePeriodicDiscreteUpdateEvent(period, period, self._update)
             xd = {self.xd_ticket()}
@@ -321,6 +501,11 @@ def SensorModel_(T):
             """S (6, 4N): noise-free strains S q_e (a copy)."""
             return self._S.copy()
 
+        @property
+        def parameters(self) -> SensorParameters:
+            """The numbers the sensors' kernels run with (:class:`SensorParameters`, read-only)."""
+            return self._parameters
+
         def set_seed(self, context, seed: int) -> None:
             """Set the strain-noise seed held in ``context`` (an integer in [0, 2^53))."""
             seed = _check_seed(seed)
@@ -346,83 +531,42 @@ def SensorModel_(T):
             bits = np.random.Philox(key=self.get_seed(context), counter=counter)
             return np.random.Generator(bits).standard_normal(N_GAUGES)
 
-        def _sample(self, context) -> np.ndarray:
-            """[quantised theta, strain] (12,) from the inputs at this time."""
-            theta = self._theta_port.Eval(context)
+        def _kernel_inputs(self, context):
+            """(theta, strain, w): the true angles, the gauges' strains and the noise w_k of this sample."""
             q_e = self._q_e_port.Eval(context)
-            delta = self._delta
-            if self._float:
-                theta_meas = np.round(theta / delta) * delta
-            else:
-                values = np.array([a.value() for a in theta])
-                theta_meas = theta + (np.round(values / delta) * delta - values)
             strain = q_e if self._strain_input else self._S @ q_e
-            if self._std > 0.0:
-                strain = strain + self._std * self._standard_normal(context)
-            if self._adc is not None:
-                strain = self._quantise_strain(strain)
-            return np.concatenate([theta_meas, strain])
-
-        def _quantise_strain(self, strain):
-            """The ADC: clip to +-range, round to the step (a constant shift for AutoDiffXd)."""
-            step, full = self._adc
-            if self._float:
-                return np.round(np.clip(strain, -full, full) / step) * step
-            values = np.array([a.value() for a in strain])
-            out = strain + (np.round(np.clip(values, -full, full) / step) * step - values)
-            for i, v in enumerate(values):
-                if abs(v) > full:
-                    out[i] = T(float(np.round(np.clip(v, -full, full) / step) * step))
-            return out
+            w = self._standard_normal(context) if self._std > 0.0 else self._zero_noise
+            return self._theta_port.Eval(context), strain, w
 
         def _initialize(self, context, discrete_state):
-            sample = self._sample(context)
-            parts = [sample, sample]
-            if self._rate_a is not None:
-                parts.append(np.zeros(6))
-            if self._srate_a is not None:
-                parts.append(np.zeros(6))
-            discrete_state.set_value(np.concatenate(parts))
+            out = self._scratch(discrete_state.get_vector().size())
+            self._start_kernel(*self._kernel_inputs(context), *self._kernel_args[:4], out)
+            discrete_state.set_value(out)
 
         def _update(self, context, discrete_state):
             x = context.get_discrete_state_vector().value()
-            if self._float:  # one compiled call, the same arithmetic as below
-                q_e = self._q_e_port.Eval(context)
-                strain = q_e if self._strain_input else self._S @ q_e
-                w = self._standard_normal(context) if self._std > 0.0 else self._zero_noise
-                out = np.empty(x.shape[0])
-                _sensor_update(x, self._theta_port.Eval(context), strain, w, *self._kernel_args, out)
-                discrete_state.set_value(out)
-                return
-            previous = x[: 2 * N_GAUGES]
-            sample = self._sample(context)
-            parts = [sample, previous]
-            for a, i, ch in ((self._rate_a, self._i_rate, np.s_[0:6]), (self._srate_a, self._i_srate, np.s_[6:12])):
-                if a is not None:  # r_k = a r_{k-1} + (1 - a) (p_k - p_{k-1}) / T on the channels ch
-                    parts.append(a * x[i:i + 6] + (1.0 - a) * (sample[ch] - previous[ch]) / self._period)
-            discrete_state.set_value(np.concatenate(parts))
+            out = self._scratch(x.shape[0])
+            self._update_kernel(x, *self._kernel_inputs(context), *self._kernel_args, out)
+            discrete_state.set_value(out)
 
         # -- outputs --------------------------------------------------------
+
+        def _rates(self, context, c0):
+            out = self._scratch(6)
+            self._rates_kernel(context.get_discrete_state_vector().value(), *self._rate_args, c0, out)
+            return out
 
         def CalcTheta(self, context, output):
             output.SetFromVector(context.get_discrete_state_vector().value()[0:6])
 
         def CalcThetaDot(self, context, output):
-            x = context.get_discrete_state_vector().value()
-            if self._rate_a is not None:
-                output.SetFromVector(x[self._i_rate:self._i_rate + 6])
-                return
-            output.SetFromVector((x[0:6] - x[12:18]) / self._period)
+            output.SetFromVector(self._rates(context, 0))
 
         def CalcStrain(self, context, output):
             output.SetFromVector(context.get_discrete_state_vector().value()[6:12])
 
         def CalcStrainRate(self, context, output):
-            x = context.get_discrete_state_vector().value()
-            if self._srate_a is not None:
-                output.SetFromVector(x[self._i_srate:self._i_srate + 6])
-                return
-            output.SetFromVector((x[6:12] - x[18:24]) / self._period)
+            output.SetFromVector(self._rates(context, 6))
 
     return Impl
 
