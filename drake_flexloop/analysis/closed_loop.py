@@ -23,7 +23,11 @@ controller) held at a rest pose, the trajectory constant (``rho_d = rho``,
       x_{k+1} = Ad x_k + Bd u_k,   u_k = K_pos p_{k-1} + K_rate (p_{k-1} - p_{k-2}) / T,
       p_k = C_pos x_k            (p = [theta, strain], the sampled signals)
 
-  (quantisation and noise are not linear and are left out.)
+  (quantisation and noise are not linear and are left out.) The sensors' rows
+  are not written here: ``p_k`` moves into the sensors' state and the rates
+  are read from it by :class:`~drake_flexloop.systems.sensor_model.SensorModel`'s
+  own kernels, whose linear maps :func:`~drake_flexloop.systems.sensor_model.sampled_sensor_maps`
+  gives (their derivatives).
 
 The same split also gives the continuous loop as ``A_p + B_p K C_y``, a
 check of the whole-diagram linearisation. Modal damping ``zeta_s`` is added
@@ -54,12 +58,12 @@ results are those above, bit for bit):
   ``p = [theta, C_g x_g]`` and the gain acts on the measured signals,
   ``tau = K_m [theta, theta_dot, strain, strain_rate]`` (:func:`measurement_gain`).
 * the encoder rate filter (``sensors.encoder_rate_filter_cutoff``, sampled
-  only; the strain rates stay plain differences, as in
-  :class:`~drake_flexloop.systems.sensor_model.SensorModel`) adds six states
-  ``r_{k-1}``: ``r_k = a r_{k-1} + (1 - a) (theta_k - theta_{k-1}) / T``,
-  ``a = exp(-2 pi f_r T)``, and ``theta_dot`` in ``u_k`` is ``r_{k-1}``. As in
-  SensorModel the stored ``theta_{k-2}`` is then read by nothing: six
-  eigenvalues at ``z = 0``.
+  only) adds six states ``r_{k-1}``: ``r_k = a r_{k-1} + (1 - a) (theta_k -
+  theta_{k-1}) / T``, ``a = exp(-2 pi f_r T)``, and ``theta_dot`` in ``u_k``
+  is ``r_{k-1}``. As in SensorModel the stored ``theta_{k-2}`` is then read
+  by nothing: six eigenvalues at ``z = 0``. The strain-rate filter
+  (``sensors.strain_rate_filter_cutoff``, gauge estimator) adds six more on
+  the strain channels, the same way.
 """
 
 from __future__ import annotations
@@ -81,7 +85,8 @@ from drake_flexloop.systems.assembly import ESTIMATORS, add_feedback, add_plant,
 from drake_flexloop.systems.gauge_filter import gauge_filter_from_params
 from drake_flexloop.systems.mu_tip_estimator import MuTipEstimator
 from drake_flexloop.systems.passivity_controller import passivity_controller_from_params
-from drake_flexloop.systems.sensor_model import N_GAUGES, gauge_strain_matrix, rate_filter_coefficient
+from drake_flexloop.systems.sensor_model import (N_GAUGES, gauge_strain_matrix, rate_filter_coefficient,
+                                                sampled_sensor_maps)
 
 __all__ = [
     "ClosedLoopResult",
@@ -418,10 +423,13 @@ def sampled_loop_matrix(lp: LinearisedPlant, *, mu: float, C1: float, zeta_s: fl
     State ``[x_k, p_{k-1}, p_{k-2}, r_{k-1}]``: ``x`` the continuous states
     before the sampler at ``t_k = k T`` (the plant's, then the gauge filter's
     if on), ``p`` the samples (``[theta, q_e]``; ``[theta, strain]`` with the
-    gauge filter), ``r`` the filtered encoder rates (only with
-    ``sensors.encoder_rate_filter_cutoff``). These are the plant's and the
-    filter's states and :class:`SensorModel`'s discrete state before its
-    update at ``t_k``.
+    gauge filter or the strain-rate filter), ``r`` the filtered encoder rates
+    (only with ``sensors.encoder_rate_filter_cutoff``), then the filtered
+    strain rates (only with ``sensors.strain_rate_filter_cutoff``, gauge
+    estimator). These are the plant's and the filter's states and
+    :class:`SensorModel`'s discrete state before its update at ``t_k``; the
+    sensors' rows and the readings the law sees are those of SensorModel's
+    own kernels (:func:`~drake_flexloop.systems.sensor_model.sampled_sensor_maps`).
     """
     mu, C1 = check_mu(mu), check_C1(C1)
     zeta_s = check_zeta_s(zeta_s)
@@ -457,28 +465,18 @@ def sampled_loop_matrix(lp: LinearisedPlant, *, mu: float, C1: float, zeta_s: fl
         Kp, Kr = K[:, pos], K[:, rate]
     n = Ad.shape[0]
     q = Cp.shape[0]
-    # the sampled rate filters (SensorModel): r_k = a r_{k-1} + (1 - a) (p_k - p_{k-1}) / T on the encoder
-    # channels (0:6) and, with strain_rate_filter_cutoff, on the strain channels (6:12); u_k reads r_{k-1}
-    filters = []
-    if sensors.encoder_rate_filter_cutoff is not None:
-        filters.append((np.s_[0:6], rate_filter_coefficient(sensors.encoder_rate_filter_cutoff, T)))
-    if strain_filter:
-        filters.append((np.s_[6:12], rate_filter_coefficient(sensors.strain_rate_filter_cutoff, T)))
-    nr = 6 * len(filters)
-    Phi = np.zeros((n + 2 * q + nr, n + 2 * q + nr))
-    Kr = Kr.copy()
-    for j, (ch, a) in enumerate(filters):
-        cols = np.s_[n + 2 * q + 6 * j:n + 2 * q + 6 * (j + 1)]
-        Phi[:n, cols] = Bd @ Kr[:, ch]
-        Kr[:, ch] = 0.0
-        Phi[cols, :n] = (1.0 - a) / T * Cp[ch]
-        Phi[cols, n + ch.start:n + ch.stop] = -(1.0 - a) / T * np.eye(6)
-        Phi[cols, cols] = a * np.eye(6)
+    # The sensors' sample (SensorModel's kernels, their linear part): s_k = A_s s_{k-1} + B_s p_k with
+    # p_k = C_p x_k, the readings [p_{k-1}; rates_{k-1}] = C_s s_{k-1} (the rate filters on the encoder
+    # channels and, with strain_rate_filter_cutoff, on the strain channels); u_k = [K_p K_r] C_s s_{k-1}.
+    a_enc = rate_filter_coefficient(sensors.encoder_rate_filter_cutoff, T)
+    a_str = rate_filter_coefficient(sensors.strain_rate_filter_cutoff, T) if strain_filter else None
+    As, Bs, Cs = sampled_sensor_maps(q, T, a_enc, a_str)
+    ns = As.shape[0]
+    Phi = np.zeros((n + ns, n + ns))
     Phi[:n, :n] = Ad
-    Phi[:n, n:n + q] = Bd @ (Kp + Kr / T)
-    Phi[:n, n + q:n + 2 * q] = -Bd @ Kr / T
-    Phi[n:n + q, :n] = Cp
-    Phi[n + q:n + 2 * q, n:n + q] = np.eye(q)
+    Phi[:n, n:] = Bd @ (np.hstack([Kp, Kr]) @ Cs)
+    Phi[n:, :n] = Bs @ Cp
+    Phi[n:, n:] = As
     return Phi, T
 
 

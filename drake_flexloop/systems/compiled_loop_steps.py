@@ -17,7 +17,7 @@ from drake_flexloop.model.dynamics_kernel import _energy_kernel, _flex_modes_joi
 from drake_flexloop.model.state_check import _state_check
 from drake_flexloop.model.implicit_stepper import STATUS_OK, _integrate
 from drake_flexloop.model.rigid_tree_kernel import _design_plant_rates_from, _design_plant_readings
-from drake_flexloop.systems.sensor_model import N_GAUGES, _sensor_update
+from drake_flexloop.systems.sensor_model import N_GAUGES, _sensor_rates, _sensor_update
 
 __all__ = ["OUTPUTS"]
 
@@ -87,12 +87,13 @@ def _control(t, theta, theta_dot, strain, strain_rate, ctl, lawf, state, est, ja
 
 @_njit
 def _sampled_readings(s, period, rate_a, srate_a, i_rate, i_srate, theta, theta_dot, strain, strain_rate):
-    """The sampled sensors' outputs held in their state ``s`` (SensorModel's CalcTheta.. CalcStrainRate)."""
+    """The sampled sensors' outputs held in their state ``s`` (SensorModel's CalcTheta.. CalcStrainRate, the
+    rates by its kernel)."""
     for i in range(6):
         theta[i] = s[i]
         strain[i] = s[6 + i]
-        theta_dot[i] = s[i_rate + i] if rate_a >= 0.0 else (s[i] - s[12 + i]) / period
-        strain_rate[i] = s[i_srate + i] if srate_a >= 0.0 else (s[6 + i] - s[18 + i]) / period
+    _sensor_rates(s, 2 * N_GAUGES, rate_a, srate_a, i_rate, i_srate, period, 0, theta_dot)
+    _sensor_rates(s, 2 * N_GAUGES, rate_a, srate_a, i_rate, i_srate, period, 6, strain_rate)
 
 
 @_njit

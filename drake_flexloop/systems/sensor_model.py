@@ -21,6 +21,16 @@ the same +h, so the choice only has to be the same in both places.
 Strain channels are ordered as the three gauges of link 4 (in the order of
 ``sensors.gauge_positions_link4``) then the three of link 5.
 
+Kernels
+-------
+One sample is written once, as kernels over plain arrays (:mod:`drake_flexloop.model.kernels`):
+``_sensor_sample`` (encoder rounding ``_round_to_step``, the noise, the ADC ``_adc``), ``_rate_estimate``
+(the differenced rate and its filter, docs/model.md section 18), ``_sensor_advance`` (the state's shift and
+filters), composed as ``_sensor_update``; ``_sensor_start`` at the start time and ``_sensor_rates`` for the
+rate outputs. The float system and the compiled loop call them compiled, the AutoDiffXd system their generic
+forms; the two roundings are float-only and carry explicit generic forms (a constant shift of an AutoDiffXd).
+:func:`sampled_sensor_maps` gives their linear part as matrices, for the sampled closed loop.
+
 Randomness
 ----------
 The strain noise of sample ``k`` (taken at ``t_k = k T``) is
@@ -388,8 +398,10 @@ def SensorModel_(T):
 
         AutoDiffXd: quantisation shifts each angle by a constant
         (``k delta - theta``), so gradients pass through unchanged, and the
-        noise is a constant added to the value; the seed parameter's
-        derivatives are ignored.
+        noise is a constant added to the value; the ADC shifts a strain
+        within its range by a constant and makes one beyond it a constant
+        (derivative zero); the seed parameter's derivatives are ignored.
+        Both scalar types run the same kernels (module docstring).
 
         Parameters
         ----------

@@ -135,3 +135,27 @@ def test_a_kernel_compiled_for_a_law_is_found_in_the_cache_and_compiled_again_wh
     assert result() == (6.0, 0)  # from the cache
     law.write_text("from drake_flexloop.model.kernels import kernel\n@kernel\ndef law(x):\n    return 5.0 * x\n")
     assert result() == (10.0, 1)  # the edited law, compiled again
+
+
+def test_an_explicit_generic_form_is_used_on_its_own_and_inside_its_callers():
+    """kernel(f, generic=g): the compiled kernel rounds floats; generic() of it, and of a kernel calling it
+    (the encoder's sample), is g: on AutoDiffXd the reading is the rounded value, shifted by a constant, so
+    its derivative is 1 (round() on its own has derivative 0 almost everywhere)."""
+    from drake_flexloop.model.kernels import is_kernel
+    from drake_flexloop.systems.sensor_model import _round_to_step, _round_to_step_generic, _sensor_sample
+
+    assert generic(_round_to_step) is _round_to_step_generic
+    step = 0.25
+    assert _round_to_step(0.3, step) == 0.25 and _round_to_step(0.375, step) == 0.5  # half to even: 1.5 -> 2
+    a = generic(_round_to_step)(AutoDiffXd(0.3, np.array([2.0, -1.0])), step)
+    assert a.value() == pytest.approx(0.25, abs=1e-16)
+    np.testing.assert_array_equal(a.derivatives(), [2.0, -1.0])
+    theta = np.array([AutoDiffXd(0.3 + i, np.eye(6)[i]) for i in range(6)], dtype=object)
+    p = np.full(12, 0.0, dtype=object)
+    generic(_sensor_sample)(theta, np.zeros(6), np.zeros(6), 0.0, step, 0.0, 0.0, p)
+    assert [v.value() for v in p[:6]] == pytest.approx(np.round((0.3 + np.arange(6)) / step) * step, abs=1e-15)
+    np.testing.assert_array_equal(np.array([v.derivatives() for v in p[:6]]), np.eye(6))
+    if is_kernel(_sensor_sample):  # the compiled sample rounds the same angles
+        f = np.empty(12)
+        _sensor_sample(0.3 + np.arange(6.0), np.zeros(6), np.zeros(6), 0.0, step, 0.0, 0.0, f)
+        np.testing.assert_array_equal(f[:6], np.round((0.3 + np.arange(6)) / step) * step)

@@ -141,48 +141,6 @@ def test_design_plant_rates_in_one_call_equal_the_design_plant_diagram(rig):
         assert np.abs(got - ref).max() <= bound, (np.abs(got - ref).max(), bound)
 
 
-@pytest.mark.parametrize("strain_input", [False, True])
-def test_sensor_sample_compiled_path_equals_the_reference(rig_params, strain_input):
-    """One periodic sample of SensorModel: the float path's compiled update = the AutoDiffXd reference.
-
-    With every piece on: the strain noise (the same Philox stream), a 12-bit ADC whose range some strains
-    exceed (clipped), and both 50 Hz rate filters. The values are equal to round-off (the quantisers see
-    the same numbers, so they round alike: the test fails if a count or the clipping differs).
-    """
-    import dataclasses
-
-    from drake_flexloop.model.rig_validation import validate_rig
-    from drake_flexloop.systems.sensor_model import SensorModel
-
-    params = validate_rig(dataclasses.replace(rig_params, sensors=dataclasses.replace(
-        rig_params.sensors, adc_bits=12, adc_range=2e-4, encoder_rate_filter_cutoff=50.0,
-        strain_rate_filter_cutoff=50.0)))
-    rig = build_rig(params, modes_per_link=2, basis="legendre")
-    sm = SensorModel(rig, noise=True, seed=7, strain_input=strain_input)
-    ad = sm.ToAutoDiffXd()
-    rng = np.random.default_rng(15)
-    T = sm.sample_period
-    theta0 = K.rigid_inverse_kinematics(rig, rig.reference_pose)
-    n_in = 6 if strain_input else rig.n_e
-    clipped = False
-    for k in (1, 2, 17):
-        theta = theta0 + rng.normal(0, 0.1, 6)
-        u = rng.normal(0, 3e-4 if strain_input else 3e-4 / np.abs(sm.strain_matrix).max(), n_in)
-        x0 = np.concatenate([rng.normal(0, 1e-3, 24), rng.normal(0, 1.0, 12)])
-        outs = []
-        for system, conv in ((sm, lambda a: a), (ad, lambda a: np.array([AutoDiffXd(v) for v in a]))):
-            ctx = system.CreateDefaultContext()
-            ctx.SetTime(k * T if system is sm else AutoDiffXd(k * T))
-            ctx.SetDiscreteState(conv(x0))
-            system.GetInputPort("theta").FixValue(ctx, conv(theta))
-            system.GetInputPort("strain" if strain_input else "q_e").FixValue(ctx, conv(u))
-            new = system.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().CopyToVector()
-            outs.append(new if system is sm else np.array([v.value() for v in new]))
-        np.testing.assert_allclose(outs[0], outs[1], rtol=1e-12, atol=1e-15)
-        clipped |= bool(np.any(np.abs(outs[0][6:12]) == 2e-4))  # R / step = 2^11: a clipped strain is R exactly
-    assert clipped  # the ADC's clipping was exercised
-
-
 @pytest.mark.parametrize("scenario", ["x_translation_c050", "circle"])
 def test_reference_at_equals_the_trajectory_source(scenario):
     """reference_at (Horner on the quintic pieces) = the TrajectorySource's three outputs, at knots, between

@@ -369,3 +369,131 @@ def test_bad_parameters_raise(rig, sensors):
         system.set_seed(context, 2**53)
     system.set_seed(context, 2**53 - 1)
     assert system.get_seed(context) == 2**53 - 1
+
+
+# --- one sample against its closed form (docs/model.md sections 5, 17, 18) -------------------------------
+
+
+def _philox_normals(seed, k):
+    """w_k of the module docstring: six standard normals of Philox(key=seed), counter word 1 = k."""
+    return np.random.Generator(np.random.Philox(key=seed, counter=[0, k, 0, 0])).standard_normal(6)
+
+
+@pytest.mark.parametrize("scalar", ["float", "autodiff"])
+@pytest.mark.parametrize("strain_input", [False, True])
+def test_one_sample_is_its_closed_form_with_every_part_on(rig_params, scalar, strain_input):
+    """One periodic sample with the noise, a 12-bit ADC that clips some strains, and both 50 Hz rate filters,
+    from a random state: the encoder reading is a multiple of delta within delta / 2 of theta, the strain
+    reading a multiple of the ADC step within step / 2 of S q_e + std w_k (w_k from the Philox stream itself)
+    or the range when beyond it, the previous samples shift, and each filter is r_k = a r_{k-1} + (1 - a)
+    (p_k - p_{k-1}) / T. AutoDiffXd: the same values, and the derivatives of the closed form: identity through
+    the encoder, S (or I) through an unclipped strain, zero through a clipped one, a and (1 - a) / T through
+    the filters."""
+    from drake_flexloop.model.rig_validation import validate_rig
+
+    R = 2e-4
+    params = validate_rig(dataclasses.replace(rig_params, sensors=dataclasses.replace(
+        rig_params.sensors, adc_bits=12, adc_range=R, encoder_rate_filter_cutoff=50.0,
+        strain_rate_filter_cutoff=50.0)))
+    rig = build_rig(params, modes_per_link=2, basis="legendre")
+    sm = SensorModel(rig, noise=True, seed=7, strain_input=strain_input)
+    system = sm if scalar == "float" else sm.ToAutoDiffXd()
+    T, delta, std = sm.sample_period, sm.quantisation_step, sm.noise_std
+    step = 2 * R / 2**12
+    a = b = math.exp(-2 * math.pi * 50.0 * T)
+    S = sm.strain_matrix
+    n_in = 6 if strain_input else rig.n_e
+    G = np.eye(6) if strain_input else S  # d strain / d input
+    rng = np.random.default_rng(15)
+    clipped = inside = 0
+    for k in (1, 2, 17):
+        theta = rng.normal(0, 1.0, 6)
+        u = rng.normal(0, 3e-4 if strain_input else 3e-4 / np.abs(S).max(), n_in)
+        x0 = np.concatenate([rng.normal(0, 1e-3, 24), rng.normal(0, 1.0, 12)])
+        ctx = system.CreateDefaultContext()
+        nz = 36 + 6 + n_in  # derivatives: state, theta, input
+        if scalar == "float":
+            ctx.SetTime(k * T)
+            ctx.SetDiscreteState(x0)
+            system.GetInputPort("theta").FixValue(ctx, theta)
+            system.GetInputPort("strain" if strain_input else "q_e").FixValue(ctx, u)
+        else:
+            z = InitializeAutoDiff(np.concatenate([x0, theta, u])).ravel()
+            ctx.SetTime(AutoDiffXd(k * T))
+            ctx.SetDiscreteState(z[:36])
+            system.GetInputPort("theta").FixValue(ctx, z[36:42])
+            system.GetInputPort("strain" if strain_input else "q_e").FixValue(ctx, z[42:])
+        new = system.EvalUniquePeriodicDiscreteUpdate(ctx).get_vector().CopyToVector()
+        val = new if scalar == "float" else np.array([v.value() for v in new])
+        # encoders: a whole number of counts, the nearest one
+        counts = val[0:6] / delta
+        np.testing.assert_allclose(counts, np.round(counts), rtol=0, atol=1e-6)
+        assert np.all(np.abs(val[0:6] - theta) <= 0.5 * delta * (1 + 1e-12))
+        # strains: the ADC's nearest step of the noisy strain, or the range
+        e = (u if strain_input else S @ u) + std * _philox_normals(7, k)
+        over = np.abs(e) > R
+        np.testing.assert_allclose(val[6:12][over], np.sign(e[over]) * R, rtol=1e-12)
+        assert np.all(np.abs(val[6:12][~over] - e[~over]) <= 0.5 * step * (1 + 1e-9))
+        steps = val[6:12] / step
+        np.testing.assert_allclose(steps, np.round(steps), rtol=0, atol=1e-6)
+        clipped += int(over.sum())
+        inside += int((~over).sum())
+        # the shift and the filters
+        np.testing.assert_array_equal(val[12:24], x0[0:12])
+        np.testing.assert_allclose(val[24:30], a * x0[24:30] + (1 - a) * (val[0:6] - x0[0:6]) / T, rtol=1e-12)
+        np.testing.assert_allclose(val[30:36], b * x0[30:36] + (1 - b) * (val[6:12] - x0[6:12]) / T, rtol=1e-12)
+        if scalar == "float":
+            continue
+        D = np.zeros((36, nz))
+        for i, v in enumerate(new):
+            d = v.derivatives()
+            D[i, :len(d)] = d
+        want = np.zeros((36, nz))
+        want[0:6, 36:42] = np.eye(6)
+        want[6:12, 42:] = G * (~over)[:, None]
+        want[12:24, 0:12] = np.eye(12)
+        for j, (c, rows) in enumerate(((a, np.s_[24:30]), (b, np.s_[30:36]))):
+            want[rows, 24 + 6 * j:30 + 6 * j] = c * np.eye(6)
+            want[rows] += (1 - c) / T * (want[6 * j:6 * j + 6] - np.eye(6, nz, 6 * j))
+        np.testing.assert_allclose(D, want, rtol=1e-12, atol=1e-12 * np.abs(want).max())
+    assert clipped and inside  # the ADC's clipping and its rounding were both exercised
+
+
+def test_sampled_sensor_maps_are_the_sensors_linear_part():
+    """The linear maps of one sample (no quantisation, noise or ADC): the state shifts, a filtered channel's
+    response to a unit step in its sample at k = 1 is (1 - a) a^(k-1) / T at the samples (r_k of the
+    filter), an unfiltered channel's rate reading 1 / T once, then 0."""
+    from drake_flexloop.systems.sensor_model import sampled_sensor_maps
+
+    T, a, b, q = 1e-3, 0.7, 0.4, 14
+    As, Bs, Cs = sampled_sensor_maps(q, T, a, b)
+    ns = 2 * q + 12
+    assert As.shape == (ns, ns) and Bs.shape == (ns, q) and Cs.shape == (2 * q, ns)
+    s = np.zeros(ns)
+    for k in range(1, 8):
+        s = As @ s + Bs @ np.ones(q)  # p_k = 1 for k >= 1, p_0 = 0
+        y = Cs @ s
+        np.testing.assert_array_equal(y[:q], np.ones(q))
+        np.testing.assert_allclose(y[q:q + 6], (1 - a) * a ** (k - 1) / T, rtol=1e-13)
+        np.testing.assert_allclose(y[q + 6:q + 12], (1 - b) * b ** (k - 1) / T, rtol=1e-13)
+        np.testing.assert_allclose(y[q + 12:], (1.0 / T if k == 1 else 0.0), rtol=1e-13, atol=0)
+    # no filters: the state is [p_k, p_{k-1}] and the rates (p_k - p_{k-1}) / T
+    As, Bs, Cs = sampled_sensor_maps(q, T)
+    np.testing.assert_array_equal(As, np.block([[np.zeros((q, q)), np.zeros((q, q))], [np.eye(q), np.zeros((q, q))]]))
+    np.testing.assert_array_equal(Bs, np.vstack([np.eye(q), np.zeros((q, q))]))
+    np.testing.assert_allclose(Cs, np.block([[np.eye(q), np.zeros((q, q))], [np.eye(q) / T, -np.eye(q) / T]]),
+                               rtol=1e-15)
+    with pytest.raises(ValueError, match="n_channels"):
+        sampled_sensor_maps(10, T, None, b)
+
+
+def test_parameters_hold_what_the_kernels_run_with(rig, sensors):
+    """SensorModel.parameters: the kernel's arguments in order, the state size, S (read-only), the input, the seed."""
+    sm = SensorModel(rig, sensors, noise=True, seed=11)
+    p = sm.parameters
+    assert p.kernel_args == sm._kernel_args and p.kernel_args[1] == sm.quantisation_step
+    assert p.period == sm.sample_period and p.std == sm.noise_std and p.seed == 11 and not p.strain_input
+    assert p.n_state == sm.CreateDefaultContext().get_discrete_state_vector().size()
+    np.testing.assert_array_equal(p.S, sm.strain_matrix)
+    with pytest.raises(ValueError):
+        p.S[0, 0] = 1.0
