@@ -63,7 +63,6 @@ it to the separate blocks' recorded trajectories.
 from __future__ import annotations
 
 import math
-from typing import NamedTuple
 
 import numpy as np
 from pydrake.common.value import AbstractValue
@@ -87,7 +86,7 @@ from drake_flexloop.systems.law_controller import LawController
 from drake_flexloop.systems.passivity_controller import PassivityController
 from drake_flexloop.systems.rigid_loop_plant import own_context
 from drake_flexloop.systems.scratch import scratch_value
-from drake_flexloop.systems.sensor_model import (N_GAUGES, SensorModel, _NoiseSource, _sensor_update,
+from drake_flexloop.systems.sensor_model import (N_GAUGES, SensorModel, _NoiseSource, _sensor_start,
                                                  gauge_strain_matrix)
 from drake_flexloop.systems.trajectory_source import TrajectorySource
 from drake_flexloop.systems.compiled_loop_steps import (OUTPUTS, _DESIGN_LEAVES, _N_OUT, _TRUTH_LEAVES,
@@ -99,27 +98,11 @@ __all__ = ["CompiledClosedLoop", "CompiledDigitalLoop", "compiled_closed_loop", 
 
 # ---------------------------------------------------------------- the blocks' parameters
 
-class _SensorRecord(NamedTuple):
-    """What the compiled loops read of a :class:`SensorModel` (:func:`_sensor_record`).
-
-    ``S``: the gauges' strain matrix (6 x N_e); ``kernel_args``: the arguments of its kernel
-    ``_sensor_update`` after the readings (std, delta, adc step, adc range, a, b, i_rate, i_srate, T);
-    ``period``: T, s; ``seed``: the noise's seed; ``strain_input``: whether it reads the amplifiers' output;
-    ``state_size``: the size of its discrete state.
-    """
-
-    S: np.ndarray
-    kernel_args: tuple
-    period: float
-    seed: int
-    strain_input: bool
-    state_size: int
-
-
-def _sensor_record(sensors) -> _SensorRecord:
-    """The :class:`SensorModel`'s parameters the compiled loops read: the one place that reads them."""
-    return _SensorRecord(sensors._S, sensors._kernel_args, float(sensors._period), int(sensors._default_seed),
-                         bool(sensors._strain_input), sensors.CreateDefaultContext().get_discrete_state_vector().size())
+def _sensor_record(sensors):
+    """The :class:`SensorModel`'s public record (``sensors.parameters``, a ``SensorParameters``: the arguments of
+    its kernel ``_sensor_update`` after the readings as ``kernel_args``, the strain matrix ``S``, the period,
+    seed, ``strain_input`` and the state size ``n_state``), which its own kernels read."""
+    return sensors.parameters
 
 
 def _truth_leaves(record):
@@ -215,12 +198,9 @@ def _first_sample(t, theta, strain, w, kernel_args, sens, ctl, lawf, n_s) -> np.
     0 is also the previous sample, so the rates start at zero; the filtered rates at zero) and the law on it.
     ``n_s`` counts the sensors' state and the law's own (``sens[5]`` entries, starting at zero, not advanced by
     this first evaluation: the law's state steps at t_1, t_2, ...)."""
-    first = np.zeros(n_s)
-    _sensor_update(np.zeros(n_s), theta, strain, w, *kernel_args, first)
-    s = np.zeros(n_s + 6)
-    s[0:12] = first[0:12]
-    s[12:24] = first[0:12]
     n_z = sens[5]
+    s = np.zeros(n_s + 6)
+    _sensor_start(theta, strain, w, *kernel_args[:4], s[:n_s - n_z])
     s[n_s:] = _law_on_sample(float(t), s, sens, ctl, lawf, s[n_s - n_z:n_s].copy())[3:9]
     return s
 
@@ -288,7 +268,7 @@ class _LoopLeaf(LeafSystem):
             Af, Bf = gauge_filter.matrices
         else:
             Af, Bf = np.zeros((0, 0)), np.zeros((0, n_e))
-        self._filt = (np.ascontiguousarray(S), np.ascontiguousarray(Af), np.ascontiguousarray(Bf))
+        self._filt = (np.array(S, dtype=float, order="C"), np.ascontiguousarray(Af), np.ascontiguousarray(Bf))
         self._m_z = Af.shape[0]
         self._act = _act_leaves(actuators, friction)
         self._n_l = 6 if actuators is not None and actuators.parameters.time_constant is not None else 0
@@ -351,7 +331,7 @@ class _LoopLeaf(LeafSystem):
             self._n_z = int(getattr(controller, "law_state_size", 0))
             self._sens = (self._period, a[4], a[5], a[6], a[7], self._n_z)
             # the sensors' state, then the law's own: one discrete group, with the held torque
-            self._n_s = sens.state_size + self._n_z
+            self._n_s = sens.n_state + self._n_z
             seed = sens.seed
             self._zero_noise = np.zeros(N_GAUGES)
             self._noise_cache = self.DeclareCacheEntry(
@@ -685,13 +665,13 @@ class CompiledDigitalLoop(DiscreteFlexibleLoopPlant):
         self._substeps_call = Entry(_digital_substeps)
         self._signals_call = Entry(_signals)
         sens = _sensor_record(sensors)
-        self._S = np.ascontiguousarray(sens.S)
+        self._S = np.array(sens.S, dtype=float, order="C")  # writable: the record's is read-only
         self._kernel_args = sens.kernel_args
         self._period = sens.period
         a = self._kernel_args
         self._n_z = int(getattr(controller, "law_state_size", 0))
         self._sens = (self._period, a[4], a[5], a[6], a[7], self._n_z)
-        self._n_s = sens.state_size + self._n_z
+        self._n_s = sens.n_state + self._n_z
         # one flat parameter array, as CompiledClosedLoop's truth loop (_TRUTH_LEAVES)
         rig = p.rig
         if p.gauge_filter is not None:
