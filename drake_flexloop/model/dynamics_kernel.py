@@ -19,6 +19,8 @@ from drake_flexloop.model.rig import Rig
 from drake_flexloop.model.kernels import HAVE_NUMBA
 from drake_flexloop.model.kernels import kernel as _njit
 from drake_flexloop.model.kernels import wrap as _wrap
+from drake_flexloop.model.kinematics_kernel import (arm_poses_from_tips_into, rest_arm_jacobians_into,
+                                                    tip_geometry, tip_maps)
 from drake_flexloop.model.lilly_orin import _inv3, lilly_orin_from
 
 
@@ -577,134 +579,40 @@ class FastDynamics:
         return out.qddot, out.lam, out.g, out.gdot
 
 
-@_njit
-def _rigid_jac_kernel(theta, body_length, s_len, xP, LP, j1, j6):
-    """Arm Jacobians at q_e = 0: J_1theta, J_1tip, J_2theta, J_2tip (see rest_arm_jacobians)."""
-    J1t = np.zeros((3, 3))
-    J1tip = np.zeros((3, 4))
-    J2t = np.zeros((3, 3))
-    J2tip = np.zeros((3, 4))
-    # ---- arm 1, forward from joint 1
-    b0 = theta[0]
-    b1 = b0 + theta[1]
-    b2 = b1 + theta[2]
-    betas = (b0, b1)
-    p = np.zeros((3, 2))  # joints 1, 2, 3
-    p[0, 0] = j1[0]
-    p[0, 1] = j1[1]
-    for k in range(2):
-        c = np.cos(betas[k])
-        s = np.sin(betas[k])
-        p[k + 1, 0] = p[k, 0] + c * body_length[k]
-        p[k + 1, 1] = p[k, 1] + s * body_length[k]
-    c2 = np.cos(b2)
-    s2 = np.sin(b2)
-    F0 = p[2, 0] + c2 * xP
-    F1 = p[2, 1] + s2 * xP
-    for k in range(3):
-        J1t[0, k] = -(F1 - p[k, 1])
-        J1t[1, k] = F0 - p[k, 0]
-        J1t[2, k] = 1.0
-    for k in range(2):
-        c = np.cos(betas[k])
-        s = np.sin(betas[k])
-        # tip deflection v_k moves everything outboard along the body's y axis
-        J1tip[0, k] = -s
-        J1tip[1, k] = c
-        # tip slope rotates the tip frame and all outboard bodies about the link tip
-        tx = p[k + 1, 0] - c * s_len[k]
-        ty = p[k + 1, 1] - s * s_len[k]
-        J1tip[0, 2 + k] = -(F1 - ty)
-        J1tip[1, 2 + k] = F0 - tx
-        J1tip[2, 2 + k] = 1.0
-    # ---- arm 2, backward from joint 6: beta5' = -theta6, beta4' = beta5' - theta5, beta3' = beta4' - theta4
-    g5 = -theta[5]
-    g4 = g5 - theta[4]
-    g3 = g4 - theta[3]
-    c5 = np.cos(g5)
-    s5 = np.sin(g5)
-    c4 = np.cos(g4)
-    s4 = np.sin(g4)
-    c3 = np.cos(g3)
-    s3 = np.sin(g3)
-    q5x = j6[0] - c5 * body_length[4]  # joint 5
-    q5y = j6[1] - s5 * body_length[4]
-    q4x = q5x - c4 * body_length[3]  # joint 4
-    q4y = q5y - s4 * body_length[3]
-    G0 = q4x - c3 * (LP - xP)
-    G1 = q4y - s3 * (LP - xP)
-    # d/dtheta_{4,5,6}: rotation by -1 about joints 4, 5, 6 of what lies towards the payload
-    piv = ((q4x, q4y), (q5x, q5y), (j6[0], j6[1]))
-    for k in range(3):
-        J2t[0, k] = (G1 - piv[k][1])
-        J2t[1, k] = -(G0 - piv[k][0])
-        J2t[2, k] = -1.0
-    # tips of links 4 (B4, body 3) and 5 (B5, body 4): columns v4, v5, v4', v5'
-    cs = ((c4, s4), (c5, s5))
-    outer = ((q5x, q5y), (j6[0], j6[1]))  # outboard joint of B4 and B5
-    for k in range(2):
-        c = cs[k][0]
-        s = cs[k][1]
-        J2tip[0, k] = s
-        J2tip[1, k] = -c
-        tx = outer[k][0] - c * s_len[3 + k]
-        ty = outer[k][1] - s * s_len[3 + k]
-        J2tip[0, 2 + k] = (G1 - ty)
-        J2tip[1, 2 + k] = -(G0 - tx)
-        J2tip[2, 2 + k] = -1.0
-    return J1t, J1tip, J2t, J2tip
-
-
 def rest_arm_jacobians(rig: Rig, theta, tips=None):
     """J_1theta, J_1e, J_2theta, J_2e of eq. (6) at (theta, q_e = 0), compiled (float).
 
     Each link enters F_i only through its tip deflection v(l) and slope
     v'(l), so ``J_ie = J_i,tip Psi_i`` with Psi_i the tip values and slopes of
-    the shape functions. Equals :func:`drake_flexloop.model.kinematics.arm_jacobians`
-    at q_e = 0 (tested).
+    the shape functions (:func:`tip_maps`; ``tips`` if the caller keeps them) and J_i,tip of the arm kernels
+    (:func:`~drake_flexloop.model.kinematics_kernel.rest_arm_jacobians_into`). theta rad; J_itheta m/rad
+    (rows x, y) and 1 (row phi).
     """
     theta = np.ascontiguousarray(theta, dtype=float)
-    J1t, J1tip, J2t, J2tip = _rigid_jac_kernel(
-        theta, rig.body_length, rig.stator_length, float(rig.payload_com), float(rig.payload_length),
-        np.asarray(rig.joint1_position, dtype=float), np.asarray(rig.joint6_position, dtype=float),
-    )
+    check_shapes("rest_arm_jacobians", theta=(theta, (6,)))
+    rho, Jt, Jtip = np.empty((2, 3)), np.empty((2, 3, 3)), np.empty((2, 3, 4))
+    rest_arm_jacobians_into(theta, *tip_geometry(rig), rho, Jt, Jtip)
     Psi1, Psi2 = tip_maps(rig) if tips is None else tips
-    return J1t, _mm(J1tip, Psi1), J2t, _mm(J2tip, Psi2)
-
-
-def tip_maps(rig: Rig):
-    """(Psi_1, Psi_2): the (4, 2N) maps from q_1e and q_2e to each arm's link tips.
-
-    ``[v_a(l), v_b(l), v_a'(l), v_b'(l)] = Psi_i q_ie`` for the links a, b of
-    arm i (B1, B2 and B4, B5): tip deflections (m) and slopes (rad) of the
-    shape functions. Callers that evaluate often compute them once and pass
-    them on.
-    """
-    N = rig.N
-    maps = []
-    for a, b in ((0, 1), (3, 4)):
-        P = np.zeros((4, 2 * N))
-        P[0, :N] = rig.psi_tip[a]
-        P[1, N:] = rig.psi_tip[b]
-        P[2, :N] = rig.dpsi_tip[a]
-        P[3, N:] = rig.dpsi_tip[b]
-        maps.append(np.ascontiguousarray(P))
-    return tuple(maps)
+    return Jt[0], _mm(Jtip[0], Psi1), Jt[1], _mm(Jtip[1], Psi2)
 
 
 @_njit
-def _flex_modes_kernel(theta, body_length, s_len, xP, LP, j1, j6, Psi1, Psi2):
-    """Jacobian products used by FlexibleModes at (theta, q_e = 0).
+def _flex_modes_kernel(theta, tip_x, s_len, xP, LP, j1, j6, Psi1, Psi2):
+    """The maps of eq. (46) at (theta, q_e = 0): (G, H), the one source of both (any scalar type).
 
-    Returns (G, H): G (N_e, 6) maps tau to the generalised force on q_e,
-    -J_ie^T J_itheta^-T tau_i; H (6, N_e) maps q_e to the joint-angle
-    correction J_itheta^-1 J_ie q_ie.
+    G (N_e, 6) = -blockdiag(J_1e^T J_1theta^-T, J_2e^T J_2theta^-T) maps tau to the generalised force on q_e;
+    H (6, N_e) = blockdiag(J_1theta^-1 J_1e, J_2theta^-1 J_2e) maps q_e to the joint-angle correction. The arm
+    Jacobians of eq. (6) from :func:`~drake_flexloop.model.kinematics_kernel.rest_arm_jacobians_into`, J_ie =
+    J_i,tip Psi_i (:func:`tip_maps`).
     """
-    J1t, J1tip, J2t, J2tip = _rigid_jac_kernel(theta, body_length, s_len, xP, LP, j1, j6)
-    J1e = _mm(J1tip, Psi1)
-    J2e = _mm(J2tip, Psi2)
-    A1 = _inv3(J1t)
-    A2 = _inv3(J2t)
+    rho = np.empty((2, 3))
+    Jt = np.empty((2, 3, 3))
+    Jtip = np.empty((2, 3, 4))
+    rest_arm_jacobians_into(theta, tip_x, s_len, xP, LP, j1, j6, rho, Jt, Jtip)
+    J1e = _mm(Jtip[0], Psi1)
+    J2e = _mm(Jtip[1], Psi2)
+    A1 = _inv3(Jt[0])
+    A2 = _inv3(Jt[1])
     n1 = J1e.shape[1]
     n2 = J2e.shape[1]
     G = np.zeros((n1 + n2, 6))
@@ -724,18 +632,14 @@ def flexible_modes_maps(rig: Rig, theta, tips=None):
     ``tips``: :func:`tip_maps` of the rig, if the caller keeps them.
     """
     Psi1, Psi2 = tip_maps(rig) if tips is None else tips
-    return _flex_modes_kernel(
-        np.ascontiguousarray(theta, dtype=float), rig.body_length, rig.stator_length,
-        float(rig.payload_com), float(rig.payload_length),
-        np.asarray(rig.joint1_position, dtype=float), np.asarray(rig.joint6_position, dtype=float),
-        np.ascontiguousarray(Psi1), np.ascontiguousarray(Psi2),
-    )
+    return _flex_modes_kernel(np.ascontiguousarray(theta, dtype=float), *tip_geometry(rig),
+                              np.ascontiguousarray(Psi1), np.ascontiguousarray(Psi2))
 
 
 @_njit
-def _flex_modes_joints(theta_r, theta_dot_r, x, body_length, s_len, xP, LP, j1, j6, Psi1, Psi2, G, joints):
+def _flex_modes_joints(theta_r, theta_dot_r, x, tip_x, s_len, xP, LP, j1, j6, Psi1, Psi2, G, joints):
     """G (N_e, 6) of eq. (46) into ``G``; the encoder angles and rates [theta, theta_dot] (12) into ``joints``."""
-    Gk, H = _flex_modes_kernel(theta_r, body_length, s_len, xP, LP, j1, j6, Psi1, Psi2)
+    Gk, H = _flex_modes_kernel(theta_r, tip_x, s_len, xP, LP, j1, j6, Psi1, Psi2)
     n_e = Gk.shape[0]
     for i in range(n_e):
         for j in range(6):
@@ -757,7 +661,7 @@ def flexible_modes_joints(geometry, Psi, theta_r, theta_dot_r, x, G, joints):
     force on q_e, and ``joints`` (12) with ``theta = theta_rigid - H q_e``
     and ``theta_dot = theta_dot_rigid - H qdot_e`` (H of
     :func:`flexible_modes_maps`); ``x = [q_e, qdot_e]``. ``geometry``:
-    ``(body_length, stator_length, x_P, L_P, j_1, j_6)`` of the rig;
+    :func:`~drake_flexloop.model.kinematics_kernel.tip_geometry` of the rig;
     ``Psi``: :func:`tip_maps`.
     """
     n_e = G.shape[0] if np.ndim(G) == 2 else -1
@@ -811,55 +715,24 @@ def closure_force(M, Cv, J, Jdv, g, v, tau, alpha: float):
 
 @_njit
 def _pose_kernel(q, N, tip_x, s_len, psi_tip, dpsi_tip, xP, LP, j1, j6):
-    """Payload pose through both arms (F_1, F_2) for the flexible rig, and their difference."""
-    theta = q[:6]
-    v = np.zeros(5)
-    vp = np.zeros(5)
-    slot = (0, 1, -1, 2, 3)
-    for b in range(5):
-        k = slot[b]
-        if k < 0:
-            continue
+    """Payload pose through both arms (F_1, F_2 of eq. 6, (3) each) at q of the flexible rig: the link tips
+    ``psi(l) . q_b``, ``psi'(l) . q_b`` of B1, B2 and B4, B5, then
+    :func:`~drake_flexloop.model.kinematics_kernel.arm_poses_from_tips_into`."""
+    tips = np.zeros((2, 4))
+    for k in range(4):  # links B1, B2, B4, B5: arm k // 2, tip column k % 2
+        b = k if k < 2 else k + 1
+        v = 0.0
+        vp = 0.0
         for i in range(N):
-            v[b] += q[6 + k * N + i] * psi_tip[b, i]
-            vp[b] += q[6 + k * N + i] * dpsi_tip[b, i]
-    # arm 1 forward
-    beta = 0.0
-    px = j1[0]
-    py = j1[1]
-    for b in range(2):
-        beta += theta[b]
-        c = np.cos(beta)
-        s = np.sin(beta)
-        r0 = tip_x[b] + s_len[b] * np.cos(vp[b])
-        r1 = v[b] + s_len[b] * np.sin(vp[b])
-        px += c * r0 - s * r1
-        py += s * r0 + c * r1
-        beta += vp[b]
-    beta += theta[2]
-    rho1 = np.empty(3)
-    rho1[0] = px + np.cos(beta) * xP
-    rho1[1] = py + np.sin(beta) * xP
-    rho1[2] = beta - np.pi
-    # arm 2 backward from joint 6
-    g = -theta[5] - vp[4]
-    qx = j6[0]
-    qy = j6[1]
-    for b in (4, 3):
-        c = np.cos(g)
-        s = np.sin(g)
-        r0 = tip_x[b] + s_len[b] * np.cos(vp[b])
-        r1 = v[b] + s_len[b] * np.sin(vp[b])
-        qx -= c * r0 - s * r1
-        qy -= s * r0 + c * r1
-        g = g - theta[b] - (vp[b - 1] if b == 4 else 0.0)
-    rho2 = np.empty(3)
-    rho2[0] = qx - np.cos(g) * (LP - xP)
-    rho2[1] = qy - np.sin(g) * (LP - xP)
-    rho2[2] = g - np.pi
-    rho1[2] = _wrap(rho1[2])
-    rho2[2] = _wrap(rho2[2])
-    return rho1, rho2
+            v += q[6 + k * N + i] * psi_tip[b, i]
+            vp += q[6 + k * N + i] * dpsi_tip[b, i]
+        tips[k // 2, k % 2] = v
+        tips[k // 2, 2 + k % 2] = vp
+    rho = np.empty((2, 3))
+    Jt = np.empty((2, 3, 3))
+    Jtip = np.empty((2, 3, 4))
+    arm_poses_from_tips_into(q[:6], tips, tip_x, s_len, xP, LP, j1, j6, rho, Jt, Jtip)
+    return rho[0].copy(), rho[1].copy()
 
 
 def payload_poses(rig: Rig, q):

@@ -29,8 +29,9 @@ import numpy as np
 from drake_flexloop.model.kernels import generic
 from drake_flexloop.model.kinematics_kernel import (ARM_STRIDE, IK_OK, IK_SINGULAR, IK_UNREACHABLE, N_ARMS,
                                                     SINGULAR_SIN_TOL, _arm1_pose_rigid_into,
-                                                    _arm2_pose_from_tips_into, arm_geometry, arm_ik_into, arm_table,
-                                                    rigid_ik_beta, theta_from_beta_into)
+                                                    _arm2_pose_from_tips_into, arm_geometry, arm_ik_into,
+                                                    arm_poses_from_tips_into, arm_table, rigid_ik_beta,
+                                                    theta_from_beta_into, tip_geometry, tip_maps)
 from drake_flexloop.model.rig import PAYLOAD, Rig
 from drake_flexloop.model.scalar_math import cos as _cos
 from drake_flexloop.model.scalar_math import sin as _sin
@@ -292,18 +293,48 @@ def payload_pose(rig: Rig, q):
 def arm_jacobians(rig: Rig, q):
     """J_1theta, J_1e, J_2theta, J_2e of eq. (6) at q, as a dict of (3, k) arrays.
 
-    J_itheta is (3, 3) and J_ie is (3, 2N); rows are [x, y, phi].
+    J_itheta is (3, 3) and J_ie is (3, 2N); rows are [x, y, phi]. A link enters F_i only through its tip
+    deflection and slope, so ``J_ie = J_i,tip Psi_i``: the arm kernels
+    (:func:`~drake_flexloop.model.kinematics_kernel.arm_poses_from_tips_into`, compiled for floats, its generic
+    form for AutoDiffXd) at the tips ``Psi_i q_ie`` (:func:`~drake_flexloop.model.kinematics_kernel.tip_maps`).
     """
-    ak = arm_kinematics(rig, q)
-    J1 = ak.J1[:, rig.keep]
-    J2 = ak.J2[:, rig.keep]
-    sl = rig.slices()
-    return {
-        "J_1theta": J1[:, sl["theta1"]],
-        "J_1e": J1[:, sl["q1e"]],
-        "J_2theta": J2[:, sl["theta2"]],
-        "J_2e": J2[:, sl["q2e"]],
-    }
+    q = np.asarray(q)
+    if q.shape != (rig.n,):
+        raise ValueError(f"q must have shape ({rig.n},) for N = {rig.N} modes per link, got {q.shape}")
+    if q.dtype.kind in "iub":
+        q = q.astype(float)
+    floats = q.dtype == float
+    dtype = float if floats else object
+    Psi1, Psi2 = _tips(rig)
+    ne2 = rig.n_e // 2
+    tips = np.empty((N_ARMS, 4), dtype=dtype)
+    tips[0] = Psi1 @ q[6:6 + ne2]
+    tips[1] = Psi2 @ q[6 + ne2:]
+    rho, Jt, Jtip = (np.empty((N_ARMS, 3), dtype=dtype), np.empty((N_ARMS, 3, 3), dtype=dtype),
+                     np.empty((N_ARMS, 3, 4), dtype=dtype))
+    fn = arm_poses_from_tips_into if floats else generic(arm_poses_from_tips_into)
+    fn(np.ascontiguousarray(q[:6]) if floats else q[:6], tips, *_lengths(rig), rho, Jt, Jtip)
+    return {"J_1theta": Jt[0], "J_1e": Jtip[0] @ Psi1, "J_2theta": Jt[1], "J_2e": Jtip[1] @ Psi2}
+
+
+def _tips(rig: Rig):
+    """:func:`~drake_flexloop.model.kinematics_kernel.tip_maps` of the rig, made once per rig."""
+    t = _TIPS.get(rig)
+    if t is None:
+        t = _TIPS[rig] = tip_maps(rig)
+    return t
+
+
+def _lengths(rig: Rig):
+    """:func:`~drake_flexloop.model.kinematics_kernel.tip_geometry` of the rig, made once per rig."""
+    t = _LENGTHS.get(rig)
+    if t is None:
+        t = _LENGTHS[rig] = tip_geometry(rig)
+    return t
+
+
+_TIPS: "weakref.WeakKeyDictionary[Rig, tuple]" = weakref.WeakKeyDictionary()
+_LENGTHS: "weakref.WeakKeyDictionary[Rig, tuple]" = weakref.WeakKeyDictionary()
 
 
 def closure_residual(rig: Rig, q):

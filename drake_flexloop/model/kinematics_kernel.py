@@ -28,7 +28,11 @@ from drake_flexloop.model.rig import Rig
 
 __all__ = ["arm_geometry", "arm_table", "rigid_ik_beta", "theta_from_beta_into", "arm_ik_into", "IK_OK",
            "IK_UNREACHABLE", "IK_SINGULAR", "N_ARMS", "ARM_STRIDE", "ARM_JOINT_MAP", "SINGULAR_SIN_TOL",
-           "rigid_arm_poses_into"]
+           "rigid_arm_poses_into", "rest_arm_jacobians_into", "arm_poses_from_tips_into", "tip_geometry", "tip_maps", "ARM_SIGN", "ARM_BODIES",
+           "ARM_JOINTS", "ARM_TIP_COLUMNS"]
+
+#: The arms of the rig.
+N_ARMS = 2
 
 #: Slots of :func:`arm_geometry`.
 _X4, _X5, _S4, _S5, _D3, _J6X, _J6Y, _L1, _L2, _XP, _J1X, _J1Y = range(12)
@@ -49,62 +53,161 @@ def arm_geometry(rig: Rig) -> np.ndarray:
                      rig.joint1_position[1]], dtype=float)
 
 
+#: The arms listed from their ground joints, row i for arm i + 1: the sign ``s`` of eq. (6) walked from the ground
+#: (``+1``: arm 1 from joint 1 towards the payload; ``-1``: arm 2 from joint 6, ``F_2 = j_6 - sum R d``), the two
+#: flexible bodies (B1, B2; B5, B4) and the joints (theta_1, theta_2, theta_3; theta_6, theta_5, theta_4).
+ARM_SIGN = np.array([1.0, -1.0])
+ARM_BODIES = np.array([[0, 1], [4, 3]])
+ARM_JOINTS = np.array([[0, 1, 2], [5, 4, 3]])
+#: Each arm's link tips from its ground as columns of ``tips`` (arm 2 lists v_4, v_5: B5 is column 1).
+ARM_TIP_COLUMNS = np.array([[0, 1], [1, 0]])
+
+
+@_njit
+def _arm_pose_into(bx, by, sg, Xa, sa, Xb, sb, dP, ta, tb, tc, va, vb, vpa, vpb, rho, J_theta, J_tip):
+    """Eq. (6) through one arm from its link tips: F_i (3) into rho, J_itheta (3, 3) into J_theta and d rho / d tips
+    (3, 4) into J_tip.
+
+    The arm is listed from its ground joint at (bx, by): bodies a, b (tip-frame x ``X``, stator length ``s``, m),
+    then the payload's mass centre at ``dP`` (m) from the wrist; joint angles ``ta, tb, tc`` (rad) in that order,
+    link tips ``va, vb`` (m) and slopes ``vpa, vpb`` (rad). ``sg = +1`` (arm 1, from joint 1): ``beta_a = t_a``,
+    ``beta_b = beta_a + v_a' + t_b``, ``beta_P = beta_b + v_b' + t_c`` and ``F = j + W_a + W_b + W_P``;
+    ``sg = -1`` (arm 2, from joint 6 with beta_6 = 0): ``beta_a = -t_a - v_a'``, ``beta_b = beta_a - t_b - v_b'``,
+    ``beta_P = beta_b - t_c`` and ``F = j - W_a - W_b - W_P``; ``W_k = R(beta_k) (X_k + s_k cos v_k',
+    v_k + s_k sin v_k')``, ``W_P = dP e(beta_P)``, ``phi = beta_P - pi`` wrapped. Columns are in the caller's
+    joint order: ground first for ``sg = +1`` (theta_1..3; v_1, v_2, v_1', v_2'), payload first for ``sg = -1``
+    (theta_4..6; v_4, v_5, v_4', v_5'). Any scalar type.
+    """
+    own = sg < 0.0  # arm 2 meets each link at its tip: the link's slope turns the link itself
+    ba = sg * ta
+    if own:
+        ba = ba + sg * vpa
+    bb = ba
+    if not own:
+        bb = bb + sg * vpa
+    bb = bb + sg * tb
+    if own:
+        bb = bb + sg * vpb
+    bP = bb
+    if not own:
+        bP = bP + sg * vpb
+    bP = bP + sg * tc
+    ca, na = np.cos(ba), np.sin(ba)
+    cb, nb = np.cos(bb), np.sin(bb)
+    cP, nP = np.cos(bP), np.sin(bP)
+    dax, day = Xa + sa * np.cos(vpa), va + sa * np.sin(vpa)
+    dbx, dby = Xb + sb * np.cos(vpb), vb + sb * np.sin(vpb)
+    WPx, WPy = dP * cP, dP * nP
+    Wax, Way = ca * dax - na * day, na * dax + ca * day
+    Wbx, Wby = cb * dbx - nb * dby, nb * dbx + cb * dby
+    Ubx, Uby = Wbx + WPx, Wby + WPy
+    Uax, Uay = Wax + Ubx, Way + Uby
+    # the slope of a link turns its tip frame: s (-sin, cos) of the tip-frame angle
+    aax, aay = -sa * np.sin(ba + vpa), sa * np.cos(ba + vpa)
+    abx, aby = -sb * np.sin(bb + vpb), sb * np.cos(bb + vpb)
+    rho[0] = bx + sg * Uax
+    rho[1] = by + sg * Uay
+    rho[2] = _wrap(bP - np.pi)
+    ja, jb, jc, ka, kb = 0, 1, 2, 0, 1
+    if own:
+        ja, jc, ka, kb = 2, 0, 1, 0
+    J_theta[0, ja], J_theta[0, jb], J_theta[0, jc] = -Uay, -Uby, -WPy
+    J_theta[1, ja], J_theta[1, jb], J_theta[1, jc] = Uax, Ubx, WPx
+    J_theta[2, ja], J_theta[2, jb], J_theta[2, jc] = sg, sg, sg
+    # a slope turns what lies beyond the link's tip frame: arm 1 the outboard bodies, arm 2 the link itself too
+    Vax, Vay, Vbx, Vby = Ubx, Uby, WPx, WPy
+    if own:
+        Vax, Vay, Vbx, Vby = Uax, Uay, Ubx, Uby
+    J_tip[0, ka], J_tip[0, kb] = sg * -na, sg * -nb
+    J_tip[1, ka], J_tip[1, kb] = sg * ca, sg * cb
+    J_tip[2, ka], J_tip[2, kb] = 0.0, 0.0
+    J_tip[0, 2 + ka], J_tip[0, 2 + kb] = -Vay + sg * aax, -Vby + sg * abx
+    J_tip[1, 2 + ka], J_tip[1, 2 + kb] = Vax + sg * aay, Vbx + sg * aby
+    J_tip[2, 2 + ka], J_tip[2, 2 + kb] = sg, sg
+
+
 @_njit
 def _arm2_pose_from_tips_into(g, th4, th5, th6, v4, v5, vp4, vp5, rho, J_theta, J_tip):
     """F_2 (3) into rho, J_2theta (3, 3) into J_theta and d rho / d tips (3, 4) into J_tip.
 
     Eq. (6) through arm 2 (:func:`drake_flexloop.model.kinematics.arm2_pose_from_tips`
-    has the equations); ``g`` is :func:`arm_geometry`.
+    has the equations): :func:`_arm_pose_into` on arm 2's row; ``g`` is :func:`arm_geometry`.
     Angles rad, deflections m.
     """
-    b5 = -th6 - vp5
-    b4 = b5 - th5 - vp4
-    b3 = b4 - th4
-    c3, n3 = np.cos(b3), np.sin(b3)
-    c4, n4 = np.cos(b4), np.sin(b4)
-    c5, n5 = np.cos(b5), np.sin(b5)
-    s4, s5 = g[_S4], g[_S5]
-    d4x, d4y = g[_X4] + s4 * np.cos(vp4), v4 + s4 * np.sin(vp4)
-    d5x, d5y = g[_X5] + s5 * np.cos(vp5), v5 + s5 * np.sin(vp5)
-    W3x, W3y = g[_D3] * c3, g[_D3] * n3
-    W4x, W4y = c4 * d4x - n4 * d4y, n4 * d4x + c4 * d4y
-    W5x, W5y = c5 * d5x - n5 * d5y, n5 * d5x + c5 * d5y
-    U4x, U4y = W3x + W4x, W3y + W4y
-    U5x, U5y = U4x + W5x, U4y + W5y
-    a4x, a4y = -s4 * np.sin(b4 + vp4), s4 * np.cos(b4 + vp4)
-    a5x, a5y = -s5 * np.sin(b5 + vp5), s5 * np.cos(b5 + vp5)
-    rho[0] = g[_J6X] - U5x
-    rho[1] = g[_J6Y] - U5y
-    rho[2] = _wrap(b3 - np.pi)
-    J_theta[0, 0], J_theta[0, 1], J_theta[0, 2] = -W3y, -U4y, -U5y
-    J_theta[1, 0], J_theta[1, 1], J_theta[1, 2] = W3x, U4x, U5x
-    J_theta[2, 0], J_theta[2, 1], J_theta[2, 2] = -1.0, -1.0, -1.0
-    J_tip[0, 0], J_tip[0, 1], J_tip[0, 2], J_tip[0, 3] = n4, n5, -U4y - a4x, -U5y - a5x
-    J_tip[1, 0], J_tip[1, 1], J_tip[1, 2], J_tip[1, 3] = -c4, -c5, U4x - a4y, U5x - a5y
-    J_tip[2, 0], J_tip[2, 1], J_tip[2, 2], J_tip[2, 3] = 0.0, 0.0, -1.0, -1.0
+    _arm_pose_into(g[_J6X], g[_J6Y], -1.0, g[_X5], g[_S5], g[_X4], g[_S4], g[_D3], th6, th5, th4, v5, v4, vp5, vp4,
+                   rho, J_theta, J_tip)
 
 
 @_njit
 def _arm1_pose_rigid_into(g, t1, t2, t3, rho, J_theta):
     """F_1(theta_1, 0) (3) into rho and J_1theta(theta_1, 0) (3, 3) into J_theta.
 
-    Eq. (6) of the rigid arm 1 (:func:`drake_flexloop.model.kinematics.arm1_pose_rigid`);
-    ``g`` is :func:`arm_geometry`. rad, m.
+    Eq. (6) of the rigid arm 1 (:func:`drake_flexloop.model.kinematics.arm1_pose_rigid`): :func:`_arm_pose_into`
+    on arm 1's row at zero tips, where a link's tip-frame x and stator length enter only as their sum, the rigid
+    length L of ``g`` (:func:`arm_geometry`). rad, m.
     """
-    b1 = t1
-    b2 = b1 + t2
-    b3 = b2 + t3
-    W1x, W1y = g[_L1] * np.cos(b1), g[_L1] * np.sin(b1)
-    W2x, W2y = g[_L2] * np.cos(b2), g[_L2] * np.sin(b2)
-    W3x, W3y = g[_XP] * np.cos(b3), g[_XP] * np.sin(b3)
-    U2x, U2y = W2x + W3x, W2y + W3y
-    U1x, U1y = W1x + U2x, W1y + U2y
-    rho[0] = g[_J1X] + U1x
-    rho[1] = g[_J1Y] + U1y
-    rho[2] = _wrap(b3 - np.pi)
-    J_theta[0, 0], J_theta[0, 1], J_theta[0, 2] = -U1y, -U2y, -W3y
-    J_theta[1, 0], J_theta[1, 1], J_theta[1, 2] = U1x, U2x, W3x
-    J_theta[2, 0], J_theta[2, 1], J_theta[2, 2] = 1.0, 1.0, 1.0
+    J_tip = np.empty((3, 4))
+    _arm_pose_into(g[_J1X], g[_J1Y], 1.0, g[_L1], 0.0, g[_L2], 0.0, g[_XP], t1, t2, t3, 0.0, 0.0, 0.0, 0.0,
+                   rho, J_theta, J_tip)
+
+
+@_njit
+def arm_poses_from_tips_into(theta, tips, tip_x, s_len, xP, LP, j1, j6, rho, J_theta, J_tip):
+    """Eq. (6) of both arms from their link tips: F_i(theta_i, q_ie) into ``rho`` (2, 3), J_itheta into
+    ``J_theta`` (2, 3, 3) and J_i,tip = d F_i / d tips_i into ``J_tip`` (2, 3, 4), so that J_ie = J_i,tip Psi_i.
+
+    ``theta`` (6, rad); ``tips`` (2, 4): arm 1 ``[v_1(l), v_2(l), v_1'(l), v_2'(l)]``, arm 2 ``[v_4(l), v_5(l),
+    v_4'(l), v_5'(l)]`` (m, rad), the columns of J_tip in the same order. :func:`_arm_pose_into` arm by arm
+    (``ARM_SIGN``, ``ARM_BODIES``, ``ARM_JOINTS``, ``ARM_TIP_COLUMNS``); ``tip_x``, ``s_len`` (5) the bodies'
+    tip-frame x and stator lengths, ``xP``, ``LP`` the payload's mass-centre offset and length, ``j1``, ``j6``
+    the ground joints (m). Any scalar type.
+    """
+    for i in range(N_ARMS):
+        a, b = ARM_BODIES[i, 0], ARM_BODIES[i, 1]
+        ka, kb = ARM_TIP_COLUMNS[i, 0], ARM_TIP_COLUMNS[i, 1]
+        bx, by, dP = j1[0], j1[1], xP
+        if i == 1:
+            bx, by, dP = j6[0], j6[1], LP - xP
+        _arm_pose_into(bx, by, ARM_SIGN[i], tip_x[a], s_len[a], tip_x[b], s_len[b], dP, theta[ARM_JOINTS[i, 0]],
+                       theta[ARM_JOINTS[i, 1]], theta[ARM_JOINTS[i, 2]], tips[i, ka], tips[i, kb], tips[i, 2 + ka],
+                       tips[i, 2 + kb], rho[i], J_theta[i], J_tip[i])
+
+
+@_njit
+def rest_arm_jacobians_into(theta, tip_x, s_len, xP, LP, j1, j6, rho, J_theta, J_tip):
+    """:func:`arm_poses_from_tips_into` with the links undeformed (zero tips): F_i(theta_i, 0), J_itheta and
+    J_i,tip at the joint angles theta (6, rad). Any scalar type."""
+    tips = np.zeros((N_ARMS, 4))
+    arm_poses_from_tips_into(theta, tips, tip_x, s_len, xP, LP, j1, j6, rho, J_theta, J_tip)
+
+
+def tip_geometry(rig: Rig):
+    """The rig's lengths :func:`arm_poses_from_tips_into` reads: ``(tip_x, stator_length, x_P, L_P, j_1, j_6)``
+    (m): the bodies' tip-frame x and stator lengths (5 each), the payload's mass-centre offset and length, the
+    ground joints 1 and 6 (2 each)."""
+    return (np.ascontiguousarray(rig.tip_x, dtype=float), np.ascontiguousarray(rig.stator_length, dtype=float),
+            float(rig.payload_com), float(rig.payload_length), np.asarray(rig.joint1_position, dtype=float),
+            np.asarray(rig.joint6_position, dtype=float))
+
+
+def tip_maps(rig: Rig):
+    """(Psi_1, Psi_2): the (4, 2N) maps from q_1e and q_2e to each arm's link tips.
+
+    ``[v_a(l), v_b(l), v_a'(l), v_b'(l)] = Psi_i q_ie`` for the links a, b of
+    arm i (B1, B2 and B4, B5): tip deflections (m) and slopes (rad) of the
+    shape functions, the ``tips`` of :func:`arm_poses_from_tips_into`. Callers that evaluate often compute
+    them once and pass them on.
+    """
+    N = rig.N
+    maps = []
+    for a, b in ((0, 1), (3, 4)):
+        P = np.zeros((4, 2 * N))
+        P[0, :N] = rig.psi_tip[a]
+        P[1, N:] = rig.psi_tip[b]
+        P[2, :N] = rig.dpsi_tip[a]
+        P[3, N:] = rig.dpsi_tip[b]
+        maps.append(np.ascontiguousarray(P))
+    return tuple(maps)
 
 
 # ---------------------------------------------------------------------------
@@ -117,8 +220,6 @@ SINGULAR_SIN_TOL = 1e-4
 #: Status of :func:`rigid_ik_beta` and :func:`arm_ik_into`.
 IK_OK, IK_UNREACHABLE, IK_SINGULAR = 0, 1, 2
 
-#: The arms of the rig.
-N_ARMS = 2
 #: Slots of one arm's row of :func:`arm_table`: its ground joint (2), s ell of its two bodies and of the payload
 #: from the ground (3), the elbow side (1: 1.0 right of base -> wrist); rows of ``ARM_STRIDE`` entries.
 _A_BASE, _A_SELL, _A_ELBOW, ARM_STRIDE = 0, 2, 5, 6

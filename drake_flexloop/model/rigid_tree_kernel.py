@@ -160,10 +160,10 @@ def _design_plant_readings(x, tree, modes, M, v, G, joints):
     :func:`~drake_flexloop.model.dynamics_kernel.flexible_modes_joints` followed by its (Psi_1, Psi_2).
     """
     j1, body_length, mass, com, inertia, rotor, j6, payload_com = tree
-    fm_body_length, s_len, xP, LP, fj1, fj6, Psi1, Psi2 = modes
+    fm_tip_x, s_len, xP, LP, fj1, fj6, Psi1, Psi2 = modes
     n_e = G.shape[0]
     J = _rigid_tree_terms(x[:12], j1, body_length, mass, com, inertia, rotor, j6, payload_com, M, v)
-    _flex_modes_joints(x[:6], x[6:12], x[12:12 + 2 * n_e], fm_body_length, s_len, xP, LP, fj1, fj6, Psi1, Psi2,
+    _flex_modes_joints(x[:6], x[6:12], x[12:12 + 2 * n_e], fm_tip_x, s_len, xP, LP, fj1, fj6, Psi1, Psi2,
                        G, joints)
     return J
 

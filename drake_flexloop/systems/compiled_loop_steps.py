@@ -116,8 +116,8 @@ def _law_on_sample(t, s, sens, ctl, lawf, state):
 @_njit
 def _design_sense(x, n_e, modes, theta, theta_dot, G, joints):
     """Encoder angles and rates of the design plant at ``x`` (theta_rigid - H q_e, eq. 46) into ``theta``..."""
-    fm_body_length, s_len, xP, LP, fj1, fj6, Psi1, Psi2 = modes
-    _flex_modes_joints(x[:6], x[6:12], x[12:12 + 2 * n_e], fm_body_length, s_len, xP, LP, fj1, fj6, Psi1, Psi2,
+    fm_tip_x, s_len, xP, LP, fj1, fj6, Psi1, Psi2 = modes
+    _flex_modes_joints(x[:6], x[6:12], x[12:12 + 2 * n_e], fm_tip_x, s_len, xP, LP, fj1, fj6, Psi1, Psi2,
                        G, joints)
     for i in range(6):
         theta[i] = joints[i]
@@ -316,7 +316,7 @@ def _sample_update(t, s, theta, strain, w, std, delta, adc_step, adc_full, rate_
 
 #: The kinds of the design loop's parameter leaves, in order (``_design_params``): 0 a float, k a k-d array.
 _DESIGN_LEAVES = (1, 1, 1, 1, 1, 1, 1, 0,  # tree: j1, body lengths, masses, mass centres, inertias, rotors, j6, x_P
-                  1, 1, 0, 0, 1, 1, 2, 2,  # modes: body lengths, stator lengths, x_P, L_P, j1, j6, Psi_1, Psi_2
+                  1, 1, 0, 0, 1, 1, 2, 2,  # modes: tip-frame x, stator lengths, x_P, L_P, j1, j6, Psi_1, Psi_2
                   0, 2, 2, 2,  # alpha, Mhat^-1, Mhat^-1 K, Mhat^-1 D
                   2, 2, 2,  # S, A_f, B_f
                   1, 2, 0, 0, 1, 3, 1, 3, 1)  # g, T_tip, mu, C1, the quintic, the complete reference, the law

@@ -16,11 +16,12 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from drake_flexloop.model.dynamics_kernel import _flex_modes_joints, _modal_rates, flexible_modes_maps, tip_maps
-from drake_flexloop.model.kinematics import arm_jacobians, arm_kinematics
+from drake_flexloop.model.dynamics_kernel import _flex_modes_joints, _flex_modes_kernel, _modal_rates, tip_maps
+from drake_flexloop.model.kernels import generic
+from drake_flexloop.model.kinematics import arm_kinematics
+from drake_flexloop.model.kinematics_kernel import tip_geometry
 from drake_flexloop.model.modal import modal_analysis, structural_damping, structural_damping_matrix
 from drake_flexloop.model.rig import Rig
-from drake_flexloop.model.scalar_math import solve
 from drake_flexloop.systems.port_values import vector_value
 from drake_flexloop.systems.scratch import scratch_value
 
@@ -86,6 +87,7 @@ def FlexibleModes_(T):
             self._Minv_K = self._Mh_inv @ rig.K_ee
             self._Minv_D = self._Mh_inv @ D
             self._tips = tip_maps(rig)
+            self._geometry = tip_geometry(rig)
             self._tau_port = self.DeclareVectorInputPort("tau", 6)
             self._theta_port = self.DeclareVectorInputPort("theta_rigid", 6)
             self._theta_dot_port = self.DeclareVectorInputPort("theta_dot_rigid", 6)
@@ -102,9 +104,6 @@ def FlexibleModes_(T):
             if self._fast:
                 # Floats, reference Mhat_ee: the maps, the encoder readings and the state from
                 # one compiled call per evaluation, into the buffers of one cache entry.
-                self._geometry = (rig.body_length, rig.stator_length, float(rig.payload_com),
-                                  float(rig.payload_length), np.asarray(rig.joint1_position, dtype=float),
-                                  np.asarray(rig.joint6_position, dtype=float))
                 self._joints_cache = self.DeclareCacheEntry(
                     "G of eq. (46), [theta, theta_dot] and [q_e, qdot_e]",
                     ValueProducer(allocate=lambda: scratch_value(G=(n_e, 6), joints=12, x=2 * n_e), calc=self._CalcJoints),
@@ -160,22 +159,12 @@ def FlexibleModes_(T):
         def _CalcMaps(self, context, value):
             """(G, H) at theta_rigid: G tau = force on q_e, H q_e = joint correction."""
             theta = self._theta_port.Eval(context)
+            # the one kernel of (46): compiled for floats, its generic form for AutoDiffXd
             if T == float:
-                value.set_value(flexible_modes_maps(self._rig, theta, self._tips))
-                return
-            rig = self._rig
-            q = np.zeros(rig.n, dtype=theta.dtype)
-            q[:6] = theta
-            J = arm_jacobians(rig, q)
-            J1t, J1e, J2t, J2e = J["J_1theta"], J["J_1e"], J["J_2theta"], J["J_2e"]
-            n1 = J1e.shape[1]
-            G = np.zeros((rig.n_e, 6), dtype=object)
-            H = np.zeros((6, rig.n_e), dtype=object)
-            G[:n1, 0:3] = -(J1e.T @ solve(J1t.T, np.eye(3)))
-            G[n1:, 3:6] = -(J2e.T @ solve(J2t.T, np.eye(3)))
-            H[0:3, :n1] = solve(J1t, J1e)
-            H[3:6, n1:] = solve(J2t, J2e)
-            value.set_value((G, H))
+                fn, theta = _flex_modes_kernel, np.ascontiguousarray(theta, dtype=float)
+            else:
+                fn = generic(_flex_modes_kernel)
+            value.set_value(fn(theta, *self._geometry, self._tips[0], self._tips[1]))
 
         # --- outputs
         def CalcQe(self, context, output: BasicVector_[T]):

@@ -11,7 +11,8 @@ from pydrake.systems.primitives import ConstantVectorSource, Linearize
 from drake_flexloop.model import dynamics as dyn
 from drake_flexloop.experiments.simulation import apply_overrides, build_scenario, run_scenario
 from drake_flexloop.model.dynamics_kernel import rest_arm_jacobians
-from drake_flexloop.model.kinematics import arm_jacobians, rigid_forward_kinematics, rigid_inverse_kinematics
+from drake_flexloop.model.kinematics import (arm_jacobians, constraint_jacobian, rigid_forward_kinematics,
+                                            rigid_inverse_kinematics)
 from drake_flexloop.model.modal import modal_analysis, reference_configuration
 from drake_flexloop.model.rig import build_rig
 from drake_flexloop.experiments.scenario import IntegratorConfig, load_scenario, load_scenario_from_string
@@ -96,13 +97,16 @@ def test_flexible_modes_derivatives_match_eq46(rig_params):
     np.testing.assert_allclose(th, theta - corr, atol=1e-14)
 
 
-def test_fast_rigid_jacobians_match_kinematics(rig_params):
-    """The compiled rigid-configuration Jacobians equal kinematics.arm_jacobians at q_e = 0."""
+def test_fast_rigid_jacobians_match_the_chain(rig_params):
+    """The compiled rigid-configuration Jacobians (the arm kernels from the link tips) equal the blocks
+    [J_1theta, -J_2theta, J_1e, -J_2e] of the cut chain's constraint Jacobian (eq. 14) at q_e = 0."""
     rig = build_rig(rig_params, modes_per_link=3)
     q = reference_configuration(rig, [-0.1, 0.65, -0.1])
-    J = arm_jacobians(rig, q)
+    Jc = constraint_jacobian(rig, q)
+    sl = rig.slices()
     F = rest_arm_jacobians(rig, q[:6])
-    for a, b in zip((J["J_1theta"], J["J_1e"], J["J_2theta"], J["J_2e"]), F):
+    chain = (Jc[:, sl["theta1"]], Jc[:, sl["q1e"]], -Jc[:, sl["theta2"]], -Jc[:, sl["q2e"]])
+    for a, b in zip(chain, F):
         np.testing.assert_allclose(b, a, atol=1e-13)
 
 

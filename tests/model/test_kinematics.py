@@ -87,8 +87,9 @@ def test_arm_jacobians_match_finite_differences(rig3):
         np.testing.assert_allclose(ak.J2[:, rig3.keep], J2_fd, atol=1e-8)
         J = kin.arm_jacobians(rig3, q)
         sl = rig3.slices()
-        np.testing.assert_allclose(J["J_1theta"], J1_fd[:, sl["theta1"]], atol=1e-8)
-        np.testing.assert_allclose(J["J_2e"], J2_fd[:, sl["q2e"]], atol=1e-8)
+        for name, J_fd, block in (("J_1theta", J1_fd, "theta1"), ("J_1e", J1_fd, "q1e"), ("J_2theta", J2_fd, "theta2"),
+                                  ("J_2e", J2_fd, "q2e")):
+            np.testing.assert_allclose(J[name], J_fd[:, sl[block]], atol=1e-8)
         # F_1 does not depend on arm 2's coordinates, nor F_2 on arm 1's.
         assert np.all(J1_fd[:, sl["theta2"]] == 0) and np.max(np.abs(J1_fd[:, sl["q2e"]])) == 0
         assert np.max(np.abs(J2_fd[:, sl["theta1"]])) == 0 and np.max(np.abs(J2_fd[:, sl["q1e"]])) == 0

@@ -59,14 +59,15 @@ def test_lumped_bodies_match_the_tables(rig0, rig_params):
     np.testing.assert_allclose([m[2], c[2], J[2]], [P.mass, P.first_moment, P.second_moment], rtol=1e-14)
 
 
-def test_rigid_arm_jacobians_match_kinematics(rig0):
-    """The closed-form J_1theta, J_2theta equal kinematics.arm_jacobians at zero deflection."""
+def test_rigid_arm_jacobians_match_the_chain(rig0):
+    """The closed-form J_1theta, J_2theta equal the blocks J_1theta, -J_2theta of the cut chain's constraint
+    Jacobian (eq. 14) at zero deflection."""
     for rho in _poses(8, 1):
         theta = kin.rigid_inverse_kinematics(rig0, rho)
-        ref = kin.arm_jacobians(rig0, theta)
+        Jc = kin.constraint_jacobian(rig0, theta)
         J = rigid_arm_jacobians(rig0, theta)
-        np.testing.assert_allclose(J[0], ref["J_1theta"], atol=1e-13)
-        np.testing.assert_allclose(J[1], ref["J_2theta"], atol=1e-13)
+        np.testing.assert_allclose(J[0], Jc[:, 0:3], atol=1e-13)
+        np.testing.assert_allclose(J[1], -Jc[:, 3:6], atol=1e-13)
 
 
 def test_mass_matrix_equals_eq39_from_modal_analysis(rig0):

@@ -1,14 +1,16 @@
 """The float systems' compiled paths equal their AutoDiffXd reference paths, value for value.
 
-LoopClosure, FlexibleModes, MuTipEstimator and PassivityController compute in float with
+LoopClosure, MuTipEstimator and PassivityController compute in float with
 compiled kernels (model.rigid_tree_kernel, model.kinematics_kernel,
-control.loop_kernels, the design plant's maps in model.dynamics_kernel) and in AutoDiffXd with the reference code: the
+control.loop_kernels) and in AutoDiffXd with the reference code: the
 MultibodyPlant's own mass matrix, bias term, Jacobian and bias acceleration
 for the loop closure; arm2_pose_from_tips, arm1_pose_rigid, mu_tip_blend,
 tau_hat_of and load_sharing_torques for the estimator and the controller.
 At random inputs the two agree to round-off: 1e-12 of each output's scale
 (each output is a sum of a few dozen products of O(1) factors, so the two
-orders of summation differ by a few 1e-16 relative).
+orders of summation differ by a few 1e-16 relative). FlexibleModes' maps of eq. (46) are one kernel for both
+scalar types (model.dynamics_kernel._flex_modes_kernel); each of its paths is checked against the arm Jacobians by
+central differences of the cut chain's kinematics.
 """
 
 import numpy as np
@@ -62,15 +64,73 @@ def _agree(system, inputs, state=None):
         assert np.abs(f[name] - a[name]).max() <= TOL * scale, (name, f[name], a[name])
 
 
-def test_flexible_modes_compiled_path_equals_the_reference(rig):
-    """Encoder readings theta, theta_dot and the rates of eq. (46), with 1 % damping."""
-    fm = FlexibleModes(rig, "reference", None, 0.01)
+def _fd_arm_jacobians(rig, theta, h=1e-6):
+    """(J_1theta, J_1e, J_2theta, J_2e) by central differences of the cut chain's F_1, F_2 (arm_kinematics) at
+    (theta, q_e = 0): eq. (6) by a second, independent method."""
+    q0 = np.r_[theta, np.zeros(rig.n_e)]
+    cols = [(K.arm_kinematics(rig, q0 + h * e), K.arm_kinematics(rig, q0 - h * e)) for e in np.eye(rig.n)]
+    J1 = np.column_stack([(p.rho1 - m.rho1) / (2 * h) for p, m in cols])
+    J2 = np.column_stack([(p.rho2 - m.rho2) / (2 * h) for p, m in cols])
+    sl = rig.slices()
+    return J1[:, sl["theta1"]], J1[:, sl["q1e"]], J2[:, sl["theta2"]], J2[:, sl["q2e"]]
+
+
+@pytest.mark.parametrize("mass_matrix, scalar", [("reference", float), ("current", float), ("reference", AutoDiffXd)])
+def test_flexible_modes_maps_are_the_chain_virtual_work(rig, mass_matrix, scalar):
+    """The maps of eq. (46) in each path of FlexibleModes (compiled; mass_matrix 'current'; AutoDiffXd) against the
+    chain's Jacobians by central differences: the encoder correction H q_e (theta_rigid - theta) is
+    col{J_itheta^-1 J_ie q_ie}, the joint motion that keeps the payload where the links' deflection would move it,
+    and the force G tau = Mhat_ee qddot_e (q_e = qdot_e = 0) is -J_ie^T J_itheta^-T tau_i, the virtual work of
+    tau_i over that motion."""
+    from drake_flexloop.systems.flexible_modes import _mhat_and_modal_damping
+
+    fm = FlexibleModes(rig, mass_matrix, None, 0.01)
+    system = fm if scalar is float else fm.ToAutoDiffXd()
     rng = np.random.default_rng(10)
-    theta0 = K.rigid_inverse_kinematics(rig, rig.reference_pose)
-    for _ in range(5):
-        x = np.concatenate([rng.normal(0, 1e-3, rig.n_e), rng.normal(0, 0.1, rig.n_e)])
-        _agree(fm, {"tau": rng.normal(0, 5.0, 6), "theta_rigid": theta0 + rng.normal(0, 0.2, 6),
-                    "theta_dot_rigid": rng.normal(0, 1.0, 6)}, x)
+    n_e = rig.n_e
+    for _ in range(2):
+        # a closed rigid configuration near the reference pose (Mhat_ee of 'current' is evaluated at it)
+        theta = K.rigid_inverse_kinematics(rig, rig.reference_pose + rng.normal(0, [0.03, 0.03, 0.1]))
+        J1t, J1e, J2t, J2e = _fd_arm_jacobians(rig, theta)
+        H_fd = np.zeros((6, n_e))
+        H_fd[0:3, :n_e // 2] = np.linalg.solve(J1t, J1e)
+        H_fd[3:6, n_e // 2:] = np.linalg.solve(J2t, J2e)
+        G_fd = np.zeros((n_e, 6))
+        G_fd[:n_e // 2, 0:3] = -np.linalg.solve(J1t, J1e).T
+        G_fd[n_e // 2:, 3:6] = -np.linalg.solve(J2t, J2e).T
+        Mh = fm._Mh
+        if mass_matrix == "current":
+            Mh = _mhat_and_modal_damping(rig, K.arm_kinematics(rig, np.r_[theta, np.zeros(n_e)]).rho1, fm._damping)[0]
+        H = np.empty((6, n_e))
+        G = np.empty((n_e, 6))
+        for j in range(n_e):
+            x = np.zeros(2 * n_e)
+            x[j] = 1.0
+            x[n_e + j] = -2.0
+            out = _as(scalar, system, {"tau": np.zeros(6), "theta_rigid": theta, "theta_dot_rigid": np.zeros(6)}, x)
+            H[:, j] = theta - out["theta"]
+            np.testing.assert_allclose(out["theta_dot"], 2.0 * H[:, j], rtol=0, atol=1e-13)
+        for k in range(6):
+            out = _as(scalar, system, {"tau": np.eye(6)[k], "theta_rigid": theta, "theta_dot_rigid": np.zeros(6)},
+                      np.zeros(2 * n_e))
+            G[:, k] = Mh @ out["xdot"][n_e:]
+        # central differences, h = 1e-6: truncation ~1e-12, rounding ~1e-10 in J; J_itheta^-1 (condition ~10)
+        np.testing.assert_allclose(H, H_fd, rtol=0, atol=1e-8 * max(1.0, np.abs(H_fd).max()))
+        np.testing.assert_allclose(G, G_fd, rtol=0, atol=1e-8 * max(1.0, np.abs(G_fd).max()))
+
+
+def _as(scalar, system, inputs, state):
+    """:func:`_outputs` of a float system, or of its AutoDiffXd form (values)."""
+    if scalar is float:
+        return _outputs(system, inputs, state)
+    ctx = system.CreateDefaultContext()
+    ctx.SetContinuousState(np.array([AutoDiffXd(x) for x in state]))
+    for name, value in inputs.items():
+        system.GetInputPort(name).FixValue(ctx, np.array([AutoDiffXd(x) for x in value]))
+    out = {system.get_output_port(i).get_name(): np.array([v.value() for v in system.get_output_port(i).Eval(ctx)])
+           for i in range(system.num_output_ports())}
+    out["xdot"] = np.array([v.value() for v in system.EvalTimeDerivatives(ctx).CopyToVector()])
+    return out
 
 
 def test_loop_closure_compiled_tree_equals_the_multibody_plant(rig):

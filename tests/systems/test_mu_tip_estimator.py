@@ -79,7 +79,8 @@ def evaluate(system, u):
 
 
 def test_arm2_pose_from_tips_matches_chain_kinematics(rig, theta_ref):
-    """F_2 and its Jacobians from the tips equal payload_pose_arm2 and arm_jacobians for random theta_2, q_2e."""
+    """F_2 and its Jacobians from the tips equal the cut chain's (payload_pose_arm2, the blocks -J_2theta, -J_2e of
+    constraint_jacobian, eq. 14) for random theta_2, q_2e."""
     rng = np.random.default_rng(20000)
     M = tip_matrix(rig)
     for _ in range(20):
@@ -90,13 +91,14 @@ def test_arm2_pose_from_tips_matches_chain_kinematics(rig, theta_ref):
         q = np.zeros(rig.n)
         q[3:6] = theta2
         q[6 + 2 * rig.N:] = q2e
-        J = K.arm_jacobians(rig, q)
+        Jc = K.constraint_jacobian(rig, q)
+        sl = rig.slices()
         # Two evaluations of the same trigonometric sums: rounding only
         # (lengths ~ 1 m, so 1e-12 m and 1e-12 per unit).
         np.testing.assert_allclose(rho, K.payload_pose_arm2(rig, theta2, q2e), rtol=0, atol=1e-12)
-        np.testing.assert_allclose(J_theta, J["J_2theta"], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(J_theta, -Jc[:, sl["theta2"]], rtol=0, atol=1e-12)
         # Chain rule through the tips: J_2e = (d rho / d tips) (d tips / d q_2e).
-        np.testing.assert_allclose(J_tip @ M, J["J_2e"], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(J_tip @ M, -Jc[:, sl["q2e"]], rtol=0, atol=1e-12)
 
 
 def test_arm2_pose_from_tips_jacobians_match_finite_differences(rig, theta_ref):
@@ -124,7 +126,7 @@ def test_arm2_pose_from_tips_jacobians_match_finite_differences(rig, theta_ref):
 
 
 def test_arm1_pose_rigid_matches_kinematics(rig, theta_ref):
-    """arm1_pose_rigid equals rigid_forward_kinematics and J_1theta of arm_jacobians at q_e = 0."""
+    """arm1_pose_rigid equals rigid_forward_kinematics and the cut chain's J_1theta (constraint_jacobian) at q_e = 0."""
     rng = np.random.default_rng(3)
     for _ in range(10):
         theta = theta_ref + rng.normal(0.0, 0.3, 6)
@@ -132,7 +134,7 @@ def test_arm1_pose_rigid_matches_kinematics(rig, theta_ref):
         q = np.zeros(rig.n)
         q[:6] = theta
         np.testing.assert_allclose(rho1, K.rigid_forward_kinematics(rig, theta)[0], rtol=0, atol=1e-12)
-        np.testing.assert_allclose(J, K.arm_jacobians(rig, q)["J_1theta"], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(J, K.constraint_jacobian(rig, q)[:, 0:3], rtol=0, atol=1e-12)
 
 
 def test_tip_map_recovers_cubic_tips(rig):
