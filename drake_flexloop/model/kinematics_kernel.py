@@ -1,4 +1,24 @@
-"""The arm kinematics the estimator, the law and the load sharing evaluate at every stage, as kernels.
+"""The arm kinematics of eq. (6) and the rigid inverse kinematics, as kernels.
+
+``_arm_pose_into`` is the one source of eq. (6) with its Jacobians: one arm,
+listed from its ground joint, from its two links' tip deflections and slopes
+(a link enters F_i only through them, the stator being clamped to the tip;
+so J_ie = J_i,tip Psi_i with Psi_i of :func:`tip_maps`).
+:func:`arm_poses_from_tips_into` runs it over both arms from the per-arm
+table (:data:`ARM_SIGN`, :data:`ARM_BODIES`, :data:`ARM_JOINTS`, lengths of
+:func:`tip_geometry`), :func:`rest_arm_jacobians_into` at zero tips (the maps
+of eq. 46, :func:`~drake_flexloop.model.kinematics.arm_jacobians`, the truth
+plant's ``rho``). ``_arm2_pose_from_tips_into`` (``F_2`` from the tips of links
+4 and 5) and ``_arm1_pose_rigid_into`` (``F_1(theta_1, 0)`` and ``J_1theta``)
+apply it with the lengths of :func:`arm_geometry`, for the estimator, the law
+and the load sharing. They write into caller-owned arrays and do not check
+their arguments (numba does not bound-check);
+:func:`~drake_flexloop.model.kinematics.arm2_pose_from_tips`,
+:func:`~drake_flexloop.model.kinematics.arm1_pose_rigid` and
+:func:`~drake_flexloop.model.kinematics.arm_jacobians` are their checked
+array forms (compiled for floats, the generic form of
+:mod:`drake_flexloop.model.kernels` for AutoDiffXd), which hold the
+equations in their docstrings.
 
 :func:`rigid_ik_beta` (the rigid inverse kinematics of both arms, from the
 per-arm table :func:`arm_table`, as absolute angles) with
@@ -6,16 +26,7 @@ per-arm table :func:`arm_table`, as absolute angles) with
 inverse kinematics of the rig:
 :func:`~drake_flexloop.model.kinematics.rigid_inverse_kinematics` is its
 checked form, the law and :class:`~drake_flexloop.model.task_space.TaskSpaceModel`
-call it. ``_arm2_pose_from_tips_into`` (``F_2`` of eq. 6 from the tip deflections and
-slopes of links 4 and 5, with its Jacobians) and ``_arm1_pose_rigid_into``
-(``F_1(theta_1, 0)`` and ``J_1theta``) write into caller-owned arrays; they
-do not check their arguments (numba does not bound-check).
-:func:`~drake_flexloop.model.kinematics.arm2_pose_from_tips` and
-:func:`~drake_flexloop.model.kinematics.arm1_pose_rigid` are their checked
-array forms (compiled for floats, the generic form of
-:mod:`drake_flexloop.model.kernels` for AutoDiffXd), which hold the
-equations in their docstrings. :func:`arm_geometry` packs the rig's lengths
-the kernels read.
+call it.
 """
 
 from __future__ import annotations

@@ -199,3 +199,17 @@ def test_wrap_angle():
     assert np.all(w <= np.pi) and np.all(w > -np.pi)
     np.testing.assert_allclose(np.cos(w), np.cos(a), atol=1e-12)
     np.testing.assert_allclose(np.sin(w), np.sin(a), atol=1e-12)
+
+
+def test_payload_poses_equal_the_chain(rig3):
+    """F_1, F_2 as the truth plant outputs them (dynamics_kernel.payload_poses: the arm kernels from the link tips,
+    compiled) equal the cut chain's arm_kinematics on a deformed rig, to rounding (lengths ~1 m)."""
+    from drake_flexloop.model.dynamics_kernel import payload_poses
+
+    rng = np.random.default_rng(5)
+    for _ in range(5):
+        q = _random_q(rig3, rng)
+        ak = kin.arm_kinematics(rig3, q)
+        r1, r2 = payload_poses(rig3, q)
+        np.testing.assert_allclose(r1, ak.rho1, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(r2, ak.rho2, rtol=0, atol=1e-13)
