@@ -18,11 +18,12 @@ from pydrake.common.value import AbstractValue
 from pydrake.systems.framework import BasicVector_, ContinuousStateIndex, LeafSystem_, ValueProducer
 from pydrake.systems.scalar_conversion import TemplateSystem
 
-from drake_flexloop.model.dynamics_kernel import _flex_modes_joints, _modal_rates, flexible_modes_maps, tip_maps
-from drake_flexloop.model.kinematics import arm_jacobians, arm_kinematics
+from drake_flexloop.model.dynamics_kernel import _flex_modes_joints, _flex_modes_kernel, _modal_rates, tip_maps
+from drake_flexloop.model.kernels import generic
+from drake_flexloop.model.kinematics import arm_kinematics
+from drake_flexloop.model.kinematics_kernel import tip_geometry
 from drake_flexloop.model.modal import modal_analysis, structural_damping, structural_damping_matrix
 from drake_flexloop.model.rig import Rig
-from drake_flexloop.model.scalar_math import solve
 from drake_flexloop.systems.port_values import vector_value
 from drake_flexloop.systems.scratch import scratch_value
 
@@ -39,8 +40,8 @@ class FlexibleModesParameters(NamedTuple):
     payload pose (m, m, rad) of the reference Mhat_ee; ``damping``: the
     :class:`~drake_flexloop.model.params.StructuralDamping`; ``Mh``: Mhat_ee (N_e x N_e, kg-like modal
     units) there; ``Mh_inv``: its inverse; ``Minv_K``: Mhat_ee^-1 K_ee (1/s^2); ``Minv_D``: Mhat_ee^-1 D_ee
-    (1/s); ``geometry``: (body lengths (6, m), stator lengths (6, m), x_P (m), L_P (m), joint 1 and joint 6
-    positions (2, m)), the arms' geometry of eq. (46)'s maps; ``tips``: the links' tip maps
+    (1/s); ``geometry``: (tip-frame x (5, m), stator lengths (5, m), x_P (m), L_P (m), joint 1 and joint 6
+    positions (2, m)), the arms' geometry of eq. (46)'s maps (``kinematics_kernel.tip_geometry``); ``tips``: the links' tip maps
     (``dynamics_kernel.tip_maps``); ``compiled``: True when the float kernels evaluate the block (floats with
     the reference Mhat_ee). The arrays are the block's own: not to be written.
     """
@@ -109,8 +110,7 @@ def FlexibleModes_(T):
             self._n_e = n_e
             Mh, D = _mhat_and_modal_damping(rig, ref, damping)
             Mh_inv = np.linalg.inv(Mh)
-            geometry = (rig.body_length, rig.stator_length, float(rig.payload_com), float(rig.payload_length),
-                        np.asarray(rig.joint1_position, dtype=float), np.asarray(rig.joint6_position, dtype=float))
+            geometry = tip_geometry(rig)
             #: The block's parameters (:class:`FlexibleModesParameters`), the ones its kernels read.
             self.parameters = FlexibleModesParameters(mass_matrix, ref, damping, Mh, Mh_inv, Mh_inv @ rig.K_ee,
                                                       Mh_inv @ D, geometry, tip_maps(rig),
@@ -183,22 +183,13 @@ def FlexibleModes_(T):
         def _CalcMaps(self, context, value):
             """(G, H) at theta_rigid: G tau = force on q_e, H q_e = joint correction."""
             theta = self._theta_port.Eval(context)
+            # the one kernel of (46): compiled for floats, its generic form for AutoDiffXd
             if T == float:
-                value.set_value(flexible_modes_maps(self._rig, theta, self.parameters.tips))
-                return
-            rig = self._rig
-            q = np.zeros(rig.n, dtype=theta.dtype)
-            q[:6] = theta
-            J = arm_jacobians(rig, q)
-            J1t, J1e, J2t, J2e = J["J_1theta"], J["J_1e"], J["J_2theta"], J["J_2e"]
-            n1 = J1e.shape[1]
-            G = np.zeros((rig.n_e, 6), dtype=object)
-            H = np.zeros((6, rig.n_e), dtype=object)
-            G[:n1, 0:3] = -(J1e.T @ solve(J1t.T, np.eye(3)))
-            G[n1:, 3:6] = -(J2e.T @ solve(J2t.T, np.eye(3)))
-            H[0:3, :n1] = solve(J1t, J1e)
-            H[3:6, n1:] = solve(J2t, J2e)
-            value.set_value((G, H))
+                fn, theta = _flex_modes_kernel, np.ascontiguousarray(theta, dtype=float)
+            else:
+                fn = generic(_flex_modes_kernel)
+            p = self.parameters
+            value.set_value(fn(theta, *p.geometry, p.tips[0], p.tips[1]))
 
         # --- outputs
         def CalcQe(self, context, output: BasicVector_[T]):
