@@ -98,9 +98,9 @@ def test_flexible_modes_maps_are_the_chain_virtual_work(rig, mass_matrix, scalar
         G_fd = np.zeros((n_e, 6))
         G_fd[:n_e // 2, 0:3] = -np.linalg.solve(J1t, J1e).T
         G_fd[n_e // 2:, 3:6] = -np.linalg.solve(J2t, J2e).T
-        Mh = fm._Mh
+        Mh = fm.parameters.Mh
         if mass_matrix == "current":
-            Mh = _mhat_and_modal_damping(rig, K.arm_kinematics(rig, np.r_[theta, np.zeros(n_e)]).rho1, fm._damping)[0]
+            Mh = _mhat_and_modal_damping(rig, K.arm_kinematics(rig, np.r_[theta, np.zeros(n_e)]).rho1, fm.parameters.damping)[0]
         H = np.empty((6, n_e))
         G = np.empty((n_e, 6))
         for j in range(n_e):
