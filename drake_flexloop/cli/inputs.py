@@ -15,6 +15,7 @@ from drake_flexloop.cli.common import CliError, SimulationFailed, _end_progress_
 from drake_flexloop.model.kinematics import SingularConfigurationError, UnreachablePoseError
 from drake_flexloop.model.params import RigParams
 from drake_flexloop.model.rig_loading import DEFAULT_RIG_PATH, load_rig
+from drake_flexloop.model.strict_files import StrictFileError
 from drake_flexloop.outputs import display_path
 
 
@@ -31,6 +32,8 @@ def _load_params(args: argparse.Namespace) -> tuple[RigParams, str]:
         raise CliError(f"{where}: cannot read model file: it is a directory; valid: a rig YAML file")
     try:
         params = load_rig(path)
+    except StrictFileError as err:  # the file itself: missing, not a regular file, too large, not UTF-8
+        raise CliError(f"{where}: cannot read model file: {err.reason}; valid: {err.valid}") from None
     except OSError as err:
         raise CliError(f"{where}: cannot read model file: {err.strerror or err}; valid: a readable rig YAML file") from None
     except UnicodeDecodeError as err:
@@ -91,6 +94,8 @@ def _load_scenario(scenario: str, **overrides):
 
     try:
         sc = load_scenario(scenario)
+    except StrictFileError as err:  # the file itself: not a regular file, too large, not UTF-8, unreadable
+        raise CliError(f"{scenario}: cannot read scenario file: {err.reason}; valid: {err.valid}") from None
     except OSError as err:
         raise CliError(f"cannot read scenario file {scenario}: {err.strerror or err}") from None
     except UnicodeDecodeError as err:

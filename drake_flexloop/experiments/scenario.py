@@ -12,16 +12,17 @@ is strict (unknown keys, wrong types and out-of-range values raise
 from __future__ import annotations
 
 import dataclasses
+import os
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Literal
 
-from pydrake.common.yaml import yaml_load_data
 from pydrake.systems.analysis import SimulatorConfig
 
 from drake_flexloop.experiments.guard import GuardConfig
 from drake_flexloop.model.params import check_C1, check_mu
+from drake_flexloop.model.strict_files import load_yaml, read_text, shown
 from drake_flexloop.model.strict_yaml import build_dataclass
 from drake_flexloop.resources import data_dir, default_rig_path
 
@@ -166,7 +167,7 @@ class Scenario:
 
 def _range(cond: bool, path: str, value, valid: str):
     if not cond:
-        raise ValueError(f"{path} = {value!r} is out of range; valid: {valid}")
+        raise ValueError(f"{path} = {shown(value)} is out of range; valid: {valid}")
 
 
 #: A scenario name is used as a file name: letters, digits, '_', '-', '.', not starting with '.'.
@@ -179,7 +180,7 @@ def validate_scenario(sc: Scenario) -> Scenario:
     """Check ranges across the scenario; raise ValueError naming the field."""
     if not isinstance(sc.name, str) or not NAME_PATTERN.fullmatch(sc.name):
         raise ValueError(
-            f"name = {sc.name!r} is not a valid scenario name; valid: 1-100 letters, digits, '_', '-' or '.', "
+            f"name = {shown(sc.name)} is not a valid scenario name; valid: 1-100 letters, digits, '_', '-' or '.', "
             "not starting with '.' (it names the output files)"
         )
     c = sc.controller
@@ -189,28 +190,28 @@ def validate_scenario(sc: Scenario) -> Scenario:
     _range(c.zeta >= 1.0, "controller.zeta", c.zeta,
            "[1, inf): with diagonal K_d and Lambda, eq. (56) has no real positive solution for zeta < 1 (docs/model.md section 6)")
     if c.law is not None and c.feedforward != "paper":
-        raise ValueError(f"controller.feedforward = {c.feedforward!r} with controller.law = {c.law!r}: a law of one's "
+        raise ValueError(f"controller.feedforward = {shown(c.feedforward)} with controller.law = {shown(c.law)}: a law of one's "
                          "own computes its own torques; valid: no feedforward key (or 'paper') with a law")
     if c.params is not None and c.law is None:
         raise ValueError("controller.params without controller.law: the parameters are a law's; valid: name the law "
                          "('module:function') or leave params out")
     if c.feedforward == "flexible" and c.reference not in (None, "dynamic", "settled"):
-        raise ValueError(f"controller.reference = {c.reference!r} with controller.feedforward = 'flexible': the "
+        raise ValueError(f"controller.reference = {shown(c.reference)} with controller.feedforward = 'flexible': the "
                          "flexible feedforward's reference is its own elastic motion; valid: 'dynamic', 'settled' "
                          "or null")
     if c.feedforward == "flexible" and sc.manoeuvre != "torque_pulse" and sc.estimator != "gauges":
-        raise ValueError(f"controller.feedforward = 'flexible' with estimator = {sc.estimator!r}: its reference is "
+        raise ValueError(f"controller.feedforward = 'flexible' with estimator = {shown(sc.estimator)}: its reference is "
                          "what the gauge estimator reads on the design plant's desired motion; valid: estimator "
                          "'gauges'")
     if c.reference == "settled" and c.feedforward != "flexible":
-        raise ValueError(f"controller.reference = 'settled' with controller.feedforward = {c.feedforward!r}: only the "
+        raise ValueError(f"controller.reference = 'settled' with controller.feedforward = {shown(c.feedforward)}: only the "
                          "flexible feedforward carries the torques of the settled path; valid: feedforward 'flexible'")
     if c.M_P is not None:
         for i, m in enumerate(c.M_P):
             _range(m > 0, f"controller.M_P[{i}]", m, "(0, inf)")
     if sc.manoeuvre != "torque_pulse" and sc.estimator == "exact" and sc.sensors != "ideal":
         raise ValueError(
-            f"estimator = 'exact' with sensors = {sc.sensors!r}: the exact mu-tip of eqs. (7), (9) reads the plant's "
+            f"estimator = 'exact' with sensors = {shown(sc.sensors)}: the exact mu-tip of eqs. (7), (9) reads the plant's "
             "coordinates, not sampled encoders and gauges; valid: sensors = 'ideal' with estimator = 'exact', "
             "or estimator = 'gauges'"
         )
@@ -273,8 +274,10 @@ def _resolve_model(sc: Scenario, base_dir: Path) -> Scenario:
     if not p.is_absolute():
         p = (base_dir / p).resolve()
     if not p.is_file():
-        what = "is a directory" if p.is_dir() else "does not exist"
-        raise ValueError(f"model = {sc.model!r}: the rig file {str(p)!r} {what}; valid: a path to a rig YAML file "
+        what = ("is a directory" if p.is_dir() else
+                "is not a regular file (a FIFO, a device or a symbolic link loop)" if os.path.lexists(p) else
+                "does not exist")
+        raise ValueError(f"model = {shown(sc.model)}: the rig file {shown(str(p))} {what}; valid: a path to a rig YAML file "
                          "(relative paths are relative to the scenario file), or null for the paper's rig")
     return dataclasses.replace(sc, model=str(p))
 
@@ -285,10 +288,7 @@ def load_scenario_from_string(text: str, *, source: str = "<string>", base_dir=N
     A relative ``model:`` path resolves against ``base_dir`` (the scenario
     file's folder; default the working directory).
     """
-    try:
-        data = yaml_load_data(text)
-    except Exception as exc:  # the YAML parser's own message says where
-        raise ValueError(f"{source}: malformed YAML: {exc}") from exc
+    data = load_yaml(text, source=source, drake_tags=True, private=False)  # StrictYamlError names the source
     try:
         sc = build_dataclass(Scenario, data)
         sc = validate_scenario(sc)
@@ -311,9 +311,11 @@ def find_scenario_file(path) -> Path:
     if p.parent == Path(".") and (shipped / name).is_file():
         return shipped / name
     if p.is_dir():
-        raise ValueError(f"scenario {str(path)!r} is a directory; valid: a scenario YAML file or a name in "
+        raise ValueError(f"scenario {shown(str(path))} is a directory; valid: a scenario YAML file or a name in "
                          f"diagrams/ ({', '.join(shipped_scenarios())})")
-    raise ValueError(f"scenario {str(path)!r} does not exist; valid: a scenario YAML file or a name in "
+    if os.path.lexists(p):  # a FIFO, a device, a symbolic link loop: the reader refuses it, naming what it is
+        return p
+    raise ValueError(f"scenario {shown(str(path))} does not exist; valid: a scenario YAML file or a name in "
                      f"diagrams/ ({', '.join(shipped_scenarios())})")
 
 
@@ -323,9 +325,14 @@ def shipped_scenarios() -> list[str]:
 
 
 def load_scenario(path) -> Scenario:
-    """Load a scenario file (a path, or a name of the shipped ``diagrams/``)."""
+    """Load a scenario file (a path, or a name of the shipped ``diagrams/``).
+
+    The file is read by the strict reader (:mod:`drake_flexloop.model.strict_files`):
+    a regular file of at most 1 MB in UTF-8, else ``StrictFileError`` (an
+    ``OSError`` and a ``ValueError``) naming it and what is wrong."""
     p = find_scenario_file(path)
-    return load_scenario_from_string(p.read_text(), source=str(path), base_dir=p.resolve().parent)
+    text = read_text(p, what="scenario file", valid="a scenario YAML file")  # StrictFileError names it
+    return load_scenario_from_string(text, source=str(path), base_dir=p.resolve().parent)
 
 
 def resolve_model_path(sc: Scenario) -> Path:
@@ -351,7 +358,7 @@ def with_model(sc: Scenario, model) -> Scenario:
         p = shipped
     if not p.is_file():
         names = ", ".join(sorted(f.name for f in data_dir("models").glob("*.yaml")))
-        raise ValueError(f"model = {str(model)!r} is not a file; valid: a rig YAML file (relative to the working "
+        raise ValueError(f"model = {shown(str(model))} is not a file; valid: a rig YAML file (relative to the working "
                          f"directory) or a shipped one: {names}")
     return _resolve_model(dataclasses.replace(sc, model=str(p)), Path.cwd())
 

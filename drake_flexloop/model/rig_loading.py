@@ -1,7 +1,9 @@
 """Loading the rig parameters from a YAML file or text: :func:`load_rig`, :func:`load_rig_from_string`.
 
-A file is parsed with Drake's YAML reader (``pydrake.common.yaml.yaml_load_data``),
-merged onto the file it ``extends`` (if it names one), built into
+A file is read and parsed by the package's strict reader
+(:mod:`drake_flexloop.model.strict_files`: a regular file of at most 1 MB,
+UTF-8, no key given twice, bounded aliases, nesting and integers; Drake's
+conventions for tags and ``_``-keys), merged onto the file it ``extends`` (if it names one), built into
 :class:`~drake_flexloop.model.params.RigParams` by the strict loader
 (:mod:`drake_flexloop.model.strict_yaml`) and checked across fields
 (:mod:`drake_flexloop.model.rig_validation`), so that every problem is found
@@ -16,10 +18,9 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from pydrake.common.yaml import yaml_load_data
-
 from drake_flexloop.model.params import RigParams
 from drake_flexloop.model.rig_validation import _check_rig
+from drake_flexloop.model.strict_files import StrictFileError, load_yaml, read_text, shown
 from drake_flexloop.model.strict_yaml import _build
 from drake_flexloop.resources import default_rig_path
 
@@ -46,27 +47,32 @@ def _deep_merge(base: dict, changes: dict) -> dict:
 
 def _rig_data(text: str, source: str, base_dir, seen: tuple) -> dict:
     """The YAML mapping of a rig file, with the file it ``extends`` merged underneath."""
-    try:
-        data = yaml_load_data(text)
-    except Exception as err:  # yaml.YAMLError and its subclasses
-        raise ValueError(f"{source}: malformed YAML: {err}") from err
+    data = load_yaml(text, source=source, drake_tags=True, private=False)  # StrictYamlError names the source
     if not isinstance(data, dict) or EXTENDS_KEY not in data:
         return data
     data = dict(data)
     base = data.pop(EXTENDS_KEY)
+    named = f"{source}: {EXTENDS_KEY} = {shown(base)}"
     if not isinstance(base, str) or not base:
-        raise ValueError(f"{source}: {EXTENDS_KEY} = {base!r} is not a file name; valid: a rig file's path")
+        raise ValueError(f"{named} is not a file name; valid: a rig file's path")
     if base_dir is None:
-        raise ValueError(f"{source}: {EXTENDS_KEY} = {base!r} needs the file's folder; valid: load it with load_rig(path)")
-    base_path = (Path(base_dir) / base).resolve()
-    if base_path in seen:
-        raise ValueError(f"{source}: {EXTENDS_KEY} = {base!r} makes a cycle; valid: a file that does not extend this one")
+        raise ValueError(f"{named} needs the file's folder; valid: load it with load_rig(path)")
     try:
-        base_text = base_path.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ValueError(f"{source}: {EXTENDS_KEY} = {base!r} cannot be read ({err.strerror}); "
-                         f"valid: a rig file beside it") from None
-    return _deep_merge(_rig_data(base_text, str(base_path), base_path.parent, seen + (base_path,)), data)
+        base_path = (Path(base_dir) / base).resolve()
+    except (OSError, RuntimeError):  # a symbolic link loop
+        raise ValueError(f"{named} cannot be read (it is a symbolic link loop); valid: a rig file beside it") from None
+    if base_path in seen:
+        raise ValueError(f"{named} makes a cycle; valid: a file that does not extend this one")
+    try:
+        base_text = read_text(base_path, what="rig file", valid="a rig YAML file")
+    except StrictFileError as err:
+        raise ValueError(f"{named} cannot be read ({err.reason}); valid: a rig file beside it") from None
+    base_data = _rig_data(base_text, str(base_path), base_path.parent, seen + (base_path,))
+    if not isinstance(base_data, dict):
+        got = "nothing (an empty file)" if base_data is None else f"a {type(base_data).__name__} {shown(base_data)}"
+        raise ValueError(f"{named}: {base_path} holds {got} at the top level, not a mapping of rig settings; "
+                         "valid: a rig file (a mapping, as models/testbed.yaml)")
+    return _deep_merge(base_data, data)
 
 
 def load_rig_from_string(text: str, *, source: str = "<string>", base_dir=None) -> RigParams:
@@ -94,8 +100,9 @@ def load_rig_from_string(text: str, *, source: str = "<string>", base_dir=None) 
     Raises
     ------
     ValueError
-        On malformed YAML, a missing or unknown key, a wrong type, a list of
-        the wrong length or a value out of range. The message reads
+        On malformed YAML, a key given twice, aliases, nesting or an integer
+        beyond the reader's bounds, a missing or unknown key, a wrong type, a
+        list of the wrong length or a value out of range. The message reads
         ``"<source>: <dotted.path> = <value> ...; valid: <range>"``.
     """
     data = _rig_data(text, source, base_dir, ())
@@ -124,8 +131,12 @@ def load_rig(path: str | os.PathLike[str] | None = None) -> RigParams:
     ------
     ValueError
         As :func:`load_rig_from_string`, with the file name in the message.
-    OSError
-        If the file cannot be read.
+    StrictFileError
+        (an ``OSError`` and a ``ValueError``) If the file cannot be read: missing,
+        not a regular file (a FIFO, a device, a directory, a symbolic link
+        loop), larger than :data:`~drake_flexloop.model.strict_files.MAX_FILE_BYTES`
+        or not UTF-8; ``reason`` says which.
     """
     path = Path(DEFAULT_RIG_PATH if path is None else path)
-    return load_rig_from_string(path.read_text(encoding="utf-8"), source=str(path), base_dir=path.resolve().parent)
+    text = read_text(path, what="model file", valid="a rig YAML file")
+    return load_rig_from_string(text, source=str(path), base_dir=path.resolve().parent)

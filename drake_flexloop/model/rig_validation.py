@@ -18,6 +18,7 @@ from drake_flexloop.model.params import (
     check_structural_damping,
     effective_b5_stator,
 )
+from drake_flexloop.model.strict_files import shown
 from drake_flexloop.model.strict_yaml import _as_data, _build
 
 __all__ = ["validate_rig"]
@@ -42,8 +43,8 @@ def _check_rig(p: RigParams) -> None:
     check_structural_damping(p.flexibility.damping)
     if p.flexibility.modal_damping_ratio > 0 and p.flexibility.damping.model != "none":
         raise ValueError(
-            f"flexibility.modal_damping_ratio = {p.flexibility.modal_damping_ratio!r} and flexibility.damping.model = "
-            f"{p.flexibility.damping.model!r} both set the structural damping; valid: one of them "
+            f"flexibility.modal_damping_ratio = {shown(p.flexibility.modal_damping_ratio)} and flexibility.damping.model = "
+            f"{shown(p.flexibility.damping.model)} both set the structural damping; valid: one of them "
             "(modal_damping_ratio is the constant-ratio case: damping.model: ratio)"
         )
     for name in ("B1", "B2", "B4", "B5"):
@@ -66,13 +67,13 @@ def _check_rig(p: RigParams) -> None:
         for i, x in enumerate(positions):
             if not 0.0 < x < length:
                 raise ValueError(
-                    f"sensors.{field_name}[{i}] = {x!r} m is out of range;"
+                    f"sensors.{field_name}[{i}] = {shown(x)} m is out of range;"
                     f" valid: (0, {length:g}) m, inside the link"
                     f" (bodies.{body_name}.link.length)"
                 )
         if len(set(positions)) != len(positions):
             raise ValueError(
-                f"sensors.{field_name} = {list(positions)!r} repeats a position;"
+                f"sensors.{field_name} = {shown(list(positions))} repeats a position;"
                 f" valid: distinct positions (the strain fit needs them)"
             )
     _check_conditioning(p.sensors)
@@ -81,12 +82,12 @@ def _check_rig(p: RigParams) -> None:
 def _check_conditioning(s: Sensors) -> None:
     """The signal-conditioning fields of ``sensors`` (docs/model.md sections 17-18)."""
     if s.gauge_filter_order not in (1, 2):
-        raise ValueError(f"sensors.gauge_filter_order = {s.gauge_filter_order!r} is out of range; valid: 1 or 2")
+        raise ValueError(f"sensors.gauge_filter_order = {shown(s.gauge_filter_order)} is out of range; valid: 1 or 2")
     if s.adc_bits is not None and not 1 <= s.adc_bits <= 32:
-        raise ValueError(f"sensors.adc_bits = {s.adc_bits!r} is out of range; valid: an integer in [1, 32] or null")
+        raise ValueError(f"sensors.adc_bits = {shown(s.adc_bits)} is out of range; valid: an integer in [1, 32] or null")
     if (s.adc_bits is None) != (s.adc_range is None):
         raise ValueError(
-            f"sensors.adc_bits = {s.adc_bits!r} and sensors.adc_range = {s.adc_range!r}: valid: both null"
+            f"sensors.adc_bits = {shown(s.adc_bits)} and sensors.adc_range = {shown(s.adc_range)}: valid: both null"
             " (no ADC) or both set"
         )
 

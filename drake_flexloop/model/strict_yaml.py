@@ -25,6 +25,8 @@ import types
 import typing
 from typing import Any, Literal
 
+from drake_flexloop.model.strict_files import cut_text, shown
+
 __all__ = ["build_dataclass"]
 
 
@@ -54,7 +56,7 @@ def _wrong_type(path: str, value: Any, expected: str) -> ValueError:
             else:
                 hint = " (a number in quotes is a string: drop the quotes)"
     return ValueError(
-        f"{path} = {value!r} ({type(value).__name__}) has the wrong type;"
+        f"{path} = {shown(value)} ({type(value).__name__}) has the wrong type;"
         f" expected {expected}{hint}"
     )
 
@@ -67,12 +69,12 @@ def _build(schema: Any, data: Any, path: str) -> Any:
         if not isinstance(data, dict):
             raise ValueError(
                 f"{where}: expected a mapping with keys {', '.join(names)};"
-                f" got {type(data).__name__} {data!r}"
+                f" got {type(data).__name__} {shown(data)}"
             )
         for key in data:
             if key not in names:
                 raise ValueError(
-                    f"{_join(path, str(key))}: unknown key; valid keys of"
+                    f"{_join(path, cut_text(str(key)))}: unknown key; valid keys of"
                     f" {where}: {', '.join(names)}"
                 )
         hints = typing.get_type_hints(schema)
@@ -94,7 +96,7 @@ def _build(schema: Any, data: Any, path: str) -> Any:
                 for i, item in enumerate(items):
                     if not rule.ok(item):
                         at = f"{sub}[{i}]" if isinstance(value, tuple) else sub
-                        raise ValueError(f"{at} = {item!r} is out of range; valid: {rule}")
+                        raise ValueError(f"{at} = {shown(item)} is out of range; valid: {rule}")
             kwargs[f.name] = value
         return schema(**kwargs)
 
@@ -106,7 +108,7 @@ def _build(schema: Any, data: Any, path: str) -> Any:
         out = {}
         for key, value in data.items():
             if not isinstance(key, str):
-                raise ValueError(f"{path}: key {key!r} is not a name (a string)")
+                raise ValueError(f"{path}: key {shown(key)} is not a name (a string)")
             sub = _join(path, key)
             out[key] = (tuple(_build(float, d, f"{sub}[{i}]") for i, d in enumerate(value))
                         if isinstance(value, (list, tuple)) else _build(float, value, sub))
@@ -117,7 +119,7 @@ def _build(schema: Any, data: Any, path: str) -> Any:
             return None
         if len(args) == 1:
             return _build(args[0], data, path)
-        raise TypeError(f"strict_yaml.py: no loader for union type {schema!r} at {path}")
+        raise TypeError(f"strict_yaml.py: no loader for union type {shown(schema)} at {path}")
     if origin is tuple and typing.get_args(schema)[-1:] == (Ellipsis,):
         item = typing.get_args(schema)[0]
         if not isinstance(data, (list, tuple)):
@@ -130,14 +132,14 @@ def _build(schema: Any, data: Any, path: str) -> Any:
             raise _wrong_type(path, data, expected)
         if len(data) != len(args):
             raise ValueError(
-                f"{path} = {list(data)!r} has {len(data)} entries; expected {expected}"
+                f"{path} = {shown(list(data))} has {len(data)} entries; expected {expected}"
             )
         return tuple(_build(a, d, f"{path}[{i}]") for i, (a, d) in enumerate(zip(args, data)))
     if origin is Literal:
         choices = typing.get_args(schema)
         if not isinstance(data, str) or data not in choices:
             raise ValueError(
-                f"{path} = {data!r} is not a valid choice; valid: {_type_name(schema)}"
+                f"{path} = {shown(data)} is not a valid choice; valid: {_type_name(schema)}"
             )
         return data
     if schema is float:
@@ -145,7 +147,7 @@ def _build(schema: Any, data: Any, path: str) -> Any:
         if isinstance(data, bool) or not isinstance(data, (int, float)):
             raise _wrong_type(path, data, "a float")
         if not math.isfinite(data):
-            raise ValueError(f"{path} = {data!r} is out of range; valid: a finite number")
+            raise ValueError(f"{path} = {shown(data)} is out of range; valid: a finite number")
         return float(data)
     if schema is int:
         if isinstance(data, bool) or not isinstance(data, int):
@@ -159,7 +161,7 @@ def _build(schema: Any, data: Any, path: str) -> Any:
         if not isinstance(data, str):
             raise _wrong_type(path, data, "a string")
         return data
-    raise TypeError(f"strict_yaml.py: no loader for field type {schema!r} at {path}")
+    raise TypeError(f"strict_yaml.py: no loader for field type {shown(schema)} at {path}")
 
 
 def build_dataclass(schema: Any, data: Any, path: str = "") -> Any:

@@ -2,7 +2,7 @@
 
 :func:`compute_point` runs one point and never raises for the point's own
 failure: the row's ``status`` is ``ok``, ``failed`` (with ``error``, the
-exception's message) or ``diverged`` (a simulation the divergence guard
+exception's message, cut to :data:`MAX_ERROR_CHARS`) or ``diverged`` (a simulation the divergence guard
 stopped, with the time and quantity in ``error``); ``wall_time_s`` is the
 point's own time. Every figure is a float, int, bool or string, so that the
 rows make one table.
@@ -15,7 +15,12 @@ import time
 
 import numpy as np
 
-__all__ = ["compute_point", "rig_of", "OUTPUT_COLUMNS"]
+from drake_flexloop.model.strict_files import cut_text
+
+__all__ = ["compute_point", "rig_of", "OUTPUT_COLUMNS", "MAX_ERROR_CHARS"]
+
+#: The most characters of a row's ``error`` (a longer message is cut, its length said).
+MAX_ERROR_CHARS = 500
 
 #: The figures each computation adds to its rows (besides the inputs, ``status``, ``error``, ``wall_time_s``).
 OUTPUT_COLUMNS = {
@@ -150,8 +155,9 @@ def compute_point(compute: str, point: dict) -> dict:
         row.update(_COMPUTE[compute](point))
         row["status"], row["error"] = "ok", None
     except SimulationDiverged as err:
-        row["status"], row["error"] = "diverged", str(err)
+        row["status"], row["error"] = "diverged", cut_text(str(err), MAX_ERROR_CHARS)
     except Exception as err:  # the point's failure is recorded; the sweep goes on
-        row["status"], row["error"] = "failed", f"{type(err).__name__}: {' '.join(str(err).split())}"
+        row["status"], row["error"] = "failed", cut_text(f"{type(err).__name__}: {' '.join(str(err).split())}",
+                                                         MAX_ERROR_CHARS)
     row["wall_time_s"] = time.perf_counter() - t0
     return row

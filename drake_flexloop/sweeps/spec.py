@@ -65,13 +65,16 @@ import hashlib
 import json
 import math
 import numbers
+import os
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-__all__ = ["SweepFileError", "Sweep", "OVERRIDES", "COMPUTES", "FIGURES", "load_sweep", "load_sweep_text", "with_fixed",
+from drake_flexloop.model.strict_files import StrictFileError, StrictYamlError, cut_text, load_yaml, read_text, shown
+
+__all__ = ["SweepFileError", "Sweep", "MAX_POINTS", "OVERRIDES", "COMPUTES", "FIGURES", "load_sweep", "load_sweep_text", "with_fixed",
            "point_id", "shipped_sweeps"]
 
 _POSE = {"x": float, "y": float, "phi": float}
@@ -116,7 +119,11 @@ FIGURE_NEEDS = {"nu_vs_mu": ("passivity", ("mu", "zeta_s")), "nu_vs_payload": ("
                 "nu_workspace": ("passivity", ("x", "y", "mu", "zeta_s")), "nu_vs_C1": ("passivity", ("C1", "zeta_s")),
                 "closed_loop_study": ("closed_loop", ("plant", "zeta_s", "sampled", "estimator", "mu")),
                 "monte_carlo": ("simulate", ("scenario",))}
-_MAX_POINTS = 10_000_000
+#: The most points of a sweep (a grid's product of axis lengths, or ``samples``): each point is a dict
+#: held in memory and a row of the table, so that a sweep beyond it is refused before anything is built.
+MAX_POINTS = 100_000
+#: The most values of a range (``num``): a random axis may draw from a range longer than the sweep.
+MAX_RANGE_VALUES = 1_000_000
 
 
 class SweepFileError(ValueError):
@@ -154,7 +161,7 @@ def point_id(point: dict) -> str:
 
 
 def _err(source: str, field: str, message: str) -> SweepFileError:
-    return SweepFileError(f"{source}: {field}: {message}")
+    return SweepFileError(f"{source}: {cut_text(field)}: {message}")
 
 
 def _typed(source, field, value, kind):
@@ -162,11 +169,11 @@ def _typed(source, field, value, kind):
     if kind is bool:
         if isinstance(value, bool):
             return value
-        raise _err(source, field, f"{value!r} is not true or false")
+        raise _err(source, field, f"{shown(value)} is not true or false")
     if kind is str:
         if isinstance(value, str) and value:
             return value
-        raise _err(source, field, f"{value!r} is not a non-empty string")
+        raise _err(source, field, f"{shown(value)} is not a non-empty string")
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
         hint = ""
         if isinstance(value, str):
@@ -175,14 +182,14 @@ def _typed(source, field, value, kind):
                 hint = " (YAML reads an exponent without a point as text: write 1.0e-3, not 1e-3)"
             except ValueError:
                 pass
-        raise _err(source, field, f"{value!r} is not a number{hint}")
+        raise _err(source, field, f"{shown(value)} is not a number{hint}")
     if kind is int:
         if not math.isfinite(float(value)) or float(value) != int(value):
-            raise _err(source, field, f"{value!r} is not an integer")
+            raise _err(source, field, f"{shown(value)} is not an integer")
         return int(value)
     value = float(value)
     if not math.isfinite(value):
-        raise _err(source, field, f"{value!r} is not finite")
+        raise _err(source, field, f"{shown(value)} is not finite")
     return value
 
 
@@ -193,12 +200,12 @@ def _checked(source, field, value, key):
         return value
     if isinstance(valid[0], str):
         if value not in valid:
-            raise _err(source, field, f"{value!r} is not one of {', '.join(valid)}")
+            raise _err(source, field, f"{shown(value)} is not one of {', '.join(valid)}")
         return value
     lo, hi, lo_open, hi_open = valid
     if (value <= lo if lo_open else value < lo) or (value >= hi if hi_open else value > hi):
         text = f"{'(' if lo_open else '['}{lo:g}, {hi:g}{')' if hi_open else ']'}"
-        raise _err(source, field, f"{value!r} is out of range; valid: {text}")
+        raise _err(source, field, f"{shown(value)} is out of range; valid: {text}")
     return value
 
 
@@ -210,12 +217,13 @@ def _range_values(source, field, spec, kind):
     stop = _typed(source, f"{field}.stop", spec["stop"], float)
     num = _typed(source, f"{field}.num", spec["num"], int)
     spacing = spec.get("spacing", "linear")
-    if num < 1:
-        raise _err(source, f"{field}.num", f"{num} is out of range; valid: an integer >= 1")
+    if not 1 <= num <= MAX_RANGE_VALUES:
+        raise _err(source, f"{field}.num", f"{num} is out of range; valid: an integer from 1 to {MAX_RANGE_VALUES} "
+                                           "(sweeps.spec.MAX_RANGE_VALUES)")
     if kind not in (float, int):
         raise _err(source, field, "a range needs a number setting")
     if spacing not in ("linear", "log"):
-        raise _err(source, f"{field}.spacing", f"{spacing!r} is not linear or log")
+        raise _err(source, f"{field}.spacing", f"{shown(spacing)} is not linear or log")
     if spacing == "log" and not (start > 0 and stop > 0):
         raise _err(source, field, f"a log range from {start:g} to {stop:g}; valid: start > 0 and stop > 0")
     if num == 1:
@@ -253,7 +261,7 @@ def _draw(source, field, spec, kind, rng, n):
             raise _err(source, field, f"{dist} draws need a real-valued setting; {field.split('.')[-1]} is "
                                       f"{kind.__name__}")
         if not (isinstance(args, list) and len(args) == 2):
-            raise _err(source, f"{field}.{dist}", f"{args!r} is not [a, b]")
+            raise _err(source, f"{field}.{dist}", f"{shown(args)} is not [a, b]")
         a = _typed(source, f"{field}.{dist}[0]", args[0], float)
         b = _typed(source, f"{field}.{dist}[1]", args[1], float)
         if dist == "uniform":
@@ -267,12 +275,33 @@ def _draw(source, field, spec, kind, rng, n):
     return [values[i] for i in rng.integers(0, len(values), n)]
 
 
+def _axis_length(spec) -> int:
+    """The number of values of a grid axis as written (a list's length, a range's ``num``), before any is made."""
+    if isinstance(spec, list):
+        return len(spec)
+    if isinstance(spec, dict) and isinstance(spec.get("num"), numbers.Integral) and not isinstance(spec["num"], bool):
+        return max(int(spec["num"]), 1)
+    return 1
+
+
+def _check_grid_size(source, axes_in: dict) -> None:
+    """SweepFileError when the grid of ``axes_in`` has more than MAX_POINTS points, from the axes' lengths alone."""
+    lengths = {k: _axis_length(v) for k, v in axes_in.items()}
+    count = math.prod(lengths.values())
+    if count > MAX_POINTS:
+        sizes = " x ".join(f"{k} {n}" for k, n in lengths.items())
+        longest = max(lengths, key=lengths.get)
+        raise _err(source, "axes", f"{count} points ({sizes}); valid: at most {MAX_POINTS} (sweeps.spec.MAX_POINTS): "
+                                   f"fewer values on an axis (axes.{longest} has {lengths[longest]}), or split the "
+                                   "sweep into several files")
+
+
 def load_sweep_text(text: str, *, source: str = "<sweep>") -> Sweep:
     """A :class:`Sweep` from the YAML ``text`` (module docstring); SweepFileError for anything wrong."""
     try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as err:
-        raise SweepFileError(f"{source}: not valid YAML: {' '.join(str(err).split())}") from None
+        data = load_yaml(text, source=source)
+    except StrictYamlError as err:  # malformed, a key given twice, aliases, nesting or an integer beyond bounds
+        raise SweepFileError(str(err)) from None
     if not isinstance(data, dict):
         raise SweepFileError(f"{source}: a sweep file is a mapping of {', '.join(_TOP)}")
     unknown = [k for k in data if k not in _TOP]
@@ -280,7 +309,7 @@ def load_sweep_text(text: str, *, source: str = "<sweep>") -> Sweep:
         raise _err(source, str(unknown[0]), f"unknown field; valid: {', '.join(_TOP)}")
     compute = data.get("compute")
     if compute not in OVERRIDES:
-        raise _err(source, "compute", f"{compute!r} is not one of {', '.join(COMPUTES)}")
+        raise _err(source, "compute", f"{shown(compute)} is not one of {', '.join(COMPUTES)}")
     kinds = OVERRIDES[compute]
     name = _typed(source, "name", data.get("name", Path(source).stem or "sweep"), str)
     fixed_in = data.get("fixed") or {}
@@ -300,14 +329,15 @@ def load_sweep_text(text: str, *, source: str = "<sweep>") -> Sweep:
         raise _err(source, "axes", "no axis; valid: at least one setting to vary")
     sampling = data.get("sampling", "grid")
     if sampling not in ("grid", "random"):
-        raise _err(source, "sampling", f"{sampling!r} is not grid or random")
+        raise _err(source, "sampling", f"{shown(sampling)} is not grid or random")
     samples = seed = None
     if sampling == "random":
         if "samples" not in data:
             raise _err(source, "samples", "missing; random sampling needs the number of points")
         samples = _typed(source, "samples", data["samples"], int)
-        if not 1 <= samples <= _MAX_POINTS:
-            raise _err(source, "samples", f"{samples} is out of range; valid: 1 to {_MAX_POINTS}")
+        if not 1 <= samples <= MAX_POINTS:
+            raise _err(source, "samples", f"{samples} is out of range; valid: 1 to {MAX_POINTS} "
+                                             "(sweeps.spec.MAX_POINTS)")
         seed = _typed(source, "seed", data.get("seed", 0), int)
         if seed < 0:
             raise _err(source, "seed", f"{seed} is out of range; valid: >= 0")
@@ -327,11 +357,12 @@ def load_sweep_text(text: str, *, source: str = "<sweep>") -> Sweep:
     for key in axes_in:
         fixed.pop(key, None)
     if sampling == "grid":
+        _check_grid_size(source, axes_in)
         values = {k: [_checked(source, f"axes.{k}", x, k) for x in _axis_values(source, f"axes.{k}", v, kinds[k])]
                   for k, v in axes_in.items()}
         count = math.prod(len(v) for v in values.values())
-        if count > _MAX_POINTS:
-            raise _err(source, "axes", f"{count} points; valid: at most {_MAX_POINTS}")
+        if count > MAX_POINTS:
+            raise _err(source, "axes", f"{count} points; valid: at most {MAX_POINTS}")
         grids = np.meshgrid(*[np.arange(len(v)) for v in values.values()], indexing="ij")
         index = np.stack([g.ravel() for g in grids], axis=1)
         names = list(values)
@@ -346,7 +377,7 @@ def load_sweep_text(text: str, *, source: str = "<sweep>") -> Sweep:
         raise _err(source, "description", "not a string")
     figure = data.get("figure")
     if figure is not None and figure not in FIGURES:
-        raise _err(source, "figure", f"{figure!r} is not one of {', '.join(FIGURES)}")
+        raise _err(source, "figure", f"{shown(figure)} is not one of {', '.join(FIGURES)}")
     if figure is not None:
         kind, needs = FIGURE_NEEDS[figure]
         valid = ", ".join(f for f, (k, _) in FIGURE_NEEDS.items() if k == compute) or "none"
@@ -365,7 +396,7 @@ def load_sweep_text(text: str, *, source: str = "<sweep>") -> Sweep:
     if repeat is not None:
         varied = {k: repeat[k] for k in axes_in}
         n = len(points) - len(seen)
-        raise _err(source, "axes", f"{n} point{'s repeat' if n > 1 else ' repeats'} another (e.g. {varied}); valid: "
+        raise _err(source, "axes", f"{n} point{"s repeat" if n > 1 else " repeats"} another (e.g. {shown(varied)}); valid: "
                                    "distinct points (a repeated list value, a range of equal ends, or random draws "
                                    "from few values)")
     return Sweep(name=name, compute=compute, description=description, fixed=fixed, axes=dict(axes_in),
@@ -376,7 +407,7 @@ def load_sweep_text(text: str, *, source: str = "<sweep>") -> Sweep:
 def with_fixed(sweep: Sweep, **settings) -> Sweep:
     """The sweep with ``settings`` added to (or replacing) its fixed settings, loaded as strictly as a file
     (SweepFileError naming the setting); an axis of that name stays an axis. ``None`` values are left out."""
-    data = yaml.safe_load(sweep.text)
+    data = load_yaml(sweep.text, source=sweep.source)
     fixed = dict(data.get("fixed") or {})
     for key, value in settings.items():
         if value is not None and key not in (data.get("axes") or {}):
@@ -399,13 +430,11 @@ def load_sweep(path) -> Sweep:
     p = Path(path)
     if not p.is_file() and p.suffix == "" and (data_dir("sweeps") / f"{p.name}.yaml").exists():
         p = data_dir("sweeps") / f"{p.name}.yaml"
-    try:
-        text = p.read_text(encoding="utf-8")
-    except FileNotFoundError:
+    if not os.path.lexists(p):
         raise SweepFileError(f"{path}: no such sweep file; valid: a path, or a shipped sweep: "
-                             f"{', '.join(shipped_sweeps())}") from None
-    except UnicodeDecodeError:
-        raise SweepFileError(f"{path}: not a text file") from None
-    except OSError as err:
-        raise SweepFileError(f"{path}: cannot be read: {err.strerror}") from None
+                             f"{', '.join(shipped_sweeps())}")
+    try:
+        text = read_text(p, what="sweep file", valid="a sweep YAML file")
+    except StrictFileError as err:  # not a regular file, larger than the bound, not UTF-8, unreadable
+        raise SweepFileError(f"{path}: cannot be read: {err.reason}; valid: {err.valid}") from None
     return load_sweep_text(text, source=str(path))
