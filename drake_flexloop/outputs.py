@@ -83,7 +83,7 @@ def display_path(path: Path) -> str:
     """``path`` relative to the working directory when inside it, else as is."""
     try:
         return os.path.relpath(path) if Path(path).resolve().is_relative_to(Path.cwd()) else str(path)
-    except (ValueError, OSError):  # another drive on Windows; a vanished working directory
+    except (ValueError, OSError, RuntimeError):  # another drive on Windows; a vanished working directory; a link loop
         return str(path)
 
 

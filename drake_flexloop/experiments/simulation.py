@@ -24,10 +24,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from pydrake.systems.analysis import ApplySimulatorConfig, Simulator
-from pydrake.systems.framework import DiagramBuilder
+from pydrake.systems.framework import DiagramBuilder, System
 from pydrake.systems.primitives import ConstantVectorSource, LogVectorOutput
 
 from drake_flexloop.model.scalar_math import wrap_angle
+from drake_flexloop.model.strict_files import shown
 from drake_flexloop.model.modal import modal_analysis
 from drake_flexloop.model.params import StructuralDamping
 from drake_flexloop.model.rig import Rig, build_rig
@@ -49,7 +50,7 @@ from drake_flexloop.systems.trajectory_source import TrajectorySource
 from drake_flexloop.control.trajectories import CIRCLE_PERIODS, circle_trajectory, line_trajectory
 
 __all__ = ["BuiltScenario", "SimulationResult", "build_scenario", "run_scenario", "apply_overrides", "scenario_rig", "check_fixed_step",
-           "paper_controller", "reference_kind", "reference_source", "manoeuvre_end", "SimulationDiverged", "SimulationFailedError", "check_cost", "check_duration", "manoeuvre_of",
+           "paper_controller", "reference_kind", "reference_source", "manoeuvre_end", "SimulationDiverged", "SimulationFailedError", "check_cost", "check_duration", "log_bytes", "log_channels", "MAX_LOG_BYTES", "manoeuvre_of",
            "uses_discrete_plant", "check_plant_stepper", "warm_up", "initial_pose"]
 
 
@@ -261,6 +262,21 @@ MAX_STEPS = 2_000_000
 STEP_COST_S = 1.0e-3
 #: Runs whose estimated wall time exceeds this get a warning on stderr before they start, s.
 WARN_WALL_S = 300.0
+#: Most memory a run's logged signals may take, bytes (:func:`log_bytes`): 1 GB.
+MAX_LOG_BYTES = 1_000_000_000
+
+
+def log_channels(sc: Scenario) -> int:
+    """The number of logged channels of a run, at most: rho_d, tau, tau_hat, rho_mu, rho_est, theta_meas, rho,
+    theta, q_e (4 links of ``modes_per_link``) and closure_error."""
+    return 3 + 6 + 3 + 3 + 3 + 6 + 3 + 6 + 4 * sc.modes_per_link + 3
+
+
+def log_bytes(sc: Scenario) -> float:
+    """The memory of a run's logs, bytes: its samples (duration / log_period, and one) times the channels
+    (:func:`log_channels`, and one for the time stamps) times 8 bytes."""
+    samples = sc.duration / sc.log_period + 1.0
+    return samples * (log_channels(sc) + 1) * 8.0
 
 
 def check_cost(sc: Scenario, *, stream=None) -> float:
@@ -268,7 +284,9 @@ def check_cost(sc: Scenario, *, stream=None) -> float:
 
     Raises ValueError naming ``duration`` and ``integrator.max_step_size``
     when the run needs more than :data:`MAX_STEPS` steps (a step can only be
-    shorter than ``max_step_size``, so this is a lower bound); warns on
+    shorter than ``max_step_size``, so this is a lower bound), and naming
+    ``log_period`` when its logs would take more than :data:`MAX_LOG_BYTES`
+    (:func:`log_bytes`); warns on
     ``stream`` (default stderr) when the estimated wall time,
     :data:`STEP_COST_S` per step, exceeds :data:`WARN_WALL_S`.
     """
@@ -284,6 +302,15 @@ def check_cost(sc: Scenario, *, stream=None) -> float:
             f"least {steps:.3g} steps (about {steps * STEP_COST_S / 3600:.3g} h of wall time at {1e3 * STEP_COST_S:g} ms "
             f"per step); valid: at most "
             f"{MAX_STEPS:.0e} steps: shorten duration or raise {step_name.split('.')[-1]}"
+        )
+    memory = log_bytes(sc)
+    if memory > MAX_LOG_BYTES:
+        samples = sc.duration / sc.log_period
+        raise ValueError(
+            f"log_period = {sc.log_period:g} s over duration = {sc.duration:g} s logs {samples:.3g} samples of "
+            f"{log_channels(sc)} channels, about {memory / 1e9:.3g} GB; valid: at most {MAX_LOG_BYTES / 1e9:g} GB "
+            f"of logs (simulation.MAX_LOG_BYTES): raise log_period to at least "
+            f"{sc.duration * (log_channels(sc) + 1) * 8.0 / MAX_LOG_BYTES:.3g} s or shorten duration"
         )
     wall = steps * STEP_COST_S
     if wall > WARN_WALL_S:
@@ -467,6 +494,40 @@ def _own_step(sc: Scenario, rig: Rig) -> float | None:
     return h
 
 
+def _controller_system(controller, sc: Scenario, rig: Rig) -> System:
+    """The Drake System of the ``controller=`` argument of :func:`build_scenario`: the argument itself, or what the
+    callable ``controller(sc, rig)`` returns; TypeError naming the argument and what it is (or returned) when that
+    is not a System, ValueError when the System has no 6-vector output port ``tau``."""
+    if isinstance(controller, System):
+        system, what = controller, f"controller = {_shown_system(controller)}"
+    elif callable(controller):
+        name = getattr(controller, "__qualname__", None) or type(controller).__name__
+        system = controller(sc, rig)
+        what = f"controller = {name} returned {_shown_system(system)}"
+        if not isinstance(system, System):
+            raise TypeError(f"{what} ({type(system).__name__}), not a Drake System; valid: a callable "
+                            "controller(scenario, rig) that returns a Drake System with an output port 'tau' (6)")
+    else:
+        raise TypeError(f"controller = {shown(controller)} ({type(controller).__name__}) is neither a Drake System "
+                        "nor a callable returning one; valid: a System with an output port 'tau' (6 joint torques, "
+                        "N m), a callable controller(scenario, rig) returning one, or None for the paper's controller")
+    if not system.HasOutputPort("tau"):
+        ports = [system.get_output_port(i).get_name() for i in range(system.num_output_ports())]
+        raise ValueError(f"{what} has no output port 'tau' (its output ports: {', '.join(ports) or 'none'}); valid: "
+                         "a System with an output port 'tau' (6 joint torques, N m)")
+    size = system.GetOutputPort("tau").size()
+    if size != 6:
+        raise ValueError(f"{what}: its output port 'tau' has size {size}; valid: 6 (joint torques, N m)")
+    return system
+
+
+def _shown_system(value) -> str:
+    """A System by its class and name, anything else by :func:`~drake_flexloop.model.strict_files.shown`."""
+    if isinstance(value, System):
+        return f"{type(value).__name__} {value.get_name()!r}"
+    return shown(value)
+
+
 def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, warm: bool = True,
                    compiled_loop: bool = False, path_correction=None, design_rig: Rig | None = None) -> BuiltScenario:
     """Build the Diagram of a scenario and, with ``warm`` (the default), warm its compiled kernels up.
@@ -544,12 +605,7 @@ def build_scenario(sc: Scenario, *, rig: Rig | None = None, controller=None, war
     else:
         manoeuvre = manoeuvre_of(sc, rig)
         source = b.AddNamedSystem("trajectory", reference_source(sc, design_rig, manoeuvre, path_correction))
-        if controller is None:
-            system = paper_controller(sc, design_rig)
-        elif callable(controller) and not hasattr(controller, "GetInputPort"):
-            system = controller(sc, rig)
-        else:
-            system = controller
+        system = paper_controller(sc, design_rig) if controller is None else _controller_system(controller, sc, rig)
         ctl = b.AddNamedSystem("controller", system)
         c = sc.controller
         fb = add_feedback(b, rig, ctl, mu=c.mu, C1=c.C1, sensors=sc.sensors, estimator=sc.estimator,

@@ -21,7 +21,12 @@ from drake_flexloop.model.params import (
 from drake_flexloop.model.strict_files import shown
 from drake_flexloop.model.strict_yaml import _as_data, _build
 
-__all__ = ["validate_rig"]
+__all__ = ["validate_rig", "MIN_LINK_LENGTH"]
+
+#: The shortest flexible link, m (the rig's are 0.36 to 0.41 m). Far below it a link's shape functions are
+#: numerically degenerate (a 1 um link's mass matrix has a condition number near 1e17), so a shorter one is
+#: refused as the length it is, not later as an ill-conditioned basis.
+MIN_LINK_LENGTH = 1.0e-3
 
 
 def _check_segment(segment: RigidSegment, path: str, note: str = "") -> None:
@@ -49,6 +54,11 @@ def _check_rig(p: RigParams) -> None:
         )
     for name in ("B1", "B2", "B4", "B5"):
         body = getattr(p.bodies, name)
+        if body.link.length < MIN_LINK_LENGTH:
+            raise ValueError(
+                f"bodies.{name}.link.length = {body.link.length:g} m is shorter than a flexible link can be modelled "
+                f"(its shape functions degenerate); valid: >= {MIN_LINK_LENGTH:g} m (rig_validation.MIN_LINK_LENGTH)"
+            )
         _check_segment(body.rotor, f"bodies.{name}.rotor")
         _check_segment(body.stator, f"bodies.{name}.stator")
     _check_segment(p.payload, "payload")

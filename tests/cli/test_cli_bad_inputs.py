@@ -132,6 +132,28 @@ def make_inputs(w: Path) -> None:
              "integrator: {scheme: explicit_euler, accuracy: 1.0e-4, max_step_size: 0.01, use_error_control: false}"),
             ("plant_stepper: {time_step: 0.005, accuracy: 5.0e-5}", "plant_stepper: {time_step: 0.0}"),
         ),
+        # strict files: duplicate keys, hostile YAML, family 11's messages
+        "dup_ei.yaml": _model(("EI: 39.3", "EI: 39.3\n      EI: 19.65")),
+        "dup_top_model.yaml": _model(("elbows:", "elbows:\n  arm1: outward\nelbows:")),
+        "sc_dup_mu.yaml": _line_scenario(("  mu: 0.8", "  mu: 0.8\n  mu: 0.3")),
+        "sweep_dup_axis.yaml": "name: dup\ncompute: passivity\naxes:\n  mu: [0.5, 0.6, 0.7, 0.8]\n"
+                               "  C1: [0.3, 0.5]\n  mu: [0.5]\n",
+        "alias_bomb.yaml": _alias_bomb(),
+        "sweep_alias_bomb.yaml": "name: bomb\ncompute: passivity\n" + _alias_bomb(),
+        "sweep_deep.yaml": "name: deep\ncompute: passivity\naxes:\n  mu: " + "[" * 10_000 + "\n",
+        "sc_huge_int.yaml": _line_scenario(("seed: 1", "seed: " + "7" * 400)),
+        "int_key_model.yaml": _model(("elbows:", "7: seven\nelbows:")),
+        "latin1_model.yaml": _model(("# The two-arm", "# caf\xe9 rig\n# The two-arm")).encode("latin-1"),
+        "extends_list.yaml": "extends: a_list.yaml\n",
+        "a_list.yaml": "- 1\n- 2\n",
+        "extends_fifo.yaml": "extends: model_fifo\n",
+        "short_link.yaml": _model(("length: 0.406 ", "length: 1.0e-6 ")),
+        # bounded work
+        "sweep_huge_grid.yaml": "name: huge\ncompute: passivity\naxes:\n  mu: {start: 0.0, stop: 1.0, num: 10000}\n"
+                                "  C1: {start: 0.1, stop: 0.9, num: 1000}\n",
+        "sweep_huge_random.yaml": "name: huge\ncompute: passivity\nsampling: random\nsamples: 10000000\n"
+                                  "axes:\n  mu: {uniform: [0.1, 0.9]}\n",
+        "sc_tiny_log_period.yaml": _line_scenario(("log_period: 0.005", "log_period: 1.0e-7")),
         # other files
         "afile": "not a folder\n",
         "foreign/notes.txt": "my notes\n",
@@ -145,6 +167,20 @@ def make_inputs(w: Path) -> None:
             path.write_text(content, encoding="utf-8")
     for folder in ("modeldir", "scenariodir", "adir"):
         (w / folder).mkdir()
+    for fifo in ("model_fifo", "scenario_fifo.yaml", "sweep_fifo.yaml"):  # a reader of these would wait for ever
+        os.mkfifo(w / fifo)
+    for a, b in (("loop_a.yaml", "loop_b.yaml"), ("loop_b.yaml", "loop_a.yaml")):  # a symbolic link loop
+        os.symlink(b, w / a)
+    with open(w / "sc_2mb.yaml", "wb") as f:  # a scenario beyond the size bound (sparse: nothing is written)
+        f.truncate(2_000_000)
+
+
+def _alias_bomb(levels: int = 9, width: int = 10) -> str:
+    """YAML of nested aliases ("billion laughs"): ``width ** levels`` nodes in a file of a few hundred bytes."""
+    lines = ["a0: &a0 [" + ", ".join(["lol"] * width) + "]"]
+    for i in range(1, levels):
+        lines.append(f"a{i}: &a{i} [" + ", ".join([f"*a{i - 1}"] * width) + "]")
+    return "\n".join(lines) + "\n"
 
 
 @dataclass(frozen=True)
@@ -376,6 +412,52 @@ CASES = [
     C("animate-out-under-file", f"animate {X} --out {{w}}/afile/a.html", 2, "--out", "afile/a.html", "under"),
     C("animate-out-not-html", f"animate {X} --out {{w}}/anim.txt", 2, "--out", "anim.txt", ".html"),
     C("animate-out-unwritable", f"animate {X} --out {UNWRITABLE}/a.html", 2, "--out", UNWRITABLE, "cannot write"),
+    # --- strict files: only a regular file up to the size bound, in UTF-8 ---------------------------
+    C("model-fifo", "modes --json --model {w}/model_fifo", 2, "--model", "model_fifo", "FIFO"),
+    C("model-dev-zero", "modes --json --model /dev/zero", 2, "--model", "/dev/zero", "character device"),
+    C("model-symlink-loop", "modes --json --model {w}/loop_a.yaml", 2, "--model", "loop_a.yaml",
+      "symbolic link loop"),
+    C("scenario-fifo", "simulate {w}/scenario_fifo.yaml --out {w}/out", 2, "scenario_fifo.yaml", "FIFO"),
+    C("scenario-symlink-loop", "simulate {w}/loop_a.yaml --out {w}/out", 2, "loop_a.yaml", "symbolic link loop"),
+    C("scenario-beyond-size-bound", "simulate {w}/sc_2mb.yaml --out {w}/out", 2, "sc_2mb.yaml", "2000000 bytes",
+      "1 MB"),
+    C("sweep-fifo", "sweep {w}/sweep_fifo.yaml --out {w}/s", 2, "sweep_fifo.yaml", "FIFO"),
+    C("sweep-dev-zero", "sweep /dev/zero --out {w}/s", 2, "/dev/zero", "character device"),
+    C("extends-fifo", "modes --json --model {w}/extends_fifo.yaml", 2, "extends_fifo.yaml", "extends = 'model_fifo'",
+      "FIFO"),
+    # --- strict files: a key given twice, at any depth, names both lines ------------------------------
+    C("model-duplicate-EI", "modes --json --model {w}/dup_ei.yaml", 2, "dup_ei.yaml", "'EI' is given twice",
+      "lines 35 and 36"),
+    C("model-duplicate-top-level-key", "modes --json --model {w}/dup_top_model.yaml", 2, "dup_top_model.yaml",
+      "'elbows' is given twice"),
+    C("scenario-duplicate-mu", "simulate {w}/sc_dup_mu.yaml --out {w}/out", 2, "sc_dup_mu.yaml", "'mu' is given twice",
+      "lines 16 and 17"),
+    C("sweep-duplicate-axis", "sweep {w}/sweep_dup_axis.yaml --out {w}/s", 2, "sweep_dup_axis.yaml",
+      "'mu' is given twice", "lines 4 and 6"),
+    # --- strict files: aliases, nesting and integers bounded --------------------------------------
+    C("model-alias-bomb", "modes --json --model {w}/alias_bomb.yaml", 2, "alias_bomb.yaml", "aliases expand",
+      "1000000 nodes"),
+    C("sweep-alias-bomb", "sweep {w}/sweep_alias_bomb.yaml --out {w}/s", 2, "sweep_alias_bomb.yaml", "aliases expand"),
+    C("sweep-nested-10000-deep", "sweep {w}/sweep_deep.yaml --out {w}/s", 2, "sweep_deep.yaml",
+      "nested deeper than 64 levels"),
+    C("scenario-400-digit-integer", "simulate {w}/sc_huge_int.yaml --out {w}/out", 2, "sc_huge_int.yaml",
+      "an integer of 400 characters", "at most 30 digits"),
+    # --- messages that name the file and the field ------------------------------------------------
+    C("model-not-utf8", "modes --json --model {w}/latin1_model.yaml", 2, "--model", "latin1_model.yaml",
+      "byte 0xe9 at offset", "not UTF-8"),
+    C("model-integer-top-level-key", "modes --json --model {w}/int_key_model.yaml", 2, "int_key_model.yaml",
+      "top-level key '7' (int)", "a string key"),
+    C("model-extends-a-list", "modes --json --model {w}/extends_list.yaml", 2, "extends_list.yaml",
+      "extends = 'a_list.yaml'", "not a mapping"),
+    C("model-link-1e-6", "modes --json --model {w}/short_link.yaml", 2, "short_link.yaml",
+      "bodies.B1.link.length = 1e-06", ">= 0.001 m"),
+    # --- bounded work: refused up front with the estimate and the field to change -------------------
+    C("sweep-grid-10-million", "sweep {w}/sweep_huge_grid.yaml --out {w}/s", 2, "sweep_huge_grid.yaml",
+      "10000000 points", "at most 100000", "axes.mu"),
+    C("sweep-random-10-million", "sweep {w}/sweep_huge_random.yaml --out {w}/s", 2, "sweep_huge_random.yaml",
+      "samples", "10000000", "100000"),
+    C("scenario-log-beyond-memory", "simulate {w}/sc_tiny_log_period.yaml --no-figures --out {w}/out", 2,
+      "log_period = 1e-07", "GB", "raise log_period"),
     # --- usage ---------------------------------------------------------------------------------
     C("no-command", "", 2, "no command", stdout=True),
     C("no-command-fresh-process", "", 2, "no command", fresh_process=True, stdout=True),
