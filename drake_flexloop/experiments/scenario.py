@@ -190,7 +190,7 @@ def validate_scenario(sc: Scenario) -> Scenario:
     _range(c.zeta >= 1.0, "controller.zeta", c.zeta,
            "[1, inf): with diagonal K_d and Lambda, eq. (56) has no real positive solution for zeta < 1 (docs/model.md section 6)")
     if c.law is not None and c.feedforward != "paper":
-        raise ValueError(f"controller.feedforward = {shown(c.feedforward)} with controller.law = {shown(c.law)}: a law of one's "
+        raise ValueError(f"controller.feedforward = {shown(c.feedforward)} with controller.law = {c.law!r}: a law of one's "
                          "own computes its own torques; valid: no feedforward key (or 'paper') with a law")
     if c.params is not None and c.law is None:
         raise ValueError("controller.params without controller.law: the parameters are a law's; valid: name the law "
@@ -277,7 +277,7 @@ def _resolve_model(sc: Scenario, base_dir: Path) -> Scenario:
         what = ("is a directory" if p.is_dir() else
                 "is not a regular file (a FIFO, a device or a symbolic link loop)" if os.path.lexists(p) else
                 "does not exist")
-        raise ValueError(f"model = {shown(sc.model)}: the rig file {shown(str(p))} {what}; valid: a path to a rig YAML file "
+        raise ValueError(f"model = {sc.model!r}: the rig file {str(p)!r} {what}; valid: a path to a rig YAML file "
                          "(relative paths are relative to the scenario file), or null for the paper's rig")
     return dataclasses.replace(sc, model=str(p))
 
@@ -311,11 +311,11 @@ def find_scenario_file(path) -> Path:
     if p.parent == Path(".") and (shipped / name).is_file():
         return shipped / name
     if p.is_dir():
-        raise ValueError(f"scenario {shown(str(path))} is a directory; valid: a scenario YAML file or a name in "
+        raise ValueError(f"scenario {str(path)!r} is a directory; valid: a scenario YAML file or a name in "
                          f"diagrams/ ({', '.join(shipped_scenarios())})")
     if os.path.lexists(p):  # a FIFO, a device, a symbolic link loop: the reader refuses it, naming what it is
         return p
-    raise ValueError(f"scenario {shown(str(path))} does not exist; valid: a scenario YAML file or a name in "
+    raise ValueError(f"scenario {str(path)!r} does not exist; valid: a scenario YAML file or a name in "
                      f"diagrams/ ({', '.join(shipped_scenarios())})")
 
 
@@ -358,7 +358,7 @@ def with_model(sc: Scenario, model) -> Scenario:
         p = shipped
     if not p.is_file():
         names = ", ".join(sorted(f.name for f in data_dir("models").glob("*.yaml")))
-        raise ValueError(f"model = {shown(str(model))} is not a file; valid: a rig YAML file (relative to the working "
+        raise ValueError(f"model = {str(model)!r} is not a file; valid: a rig YAML file (relative to the working "
                          f"directory) or a shipped one: {names}")
     return _resolve_model(dataclasses.replace(sc, model=str(p)), Path.cwd())
 

@@ -52,7 +52,7 @@ def _rig_data(text: str, source: str, base_dir, seen: tuple) -> dict:
         return data
     data = dict(data)
     base = data.pop(EXTENDS_KEY)
-    named = f"{source}: {EXTENDS_KEY} = {shown(base)}"
+    named = f"{source}: {EXTENDS_KEY} = {shown(base, 300)}"  # a path: shown whole up to 300 characters
     if not isinstance(base, str) or not base:
         raise ValueError(f"{named} is not a file name; valid: a rig file's path")
     if base_dir is None:

@@ -1,8 +1,9 @@
 """Strict building of dataclasses from plain YAML data, with errors that name the dotted field.
 
 The rig file (:mod:`drake_flexloop.model.rig_loading`) and the scenario files
-(:mod:`drake_flexloop.experiments.scenario`) are parsed with Drake's YAML
-reader (``pydrake.common.yaml.yaml_load_data``) and built into their
+(:mod:`drake_flexloop.experiments.scenario`) are read and parsed by the
+strict reader (:mod:`drake_flexloop.model.strict_files`, which keeps Drake's
+conventions of ``pydrake.common.yaml.yaml_load_data``) and built into their
 dataclasses by :func:`build_dataclass`, a loader driven by the type hints,
 so that every problem is found once, at load, and reported as a
 ``ValueError`` that names the dotted field path, the bad value and the valid
@@ -119,7 +120,7 @@ def _build(schema: Any, data: Any, path: str) -> Any:
             return None
         if len(args) == 1:
             return _build(args[0], data, path)
-        raise TypeError(f"strict_yaml.py: no loader for union type {shown(schema)} at {path}")
+        raise TypeError(f"strict_yaml.py: no loader for union type {schema!r} at {path}")
     if origin is tuple and typing.get_args(schema)[-1:] == (Ellipsis,):
         item = typing.get_args(schema)[0]
         if not isinstance(data, (list, tuple)):
@@ -161,7 +162,7 @@ def _build(schema: Any, data: Any, path: str) -> Any:
         if not isinstance(data, str):
             raise _wrong_type(path, data, "a string")
         return data
-    raise TypeError(f"strict_yaml.py: no loader for field type {shown(schema)} at {path}")
+    raise TypeError(f"strict_yaml.py: no loader for field type {schema!r} at {path}")
 
 
 def build_dataclass(schema: Any, data: Any, path: str = "") -> Any:
