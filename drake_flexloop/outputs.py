@@ -15,6 +15,18 @@ line, the scenario and its seed, the package version and, from a git
 checkout, the commit); :func:`json_ready` makes results (numpy scalars and
 arrays, non-finite floats) writable as JSON.
 
+Ownership. A command holds an exclusive lock on the folder it writes
+(:func:`lock_out_folder`, taken by :func:`check_out_folder` and
+:func:`check_out_file`; ``fcntl.flock`` on :data:`LOCK_FILE` inside it,
+holding the pid, the command and the start time): a second writer is
+refused with :class:`OutLockedError` naming the holder. The lock file is
+removed when the lock is released (:func:`release_out_locks`), folders made
+only to hold it too. Temporary files and folders carry the writer's pid in
+their names (``.<name>.tmp-<pid>-...``); those of a process that is gone
+(killed with SIGKILL) are removed by the next writer of the same target
+(:func:`remove_stale_temporaries`). A symlinked ``--out`` is written through:
+its target receives the set, the link stays.
+
 A bottom layer beside :mod:`drake_flexloop.resources` and
 :mod:`drake_flexloop.parallel`: it imports nothing of the package, so the
 studies and the command line share it.
@@ -26,9 +38,11 @@ import contextlib
 import ctypes
 import datetime
 import errno
+import fcntl
 import functools
 import json
 import os
+import re
 import shutil
 import signal
 import subprocess
@@ -47,7 +61,16 @@ __all__ = [
     "OutputError",
     "OutPathError",
     "OutWriteError",
+    "OutLockedError",
     "PROVENANCE_FILE",
+    "LOCK_FILE",
+    "MAX_NAME_BYTES",
+    "lock_out_folder",
+    "release_out_lock",
+    "release_out_locks",
+    "out_locked",
+    "holds_lock",
+    "remove_stale_temporaries",
     "display_path",
     "check_out_folder",
     "check_out_file",
@@ -77,6 +100,19 @@ class OutPathError(OutputError):
 class OutWriteError(OutputError):
     """A write that failed after the computation (disk full, a folder removed meanwhile); the output keeps its
     previous files."""
+
+
+class OutLockedError(OutPathError):
+    """An output folder another running command writes (its lock is held); bad input, exit 2."""
+
+
+#: The lock file a command holds (``fcntl.flock``) inside the folder it writes, removed when it ends.
+LOCK_FILE = ".drake-flexloop.lock"
+#: Longest last name of an output path (bytes): the file system's 255 less the room of the temporary
+#: folder's or file's decoration (``.<name>.tmp-<pid>-<random><suffix>``).
+MAX_NAME_BYTES = 200
+#: Longest name of any other component of an output path (bytes), as the file systems allow.
+NAME_MAX_BYTES = 255
 
 
 def display_path(path: Path) -> str:
@@ -124,14 +160,32 @@ def _replaceable_entries(folder: Path, owns: Callable[[str], bool]) -> list[str]
     """Entries of ``folder`` that are not plain files named as ``owns`` accepts."""
     foreign = []
     for entry in sorted(os.listdir(folder)):
+        if entry == LOCK_FILE:
+            continue
         p = folder / entry
         if p.is_symlink() or not p.is_file() or not owns(entry):
             foreign.append(entry + ("/" if p.is_dir() and not p.is_symlink() else ""))
     return foreign
 
 
+def _cut(text: str, n: int = 60) -> str:
+    """``text`` cut to ``n`` characters for a message (its start, an ellipsis and its length)."""
+    return text if len(text) <= n else f"{text[:n]}... ({len(text)} characters)"
+
+
+def _check_names(p: Path, flag: str) -> None:
+    """OutPathError for a component of ``p`` longer than the file system allows (the last one with the room of
+    the temporary names beside it)."""
+    parts = Path(os.path.abspath(p)).parts
+    for i, part in enumerate(parts):
+        n, limit = len(os.fsencode(part)), (MAX_NAME_BYTES if i == len(parts) - 1 else NAME_MAX_BYTES)
+        if n > limit:
+            raise OutPathError(f"{flag} {_cut(str(p))}: the name {_cut(part, 30)!r} has {n} bytes; valid: names of "
+                               f"at most {limit} bytes")
+
+
 def check_out_folder(path: Path, command: str, *, owns: Callable[[str], bool] | None = None,
-                     flag: str = "--out") -> None:
+                     flag: str = "--out", lock: bool = True) -> None:
     """Check, before anything runs, that ``path`` can become an output folder; :class:`OutPathError` if not.
 
     Refused: an existing file at ``path``, a path under a file, a place
@@ -139,9 +193,14 @@ def check_out_folder(path: Path, command: str, *, owns: Callable[[str], bool] | 
     :class:`OutputSet` replaces as a whole) also a folder holding entries
     that ``owns`` does not accept (files ``command`` does not write), and
     the working folder or one holding it. ``flag`` names the path in the
-    messages.
+    messages. A path with a name longer than the file system allows is
+    refused too. With ``lock`` (the default) the folder's lock is then taken
+    for the rest of the process (:func:`lock_out_folder`; released by
+    :func:`release_out_locks`): a folder another command writes is refused
+    with :class:`OutLockedError`.
     """
     p = Path(path)
+    _check_names(p, flag)
     shown = display_path(p)
     if p.exists() and not p.is_dir():
         raise OutPathError(f"{flag} {shown} is a file; valid: a folder (an existing one or one to be created)")
@@ -151,6 +210,8 @@ def check_out_folder(path: Path, command: str, *, owns: Callable[[str], bool] | 
                            "valid: a folder path")
     if owns is None:
         _probe_writable(anchor, flag, shown)
+        if lock:
+            lock_out_folder(p, command, flag=flag)
         return
     if p.is_dir():
         real, cwd = p.resolve(), Path.cwd().resolve()
@@ -166,13 +227,19 @@ def check_out_folder(path: Path, command: str, *, owns: Callable[[str], bool] | 
             raise OutPathError(f"{flag} {shown} holds files that {command} does not write ({listed}), and the new "
                                f"set replaces the folder as a whole; valid: a new or empty folder, or one holding an "
                                f"earlier {command} set")
-    _probe_writable(_nearest_existing(p.parent), flag, shown)
+        _probe_writable(p, flag, shown)  # an immutable folder is found now, not when the set is swapped in
+    _probe_writable(_nearest_existing(Path(os.path.realpath(p)).parent), flag, shown)
+    if lock:
+        lock_out_folder(p, command, flag=flag)
 
 
-def check_out_file(path: Path, *, suffixes: Sequence[str] = (".html",), flag: str = "--out") -> None:
+def check_out_file(path: Path, *, suffixes: Sequence[str] = (".html",), flag: str = "--out",
+                   command: str = "", lock: bool = True) -> None:
     """Check, before anything runs, that the file ``path`` (ending in one of ``suffixes``) can be written;
-    :class:`OutPathError` if not."""
+    :class:`OutPathError` if not. With ``lock`` the lock of its folder is then taken, as by
+    :func:`check_out_folder`."""
     p = Path(path)
+    _check_names(p, flag)
     shown = display_path(p)
     if p.is_dir():
         raise OutPathError(f"{flag} {shown} is a folder; valid: a file path ending in {' or '.join(suffixes)}")
@@ -184,6 +251,194 @@ def check_out_file(path: Path, *, suffixes: Sequence[str] = (".html",), flag: st
         raise OutPathError(f"{flag} {shown} is under {display_path(anchor)}, which is a file, not a folder; "
                            "valid: a file path in a folder")
     _probe_writable(anchor, flag, shown)
+    if lock:
+        lock_out_folder(p.parent, command or "a command", flag=flag)
+
+
+# ---------------------------------------------------------------------------
+# One writer per folder
+# ---------------------------------------------------------------------------
+
+
+class _Held:
+    """A lock this process holds: the lock file's descriptor, the folders made to hold it, the count of takers."""
+
+    def __init__(self, folder: Path, fd: int, made: list[Path]):
+        self.folder, self.fd, self.made, self.count = folder, fd, made, 1
+
+
+#: The locks this process holds, by the real path of their folder.
+_HELD: dict[str, _Held] = {}
+
+
+def _holder_text(fd: int) -> str:
+    """What the lock file of another process says of it (its pid, command and start time), on one line."""
+    try:
+        text = os.pread(fd, 512, 0).decode("utf-8", "replace")
+    except OSError:
+        text = ""
+    return _cut(" ".join(text.split()), 200) or "a process that has not yet said who it is"
+
+
+def _make_folders(real: Path) -> list[Path]:
+    """Make ``real`` and its missing parents; the folders made, deepest last."""
+    missing = []
+    p = real
+    while not (p.exists() or p.is_symlink()) and p != p.parent:
+        missing.append(p)
+        p = p.parent
+    made = []
+    for folder in reversed(missing):
+        os.mkdir(folder)
+        made.append(folder)
+    return made
+
+
+def _remove_made(made: list[Path]) -> None:
+    for folder in reversed(made):
+        try:
+            os.rmdir(folder)
+        except OSError:  # not empty (something else was written there): it stays, and so do its parents
+            return
+
+
+def lock_out_folder(folder: Path, command: str, *, flag: str = "--out") -> None:
+    """Take the exclusive lock of the output folder ``folder`` for this process (again, if it holds it already).
+
+    The lock is ``fcntl.flock`` on :data:`LOCK_FILE` inside the folder (a
+    symlink is followed; the folder and its missing parents are made, and
+    removed again at the release if they hold nothing else); the file says
+    who holds it (the pid, ``command``, the start time). Non-blocking: a
+    folder another process holds is refused at once with
+    :class:`OutLockedError` naming that process; a folder where the lock
+    file cannot be made with :class:`OutPathError`. Released by
+    :func:`release_out_lock` or :func:`release_out_locks`.
+    """
+    real = Path(os.path.realpath(folder))
+    key = str(real)
+    if key in _HELD:
+        _HELD[key].count += 1
+        return
+    shown = display_path(Path(folder))
+    try:
+        made = _make_folders(real)
+    except OSError as err:
+        raise OutPathError(f"{flag} {shown}: cannot make the folder ({err.strerror or err}); "
+                           "valid: a place you can write in") from None
+    lock_path = real / LOCK_FILE
+    try:
+        for _ in range(10):  # the holder may remove the file between our open and our lock: open it again
+            fd = os.open(lock_path, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o666)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = _holder_text(fd)
+                os.close(fd)
+                raise OutLockedError(f"{flag} {shown} is being written by another run ({holder}); valid: wait for "
+                                     "it to end, or another folder") from None
+            try:
+                same = os.stat(lock_path).st_ino == os.fstat(fd).st_ino
+            except FileNotFoundError:
+                same = False
+            if same:
+                break
+            os.close(fd)
+        else:
+            raise OutLockedError(f"{flag} {shown}: its lock file {LOCK_FILE} keeps being replaced; valid: a folder "
+                                 "no other program writes")
+        started = datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds")
+        os.ftruncate(fd, 0)
+        os.pwrite(fd, f"pid {os.getpid()}, {command}, started {started}\n".encode(), 0)
+    except OutPathError:
+        _remove_made(made)
+        raise
+    except OSError as err:
+        _remove_made(made)
+        raise OutPathError(f"{flag} {shown}: cannot write its lock file {LOCK_FILE} ({err.strerror or err}); "
+                           "valid: a place you can write in") from None
+    _HELD[key] = _Held(real, fd, made)
+
+
+def holds_lock(folder: Path) -> bool:
+    """Whether this process holds the lock of ``folder``."""
+    return str(Path(os.path.realpath(folder))) in _HELD
+
+
+def _release(key: str) -> None:
+    held = _HELD.pop(key)
+    lock_path = held.folder / LOCK_FILE
+    with contextlib.suppress(OSError):
+        if os.stat(lock_path).st_ino == os.fstat(held.fd).st_ino:
+            os.unlink(lock_path)  # while still locked: a waiting opener sees the file gone and opens it again
+    os.close(held.fd)
+    _remove_made(held.made)
+
+
+def release_out_lock(folder: Path) -> None:
+    """Give back one take of the lock of ``folder`` (:func:`lock_out_folder`); the last removes the lock file."""
+    key = str(Path(os.path.realpath(folder)))
+    if key in _HELD:
+        _HELD[key].count -= 1
+        if _HELD[key].count <= 0:
+            _release(key)
+
+
+def release_out_locks() -> None:
+    """Release every lock this process holds (a command's end)."""
+    for key in list(_HELD):
+        _release(key)
+
+
+@contextlib.contextmanager
+def out_locked(folder: Path, command: str, *, flag: str = "--out") -> Iterator[None]:
+    """The lock of ``folder`` for the block (:func:`lock_out_folder`, :func:`release_out_lock`)."""
+    lock_out_folder(folder, command, flag=flag)
+    try:
+        yield
+    finally:
+        release_out_lock(folder)
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process
+        return True
+    return True
+
+
+def remove_stale_temporaries(folder: Path, name: str | None, *, lock_of: Path | None = None) -> list[Path]:
+    """Remove the temporary files and folders of the target ``name`` (None: of any target) that a process now
+    gone left in ``folder`` (named ``.<name>.tmp-<pid>...`` or ``.<name>.old-<pid>...``, as this module and
+    the sweeps name them): those whose pid is not alive, and, while this process holds the lock of
+    ``lock_of`` (no other writer can be at work), those of any other pid. The paths removed."""
+    target = r"[^/]+?" if name is None else re.escape(name)
+    pattern = re.compile(rf"^\.{target}\.(?:tmp|old)-(\d+)(?:-|$)")
+    ours = lock_of is not None and holds_lock(lock_of)
+    removed = []
+    try:
+        entries = os.listdir(folder)
+    except OSError:
+        return removed
+    for entry in entries:
+        m = pattern.match(entry)
+        if not m:
+            continue
+        pid = int(m.group(1))
+        if pid == os.getpid() or (_pid_alive(pid) and not ours):
+            continue
+        p = Path(folder) / entry
+        try:
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p)
+            else:
+                p.unlink()
+        except OSError:
+            continue
+        removed.append(p)
+    return removed
 
 
 # ---------------------------------------------------------------------------
@@ -193,15 +448,17 @@ def check_out_file(path: Path, *, suffixes: Sequence[str] = (".html",), flag: st
 
 @contextlib.contextmanager
 def signals_deferred() -> Iterator[None]:
-    """Hold SIGINT back while files are renamed into place (delivered, as KeyboardInterrupt, after)."""
+    """Hold SIGINT and SIGTERM back while files are renamed into place (delivered after, as the handlers
+    installed say: KeyboardInterrupt for SIGINT)."""
     can = hasattr(signal, "pthread_sigmask") and threading.current_thread() is threading.main_thread()
+    deferred = {signal.SIGINT, signal.SIGTERM}
     if can:
-        signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+        signal.pthread_sigmask(signal.SIG_BLOCK, deferred)
     try:
         yield
     finally:
         if can:
-            signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGINT})
+            signal.pthread_sigmask(signal.SIG_UNBLOCK, deferred)
 
 
 def _exchange(a: Path, b: Path) -> bool:
@@ -229,16 +486,20 @@ class OutputSet:
     Use as a context manager: leaving it without :meth:`commit` (an error, Ctrl-C) removes the
     temporary folder, and ``target`` keeps its previous contents. The temporary folder is made
     in the nearest existing ancestor of ``target`` (the same file system), named
-    ``.<name>.tmp-<pid>-...``; missing parents of ``target`` are made at the commit only.
+    ``.<name>.tmp-<pid>-...``; missing parents of ``target`` are made at the commit only. A
+    ``target`` that is a symlink keeps it: the set replaces the folder it points to. Temporary
+    folders of earlier runs that were killed are removed on entering (:func:`remove_stale_temporaries`);
+    the lock file of ``target``, when this process holds its lock, goes over into the new set.
     """
 
     def __init__(self, target: Path):
         self.target = Path(target)
-        self._abs = Path(os.path.abspath(target))
+        self._abs = Path(os.path.realpath(target) if Path(target).is_symlink() else os.path.abspath(target))
         self.tmp: Path | None = None
 
     def __enter__(self) -> OutputSet:
         where = _nearest_existing(self._abs.parent)
+        remove_stale_temporaries(where, self._abs.name, lock_of=self._abs)
         self.tmp = Path(tempfile.mkdtemp(prefix=f".{self._abs.name}.tmp-{os.getpid()}-", dir=where))
         _as_created(self.tmp, folder=True)
         return self
@@ -261,6 +522,9 @@ class OutputSet:
                 os.rename(self.tmp, moved)
                 self.tmp = moved
             old = None
+            if holds_lock(self._abs):  # the same lock file in the new set: the lock holds across the swap
+                with contextlib.suppress(OSError):
+                    os.link(self._abs / LOCK_FILE, self.tmp / LOCK_FILE)
             if self._abs.exists() or self._abs.is_symlink():
                 if _exchange(self.tmp, self._abs):
                     old = self.tmp
@@ -303,6 +567,7 @@ class FileBatch:
     def path(self, name: str) -> Path:
         """Where to write the file ``name`` now (a hidden file with the same suffix)."""
         suffix = Path(name).suffix
+        remove_stale_temporaries(self._where, name, lock_of=self.folder)
         fd, tmp = tempfile.mkstemp(prefix=f".{name}.tmp-{os.getpid()}-", suffix=suffix, dir=self._where)
         os.close(fd)
         self._staged[name] = Path(tmp)

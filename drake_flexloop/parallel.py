@@ -23,7 +23,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ["SchedulerError", "SCHEDULER_WAIT_S", "dask_session", "map_unordered", "JobProgress", "run_jobs"]
+__all__ = ["SchedulerError", "SCHEDULER_WAIT_S", "SCHEDULER_ANSWER_S", "dask_session", "map_unordered", "JobProgress", "run_jobs"]
 
 
 def _local_cluster(LocalCluster, n: int):
@@ -50,15 +50,86 @@ class SchedulerError(ValueError):
     """A scheduler address that cannot be used: malformed, not answering, or with no worker joining."""
 
 
-#: How long a scheduler given by address has to answer and to have a worker (s).
+#: How long a scheduler given by address has to have a worker (s).
 SCHEDULER_WAIT_S = 30.0
+#: How long the service at a scheduler's address has to answer as a Dask scheduler does (s): it speaks first,
+#: Dask's handshake, as soon as a connection is accepted.
+SCHEDULER_ANSWER_S = 10.0
+#: Longest first message read from the service at a scheduler's address (bytes); Dask's handshake is ~60.
+_HANDSHAKE_MAX = 1 << 16
+
+
+def _probe_scheduler(scheduler: str, timeout: float = None) -> None:
+    """SchedulerError unless the service at the TCP address ``scheduler`` answers within ``timeout`` (default
+    :data:`SCHEDULER_ANSWER_S`) with Dask's handshake: a closed port, a host that does not answer, a service
+    that says nothing (an HTTP server waits for a request) or something else are refused here, each in one
+    line, before Dask's client would wait or misread the answer. Addresses of other protocols than tcp are
+    left to the client."""
+    import socket
+    import struct
+
+    from distributed.comm import parse_address
+    from distributed.comm.addressing import parse_host_port
+
+    timeout = SCHEDULER_ANSWER_S if timeout is None else timeout
+    try:
+        protocol, loc = parse_address(scheduler)
+        if protocol != "tcp":
+            return
+        host, port = parse_host_port(loc)
+        if not 0 < int(port) < 65536:
+            raise ValueError(f"port {port} is not in 1 to 65535")
+    except (ValueError, TypeError) as err:
+        raise SchedulerError(f"--scheduler {scheduler}: not an address ({' '.join(str(err).split())}); valid: the "
+                             "address a running 'dask scheduler' prints, tcp://host:port") from None
+    what = f"--scheduler {scheduler}"
+    deadline = time.monotonic() + timeout
+    try:
+        sock = socket.create_connection((host, port), timeout=timeout)
+    except ConnectionRefusedError:
+        raise SchedulerError(f"{what}: nothing listens there (connection refused); start a scheduler with "
+                             "'dask scheduler' and give the address it prints") from None
+    except TimeoutError:
+        raise SchedulerError(f"{what}: no answer in {timeout:g} s; valid: the address of a running Dask "
+                             "scheduler, tcp://host:port") from None
+    except OSError as err:
+        raise SchedulerError(f"{what}: cannot connect ({err.strerror or err}); valid: the address of a running "
+                             "Dask scheduler, tcp://host:port") from None
+    data = b""
+    try:
+        with sock:
+            while True:
+                if len(data) >= 8:
+                    (size,) = struct.unpack("<Q", data[:8])
+                    if size > _HANDSHAKE_MAX or len(data) >= 8 + size:
+                        break
+                left = deadline - time.monotonic()
+                if left <= 0:
+                    raise TimeoutError
+                sock.settimeout(left)
+                chunk = sock.recv(4096)
+                if not chunk:
+                    break
+                data += chunk
+    except TimeoutError:
+        said = f" (it sent {len(data)} bytes)" if data else ""
+        raise SchedulerError(f"{what}: the service there gave no Dask handshake in {timeout:g} s{said}, so it is "
+                             "not a Dask scheduler; valid: the address a running 'dask scheduler' prints") from None
+    except OSError as err:
+        raise SchedulerError(f"{what}: the connection failed ({err.strerror or err}) before a Dask handshake; "
+                             "valid: the address of a running Dask scheduler") from None
+    if b"pickle-protocol" not in data[:8 + _HANDSHAKE_MAX]:
+        raise SchedulerError(f"{what}: the service there is not a Dask scheduler (it answered {data[:24]!r}"
+                             f"{'...' if len(data) > 24 else ''}); valid: the address a running 'dask scheduler' "
+                             "prints")
 
 
 def _remote_client(scheduler: str):
     from distributed import Client
 
+    _probe_scheduler(scheduler)
     try:
-        client = Client(scheduler, timeout=f"{SCHEDULER_WAIT_S:g}s")
+        client = Client(scheduler, timeout=f"{SCHEDULER_ANSWER_S:g}s")
     except (OSError, ValueError, TypeError) as err:  # TimeoutError is an OSError
         raise SchedulerError(f"--scheduler {scheduler}: {' '.join(str(err).split()) or type(err).__name__}; "
                              "valid: the address a running 'dask scheduler' prints, tcp://host:port") from None

@@ -138,9 +138,11 @@ guard, an integrator failure); 2 bad input, every case (a flag value that is
 not a finite number in its range, a missing, unreadable, binary or malformed
 model or scenario file, an unknown or ill-conditioned basis, an unreachable
 or singular pose, an ``--out`` that cannot be written, a flag the scenario
-does not use, usage errors); 130 interrupted (Ctrl-C). Every failure is one
-line on stderr, ``drake-flexloop <command>: error: <message>`` (``...:
-interrupted`` for Ctrl-C), without a traceback. :func:`main` returns the
+does not use, an ``--out`` another command is writing, usage errors); 130
+interrupted (Ctrl-C); 143 terminated (SIGTERM, which unwinds as Ctrl-C
+does). Every failure is one line on stderr, ``drake-flexloop <command>:
+error: <message>`` (``...: interrupted`` for Ctrl-C, ``...: terminated``
+for SIGTERM), without a traceback. :func:`main` returns the
 status, except for usage errors, where argparse raises ``SystemExit(2)``.
 """
 
@@ -155,13 +157,13 @@ from collections.abc import Sequence
 from drake_flexloop import __version__
 from drake_flexloop.cli import modal, passivity, runs, studies
 from drake_flexloop.cli.common import (COMMAND_ERRORS, EXIT_STATUS, PROG, CliError, SimulationFailed,
-                                       _end_progress_line, _Interrupted, _interrupted, _one_line,
+                                       Terminated, _end_progress_line, _Interrupted, _interrupted, _one_line,
                                        _one_line_usage_errors, _sigint_raises, add_model_options, exit_status)
 from drake_flexloop.cli.modal import MODES_FIGURES, cmd_bases, cmd_convergence, cmd_modes
 from drake_flexloop.cli.passivity import cmd_passivity, cmd_passivity_maps, cmd_sweep
 from drake_flexloop.cli.runs import MAX_FPS, SIMULATE_FIGURES, cmd_animate, cmd_compare, cmd_compile, cmd_simulate
 from drake_flexloop.cli.studies import cmd_learn, cmd_realism, cmd_tracking
-from drake_flexloop.outputs import git_state
+from drake_flexloop.outputs import git_state, release_out_locks
 
 __all__ = [
     "CliError",
@@ -271,7 +273,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     args._argv = argv
     try:
         with _sigint_raises():
-            return args.func(args)
+            status = args.func(args)
+            sys.stdout.flush()  # a full device fails here, inside the command, not at the interpreter's exit
+            return status
+    except Terminated:
+        return _interrupted(args.command, terminated=True)
     except KeyboardInterrupt:
         return _interrupted(args.command)
     except COMMAND_ERRORS as err:
@@ -284,9 +290,28 @@ def main(argv: Sequence[str] | None = None) -> int:
         with contextlib.suppress(OSError):
             sys.stdout = open(os.devnull, "w")
         return 0
+    except OSError as err:
+        if not _stdout_fails():
+            raise
+        # stdout on a full or failing device (``> /dev/full``): one line; what is still buffered is dropped
+        with contextlib.suppress(OSError):
+            sys.stdout = open(os.devnull, "w")
+        print(f"{PROG} {args.command}: error: cannot write to stdout: {err.strerror or err}", file=sys.stderr)
+        return 1
     except Exception:
         # Ctrl-C inside compiled code (numba, Drake) surfaces as another exception (SystemError,
         # RuntimeError): still an interrupt. Anything else is a bug: its traceback is wanted.
         if _Interrupted.seen:
             return _interrupted(args.command)
         raise
+    finally:
+        release_out_locks()
+
+
+def _stdout_fails() -> bool:
+    """Whether writing stdout fails (a full device): its buffer cannot be flushed."""
+    try:
+        sys.stdout.flush()
+    except OSError:
+        return True
+    return False

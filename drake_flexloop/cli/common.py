@@ -25,7 +25,7 @@ from typing import Any
 from drake_flexloop.model.rig import MAX_MODES_PER_LINK
 from drake_flexloop.outputs import OutPathError, OutWriteError, provenance
 
-__all__ = ["PROG", "EXIT_STATUS", "CliError", "SimulationFailed", "COMMAND_ERRORS", "exit_status",
+__all__ = ["PROG", "EXIT_STATUS", "CliError", "SimulationFailed", "Terminated", "COMMAND_ERRORS", "exit_status",
            "add_model_options", "provenance_of"]
 
 PROG = "drake-flexloop"
@@ -40,6 +40,7 @@ exit status:
        basis; an unreachable or singular pose; an --out that cannot be written; a flag the
        scenario does not use; usage errors (no command: the commands are listed, status 2)
   130  interrupted (Ctrl-C); nothing is left half-written in --out
+  143  terminated (SIGTERM); as for Ctrl-C
 Every failure is one line on stderr, "drake-flexloop COMMAND: error: MESSAGE", without a traceback."""
 
 #: Largest ``--workers`` of ``passivity-maps``, ``sweep`` and the studies.
@@ -216,37 +217,51 @@ def _end_progress_line() -> None:
 # ---------------------------------------------------------------------------
 
 
+class Terminated(KeyboardInterrupt):
+    """Raised by the SIGTERM handler of :func:`drake_flexloop.cli.main`: unwinds as Ctrl-C does (every
+    temporary file and folder removed), and ends the command with exit status 143."""
+
+
 class _Interrupted:
-    """Set by the SIGINT handler of :func:`drake_flexloop.cli.main`: an error raised while unwinding from Ctrl-C
-    is still Ctrl-C."""
+    """Set by the SIGINT and SIGTERM handlers of :func:`drake_flexloop.cli.main`: an error raised while
+    unwinding from Ctrl-C (or SIGTERM) is still that signal; ``signum`` says which."""
 
     seen = False
+    signum = signal.SIGINT
 
 
 @contextlib.contextmanager
 def _sigint_raises() -> Iterator[None]:
-    """SIGINT raises KeyboardInterrupt (as by default) and is remembered in :class:`_Interrupted`."""
+    """SIGINT raises KeyboardInterrupt (as by default), SIGTERM :class:`Terminated`; either is remembered in
+    :class:`_Interrupted`."""
     _Interrupted.seen = False
+    _Interrupted.signum = signal.SIGINT
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
     def handler(signum, frame):
         _Interrupted.seen = True
-        raise KeyboardInterrupt
+        _Interrupted.signum = signum
+        raise Terminated if signum == signal.SIGTERM else KeyboardInterrupt
 
     previous = signal.signal(signal.SIGINT, handler)
+    previous_term = signal.signal(signal.SIGTERM, handler)
     try:
         yield
     finally:
         signal.signal(signal.SIGINT, previous if previous is not None else signal.default_int_handler)
+        signal.signal(signal.SIGTERM, previous_term if previous_term is not None else signal.SIG_DFL)
 
 
-def _interrupted(command: str) -> int:
-    """Report Ctrl-C of ``command`` on one stderr line; the exit status 130."""
+def _interrupted(command: str, terminated: bool | None = None) -> int:
+    """Report Ctrl-C (exit status 130) or SIGTERM (143) of ``command`` on one stderr line; the status.
+    ``terminated`` None: the signal :class:`_Interrupted` saw."""
+    if terminated is None:
+        terminated = _Interrupted.seen and _Interrupted.signum == signal.SIGTERM
     _end_progress_line()
-    print(f"{PROG} {command}: interrupted", file=sys.stderr)
-    return 130
+    print(f"{PROG} {command}: {'terminated' if terminated else 'interrupted'}", file=sys.stderr)
+    return 143 if terminated else 130
 
 
 # ---------------------------------------------------------------------------

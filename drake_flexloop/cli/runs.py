@@ -7,6 +7,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -91,10 +92,43 @@ def _add_simulate_parser(sub) -> None:
     p.set_defaults(func=cmd_simulate)
 
 
-def _simulate_owns(name: str) -> bool:
-    """Files of a ``simulate`` set (and ``animate``'s default file, which belongs to a run of the folder)."""
-    figures = {n for kinds in SIMULATE_FIGURES.values() for n in kinds.values()}
-    return name.endswith(".npz") or name in figures or name in ("summary.json", "animation.html")
+#: The comment that ends an HTML page ``animate`` writes: what proves the file its own (and so one that a
+#: later ``simulate`` into the folder may replace).
+ANIMATE_MARK = "<!-- written by drake-flexloop animate -->"
+
+
+def _animate_wrote(path: Path) -> bool:
+    """Whether the file ``path`` is a page ``animate`` wrote (it ends with :data:`ANIMATE_MARK`)."""
+    try:
+        with open(path, "rb") as f:
+            f.seek(max(0, os.fstat(f.fileno()).st_size - 256))
+            return ANIMATE_MARK.encode() in f.read()
+    except OSError:
+        return False
+
+
+def _simulate_set_files(folder: Path) -> set[str]:
+    """The files of the ``simulate`` set in ``folder``, as its ``summary.json`` lists them (its ``outputs``,
+    the provenance naming ``simulate``): none if there is no such record."""
+    try:
+        summary = json.loads((Path(folder) / "summary.json").read_text(encoding="utf-8"))
+        if summary["provenance"]["command"] != "simulate":
+            return set()
+        return {Path(str(name)).name for name in summary["outputs"]} | {"summary.json"}
+    except (OSError, ValueError, KeyError, TypeError):
+        return set()
+
+
+def _simulate_owns(folder: Path):
+    """What ``simulate`` may replace in ``folder``: the files its earlier set there records as its own
+    (:func:`_simulate_set_files`) and a page ``animate`` wrote; anything else (a user's ``.npz`` among it) is
+    not its own, and the folder is refused."""
+    own = _simulate_set_files(folder)
+
+    def owns(name: str) -> bool:
+        return name in own or (name == "animation.html" and _animate_wrote(Path(folder) / name))
+
+    return owns
 
 
 def _refuse_unused_flags(args: argparse.Namespace, sc, flags: dict[str, str]) -> None:
@@ -148,7 +182,7 @@ def cmd_simulate(args: argparse.Namespace) -> int:
     sc = _load_simulate_scenario(args)
     _scenario_basis(args, sc)
     out = Path("build") / sc.name if args.out is None else args.out
-    check_out_folder(out, "simulate", owns=_simulate_owns)
+    check_out_folder(out, "simulate", owns=_simulate_owns(out))
     # With --json, stdout carries the JSON object only: anything the library prints goes to stderr.
     quiet = contextlib.redirect_stdout(sys.stderr) if args.json else contextlib.nullcontext()
     with quiet:
@@ -226,13 +260,15 @@ def cmd_animate(args: argparse.Namespace) -> int:
     sc = _load_scenario(args.scenario, plant=args.plant, duration=args.duration)
     _scenario_basis(args, sc)
     out = Path("build") / sc.name / "animation.html" if args.out is None else args.out
-    check_out_file(out)
+    check_out_file(out, command="animate")
     built = _run(args.scenario, lambda: simulation.build_scenario(sc, compiled_loop=True),
                  pose=_initial_pose_field(sc))
     result = _run(args.scenario, lambda: simulation.run_scenario(sc, progress=True, built=built),
                   pose=_initial_pose_field(sc))
     with writing(out), FileBatch(out.parent) as batch:
-        write_animation(result, batch.path(out.name), exaggerate=args.exaggerate, fps=args.fps)
+        page = write_animation(result, batch.path(out.name), exaggerate=args.exaggerate, fps=args.fps)
+        with open(page, "a", encoding="utf-8") as f:
+            f.write(f"\n{ANIMATE_MARK}\n")
         batch.commit()
     s = result.summary
     print(f"{PROG} animate: {sc.name}, {sc.plant} plant, {s['sim_time_s']:g} s, "

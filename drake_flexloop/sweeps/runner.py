@@ -12,7 +12,24 @@ order, with its settings, its figures, ``status`` (``ok``, ``failed``,
 Resuming: the folder keeps the sweep it belongs to (``DIR/sweep.yaml`` and
 ``DIR/manifest.json`` with the points' ids); a rerun into it skips every
 point of its parts and table, so a sweep killed halfway finishes with each
-point once. A folder of another sweep is refused. A batch whose worker dies
+point once. A folder of another sweep is refused, and so is an edited sweep
+file whose points or computation differ from the folder's. A part is taken
+only if its point ids are the manifest's and its fingerprint (the
+computation and the point ids of the sweep, :func:`fingerprint`, in the
+part's Parquet metadata; parts without one, from before it was written, by
+their ids alone) is the sweep's; a part of another sweep, or a part or
+table that cannot be read (truncated, garbage), is set aside, renamed
+``<name>.foreign-<time>`` or ``<name>.corrupt-<time>`` with one line on
+stderr, and its points run again.
+
+One writer: the run holds the folder's lock
+(:func:`drake_flexloop.outputs.out_locked`), so a second sweep into it is
+refused (:class:`~drake_flexloop.outputs.OutLockedError`) instead of mixing
+its rows in. Its temporary files (``.<name>.tmp-<pid>``) are removed on
+every exit the process sees, and those a killed run left by the next run.
+A write that fails (disk full) is one
+:class:`~drake_flexloop.outputs.OutWriteError`; the parts written before it
+are kept. A batch whose worker dies
 is retried (``retries``, as is one that raises, which only an error outside
 the points can do); a point that raises is a ``failed`` row and the others
 go on.
@@ -23,6 +40,8 @@ their rows come back, and only this process writes files.
 
 from __future__ import annotations
 
+import datetime
+import hashlib
 import json
 import math
 import os
@@ -30,13 +49,17 @@ import sys
 import time
 from pathlib import Path
 
+from drake_flexloop.outputs import (LOCK_FILE, OutWriteError, display_path, out_locked,
+                                    remove_stale_temporaries)
 from drake_flexloop.sweeps.points import compute_point
 from drake_flexloop.sweeps.spec import Sweep, load_sweep, point_id
 
-__all__ = ["run_sweep", "SweepOutError", "batches_of", "point_cost_s", "RESULTS", "read_results"]
+__all__ = ["run_sweep", "SweepOutError", "batches_of", "point_cost_s", "RESULTS", "read_results", "fingerprint"]
 
 #: The table's file name inside the output folder.
 RESULTS = "results.parquet"
+#: The key of a part's Parquet metadata that holds the :func:`fingerprint` of its sweep.
+FINGERPRINT_KEY = b"drake_flexloop.sweep_fingerprint"
 #: Points per task when the sweep says ``batch_size: auto``: at most this many seconds of work per task (the
 #: scheduler's cost per task is a few milliseconds, the client writes one part file per task), and smaller
 #: tasks as the sweep nears its end, each about 1 / AUTO_TASKS_PER_WORKER of what is left per worker, down to
@@ -100,6 +123,14 @@ def _manifest(sweep: Sweep) -> dict:
     return {"name": sweep.name, "compute": sweep.compute, "points": len(ids), "point_ids": ids}
 
 
+def fingerprint(sweep: Sweep) -> str:
+    """What a part must carry to be taken as one of ``sweep``'s: a digest of its computation and its points'
+    ids (the folder's manifest)."""
+    m = _manifest(sweep)
+    text = json.dumps({"compute": m["compute"], "point_ids": m["point_ids"]}, separators=(",", ":"))
+    return hashlib.sha256(text.encode()).hexdigest()[:32]
+
+
 def _check_out(sweep: Sweep, out: Path) -> bool:
     """Whether ``out`` is already this sweep's folder (False: a new or empty one); SweepOutError if it is a
     file, holds another sweep's results, or holds other files. Creates nothing."""
@@ -114,10 +145,13 @@ def _check_out(sweep: Sweep, out: Path) -> bool:
                                 "or a new one") from None
         manifest = _manifest(sweep)
         if old.get("point_ids") != manifest["point_ids"] or old.get("compute") != manifest["compute"]:
-            raise SweepOutError(f"--out {out}: holds the results of another sweep ({old.get('name')!r}, "
-                                f"{old.get('points')} points); valid: this sweep's folder or a new one")
+            edited = " (or this sweep's file edited since)" if old.get("name") == sweep.name else ""
+            raise SweepOutError(f"--out {out}: holds the results of another sweep{edited} ({old.get('name')!r}, "
+                                f"{old.get('points')} points, {old.get('compute')!r}; this one has "
+                                f"{manifest['points']} points, {manifest['compute']!r}); valid: this sweep's folder "
+                                "or a new one")
         return True
-    if out.exists() and any(out.iterdir()):
+    if out.exists() and any(e.name != LOCK_FILE and not _temporary(e.name) for e in out.iterdir()):
         raise SweepOutError(f"--out {out}: not empty and not a sweep's folder; valid: a new or empty folder")
     return False
 
@@ -133,16 +167,81 @@ def _prepare(sweep: Sweep, out: Path, known: bool) -> None:
     (out / "parts").mkdir(exist_ok=True)
 
 
-def _write_atomic(path: Path, data: bytes) -> None:
+def _temporary(name: str) -> bool:
+    """Whether ``name`` is a temporary file's (``.<name>.tmp-<pid>``)."""
+    return name.startswith(".") and ".tmp-" in name
+
+
+def _replaced_from_temporary(path: Path, write) -> None:
+    """``write(tmp)`` of a temporary beside ``path`` (``.<name>.tmp-<pid>``), renamed over ``path``; the
+    temporary is removed on any exit without the rename (an error, a full disk, Ctrl-C, SIGTERM)."""
     tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    tmp.write_bytes(data)
-    os.replace(tmp, path)
+    try:
+        write(tmp)
+        os.replace(tmp, path)
+    except BaseException as err:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        if isinstance(err, OSError):  # a full disk, a folder removed meanwhile: one line, exit 1
+            raise OutWriteError(f"cannot write {display_path(path)}: {err.strerror or err}; the points done so far "
+                                "are kept for a rerun") from None
+        raise
+
+
+def _write_atomic(path: Path, data: bytes) -> None:
+    _replaced_from_temporary(path, lambda tmp: tmp.write_bytes(data))
 
 
 def _write_table(frame, path: Path) -> None:
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    frame.to_parquet(tmp, index=False)
-    os.replace(tmp, path)
+    _replaced_from_temporary(path, lambda tmp: frame.to_parquet(tmp, index=False))
+
+
+def _write_part(frame, path: Path, mark: str) -> None:
+    """A part: ``frame`` as Parquet with the sweep's :func:`fingerprint` ``mark`` in its metadata."""
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pa.Table.from_pandas(frame, preserve_index=False)
+    table = table.replace_schema_metadata({**(table.schema.metadata or {}), FINGERPRINT_KEY: mark.encode()})
+    _replaced_from_temporary(path, lambda tmp: pq.write_table(table, tmp))
+
+
+def _set_aside(path: Path, kind: str, why: str, stream=None) -> None:
+    """Rename ``path`` to ``<name>.<kind>-<time>`` beside it and say so on one stderr line."""
+    stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y%m%dT%H%M%S%fZ")
+    aside = path.with_name(f"{path.name}.{kind}-{stamp}")
+    os.replace(path, aside)
+    why = " ".join(why.split())
+    why = why if len(why) <= 120 else why[:120] + "..."
+    print(f"sweep: set aside {display_path(path)} ({why}) as {aside.name}; its points run again",
+          file=sys.stderr if stream is None else stream, flush=True)
+
+
+def _read_checked(path: Path, ids: set | None, mark: str | None, *, part: bool):
+    """The rows of the table or part ``path``, or None after setting it aside (:func:`_set_aside`): a file that
+    is not a readable table with point ids, rows of points not in ``ids`` (None: any), or (a part) another
+    sweep's fingerprint than ``mark``."""
+    import pandas as pd
+    import pyarrow.parquet as pq
+
+    try:
+        meta = pq.read_schema(path).metadata or {}
+        frame = pd.read_parquet(path)
+        if "point_id" not in frame.columns:
+            raise ValueError("no point_id column")
+    except (OSError, ValueError, TypeError, KeyError, MemoryError) as err:
+        _set_aside(path, "corrupt", f"not a readable table: {type(err).__name__}: {err}")
+        return None
+    found = meta.get(FINGERPRINT_KEY)
+    if part and mark is not None and found is not None and found.decode(errors="replace") != mark:
+        _set_aside(path, "foreign", "a part of another sweep: its fingerprint is not this sweep's")
+        return None
+    if ids is not None and not set(frame["point_id"]) <= ids:
+        _set_aside(path, "foreign", "rows of points that are not this sweep's")
+        return None
+    return frame
 
 
 def _frame(rows: list):
@@ -151,17 +250,22 @@ def _frame(rows: list):
     return pd.DataFrame.from_records(rows)
 
 
-def read_results(out) -> "pandas.DataFrame":
-    """Every row written so far into the sweep folder ``out``: its table, or its parts (one row per point)."""
+def read_results(out, sweep: Sweep | None = None) -> "pandas.DataFrame":
+    """Every row written so far into the sweep folder ``out``: its table, or its parts (one row per point).
+
+    With ``sweep`` (the folder's), a part or table is taken only if its rows are the sweep's points and a
+    part's fingerprint is the sweep's; without it, only if readable. A file that is not taken is set aside
+    (renamed ``<name>.corrupt-<time>`` or ``<name>.foreign-<time>``, one line on stderr)."""
     import pandas as pd
 
     out = Path(out)
-    frames = []
-    if (out / RESULTS).exists():
-        frames.append(pd.read_parquet(out / RESULTS))
+    ids = None if sweep is None else {point_id(p) for p in sweep.points}
+    mark = None if sweep is None else fingerprint(sweep)
+    candidates = [(out / RESULTS, False)] if (out / RESULTS).exists() else []
     parts = out / "parts"
     if parts.is_dir():
-        frames += [pd.read_parquet(p) for p in sorted(parts.glob("part-*.parquet"))]
+        candidates += [(p, True) for p in sorted(parts.glob("part-*.parquet"))]
+    frames = [f for f in (_read_checked(p, ids, mark, part=part) for p, part in candidates) if f is not None]
     if not frames:
         return pd.DataFrame()
     table = pd.concat(frames, ignore_index=True)
@@ -206,8 +310,19 @@ def run_sweep(sweep, out, *, scheduler: str | None = None, workers: int | None =
     if not isinstance(sweep, Sweep):
         sweep = load_sweep(sweep)
     out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise SweepOutError(f"--out {out}: is a file; valid: a new folder or this sweep's")
+    with out_locked(out, "sweep"):  # one writer: a second sweep into the folder is refused, not mixed in
+        return _run_locked(sweep, out, scheduler=scheduler, workers=workers, progress=progress,
+                           retries=retries, client=client)
+
+
+def _run_locked(sweep: Sweep, out: Path, *, scheduler, workers, progress, retries, client):
+    """:func:`run_sweep` once the folder's lock is held."""
     known = _check_out(sweep, out)  # before connecting: a folder that cannot be this sweep's is refused at once
-    done = read_results(out)
+    for folder in (out, out / "parts"):  # what a killed run left half-written
+        remove_stale_temporaries(folder, None, lock_of=out)
+    done = read_results(out, sweep if known else None)
     done_ids = set(done["point_id"]) if len(done) else set()
     todo = [p for p in sweep.points if point_id(p) not in done_ids]
     new_rows = []  # this run's rows, kept: the table is the rows found at the start and these
@@ -218,8 +333,9 @@ def run_sweep(sweep, out, *, scheduler: str | None = None, workers: int | None =
             _prepare(sweep, out, known)  # after connecting: a scheduler that does not answer leaves no folder
             bar = _Progress(len(sweep.points), len(sweep.points) - len(todo)) if progress else None
             tasks = [(sweep.compute, b) for b in batches_of(sweep, todo, n_workers)]
+            mark = fingerprint(sweep)
             for _, rows in map_unordered(_run_batch, tasks, client=c, retries=retries):
-                _write_table(_frame(rows), out / "parts" / f"part-{rows[0]['point_id']}.parquet")
+                _write_part(_frame(rows), out / "parts" / f"part-{rows[0]['point_id']}.parquet", mark)
                 new_rows += rows
                 if bar:
                     bar.update(len(rows))
