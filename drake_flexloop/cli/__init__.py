@@ -122,11 +122,23 @@ Outputs. A command that owns its ``--out`` folder (``simulate``, ``modes``,
 temporary folder beside it (``.<name>.tmp-<pid>-...``) and swaps it into place
 at the end, so the folder holds either the previous complete set or the new
 one; an existing folder is replaced only if it holds nothing but files the
-command writes. Commands whose folder is shared with other files
+command can prove its own (``simulate``: those its earlier set's
+``summary.json`` lists, and an ``animation.html`` ``animate`` wrote, which
+ends with its mark); a folder holding anything else (a user's
+``lab_measurements_2019.npz``) is refused, naming the file, and left as it
+is. A symlinked ``--out`` is written through: the folder it points to
+receives the set, the link stays. Every command holds an exclusive lock on
+its ``--out`` folder (the file's folder for ``animate``) while it runs:
+``fcntl.flock`` on ``.drake-flexloop.lock`` inside, which names the pid,
+the command and the start time; a second command into the folder is
+refused (exit 2) naming them. The lock file, and a folder made only to hold
+it, are removed at the end. Commands whose folder is shared with other files
 (``convergence``, ``bases``, ``passivity-maps``, ``sweep``, ``compare``, and
 ``animate`` for its one file) write each file beside its target and rename
 it over the target at the end.
-On failure or Ctrl-C nothing is left behind. ``summary.json`` and the NPZ of
+On failure, Ctrl-C or SIGTERM nothing is left behind; temporary folders
+and files carry the pid in their names, and those of a run that was killed
+(SIGKILL) are removed by the next run into the same target. ``summary.json`` and the NPZ of
 ``simulate``, and ``provenance.json`` of ``modes`` and ``passivity``, record
 the command line, the scenario and its file, the seed, the package version
 and, from a git checkout, the commit
@@ -150,6 +162,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import io
 import os
 import sys
 from collections.abc import Sequence
@@ -271,6 +284,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     if extra:  # reported by the subcommand, so that the message names it
         args._parser.error(f"unrecognized arguments: {' '.join(extra)}")
     args._argv = argv
+    stdout = sys.stdout
+    sys.stdout = _CheckedStdout(stdout)
     try:
         with _sigint_raises():
             status = args.func(args)
@@ -287,15 +302,11 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"{PROG} {args.command}: error: {_one_line(str(err))}", file=sys.stderr)
         return exit_status(err)
     except BrokenPipeError:  # stdout closed early (``| head``)
-        with contextlib.suppress(OSError):
-            sys.stdout = open(os.devnull, "w")
+        _discard_stdout(stdout)
         return 0
-    except OSError as err:
-        if not _stdout_fails():
-            raise
-        # stdout on a full or failing device (``> /dev/full``): one line; what is still buffered is dropped
-        with contextlib.suppress(OSError):
-            sys.stdout = open(os.devnull, "w")
+    except _StdoutFailed as failed:  # stdout on a full or failing device (``> /dev/full``)
+        _discard_stdout(stdout)
+        err = failed.args[0]
         print(f"{PROG} {args.command}: error: cannot write to stdout: {err.strerror or err}", file=sys.stderr)
         return 1
     except Exception:
@@ -305,13 +316,48 @@ def main(argv: Sequence[str] | None = None) -> int:
             return _interrupted(args.command)
         raise
     finally:
+        if isinstance(sys.stdout, _CheckedStdout):
+            sys.stdout = stdout
         release_out_locks()
 
 
-def _stdout_fails() -> bool:
-    """Whether writing stdout fails (a full device): its buffer cannot be flushed."""
-    try:
-        sys.stdout.flush()
-    except OSError:
-        return True
-    return False
+class _StdoutFailed(Exception):
+    """Writing stdout failed (other than a closed pipe); ``args[0]`` is the OSError."""
+
+
+class _CheckedStdout:
+    """stdout for a command: a write or flush that fails (a full device) raises :class:`_StdoutFailed`, told
+    apart from the command's own OSErrors; a closed pipe stays BrokenPipeError."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text):
+        try:
+            return self._stream.write(text)
+        except BrokenPipeError:
+            raise
+        except OSError as err:
+            raise _StdoutFailed(err) from None
+
+    def flush(self):
+        try:
+            return self._stream.flush()
+        except BrokenPipeError:
+            raise
+        except OSError as err:
+            raise _StdoutFailed(err) from None
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def _discard_stdout(stream) -> None:
+    """Point stdout (its file descriptor too, when it has one) at the null device: what is still buffered
+    goes nowhere at the interpreter's exit instead of failing again there."""
+    with contextlib.suppress(OSError, ValueError, AttributeError, io.UnsupportedOperation):
+        null = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(null, stream.fileno())
+        os.close(null)
+    with contextlib.suppress(OSError):
+        sys.stdout = open(os.devnull, "w")

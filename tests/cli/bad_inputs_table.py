@@ -32,7 +32,8 @@ def main() -> int:
             w = Path(tmp) / "work"
             w.mkdir()
             t.make_inputs(w)
-            status, _, err = t.run_cli(case.args(w), w, fresh_process=case.fresh_process)
+            with t.arranged(case, w) as argv:
+                status, _, err = t.run_cli(argv, w, fresh_process=case.fresh_process)
             lines = t.error_lines(err) or [""]
             first = lines[0].replace(str(w) + "/", "").replace(str(w), ".")
             ok = status == case.status and len(lines) == 1 and all(n in lines[0] for n in case.needles)

@@ -31,6 +31,7 @@ import numpy as np
 import pytest
 
 from drake_flexloop.cli import main
+from drake_flexloop.outputs import LOCK_FILE
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 TESTBED = REPO_ROOT / "models" / "testbed.yaml"
@@ -41,6 +42,10 @@ PULSE = (REPO_ROOT / "diagrams" / "s1_torque_pulse.yaml").read_text(encoding="ut
 UNWRITABLE = "/sys/drake_flexloop_test_out"
 #: A file that exists and cannot be read (EIO), for root too.
 UNREADABLE = "/proc/self/mem"
+#: What the lock file of the folder ``held`` says of the run that holds it.
+HOLDER = "pid 4242, drake-flexloop sweep, started 2026-01-01T00:00:00+00:00\n"
+#: A folder name longer than a file system allows (300 bytes).
+LONG_NAME = "n" * 300
 
 
 def _replace(text: str, old: str, new: str) -> str:
@@ -135,6 +140,17 @@ def make_inputs(w: Path) -> None:
         # other files
         "afile": "not a folder\n",
         "foreign/notes.txt": "my notes\n",
+        # a user's files among names simulate writes, and an animation.html animate did not write
+        "lab/lab_measurements_2019.npz": b"PK\x03\x04 a user's measurements",
+        "lab/animation.html": "<html>my own page</html>\n",
+        "anim/animation.html": "<html>my own page</html>\n",
+        # a folder whose lock another run holds (:func:`arranged` takes it for the case)
+        f"held/{LOCK_FILE}": HOLDER,
+        # sweep folders: one of an edited sweep file (other points under the same name), one unreadable
+        "edited/manifest.json": json.dumps({"name": "smoke", "compute": "passivity", "points": 2,
+                                            "point_ids": ["0123456789abcdef", "fedcba9876543210"]}),
+        "edited/sweep.yaml": "name: smoke\n",
+        "garbled/manifest.json": "\x00\x01 not json",
     }
     for name, content in files.items():
         path = w / name
@@ -157,9 +173,10 @@ class Case:
     needles: tuple[str, ...]
     fresh_process: bool = False  # run as ``python -m drake_flexloop.cli`` (needs its own process)
     stdout: bool = False  # the case prints on stdout too (the help of a bare ``drake-flexloop``)
+    around: str = ""  # what :func:`arranged` sets up for the case: a held lock, a server at ``{port}``
 
-    def args(self, w: Path) -> list[str]:
-        return [a.replace("{w}", str(w)) for a in self.argv]
+    def args(self, w: Path, port: int | None = None) -> list[str]:
+        return [a.replace("{w}", str(w)).replace("{port}", str(port)) for a in self.argv]
 
     def command(self) -> str:
         """The command line as a user would type it in the work folder."""
@@ -376,6 +393,39 @@ CASES = [
     C("animate-out-under-file", f"animate {X} --out {{w}}/afile/a.html", 2, "--out", "afile/a.html", "under"),
     C("animate-out-not-html", f"animate {X} --out {{w}}/anim.txt", 2, "--out", "anim.txt", ".html"),
     C("animate-out-unwritable", f"animate {X} --out {UNWRITABLE}/a.html", 2, "--out", UNWRITABLE, "cannot write"),
+    # --- --out: one writer at a time (the folder's lock) ----------------------------------------
+    C("simulate-out-locked", f"{SIM.replace('{w}/out', '{w}/held')}", 2, "--out", "held", "being written",
+      "pid 4242", "drake-flexloop sweep", around="held-lock"),
+    C("sweep-out-locked", "sweep smoke --workers 1 --out {w}/held", 2, "--out", "held", "being written", "pid 4242",
+      around="held-lock"),
+    C("convergence-out-locked", "convergence --out {w}/held", 2, "--out", "held", "pid 4242", around="held-lock"),
+    # --- --out: only the command's own files are replaced ----------------------------------------
+    C("simulate-out-user-npz", f"simulate {X} --no-figures --out {{w}}/lab", 2, "--out", "lab",
+      "lab_measurements_2019.npz", "does not write"),
+    C("simulate-out-foreign-animation", f"simulate {X} --no-figures --out {{w}}/anim", 2, "--out", "anim",
+      "animation.html"),
+    # --- sweep folders: another sweep's, or an edited sweep file ----------------------------------
+    C("sweep-out-edited-sweep", "sweep smoke --workers 1 --out {w}/edited", 2, "--out", "edited", "edited since",
+      "2 points", "24 points"),
+    C("sweep-out-garbled-manifest", "sweep smoke --workers 1 --out {w}/garbled", 2, "--out", "garbled",
+      "manifest.json cannot be read"),
+    # --- --out at the edges ----------------------------------------------------------------------
+    C("simulate-out-long-name", f"simulate {X} --no-figures --out {{w}}/{LONG_NAME}", 2, "--out", "300 bytes",
+      "at most 200"),
+    C("sweep-out-long-name", f"sweep smoke --out {{w}}/{LONG_NAME}/x", 2, "--out", "300 bytes", "at most 255"),
+    C("sweep-out-proc", "sweep smoke --workers 1 --out /proc", 2, "--out", "/proc"),
+    C("simulate-out-root", f"simulate {X} --no-figures --out /", 2, "--out", "/"),
+    C("passivity-maps-out-sys", f"passivity-maps --only mu --out {UNWRITABLE}", 2, "--out", UNWRITABLE,
+      "cannot write"),
+    # --- --scheduler: anything but a Dask scheduler, one line within SCHEDULER_ANSWER_S -----------
+    C("sweep-scheduler-closed-port", "sweep smoke --scheduler tcp://127.0.0.1:1 --out {w}/s", 2,
+      "--scheduler tcp://127.0.0.1:1", "connection refused"),
+    C("sweep-scheduler-other-service", "sweep smoke --scheduler tcp://127.0.0.1:{port} --out {w}/s", 2,
+      "--scheduler tcp://127.0.0.1:", "not a Dask scheduler", "SSH-2.0", around="banner-server"),
+    C("sweep-scheduler-silent-service", "sweep smoke --scheduler tcp://127.0.0.1:{port} --out {w}/s", 2,
+      "--scheduler tcp://127.0.0.1:", "no Dask handshake in 10 s", around="silent-server"),
+    C("sweep-scheduler-port-range", "sweep smoke --scheduler tcp://127.0.0.1:99999 --out {w}/s", 2,
+      "--scheduler tcp://127.0.0.1:99999", "1 to 65535"),
     # --- usage ---------------------------------------------------------------------------------
     C("no-command", "", 2, "no command", stdout=True),
     C("no-command-fresh-process", "", 2, "no command", fresh_process=True, stdout=True),
@@ -444,6 +494,57 @@ def error_lines(stderr: str) -> list[str]:
     return [line for line in stderr.splitlines() if line.strip() and not PROGRESS.match(line)]
 
 
+@contextlib.contextmanager
+def _server(answer: bytes | None):
+    """A TCP server on localhost that accepts and sends ``answer`` (None: says nothing); its port."""
+    import socket
+    import threading
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen()
+    conns = []
+
+    def serve():
+        while True:
+            try:
+                conn, _ = server.accept()
+            except OSError:
+                return
+            conns.append(conn)
+            if answer is not None:
+                conn.sendall(answer)
+
+    threading.Thread(target=serve, daemon=True).start()
+    try:
+        yield server.getsockname()[1]
+    finally:
+        server.close()
+        for conn in conns:
+            conn.close()
+
+
+@contextlib.contextmanager
+def arranged(case: Case, w: Path):
+    """The arguments of ``case`` in the work folder ``w``, with what the case needs around the run: the lock
+    of ``w/held`` held (``held-lock``), a server at ``{port}`` that says nothing (``silent-server``) or
+    something else than Dask (``banner-server``)."""
+    import fcntl
+
+    if case.around == "held-lock":
+        fd = os.open(w / "held" / LOCK_FILE, os.O_RDWR)
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        try:
+            yield case.args(w)
+        finally:
+            os.close(fd)
+    elif case.around in ("silent-server", "banner-server"):
+        with _server(None if case.around == "silent-server" else b"SSH-2.0-OpenSSH_9.6\r\n") as port:
+            yield case.args(w, port)
+    else:
+        yield case.args(w)
+
+
 @pytest.fixture
 def work(tmp_path) -> Path:
     w = tmp_path / "work"
@@ -456,7 +557,8 @@ def work(tmp_path) -> Path:
 def test_bad_input(case: Case, work: Path):
     """Exit status, one stderr line naming the flag or field and its value, no traceback, nothing written."""
     before = tree(work)
-    status, out, err = run_cli(case.args(work), work, fresh_process=case.fresh_process)
+    with arranged(case, work) as argv:
+        status, out, err = run_cli(argv, work, fresh_process=case.fresh_process)
     assert "Traceback" not in err, err
     lines = error_lines(err)
     assert len(lines) == 1, err
@@ -482,8 +584,10 @@ def test_there_are_at_least_60_cases():
 # ---------------------------------------------------------------------------
 
 
-def _interrupt_after(argv: list[str], cwd: Path, ready: str, *, timeout: float = 120) -> tuple[int, str]:
-    """Start ``python -m drake_flexloop.cli argv``, send SIGINT once stderr shows ``ready``; (status, stderr)."""
+def _interrupt_after(argv: list[str], cwd: Path, ready: str, *, timeout: float = 120,
+                     signum: int = signal.SIGINT) -> tuple[int, str]:
+    """Start ``python -m drake_flexloop.cli argv``, send ``signum`` (SIGINT) once stderr shows ``ready``;
+    (status, stderr)."""
     env = dict(os.environ, MPLBACKEND="Agg", PYTHONUNBUFFERED="1")
     proc = subprocess.Popen([sys.executable, "-m", "drake_flexloop.cli", *argv], cwd=cwd, env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, stdin=subprocess.DEVNULL)
@@ -497,7 +601,7 @@ def _interrupt_after(argv: list[str], cwd: Path, ready: str, *, timeout: float =
             assert time.monotonic() < deadline, "".join(lines)
         else:
             pytest.fail(f"the command ended before printing {ready!r}: {''.join(lines)}")
-        proc.send_signal(signal.SIGINT)
+        proc.send_signal(signum)
         _, rest = proc.communicate(timeout=60)
         return proc.returncode, "".join(lines) + rest
     finally:
