@@ -91,12 +91,15 @@ def test_a_part_of_another_sweep_is_set_aside_not_merged(tiny, tmp_path, client,
     (out / "results.parquet").unlink()
     mine.iloc[:1].to_parquet(out / "parts" / "part-a.parquet", index=False)
     runner._write_part(theirs, out / "parts" / "part-b.parquet", runner.fingerprint(other))
+    theirs.to_parquet(out / "parts" / "part-d.parquet", index=False)  # as written before parts had fingerprints
     capsys.readouterr()
     table = _run(tiny, out, client)
     err = capsys.readouterr().err
     assert "part-b.parquet" in err and "another sweep" in err, err
+    assert "part-d.parquet" in err and "points that are not this sweep's" in err, err
     assert list(table["point_id"]) == _ids(tiny)
     assert list((out / "parts").glob("part-b.parquet.foreign-*"))
+    assert list((out / "parts").glob("part-d.parquet.foreign-*"))
 
 
 def test_a_part_with_this_sweeps_ids_but_another_fingerprint_is_set_aside(tiny, tmp_path, client, capsys):
