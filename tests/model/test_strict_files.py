@@ -270,8 +270,10 @@ _MEASURE = textwrap.dedent("""
         refused = False
     except ValueError:
         refused = True
-    print(json.dumps({"refused": refused, "seconds": time.monotonic() - t0,
-                      "max_rss_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}))
+    # VmHWM: the peak of this program's own memory (ru_maxrss would carry the forking parent's peak over exec)
+    hwm = [line for line in open("/proc/self/status") if line.startswith("VmHWM:")]
+    peak = int(hwm[0].split()[1]) / 1024 if hwm else resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(json.dumps({"refused": refused, "seconds": time.monotonic() - t0, "max_rss_mb": peak}))
 """)
 
 
