@@ -11,6 +11,12 @@ energies (:func:`_kinetic_energy_kernel`, :func:`_elastic_energy_kernel`,
 :func:`_energy_kernel`) are kernels on top of it. Without numba the kernels
 run as Python.
 
+Eq. (6) on the cut chain at a deformed configuration (F_1, F_2, their
+Jacobians over the padded coordinates, biases and the closure residual) is the
+kernel :func:`_cut_chain_arms`, which :func:`_assemble` calls and
+:func:`drake_flexloop.model.kinematics.arm_kinematics` applies (compiled for
+floats, generic for AutoDiffXd).
+
 The module also holds the design plant's compiled maps of eq. (46) and the
 payload poses (float only).
 """
@@ -232,6 +238,128 @@ def _tip_rq(rq, x, sv, cv, psi, dpsi, N):
 
 
 @_njit
+def _tip_frame_point(Jp, ap, c, s, bd, Arow, col0, N, X, x, v, cv, sv, vpd, psi, dpsi, u0, Qd_b, rq, J, a):
+    """World-frame Jacobian J (2, npad) and bias a (2,) of the point at distance x along body b's tip frame.
+
+    The tip frame sits at the link tip (X, v) of the body frame and is turned by the tip slope v' (cos cv,
+    sin sv): the point is r = (X + x cos v', v + x sin v') with dr/dq_b of :func:`_tip_rq` and second-order term
+    -x v'dot^2 (cos v', sin v'), moving as u0 * (inboard joint: Jp, ap) + R(beta_b) r (:func:`_point`); eq. (6)'s
+    step from a body's inboard joint to its outboard joint (x = l_s) and its stator's mass centre. Returns
+    (r_0, r_1), m.
+    """
+    _tip_rq(rq, x, sv, cv, psi, dpsi, N)
+    r0 = X + x * cv
+    r1 = v + x * sv
+    _point(Jp, ap, c, s, bd, Arow, col0, N, r0, r1, rq, -x * vpd * vpd * cv, -x * vpd * vpd * sv, u0, Qd_b, J, a)
+    return r0, r1
+
+
+@_njit
+def _cut_chain_arms(N, tip_x, s_len, psi_tip, dpsi_tip, A, A_back, j1, j6, xP, LP, qp, qdp):
+    """Eq. (6) on the cut chain at the padded coordinates and rates (qp, qdp): (rho1, rho2, g, J1, J2, a1, a2).
+
+    ``rho1 = F_1(theta_1, q_1e)`` walks from joint 1 through B1, B2 (``p_{b+1} = p_b + R(beta_b) d_b``, d_b to
+    the outboard joint along the tip frame, :func:`_tip_frame_point`) to the payload mass centre
+    ``p_3 + R(beta_3) (x_P, 0)``; ``rho2 = F_2(theta_2, q_2e)`` walks back from joint 6 with the backward angles
+    ``A_back qp``: ``j_6 - R d_5 - R d_4 - R(beta_3') (L_P - x_P, 0)``; ``phi = beta_3 - pi`` wrapped (m, m, rad).
+    J1, J2 (3, npad) are their Jacobians over the padded coordinates, a1, a2 (3) their biases Jdot qdot
+    (m/s^2, rad/s^2); g = F_1 - F_2 is the closure residual (eqs. 1, 14) with the angle wrapped once,
+    ``wrap(beta_3 - beta_3')``. Any scalar type. :func:`_cut_chain_arms_into` with arrays of its own;
+    :func:`_assemble` calls that with its scratch.
+    """
+    npad = qp.shape[0]
+    Q = np.zeros((5, N))
+    Qd = np.zeros((5, N))
+    for b in range(5):
+        for i in range(N):
+            Q[b, i] = qp[6 + b * N + i]
+            Qd[b, i] = qdp[6 + b * N + i]
+    rho1 = np.empty(3)
+    rho2 = np.empty(3)
+    g = np.empty(3)
+    J1 = np.zeros((3, npad))
+    J2 = np.zeros((3, npad))
+    a1 = np.zeros(3)
+    a2 = np.zeros(3)
+    _cut_chain_arms_into(N, tip_x, s_len, psi_tip, dpsi_tip, A, A_back, j1, j6, xP, LP, qp, qdp, Q, Qd,
+                         _mv(A, qp), _mv(A, qdp), np.zeros((2, npad)), np.zeros(2), np.zeros((2, npad)), np.zeros(2),
+                         np.zeros((2, N)), rho1, rho2, g, J1, J2, a1, a2)
+    return rho1, rho2, g, J1, J2, a1, a2
+
+
+@_njit
+def _cut_chain_arms_into(N, tip_x, s_len, psi_tip, dpsi_tip, A, A_back, j1, j6, xP, LP, qp, qdp, Q, Qd, beta, bdot,
+                         Jp, ap, J, a, rq, rho1, rho2, g, J1, J2, a1, a2):
+    """:func:`_cut_chain_arms` into caller-owned arrays: rho1, rho2, g (3), J1, J2 (3, npad), a1, a2 (3).
+
+    ``Q``, ``Qd`` (5, N) are qp, qdp per body, ``beta``, ``bdot`` (5) = A qp, A qdp; ``Jp``, ``J`` (2, npad),
+    ``ap``, ``a`` (2) and ``rq`` (2, N) are scratch. Any scalar type.
+    """
+    npad = qp.shape[0]
+    Jp[:, :] = 0.0
+    ap[:] = 0.0
+    J2[:, :] = 0.0
+    a2[:] = 0.0
+    a1[2] = 0.0
+    # ---- arm 1: joint 1 -> joint 3 through B1, B2, then the payload mass centre = joint 3 + R(beta_3) (x_P, 0)
+    p = np.empty(2)  # scratch of the state's scalar type (not a copy of the float parameter)
+    p[0] = j1[0]
+    p[1] = j1[1]
+    for b in range(2):
+        c = np.cos(beta[b])
+        s = np.sin(beta[b])
+        v, vp, vpd = _tip_values(Q, Qd, psi_tip, dpsi_tip, b, N)
+        r0, r1 = _tip_frame_point(Jp, ap, c, s, bdot[b], A[b], 6 + b * N, N, tip_x[b], s_len[b], v, np.cos(vp),
+                                  np.sin(vp), vpd, psi_tip[b], dpsi_tip[b], 1.0, Qd[b], rq, J, a)
+        Jp[:, :] = J
+        ap[:] = a
+        p[0] += c * r0 - s * r1
+        p[1] += s * r0 + c * r1
+    c = np.cos(beta[2])
+    s = np.sin(beta[2])
+    rq[:, :] = 0.0
+    _point(Jp, ap, c, s, bdot[2], A[2], 6 + 2 * N, N, xP, 0.0, rq, 0.0, 0.0, 1.0, Qd[2], J, a)
+    J1[0:2, :] = J
+    J1[2, :] = A[2]
+    a1[0:2] = a
+    rho1[0] = p[0] + c * xP
+    rho1[1] = p[1] + s * xP
+    rho1[2] = _wrap(beta[2] - np.pi)
+    # ---- arm 2 backwards from joint 6
+    zeroJ = np.zeros((2, npad))
+    zero2 = np.zeros(2)
+    pos2 = np.empty(2)
+    pos2[0] = j6[0]
+    pos2[1] = j6[1]
+    beta_b = _mv(A_back, qp)
+    bdot_b = _mv(A_back, qdp)
+    for b in (2, 3, 4):
+        c = np.cos(beta_b[b])
+        s = np.sin(beta_b[b])
+        col0 = 6 + b * N
+        if b == 2:
+            rq[:, :] = 0.0
+            r0 = LP - xP
+            r1 = 0.0
+            _point(zeroJ, zero2, c, s, bdot_b[b], A_back[b], col0, N, r0, r1, rq, 0.0, 0.0, 0.0, Qd[b], J, a)
+        else:
+            v, vp, vpd = _tip_values(Q, Qd, psi_tip, dpsi_tip, b, N)
+            r0, r1 = _tip_frame_point(zeroJ, zero2, c, s, bdot_b[b], A_back[b], col0, N, tip_x[b], s_len[b], v,
+                                      np.cos(vp), np.sin(vp), vpd, psi_tip[b], dpsi_tip[b], 0.0, Qd[b], rq, J, a)
+        J2[0:2, :] -= J
+        a2[0:2] -= a
+        pos2[0] -= c * r0 - s * r1
+        pos2[1] -= s * r0 + c * r1
+    J2[2, :] = A_back[2]
+    rho2[0] = pos2[0]
+    rho2[1] = pos2[1]
+    rho2[2] = _wrap(beta_b[2] - np.pi)
+    g[0] = rho1[0] - pos2[0]
+    g[1] = rho1[1] - pos2[1]
+    g[2] = _wrap(beta[2] - beta_b[2])
+
+
+@_njit
 def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
               lu0, lux, lupsi, lw, psi_tip, dpsi_tip, A, A_tip, A_back, keep,
               Kee, Dee, Im, j1, j6, xP, LP, q, qd, tau):
@@ -264,7 +392,6 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     a = np.zeros(2)
     rq = np.zeros((2, N))
     P = lw.shape[1]
-    J3 = np.zeros((2, npad))  # inboard joint of the payload (joint 3)
     Cb = np.zeros((3 + N, 3 + N))
     db = np.zeros(3 + N)
     c0 = np.zeros(3 + N)
@@ -276,7 +403,6 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
         for p in range(P):
             if lw[b, p] != 0.0:
                 has_points[b] = True
-    a3 = np.zeros(2)
     for b in range(5):
         c = np.cos(beta[b])
         s = np.sin(beta[b])
@@ -286,9 +412,6 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
         v, vp, vpd = _tip_values(Q, Qd, psi_tip, dpsi_tip, b, N)
         cv = np.cos(vp)
         sv = np.sin(vp)
-        if b == 2:
-            J3[:, :] = Jp
-            a3[:] = ap
         # the columns this body's points can move with (the inboard point's,
         # the body angle's and tip angle's rows, its own elastic columns) all
         # lie below hi
@@ -310,10 +433,8 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                          Q[b], Qd[b], Cb, db, c0, c1, hi, live)
         # stator mass centre on the tip frame axis
         if st_m[b] > 0.0:
-            x = st_com[b]
-            _tip_rq(rq, x, sv, cv, psi_tip[b], dpsi_tip[b], N)
-            _point(Jp, ap, c, s, bd, Arow, col0, N, tip_x[b] + x * cv, v + x * sv, rq,
-                   -x * vpd * vpd * cv, -x * vpd * vpd * sv, 1.0, Qd[b], J, a)
+            _tip_frame_point(Jp, ap, c, s, bd, Arow, col0, N, tip_x[b], st_com[b], v, cv, sv, vpd, psi_tip[b],
+                             dpsi_tip[b], 1.0, Qd[b], rq, J, a)
             _add_point_mass(Mp, fp, st_m[b], J, a, hi, live, Arow, col0, N)
         # rotational inertia: rotor at beta_b, stator at the tip-frame angle
         for k in range(hi):
@@ -323,10 +444,8 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                 for l in range(hi):
                     Mp[k, l] += rk * A[b, l] + sk * A_tip[b, l]
         # advance to the outboard joint: p_{b+1} = p_b + R d_b
-        x = s_len[b]
-        _tip_rq(rq, x, sv, cv, psi_tip[b], dpsi_tip[b], N)
-        _point(Jp, ap, c, s, bd, Arow, col0, N, tip_x[b] + x * cv, v + x * sv, rq,
-               -x * vpd * vpd * cv, -x * vpd * vpd * sv, 1.0, Qd[b], J, a)
+        _tip_frame_point(Jp, ap, c, s, bd, Arow, col0, N, tip_x[b], s_len[b], v, cv, sv, vpd, psi_tip[b],
+                         dpsi_tip[b], 1.0, Qd[b], rq, J, a)
         Jp[:, :] = J
         ap[:] = a
         for k in range(npad):
@@ -334,52 +453,15 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                 live[k] = True
         for i in range(N):
             live[col0 + i] = True
-    # ---- arm 1: payload mass centre = joint 3 + R(beta_3) (x_P, 0)
-    c = np.cos(beta[2])
-    s = np.sin(beta[2])
-    J1 = np.zeros((3, npad))
-    a1 = np.zeros(3)
-    rq[:, :] = 0.0
-    _point(J3, a3, c, s, bdot[2], A[2], 6 + 2 * N, N, xP, 0.0, rq, 0.0, 0.0, 1.0, Qd[2], J, a)
-    J1[0:2, :] = J
-    J1[2, :] = A[2]
-    a1[0:2] = a
-    # ---- arm 2 backwards from joint 6
-    J2 = np.zeros((3, npad))
-    a2 = np.zeros(3)
-    zeroJ = np.zeros((2, npad))
-    zero2 = np.zeros(2)
-    pos2 = np.empty(2)  # scratch of the state's scalar type (not a copy of the float parameter)
-    pos2[0] = j6[0]
-    pos2[1] = j6[1]
-    beta_b = _mv(A_back, qp)
-    bdot_b = _mv(A_back, qdp)
-    for b in (2, 3, 4):
-        c = np.cos(beta_b[b])
-        s = np.sin(beta_b[b])
-        col0 = 6 + b * N
-        if b == 2:
-            rq[:, :] = 0.0
-            r0 = LP - xP
-            r1 = 0.0
-            rqq0 = 0.0
-            rqq1 = 0.0
-        else:
-            v, vp, vpd = _tip_values(Q, Qd, psi_tip, dpsi_tip, b, N)
-            cv = np.cos(vp)
-            sv = np.sin(vp)
-            x = s_len[b]
-            _tip_rq(rq, x, sv, cv, psi_tip[b], dpsi_tip[b], N)
-            r0 = tip_x[b] + x * cv
-            r1 = v + x * sv
-            rqq0 = -x * vpd * vpd * cv
-            rqq1 = -x * vpd * vpd * sv
-        _point(zeroJ, zero2, c, s, bdot_b[b], A_back[b], col0, N, r0, r1, rq, rqq0, rqq1, 0.0, Qd[b], J, a)
-        J2[0:2, :] -= J
-        a2[0:2] -= a
-        pos2[0] -= c * r0 - s * r1
-        pos2[1] -= s * r0 + c * r1
-    J2[2, :] = A_back[2]
+    # ---- eq. (6) through both arms: J1, J2, their biases and the closure residual
+    J1 = np.empty((3, npad))
+    J2 = np.empty((3, npad))
+    a1 = np.empty(3)
+    a2 = np.empty(3)
+    g = np.empty(3)
+    rho = np.empty((2, 3))
+    _cut_chain_arms_into(N, tip_x, s_len, psi_tip, dpsi_tip, A, A_back, j1, j6, xP, LP, qp, qdp, Q, Qd, beta, bdot,
+                         Jp, ap, J, a, rq, rho[0], rho[1], g, J1, J2, a1, a2)
     # ---- reduce to the true coordinates
     M = np.empty((n, n))
     f = np.empty(n)
@@ -397,26 +479,6 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
         qe = q[6:]
         qed = qd[6:]
         f[6:] -= _mv(Kee, qe) + _mv(Dee, qed)
-    # closure residual g = F_1 - F_2 (angle wrapped) and its rate; the payload
-    # mass centre through arm 1 is joint 3 + R(beta_3) (x_P, 0)
-    g = np.zeros(3)
-    p = np.empty(2)
-    p[0] = j1[0]
-    p[1] = j1[1]
-    for b in range(2):
-        c = np.cos(beta[b])
-        s = np.sin(beta[b])
-        v, vp, _ = _tip_values(Q, Qd, psi_tip, dpsi_tip, b, N)
-        r0 = tip_x[b] + s_len[b] * np.cos(vp)
-        r1 = v + s_len[b] * np.sin(vp)
-        p[0] += c * r0 - s * r1
-        p[1] += s * r0 + c * r1
-    c = np.cos(beta[2])
-    s = np.sin(beta[2])
-    g[0] = p[0] + c * xP - pos2[0]
-    g[1] = p[1] + s * xP - pos2[1]
-    dphi = beta[2] - beta_b[2]
-    g[2] = _wrap(dphi)
     gdot = _mv(Jc, qd)
     Jdqd = a1 - a2
     return M, f, Jc, Jdqd, g, gdot

@@ -15,6 +15,16 @@ ground, so ``F_2`` walks backwards from joint 6.
 All functions accept float arrays; the chain functions also accept numpy
 object arrays of ``pydrake`` AutoDiffXd (no ``np.linalg`` is used there).
 Units: m, rad, m/s, rad/s.
+
+One source: eq. (6) on the cut chain at a deformed configuration (poses,
+Jacobians over the padded coordinates, biases Jdot qdot, closure residual) is
+the kernel ``dynamics_kernel._cut_chain_arms``, which the truth plant's
+eq. (2) calls too; :func:`arm_kinematics`, :func:`closure_residual`,
+:func:`constraint_jacobian`, :func:`constraint_bias` and :func:`close_loop`
+apply it (compiled for floats, generic for AutoDiffXd). From the link tips,
+the arm kernels of :mod:`~drake_flexloop.model.kinematics_kernel`
+(:func:`arm_jacobians`, :func:`arm2_pose_from_tips`, :func:`arm1_pose_rigid`).
+:func:`chain_state` is a numpy position walk for drawing and tests only.
 """
 
 from __future__ import annotations
@@ -26,6 +36,7 @@ import weakref
 
 import numpy as np
 
+from drake_flexloop.model.dynamics_kernel import _cut_chain_arms
 from drake_flexloop.model.kernels import generic
 from drake_flexloop.model.kinematics_kernel import (ARM_STRIDE, IK_OK, IK_SINGULAR, IK_UNREACHABLE, N_ARMS,
                                                     SINGULAR_SIN_TOL, _arm1_pose_rigid_into,
@@ -35,7 +46,7 @@ from drake_flexloop.model.kinematics_kernel import (ARM_STRIDE, IK_OK, IK_SINGUL
 from drake_flexloop.model.rig import PAYLOAD, Rig
 from drake_flexloop.model.scalar_math import cos as _cos
 from drake_flexloop.model.scalar_math import sin as _sin
-from drake_flexloop.model.scalar_math import wrap_angle
+from drake_flexloop.model.scalar_math import wrap_angle  # noqa: F401  (re-exported)
 
 __all__ = [
     "UnreachablePoseError",
@@ -64,9 +75,6 @@ __all__ = [
     "rigid_arm_jacobians",
 ]
 
-_S = np.array([[0.0, -1.0], [1.0, 0.0]])
-
-
 class UnreachablePoseError(ValueError):
     """A payload pose that an arm cannot reach."""
 
@@ -87,14 +95,6 @@ def _rot(beta):
     return R
 
 
-def _perp(v):
-    """S v for the 90 degree rotation S = [[0, -1], [1, 0]], on the last axis."""
-    out = np.empty_like(v)
-    out[..., 0] = -v[..., 1]
-    out[..., 1] = v[..., 0]
-    return out
-
-
 def _padded_elastic(rig: Rig, q):
     """Elastic coordinates as a (5, N) array with a zero row for the payload."""
     q = np.asarray(q)
@@ -104,176 +104,117 @@ def _padded_elastic(rig: Rig, q):
     return Q
 
 
-def tip_frame_vectors(rig: Rig, Q, s, Qdot=None):
-    """Body-frame position of a point on each tip-frame axis, with derivatives.
+def tip_frame_vectors(rig: Rig, Q, s):
+    """Body-frame position (5, 2) of the point at distance ``s[b]`` along each body's tip frame, m.
 
-    For body b the point is at distance ``s[b]`` along the tip frame, i.e.
     ``r_b = (l_r + l_L + s cos v', v + s sin v')`` with ``v = psi(l).q_b``,
     ``v' = psi'(l).q_b`` (docs/model.md section 4: the stator translates with v(l) and
-    rotates with v'(l)).
-
-    Returns ``r`` (5, 2), ``r_q`` (5, 2, N) = dr/dq_b, and if ``Qdot`` is
-    given the second-order term ``r_qq[qdot, qdot]`` (5, 2); else None.
+    rotates with v'(l)); ``Q`` (5, N) the elastic coordinates per body. For drawing and tests.
     """
     v = (Q * rig.psi_tip).sum(axis=-1)
     vp = (Q * rig.dpsi_tip).sum(axis=-1)
-    cv = _cos(vp)
-    sv = _sin(vp)
-    r = np.stack([rig.tip_x + s * cv, v + s * sv], axis=-1)
-    r_q = np.stack(
-        [-(s * sv)[:, None] * rig.dpsi_tip, rig.psi_tip + (s * cv)[:, None] * rig.dpsi_tip],
-        axis=-2,
-    )
-    r_qq = None
-    if Qdot is not None:
-        vpd = (Qdot * rig.dpsi_tip).sum(axis=-1)
-        r_qq = -(s * vpd * vpd)[:, None] * np.stack([cv, sv], axis=-1)
-    return r, r_q, r_qq
+    return np.stack([rig.tip_x + s * _cos(vp), v + s * _sin(vp)], axis=-1)
 
 
 class ChainState(NamedTuple):
-    """Forward kinematics of the open chain cut at joint 6 (ground -> joint 1 -> B5).
+    """Positions along the open chain cut at joint 6 (ground -> joint 1 -> B5), for drawing and tests.
 
     Attributes (padded coordinates, see :mod:`drake_flexloop.model.rig`)
     ----------
-    q_pad, qdot_pad : (n_pad,) coordinates and rates (qdot_pad None if not given)
-    Q, Qdot : (5, N) elastic coordinates per body (payload row zero)
+    q_pad : (n_pad,) coordinates
+    Q : (5, N) elastic coordinates per body (payload row zero)
     beta : (5,) absolute body angles, rad
-    beta_dot : (5,) or None
     R : (5, 2, 2) body rotations
     p : (6, 2) positions of joints 1..6 reached through the chain, m
-    J_p : (6, 2, n_pad) their Jacobians
-    a_p : (6, 2) or None, their velocity-product accelerations Jdot qdot
     """
 
     q_pad: np.ndarray
-    qdot_pad: np.ndarray | None
     Q: np.ndarray
-    Qdot: np.ndarray | None
     beta: np.ndarray
-    beta_dot: np.ndarray | None
     R: np.ndarray
     p: np.ndarray
-    J_p: np.ndarray
-    a_p: np.ndarray | None
 
 
-def _world_vector(rig, R, A_rows, r, r_q, beta_dot=None, Qdot=None, r_qq=None):
-    """World vector W = R r of a body-frame vector, its Jacobian and bias.
+def chain_state(rig: Rig, q) -> ChainState:
+    """Joint positions of the cut chain at q by a numpy walk ``p_{b+1} = p_b + R(beta_b) d_b`` (eq. 6's
+    positions; m, rad), floats or AutoDiffXd.
 
-    ``R`` (5, 2, 2), ``A_rows`` (5, n_pad) angle rows, ``r`` (5, [P,] 2),
-    ``r_q`` (5, [P,] 2, N). Returns W, J_W (..., 2, n_pad) = S W A + R r_q E,
-    and the bias a_W = -W beta_dot^2 + 2 beta_dot S R r_q qdot_b + R r_qq.
+    For drawing (:func:`body_polylines`, :func:`joint_positions`, ``plots.animation``) and for tests, as a
+    position walk independent of the kernel: the payload poses, Jacobians and biases of the production paths
+    are :func:`arm_kinematics` (the kernel ``dynamics_kernel._cut_chain_arms``).
     """
-    extra = r.ndim - 2  # 0 for one vector per body, 1 for P points per body
-    Rx = R.reshape(R.shape[:1] + (1,) * extra + (2, 2))
-    W = (Rx @ r[..., None])[..., 0]
-    SW = _perp(W)
-    Arow = A_rows.reshape(A_rows.shape[:1] + (1,) * extra + (A_rows.shape[-1],))
-    J = SW[..., :, None] * Arow[..., None, :]
-    if rig.N:
-        Rr_q = Rx @ r_q  # (5, [P,] 2, N)
-        Ex = rig.E.reshape(rig.E.shape[:1] + (1,) * extra + rig.E.shape[1:])
-        J = J + Rr_q @ Ex
-    a = None
-    if beta_dot is not None:
-        bd = beta_dot.reshape(beta_dot.shape[:1] + (1,) * extra + (1,))
-        a = -W * (bd * bd)
-        if rig.N:
-            Qd = Qdot.reshape(Qdot.shape[:1] + (1,) * extra + (rig.N,))
-            Rr_q_qd = (Rr_q * Qd[..., None, :]).sum(axis=-1)
-            a = a + 2.0 * bd * _perp(Rr_q_qd)
-        if r_qq is not None:
-            a = a + (Rx @ r_qq[..., None])[..., 0]
-    return W, J, a
-
-
-def chain_state(rig: Rig, q, qdot=None) -> ChainState:
-    """Forward kinematics of the cut chain at (q, qdot): joint positions, Jacobians, biases."""
     q = np.asarray(q)
     if q.shape != (rig.n,):
         raise ValueError(f"q must have shape ({rig.n},) for N = {rig.N} modes per link, got {q.shape}")
     q_pad = rig.pad(q)
     Q = _padded_elastic(rig, q)
-    qdot_pad = Qdot = beta_dot = None
-    if qdot is not None:
-        qdot = np.asarray(qdot)
-        if qdot.shape != (rig.n,):
-            raise ValueError(f"qdot must have shape ({rig.n},), got {qdot.shape}")
-        qdot_pad = rig.pad(qdot)
-        Qdot = _padded_elastic(rig, qdot)
-        beta_dot = rig.A @ qdot_pad
     beta = rig.A @ q_pad
     R = _rot(beta)
-    d, d_q, d_qq = tip_frame_vectors(rig, Q, rig.stator_length, Qdot)
-    D, J_D, a_D = _world_vector(rig, R, rig.A, d, d_q, beta_dot, Qdot, d_qq)
-    dtype = D.dtype
-    p = np.zeros((6, 2), dtype=dtype)
+    d = tip_frame_vectors(rig, Q, rig.stator_length)
+    D = (R @ d[..., None])[..., 0]
+    p = np.zeros((6, 2), dtype=D.dtype)
     p[0] = rig.joint1_position
     p[1:] = rig.joint1_position + np.cumsum(D, axis=0)
-    J_p = np.zeros((6, 2, rig.n_pad), dtype=dtype)
-    J_p[1:] = np.cumsum(J_D, axis=0)
-    a_p = None
-    if a_D is not None:
-        a_p = np.zeros((6, 2), dtype=a_D.dtype)
-        a_p[1:] = np.cumsum(a_D, axis=0)
-    return ChainState(q_pad, qdot_pad, Q, Qdot, beta, beta_dot, R, p, J_p, a_p)
+    return ChainState(q_pad, Q, beta, R, p)
 
 
 class ArmKinematics(NamedTuple):
     """Payload pose through each arm, with Jacobians (padded) and biases.
 
     rho1, rho2 : (3,) F_1(theta_1, q_1e) and F_2(theta_2, q_2e), [x, y, phi]
+    g : (3,) closure residual F_1 - F_2, angle wrapped (m, m, rad)
     J1, J2 : (3, n_pad) their Jacobians with respect to q_pad
     a1, a2 : (3,) or None, Jdot qdot of each
     """
 
     rho1: np.ndarray
     rho2: np.ndarray
+    g: np.ndarray
     J1: np.ndarray
     J2: np.ndarray
     a1: np.ndarray | None
     a2: np.ndarray | None
 
 
-def arm_kinematics(rig: Rig, q, qdot=None, chain: ChainState | None = None) -> ArmKinematics:
-    """F_1 (forward from joint 1) and F_2 (backward from joint 6), eq. (6).
+def _chain_arguments(rig: Rig) -> tuple:
+    """The rig's parameters of ``dynamics_kernel._cut_chain_arms``, made once per rig."""
+    t = _CHAIN_ARGS.get(rig)
+    if t is None:
+        c = np.ascontiguousarray
+        t = _CHAIN_ARGS[rig] = (
+            int(rig.N), c(rig.tip_x, dtype=float), c(rig.stator_length, dtype=float), c(rig.psi_tip, dtype=float),
+            c(rig.dpsi_tip, dtype=float), c(rig.A, dtype=float), c(rig.A_back, dtype=float),
+            np.asarray(rig.joint1_position, dtype=float), np.asarray(rig.joint6_position, dtype=float),
+            float(rig.payload_com), float(rig.payload_length))
+    return t
 
-    ``rho`` locates the payload mass centre; ``phi = beta_3 - pi`` wrapped to
-    (-pi, pi].
+
+_CHAIN_ARGS: "weakref.WeakKeyDictionary[Rig, tuple]" = weakref.WeakKeyDictionary()
+
+
+def arm_kinematics(rig: Rig, q, qdot=None) -> ArmKinematics:
+    """F_1 (forward from joint 1) and F_2 (backward from joint 6) of eq. (6) at a deformed q, with their
+    Jacobians over the padded coordinates, biases Jdot qdot (None without qdot) and the closure residual.
+
+    ``rho`` locates the payload mass centre; ``phi = beta_3 - pi`` wrapped to (-pi, pi] (m, m, rad). The kernel
+    :func:`~drake_flexloop.model.dynamics_kernel._cut_chain_arms`, which the truth plant's eq. (2)
+    (``dynamics_kernel._assemble``) calls: compiled for float arrays, its generic form for AutoDiffXd (object)
+    arrays.
     """
-    cs = chain if chain is not None else chain_state(rig, q, qdot)
-    N = rig.N
-    # --- arm 1: j3 + R(beta_3) (x_P, 0)
-    off1 = np.zeros((5, 2))
-    off1[PAYLOAD, 0] = rig.payload_com
-    zq = np.zeros((5, 2, N))
-    W1, JW1, aW1 = _world_vector(rig, cs.R, rig.A, off1, zq, cs.beta_dot, cs.Qdot, None)
-    pos1 = cs.p[2] + W1[PAYLOAD]
-    J1 = np.concatenate([cs.J_p[2] + JW1[PAYLOAD], rig.A[PAYLOAD][None, :]], axis=0)
-    rho1 = np.concatenate([pos1, wrap_angle(cs.beta[PAYLOAD:PAYLOAD + 1] - np.pi)])
-    # --- arm 2: j6 - R(b5') d5 - R(b4') d4 - R(b3') (L_P - x_P, 0), angles backwards
-    beta_b = rig.A_back @ cs.q_pad
-    bdot_b = None if cs.qdot_pad is None else rig.A_back @ cs.qdot_pad
-    Rb = _rot(beta_b)
-    s_vec = rig.stator_length.copy()
-    d, d_q, d_qq = tip_frame_vectors(rig, cs.Q, s_vec, cs.Qdot)
-    d = d.copy()
-    d[PAYLOAD] = [rig.payload_length - rig.payload_com, 0.0]
-    # the payload has no elastic slot, so its d_q is already zero; d_qq too
-    if d_qq is not None:
-        d_qq = d_qq.copy()
-        d_qq[PAYLOAD] = 0.0
-    Wb, JWb, aWb = _world_vector(rig, Rb, rig.A_back, d, d_q, bdot_b, cs.Qdot, d_qq)
-    idx = [PAYLOAD, 3, 4]
-    pos2 = rig.joint6_position - Wb[idx].sum(axis=0)
-    J2 = np.concatenate([-JWb[idx].sum(axis=0), rig.A_back[PAYLOAD][None, :]], axis=0)
-    rho2 = np.concatenate([pos2, wrap_angle(beta_b[PAYLOAD:PAYLOAD + 1] - np.pi)])
-    a1 = a2 = None
-    if cs.a_p is not None:
-        a1 = np.concatenate([cs.a_p[2] + aW1[PAYLOAD], np.zeros(1)])
-        a2 = np.concatenate([-aWb[idx].sum(axis=0), np.zeros(1)])
-    return ArmKinematics(rho1, rho2, J1, J2, a1, a2)
+    q = np.asarray(q)
+    if q.shape != (rig.n,):
+        raise ValueError(f"q must have shape ({rig.n},) for N = {rig.N} modes per link, got {q.shape}")
+    qd = np.zeros(rig.n) if qdot is None else np.asarray(qdot)
+    if qd.shape != (rig.n,):
+        raise ValueError(f"qdot must have shape ({rig.n},), got {qd.shape}")
+    if q.dtype != object and qd.dtype != object:
+        out = _cut_chain_arms(*_chain_arguments(rig), rig.pad(q.astype(float)), rig.pad(qd.astype(float)))
+    else:
+        out = generic(_cut_chain_arms)(*_chain_arguments(rig), rig.pad(q), rig.pad(qd))
+    rho1, rho2, g, J1, J2, a1, a2 = out
+    if qdot is None:
+        a1 = a2 = None
+    return ArmKinematics(rho1, rho2, g, J1, J2, a1, a2)
 
 
 def payload_pose_arm2(rig: Rig, theta2, q2e=None):
@@ -338,21 +279,23 @@ _LENGTHS: "weakref.WeakKeyDictionary[Rig, tuple]" = weakref.WeakKeyDictionary()
 
 
 def closure_residual(rig: Rig, q):
-    """Loop-closure error g(q) = F_1 - F_2 (eq. 1 in the form of eq. 14), angle wrapped; m, m, rad."""
-    ak = arm_kinematics(rig, q)
-    g = ak.rho1 - ak.rho2
-    g = np.concatenate([g[:2], wrap_angle(g[2:])])
-    return g
+    """Loop-closure error g(q) = F_1 - F_2 (eq. 1 in the form of eq. 14), angle wrapped; m, m, rad.
+
+    The residual of :func:`arm_kinematics` (the kernel ``dynamics_kernel._cut_chain_arms``); floats or
+    AutoDiffXd."""
+    return arm_kinematics(rig, q).g
 
 
 def constraint_jacobian(rig: Rig, q):
-    """J_c = [J_1theta, -J_2theta, J_1e, -J_2e] of eq. (14), shape (3, n)."""
+    """J_c = [J_1theta, -J_2theta, J_1e, -J_2e] of eq. (14), shape (3, n): J1 - J2 of :func:`arm_kinematics`
+    (the kernel ``dynamics_kernel._cut_chain_arms``) on the true coordinates."""
     ak = arm_kinematics(rig, q)
     return (ak.J1 - ak.J2)[:, rig.keep]
 
 
 def constraint_bias(rig: Rig, q, qdot):
-    """Jdot_c qdot, the velocity-product part of the constraint acceleration (eq. 11), (3,)."""
+    """Jdot_c qdot, the velocity-product part of the constraint acceleration (eq. 11), (3,): a1 - a2 of
+    :func:`arm_kinematics`."""
     ak = arm_kinematics(rig, q, qdot)
     return ak.a1 - ak.a2
 
@@ -379,7 +322,7 @@ def body_polylines(rig: Rig, q, n_link_points: int = 41):
             x = xi * bas.length
             v = bas.values(x) @ cs.Q[b] if rig.N else np.zeros_like(x)
             link = np.column_stack([rig.rotor_length[b] + x, v])
-            d, _, _ = tip_frame_vectors(rig, cs.Q, rig.stator_length)
+            d = tip_frame_vectors(rig, cs.Q, rig.stator_length)
             pts = np.vstack([[0.0, 0.0], link, d[b]])
         out.append(p + pts @ R.T)
     return out
@@ -399,8 +342,7 @@ def close_loop(rig: Rig, q, qdot=None, *, tol: float = 1e-13, max_iter: int = 20
     q = np.array(q, dtype=float)
     for _ in range(max_iter):
         ak = arm_kinematics(rig, q)
-        g = ak.rho1 - ak.rho2
-        g[2] = wrap_angle(g[2])
+        g = ak.g
         if np.max(np.abs(g)) < tol:
             break
         J2t = ak.J2[:, rig.keep][:, 3:6]

@@ -142,8 +142,14 @@ def test_rigid_mass_matrix_and_bias_equal_the_multibody_plant(rig_params):
         q, qdot = _state(rig, rng)
         plant.SetPositions(ctx, q)
         plant.SetVelocities(ctx, qdot)
-        cs = kin.chain_state(rig, q, qdot)
-        J6, a6 = cs.J_p[5], cs.a_p[5]  # joint 6 through the chain: B6's mass centre
+        # joint 6 through the rigid chain (B6's mass centre), in closed form from the numpy position walk:
+        # p_6 = j_1 + sum_b D_b with D_b = R(beta_b) (L_b, 0), so J_6 = sum_b S D_b A_b, Jdot_6 qdot = -sum_b D_b
+        # betadot_b^2
+        cs = kin.chain_state(rig, q)
+        D = np.diff(cs.p, axis=0)
+        bdot = rig.A @ rig.pad(qdot)
+        J6 = sum(np.outer([-D[b, 1], D[b, 0]], rig.A[b]) for b in range(5))[:, rig.keep]
+        a6 = -sum(D[b] * bdot[b] ** 2 for b in range(5))
         ones = np.ones((1, 6))  # B6's angle beta_5 + theta_6 = sum of the joint angles
         M_stub = _B6_MASS * J6.T @ J6 + _B6_INERTIA * ones.T @ ones
         Cv_stub = _B6_MASS * J6.T @ a6

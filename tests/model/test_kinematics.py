@@ -203,7 +203,8 @@ def test_wrap_angle():
 
 def test_payload_poses_equal_the_chain(rig3):
     """F_1, F_2 as the truth plant outputs them (dynamics_kernel.payload_poses: the arm kernels from the link tips,
-    compiled) equal the cut chain's arm_kinematics on a deformed rig, to rounding (lengths ~1 m)."""
+    compiled) equal the cut chain's kernel (arm_kinematics: dynamics_kernel._cut_chain_arms) and, for F_1's position,
+    the numpy walk chain_state on a deformed rig, to rounding (lengths ~1 m)."""
     from drake_flexloop.model.dynamics_kernel import payload_poses
 
     rng = np.random.default_rng(5)
@@ -213,3 +214,6 @@ def test_payload_poses_equal_the_chain(rig3):
         r1, r2 = payload_poses(rig3, q)
         np.testing.assert_allclose(r1, ak.rho1, rtol=0, atol=1e-13)
         np.testing.assert_allclose(r2, ak.rho2, rtol=0, atol=1e-13)
+        # and the numpy position walk of the chain (chain_state): joint 3 + R(beta_3) (x_P, 0)
+        cs = kin.chain_state(rig3, q)
+        np.testing.assert_allclose(r1[:2], cs.p[2] + cs.R[2] @ [rig3.payload_com, 0.0], rtol=0, atol=1e-13)
