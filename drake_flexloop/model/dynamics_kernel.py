@@ -237,7 +237,7 @@ def _tip_rq(rq, x, sv, cv, psi, dpsi, N):
         rq[1, i] = psi[i] + x * cv * dpsi[i]
 
 
-@_njit
+@_njit(inline=True)
 def _tip_frame_point(Jp, ap, c, s, bd, Arow, col0, N, X, x, v, cv, sv, vpd, psi, dpsi, u0, Qd_b, rq, J, a):
     """World-frame Jacobian J (2, npad) and bias a (2,) of the point at distance x along body b's tip frame.
 
@@ -245,13 +245,30 @@ def _tip_frame_point(Jp, ap, c, s, bd, Arow, col0, N, X, x, v, cv, sv, vpd, psi,
     sin sv): the point is r = (X + x cos v', v + x sin v') with dr/dq_b of :func:`_tip_rq` and second-order term
     -x v'dot^2 (cos v', sin v'), moving as u0 * (inboard joint: Jp, ap) + R(beta_b) r (:func:`_point`); eq. (6)'s
     step from a body's inboard joint to its outboard joint (x = l_s) and its stator's mass centre. Returns
-    (r_0, r_1), m.
+    (r_0, r_1), m. Inlined into its compiled callers (it is called twice per body in the mass loop of
+    :func:`_assemble`).
     """
     _tip_rq(rq, x, sv, cv, psi, dpsi, N)
     r0 = X + x * cv
     r1 = v + x * sv
     _point(Jp, ap, c, s, bd, Arow, col0, N, r0, r1, rq, -x * vpd * vpd * cv, -x * vpd * vpd * sv, u0, Qd_b, J, a)
     return r0, r1
+
+
+@_njit(inline=True)
+def _chain_step(p, Jp, ap, c, s, bd, Arow, col0, N, X, x, v, cv, sv, vpd, psi, dpsi, Qd_b, rq, J, a):
+    """Eq. (6)'s step outward through body b: ``p_{b+1} = p_b + R(beta_b) d_b`` (m) and the outboard joint's
+    Jacobian and bias into ``Jp`` (2, npad), ``ap`` (2), from the inboard joint's in the same arrays.
+
+    d_b = (X + x cos v', v + x sin v') is the outboard joint on the tip frame, x = l_s
+    (:func:`_tip_frame_point`); ``J``, ``a``, ``rq`` are scratch. The one walk of arm 1 from joint 1: the
+    mass loop of :func:`_assemble` and :func:`_cut_chain_arms_into` both advance by it.
+    """
+    r0, r1 = _tip_frame_point(Jp, ap, c, s, bd, Arow, col0, N, X, x, v, cv, sv, vpd, psi, dpsi, 1.0, Qd_b, rq, J, a)
+    Jp[:, :] = J
+    ap[:] = a
+    p[0] += c * r0 - s * r1
+    p[1] += s * r0 + c * r1
 
 
 @_njit
@@ -293,15 +310,11 @@ def _cut_chain_arms_into(N, tip_x, s_len, psi_tip, dpsi_tip, A, A_back, j1, j6, 
     """:func:`_cut_chain_arms` into caller-owned arrays: rho1, rho2, g (3), J1, J2 (3, npad), a1, a2 (3).
 
     ``Q``, ``Qd`` (5, N) are qp, qdp per body, ``beta``, ``bdot`` (5) = A qp, A qdp; ``Jp``, ``J`` (2, npad),
-    ``ap``, ``a`` (2) and ``rq`` (2, N) are scratch. Any scalar type.
+    ``ap``, ``a`` (2) and ``rq`` (2, N) are scratch. Arm 1 from joint 1 to joint 3 through B1, B2
+    (:func:`_chain_step`), then :func:`_cut_chain_from_joint3_into`. Any scalar type.
     """
-    npad = qp.shape[0]
     Jp[:, :] = 0.0
     ap[:] = 0.0
-    J2[:, :] = 0.0
-    a2[:] = 0.0
-    a1[2] = 0.0
-    # ---- arm 1: joint 1 -> joint 3 through B1, B2, then the payload mass centre = joint 3 + R(beta_3) (x_P, 0)
     p = np.empty(2)  # scratch of the state's scalar type (not a copy of the float parameter)
     p[0] = j1[0]
     p[1] = j1[1]
@@ -309,21 +322,38 @@ def _cut_chain_arms_into(N, tip_x, s_len, psi_tip, dpsi_tip, A, A_back, j1, j6, 
         c = np.cos(beta[b])
         s = np.sin(beta[b])
         v, vp, vpd = _tip_values(Q, Qd, psi_tip, dpsi_tip, b, N)
-        r0, r1 = _tip_frame_point(Jp, ap, c, s, bdot[b], A[b], 6 + b * N, N, tip_x[b], s_len[b], v, np.cos(vp),
-                                  np.sin(vp), vpd, psi_tip[b], dpsi_tip[b], 1.0, Qd[b], rq, J, a)
-        Jp[:, :] = J
-        ap[:] = a
-        p[0] += c * r0 - s * r1
-        p[1] += s * r0 + c * r1
+        _chain_step(p, Jp, ap, c, s, bdot[b], A[b], 6 + b * N, N, tip_x[b], s_len[b], v, np.cos(vp), np.sin(vp),
+                    vpd, psi_tip[b], dpsi_tip[b], Qd[b], rq, J, a)
+    _cut_chain_from_joint3_into(N, tip_x, s_len, psi_tip, dpsi_tip, A, A_back, j6, xP, LP, qp, qdp, Q, Qd, beta,
+                                bdot, p, Jp, ap, J, a, rq, rho1, rho2, g, J1, J2, a1, a2)
+
+
+@_njit
+def _cut_chain_from_joint3_into(N, tip_x, s_len, psi_tip, dpsi_tip, A, A_back, j6, xP, LP, qp, qdp, Q, Qd, beta,
+                                bdot, p3, J3, a3, J, a, rq, rho1, rho2, g, J1, J2, a1, a2):
+    """Eq. (6) on the cut chain from arm 1's joint 3: the payload step of arm 1, arm 2 and the closure residual.
+
+    ``p3`` (2), ``J3`` (2, npad), ``a3`` (2): joint 3's position, Jacobian and bias, reached from joint 1 by
+    :func:`_chain_step` through B1, B2 (in :func:`_cut_chain_arms_into`, or in the mass loop of
+    :func:`_assemble`, which walks the same steps). F_1 is the payload mass centre
+    ``p_3 + R(beta_3) (x_P, 0)``; F_2 walks back from joint 6 with the backward angles ``A_back qp``:
+    ``j_6 - R d_5 - R d_4 - R(beta_3') (L_P - x_P, 0)``; g = F_1 - F_2 with the angle wrapped once. Outputs as
+    :func:`_cut_chain_arms_into`; ``J``, ``a``, ``rq`` are scratch. Any scalar type.
+    """
+    npad = qp.shape[0]
+    J2[:, :] = 0.0
+    a2[:] = 0.0
+    a1[2] = 0.0
+    # ---- arm 1: the payload mass centre = joint 3 + R(beta_3) (x_P, 0)
     c = np.cos(beta[2])
     s = np.sin(beta[2])
     rq[:, :] = 0.0
-    _point(Jp, ap, c, s, bdot[2], A[2], 6 + 2 * N, N, xP, 0.0, rq, 0.0, 0.0, 1.0, Qd[2], J, a)
+    _point(J3, a3, c, s, bdot[2], A[2], 6 + 2 * N, N, xP, 0.0, rq, 0.0, 0.0, 1.0, Qd[2], J, a)
     J1[0:2, :] = J
     J1[2, :] = A[2]
     a1[0:2] = a
-    rho1[0] = p[0] + c * xP
-    rho1[1] = p[1] + s * xP
+    rho1[0] = p3[0] + c * xP
+    rho1[1] = p3[1] + s * xP
     rho1[2] = _wrap(beta[2] - np.pi)
     # ---- arm 2 backwards from joint 6
     zeroJ = np.zeros((2, npad))
@@ -403,7 +433,18 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
         for p in range(P):
             if lw[b, p] != 0.0:
                 has_points[b] = True
+    # arm 1's walk from joint 1 (eq. 6): p, Jp, ap at the inboard joint of body b; joint 3's kept for the closure
+    p = np.empty(2)  # scratch of the state's scalar type (not a copy of the float parameter)
+    p[0] = j1[0]
+    p[1] = j1[1]
+    p3 = np.empty(2)
+    J3 = np.empty((2, npad))
+    a3 = np.empty(2)
     for b in range(5):
+        if b == 2:
+            p3[:] = p
+            J3[:, :] = Jp
+            a3[:] = ap
         c = np.cos(beta[b])
         s = np.sin(beta[b])
         bd = bdot[b]
@@ -444,24 +485,22 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
                 for l in range(hi):
                     Mp[k, l] += rk * A[b, l] + sk * A_tip[b, l]
         # advance to the outboard joint: p_{b+1} = p_b + R d_b
-        _tip_frame_point(Jp, ap, c, s, bd, Arow, col0, N, tip_x[b], s_len[b], v, cv, sv, vpd, psi_tip[b],
-                         dpsi_tip[b], 1.0, Qd[b], rq, J, a)
-        Jp[:, :] = J
-        ap[:] = a
+        _chain_step(p, Jp, ap, c, s, bd, Arow, col0, N, tip_x[b], s_len[b], v, cv, sv, vpd, psi_tip[b], dpsi_tip[b],
+                    Qd[b], rq, J, a)
         for k in range(npad):
             if Arow[k] != 0.0:
                 live[k] = True
         for i in range(N):
             live[col0 + i] = True
-    # ---- eq. (6) through both arms: J1, J2, their biases and the closure residual
+    # ---- eq. (6) from joint 3 (the walk above) and through arm 2: J1, J2, their biases and the closure residual
     J1 = np.empty((3, npad))
     J2 = np.empty((3, npad))
     a1 = np.empty(3)
     a2 = np.empty(3)
     g = np.empty(3)
     rho = np.empty((2, 3))
-    _cut_chain_arms_into(N, tip_x, s_len, psi_tip, dpsi_tip, A, A_back, j1, j6, xP, LP, qp, qdp, Q, Qd, beta, bdot,
-                         Jp, ap, J, a, rq, rho[0], rho[1], g, J1, J2, a1, a2)
+    _cut_chain_from_joint3_into(N, tip_x, s_len, psi_tip, dpsi_tip, A, A_back, j6, xP, LP, qp, qdp, Q, Qd, beta,
+                                bdot, p3, J3, a3, J, a, rq, rho[0], rho[1], g, J1, J2, a1, a2)
     # ---- reduce to the true coordinates
     M = np.empty((n, n))
     f = np.empty(n)

@@ -125,7 +125,7 @@ if HAVE_NUMBA:
         _caching.CacheImpl._locator_classes.insert(0, _PackageCacheLocator)
 
 
-def kernel(f=None, *, generic=None):
+def kernel(f=None, *, generic=None, inline=False):
     """Compile ``f`` with numba (``njit``, cached on disk); its generic form is :func:`generic` of the result.
 
     The kernel gets a name that is the same in every process (:func:`stable_identity`), so that a kernel
@@ -138,10 +138,16 @@ def kernel(f=None, *, generic=None):
     constant shift of its value, its derivatives unchanged). :func:`generic` of the kernel is then that
     function, also inside the generic form of every kernel that calls it. It takes the kernel's arguments.
     As a decorator: ``@kernel(generic=g)``.
+
+    ``inline=True``: numba inlines the kernel into each compiled caller (``njit(inline='always')``, at numba's
+    IR level, the same arithmetic in the same order, so the same bits) instead of calling it: for a small step
+    called many times in an inner loop, where a call passing many arrays costs more than its arithmetic. The
+    generic form is unaffected. As a decorator: ``@kernel(inline=True)``.
     """
     if f is None:
-        return lambda fn: kernel(fn, generic=generic)
-    k = stable_identity(numba.njit(cache=True, fastmath=False)(f)) if HAVE_NUMBA else f
+        return lambda fn: kernel(fn, generic=generic, inline=inline)
+    options = {"inline": "always"} if inline else {}
+    k = stable_identity(numba.njit(cache=True, fastmath=False, **options)(f)) if HAVE_NUMBA else f
     if generic is not None:
         _EXPLICIT_GENERIC[id(k)] = (k, generic)
     return k
