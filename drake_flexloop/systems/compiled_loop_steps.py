@@ -51,29 +51,27 @@ def _strains(q_e, qd_e, z, S, Af, Bf, strain, strain_rate):
             strain[i] = a
             strain_rate[i] = b
         return
-    m = Af.shape[0]
     for i in range(N_GAUGES):
-        r = 0.0
-        for j in range(m):
-            r += Af[i, j] * z[j]
-        for j in range(n_e):
-            r += Bf[i, j] * q_e[j]
         strain[i] = z[i]
-        strain_rate[i] = r
+        strain_rate[i] = _filter_rate(i, q_e, z, Af, Bf)
+
+
+@_njit
+def _filter_rate(i, q_e, z, Af, Bf):
+    """Row i of the gauge amplifiers' dz/dt = A_f z + B_f q_e (gauge_filter_matrices)."""
+    r = 0.0
+    for j in range(Af.shape[0]):
+        r += Af[i, j] * z[j]
+    for j in range(q_e.shape[0]):
+        r += Bf[i, j] * q_e[j]
+    return r
 
 
 @_njit
 def _filter_rates(q_e, z, Af, Bf, out):
     """dz/dt = A_f z + B_f q_e of the gauge amplifiers into ``out`` (nothing when they are off)."""
-    m = Af.shape[0]
-    n_e = q_e.shape[0]
-    for i in range(m):
-        r = 0.0
-        for j in range(m):
-            r += Af[i, j] * z[j]
-        for j in range(n_e):
-            r += Bf[i, j] * q_e[j]
-        out[i] = r
+    for i in range(Af.shape[0]):
+        out[i] = _filter_rate(i, q_e, z, Af, Bf)
 
 
 @_njit
