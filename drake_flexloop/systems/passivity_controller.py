@@ -113,6 +113,24 @@ def _check_M_P(value) -> np.ndarray:
     return arr
 
 
+def _pack_law_inputs(est, ref, rho, rho_mu, rho_dot, rho_mu_dot, rho_d, rhodot_d, rhoddot_d, rho_mud, rhodot_mud,
+                     tau_hat_e, zero3):
+    """The law signature's inputs (``control.laws``) into ``est`` = [rho, rho_mu, rho_dot, rho_mu_dot] (12) and
+    ``ref`` = [rho_d, rhodot_d, rhoddot_d, rho_mud, rhodot_mud, tau_hat_e] (18): a missing rho or rho_dot is
+    zero (unused by the paper's feedforward), a missing rho_mud, rhodot_mud is rho_d, rhodot_d (the rigid
+    reference), a missing tau_hat_e zero (m, m, rad and their rates; N, N, N m)."""
+    est[0:3] = zero3 if rho is None else rho
+    est[3:6] = rho_mu
+    est[6:9] = zero3 if rho_dot is None else rho_dot
+    est[9:12] = rho_mu_dot
+    ref[0:3] = rho_d
+    ref[3:6] = rhodot_d
+    ref[6:9] = rhoddot_d
+    ref[9:12] = rho_d if rho_mud is None else rho_mud
+    ref[12:15] = rhodot_d if rhodot_mud is None else rhodot_mud
+    ref[15:18] = zero3 if tau_hat_e is None else tau_hat_e
+
+
 @TemplateSystem.define("PassivityController_", T_list=[float, AutoDiffXd])
 def PassivityController_(T):
     """The passivity-based controller of eq. (54), for scalar type T."""
@@ -323,18 +341,10 @@ def PassivityController_(T):
             v = value.get_mutable_value()
             ports = self._ports
             ev = {n: ports[n].Eval(context) for n in self._used if n != "theta"}
-            est, ref = v.est, v.ref
-            est[0:3] = ev.get("rho", v.zeros[:3])
-            est[3:6] = ev["rho_mu"]
-            est[6:9] = ev.get("rho_dot", v.zeros[:3])
-            est[9:12] = ev["rho_mu_dot"]
-            ref[0:3] = ev["rho_d"]
-            ref[3:6] = ev["rhodot_d"]
-            ref[6:9] = ev["rhoddot_d"]
-            ref[9:12] = ev.get("rho_mud", ev["rho_d"])
-            ref[12:15] = ev.get("rhodot_mud", ev["rhodot_d"])
-            ref[15:18] = ev.get("tau_hat_e", v.zeros[:3])
-            z = v.zeros
+            est, ref, z = v.est, v.ref, v.zeros
+            _pack_law_inputs(est, ref, ev.get("rho"), ev["rho_mu"], ev.get("rho_dot"), ev["rho_mu_dot"], ev["rho_d"],
+                             ev["rhodot_d"], ev["rhoddot_d"], ev.get("rho_mud"), ev.get("rhodot_mud"),
+                             ev.get("tau_hat_e"), z[:3])
             self._law(0.0, z, z, z, z, est, ref, self.law_parameters, z[:0], v.out)
 
         def tau_hat_of(self, rho_mu, rho_mu_dot, rho, rho_dot, rho_d, rhodot_d, rhoddot_d, rho_mud=None,
@@ -354,16 +364,14 @@ def PassivityController_(T):
                      theta]
             obj = any(p is not None and np.asarray(p).dtype == object for p in parts)
             dtype = object if obj else float
-            z3 = np.zeros(3)
-            def arr(x, default=z3):
-                return np.asarray(default if x is None else x, dtype=dtype)
-            est = np.concatenate([arr(rho), arr(rho_mu), arr(rho_dot), arr(rho_mu_dot)])
-            ref = np.concatenate([arr(rho_d), arr(rhodot_d), arr(rhoddot_d), arr(rho_mud, rho_d),
-                                  arr(rhodot_mud, rhodot_d), arr(tau_hat_e)])
+            est = np.empty(12, dtype=dtype)
+            ref = np.empty(18, dtype=dtype)
+            _pack_law_inputs(est, ref, rho, rho_mu, rho_dot, rho_mu_dot, rho_d, rhodot_d, rhoddot_d, rho_mud,
+                             rhodot_mud, tau_hat_e, np.zeros(3))
             out = np.empty(9, dtype=dtype)
             law = generic(passivity_law) if obj else passivity_law
             z = np.zeros(6)
-            law(0.0, arr(theta, z), z, z, z, est, ref, self.law_parameters, z[:0], out)
+            law(0.0, np.asarray(theta, dtype=dtype), z, z, z, est, ref, self.law_parameters, z[:0], out)
             return out
 
         def torques_of(self, theta, tau_hat):
