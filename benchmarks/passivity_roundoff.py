@@ -34,6 +34,12 @@ model determines to 1e-10. This script measures that, for whichever
    relative uncertainty of a value that varies as 1 / (jw - lambda) there.
    The pole's measured spread over the seeds is printed beside it.
 
+5. With ``--perturb operating-point`` the linearisations are left alone and
+   each joint angle of the rigid inverse kinematics that the operating
+   points are built from moves by ``--ulps`` ulps instead (seeded): the
+   round-off upstream of the truth mass matrix's conditioning (cond M about
+   1e8), which a perturbation of Linearize's output does not see.
+
 Run (from the repository root; 2 plants x 11 runs take a few minutes)::
 
     python benchmarks/passivity_roundoff.py --plant truth --mu 0.8 --seeds 10
@@ -164,6 +170,40 @@ class Perturbation:
         self.analysis_A = None
         self.n_calls = 0
         self.record = None
+
+
+class OperatingPointPerturbation:
+    """Replaces ``model.kinematics.rigid_inverse_kinematics`` in every ``drake_flexloop`` module by a wrapper
+    that moves each joint angle it returns by ``e r |theta_i|`` (r uniform in [-1, 1], seeded): the operating
+    point of every linearisation (the pose's inverse kinematics, the static deflections and modes built on it)
+    moved by round-off, upstream of the mass matrix's conditioning that a perturbation of Linearize's output
+    does not see. ``set(seed, e)`` arms it (``e = 0``: pass-through)."""
+
+    def __init__(self):
+        import drake_flexloop.model.kinematics as kinematics
+
+        self._orig = kinematics.rigid_inverse_kinematics
+        self.rng = np.random.default_rng(0)
+        self.e = 0.0
+
+        def wrapper(*args, **kwargs):
+            theta = self._orig(*args, **kwargs)
+            if self.e == 0.0:
+                return theta
+            t = np.array(theta, dtype=float)
+            return t + self.e * self.rng.uniform(-1.0, 1.0, t.shape) * np.abs(t)
+
+        self.wrapper = wrapper
+
+    def install(self):
+        """Put the wrapper in every loaded drake_flexloop module that holds the original."""
+        for name, mod in list(sys.modules.items()):
+            if name.startswith("drake_flexloop") and getattr(mod, "rigid_inverse_kinematics", None) is self._orig:
+                mod.rigid_inverse_kinematics = self.wrapper
+
+    def set(self, seed: int, e: float, scale: str = "entry"):
+        self.rng = np.random.default_rng(seed)
+        self.e = float(e)
 
 
 def _save_linearisations(path, record):
@@ -315,6 +355,9 @@ def main(argv=None) -> int:
     ap.add_argument("--ulps", type=float, default=1.0, help="e = ulps * 2**-52 (default 1)")
     ap.add_argument("--scale", default="entry", choices=["entry", "row"],
                     help="entry: X_ij + e r X_ij (default); row: X_ij + e r max_k |X_ik| on the nonzero entries")
+    ap.add_argument("--perturb", default="linearisation", choices=["linearisation", "operating-point"],
+                    help="linearisation: every entry of each Linearize's A, B, C, D (default); operating-point: "
+                         "each joint angle of the rigid inverse kinematics the operating points are built from")
     ap.add_argument("--compare", default=None, help="the same command's JSON from another code version")
     ap.add_argument("--tol", type=float, default=1e-10, help="the acceptance tolerance (relative)")
     ap.add_argument("--all", action="store_true", help="print every numeric leaf")
@@ -335,6 +378,10 @@ def main(argv=None) -> int:
     pert.install()
     import drake_flexloop
 
+    op = None
+    if args.perturb == "operating-point":
+        import drake_flexloop.model.kinematics  # noqa: F401 - the original, before the modules that import it
+        op = OperatingPointPerturbation()
     t0 = time.perf_counter()
     pert.set(0, 0.0)
     pert.record = []
@@ -355,9 +402,11 @@ def main(argv=None) -> int:
     L0, S0 = leaves(base), others(base)
     runs, poles, changed_other, structural = [], [], {}, {}
     f_min = L0.get("tests.frequency_sweep.min_frequency_hz")
+    if op is not None:
+        op.install()  # every module the base run imported
     for seed in range(1, args.seeds + 1):
         t1 = time.perf_counter()
-        pert.set(seed, e, args.scale)
+        (op if op is not None else pert).set(seed, e, args.scale)
         r = run_passivity(cli)
         Li, Si = leaves(r), others(r)
         if set(Li) != set(L0):  # e.g. the minimal realisation kept another number of states: a structural change
@@ -384,7 +433,8 @@ def main(argv=None) -> int:
                      "covered": None if diff is None else bool(diff <= max(spread, args.tol))})
 
     print(f"\npassivity --plant {args.plant} --mu {args.mu:g}: {len(L0)} numeric leaves, {args.seeds} seeds at "
-          f"{args.ulps:g} ulp (e = {e:.3g}) of each {'entry' if args.scale == 'entry' else 'row maximum'}")
+          f"{args.ulps:g} ulp (e = {e:.3g}) of each "
+          f"{'joint angle of the operating point' if op is not None else ('entry' if args.scale == 'entry' else 'row maximum')}")
     hdr = "| key | base | spread (max rel) | range |"
     if other is not None:
         hdr += " other | base vs other | verdict |"
