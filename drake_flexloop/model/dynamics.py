@@ -42,7 +42,7 @@ from drake_flexloop.model.dynamics_kernel import (
     _kinetic_energy_kernel,
     kernel_arguments,
 )
-from drake_flexloop.model.kinematics import check_jacobian_invertible
+from drake_flexloop.model.kinematics import check_jacobian_invertible, checked_coordinates
 from drake_flexloop.model.kernels import generic
 from drake_flexloop.model.lilly_orin import lilly_orin_from
 from drake_flexloop.model.rig import Rig
@@ -83,12 +83,7 @@ class OpenChainTerms(NamedTuple):
 def _coordinates(rig: Rig, q, qdot=None, tau=None):
     """q, qdot, tau as arrays of their checked shapes (zeros for an absent qdot, tau), and whether all are
     float (the compiled kernels) or some hold objects (AutoDiffXd: the generic forms)."""
-    q = np.asarray(q)
-    if q.shape != (rig.n,):
-        raise ValueError(f"q must have shape ({rig.n},) for N = {rig.N} modes per link, got {q.shape}")
-    qdot = np.zeros(rig.n) if qdot is None else np.asarray(qdot)
-    if qdot.shape != (rig.n,):
-        raise ValueError(f"qdot must have shape ({rig.n},), got {qdot.shape}")
+    q, qdot = checked_coordinates(rig, q, qdot)
     tau = np.zeros(6) if tau is None else _check_tau(tau)
     parts = (q, qdot, tau)
     if all(p.dtype != object for p in parts):

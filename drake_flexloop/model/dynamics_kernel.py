@@ -91,6 +91,18 @@ def check_shapes(function: str, **arrays) -> None:
 
 
 @_njit
+def _link_coordinates(qp, qdp, N):
+    """(Q, Qd) (5, N): each body's elastic coordinates and rates, read from the padded q and qdot."""
+    Q = np.zeros((5, N))
+    Qd = np.zeros((5, N))
+    for b in range(5):
+        for i in range(N):
+            Q[b, i] = qp[6 + b * N + i]
+            Qd[b, i] = qdp[6 + b * N + i]
+    return Q, Qd
+
+
+@_njit
 def _tip_values(Q, Qd, psi_tip, dpsi_tip, b, N):
     """Tip deflection v(l), slope v'(l) and slope rate of body b from its elastic coordinates."""
     v = 0.0
@@ -285,12 +297,7 @@ def _cut_chain_arms(N, tip_x, s_len, psi_tip, dpsi_tip, A, A_back, j1, j6, xP, L
     :func:`_assemble` calls that with its scratch.
     """
     npad = qp.shape[0]
-    Q = np.zeros((5, N))
-    Qd = np.zeros((5, N))
-    for b in range(5):
-        for i in range(N):
-            Q[b, i] = qp[6 + b * N + i]
-            Qd[b, i] = qdp[6 + b * N + i]
+    Q, Qd = _link_coordinates(qp, qdp, N)
     rho1 = np.empty(3)
     rho2 = np.empty(3)
     g = np.empty(3)
@@ -406,12 +413,7 @@ def _assemble(N, tip_x, s_len, rotor_com, rotor_m, rotor_J, st_m, st_com, st_J,
     for k in range(n):
         qp[keep[k]] = q[k]
         qdp[keep[k]] = qd[k]
-    Q = np.zeros((5, N))
-    Qd = np.zeros((5, N))
-    for b in range(5):
-        for i in range(N):
-            Q[b, i] = qp[6 + b * N + i]
-            Qd[b, i] = qdp[6 + b * N + i]
+    Q, Qd = _link_coordinates(qp, qdp, N)
     beta = _mv(A, qp)
     bdot = _mv(A, qdp)
     Mp = np.zeros((npad, npad))

@@ -49,6 +49,7 @@ from drake_flexloop.model.scalar_math import sin as _sin
 from drake_flexloop.model.scalar_math import wrap_angle  # noqa: F401  (re-exported)
 
 __all__ = [
+    "checked_coordinates",
     "UnreachablePoseError",
     "SingularConfigurationError",
     "ChainState",
@@ -192,6 +193,18 @@ def _chain_arguments(rig: Rig) -> tuple:
 _CHAIN_ARGS: "weakref.WeakKeyDictionary[Rig, tuple]" = weakref.WeakKeyDictionary()
 
 
+def checked_coordinates(rig: Rig, q, qdot=None):
+    """``q`` and ``qdot`` (zeros when absent) as arrays of shape (n,) = (6 + 4N,), or ValueError naming the one
+    of another shape (rad, m per unit modal coordinate, and their rates)."""
+    q = np.asarray(q)
+    if q.shape != (rig.n,):
+        raise ValueError(f"q must have shape ({rig.n},) for N = {rig.N} modes per link, got {q.shape}")
+    qd = np.zeros(rig.n) if qdot is None else np.asarray(qdot)
+    if qd.shape != (rig.n,):
+        raise ValueError(f"qdot must have shape ({rig.n},), got {qd.shape}")
+    return q, qd
+
+
 def arm_kinematics(rig: Rig, q, qdot=None) -> ArmKinematics:
     """F_1 (forward from joint 1) and F_2 (backward from joint 6) of eq. (6) at a deformed q, with their
     Jacobians over the padded coordinates, biases Jdot qdot (None without qdot) and the closure residual.
@@ -201,12 +214,7 @@ def arm_kinematics(rig: Rig, q, qdot=None) -> ArmKinematics:
     (``dynamics_kernel._assemble``) calls: compiled for float arrays, its generic form for AutoDiffXd (object)
     arrays.
     """
-    q = np.asarray(q)
-    if q.shape != (rig.n,):
-        raise ValueError(f"q must have shape ({rig.n},) for N = {rig.N} modes per link, got {q.shape}")
-    qd = np.zeros(rig.n) if qdot is None else np.asarray(qdot)
-    if qd.shape != (rig.n,):
-        raise ValueError(f"qdot must have shape ({rig.n},), got {qd.shape}")
+    q, qd = checked_coordinates(rig, q, qdot)
     if q.dtype != object and qd.dtype != object:
         out = _cut_chain_arms(*_chain_arguments(rig), rig.pad(q.astype(float)), rig.pad(qd.astype(float)))
     else:
